@@ -1,0 +1,1 @@
+//! Bezier patch models (the Utah teapot); owned by the renderer work.

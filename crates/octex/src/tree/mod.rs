@@ -1,0 +1,1 @@
+//! The octree texture (stub while the tree lands).
