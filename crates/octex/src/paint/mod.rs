@@ -1,0 +1,13 @@
+//! Painting into an octex (paper sections 4 and 5).
+//!
+//! The pipeline of one stroke: a [`Camera`] looks at the reference mesh; the stroke's dabs
+//! give a per-pixel coverage; the mesh is rasterized into a depth buffer only where the stroke
+//! lies; each painted pixel is unprojected back to a model-space point and normal; the tree
+//! is refined top-down where the paint varies, down to about a pixel on screen, and the paint
+//! is composited into the samples facing the surface normal.
+
+pub mod camera;
+pub mod raster;
+
+pub use camera::Camera;
+pub use raster::{DepthBuffer, ProjectedSurface, ScreenRect};
