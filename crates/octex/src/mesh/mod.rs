@@ -5,15 +5,27 @@
 //! per-triangle materials. Polygons are triangulated on load, but the original faces are kept
 //! in [`Mesh::polygons`] for subdivision.
 
+pub mod anim;
 pub mod bezier;
+pub mod builtin;
+pub mod bvh;
+mod gltf;
+mod obj;
+mod off;
+mod ply;
+mod stl;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use glam::{Vec2, Vec3};
 
+use crate::error::{Error, Result};
 use crate::geom::Aabb;
 use crate::texture::Texture2D;
+
+pub use builtin::{builtin, load_model, BUILTIN_MODELS};
+pub use bvh::{Bvh, RayHit};
 
 /// A surface material: a base colour and an optional base-colour (diffuse) texture.
 #[derive(Debug, Clone)]
@@ -30,7 +42,12 @@ pub struct Material {
 
 impl Default for Material {
     fn default() -> Self {
-        Material { name: String::new(), base_color: [1.0; 4], texture: None, texture_path: None }
+        Material {
+            name: String::new(),
+            base_color: [1.0; 4],
+            texture: None,
+            texture_path: None,
+        }
     }
 }
 
@@ -55,6 +72,12 @@ pub struct Mesh {
     /// The faces as written in the file, before triangulation (indices into `positions`),
     /// for subdivision schemes; empty when the source had only triangles or did not say.
     pub polygons: Vec<Vec<u32>>,
+    /// Vertex animation (glTF morph targets, skins and animation channels), when the source
+    /// file has any; see [`anim::Animation::pose`].
+    pub animation: Option<Arc<anim::Animation>>,
+    /// Non-fatal problems met while loading (a texture that did not load, an MTL file that
+    /// is missing, ignored primitives), one line each, for the caller to print.
+    pub warnings: Vec<String>,
 }
 
 impl Mesh {
@@ -71,7 +94,11 @@ impl Mesh {
     #[inline]
     pub fn triangle(&self, t: usize) -> [Vec3; 3] {
         let [a, b, c] = self.triangles[t];
-        [self.positions[a as usize], self.positions[b as usize], self.positions[c as usize]]
+        [
+            self.positions[a as usize],
+            self.positions[b as usize],
+            self.positions[c as usize],
+        ]
     }
 
     /// The material index of triangle `t`.
@@ -131,5 +158,245 @@ impl Mesh {
             *v = v.try_normalize().unwrap_or(Vec3::Z);
         }
         self.normals = n;
+    }
+}
+
+/// The file extensions [`load`] understands (lower case).
+pub const MESH_EXTENSIONS: &[&str] = &["obj", "ply", "stl", "off", "gltf", "glb"];
+
+/// Loads a mesh file, choosing the format by its extension (case-insensitive): `obj` (with
+/// its MTL materials and `map_Kd` textures), `ply` (ASCII or binary), `stl` (ASCII or
+/// binary), `off`, `gltf` or `glb`.
+///
+/// Every loader gives indexed triangles (polygons triangulated; STL welded), unit normals
+/// (computed from the faces when the file has none), UVs with `v = 0` at the bottom of the
+/// image, and at least one material.
+///
+/// # Errors
+/// [`Error::Io`] when the file cannot be read, [`Error::Mesh`] naming the file (and the line,
+/// for text formats) when it is malformed, truncated or holds no triangles,
+/// [`Error::Unsupported`] for an unknown extension.
+pub fn load(path: &Path) -> Result<Mesh> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase())
+        .unwrap_or_default();
+    match ext.as_str() {
+        "obj" => obj::load_obj(path),
+        "ply" => ply::load_ply(path),
+        "stl" => stl::load_stl(path),
+        "off" => off::load_off(path),
+        "gltf" | "glb" => gltf::load_gltf(path),
+        _ => Err(Error::Unsupported(format!(
+            "{}: unknown mesh file extension {:?} (expected one of: {})",
+            path.display(),
+            ext,
+            MESH_EXTENSIONS.join(", ")
+        ))),
+    }
+}
+
+/// Reads a whole file, mapping the error to [`Error::Io`].
+pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>> {
+    std::fs::read(path).map_err(|e| Error::io(path, e))
+}
+
+/// The file stem, for [`Mesh::name`].
+pub(crate) fn stem(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// Splits a polygon (indices into `positions`) into triangles: a fan for triangles and convex
+/// polygons, ear clipping (in the plane of the polygon's Newell normal) otherwise. Triangles
+/// with a repeated index are dropped.
+pub(crate) fn triangulate(poly: &[u32], positions: &[Vec3], out: &mut Vec<[u32; 3]>) {
+    let n = poly.len();
+    if n < 3 {
+        return;
+    }
+    let mut push = |a: u32, b: u32, c: u32| {
+        if a != b && b != c && a != c {
+            out.push([a, b, c]);
+        }
+    };
+    if n == 3 {
+        push(poly[0], poly[1], poly[2]);
+        return;
+    }
+    let p = |i: usize| positions[poly[i] as usize];
+    // Newell normal of the polygon.
+    let mut nrm = Vec3::ZERO;
+    for i in 0..n {
+        let (a, b) = (p(i), p((i + 1) % n));
+        nrm += Vec3::new(
+            (a.y - b.y) * (a.z + b.z),
+            (a.z - b.z) * (a.x + b.x),
+            (a.x - b.x) * (a.y + b.y),
+        );
+    }
+    let convex = (0..n).all(|i| {
+        let (a, b, c) = (p(i), p((i + 1) % n), p((i + 2) % n));
+        (b - a).cross(c - b).dot(nrm) >= 0.0
+    });
+    if convex || nrm.length_squared() == 0.0 || n > 4096 {
+        for i in 1..n - 1 {
+            push(poly[0], poly[i], poly[i + 1]);
+        }
+        return;
+    }
+    // Ear clipping, O(n^2): fine for the polygons of real files.
+    let mut idx: Vec<usize> = (0..n).collect();
+    let mut guard = 0;
+    while idx.len() > 3 && guard < 2 * n * n {
+        guard += 1;
+        let m = idx.len();
+        let mut clipped = false;
+        for k in 0..m {
+            let (ia, ib, ic) = (idx[(k + m - 1) % m], idx[k], idx[(k + 1) % m]);
+            let (a, b, c) = (p(ia), p(ib), p(ic));
+            if (b - a).cross(c - b).dot(nrm) <= 0.0 {
+                continue; // reflex or flat corner
+            }
+            let inside = idx.iter().any(|&j| {
+                j != ia && j != ib && j != ic && {
+                    let q = p(j);
+                    (b - a).cross(q - a).dot(nrm) >= 0.0
+                        && (c - b).cross(q - b).dot(nrm) >= 0.0
+                        && (a - c).cross(q - c).dot(nrm) >= 0.0
+                }
+            });
+            if !inside {
+                push(poly[ia], poly[ib], poly[ic]);
+                idx.remove(k);
+                clipped = true;
+                break;
+            }
+        }
+        if !clipped {
+            break;
+        }
+    }
+    // What is left (a triangle, or a degenerate remainder): fan it.
+    for i in 1..idx.len().saturating_sub(1) {
+        push(poly[idx[0]], poly[idx[i]], poly[idx[i + 1]]);
+    }
+}
+
+/// Common end of every loader: checks the mesh is usable, fills in normals and materials.
+///
+/// `has_normals` says whether `mesh.normals` came from the file (they are then normalized;
+/// zero or non-finite ones are recomputed).
+pub(crate) fn finish(mut mesh: Mesh, path: &Path, has_normals: bool) -> Result<Mesh> {
+    if mesh.triangles.is_empty() {
+        return Err(Error::mesh(path, 0, "the file holds no triangles"));
+    }
+    if mesh.positions.len() > u32::MAX as usize {
+        return Err(Error::mesh(path, 0, "more than 2^32 vertices"));
+    }
+    if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
+        return Err(Error::mesh(
+            path,
+            0,
+            format!("vertex {i} has a non-finite coordinate"),
+        ));
+    }
+    let nv = mesh.positions.len() as u32;
+    if let Some(t) = mesh.triangles.iter().find(|t| t.iter().any(|&i| i >= nv)) {
+        return Err(Error::mesh(
+            path,
+            0,
+            format!("triangle {t:?} refers to a missing vertex"),
+        ));
+    }
+    if has_normals && mesh.normals.len() == mesh.positions.len() {
+        let bad = mesh
+            .normals
+            .iter()
+            .any(|n| !n.is_finite() || n.length_squared() < 1e-20);
+        if bad {
+            let given = std::mem::take(&mut mesh.normals);
+            mesh.compute_normals();
+            for (n, g) in mesh.normals.iter_mut().zip(given) {
+                if let Some(g) = g.try_normalize() {
+                    *n = g;
+                }
+            }
+        } else {
+            for n in &mut mesh.normals {
+                *n = n.normalize();
+            }
+        }
+    } else {
+        mesh.compute_normals();
+    }
+    if let Some(uvs) = &mut mesh.uvs {
+        uvs.resize(mesh.positions.len(), Vec2::ZERO);
+        for uv in uvs.iter_mut() {
+            if !uv.is_finite() {
+                *uv = Vec2::ZERO;
+            }
+        }
+    }
+    if mesh.materials.is_empty() {
+        mesh.materials.push(Material {
+            name: "default".into(),
+            ..Material::default()
+        });
+    }
+    let nm = mesh.materials.len() as u32;
+    if mesh.triangle_materials.len() != mesh.triangles.len()
+        || mesh.triangle_materials.iter().all(|&m| m == 0)
+    {
+        mesh.triangle_materials.clear();
+    } else if mesh.triangle_materials.iter().any(|&m| m >= nm) {
+        return Err(Error::mesh(
+            path,
+            0,
+            "a triangle refers to a missing material",
+        ));
+    }
+    if mesh.name.is_empty() {
+        mesh.name = stem(path);
+    }
+    Ok(mesh)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn triangulate_convex_quad_is_a_fan() {
+        let pos = [Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y];
+        let mut t = Vec::new();
+        triangulate(&[0, 1, 2, 3], &pos, &mut t);
+        assert_eq!(t, vec![[0, 1, 2], [0, 2, 3]]);
+    }
+
+    #[test]
+    fn triangulate_concave_polygon_keeps_area() {
+        // An L shape (area 3), concave at vertex 3.
+        let pos = [
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(2.0, 1.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(1.0, 2.0, 0.0),
+            Vec3::new(0.0, 2.0, 0.0),
+        ];
+        let mut t = Vec::new();
+        triangulate(&[0, 1, 2, 3, 4, 5], &pos, &mut t);
+        assert_eq!(t.len(), 4);
+        let area: f32 = t
+            .iter()
+            .map(|&[a, b, c]| {
+                let (a, b, c) = (pos[a as usize], pos[b as usize], pos[c as usize]);
+                0.5 * (b - a).cross(c - a).z
+            })
+            .sum();
+        assert!((area - 3.0).abs() < 1e-5, "{area}");
     }
 }
