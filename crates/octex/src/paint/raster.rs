@@ -354,7 +354,7 @@ impl DepthBuffer {
 fn draw_piece(p: &Piece, band: &ScreenRect, depth: &mut [f32], tri: &mut [u32]) {
     let [mut a, mut b, c] = p.screen;
     let mut area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
-    if !(area.abs() > 1e-12) {
+    if area.abs() <= 1e-12 || area.is_nan() {
         return;
     }
     if area < 0.0 {

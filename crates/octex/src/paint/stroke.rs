@@ -1,0 +1,376 @@
+//! Strokes: a polyline of screen points with pressure, turned into dabs and then into one
+//! coverage buffer per stroke.
+//!
+//! Coverage combines dabs by their **maximum**, as a painter's stroke does: dragging a brush of
+//! opacity 0.5 over the same spot many times within one stroke leaves it at 0.5, never more.
+//! Successive strokes do stack (each is composited over the result of the previous one).
+
+use std::fmt;
+
+use glam::Vec2;
+use rayon::prelude::*;
+use serde::de::{self, SeqAccess, Visitor};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+use super::brush::{falloff, Brush};
+use super::raster::ScreenRect;
+use crate::error::{Error, Result};
+
+/// The smallest distance between two dabs, in pixels (bounds the dab count of a stroke).
+pub const MIN_DAB_STEP_PX: f32 = 0.25;
+
+/// The most dabs one stroke may lay (about 4 000 screen widths of a 1-pixel brush).
+pub const MAX_DABS: usize = 1 << 20;
+
+/// Rows per parallel band of the coverage buffer.
+const BAND_ROWS: usize = 16;
+
+/// Pixels below which coverage is computed on one thread.
+const PARALLEL_MIN: usize = 64 * 1024;
+
+/// One point of a stroke, in screen pixels from the top-left corner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StrokePoint {
+    /// Pixels from the left edge.
+    pub x: f32,
+    /// Pixels from the top edge.
+    pub y: f32,
+    /// Pen pressure, 0..1 (1 when the device has none); scales radius and opacity.
+    pub pressure: f32,
+}
+
+impl StrokePoint {
+    /// A point at full pressure.
+    pub fn new(x: f32, y: f32) -> StrokePoint {
+        StrokePoint { x, y, pressure: 1.0 }
+    }
+
+    /// The position.
+    pub fn pos(&self) -> Vec2 {
+        Vec2::new(self.x, self.y)
+    }
+}
+
+impl Serialize for StrokePoint {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        if self.pressure == 1.0 {
+            [self.x, self.y].serialize(s)
+        } else {
+            [self.x, self.y, self.pressure].serialize(s)
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for StrokePoint {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        struct V;
+        impl<'de> Visitor<'de> for V {
+            type Value = StrokePoint;
+            fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+                f.write_str("[x, y] or [x, y, pressure]")
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> std::result::Result<StrokePoint, A::Error> {
+                let mut c = [0f32, 0.0, 1.0];
+                let mut n = 0;
+                while let Some(x) = seq.next_element::<f32>()? {
+                    if n == 3 {
+                        return Err(de::Error::invalid_length(4, &self));
+                    }
+                    c[n] = x;
+                    n += 1;
+                }
+                if n < 2 {
+                    return Err(de::Error::invalid_length(n, &self));
+                }
+                Ok(StrokePoint {
+                    x: c[0],
+                    y: c[1],
+                    pressure: c[2],
+                })
+            }
+        }
+        d.deserialize_seq(V)
+    }
+}
+
+/// A brush dragged along a polyline.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stroke {
+    /// The brush.
+    pub brush: Brush,
+    /// The polyline, in screen pixels; at least one point.
+    pub points: Vec<StrokePoint>,
+}
+
+/// One stamp of the brush.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Dab {
+    /// Centre, screen pixels.
+    pub center: Vec2,
+    /// Radius in pixels (pressure applied).
+    pub radius: f32,
+    /// Peak strength 0..1 (opacity times pressure).
+    pub opacity: f32,
+}
+
+impl Stroke {
+    /// A stroke of `brush` through `points` at full pressure.
+    pub fn new(brush: Brush, points: &[[f32; 2]]) -> Stroke {
+        Stroke {
+            brush,
+            points: points.iter().map(|p| StrokePoint::new(p[0], p[1])).collect(),
+        }
+    }
+
+    /// Checks the brush and the points; messages start with the field's name.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for a bad brush, no points, a non-finite coordinate or a
+    /// pressure outside 0..=1.
+    pub fn validate(&self) -> Result<()> {
+        self.brush.validate()?;
+        if self.points.is_empty() {
+            return Err(Error::InvalidParameter(
+                "points: a stroke needs at least one point".into(),
+            ));
+        }
+        for (i, p) in self.points.iter().enumerate() {
+            if !(p.x.is_finite() && p.y.is_finite()) {
+                return Err(Error::InvalidParameter(format!(
+                    "points[{i}]: coordinates must be finite"
+                )));
+            }
+            if !(0.0..=1.0).contains(&p.pressure) {
+                return Err(Error::InvalidParameter(format!(
+                    "points[{i}]: pressure must be between 0 and 1"
+                )));
+            }
+        }
+        Ok(())
+    }
+
+    /// The dabs along the polyline: one at the first point, then one every `spacing` times
+    /// the local (pressure-scaled) radius, and one at the last point unless a dab lies within
+    /// half a step of it. Pressure is interpolated linearly along each segment.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for an invalid stroke; [`Error::Limits`] past
+    /// [`MAX_DABS`] dabs.
+    pub fn dabs(&self) -> Result<Vec<Dab>> {
+        self.validate()?;
+        let b = &self.brush;
+        let dab = |p: Vec2, pressure: f32| Dab {
+            center: p,
+            radius: b.radius * pressure,
+            opacity: b.opacity * pressure,
+        };
+        let step_at = |pressure: f32| (b.spacing * b.radius * pressure).max(MIN_DAB_STEP_PX);
+        let first = self.points[0];
+        let mut out = vec![dab(first.pos(), first.pressure)];
+        let mut since = 0.0f32;
+        for seg in self.points.windows(2) {
+            let (a, c) = (seg[0], seg[1]);
+            let len = a.pos().distance(c.pos());
+            if len <= 0.0 || len.is_nan() {
+                continue;
+            }
+            let mut s = 0.0f32;
+            loop {
+                let pressure = a.pressure + (c.pressure - a.pressure) * (s / len);
+                let need = step_at(pressure) - since;
+                if s + need > len {
+                    since += len - s;
+                    break;
+                }
+                s += need;
+                since = 0.0;
+                let t = s / len;
+                out.push(dab(
+                    a.pos().lerp(c.pos(), t),
+                    a.pressure + (c.pressure - a.pressure) * t,
+                ));
+                if out.len() > MAX_DABS {
+                    return Err(Error::Limits(format!(
+                        "a stroke may lay at most {MAX_DABS} dabs; use a larger spacing"
+                    )));
+                }
+            }
+        }
+        let last = self.points[self.points.len() - 1];
+        if since >= 0.5 * step_at(last.pressure) {
+            out.push(dab(last.pos(), last.pressure));
+        }
+        Ok(out)
+    }
+}
+
+/// The paint strength of one stroke per pixel of a rectangle: the maximum over its dabs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Coverage {
+    rect: ScreenRect,
+    values: Vec<f32>,
+}
+
+impl Coverage {
+    /// Rasterizes `dabs` of a brush of `hardness` into a `width` x `height` image; the buffer
+    /// covers only the dabs' bounding rectangle (clipped to the image).
+    pub fn from_dabs(dabs: &[Dab], hardness: f32, width: u32, height: u32) -> Coverage {
+        let mut min = Vec2::splat(f32::INFINITY);
+        let mut max = Vec2::splat(f32::NEG_INFINITY);
+        for d in dabs.iter().filter(|d| d.radius > 0.0 && d.opacity > 0.0) {
+            min = min.min(d.center - d.radius);
+            max = max.max(d.center + d.radius);
+        }
+        let rect = ScreenRect::covering(min, max, width, height);
+        let mut values = vec![0f32; rect.area()];
+        if values.is_empty() {
+            return Coverage { rect, values };
+        }
+        let w = rect.width() as usize;
+        let draw_band = |(bi, band): (usize, &mut [f32])| {
+            let y0 = rect.y0 + (bi * BAND_ROWS) as u32;
+            let y1 = y0 + (band.len() / w) as u32;
+            for d in dabs {
+                if !(d.radius > 0.0 && d.opacity > 0.0) {
+                    continue;
+                }
+                let r = ScreenRect::covering(d.center - d.radius, d.center + d.radius, rect.x1, y1);
+                let (ya, yb) = (r.y0.max(y0), r.y1);
+                let (xa, xb) = (r.x0.max(rect.x0), r.x1);
+                for y in ya..yb {
+                    let dy = y as f32 + 0.5 - d.center.y;
+                    let row = &mut band[(y - y0) as usize * w..][..w];
+                    for x in xa..xb {
+                        let dx = x as f32 + 0.5 - d.center.x;
+                        let a = falloff((dx * dx + dy * dy).sqrt(), d.radius, hardness) * d.opacity;
+                        let v = &mut row[(x - rect.x0) as usize];
+                        if a > *v {
+                            *v = a;
+                        }
+                    }
+                }
+            }
+        };
+        if values.len() >= PARALLEL_MIN {
+            values.par_chunks_mut(w * BAND_ROWS).enumerate().for_each(draw_band);
+        } else {
+            values.chunks_mut(w * BAND_ROWS).enumerate().for_each(draw_band);
+        }
+        Coverage { rect, values }
+    }
+
+    /// The rectangle covered.
+    pub fn rect(&self) -> ScreenRect {
+        self.rect
+    }
+
+    /// Coverage values, row-major over [`Coverage::rect`].
+    pub fn values(&self) -> &[f32] {
+        &self.values
+    }
+
+    /// The coverage at pixel `(x, y)` (0 outside the rectangle).
+    pub fn at(&self, x: u32, y: u32) -> f32 {
+        if self.rect.contains(x, y) {
+            self.values[self.rect.index(x, y)]
+        } else {
+            0.0
+        }
+    }
+
+    /// True when no pixel receives paint.
+    pub fn is_empty(&self) -> bool {
+        self.values.iter().all(|&v| v <= 0.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn brush(radius: f32, spacing: f32) -> Brush {
+        Brush {
+            radius,
+            spacing,
+            hardness: 1.0,
+            ..Brush::default()
+        }
+    }
+
+    #[test]
+    fn dabs_are_spaced_by_a_fraction_of_the_radius() {
+        let s = Stroke::new(brush(10.0, 0.25), &[[0.0, 0.0], [100.0, 0.0]]);
+        let d = s.dabs().unwrap();
+        assert_eq!(d.len(), 41);
+        for w in d.windows(2) {
+            assert!((w[1].center.x - w[0].center.x - 2.5).abs() < 1e-3);
+        }
+        assert_eq!(d.last().unwrap().center, Vec2::new(100.0, 0.0));
+    }
+
+    #[test]
+    fn a_single_point_gives_one_dab_and_pressure_scales() {
+        let mut s = Stroke::new(brush(10.0, 0.25), &[[5.0, 5.0]]);
+        s.points[0].pressure = 0.5;
+        let d = s.dabs().unwrap();
+        assert_eq!(d.len(), 1);
+        assert_eq!(d[0].radius, 5.0);
+        assert_eq!(d[0].opacity, 0.5);
+    }
+
+    #[test]
+    fn pressure_is_interpolated_along_segments() {
+        let mut s = Stroke::new(brush(10.0, 0.1), &[[0.0, 0.0], [100.0, 0.0]]);
+        s.points[0].pressure = 0.2;
+        let d = s.dabs().unwrap();
+        for w in d.windows(2) {
+            assert!(w[1].radius >= w[0].radius - 1e-4);
+        }
+        assert!(d[0].radius < 2.1 && d.last().unwrap().radius > 9.9);
+    }
+
+    #[test]
+    fn dab_count_is_bounded() {
+        let s = Stroke::new(brush(0.001, 0.01), &[[0.0, 0.0], [1e9, 0.0]]);
+        assert!(matches!(s.dabs(), Err(Error::Limits(_))));
+    }
+
+    #[test]
+    fn overlapping_dabs_do_not_stack_beyond_the_opacity() {
+        let b = Brush {
+            opacity: 0.5,
+            ..brush(8.0, 0.05)
+        };
+        let s = Stroke {
+            brush: b,
+            points: vec![StrokePoint::new(50.0, 50.0), StrokePoint::new(60.0, 50.0)],
+        };
+        let c = Coverage::from_dabs(&s.dabs().unwrap(), 1.0, 200, 100);
+        assert!(c.values().iter().all(|&v| v <= 0.5));
+        assert_eq!(c.at(55, 50), 0.5);
+        assert_eq!(c.at(90, 50), 0.0);
+    }
+
+    #[test]
+    fn coverage_is_clipped_to_the_image_and_matches_the_disc() {
+        let s = Stroke::new(brush(10.0, 0.25), &[[2.0, 2.0]]);
+        let c = Coverage::from_dabs(&s.dabs().unwrap(), 1.0, 50, 50);
+        assert_eq!(c.rect().x0, 0);
+        let painted = c.values().iter().filter(|&&v| v > 0.0).count();
+        // A quarter-ish of a disc of radius 10 around (2, 2), clipped at the corner.
+        assert!(painted > 100 && painted < 200, "{painted}");
+        let s = Stroke::new(brush(10.0, 0.25), &[[25.0, 25.0]]);
+        let c = Coverage::from_dabs(&s.dabs().unwrap(), 1.0, 50, 50);
+        let painted = c.values().iter().filter(|&&v| v > 0.0).count() as f32;
+        assert!((painted - std::f32::consts::PI * 100.0).abs() < 12.0);
+    }
+
+    #[test]
+    fn points_parse_with_optional_pressure() {
+        let p: Vec<StrokePoint> = serde_json::from_str("[[1, 2], [3, 4, 0.5]]").unwrap();
+        assert_eq!(p[0].pressure, 1.0);
+        assert_eq!(p[1].pressure, 0.5);
+        assert!(serde_json::from_str::<StrokePoint>("[1]").is_err());
+        assert!(serde_json::from_str::<StrokePoint>("[1, 2, 3, 4]").is_err());
+    }
+}
