@@ -1,10 +1,58 @@
-//! `octex studio`.
+//! `octex studio`: starts the browser painter on 127.0.0.1 and opens it.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
 
 /// Arguments of `octex studio`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// The model to paint: a mesh file or `builtin:NAME` (default: the paper's figure eight).
+    #[arg(default_value = "builtin:figure-eight")]
+    pub model: String,
+    /// The octex painted into (default: MODEL-stem.otx beside the model; for a built-in
+    /// model, in the current directory). Created if missing, reopened if present.
+    #[arg(long = "octex", value_name = "FILE.otx")]
+    pub octex: Option<PathBuf>,
+    /// Port on 127.0.0.1 (0: any free port).
+    #[arg(long, default_value_t = 0)]
+    pub port: u16,
+    /// Do not open a browser.
+    #[arg(long)]
+    pub no_open: bool,
+}
+
+/// The default octex path for `model`.
+pub fn default_octex(model: &str) -> PathBuf {
+    if let Some(name) = model.strip_prefix("builtin:") {
+        return PathBuf::from(format!("{name}.otx"));
+    }
+    let p = Path::new(model);
+    let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or("model".into());
+    p.with_file_name(format!("{stem}.otx"))
+}
 
 /// Runs `octex studio`.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`octex studio` is not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let octex = args.octex.clone().unwrap_or_else(|| default_octex(&args.model));
+    let mut config = octex_studio::Config::new(&args.model, octex.clone());
+    config.port = args.port;
+    let no_open = args.no_open;
+    octex_studio::run_blocking(config, |url| {
+        println!("octex studio: {url}  (painting {} into {})", args.model, octex.display());
+        println!("press Ctrl+C to stop (unsaved changes are saved)");
+        if !no_open {
+            // Best effort: a machine without a desktop simply has no browser to open.
+            let _ = std::process::Command::new("xdg-open")
+                .arg(url)
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::null())
+                .spawn();
+        }
+    })
+    .with_context(|| format!("studio on {} / {}", args.model, octex_or(&args.octex)))
+}
+
+fn octex_or(p: &Option<PathBuf>) -> String {
+    p.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "default .otx".into())
 }

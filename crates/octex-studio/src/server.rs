@@ -1,0 +1,620 @@
+//! The HTTP and WebSocket server.
+//!
+//! Routes: `GET /` and the embedded assets; `GET /ws` (the WebSocket); `GET /api/status`;
+//! `GET /api/script` (the strokes applied since start, as an `octex paint` script);
+//! `POST /api/open?name=FILE.ext` (a model's bytes, at most [`Limits::max_upload`]).
+//!
+//! WebSocket, page → server (text, JSON): `{"type":"stroke","seq":N,"camera":{..},
+//! "stroke":{..},"settings":{..}}`, `{"type":"undo"|"redo"|"save"|"status","seq":N}`.
+//! Server → page: text `hello`, `ack` (`seq`, `ok`, `error`, server timings), `status`,
+//! `reload` (another model was opened); binary `OXMS` (the mesh) and `OXPL` (GPU pool rows,
+//! see [`crate::gpu`]). On connecting a page gets hello, the mesh and the whole pool, taken
+//! under the same lock as its subscription to updates, so it never misses or reorders one.
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use axum::body::Bytes;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{DefaultBodyLimit, Query, Request, State};
+use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::Router;
+use serde::Deserialize;
+use serde_json::json;
+use tokio::sync::broadcast;
+
+use crate::engine::{Camera, Engine, Settings, Stroke};
+use crate::gpu::GpuPool;
+use crate::{security, Config, Error, Limits};
+
+/// Magic of a mesh message ("OXMS").
+pub const MESH_MAGIC: u32 = u32::from_le_bytes(*b"OXMS");
+
+#[derive(Clone, Debug)]
+enum Out {
+    Text(Arc<str>),
+    Binary(Bytes),
+}
+
+struct Entry {
+    camera: Camera,
+    stroke: Stroke,
+    settings: Settings,
+}
+
+struct Doc {
+    engine: Box<dyn Engine>,
+    pool: GpuPool,
+    model: String,
+    otx: PathBuf,
+    revision: u64,
+    saved_revision: u64,
+    first_unsaved: Option<Instant>,
+    last_change: Instant,
+    save_error: Option<String>,
+    log: Vec<Entry>,
+    undone: Vec<Entry>,
+    generation: u64,
+}
+
+struct Shared {
+    port: u16,
+    limits: Limits,
+    upload_dir: PathBuf,
+    doc: Mutex<Doc>,
+    tx: broadcast::Sender<Out>,
+    next_client: std::sync::atomic::AtomicU64,
+}
+
+impl Shared {
+    fn lock(&self) -> MutexGuard<'_, Doc> {
+        // A panic while painting is a bug; the document is still the last consistent one.
+        self.doc.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+impl Doc {
+    fn open(model: &str, otx: &Path) -> Result<Doc, Error> {
+        let engine = crate::open_engine(model, otx)?;
+        if !otx.exists() {
+            engine.save(otx).map_err(Error::Open)?;
+        }
+        let pool = GpuPool::new(engine.as_ref());
+        Ok(Doc {
+            engine,
+            pool,
+            model: model.into(),
+            otx: otx.into(),
+            revision: 0,
+            saved_revision: 0,
+            first_unsaved: None,
+            last_change: Instant::now(),
+            save_error: None,
+            log: Vec::new(),
+            undone: Vec::new(),
+            generation: 0,
+        })
+    }
+
+    fn status(&self) -> serde_json::Value {
+        let s = self.engine.stats();
+        let (can_undo, can_redo) = self.engine.history();
+        json!({
+            "type": "status",
+            "revision": self.revision,
+            "saved": self.revision == self.saved_revision,
+            "save_error": self.save_error,
+            "nodes": s.nodes,
+            "leaves": s.leaves,
+            "memory_bytes": s.memory_bytes,
+            "gpu_bytes": self.pool.gpu_bytes(),
+            "can_undo": can_undo,
+            "can_redo": can_redo,
+            "model": self.model,
+            "octex": self.otx.display().to_string(),
+        })
+    }
+
+    fn changed(&mut self) {
+        self.revision += 1;
+        self.last_change = Instant::now();
+        self.first_unsaved.get_or_insert(self.last_change);
+    }
+
+    fn save(&mut self) -> Result<(), String> {
+        let r = self.engine.save(&self.otx);
+        match &r {
+            Ok(()) => {
+                self.saved_revision = self.revision;
+                self.first_unsaved = None;
+                self.save_error = None;
+            }
+            Err(e) => self.save_error = Some(e.clone()),
+        }
+        r
+    }
+
+    fn mesh_message(&self) -> Vec<u8> {
+        let m = self.engine.mesh();
+        let (root_min, root_size) = self.engine.root_cell();
+        let header = json!({
+            "kind": "mesh",
+            "vertices": m.positions.len() / 3,
+            "triangles": m.indices.len() / 3,
+            "root_min": root_min,
+            "root_size": root_size,
+            "channels": self.engine.channels(),
+            "model": self.model,
+        });
+        let mut j = serde_json::to_vec(&header).unwrap_or_default();
+        while j.len() % 4 != 0 {
+            j.push(b' ');
+        }
+        let mut out = Vec::with_capacity(8 + j.len() + 4 * (2 * m.positions.len() + m.indices.len()));
+        out.extend_from_slice(&MESH_MAGIC.to_le_bytes());
+        out.extend_from_slice(&(j.len() as u32).to_le_bytes());
+        out.extend_from_slice(&j);
+        for v in m.positions.iter().chain(&m.normals) {
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+        for i in &m.indices {
+            out.extend_from_slice(&i.to_le_bytes());
+        }
+        out
+    }
+
+    fn script(&self) -> serde_json::Value {
+        let mut views: Vec<serde_json::Value> = Vec::new();
+        let mut last_cam: Option<&Camera> = None;
+        for e in &self.log {
+            if last_cam != Some(&e.camera) {
+                views.push(json!({"camera": e.camera, "strokes": []}));
+                last_cam = Some(&e.camera);
+            }
+            if let Some(s) = views.last_mut().and_then(|v| v["strokes"].as_array_mut()) {
+                s.push(serde_json::to_value(&e.stroke).unwrap_or_default());
+            }
+        }
+        let settings = self.log.last().map(|e| e.settings.clone()).unwrap_or_default();
+        json!({"views": views, "settings": settings})
+    }
+}
+
+/// A bound, not yet serving, studio.
+pub struct Bound {
+    listener: tokio::net::TcpListener,
+    addr: SocketAddr,
+    shared: Arc<Shared>,
+}
+
+/// Opens the files and binds `127.0.0.1:port`.
+///
+/// # Errors
+/// When the model or octex cannot be opened or the port bound.
+pub async fn bind(config: Config) -> Result<Bound, Error> {
+    let listener = tokio::net::TcpListener::bind(("127.0.0.1", config.port)).await?;
+    let addr = listener.local_addr()?;
+    let otx = config.octex.clone();
+    let model = config.model.clone();
+    let doc = tokio::task::spawn_blocking(move || Doc::open(&model, &otx))
+        .await
+        .map_err(|e| Error::Open(e.to_string()))??;
+    let upload_dir = match config.octex.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let (tx, _) = broadcast::channel(256);
+    let shared = Arc::new(Shared {
+        port: addr.port(),
+        limits: config.limits,
+        upload_dir,
+        doc: Mutex::new(doc),
+        tx,
+        next_client: 1.into(),
+    });
+    Ok(Bound { listener, addr, shared })
+}
+
+impl Bound {
+    /// The bound address.
+    pub fn addr(&self) -> SocketAddr {
+        self.addr
+    }
+
+    /// `http://127.0.0.1:PORT/`.
+    pub fn url(&self) -> String {
+        format!("http://127.0.0.1:{}/", self.addr.port())
+    }
+
+    /// Serves forever (autosave included).
+    ///
+    /// # Errors
+    /// When accepting fails.
+    pub async fn serve(self) -> Result<(), Error> {
+        self.serve_with_shutdown(std::future::pending()).await
+    }
+
+    /// Serves until Ctrl+C, then saves unsaved changes.
+    ///
+    /// # Errors
+    /// When accepting fails or the final save fails.
+    pub async fn serve_until_ctrl_c(self) -> Result<(), Error> {
+        let shared = self.shared.clone();
+        self.serve_with_shutdown(async {
+            let _ = tokio::signal::ctrl_c().await;
+        })
+        .await?;
+        tokio::task::spawn_blocking(move || {
+            let mut d = shared.lock();
+            if d.revision != d.saved_revision {
+                d.save().map_err(Error::Open)?;
+            }
+            Ok(())
+        })
+        .await
+        .map_err(|e| Error::Open(e.to_string()))?
+    }
+
+    async fn serve_with_shutdown(
+        self,
+        shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+    ) -> Result<(), Error> {
+        let shared = self.shared.clone();
+        let autosave = tokio::spawn(autosave_loop(shared.clone()));
+        let app = router(shared);
+        let r = axum::serve(self.listener, app).with_graceful_shutdown(shutdown).await;
+        autosave.abort();
+        r.map_err(Error::Io)
+    }
+}
+
+fn router(shared: Arc<Shared>) -> Router {
+    let max_upload = shared.limits.max_upload;
+    Router::new()
+        .route("/ws", get(ws_handler))
+        .route("/api/status", get(status_handler))
+        .route("/api/script", get(script_handler))
+        .route("/api/open", post(open_handler).layer(DefaultBodyLimit::max(max_upload)))
+        .fallback(get(asset_handler))
+        .layer(middleware::from_fn_with_state(shared.clone(), guard))
+        .with_state(shared)
+}
+
+fn refuse(status: StatusCode, msg: String) -> Response {
+    (status, [(header::CONTENT_TYPE, "text/plain; charset=utf-8")], msg).into_response()
+}
+
+/// Host/Origin check on every request; state-changing ones (POST, WebSocket) need an Origin.
+async fn guard(State(shared): State<Arc<Shared>>, req: Request, next: Next) -> Response {
+    let need_origin = req.method() != axum::http::Method::GET || req.uri().path() == "/ws";
+    if let Err(msg) = security::check(req.headers(), shared.port, need_origin) {
+        return refuse(StatusCode::FORBIDDEN, msg);
+    }
+    let mut resp = next.run(req).await;
+    let h = resp.headers_mut();
+    h.insert("x-frame-options", HeaderValue::from_static("DENY"));
+    h.insert("x-content-type-options", HeaderValue::from_static("nosniff"));
+    h.insert("cache-control", HeaderValue::from_static("no-store"));
+    let csp = format!(
+        "default-src 'self'; connect-src 'self' ws://127.0.0.1:{p} ws://localhost:{p}; \
+         img-src 'self' data: blob:; style-src 'self' 'unsafe-inline'; frame-ancestors 'none'",
+        p = shared.port
+    );
+    if let Ok(v) = HeaderValue::from_str(&csp) {
+        h.insert("content-security-policy", v);
+    }
+    resp
+}
+
+async fn asset_handler(uri: axum::http::Uri) -> Response {
+    let path = match uri.path() {
+        "/" => "/index.html",
+        p => p,
+    };
+    match crate::assets::ASSETS.iter().find(|(p, _, _)| *p == path) {
+        Some((_, mime, bytes)) => ([(header::CONTENT_TYPE, *mime)], *bytes).into_response(),
+        None if path == "/index.html" => (
+            [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
+            "<!doctype html><p>The studio's front end was not built into this binary \
+             (web/dist is missing): run <code>npm ci && npm run build</code> in web/ and rebuild.",
+        )
+            .into_response(),
+        None => refuse(StatusCode::NOT_FOUND, format!("{path}: not found")),
+    }
+}
+
+async fn status_handler(State(shared): State<Arc<Shared>>) -> Response {
+    let s = shared.lock().status();
+    axum::Json(s).into_response()
+}
+
+async fn script_handler(State(shared): State<Arc<Shared>>) -> Response {
+    let s = shared.lock().script();
+    axum::Json(s).into_response()
+}
+
+#[derive(Deserialize)]
+struct OpenQuery {
+    name: String,
+}
+
+/// Model extensions the page may upload.
+const UPLOAD_EXTENSIONS: &[&str] = &["obj", "ply", "stl", "off", "gltf", "glb"];
+
+/// Reduces an uploaded file name to a safe stem and extension: letters, digits, `-` and `_`
+/// only, so that it can only name a file inside the upload directory.
+fn safe_name(name: &str) -> Option<(String, String)> {
+    let base = name.rsplit(['/', '\\']).next()?;
+    let (stem, ext) = base.rsplit_once('.')?;
+    let ext = ext.to_ascii_lowercase();
+    if !UPLOAD_EXTENSIONS.contains(&ext.as_str()) {
+        return None;
+    }
+    let stem: String = stem
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .take(64)
+        .collect();
+    if stem.is_empty() {
+        return None;
+    }
+    Some((stem, ext))
+}
+
+async fn open_handler(
+    State(shared): State<Arc<Shared>>,
+    Query(q): Query<OpenQuery>,
+    body: Bytes,
+) -> Response {
+    let Some((stem, ext)) = safe_name(&q.name) else {
+        return refuse(
+            StatusCode::BAD_REQUEST,
+            format!("{}: expected a model file ({})", q.name, UPLOAD_EXTENSIONS.join(", ")),
+        );
+    };
+    let sh = shared.clone();
+    let r = tokio::task::spawn_blocking(move || -> Result<serde_json::Value, String> {
+        // The model is written beside the starting .otx, never over a different file.
+        let mut model = sh.upload_dir.join(format!("{stem}.{ext}"));
+        let mut n = 1;
+        while model.exists() && std::fs::read(&model).map(|b| b != body[..]).unwrap_or(true) {
+            model = sh.upload_dir.join(format!("{stem}-{n}.{ext}"));
+            n += 1;
+            if n > 100 {
+                return Err("too many uploads of that name".into());
+            }
+        }
+        let otx = model.with_extension("otx");
+        if !model.exists() {
+            let tmp = model.with_extension(format!("{ext}.part"));
+            std::fs::write(&tmp, &body)
+                .and_then(|_| std::fs::rename(&tmp, &model))
+                .map_err(|e| format!("{}: {e}", model.display()))?;
+        }
+        let spec = model.to_string_lossy().into_owned();
+        let new = Doc::open(&spec, &otx).map_err(|e| e.to_string())?;
+        let mut d = sh.lock();
+        if d.revision != d.saved_revision {
+            let _ = d.save();
+        }
+        let generation = d.generation + 1;
+        *d = new;
+        d.generation = generation;
+        let _ = sh.tx.send(Out::Text(json!({"type": "reload"}).to_string().into()));
+        Ok(d.status())
+    })
+    .await;
+    match r {
+        Ok(Ok(s)) => axum::Json(s).into_response(),
+        Ok(Err(e)) => refuse(StatusCode::UNPROCESSABLE_ENTITY, e),
+        Err(e) => refuse(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()),
+    }
+}
+
+async fn ws_handler(
+    State(shared): State<Arc<Shared>>,
+    _headers: HeaderMap,
+    ws: WebSocketUpgrade,
+) -> Response {
+    let limit = shared.limits.max_message;
+    ws.max_message_size(limit).max_frame_size(limit).on_upgrade(move |s| client(shared, s))
+}
+
+#[derive(Deserialize)]
+struct Request_ {
+    #[serde(rename = "type")]
+    kind: String,
+    #[serde(default)]
+    seq: u64,
+    camera: Option<Camera>,
+    stroke: Option<Stroke>,
+    settings: Option<Settings>,
+}
+
+async fn client(shared: Arc<Shared>, mut socket: WebSocket) {
+    let id = shared.next_client.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    // Subscribe and snapshot under one lock: nothing is missed or seen twice.
+    let (mut rx, first) = {
+        let sh = shared.clone();
+        let r = tokio::task::spawn_blocking(move || {
+            let mut d = sh.lock();
+            let rx = sh.tx.subscribe();
+            let hello = json!({"type": "hello", "client": id, "revision": d.revision}).to_string();
+            let status = d.status().to_string();
+            let mesh = d.mesh_message();
+            let rev = d.revision;
+            let pool = d.pool.take_message(json!({"revision": rev}), true);
+            (rx, vec![Out::Text(hello.into()), Out::Binary(mesh.into()), Out::Binary(pool.into()), Out::Text(status.into())])
+        })
+        .await;
+        match r {
+            Ok(v) => v,
+            Err(_) => return,
+        }
+    };
+    for m in first {
+        if send(&mut socket, m).await.is_err() {
+            return;
+        }
+    }
+    loop {
+        tokio::select! {
+            incoming = socket.recv() => {
+                let msg = match incoming {
+                    Some(Ok(m)) => m,
+                    // Over-limit messages end here: tungstenite refuses them and closes.
+                    _ => return,
+                };
+                let text = match msg {
+                    Message::Text(t) => t.to_string(),
+                    Message::Close(_) => return,
+                    Message::Binary(_) => {
+                        let _ = send(&mut socket, Out::Text(json!({"type":"ack","ok":false,"error":"binary messages are not accepted"}).to_string().into())).await;
+                        continue;
+                    }
+                    _ => continue,
+                };
+                let sh = shared.clone();
+                let reply = tokio::task::spawn_blocking(move || handle(&sh, id, &text)).await;
+                let reply = reply.unwrap_or_else(|e| json!({"type":"ack","ok":false,"error":e.to_string()}));
+                if send(&mut socket, Out::Text(reply.to_string().into())).await.is_err() {
+                    return;
+                }
+            }
+            out = rx.recv() => {
+                match out {
+                    Ok(m) => if send(&mut socket, m).await.is_err() { return },
+                    // Fell behind: close, the page reconnects and resynchronises.
+                    Err(_) => return,
+                }
+            }
+        }
+    }
+}
+
+async fn send(socket: &mut WebSocket, m: Out) -> Result<(), axum::Error> {
+    match m {
+        Out::Text(t) => socket.send(Message::Text(t.to_string().into())).await,
+        Out::Binary(b) => socket.send(Message::Binary(b)).await,
+    }
+}
+
+fn broadcast_change(shared: &Shared, d: &mut Doc, client: u64, seq: u64) {
+    let rev = d.revision;
+    let msg = d.pool.take_message(json!({"revision": rev, "client": client, "seq": seq}), false);
+    let _ = shared.tx.send(Out::Binary(msg.into()));
+    let _ = shared.tx.send(Out::Text(d.status().to_string().into()));
+}
+
+fn handle(shared: &Shared, client: u64, text: &str) -> serde_json::Value {
+    let req: Request_ = match serde_json::from_str(text) {
+        Ok(r) => r,
+        Err(e) => return json!({"type":"ack","ok":false,"error":format!("bad request: {e}")}),
+    };
+    let seq = req.seq;
+    let ack = |ok: bool, error: Option<String>, extra: serde_json::Value| {
+        let mut v = json!({"type":"ack","seq":seq,"ok":ok,"error":error});
+        if let (Some(o), serde_json::Value::Object(e)) = (v.as_object_mut(), extra) {
+            o.extend(e);
+        }
+        v
+    };
+    let mut d = shared.lock();
+    match req.kind.as_str() {
+        "stroke" => {
+            let (Some(camera), Some(stroke)) = (req.camera, req.stroke) else {
+                return ack(false, Some("stroke: needs camera and stroke".into()), json!({}));
+            };
+            let settings = req.settings.unwrap_or_default();
+            let t0 = Instant::now();
+            let applied = match d.engine.apply_stroke(&camera, &stroke, &settings) {
+                Ok(a) => a,
+                Err(e) => return ack(false, Some(e), json!({})),
+            };
+            let paint_ms = t0.elapsed().as_secs_f64() * 1e3;
+            let t1 = Instant::now();
+            let Doc { engine, pool, .. } = &mut *d;
+            pool.update(engine.as_ref(), &applied.changed);
+            let pack_ms = t1.elapsed().as_secs_f64() * 1e3;
+            d.log.push(Entry { camera, stroke, settings });
+            d.undone.clear();
+            d.changed();
+            let t2 = Instant::now();
+            broadcast_change(shared, &mut d, client, seq);
+            let encode_ms = t2.elapsed().as_secs_f64() * 1e3;
+            ack(
+                true,
+                applied.warning,
+                json!({"added": applied.added, "removed": applied.removed, "revision": d.revision,
+                       "paint_ms": paint_ms, "pack_ms": pack_ms, "encode_ms": encode_ms}),
+            )
+        }
+        "undo" | "redo" => {
+            let undo = req.kind == "undo";
+            let changed = if undo { d.engine.undo() } else { d.engine.redo() };
+            let Some(changed) = changed else {
+                return ack(false, Some(format!("nothing to {}", req.kind)), json!({}));
+            };
+            if undo {
+                if let Some(e) = d.log.pop() {
+                    d.undone.push(e);
+                }
+            } else if let Some(e) = d.undone.pop() {
+                d.log.push(e);
+            }
+            let Doc { engine, pool, .. } = &mut *d;
+            pool.update(engine.as_ref(), &changed);
+            d.changed();
+            broadcast_change(shared, &mut d, client, seq);
+            ack(true, None, json!({"revision": d.revision}))
+        }
+        "save" => {
+            let r = d.save();
+            let _ = shared.tx.send(Out::Text(d.status().to_string().into()));
+            match r {
+                Ok(()) => ack(true, None, json!({"path": d.otx.display().to_string()})),
+                Err(e) => ack(false, Some(e), json!({})),
+            }
+        }
+        "status" => ack(true, None, d.status()),
+        other => ack(false, Some(format!("unknown request type {other:?}")), json!({})),
+    }
+}
+
+async fn autosave_loop(shared: Arc<Shared>) {
+    let mut tick = tokio::time::interval(Duration::from_millis(250));
+    loop {
+        tick.tick().await;
+        let sh = shared.clone();
+        let _ = tokio::task::spawn_blocking(move || {
+            let mut d = sh.lock();
+            let Some(first) = d.first_unsaved else { return };
+            let due = d.last_change.elapsed() >= sh.limits.autosave_idle
+                || first.elapsed() >= sh.limits.autosave_max_delay;
+            if due && d.revision != d.saved_revision {
+                let _ = d.save();
+                let _ = sh.tx.send(Out::Text(d.status().to_string().into()));
+            }
+        })
+        .await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn upload_names_cannot_escape_the_directory() {
+        assert_eq!(safe_name("bunny.off"), Some(("bunny".into(), "off".into())));
+        assert_eq!(safe_name("../../etc/passwd.obj"), Some(("passwd".into(), "obj".into())));
+        assert_eq!(safe_name("a b.OBJ"), Some(("a_b".into(), "obj".into())));
+        assert_eq!(safe_name("x.exe"), None);
+        assert_eq!(safe_name(".obj"), None);
+    }
+}

@@ -1,0 +1,72 @@
+import { decodeBinary, type AckMsg, type MeshData, type PoolUpdate, type TextMsg } from "./protocol";
+
+export interface ConnectionHandlers {
+  onText(m: TextMsg): void;
+  onBinary(m: MeshData | PoolUpdate, receivedAt: number): void;
+  onState(connected: boolean): void;
+}
+
+/** The WebSocket to the studio server; reconnects by itself with a growing delay. */
+export class Connection {
+  private ws: WebSocket | null = null;
+  private seq = 0;
+  private waiting = new Map<number, (a: AckMsg) => void>();
+  private delay = 250;
+  connected = false;
+
+  constructor(private readonly url: string, private readonly h: ConnectionHandlers) {
+    this.open();
+  }
+
+  private open(): void {
+    const ws = new WebSocket(this.url);
+    ws.binaryType = "arraybuffer";
+    this.ws = ws;
+    ws.onopen = () => {
+      this.connected = true;
+      this.delay = 250;
+      this.h.onState(true);
+    };
+    ws.onmessage = (ev: MessageEvent) => {
+      const t = performance.now();
+      if (typeof ev.data === "string") {
+        const m = JSON.parse(ev.data) as TextMsg;
+        if (m.type === "ack") {
+          const f = this.waiting.get(m.seq);
+          this.waiting.delete(m.seq);
+          f?.(m);
+        }
+        this.h.onText(m);
+      } else {
+        this.h.onBinary(decodeBinary(ev.data as ArrayBuffer), t);
+      }
+    };
+    ws.onclose = () => {
+      this.connected = false;
+      this.h.onState(false);
+      for (const f of this.waiting.values()) f({ type: "ack", seq: -1, ok: false, error: "disconnected" });
+      this.waiting.clear();
+      setTimeout(() => this.open(), this.delay);
+      this.delay = Math.min(this.delay * 2, 2000);
+    };
+  }
+
+  /** Closes the socket now (it reopens by itself): used after a model switch. */
+  reconnect(): void {
+    this.ws?.close();
+  }
+
+  /** Sends a request; resolves with its ack. Returns the seq used. */
+  request(body: Record<string, unknown>): { seq: number; ack: Promise<AckMsg> } {
+    const seq = ++this.seq;
+    const ack = new Promise<AckMsg>((resolve) => {
+      if (!this.ws || this.ws.readyState !== WebSocket.OPEN) {
+        resolve({ type: "ack", seq, ok: false, error: "not connected" });
+        return;
+      }
+      this.waiting.set(seq, resolve);
+      this.ws.send(JSON.stringify({ ...body, seq }));
+    });
+    return { seq, ack };
+  }
+}

@@ -1,0 +1,49 @@
+import * as THREE from "three";
+
+/** An orbit/pan/zoom camera rig around a target, with world +Y up. */
+export class Orbit {
+  readonly target = new THREE.Vector3();
+  distance = 3;
+  yaw = 0.6;
+  pitch = 0.3;
+
+  constructor(readonly camera: THREE.PerspectiveCamera) {}
+
+  frame(center: THREE.Vector3, radius: number): void {
+    this.target.copy(center);
+    const half = THREE.MathUtils.degToRad(this.camera.fov) / 2;
+    this.distance = (radius / Math.sin(half)) * 1.05;
+    this.camera.near = this.distance / 100;
+    this.camera.far = this.distance * 10;
+    this.apply();
+  }
+
+  rotate(dxPx: number, dyPx: number): void {
+    this.yaw -= dxPx * 0.008;
+    this.pitch = THREE.MathUtils.clamp(this.pitch + dyPx * 0.008, -1.55, 1.55);
+    this.apply();
+  }
+
+  pan(dxPx: number, dyPx: number, heightPx: number): void {
+    const half = THREE.MathUtils.degToRad(this.camera.fov) / 2;
+    const perPx = (2 * this.distance * Math.tan(half)) / heightPx;
+    const right = new THREE.Vector3().setFromMatrixColumn(this.camera.matrix, 0);
+    const up = new THREE.Vector3().setFromMatrixColumn(this.camera.matrix, 1);
+    this.target.addScaledVector(right, -dxPx * perPx).addScaledVector(up, dyPx * perPx);
+    this.apply();
+  }
+
+  zoom(factor: number): void {
+    this.distance = THREE.MathUtils.clamp(this.distance * factor, 1e-4, 1e6);
+    this.apply();
+  }
+
+  apply(): void {
+    const c = Math.cos(this.pitch);
+    const dir = new THREE.Vector3(c * Math.sin(this.yaw), Math.sin(this.pitch), c * Math.cos(this.yaw));
+    this.camera.position.copy(this.target).addScaledVector(dir, this.distance);
+    this.camera.up.set(0, 1, 0);
+    this.camera.lookAt(this.target);
+    this.camera.updateMatrixWorld();
+  }
+}

@@ -1,0 +1,152 @@
+import * as THREE from "three";
+import { Orbit } from "./orbit";
+import { PoolTextures } from "./pool";
+import type { CameraJson, ChannelInfo, MeshData, PoolUpdate } from "./protocol";
+import { octexFragment, octexVertex } from "./shaders/octex.glsl";
+
+export type ViewMode = "shaded" | "channel" | "cells";
+
+/** The 3D viewport: renderer, camera rig, the model and its octex material. */
+export class Viewer {
+  readonly renderer: THREE.WebGLRenderer;
+  readonly camera = new THREE.PerspectiveCamera(40, 1, 0.01, 100);
+  readonly orbit = new Orbit(this.camera);
+  readonly pool: PoolTextures;
+  private readonly scene = new THREE.Scene();
+  private readonly material: THREE.ShaderMaterial;
+  private mesh: THREE.Mesh | null = null;
+  private channels: ChannelInfo[] = [];
+  private dirty = true;
+  private frameCallbacks: (() => void)[] = [];
+  /** Rendered frames (for the frame-rate benchmark). */
+  frames = 0;
+  /** Render every animation frame, not only when something changed (benchmarks). */
+  continuous = false;
+
+  constructor(readonly canvas: HTMLCanvasElement) {
+    this.renderer = new THREE.WebGLRenderer({ canvas, antialias: false, preserveDrawingBuffer: true });
+    this.renderer.setPixelRatio(1);
+    this.scene.background = new THREE.Color(0x2b2f36);
+    this.pool = new PoolTextures(this.renderer);
+    this.material = new THREE.ShaderMaterial({
+      glslVersion: THREE.GLSL3,
+      vertexShader: octexVertex,
+      fragmentShader: octexFragment,
+      side: THREE.DoubleSide,
+      uniforms: {
+        uNodes: { value: this.pool.nodes },
+        uSamples: { value: this.pool.samples },
+        uRootMin: { value: new THREE.Vector3() },
+        uRootSize: { value: 1 },
+        uStride: { value: 2 },
+        uSamplesPerNode: { value: 2 },
+        uChannel: { value: 0 },
+        uScalar: { value: 0 },
+        uMode: { value: 0 },
+        uCosThreshold: { value: 0 },
+      },
+    });
+    new ResizeObserver(() => this.resize()).observe(canvas);
+    this.resize();
+    const loop = () => {
+      requestAnimationFrame(loop);
+      this.render();
+    };
+    requestAnimationFrame(loop);
+  }
+
+  /** Canvas size in CSS pixels: the camera's width and height in the protocol. */
+  size(): { width: number; height: number } {
+    return { width: Math.max(1, this.canvas.clientWidth), height: Math.max(1, this.canvas.clientHeight) };
+  }
+
+  private resize(): void {
+    const { width, height } = this.size();
+    this.renderer.setSize(width, height, false);
+    this.camera.aspect = width / height;
+    this.camera.updateProjectionMatrix();
+    this.invalidate();
+  }
+
+  invalidate(): void {
+    this.dirty = true;
+  }
+
+  /** Runs `f` right after the next frame has been drawn (and finished, see `render`). */
+  afterNextFrame(f: () => void): void {
+    this.frameCallbacks.push(f);
+    this.dirty = true;
+  }
+
+  setMesh(m: MeshData): void {
+    if (this.mesh) {
+      this.scene.remove(this.mesh);
+      this.mesh.geometry.dispose();
+    }
+    const g = new THREE.BufferGeometry();
+    g.setAttribute("position", new THREE.BufferAttribute(new Float32Array(m.positions), 3));
+    g.setAttribute("normal", new THREE.BufferAttribute(new Float32Array(m.normals), 3));
+    g.setIndex(new THREE.BufferAttribute(new Uint32Array(m.indices), 1));
+    g.computeBoundingSphere();
+    this.mesh = new THREE.Mesh(g, this.material);
+    this.mesh.frustumCulled = false;
+    this.scene.add(this.mesh);
+    const u = this.material.uniforms;
+    u.uRootMin!.value = new THREE.Vector3(...m.header.root_min);
+    u.uRootSize!.value = m.header.root_size;
+    this.channels = m.header.channels;
+    const s = g.boundingSphere!;
+    this.orbit.frame(s.center, s.radius);
+    this.invalidate();
+  }
+
+  applyPool(u: PoolUpdate): void {
+    if (this.pool.apply(u)) {
+      const un = this.material.uniforms;
+      un.uNodes!.value = this.pool.nodes;
+      un.uSamples!.value = this.pool.samples;
+      un.uStride!.value = this.pool.stride;
+      un.uSamplesPerNode!.value = this.pool.samplesPerNode;
+    }
+    this.invalidate();
+  }
+
+  setView(mode: ViewMode, channel: number, thresholdDeg: number): void {
+    const u = this.material.uniforms;
+    u.uMode!.value = mode === "shaded" ? 0 : mode === "channel" ? 1 : 2;
+    u.uChannel!.value = channel;
+    u.uScalar!.value = this.channels[channel]?.kind === "scalar" ? 1 : 0;
+    u.uCosThreshold!.value = Math.cos(THREE.MathUtils.degToRad(thresholdDeg));
+    this.invalidate();
+  }
+
+  cameraJson(): CameraJson {
+    const { width, height } = this.size();
+    const p = this.camera.position;
+    const t = this.orbit.target;
+    return {
+      eye: [p.x, p.y, p.z],
+      target: [t.x, t.y, t.z],
+      up: [0, 1, 0],
+      fov_y: this.camera.fov,
+      width,
+      height,
+    };
+  }
+
+  private render(): void {
+    if (!this.dirty && !this.continuous) return;
+    this.dirty = false;
+    this.renderer.render(this.scene, this.camera);
+    this.frames++;
+    if (this.frameCallbacks.length) {
+      // Force the GPU to finish so a timing taken now is "pixels on screen".
+      const gl = this.renderer.getContext();
+      const px = new Uint8Array(4);
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      const cbs = this.frameCallbacks;
+      this.frameCallbacks = [];
+      cbs.forEach((f) => f());
+    }
+  }
+}
