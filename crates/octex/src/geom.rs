@@ -82,3 +82,189 @@ impl Aabb {
         Aabb { min, max }
     }
 }
+
+/// A triangle clipped to a box: the area of the part inside and that part's centroid.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClippedPiece {
+    /// Area of the triangle inside the box.
+    pub area: f32,
+    /// Area-weighted centroid of the inside part.
+    pub centroid: Vec3,
+}
+
+/// Exact triangle/box overlap by the separating-axis theorem (Akenine-Möller 2001): the 3 box
+/// axes, the triangle normal and the 9 edge cross products. Touching counts as overlap.
+pub fn triangle_box_overlap(tri: &[Vec3; 3], b: &Aabb) -> bool {
+    let c = b.center();
+    let h = b.extent() * 0.5;
+    let v0 = tri[0] - c;
+    let v1 = tri[1] - c;
+    let v2 = tri[2] - c;
+    // Box axes.
+    let mn = v0.min(v1).min(v2);
+    let mx = v0.max(v1).max(v2);
+    if mn.x > h.x || mx.x < -h.x || mn.y > h.y || mx.y < -h.y || mn.z > h.z || mx.z < -h.z {
+        return false;
+    }
+    let e = [v1 - v0, v2 - v1, v0 - v2];
+    // Edge cross axes.
+    for edge in e {
+        for axis in [Vec3::X, Vec3::Y, Vec3::Z] {
+            let a = axis.cross(edge);
+            if a == Vec3::ZERO {
+                continue;
+            }
+            let p0 = v0.dot(a);
+            let p1 = v1.dot(a);
+            let p2 = v2.dot(a);
+            let r = h.x * a.x.abs() + h.y * a.y.abs() + h.z * a.z.abs();
+            if p0.min(p1).min(p2) > r || p0.max(p1).max(p2) < -r {
+                return false;
+            }
+        }
+    }
+    // Triangle plane.
+    let n = e[0].cross(e[1]);
+    let d = n.dot(v0);
+    let r = h.x * n.x.abs() + h.y * n.y.abs() + h.z * n.z.abs();
+    d.abs() <= r
+}
+
+/// Clips a triangle to a box (Sutherland-Hodgman against the six faces) and returns the area
+/// and centroid of the part inside, or `None` when nothing of positive area is inside.
+pub fn clip_triangle(tri: &[Vec3; 3], b: &Aabb) -> Option<ClippedPiece> {
+    // Fast path: triangle entirely inside.
+    let tmin = tri[0].min(tri[1]).min(tri[2]);
+    let tmax = tri[0].max(tri[1]).max(tri[2]);
+    if tmin.cmpge(b.min).all() && tmax.cmple(b.max).all() {
+        let area = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]).length();
+        if area <= 0.0 {
+            return None;
+        }
+        return Some(ClippedPiece { area, centroid: (tri[0] + tri[1] + tri[2]) / 3.0 });
+    }
+    if tmin.cmpgt(b.max).any() || tmax.cmplt(b.min).any() {
+        return None;
+    }
+    // A triangle clipped by 6 planes has at most 9 vertices.
+    let mut poly = [Vec3::ZERO; 12];
+    let mut tmp = [Vec3::ZERO; 12];
+    poly[..3].copy_from_slice(tri);
+    let mut n = 3usize;
+    for axis in 0..3 {
+        for side in 0..2 {
+            let (lim, keep_below) = if side == 0 { (b.min[axis], false) } else { (b.max[axis], true) };
+            let inside = |p: Vec3| if keep_below { p[axis] <= lim } else { p[axis] >= lim };
+            let mut m = 0usize;
+            for i in 0..n {
+                let a = poly[i];
+                let c = poly[(i + 1) % n];
+                let ia = inside(a);
+                let ic = inside(c);
+                if ia {
+                    tmp[m] = a;
+                    m += 1;
+                }
+                if ia != ic {
+                    let t = (lim - a[axis]) / (c[axis] - a[axis]);
+                    let mut q = a + (c - a) * t;
+                    q[axis] = lim;
+                    tmp[m] = q;
+                    m += 1;
+                }
+            }
+            n = m;
+            if n < 3 {
+                return None;
+            }
+            poly[..n].copy_from_slice(&tmp[..n]);
+        }
+    }
+    // Fan area and centroid.
+    let mut area = 0.0f32;
+    let mut centroid = Vec3::ZERO;
+    for i in 1..n - 1 {
+        let a = 0.5 * (poly[i] - poly[0]).cross(poly[i + 1] - poly[0]).length();
+        area += a;
+        centroid += (poly[0] + poly[i] + poly[i + 1]) * (a / 3.0);
+    }
+    if area <= 0.0 {
+        return None;
+    }
+    Some(ClippedPiece { area, centroid: centroid / area })
+}
+
+/// Barycentric coordinates of `p` (assumed in the triangle's plane) with respect to `tri`.
+pub fn barycentric(tri: &[Vec3; 3], p: Vec3) -> Vec3 {
+    let v0 = tri[1] - tri[0];
+    let v1 = tri[2] - tri[0];
+    let v2 = p - tri[0];
+    let d00 = v0.dot(v0);
+    let d01 = v0.dot(v1);
+    let d11 = v1.dot(v1);
+    let d20 = v2.dot(v0);
+    let d21 = v2.dot(v1);
+    let denom = d00 * d11 - d01 * d01;
+    if denom.abs() < f32::MIN_POSITIVE {
+        return Vec3::new(1.0, 0.0, 0.0);
+    }
+    let v = (d11 * d20 - d01 * d21) / denom;
+    let w = (d00 * d21 - d01 * d20) / denom;
+    Vec3::new(1.0 - v - w, v, w)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit() -> Aabb {
+        Aabb::new(Vec3::ZERO, Vec3::ONE)
+    }
+
+    #[test]
+    fn inside_triangle_keeps_its_area() {
+        let t = [Vec3::new(0.1, 0.1, 0.5), Vec3::new(0.9, 0.1, 0.5), Vec3::new(0.1, 0.9, 0.5)];
+        let p = clip_triangle(&t, &unit()).unwrap();
+        assert!((p.area - 0.32).abs() < 1e-6);
+        assert!(triangle_box_overlap(&t, &unit()));
+    }
+
+    #[test]
+    fn half_clipped_square_triangle() {
+        // Right triangle of area 2 from (0,0) to (2,0) to (0,2) at z = 0.5: inside the unit
+        // box is the unit square minus nothing = 1.0 (the hypotenuse x+y=2 misses the box).
+        let t = [Vec3::new(0.0, 0.0, 0.5), Vec3::new(2.0, 0.0, 0.5), Vec3::new(0.0, 2.0, 0.5)];
+        let p = clip_triangle(&t, &unit()).unwrap();
+        assert!((p.area - 1.0).abs() < 1e-5, "{}", p.area);
+        assert!((p.centroid - Vec3::new(0.5, 0.5, 0.5)).length() < 1e-5);
+    }
+
+    #[test]
+    fn sat_rejects_what_bounds_accept() {
+        // The triangle's bounding box overlaps the unit box, the triangle does not.
+        let t = [Vec3::new(1.5, -0.6, 0.5), Vec3::new(1.5, 1.6, 0.5), Vec3::new(-0.6, 1.5 + 0.6, 0.5)];
+        let b = Aabb::new(Vec3::ZERO, Vec3::splat(0.4));
+        assert!(!triangle_box_overlap(&t, &b));
+        assert!(clip_triangle(&t, &b).is_none());
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn clipped_areas_over_octants_sum_to_the_whole(
+            a in proptest::array::uniform3(0.01f32..0.99),
+            b in proptest::array::uniform3(0.01f32..0.99),
+            c in proptest::array::uniform3(0.01f32..0.99),
+        ) {
+            let t = [Vec3::from(a), Vec3::from(b), Vec3::from(c)];
+            let whole = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
+            let sum: f32 = (0..8).filter_map(|o| clip_triangle(&t, &unit().octant(o))).map(|p| p.area).sum();
+            proptest::prop_assert!((sum - whole).abs() <= 1e-4 * whole.max(1e-3));
+            for o in 0..8 {
+                // Positive clipped area implies the exact test says overlap.
+                if let Some(p) = clip_triangle(&t, &unit().octant(o)) {
+                    proptest::prop_assert!(p.area <= 0.0 || triangle_box_overlap(&t, &unit().octant(o)));
+                }
+            }
+        }
+    }
+}

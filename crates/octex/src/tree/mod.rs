@@ -1,1 +1,423 @@
-//! The octree texture (stub while the tree lands).
+//! The octree texture: an editable sparse adaptive octree with typed, named channels.
+//!
+//! Layout (see ARCHITECTURE.md): nodes live in one array and are addressed by [`NodeId`]. A
+//! node that has been split owns a *block* of consecutive slots, one per potential child
+//! (a child cell the surface really crosses), in octant order; the `exists` mask says which
+//! slots hold live children. There are no eight-pointer nodes: a child's slot is found as
+//! `first_child + popcount(potential & below(octant))`. Each channel keeps its samples in a
+//! flat byte array indexed by slot (structure of arrays), so one channel's lookups touch only
+//! that channel's memory. Extra, normal-tagged samples (paper section 5) are rare and live in a
+//! side table.
+//!
+//! Semantics (paper section 3): a leaf's samples are its colour; a parent's samples stand for
+//! its *missing* potential children; every node also holds a *filtered* sample, the
+//! area-weighted average over all its potential children, missing ones included (the 3D MIP
+//! map), refreshed by [`Octex::update_filtered`].
+
+mod build;
+mod channel;
+mod edit;
+mod filter;
+pub mod normal;
+mod query;
+mod validate;
+
+use std::collections::HashMap;
+
+use glam::Vec3;
+
+pub use channel::{ChannelDesc, ChannelType, Value};
+pub use validate::{MemoryBreakdown, Stats};
+
+use crate::error::{Error, Result};
+use crate::geom::Aabb;
+use crate::surface::Surface;
+
+/// Index of a node (a slot in the node array).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct NodeId(pub u32);
+
+/// Tunable limits on growth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Deepest level a node may be created at (the root is depth 0). At most [`MAX_DEPTH`].
+    pub max_depth: u8,
+    /// Most live nodes the tree may hold.
+    pub max_nodes: usize,
+    /// When true, no node is ever created: paint only recolours existing nodes.
+    pub frozen: bool,
+}
+
+/// The deepest level supported: cells of `root / 2^MAX_DEPTH` are still well above f32
+/// precision for models of any sensible size.
+pub const MAX_DEPTH: u8 = 20;
+
+/// Default node limit: about 1 GiB of tree with three colour channels.
+pub const DEFAULT_MAX_NODES: usize = 40_000_000;
+
+/// Most samples (primary plus normal-tagged) one node keeps; beyond this, paint merges into
+/// the closest sample. With the default 90-degree threshold at most six directions are ever
+/// mutually apart, so this bound only matters for small thresholds.
+pub const MAX_SAMPLES_PER_NODE: usize = 8;
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits { max_depth: MAX_DEPTH, max_nodes: DEFAULT_MAX_NODES, frozen: false }
+    }
+}
+
+/// The cube around the model that the root node covers.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RootCube {
+    /// Lower corner.
+    pub origin: Vec3,
+    /// Edge length.
+    pub size: f32,
+}
+
+/// The root cube's edge over the model's largest extent: a small margin that leaves room
+/// for the jitter below. Kept tight because cells are sized from the root: a baked unit
+/// square of 1024 texels gets cells of 1.06 texels at depth 10.
+const ROOT_SCALE: f32 = 1.06;
+/// Offsets of the root cube, in fractions of its size, so that axis-aligned planes of the
+/// model (a flat square at z = 0, a CAD face) never lie on cell faces at any depth: such a
+/// plane would make both neighbouring cells potential children (eight instead of four).
+/// The values have set bits far below 2^-20, so they are not dyadic at any usable depth.
+const ROOT_JITTER: [f32; 3] = [0.013_717_9, 0.017_313_7, 0.021_137_3];
+
+impl RootCube {
+    /// The root cube for a model with bounds `b`.
+    pub fn for_bounds(b: &Aabb) -> RootCube {
+        let (center, extent) = if b.is_empty() { (Vec3::ZERO, 1.0) } else { (b.center(), b.extent().max_element()) };
+        let extent = if extent > 0.0 && extent.is_finite() { extent } else { 1.0 };
+        let size = extent * ROOT_SCALE;
+        let origin = center - Vec3::splat(size * 0.5) + Vec3::from(ROOT_JITTER) * size;
+        RootCube { origin, size }
+    }
+
+    /// The root's cell.
+    pub fn cell(&self) -> Aabb {
+        Aabb::cube(self.origin, self.size)
+    }
+
+    /// Edge length of cells at `depth`.
+    pub fn cell_size(&self, depth: u8) -> f32 {
+        self.size / (1u32 << depth) as f32
+    }
+}
+
+pub(crate) const NONE: u32 = u32::MAX;
+
+/// The dirty flag, for the packed form.
+pub(crate) const fn flag_dirty() -> u8 {
+    flag::DIRTY
+}
+
+/// Node flags.
+pub(crate) mod flag {
+    /// The potential mask is known and the child block allocated.
+    pub const SPLIT: u8 = 1;
+    /// The surface inside holds normals further apart than the threshold (a thin part).
+    pub const MIXED: u8 = 2;
+    /// The filtered sample (of this node or a descendant) needs recomputing.
+    pub const DIRTY: u8 = 4;
+    /// The slot is not a live node.
+    pub const FREE: u8 = 8;
+    /// The node has normal-tagged extra samples.
+    pub const EXTRAS: u8 = 16;
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Node {
+    pub first_child: u32,
+    pub parent: u32,
+    pub potential: u8,
+    pub exists: u8,
+    pub depth: u8,
+    pub flags: u8,
+}
+
+impl Node {
+    #[inline]
+    pub(crate) fn slot_of(&self, octant: usize) -> u32 {
+        self.first_child + (self.potential & ((1u8 << octant) - 1)).count_ones()
+    }
+}
+
+/// One channel's storage.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Channel {
+    pub desc: ChannelDesc,
+    /// `ty.bytes()` per slot: the primary sample.
+    pub values: Vec<u8>,
+    /// `ty.bytes()` per slot: the filtered (MIP) sample.
+    pub filtered: Vec<u8>,
+}
+
+/// A normal-tagged sample beyond a node's primary one: its normal code and one record of
+/// all channels (each channel's bytes in channel order).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Extra {
+    pub normal: u8,
+    pub data: Vec<u8>,
+}
+
+/// An editable octree texture. See the [module docs](self).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Octex {
+    pub(crate) root: RootCube,
+    pub(crate) channels: Vec<Channel>,
+    pub(crate) nodes: Vec<Node>,
+    /// Normal code of each slot's primary sample ([`normal::UNTAGGED`] when none).
+    pub(crate) normals: Vec<u8>,
+    /// Surface area inside each slot's cell.
+    pub(crate) areas: Vec<f32>,
+    pub(crate) extras: HashMap<u32, Vec<Extra>>,
+    /// Free blocks by size (1..=8).
+    pub(crate) free_blocks: [Vec<u32>; 9],
+    pub(crate) live: usize,
+    pub(crate) limits: Limits,
+    pub(crate) normal_threshold_deg: f32,
+    pub(crate) fingerprint: u64,
+}
+
+impl Octex {
+    /// The root node.
+    pub const ROOT: NodeId = NodeId(0);
+
+    /// A one-node octex around `surface`, every channel at its default.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for no channels, duplicate or empty names.
+    pub fn new(surface: &Surface, channels: Vec<ChannelDesc>) -> Result<Octex> {
+        let root = RootCube::for_bounds(&surface.bounds());
+        let area: f32 = (0..surface.len() as u32)
+            .map(|t| {
+                let [a, b, c] = *surface.triangle(t);
+                0.5 * (b - a).cross(c - a).length()
+            })
+            .sum();
+        Self::with_root(root, area, surface.fingerprint(), channels)
+    }
+
+    /// A one-node octex over an explicit root cube (for loaders and tests).
+    pub(crate) fn with_root(root: RootCube, root_area: f32, fingerprint: u64, channels: Vec<ChannelDesc>) -> Result<Octex> {
+        if channels.is_empty() {
+            return Err(Error::InvalidParameter("an octex needs at least one channel".into()));
+        }
+        for (i, c) in channels.iter().enumerate() {
+            if c.name.is_empty() || c.name.len() > 255 {
+                return Err(Error::InvalidParameter(format!("channel name {:?} must be 1 to 255 bytes", c.name)));
+            }
+            if channels[..i].iter().any(|o| o.name == c.name) {
+                return Err(Error::InvalidParameter(format!("duplicate channel name {:?}", c.name)));
+            }
+        }
+        let mut t = Octex {
+            root,
+            channels: Vec::new(),
+            nodes: vec![Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::MIXED }],
+            normals: vec![normal::UNTAGGED],
+            areas: vec![root_area],
+            extras: HashMap::new(),
+            free_blocks: Default::default(),
+            live: 1,
+            limits: Limits::default(),
+            normal_threshold_deg: 90.0,
+            fingerprint,
+        };
+        for c in channels {
+            t.push_channel(c);
+        }
+        Ok(t)
+    }
+
+    fn push_channel(&mut self, desc: ChannelDesc) {
+        let n = desc.ty.bytes();
+        let mut one = vec![0u8; n];
+        desc.ty.encode(desc.default, &mut one);
+        let values: Vec<u8> = one.iter().copied().cycle().take(n * self.nodes.len()).collect();
+        let filtered = values.clone();
+        // Extra samples get the default too.
+        for extras in self.extras.values_mut() {
+            for e in extras {
+                e.data.extend_from_slice(&one);
+            }
+        }
+        self.channels.push(Channel { desc, values, filtered });
+    }
+
+    /// Adds a channel filled with its default everywhere; returns its index.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] if the name is taken or empty.
+    pub fn add_channel(&mut self, desc: ChannelDesc) -> Result<usize> {
+        if desc.name.is_empty() || self.channel_index(&desc.name).is_some() {
+            return Err(Error::InvalidParameter(format!("channel {:?} already exists or has no name", desc.name)));
+        }
+        self.push_channel(desc);
+        Ok(self.channels.len() - 1)
+    }
+
+    /// The root cube.
+    pub fn root_cube(&self) -> RootCube {
+        self.root
+    }
+
+    /// The root's cell.
+    pub fn root_cell(&self) -> Aabb {
+        self.root.cell()
+    }
+
+    /// The channel descriptors, in storage order.
+    pub fn channels(&self) -> Vec<ChannelDesc> {
+        self.channels.iter().map(|c| c.desc.clone()).collect()
+    }
+
+    /// The descriptor of channel `i`.
+    pub fn channel(&self, i: usize) -> &ChannelDesc {
+        &self.channels[i].desc
+    }
+
+    /// Number of channels.
+    pub fn channel_count(&self) -> usize {
+        self.channels.len()
+    }
+
+    /// The index of the channel called `name`.
+    pub fn channel_index(&self, name: &str) -> Option<usize> {
+        self.channels.iter().position(|c| c.desc.name == name)
+    }
+
+    /// Growth limits.
+    pub fn limits(&self) -> Limits {
+        self.limits
+    }
+
+    /// Sets growth limits (existing nodes are kept even if over the new limits).
+    pub fn set_limits(&mut self, limits: Limits) {
+        self.limits = Limits { max_depth: limits.max_depth.min(MAX_DEPTH), ..limits };
+    }
+
+    /// The angle (degrees) within which an incoming sample merges with an existing one.
+    pub fn normal_threshold_deg(&self) -> f32 {
+        self.normal_threshold_deg
+    }
+
+    /// Sets the merge angle (clamped to 0..=180 degrees).
+    pub fn set_normal_threshold_deg(&mut self, deg: f32) {
+        self.normal_threshold_deg = if deg.is_finite() { deg.clamp(0.0, 180.0) } else { 90.0 };
+    }
+
+    /// The fingerprint of the mesh this octex was made for.
+    pub fn mesh_fingerprint(&self) -> u64 {
+        self.fingerprint
+    }
+
+    /// Rebinds the octex to another mesh's fingerprint (after a forced load).
+    pub fn set_mesh_fingerprint(&mut self, f: u64) {
+        self.fingerprint = f;
+    }
+
+    /// Number of live nodes.
+    pub fn node_count(&self) -> usize {
+        self.live
+    }
+
+    /// True when `node` has no children.
+    #[inline]
+    pub fn is_leaf(&self, node: NodeId) -> bool {
+        self.nodes[node.0 as usize].exists == 0
+    }
+
+    /// Depth of `node` (root = 0).
+    #[inline]
+    pub fn depth(&self, node: NodeId) -> u8 {
+        self.nodes[node.0 as usize].depth
+    }
+
+    /// The parent of `node`, `None` for the root.
+    pub fn parent(&self, node: NodeId) -> Option<NodeId> {
+        let p = self.nodes[node.0 as usize].parent;
+        (p != NONE).then_some(NodeId(p))
+    }
+
+    /// Potential-children mask (bit i: octant i crosses the surface); 0 until the node has
+    /// been split once (see [`Octex::touch_children`]).
+    pub fn potential_mask(&self, node: NodeId) -> u8 {
+        self.nodes[node.0 as usize].potential
+    }
+
+    /// Existing-children mask.
+    pub fn child_mask(&self, node: NodeId) -> u8 {
+        self.nodes[node.0 as usize].exists
+    }
+
+    /// Surface area inside the node's cell.
+    pub fn node_area(&self, node: NodeId) -> f32 {
+        self.areas[node.0 as usize]
+    }
+
+    /// True when the node's cell holds surfaces whose normals are further apart than the
+    /// threshold (a thin part: paint there keeps samples apart by normal).
+    pub fn is_mixed(&self, node: NodeId) -> bool {
+        self.nodes[node.0 as usize].flags & flag::MIXED != 0
+    }
+
+    /// The child in `octant`, if it exists.
+    #[inline]
+    pub fn probe_child(&self, node: NodeId, octant: usize) -> Option<NodeId> {
+        let n = &self.nodes[node.0 as usize];
+        (n.exists & (1 << octant) != 0).then(|| NodeId(n.slot_of(octant)))
+    }
+
+    /// Existing children as `(octant, id)`, in octant order.
+    pub fn children(&self, node: NodeId) -> impl Iterator<Item = (usize, NodeId)> + '_ {
+        let n = self.nodes[node.0 as usize];
+        (0..8).filter(move |o| n.exists & (1 << o) != 0).map(move |o| (o, NodeId(n.slot_of(o))))
+    }
+
+    /// The cell of `node`, found by walking up to the root.
+    pub fn cell_of(&self, node: NodeId) -> Aabb {
+        let mut path = Vec::with_capacity(24);
+        let mut n = node.0;
+        while self.nodes[n as usize].parent != NONE {
+            let p = self.nodes[n as usize].parent;
+            let pn = &self.nodes[p as usize];
+            let o = (0..8).find(|&o| pn.potential & (1 << o) != 0 && pn.slot_of(o) == n).unwrap_or(0);
+            path.push(o);
+            n = p;
+        }
+        let mut cell = self.root.cell();
+        for &o in path.iter().rev() {
+            cell = cell.octant(o);
+        }
+        cell
+    }
+
+    /// Marks `node` and its ancestors as needing a filtered-sample refresh.
+    pub(crate) fn mark_dirty(&mut self, mut n: u32) {
+        while n != NONE {
+            let node = &mut self.nodes[n as usize];
+            if node.flags & flag::DIRTY != 0 {
+                return;
+            }
+            node.flags |= flag::DIRTY;
+            n = node.parent;
+        }
+    }
+
+    /// Byte range of channel `c` inside an [`Extra`] record.
+    pub(crate) fn extra_range(&self, c: usize) -> std::ops::Range<usize> {
+        let start: usize = self.channels[..c].iter().map(|ch| ch.desc.ty.bytes()).sum();
+        start..start + self.channels[c].desc.ty.bytes()
+    }
+
+    /// Bytes in one all-channel record.
+    pub(crate) fn record_bytes(&self) -> usize {
+        self.channels.iter().map(|c| c.desc.ty.bytes()).sum()
+    }
+}
+
+#[cfg(test)]
+pub(crate) mod tests;

@@ -1,0 +1,239 @@
+//! Creating nodes: potential children from the surface, block allocation, inheritance.
+
+use glam::Vec3;
+
+use super::{flag, normal, Extra, Node, NodeId, Octex, NONE};
+use crate::error::Result;
+use crate::geom::{clip_triangle, triangle_box_overlap, Aabb};
+use crate::surface::Surface;
+
+/// What the surface does inside each octant of a cell.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct ChildGeometry {
+    /// Octants the surface really crosses (positive clipped area).
+    pub potential: u8,
+    /// Surface area inside each octant.
+    pub area: [f32; 8],
+    /// Octants whose normals spread further than the merge threshold.
+    pub mixed: u8,
+    /// Triangles crossing each octant (only filled when asked for).
+    pub tris: [Vec<u32>; 8],
+}
+
+/// Splits the triangles `candidates` among the octants of `cell`.
+pub(crate) fn child_geometry(surface: &Surface, cell: &Aabb, candidates: &[u32], cos_half_threshold: f32, keep_tris: bool) -> ChildGeometry {
+    let mut g = ChildGeometry::default();
+    let mut nsum = [Vec3::ZERO; 8];
+    let mut first = [Vec3::ZERO; 8];
+    let mut spread = [false; 8];
+    let octs: [Aabb; 8] = std::array::from_fn(|o| cell.octant(o));
+    let c = cell.center();
+    for &t in candidates {
+        let tri = surface.triangle(t);
+        let tmin = tri[0].min(tri[1]).min(tri[2]);
+        let tmax = tri[0].max(tri[1]).max(tri[2]);
+        if tmin.cmpgt(cell.max).any() || tmax.cmplt(cell.min).any() {
+            continue;
+        }
+        // Octants the triangle's bounds reach.
+        let lo = [tmin.x >= c.x, tmin.y >= c.y, tmin.z >= c.z];
+        let hi = [tmax.x >= c.x, tmax.y >= c.y, tmax.z >= c.z];
+        let n = surface.normal(t);
+        for o in 0..8usize {
+            let bits = [o & 1 != 0, o & 2 != 0, o & 4 != 0];
+            if (0..3).any(|a| (bits[a] && !hi[a]) || (!bits[a] && lo[a])) {
+                continue;
+            }
+            if !triangle_box_overlap(tri, &octs[o]) {
+                continue;
+            }
+            let Some(piece) = clip_triangle(tri, &octs[o]) else { continue };
+            if g.potential & (1 << o) == 0 {
+                first[o] = n;
+            } else if n.dot(first[o]) < cos_half_threshold {
+                spread[o] = true;
+            }
+            g.potential |= 1 << o;
+            g.area[o] += piece.area;
+            nsum[o] += n * piece.area;
+            if keep_tris {
+                g.tris[o].push(t);
+            }
+        }
+    }
+    for o in 0..8 {
+        if g.potential & (1 << o) == 0 {
+            continue;
+        }
+        // Conservative: normals more than half the threshold from the first one, or a
+        // near-cancelling sum (opposite faces), mark the cell as holding a thin part.
+        let mean_len = nsum[o].length();
+        if spread[o] || mean_len < 0.5 * g.area[o] {
+            g.mixed |= 1 << o;
+        }
+    }
+    g
+}
+
+impl Octex {
+    pub(crate) fn cos_half_threshold(&self) -> f32 {
+        (self.normal_threshold_deg.to_radians() * 0.5).cos()
+    }
+
+    /// Allocates a block of `n` free slots and returns its first index.
+    fn alloc_block(&mut self, n: usize) -> u32 {
+        if let Some(b) = self.free_blocks[n].pop() {
+            return b;
+        }
+        let start = self.nodes.len() as u32;
+        for _ in 0..n {
+            self.nodes.push(Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::FREE });
+            self.normals.push(normal::UNTAGGED);
+            self.areas.push(0.0);
+        }
+        for ch in &mut self.channels {
+            let b = ch.desc.ty.bytes();
+            ch.values.resize(ch.values.len() + n * b, 0);
+            ch.filtered.resize(ch.filtered.len() + n * b, 0);
+        }
+        start
+    }
+
+    /// Frees the child block of `node` (all its slots must be dead).
+    pub(crate) fn free_block(&mut self, node: u32) {
+        let n = self.nodes[node as usize];
+        debug_assert_eq!(n.exists, 0);
+        if n.first_child != NONE {
+            let size = n.potential.count_ones() as usize;
+            for s in n.first_child..n.first_child + size as u32 {
+                self.nodes[s as usize] = Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::FREE };
+                self.areas[s as usize] = 0.0;
+                self.normals[s as usize] = normal::UNTAGGED;
+            }
+            self.free_blocks[size].push(n.first_child);
+        }
+        let nm = &mut self.nodes[node as usize];
+        nm.first_child = NONE;
+        nm.potential = 0;
+        nm.flags &= !flag::SPLIT;
+    }
+
+    /// Makes sure `node` knows its potential children and has a block for them.
+    /// `candidates` are triangles that may cross the cell (a superset).
+    pub(crate) fn ensure_split(&mut self, node: u32, cell: &Aabb, surface: &Surface, candidates: Option<&[u32]>) {
+        if self.nodes[node as usize].flags & flag::SPLIT != 0 {
+            return;
+        }
+        let mut buf = Vec::new();
+        let cands = match candidates {
+            Some(c) => c,
+            None => {
+                surface.query_box(cell, &mut buf);
+                &buf
+            }
+        };
+        let g = child_geometry(surface, cell, cands, self.cos_half_threshold(), false);
+        self.apply_split(node, &g);
+    }
+
+    /// Records a computed split of `node`.
+    pub(crate) fn apply_split(&mut self, node: u32, g: &ChildGeometry) {
+        let size = g.potential.count_ones() as usize;
+        let first = if size > 0 { self.alloc_block(size) } else { NONE };
+        let depth = self.nodes[node as usize].depth;
+        let mut slot = first;
+        for o in 0..8 {
+            if g.potential & (1 << o) == 0 {
+                continue;
+            }
+            let s = slot as usize;
+            self.nodes[s] = Node {
+                first_child: NONE,
+                parent: node,
+                potential: 0,
+                exists: 0,
+                depth: depth + 1,
+                flags: flag::FREE | if g.mixed & (1 << o) != 0 { flag::MIXED } else { 0 },
+            };
+            self.areas[s] = g.area[o];
+            slot += 1;
+        }
+        let n = &mut self.nodes[node as usize];
+        n.first_child = first;
+        n.potential = g.potential;
+        n.flags |= flag::SPLIT;
+    }
+
+    /// True when creating `count` more nodes under a node at `depth` is allowed.
+    pub(crate) fn may_grow(&self, depth: u8, count: usize) -> bool {
+        !self.limits.frozen && depth < self.limits.max_depth && self.live + count <= self.limits.max_nodes
+    }
+
+    /// Creates the potential children of `node` in `mask` that do not exist yet. New children
+    /// inherit all of the node's samples (paper section 4). Returns `Ok(false)`, creating
+    /// nothing, when the tree is frozen or the depth or node limit forbids it.
+    ///
+    /// `cell` must be the node's cell (see [`Octex::cell_of`]).
+    pub fn touch_children_masked(&mut self, node: NodeId, cell: &Aabb, surface: &Surface, mask: u8) -> Result<bool> {
+        let n = node.0;
+        let depth = self.nodes[n as usize].depth;
+        if self.limits.frozen || depth >= self.limits.max_depth {
+            return Ok(false);
+        }
+        self.ensure_split(n, cell, surface, None);
+        Ok(self.create_children(n, mask))
+    }
+
+    /// Creates all potential children of `node` (see [`Octex::touch_children_masked`]).
+    pub fn touch_children(&mut self, node: NodeId, cell: &Aabb, surface: &Surface) -> Result<bool> {
+        self.touch_children_masked(node, cell, surface, 0xff)
+    }
+
+    /// Creates the children in `mask` (restricted to potential, missing ones) of a split node.
+    pub(crate) fn create_children(&mut self, n: u32, mask: u8) -> bool {
+        let node = self.nodes[n as usize];
+        let new = node.potential & !node.exists & mask;
+        if new == 0 {
+            return true;
+        }
+        if !self.may_grow(node.depth, new.count_ones() as usize) {
+            return false;
+        }
+        let extras = self.extras.get(&n).cloned();
+        for o in 0..8 {
+            if new & (1 << o) == 0 {
+                continue;
+            }
+            let s = node.slot_of(o);
+            self.copy_samples(n, s, extras.as_deref());
+            let child = &mut self.nodes[s as usize];
+            child.flags = (child.flags & flag::MIXED) | flag::DIRTY | if extras.is_some() { flag::EXTRAS } else { 0 };
+            child.potential = 0;
+            child.exists = 0;
+            child.first_child = NONE;
+        }
+        self.nodes[n as usize].exists |= new;
+        self.live += new.count_ones() as usize;
+        self.mark_dirty(n);
+        true
+    }
+
+    /// Copies primary samples, normal code and extras from slot `from` to slot `to`.
+    pub(crate) fn copy_samples(&mut self, from: u32, to: u32, extras: Option<&[Extra]>) {
+        for ch in &mut self.channels {
+            let b = ch.desc.ty.bytes();
+            let (f, t) = (from as usize * b, to as usize * b);
+            ch.values.copy_within(f..f + b, t);
+            ch.filtered.copy_within(f..f + b, t);
+        }
+        self.normals[to as usize] = self.normals[from as usize];
+        match extras {
+            Some(e) if !e.is_empty() => {
+                self.extras.insert(to, e.to_vec());
+            }
+            _ => {
+                self.extras.remove(&to);
+            }
+        }
+    }
+}

@@ -1,0 +1,262 @@
+//! Editing samples: compositing paint (with normal tags) and pruning.
+
+use glam::Vec3;
+
+use super::query::SampleRef;
+use super::{flag, normal, Extra, NodeId, Octex, Value, MAX_SAMPLES_PER_NODE};
+
+impl Octex {
+    fn write_sample(&mut self, n: u32, r: SampleRef, channel: usize, v: Value) {
+        let range = self.extra_range(channel);
+        let ch = &mut self.channels[channel];
+        let b = ch.desc.ty.bytes();
+        match r {
+            SampleRef::Primary => ch.desc.ty.encode(v, &mut ch.values[n as usize * b..n as usize * b + b]),
+            SampleRef::Extra(i) => {
+                let ty = ch.desc.ty;
+                let e = self.extras.get_mut(&n).expect("extra sample exists");
+                ty.encode(v, &mut e[i].data[range]);
+            }
+        }
+    }
+
+    /// The all-channel record of one sample.
+    fn sample_record(&self, n: u32, r: SampleRef) -> Vec<u8> {
+        match r {
+            SampleRef::Extra(i) => self.extras[&n][i].data.clone(),
+            SampleRef::Primary => {
+                let mut rec = Vec::with_capacity(self.record_bytes());
+                for ch in &self.channels {
+                    let b = ch.desc.ty.bytes();
+                    rec.extend_from_slice(&ch.values[n as usize * b..n as usize * b + b]);
+                }
+                rec
+            }
+        }
+    }
+
+    /// Sets every sample of `node` in `channel` to `v`.
+    pub fn set_node_value(&mut self, node: NodeId, channel: usize, v: Value) {
+        self.composite(node, None, channel, |_| v);
+    }
+
+    /// Edits the sample of `node` that faces `normal` (paper section 5): a sample within the
+    /// merge threshold is updated in place and its normal averaged with the incoming one;
+    /// otherwise a new tagged sample is added (a copy of the node's untagged sample, or of the
+    /// closest one) and `f` applied to it. On a cell that holds only one side of the surface
+    /// the first tagged paint simply tags the node's sample. Without a normal, `f` is applied
+    /// to every sample of the node.
+    pub fn composite(&mut self, node: NodeId, normal_dir: Option<Vec3>, channel: usize, mut f: impl FnMut(Value) -> Value) {
+        let n = node.0;
+        self.mark_dirty(n);
+        let Some(dir) = normal_dir.and_then(|d| d.try_normalize()) else {
+            let count = self.sample_count(node);
+            for i in 0..count {
+                let r = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
+                let v = self.sample_value(n, r, channel);
+                self.write_sample(n, r, channel, f(v));
+            }
+            return;
+        };
+        let cos_t = self.normal_threshold_deg.to_radians().cos();
+        let count = self.sample_count(node);
+        // Closest tagged sample and the first untagged one.
+        let mut best: Option<(SampleRef, f32, Vec3)> = None;
+        let mut untagged = None;
+        for i in 0..count {
+            let r = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
+            match normal::decode(self.sample_normal(n, r)) {
+                None => {
+                    untagged.get_or_insert(r);
+                }
+                Some(nd) => {
+                    let d = nd.dot(dir);
+                    if best.is_none_or(|(_, bd, _)| d > bd) {
+                        best = Some((r, d, nd));
+                    }
+                }
+            }
+        }
+        let target = match best {
+            Some((r, d, nd)) if d >= cos_t || count >= MAX_SAMPLES_PER_NODE => {
+                // Merge: average the normals.
+                let avg = (nd + dir).try_normalize().unwrap_or(dir);
+                self.set_sample_normal(n, r, normal::encode(avg));
+                r
+            }
+            _ => {
+                let mixed = self.nodes[n as usize].flags & flag::MIXED != 0;
+                if best.is_none() && count == 1 && !mixed {
+                    // One side of the surface only: tag the sample in place.
+                    self.normals[n as usize] = normal::encode(dir);
+                    SampleRef::Primary
+                } else {
+                    let base = untagged.or(best.map(|b| b.0)).unwrap_or(SampleRef::Primary);
+                    let data = self.sample_record(n, base);
+                    let list = self.extras.entry(n).or_default();
+                    list.push(Extra { normal: normal::encode(dir), data });
+                    self.nodes[n as usize].flags |= flag::EXTRAS;
+                    SampleRef::Extra(list.len() - 1)
+                }
+            }
+        };
+        let v = self.sample_value(n, target, channel);
+        self.write_sample(n, target, channel, f(v));
+    }
+
+    fn set_sample_normal(&mut self, n: u32, r: SampleRef, code: u8) {
+        match r {
+            SampleRef::Primary => self.normals[n as usize] = code,
+            SampleRef::Extra(i) => self.extras.get_mut(&n).expect("extra exists")[i].normal = code,
+        }
+    }
+
+    /// True when all channels of two samples agree within `eps` (exactly when `eps == 0`).
+    fn samples_match(&self, a: u32, ra: SampleRef, b: u32, rb: SampleRef, eps: f32) -> bool {
+        if eps <= 0.0 {
+            return self.sample_record(a, ra) == self.sample_record(b, rb);
+        }
+        (0..self.channels.len()).all(|c| {
+            let va = self.sample_value(a, ra, c);
+            let vb = self.sample_value(b, rb, c);
+            va.iter().zip(vb.iter()).all(|(x, y)| (x - y).abs() <= eps)
+        })
+    }
+
+    /// True when node `a` stands for the same thing as node `b` within `eps`: both hold one
+    /// sample with matching values (normals are then irrelevant: every lookup gets that
+    /// sample), or both hold the same tagged samples.
+    fn nodes_match(&self, a: u32, b: u32, eps: f32) -> bool {
+        let ca = self.sample_count(NodeId(a));
+        let cb = self.sample_count(NodeId(b));
+        if ca != cb {
+            return false;
+        }
+        if ca == 1 {
+            return self.samples_match(a, SampleRef::Primary, b, SampleRef::Primary, eps);
+        }
+        (0..ca).all(|i| {
+            let ri = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
+            let code = self.sample_normal(a, ri);
+            (0..cb).any(|j| {
+                let rj = if j == 0 { SampleRef::Primary } else { SampleRef::Extra(j - 1) };
+                self.sample_normal(b, rj) == code && self.samples_match(a, ri, b, rj, eps)
+            })
+        })
+    }
+
+    /// Collapses a node's samples into one untagged sample when they all agree within `eps`.
+    fn collapse_samples(&mut self, n: u32, eps: f32) {
+        let count = self.sample_count(NodeId(n));
+        if count == 1 {
+            return;
+        }
+        let all_same = (1..count).all(|i| self.samples_match(n, SampleRef::Primary, n, SampleRef::Extra(i - 1), eps));
+        if all_same {
+            self.extras.remove(&n);
+            self.nodes[n as usize].flags &= !flag::EXTRAS;
+            self.normals[n as usize] = normal::UNTAGGED;
+            self.mark_dirty(n);
+        }
+    }
+
+    /// Removes leaf children that equal what their parent stands for, within `eps(depth)`
+    /// (the child's depth), bottom-up; a parent whose children all go becomes a leaf, so
+    /// painting a region back to its base colour shrinks the tree again. When all potential
+    /// children exist the parent's own sample stands for nothing, so it is first set to the
+    /// most common child value. Returns the number of nodes removed.
+    pub fn prune(&mut self, eps: &dyn Fn(u8) -> f32) -> usize {
+        let before = self.live;
+        self.prune_node(0, eps);
+        before - self.live
+    }
+
+    fn prune_node(&mut self, n: u32, eps: &dyn Fn(u8) -> f32) {
+        let node = self.nodes[n as usize];
+        if node.exists == 0 {
+            return;
+        }
+        let kids: Vec<(usize, u32)> = (0..8).filter(|o| node.exists & (1 << o) != 0).map(|o| (o, node.slot_of(o))).collect();
+        for &(_, c) in &kids {
+            self.prune_node(c, eps);
+        }
+        let e = eps(node.depth + 1);
+        for &(_, c) in &kids {
+            if self.nodes[c as usize].exists == 0 {
+                self.collapse_samples(c, e);
+            }
+        }
+        let leaves: Vec<(usize, u32)> = kids.iter().copied().filter(|&(_, c)| self.nodes[c as usize].exists == 0).collect();
+        if leaves.is_empty() {
+            return;
+        }
+        if node.exists == node.potential {
+            // The parent's sample is free: give it the value shared by most leaf children.
+            // Prefer the value the parent already holds (inherited when it was split) on
+            // ties, so that near-equal paint does not creep up the tree.
+            let own = leaves.iter().filter(|&&(_, b)| self.nodes_match(n, b, e)).count();
+            let mut best = (own, n);
+            for &(_, a) in &leaves {
+                let m = leaves.iter().filter(|&&(_, b)| self.nodes_match(a, b, e)).count();
+                if m > best.0 {
+                    best = (m, a);
+                }
+            }
+            if best.0 < 2 && node.potential.count_ones() > 1 {
+                // Moving one child's sample into the parent would save one node but leave
+                // a "missing" child in a fully detailed region: keep detail regular.
+                return;
+            }
+            if best.1 != n {
+                let ex = self.extras.get(&best.1).cloned();
+                self.copy_samples_keep_filtered(best.1, n, ex.as_deref());
+            }
+        }
+        let mut removed = 0u8;
+        for &(o, c) in &leaves {
+            if self.nodes_match(c, n, e) {
+                self.kill(c);
+                removed |= 1 << o;
+            }
+        }
+        if removed != 0 {
+            self.nodes[n as usize].exists &= !removed;
+            self.mark_dirty(n);
+            if self.nodes[n as usize].exists == 0 {
+                self.free_block(n);
+            }
+        }
+    }
+
+    fn copy_samples_keep_filtered(&mut self, from: u32, to: u32, extras: Option<&[Extra]>) {
+        for ch in &mut self.channels {
+            let b = ch.desc.ty.bytes();
+            let (f, t) = (from as usize * b, to as usize * b);
+            ch.values.copy_within(f..f + b, t);
+        }
+        self.normals[to as usize] = self.normals[from as usize];
+        match extras {
+            Some(e) if !e.is_empty() => {
+                self.extras.insert(to, e.to_vec());
+                self.nodes[to as usize].flags |= flag::EXTRAS;
+            }
+            _ => {
+                self.extras.remove(&to);
+                self.nodes[to as usize].flags &= !flag::EXTRAS;
+            }
+        }
+    }
+
+    /// Marks a leaf slot dead (its block stays with the parent).
+    fn kill(&mut self, c: u32) {
+        if self.nodes[c as usize].first_child != super::NONE {
+            self.free_block(c);
+        }
+        self.extras.remove(&c);
+        let node = &mut self.nodes[c as usize];
+        node.flags = (node.flags & flag::MIXED) | flag::FREE;
+        node.exists = 0;
+        self.normals[c as usize] = normal::UNTAGGED;
+        self.live -= 1;
+    }
+}

@@ -1,0 +1,168 @@
+//! Filtered samples: the 3D MIP map (paper sections 3 and 6).
+
+use super::query::SampleRef;
+use super::{flag, NodeId, Octex, Value};
+
+impl Octex {
+    /// Recomputes the filtered sample of every node marked dirty since the last call (nodes
+    /// created, painted or pruned, and their ancestors). A leaf's filtered sample is the mean
+    /// of its samples; a parent's is the area-weighted mean over its potential children, each
+    /// missing child standing in with the parent's own sample.
+    ///
+    /// # Complexity
+    /// Linear in the number of dirty nodes.
+    pub fn update_filtered(&mut self) {
+        if self.nodes[0].flags & flag::DIRTY != 0 {
+            self.refresh(0);
+        }
+    }
+
+    /// Marks every node dirty and recomputes all filtered samples.
+    pub fn rebuild_filtered(&mut self) {
+        for n in &mut self.nodes {
+            if n.flags & flag::FREE == 0 {
+                n.flags |= flag::DIRTY;
+            }
+        }
+        self.refresh(0);
+    }
+
+    fn refresh(&mut self, n: u32) {
+        let node = self.nodes[n as usize];
+        for o in 0..8 {
+            if node.exists & (1 << o) != 0 {
+                let c = node.slot_of(o);
+                if self.nodes[c as usize].flags & flag::DIRTY != 0 {
+                    self.refresh(c);
+                }
+            }
+        }
+        for ch in 0..self.channels.len() {
+            let v = self.compute_filtered(n, ch);
+            let c = &mut self.channels[ch];
+            let b = c.desc.ty.bytes();
+            c.desc.ty.encode(v, &mut c.filtered[n as usize * b..n as usize * b + b]);
+        }
+        self.nodes[n as usize].flags &= !flag::DIRTY;
+    }
+
+    /// The mean of a node's own samples in `channel`.
+    pub(crate) fn own_mean(&self, n: u32, channel: usize) -> Value {
+        let count = self.sample_count(NodeId(n));
+        let mut acc = [0.0f32; 4];
+        for i in 0..count {
+            let r = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
+            let v = self.sample_value(n, r, channel);
+            for k in 0..4 {
+                acc[k] += v[k];
+            }
+        }
+        acc.map(|x| x / count as f32)
+    }
+
+    /// The filtered value `n` should hold, from its children's stored filtered samples.
+    pub(crate) fn compute_filtered(&self, n: u32, channel: usize) -> Value {
+        let node = self.nodes[n as usize];
+        if node.exists == 0 {
+            return self.own_mean(n, channel);
+        }
+        let ch = &self.channels[channel];
+        let b = ch.desc.ty.bytes();
+        let mut acc = [0.0f64; 4];
+        let mut wsum = 0.0f64;
+        let mut missing_area = 0.0f64;
+        let mut missing_count = 0usize;
+        let mut present = 0usize;
+        for o in 0..8 {
+            if node.potential & (1 << o) == 0 {
+                continue;
+            }
+            let s = node.slot_of(o) as usize;
+            let a = self.areas[s] as f64;
+            if node.exists & (1 << o) != 0 {
+                let v = ch.desc.ty.decode(&ch.filtered[s * b..s * b + b]);
+                for k in 0..4 {
+                    acc[k] += a * v[k] as f64;
+                }
+                wsum += a;
+                present += 1;
+            } else {
+                missing_area += a;
+                missing_count += 1;
+            }
+        }
+        if missing_count > 0 {
+            let v = self.own_mean(n, channel);
+            for k in 0..4 {
+                acc[k] += missing_area * v[k] as f64;
+            }
+            wsum += missing_area;
+        }
+        if wsum <= 0.0 {
+            // Degenerate (zero-area) cells: weigh children equally.
+            let mut acc = [0.0f32; 4];
+            let total = present + missing_count;
+            for o in 0..8 {
+                if node.potential & (1 << o) == 0 {
+                    continue;
+                }
+                let s = node.slot_of(o) as usize;
+                let v = if node.exists & (1 << o) != 0 { ch.desc.ty.decode(&ch.filtered[s * b..s * b + b]) } else { self.own_mean(n, channel) };
+                for k in 0..4 {
+                    acc[k] += v[k] / total as f32;
+                }
+            }
+            return acc;
+        }
+        acc.map(|x| (x / wsum) as f32)
+    }
+
+    /// The stored filtered sample of `node` (valid after [`Octex::update_filtered`]).
+    pub fn filtered_value(&self, node: NodeId, channel: usize) -> Value {
+        let ch = &self.channels[channel];
+        let b = ch.desc.ty.bytes();
+        ch.desc.ty.decode(&ch.filtered[node.0 as usize * b..node.0 as usize * b + b])
+    }
+
+    /// Filtered lookup for a footprint of model-space width `width` at `p`: the filtered
+    /// samples of the two levels whose cells are nearest that width, blended. Leaves deeper
+    /// than the footprint are never reached; where the tree stops above it, the deepest value
+    /// is used (it is constant below).
+    pub fn get_filtered(&self, p: glam::Vec3, normal: Option<glam::Vec3>, width: f32, channel: usize) -> Value {
+        let lod = if width > 0.0 { (self.root.size / width).log2() } else { f32::INFINITY };
+        let lo = lod.floor().max(0.0);
+        let t = if lod.is_finite() { (lod - lo).clamp(0.0, 1.0) } else { 0.0 };
+        let d0 = if lod.is_finite() { lo as u32 } else { u32::MAX };
+        let mut cell = self.root.cell();
+        let mut n = 0u32;
+        let mut depth = 0u32;
+        if !cell.contains(p) {
+            return self.filtered_value(NodeId(0), channel);
+        }
+        // Value at depth d0 and d0 + 1.
+        let mut v0: Option<Value> = None;
+        loop {
+            let node = self.nodes[n as usize];
+            let here_leaf = node.exists == 0;
+            if depth == d0 {
+                v0 = Some(if here_leaf { self.node_value(NodeId(n), normal, channel) } else { self.filtered_value(NodeId(n), channel) });
+            }
+            if depth == d0.saturating_add(1) || here_leaf {
+                let v1 = if here_leaf { self.node_value(NodeId(n), normal, channel) } else { self.filtered_value(NodeId(n), channel) };
+                let a = v0.unwrap_or(v1);
+                return std::array::from_fn(|k| a[k] + (v1[k] - a[k]) * t);
+            }
+            let c = cell.center();
+            let o = (p.x >= c.x) as usize | ((p.y >= c.y) as usize) << 1 | ((p.z >= c.z) as usize) << 2;
+            if node.exists & (1 << o) == 0 {
+                // Missing child: the parent's own sample stands for it at every depth below.
+                let v1 = self.node_value(NodeId(n), normal, channel);
+                let a = v0.unwrap_or(v1);
+                return std::array::from_fn(|k| a[k] + (v1[k] - a[k]) * t);
+            }
+            cell = cell.octant(o);
+            n = node.slot_of(o);
+            depth += 1;
+        }
+    }
+}

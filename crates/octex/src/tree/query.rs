@@ -1,0 +1,127 @@
+//! Point lookups on the editable tree.
+
+use glam::Vec3;
+
+use super::{flag, normal, NodeId, Octex, Value};
+use crate::geom::Aabb;
+
+/// Which of a node's samples a lookup picked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SampleRef {
+    /// The node's primary sample.
+    Primary,
+    /// The i-th normal-tagged extra sample.
+    Extra(usize),
+}
+
+impl Octex {
+    /// The deepest node whose cell holds `p`, with its cell and depth. Points outside the root
+    /// cube give the root.
+    #[inline]
+    pub fn probe_leaf(&self, p: Vec3) -> (NodeId, Aabb, u8) {
+        let mut cell = self.root.cell();
+        let mut n = 0u32;
+        if !cell.contains(p) {
+            return (NodeId(0), cell, 0);
+        }
+        loop {
+            let node = &self.nodes[n as usize];
+            if node.exists == 0 {
+                return (NodeId(n), cell, node.depth);
+            }
+            let c = cell.center();
+            let o = (p.x >= c.x) as usize | ((p.y >= c.y) as usize) << 1 | ((p.z >= c.z) as usize) << 2;
+            if node.exists & (1 << o) == 0 {
+                return (NodeId(n), cell, node.depth);
+            }
+            cell = cell.octant(o);
+            n = node.slot_of(o);
+        }
+    }
+
+    /// Point lookup: the value the octex holds at `p` for `channel`, picking the sample that
+    /// faces `normal` when the node has several.
+    pub fn get_value(&self, p: Vec3, normal: Option<Vec3>, channel: usize) -> Value {
+        let (n, _, _) = self.probe_leaf(p);
+        self.node_value(n, normal, channel)
+    }
+
+    /// What `node` stands for in `channel` (a leaf's colour, or a parent's colour for its
+    /// missing children), picking by normal.
+    pub fn node_value(&self, node: NodeId, normal: Option<Vec3>, channel: usize) -> Value {
+        let r = self.pick_sample(node.0, normal);
+        self.sample_value(node.0, r, channel)
+    }
+
+    /// Number of samples (primary plus extras) the node holds.
+    pub fn sample_count(&self, node: NodeId) -> usize {
+        1 + self.extras.get(&node.0).map_or(0, |e| e.len())
+    }
+
+    /// The samples of a node as (normal, value of `channel`) pairs, primary first.
+    pub fn node_samples(&self, node: NodeId, channel: usize) -> Vec<(Option<Vec3>, Value)> {
+        let mut v = vec![(normal::decode(self.normals[node.0 as usize]), self.sample_value(node.0, SampleRef::Primary, channel))];
+        if let Some(ex) = self.extras.get(&node.0) {
+            for (i, e) in ex.iter().enumerate() {
+                v.push((normal::decode(e.normal), self.sample_value(node.0, SampleRef::Extra(i), channel)));
+            }
+        }
+        v
+    }
+
+    pub(crate) fn sample_value(&self, n: u32, r: SampleRef, channel: usize) -> Value {
+        let ch = &self.channels[channel];
+        let b = ch.desc.ty.bytes();
+        match r {
+            SampleRef::Primary => ch.desc.ty.decode(&ch.values[n as usize * b..n as usize * b + b]),
+            SampleRef::Extra(i) => {
+                let e = &self.extras[&n][i];
+                ch.desc.ty.decode(&e.data[self.extra_range(channel)])
+            }
+        }
+    }
+
+    pub(crate) fn sample_normal(&self, n: u32, r: SampleRef) -> u8 {
+        match r {
+            SampleRef::Primary => self.normals[n as usize],
+            SampleRef::Extra(i) => self.extras[&n][i].normal,
+        }
+    }
+
+    /// Picks a node's sample for a lookup facing `normal`: the closest tagged sample within
+    /// the threshold; else an untagged sample; else the closest tagged one. Without a normal:
+    /// an untagged sample if any, else the primary.
+    pub(crate) fn pick_sample(&self, n: u32, normal_dir: Option<Vec3>) -> SampleRef {
+        if self.nodes[n as usize].flags & flag::EXTRAS == 0 {
+            return SampleRef::Primary;
+        }
+        let Some(ex) = self.extras.get(&n) else { return SampleRef::Primary };
+        let cands = std::iter::once((SampleRef::Primary, self.normals[n as usize]))
+            .chain(ex.iter().enumerate().map(|(i, e)| (SampleRef::Extra(i), e.normal)));
+        let Some(dir) = normal_dir.and_then(|d| d.try_normalize()) else {
+            return cands.clone().find(|(_, c)| *c == normal::UNTAGGED).map_or(SampleRef::Primary, |(r, _)| r);
+        };
+        let cos_t = self.normal_threshold_deg.to_radians().cos();
+        let mut best: Option<(SampleRef, f32)> = None;
+        let mut untagged = None;
+        for (r, code) in cands {
+            match normal::decode(code) {
+                None => {
+                    untagged.get_or_insert(r);
+                }
+                Some(nd) => {
+                    let d = nd.dot(dir);
+                    if best.is_none_or(|(_, bd)| d > bd) {
+                        best = Some((r, d));
+                    }
+                }
+            }
+        }
+        match (best, untagged) {
+            (Some((r, d)), _) if d >= cos_t => r,
+            (_, Some(u)) => u,
+            (Some((r, _)), None) => r,
+            (None, None) => SampleRef::Primary,
+        }
+    }
+}

@@ -1,0 +1,252 @@
+//! Unit tests of the editable tree on small hand-made surfaces.
+
+use glam::{Vec2, Vec3};
+
+use super::*;
+use crate::mesh::Mesh;
+use crate::surface::Surface;
+
+/// The unit square at z = 0 (two triangles), the paper's section 7 example.
+pub(crate) fn square() -> Mesh {
+    let mut m = Mesh {
+        name: "square".into(),
+        positions: vec![Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
+        uvs: Some(vec![Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.0), Vec2::new(0.0, 1.0)]),
+        triangles: vec![[0, 1, 2], [0, 2, 3]],
+        ..Default::default()
+    };
+    m.compute_normals();
+    m
+}
+
+/// Two parallel squares facing away from each other, 0.001 apart: a thin plate.
+pub(crate) fn thin_plate() -> Mesh {
+    let mut m = square();
+    let h = 0.001;
+    for p in &mut m.positions {
+        p.z = h;
+    }
+    let base = m.positions.len() as u32;
+    m.positions.extend([Vec3::new(0.0, 0.0, -h), Vec3::new(1.0, 0.0, -h), Vec3::new(1.0, 1.0, -h), Vec3::new(0.0, 1.0, -h)]);
+    m.uvs = None;
+    m.triangles.extend([[base, base + 2, base + 1], [base, base + 3, base + 2]]);
+    m.compute_normals();
+    m
+}
+
+fn red() -> Value {
+    [1.0, 0.0, 0.0, 1.0]
+}
+
+/// Splits every node containing `p` down to `depth`.
+fn refine_at(t: &mut Octex, s: &Surface, p: Vec3, depth: u8) -> NodeId {
+    loop {
+        let (n, cell, d) = t.probe_leaf(p);
+        if d >= depth {
+            return n;
+        }
+        assert!(t.touch_children(n, &cell, s).unwrap());
+        if t.probe_leaf(p).0 == n {
+            return n; // p is not on the surface of any child
+        }
+    }
+}
+
+#[test]
+fn square_has_four_potential_children_per_parent() {
+    let m = square();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    // Refine uniformly to depth 5.
+    for _ in 0..5 {
+        let leaves: Vec<NodeId> = leaves_of(&t);
+        for n in leaves {
+            let cell = t.cell_of(n);
+            t.touch_children(n, &cell, &s).unwrap();
+        }
+    }
+    t.update_filtered();
+    t.validate_geometry(&s).unwrap();
+    let st = t.stats();
+    assert!(st.avg_potential_per_parent < 4.5 && st.avg_potential_per_parent > 3.0, "{st:?}");
+}
+
+pub(crate) fn leaves_of(t: &Octex) -> Vec<NodeId> {
+    let mut out = Vec::new();
+    let mut stack = vec![Octex::ROOT];
+    while let Some(n) = stack.pop() {
+        if t.is_leaf(n) {
+            out.push(n);
+        } else {
+            stack.extend(t.children(n).map(|(_, c)| c));
+        }
+    }
+    out
+}
+
+#[test]
+fn children_inherit_and_lookups_find_the_deepest_node() {
+    let m = square();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3]), ChannelDesc::scalar("bump", 0.25)]).unwrap();
+    let p = Vec3::new(0.3, 0.6, 0.0);
+    let leaf = refine_at(&mut t, &s, p, 6);
+    assert_eq!(t.depth(leaf), 6);
+    assert_eq!(t.node_value(leaf, None, 1)[0], 0.25, "inherited the scalar");
+    t.set_node_value(leaf, 0, red());
+    assert_eq!(t.get_value(p, None, 0), red());
+    assert_eq!(t.get_value(Vec3::new(0.9, 0.1, 0.0), None, 0), [1.0; 4], "elsewhere still white");
+    assert_eq!(t.get_value(p, None, 1)[0], 0.25, "other channel untouched");
+    t.update_filtered();
+    t.validate_geometry(&s).unwrap();
+    // The root's filtered scalar is the area-weighted mean: the leaf's area at 1.0, the
+    // rest at the base 0.25.
+    t.set_node_value(leaf, 1, [1.0, 0.0, 0.0, 0.0]);
+    t.update_filtered();
+    let share = t.node_area(leaf) / t.node_area(Octex::ROOT);
+    let f = t.filtered_value(Octex::ROOT, 1)[0];
+    assert!((f - (0.25 + 0.75 * share)).abs() < 1e-5, "{f} vs share {share}");
+}
+
+#[test]
+fn filtered_samples_weigh_children_by_area() {
+    let m = square();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(&s, vec![ChannelDesc::scalar("v", 0.0)]).unwrap();
+    let root_cell = t.root_cell();
+    t.touch_children(Octex::ROOT, &root_cell, &s).unwrap();
+    let kids: Vec<(usize, NodeId)> = t.children(Octex::ROOT).collect();
+    assert_eq!(kids.len(), 4);
+    // Give each child its own value; the root's filtered value is the area-weighted mean.
+    let mut want = 0.0f64;
+    let mut total = 0.0f64;
+    for (i, &(_, c)) in kids.iter().enumerate() {
+        t.set_node_value(c, 0, [i as f32, 0.0, 0.0, 0.0]);
+        want += t.node_area(c) as f64 * i as f64;
+        total += t.node_area(c) as f64;
+    }
+    t.update_filtered();
+    let got = t.filtered_value(Octex::ROOT, 0)[0] as f64;
+    assert!((got - want / total).abs() < 1e-5, "{got} vs {}", want / total);
+    assert!((total - 1.0).abs() < 1e-4, "children areas sum to the square's area");
+    t.validate_geometry(&s).unwrap();
+}
+
+#[test]
+fn prune_removes_children_equal_to_their_parent() {
+    let m = square();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    let p = Vec3::new(0.3, 0.6, 0.0);
+    let leaf = refine_at(&mut t, &s, p, 8);
+    t.set_node_value(leaf, 0, red());
+    t.prune(&|_| 0.0);
+    t.update_filtered();
+    t.validate_geometry(&s).unwrap();
+    // One branch down to the red leaf: one leaf plus eight parents.
+    let st = t.stats();
+    assert_eq!((st.leaves, st.parents), (1, 8), "{st:?}");
+    assert_eq!(t.get_value(p, None, 0), red());
+    // Paint it back: the tree collapses to the root.
+    let (leaf, _, _) = t.probe_leaf(p);
+    t.set_node_value(leaf, 0, [1.0; 4]);
+    t.prune(&|_| 0.0);
+    t.update_filtered();
+    t.validate().unwrap();
+    assert_eq!(t.node_count(), 1);
+}
+
+#[test]
+fn prune_within_epsilon_depends_on_depth() {
+    let m = square();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(&s, vec![ChannelDesc::scalar("v", 0.0)]).unwrap();
+    let p = Vec3::new(0.3, 0.6, 0.0);
+    let leaf = refine_at(&mut t, &s, p, 4);
+    t.set_node_value(leaf, 0, [0.01, 0.0, 0.0, 0.0]);
+    let mut exact = t.clone();
+    let before = exact.node_count();
+    exact.prune(&|_| 0.0);
+    assert_eq!(exact.node_count(), 5, "exact prune keeps the branch to the 0.01 leaf (was {before})");
+    let removed = t.prune(&|d| if d >= 4 { 0.05 } else { 0.0 });
+    assert!(removed > 0);
+    t.update_filtered();
+    t.validate().unwrap();
+    assert_eq!(t.node_count(), 1, "the near-equal leaf and its empty ancestors went");
+}
+
+#[test]
+fn limits_and_frozen_mode_stop_growth() {
+    let m = square();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    t.set_limits(Limits { frozen: true, ..Limits::default() });
+    let cell = t.root_cell();
+    assert!(!t.touch_children(Octex::ROOT, &cell, &s).unwrap());
+    assert_eq!(t.node_count(), 1);
+    t.set_limits(Limits { max_nodes: 3, ..Limits::default() });
+    assert!(!t.touch_children(Octex::ROOT, &cell, &s).unwrap(), "four children would exceed three nodes");
+    t.set_limits(Limits { max_depth: 1, ..Limits::default() });
+    assert!(t.touch_children(Octex::ROOT, &cell, &s).unwrap());
+    let (c, cc, _) = t.probe_leaf(Vec3::new(0.3, 0.3, 0.0));
+    assert!(!t.touch_children(c, &cc, &s).unwrap(), "depth limit");
+    t.validate_geometry(&s).unwrap();
+}
+
+#[test]
+fn thin_plate_keeps_both_sides_apart() {
+    let m = thin_plate();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    // A cell at depth 6 (edge ~1/60) holds both faces 0.002 apart.
+    let p = Vec3::new(0.3, 0.6, 0.0);
+    let leaf = refine_at(&mut t, &s, Vec3::new(0.3, 0.6, 0.001), 6);
+    assert!(t.is_mixed(leaf));
+    t.composite(leaf, Some(Vec3::Z), 0, |_| red());
+    t.composite(leaf, Some(-Vec3::Z), 0, |_| [0.0, 0.0, 1.0, 1.0]);
+    assert_eq!(t.get_value(p, Some(Vec3::Z), 0), red(), "top stays red");
+    assert_eq!(t.get_value(p, Some(-Vec3::Z), 0), [0.0, 0.0, 1.0, 1.0], "bottom blue");
+    // Repeated paint from near the same direction merges instead of adding samples.
+    t.composite(leaf, Some(Vec3::new(0.1, 0.0, 1.0)), 0, |_| red());
+    assert_eq!(t.sample_count(leaf), 3, "untagged base, top, bottom");
+    t.update_filtered();
+    t.validate_geometry(&s).unwrap();
+    let packed = t.pack();
+    assert_eq!(packed.lookup(p, Some(Vec3::Z), 0), red());
+    assert_eq!(packed.lookup(p, Some(-Vec3::Z), 0), [0.0, 0.0, 1.0, 1.0]);
+}
+
+#[test]
+fn packed_lookups_match_the_editable_tree() {
+    let m = square();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3]), ChannelDesc::scalar("bump", 0.0)]).unwrap();
+    let mut x = 0.05f32;
+    for i in 0..40 {
+        let p = Vec3::new(x, (x * 7.3).fract(), 0.0);
+        let leaf = refine_at(&mut t, &s, p, 3 + (i % 6) as u8);
+        t.set_node_value(leaf, 0, [x, 1.0 - x, 0.5, 1.0]);
+        t.set_node_value(leaf, 1, [x * 3.0, 0.0, 0.0, 0.0]);
+        x = (x + 0.137).fract();
+    }
+    t.update_filtered();
+    t.validate_geometry(&s).unwrap();
+    let packed = t.pack();
+    assert_eq!(packed.node_count(), t.node_count());
+    let mut acc = packed.accessor();
+    for i in 0..2000 {
+        let p = Vec3::new((i as f32 * 0.618).fract(), (i as f32 * 0.377).fract(), 0.0);
+        for w in [0.0, 0.001, 0.01, 0.05, 0.3, 2.0] {
+            for c in 0..2 {
+                let a = t.get_filtered(p, None, w, c);
+                let b = packed.filtered(p, None, w, c);
+                let d = acc.filtered(p, None, w, c);
+                for k in 0..4 {
+                    assert!((a[k] - b[k]).abs() < 1e-6, "p {p} w {w}: {a:?} vs {b:?}");
+                    assert!((d[k] - b[k]).abs() < 1e-6, "accessor p {p} w {w}: {d:?} vs {b:?}");
+                }
+            }
+        }
+        assert_eq!(t.get_value(p, None, 0), packed.lookup(p, None, 0));
+    }
+}
