@@ -23,6 +23,7 @@
 
 pub mod error;
 pub mod geom;
+pub mod io;
 pub mod mesh;
 pub mod packed;
 pub mod surface;

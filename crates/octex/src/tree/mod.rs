@@ -108,6 +108,8 @@ impl RootCube {
 
 pub(crate) const NONE: u32 = u32::MAX;
 
+pub(crate) use flag as flag_bits;
+
 /// The dirty flag, for the packed form.
 pub(crate) const fn flag_dirty() -> u8 {
     flag::DIRTY
@@ -411,6 +413,63 @@ impl Octex {
     pub(crate) fn extra_range(&self, c: usize) -> std::ops::Range<usize> {
         let start: usize = self.channels[..c].iter().map(|ch| ch.desc.ty.bytes()).sum();
         start..start + self.channels[c].desc.ty.bytes()
+    }
+
+    /// True when the node's potential children are known (it has been split once).
+    pub fn is_split(&self, node: NodeId) -> bool {
+        self.nodes[node.0 as usize].flags & flag::SPLIT != 0
+    }
+
+    /// Surface area of each potential child `(octant, area)` of a split node, missing
+    /// children included.
+    pub fn child_areas(&self, node: NodeId) -> impl Iterator<Item = (usize, f32)> + '_ {
+        let n = self.nodes[node.0 as usize];
+        (0..8).filter(move |o| n.potential & (1 << o) != 0).map(move |o| (o, self.areas[n.slot_of(o) as usize]))
+    }
+
+    /// True when the node's own samples mean something: it is a leaf, or some of its
+    /// potential children are missing (its samples stand for them).
+    pub fn holds_sample(&self, node: NodeId) -> bool {
+        let n = &self.nodes[node.0 as usize];
+        n.exists == 0 || n.exists != n.potential
+    }
+
+    /// Copies the stored bytes of the node's primary sample in `channel` into `out`.
+    pub(crate) fn raw_primary(&self, node: NodeId, channel: usize, out: &mut [u8]) {
+        let ch = &self.channels[channel];
+        let b = ch.desc.ty.bytes();
+        out.copy_from_slice(&ch.values[node.0 as usize * b..node.0 as usize * b + b]);
+    }
+
+    /// The normal code of the node's primary sample.
+    pub(crate) fn primary_normal_code(&self, node: NodeId) -> u8 {
+        self.normals[node.0 as usize]
+    }
+
+    /// The node's extra samples as (normal code, all-channel record).
+    pub(crate) fn raw_extras(&self, node: NodeId) -> Vec<(u8, &[u8])> {
+        self.extras.get(&node.0).map_or(Vec::new(), |e| e.iter().map(|x| (x.normal, x.data.as_slice())).collect())
+    }
+
+    /// Appends one slot (loaders).
+    pub(crate) fn push_slot(&mut self, node: Node, area: f32) {
+        self.nodes.push(node);
+        self.normals.push(normal::UNTAGGED);
+        self.areas.push(area);
+        for ch in &mut self.channels {
+            let b = ch.desc.ty.bytes();
+            ch.values.resize(ch.values.len() + b, 0);
+            ch.filtered.resize(ch.filtered.len() + b, 0);
+        }
+    }
+
+    /// Copies the primary sample (all channels and its normal) from slot `from` to `to`.
+    pub(crate) fn copy_primary(&mut self, from: u32, to: u32) {
+        for ch in &mut self.channels {
+            let b = ch.desc.ty.bytes();
+            ch.values.copy_within(from as usize * b..from as usize * b + b, to as usize * b);
+        }
+        self.normals[to as usize] = self.normals[from as usize];
     }
 
     /// Bytes in one all-channel record.

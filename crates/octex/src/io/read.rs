@@ -1,0 +1,351 @@
+//! Reading `.otx` bytes, distrusting every one of them.
+
+use std::collections::HashMap;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+
+use super::{tag, MAGIC, MAX_SECTION_BYTES, VERSION};
+use crate::error::{Error, Result};
+use crate::mesh::Mesh;
+use crate::tree::{flag_bits as flag, normal, ChannelDesc, ChannelType, Extra, Limits, Node, Octex, RootCube, NONE};
+
+/// Loads an `.otx` file.
+///
+/// # Errors
+/// [`Error::Io`] if it cannot be read, [`Error::Format`] (with the byte offset) if it is not
+/// a valid `.otx`: wrong magic, newer version, checksum mismatch, truncation, inconsistent
+/// counts.
+pub fn load(path: &Path) -> Result<Octex> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    from_bytes(&bytes, path)
+}
+
+/// Loads an `.otx` file made for `mesh`.
+///
+/// # Errors
+/// As [`load`], and [`Error::MeshMismatch`] when the file was made for another mesh, unless
+/// `force` is set (then the octex is rebound to this mesh).
+pub fn load_for(path: &Path, mesh: &Mesh, force: bool) -> Result<Octex> {
+    let mut t = load(path)?;
+    let found = mesh.fingerprint();
+    if t.mesh_fingerprint() != found {
+        if !force {
+            return Err(Error::MeshMismatch { expected: t.mesh_fingerprint(), found });
+        }
+        t.set_mesh_fingerprint(found);
+    }
+    Ok(t)
+}
+
+struct Cursor<'a> {
+    data: &'a [u8],
+    pos: usize,
+    /// Offset of `data` in the file, for messages.
+    base: u64,
+    path: &'a Path,
+    what: &'static str,
+}
+
+impl<'a> Cursor<'a> {
+    fn err(&self, reason: impl Into<String>) -> Error {
+        Error::format(self.path, self.base + self.pos as u64, format!("{}: {}", self.what, reason.into()))
+    }
+    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
+        if self.data.len() - self.pos < n {
+            return Err(self.err("unexpected end of data"));
+        }
+        let s = &self.data[self.pos..self.pos + n];
+        self.pos += n;
+        Ok(s)
+    }
+    fn u8(&mut self) -> Result<u8> {
+        Ok(self.take(1)?[0])
+    }
+    fn u16(&mut self) -> Result<u16> {
+        Ok(u16::from_le_bytes(self.take(2)?.try_into().expect("2 bytes")))
+    }
+    fn u32(&mut self) -> Result<u32> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+    }
+    fn u64(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+    }
+    fn f32(&mut self) -> Result<f32> {
+        Ok(f32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+    }
+    fn finite(&mut self, what: &str) -> Result<f32> {
+        let v = self.f32()?;
+        if !v.is_finite() {
+            return Err(self.err(format!("{what} is not a finite number")));
+        }
+        Ok(v)
+    }
+    fn done(&self) -> Result<()> {
+        if self.pos != self.data.len() {
+            return Err(self.err(format!("{} unexpected bytes at the end", self.data.len() - self.pos)));
+        }
+        Ok(())
+    }
+}
+
+/// Parses `.otx` bytes; `path` is only used in messages.
+///
+/// # Errors
+/// See [`load`].
+pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
+    let fe = |off: usize, r: String| Error::format(path, off as u64, r);
+    if bytes.len() < 24 {
+        return Err(fe(0, format!("too short to be an .otx file ({} bytes)", bytes.len())));
+    }
+    if bytes[..8] != MAGIC {
+        return Err(fe(0, "not an .otx file (bad magic number)".into()));
+    }
+    let crc = u32::from_le_bytes(bytes[20..24].try_into().expect("4 bytes"));
+    if crc32fast::hash(&bytes[..20]) != crc {
+        return Err(fe(20, "header checksum mismatch (the file is corrupt)".into()));
+    }
+    let version = u32::from_le_bytes(bytes[8..12].try_into().expect("4 bytes"));
+    if version == 0 || version > VERSION {
+        return Err(fe(8, format!("format version {version} is not supported (this build reads up to {VERSION})")));
+    }
+    let count = u32::from_le_bytes(bytes[16..20].try_into().expect("4 bytes"));
+    if count > 64 {
+        return Err(fe(16, format!("{count} sections is implausible")));
+    }
+    let mut pos = 24usize;
+    let mut sections: HashMap<[u8; 4], (usize, Vec<u8>)> = HashMap::new();
+    for _ in 0..count {
+        if bytes.len() - pos < 32 {
+            return Err(fe(pos, "truncated section header".into()));
+        }
+        let h = &bytes[pos..pos + 32];
+        let hc = u32::from_le_bytes(h[28..32].try_into().expect("4 bytes"));
+        if crc32fast::hash(&h[..28]) != hc {
+            return Err(fe(pos, "section header checksum mismatch (the file is corrupt)".into()));
+        }
+        let t: [u8; 4] = h[..4].try_into().expect("4 bytes");
+        let codec = h[4];
+        let raw_len = u64::from_le_bytes(h[8..16].try_into().expect("8 bytes"));
+        let stored_len = u64::from_le_bytes(h[16..24].try_into().expect("8 bytes"));
+        let dc = u32::from_le_bytes(h[24..28].try_into().expect("4 bytes"));
+        let body = pos + 32;
+        if stored_len > (bytes.len() - body) as u64 {
+            return Err(fe(body, format!("section {} claims {stored_len} bytes but the file ends sooner (truncated)", tag_name(&t))));
+        }
+        if raw_len > MAX_SECTION_BYTES {
+            return Err(fe(pos + 8, format!("section {} claims {raw_len} bytes uncompressed, over the limit", tag_name(&t))));
+        }
+        let stored = &bytes[body..body + stored_len as usize];
+        if crc32fast::hash(stored) != dc {
+            return Err(fe(body, format!("section {} checksum mismatch (the file is corrupt)", tag_name(&t))));
+        }
+        let raw = match codec {
+            0 => stored.to_vec(),
+            1 => {
+                // Stream so memory grows only with what really decompresses.
+                let mut out = Vec::new();
+                let dec = zstd::stream::read::Decoder::with_buffer(stored).map_err(|e| fe(body, format!("section {}: {e}", tag_name(&t))))?;
+                dec.take(raw_len + 1).read_to_end(&mut out).map_err(|e| fe(body, format!("section {}: bad compressed data: {e}", tag_name(&t))))?;
+                out
+            }
+            c => return Err(fe(pos + 4, format!("section {}: unknown codec {c}", tag_name(&t)))),
+        };
+        if raw.len() as u64 != raw_len {
+            return Err(fe(body, format!("section {}: {} bytes after decompression, header says {raw_len}", tag_name(&t), raw.len())));
+        }
+        if sections.insert(t, (body, raw)).is_some() {
+            return Err(fe(pos, format!("section {} appears twice", tag_name(&t))));
+        }
+        pos = body + stored_len as usize;
+    }
+    if pos != bytes.len() {
+        return Err(fe(pos, format!("{} unexpected bytes after the last section", bytes.len() - pos)));
+    }
+    let get = |t: [u8; 4], what: &'static str| -> Result<Cursor<'_>> {
+        let (off, raw) = sections.get(&t).ok_or_else(|| fe(pos, format!("missing section {}", tag_name(&t))))?;
+        Ok(Cursor { data: raw, pos: 0, base: *off as u64, path, what })
+    };
+
+    // META
+    let mut m = get(tag::META, "META")?;
+    let origin = Vec3::new(m.finite("root origin")?, m.finite("root origin")?, m.finite("root origin")?);
+    let size = m.finite("root size")?;
+    if size <= 0.0 {
+        return Err(m.err("root size must be positive"));
+    }
+    let fingerprint = m.u64()?;
+    let threshold = m.finite("normal threshold")?;
+    let node_count = m.u64()?;
+    let max_depth = m.u8()?;
+    let frozen = m.u8()? != 0;
+    let max_nodes = m.u64()?;
+    let root_area = m.finite("root area")?;
+    m.done()?;
+    if node_count == 0 {
+        return Err(m.err("the tree has no nodes"));
+    }
+
+    // CHAN
+    let mut c = get(tag::CHAN, "CHAN")?;
+    let nch = c.u16()? as usize;
+    let mut channels = Vec::new();
+    for _ in 0..nch {
+        let len = c.u8()? as usize;
+        let name = std::str::from_utf8(c.take(len)?).map_err(|_| c.err("channel name is not UTF-8"))?.to_string();
+        let code = c.u8()?;
+        let ty = ChannelType::from_code(code).ok_or_else(|| c.err(format!("unknown channel type code {code}")))?;
+        let default = [c.finite("default")?, c.finite("default")?, c.finite("default")?, c.finite("default")?];
+        channels.push(ChannelDesc { name, ty, default });
+    }
+    c.done()?;
+
+    // TREE
+    let mut tr = get(tag::TREE, "TREE")?;
+    if tr.data.len() as u64 != node_count * 3 {
+        return Err(tr.err(format!("{} bytes for {node_count} nodes (expected 3 per node)", tr.data.len())));
+    }
+    let n = node_count as usize;
+    let mut t = Octex::with_root(RootCube { origin, size }, root_area, fingerprint, channels)
+        .map_err(|e| Error::format(path, 0, format!("CHAN: {e}")))?;
+    t.set_limits(Limits { max_depth, max_nodes: max_nodes.min(usize::MAX as u64) as usize, frozen });
+    t.set_normal_threshold_deg(threshold);
+
+    let mut area = get(tag::AREA, "AREA")?;
+    // Slot of each node in file (breadth-first) order.
+    let mut slot_of: Vec<u32> = Vec::with_capacity(n);
+    slot_of.push(0);
+    let mut next_file_index = 1usize;
+    let mut holders: Vec<u32> = Vec::with_capacity(n);
+    for i in 0..n {
+        let pot = tr.u8()?;
+        let exists = tr.u8()?;
+        let fl = tr.u8()?;
+        if exists & !pot != 0 {
+            return Err(tr.err(format!("node {i}: children outside its potential mask")));
+        }
+        if fl & !3 != 0 || (fl & 1 == 0 && pot != 0) {
+            return Err(tr.err(format!("node {i}: bad flags {fl:#x}")));
+        }
+        let s = slot_of[i];
+        let depth = t.nodes[s as usize].depth;
+        if exists != 0 && depth >= crate::tree::MAX_DEPTH {
+            return Err(tr.err(format!("node {i}: children below the deepest level")));
+        }
+        if fl & 2 != 0 {
+            t.nodes[s as usize].flags |= flag::MIXED;
+        } else {
+            t.nodes[s as usize].flags &= !flag::MIXED;
+        }
+        if fl & 1 != 0 {
+            let size_b = pot.count_ones() as usize;
+            let first = t.nodes.len() as u32;
+            let parent_area = t.areas[s as usize];
+            for o in 0..8 {
+                if pot & (1 << o) == 0 {
+                    continue;
+                }
+                let q = area.u16()? as f32 / 65535.0;
+                t.push_slot(Node { first_child: NONE, parent: s, potential: 0, exists: 0, depth: depth + 1, flags: flag::FREE }, q * parent_area);
+                if exists & (1 << o) != 0 {
+                    let cs = first + (pot & ((1u8 << o) - 1)).count_ones();
+                    t.nodes[cs as usize].flags &= !flag::FREE;
+                    slot_of.push(cs);
+                    next_file_index += 1;
+                    if next_file_index > n {
+                        return Err(tr.err(format!("node {i}: more children than the {n} nodes declared")));
+                    }
+                }
+            }
+            let _ = size_b;
+            let node = &mut t.nodes[s as usize];
+            node.first_child = first;
+            node.potential = pot;
+            node.exists = exists;
+            node.flags |= flag::SPLIT;
+        }
+        if exists == 0 || exists != pot {
+            holders.push(s);
+        }
+        if slot_of.len() <= i + 1 && i + 1 < n {
+            return Err(tr.err(format!("node {}: not reachable from the root (the tree is disconnected)", i + 1)));
+        }
+    }
+    if next_file_index != n {
+        return Err(tr.err(format!("the tree reaches {next_file_index} nodes but {n} are declared")));
+    }
+    tr.done()?;
+    area.done()?;
+    t.live = n;
+
+    // SMPL
+    let mut sm = get(tag::SMPL, "SMPL")?;
+    let rec: usize = t.record_bytes();
+    if sm.data.len() != holders.len() * (rec + 1) {
+        return Err(sm.err(format!("{} bytes for {} samples (expected {})", sm.data.len(), holders.len(), holders.len() * (rec + 1))));
+    }
+    for ch in 0..t.channels.len() {
+        let b = t.channels[ch].desc.ty.bytes();
+        let src = sm.take(holders.len() * b)?;
+        for (k, &s) in holders.iter().enumerate() {
+            t.channels[ch].values[s as usize * b..s as usize * b + b].copy_from_slice(&src[k * b..k * b + b]);
+        }
+    }
+    let codes = sm.take(holders.len())?;
+    for (k, &s) in holders.iter().enumerate() {
+        t.normals[s as usize] = codes[k];
+    }
+    // Parents with all children present hold no sample: give them their first child's, so
+    // that the in-memory tree has no uninitialized values.
+    // (Breadth-first slots: parents come before children, so walk in reverse.)
+    for &s in slot_of.iter().rev() {
+        let node = t.nodes[s as usize];
+        if node.exists != 0 && node.exists == node.potential {
+            let c = node.slot_of(node.exists.trailing_zeros() as usize);
+            t.copy_primary(c, s);
+        }
+    }
+    sm.done()?;
+
+    // TAGS
+    let mut tg = get(tag::TAGS, "TAGS")?;
+    let tagged = tg.u32()? as usize;
+    if tagged > n {
+        return Err(tg.err(format!("{tagged} tagged nodes but only {n} nodes")));
+    }
+    for _ in 0..tagged {
+        let idx = tg.u32()? as usize;
+        if idx >= n {
+            return Err(tg.err(format!("tagged node {idx} does not exist")));
+        }
+        let count = tg.u8()? as usize;
+        if count == 0 || count >= crate::tree::MAX_SAMPLES_PER_NODE {
+            return Err(tg.err(format!("node {idx}: {count} extra samples")));
+        }
+        let s = slot_of[idx];
+        let mut list = Vec::with_capacity(count);
+        for _ in 0..count {
+            let code = tg.u8()?;
+            let data = tg.take(rec)?.to_vec();
+            list.push(Extra { normal: code, data });
+        }
+        if t.extras.insert(s, list).is_some() {
+            return Err(tg.err(format!("node {idx} is tagged twice")));
+        }
+        t.nodes[s as usize].flags |= flag::EXTRAS;
+    }
+    tg.done()?;
+    let _ = normal::UNTAGGED;
+    t.rebuild_filtered();
+    Ok(t)
+}
+
+fn tag_name(t: &[u8; 4]) -> String {
+    String::from_utf8_lossy(t).into_owned()
+}
+
+#[allow(dead_code)]
+fn _path(p: &Path) -> PathBuf {
+    p.to_path_buf()
+}

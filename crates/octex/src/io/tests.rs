@@ -1,0 +1,168 @@
+use glam::Vec3;
+use std::path::Path;
+
+use super::*;
+use crate::surface::Surface;
+use crate::tree::tests::{leaves_of, square, thin_plate};
+use crate::tree::{ChannelDesc, ChannelType, NodeId, Octex};
+
+fn painted() -> Octex {
+    let m = thin_plate();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(
+        &s,
+        vec![
+            ChannelDesc::color("diffuse", [1.0; 3]),
+            ChannelDesc::scalar("bump", 0.0),
+            ChannelDesc { name: "spec".into(), ty: ChannelType::Rgba16f, default: [0.5, 0.5, 0.5, 1.0] },
+        ],
+    )
+    .unwrap();
+    for round in 0..4 {
+        for n in leaves_of(&t) {
+            let cell = t.cell_of(n);
+            t.touch_children(n, &cell, &s).unwrap();
+        }
+        for (i, n) in leaves_of(&t).into_iter().enumerate() {
+            if i % 3 == round % 3 {
+                t.composite(n, Some(Vec3::Z), 0, |_| [0.1 * round as f32, 0.5, 0.9, 1.0]);
+                t.composite(n, Some(-Vec3::Z), 2, |_| [0.25, 0.0, 1.0, 0.5]);
+                t.set_node_value(n, 1, [i as f32 * 0.01, 0.0, 0.0, 0.0]);
+            }
+        }
+    }
+    t.prune(&|_| 0.0);
+    t.update_filtered();
+    t.validate_geometry(&s).unwrap();
+    t
+}
+
+#[test]
+fn save_load_round_trip_gives_identical_lookups() {
+    let t = painted();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("a.otx");
+    save(&t, &path).unwrap();
+    let u = load(&path).unwrap();
+    u.validate().unwrap();
+    assert_eq!(u.node_count(), t.node_count());
+    assert_eq!(u.stats().leaves, t.stats().leaves);
+    assert_eq!(to_bytes(&u), to_bytes(&t), "canonical bytes survive a round trip");
+    for i in 0..3000 {
+        let p = Vec3::new((i as f32 * 0.618).fract(), (i as f32 * 0.377).fract(), if i % 2 == 0 { 0.001 } else { -0.001 });
+        for nrm in [None, Some(Vec3::Z), Some(-Vec3::Z)] {
+            for c in 0..3 {
+                assert_eq!(t.get_value(p, nrm, c), u.get_value(p, nrm, c));
+                for w in [0.0, 0.02, 0.2] {
+                    let a = t.get_filtered(p, nrm, w, c);
+                    let b = u.get_filtered(p, nrm, w, c);
+                    for k in 0..4 {
+                        assert!((a[k] - b[k]).abs() <= 1.0 / 255.0 + 1e-6, "{a:?} {b:?}");
+                    }
+                }
+            }
+        }
+    }
+    // No temporary file is left behind.
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+}
+
+#[test]
+fn every_corrupted_byte_is_detected() {
+    let t = painted();
+    let bytes = to_bytes(&t);
+    let p = Path::new("x.otx");
+    for i in 0..bytes.len() {
+        let mut b = bytes.clone();
+        b[i] ^= 0x41;
+        let e = from_bytes(&b, p).expect_err(&format!("flipped byte {i} was not detected"));
+        assert!(e.to_string().starts_with("x.otx"), "{e}");
+    }
+}
+
+#[test]
+fn every_truncation_is_detected() {
+    let t = painted();
+    let bytes = to_bytes(&t);
+    for len in 0..bytes.len() {
+        assert!(from_bytes(&bytes[..len], Path::new("t.otx")).is_err(), "truncated to {len}");
+    }
+    let mut longer = bytes.clone();
+    longer.push(0);
+    assert!(from_bytes(&longer, Path::new("t.otx")).is_err(), "trailing byte");
+}
+
+/// Re-seals a section after editing its raw (uncompressed) bytes, so that the checksums
+/// are right and only the reader's consistency checks stand between it and the data.
+fn reseal(bytes: &[u8], which: [u8; 4], edit: impl Fn(&mut Vec<u8>)) -> Vec<u8> {
+    let mut out = bytes[..24].to_vec();
+    let mut pos = 24;
+    while pos < bytes.len() {
+        let h = &bytes[pos..pos + 32];
+        let stored_len = u64::from_le_bytes(h[16..24].try_into().unwrap()) as usize;
+        let stored = &bytes[pos + 32..pos + 32 + stored_len];
+        let mut raw = zstd::bulk::decompress(stored, 1 << 30).unwrap();
+        if h[..4] == which {
+            edit(&mut raw);
+        }
+        let st = zstd::bulk::compress(&raw, 3).unwrap();
+        let mut nh = h[..8].to_vec();
+        nh.extend_from_slice(&(raw.len() as u64).to_le_bytes());
+        nh.extend_from_slice(&(st.len() as u64).to_le_bytes());
+        nh.extend_from_slice(&crc32fast::hash(&st).to_le_bytes());
+        let c = crc32fast::hash(&nh);
+        nh.extend_from_slice(&c.to_le_bytes());
+        out.extend_from_slice(&nh);
+        out.extend_from_slice(&st);
+        pos += 32 + stored_len;
+    }
+    out
+}
+
+#[test]
+fn hostile_counts_are_rejected_without_allocating() {
+    let t = painted();
+    let bytes = to_bytes(&t);
+    assert!(from_bytes(&reseal(&bytes, tag::META, |_| {}), Path::new("h.otx")).is_ok(), "reseal itself is faithful");
+    // A node count of 2^60.
+    let e = from_bytes(&reseal(&bytes, tag::META, |m| m[28..36].copy_from_slice(&(1u64 << 60).to_le_bytes())), Path::new("h.otx")).unwrap_err();
+    assert!(e.to_string().contains("nodes"), "{e}");
+    // A child mask outside the potential mask.
+    let e = from_bytes(&reseal(&bytes, tag::TREE, |m| m[1] = !m[0]), Path::new("h.otx")).unwrap_err();
+    assert!(e.to_string().contains("potential"), "{e}");
+    // Too many tagged nodes.
+    let e = from_bytes(&reseal(&bytes, tag::TAGS, |m| m[..4].copy_from_slice(&u32::MAX.to_le_bytes())), Path::new("h.otx")).unwrap_err();
+    assert!(e.to_string().contains("tagged"), "{e}");
+    // An unknown channel type.
+    let e = from_bytes(&reseal(&bytes, tag::CHAN, |m| m[2 + 1 + 7] = 99), Path::new("h.otx")).unwrap_err();
+    assert!(e.to_string().contains("type"), "{e}");
+    // A huge claimed uncompressed size.
+    let mut b = bytes.clone();
+    b[24 + 8..24 + 16].copy_from_slice(&(1u64 << 62).to_le_bytes());
+    let c = crc32fast::hash(&b[24..24 + 28]);
+    b[24 + 28..24 + 32].copy_from_slice(&c.to_le_bytes());
+    assert!(from_bytes(&b, Path::new("h.otx")).is_err());
+    // A newer version.
+    let mut b = bytes.clone();
+    b[8..12].copy_from_slice(&99u32.to_le_bytes());
+    let c = crc32fast::hash(&b[..20]);
+    b[20..24].copy_from_slice(&c.to_le_bytes());
+    assert!(from_bytes(&b, Path::new("h.otx")).unwrap_err().to_string().contains("version"));
+}
+
+#[test]
+fn mesh_fingerprint_guards_against_the_wrong_model() {
+    let m = square();
+    let s = Surface::new(&m);
+    let t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("sq.otx");
+    save(&t, &path).unwrap();
+    assert!(load_for(&path, &m, false).is_ok());
+    let other = thin_plate();
+    let e = load_for(&path, &other, false).unwrap_err();
+    assert!(matches!(e, crate::Error::MeshMismatch { .. }), "{e}");
+    let forced = load_for(&path, &other, true).unwrap();
+    assert_eq!(forced.mesh_fingerprint(), other.fingerprint());
+    let _ = NodeId(0);
+}

@@ -1,0 +1,123 @@
+//! Writing `.otx` bytes.
+
+use super::{tag, MAGIC, VERSION, ZSTD_LEVEL};
+use crate::tree::{NodeId, Octex};
+
+/// Section codec byte: 0 stored, 1 zstd.
+const ZSTD: u8 = 1;
+
+/// Serializes `octex` (its filtered samples are recomputed by readers, not stored).
+pub fn to_bytes(octex: &Octex) -> Vec<u8> {
+    // Breadth-first order, the order every per-node section uses.
+    let mut order: Vec<NodeId> = vec![Octex::ROOT];
+    let mut i = 0;
+    while i < order.len() {
+        let n = order[i];
+        order.extend(octex.children(n).map(|(_, c)| c));
+        i += 1;
+    }
+    let root = octex.root_cube();
+    let limits = octex.limits();
+
+    let mut meta = Vec::with_capacity(64);
+    for v in [root.origin.x, root.origin.y, root.origin.z, root.size] {
+        meta.extend_from_slice(&v.to_le_bytes());
+    }
+    meta.extend_from_slice(&octex.mesh_fingerprint().to_le_bytes());
+    meta.extend_from_slice(&octex.normal_threshold_deg().to_le_bytes());
+    meta.extend_from_slice(&(order.len() as u64).to_le_bytes());
+    meta.push(limits.max_depth);
+    meta.push(limits.frozen as u8);
+    meta.extend_from_slice(&(limits.max_nodes as u64).to_le_bytes());
+    meta.extend_from_slice(&octex.node_area(Octex::ROOT).to_le_bytes());
+
+    let mut chan = Vec::new();
+    let channels = octex.channels();
+    chan.extend_from_slice(&(channels.len() as u16).to_le_bytes());
+    for c in &channels {
+        chan.push(c.name.len() as u8);
+        chan.extend_from_slice(c.name.as_bytes());
+        chan.push(c.ty.code());
+        for v in c.default {
+            chan.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+
+    // TREE: potential, exists, flags per node.
+    let mut tree = Vec::with_capacity(order.len() * 3);
+    // AREA: per split node, each potential child's share of the node's area (u16).
+    let mut area = Vec::new();
+    for &n in &order {
+        let pot = octex.potential_mask(n);
+        tree.push(pot);
+        tree.push(octex.child_mask(n));
+        tree.push(octex.is_split(n) as u8 | (octex.is_mixed(n) as u8) << 1);
+        if octex.is_split(n) {
+            let a = octex.node_area(n);
+            for (_, share) in octex.child_areas(n) {
+                let q = if a > 0.0 { (share / a * 65535.0).round().clamp(0.0, 65535.0) as u16 } else { 0 };
+                area.extend_from_slice(&q.to_le_bytes());
+            }
+        }
+    }
+
+    // SMPL: the primary sample of every node that holds one (leaves, and parents with
+    // missing children), channel by channel, then their normal codes.
+    let holders: Vec<NodeId> = order.iter().copied().filter(|&n| octex.holds_sample(n)).collect();
+    let mut smpl = Vec::new();
+    for (c, ch) in channels.iter().enumerate() {
+        let b = ch.ty.bytes();
+        let start = smpl.len();
+        smpl.resize(start + holders.len() * b, 0);
+        for (k, &n) in holders.iter().enumerate() {
+            octex.raw_primary(n, c, &mut smpl[start + k * b..start + k * b + b]);
+        }
+    }
+    for &n in &holders {
+        smpl.push(octex.primary_normal_code(n));
+    }
+
+    // TAGS: extra normal-tagged samples.
+    let mut tags = Vec::new();
+    let mut tagged = 0u32;
+    for (idx, &n) in order.iter().enumerate() {
+        let extras = octex.raw_extras(n);
+        if extras.is_empty() {
+            continue;
+        }
+        tagged += 1;
+        tags.extend_from_slice(&(idx as u32).to_le_bytes());
+        tags.push(extras.len() as u8);
+        for (code, rec) in extras {
+            tags.push(code);
+            tags.extend_from_slice(rec);
+        }
+    }
+    let mut tags_full = tagged.to_le_bytes().to_vec();
+    tags_full.extend_from_slice(&tags);
+
+    let sections: [([u8; 4], Vec<u8>); 6] =
+        [(tag::META, meta), (tag::CHAN, chan), (tag::TREE, tree), (tag::AREA, area), (tag::SMPL, smpl), (tag::TAGS, tags_full)];
+    let mut out = Vec::new();
+    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(&VERSION.to_le_bytes());
+    out.extend_from_slice(&0u32.to_le_bytes()); // flags
+    out.extend_from_slice(&(sections.len() as u32).to_le_bytes());
+    let crc = crc32fast::hash(&out);
+    out.extend_from_slice(&crc.to_le_bytes());
+    for (t, raw) in sections {
+        let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL).expect("zstd compression of an in-memory buffer");
+        let mut h = Vec::with_capacity(32);
+        h.extend_from_slice(&t);
+        h.push(ZSTD);
+        h.extend_from_slice(&[0, 0, 0]);
+        h.extend_from_slice(&(raw.len() as u64).to_le_bytes());
+        h.extend_from_slice(&(stored.len() as u64).to_le_bytes());
+        h.extend_from_slice(&crc32fast::hash(&stored).to_le_bytes());
+        let hc = crc32fast::hash(&h);
+        h.extend_from_slice(&hc.to_le_bytes());
+        out.extend_from_slice(&h);
+        out.extend_from_slice(&stored);
+    }
+    out
+}
