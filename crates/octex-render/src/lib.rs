@@ -25,6 +25,7 @@
 pub mod camera;
 pub mod deform;
 pub mod image;
+pub mod octex_tex;
 pub mod raster;
 pub mod scene;
 pub mod shade;
@@ -34,6 +35,7 @@ pub mod texturing;
 pub use camera::Camera;
 pub use deform::{deform, Axis, DeformKind, Deformer};
 pub use image::Frame;
+pub use octex_tex::{CellView, OctexTexturing};
 pub use raster::{render, RenderOptions, RenderStats};
 pub use scene::RenderMesh;
 pub use shade::{ShadeInputs, SurfaceSample, TextureCursor, Texturing};

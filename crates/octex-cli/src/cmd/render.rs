@@ -1,10 +1,373 @@
-//! `octex render`.
+//! `octex render`: draws a model with its octex, its UV textures (the 2D baseline) or its
+//! material colours, optionally deformed, subdivided and animated.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use octex_render::{
+    deform, render, subdivide, BaseColor, Camera, CellView, Deformer, OctexTexturing, RenderMesh,
+    RenderOptions, RenderStats, Scheme, Texturing, UvTextures,
+};
+
+/// Subdivision scheme names on the command line.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum SchemeArg {
+    /// Catmull-Clark (quads and polygons).
+    Cc,
+    /// Loop (triangles).
+    Loop,
+}
 
 /// Arguments of `octex render`.
-#[derive(clap::Args)]
-pub struct Args {}
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// The model: `builtin:NAME` or a mesh file (obj, ply, stl, off, gltf, glb).
+    pub model: String,
+    /// The image to write: `.png` (8-bit sRGB) or `.exr` (linear float). With `--frames`,
+    /// a run of `#` (or `{frame}`) becomes the frame number; without one, `_NNNN` is added
+    /// before the extension.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Texture the model with this octex (filtered lookups at the reference pose).
+    #[arg(long, conflicts_with = "uv")]
+    pub octex: Option<PathBuf>,
+    /// Texture the model with its own UV textures (mipmapped, trilinear: the 2D baseline).
+    #[arg(long)]
+    pub uv: bool,
+    /// Camera JSON (the camera object of paint scripts); default: one that frames the model.
+    #[arg(long)]
+    pub camera: Option<PathBuf>,
+    /// Image size WIDTHxHEIGHT (overrides the camera's); default 1024x768.
+    #[arg(long, value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Samples per pixel (stratified).
+    #[arg(long, default_value_t = 4)]
+    pub spp: u32,
+    /// Deformer `bend:DEG[:x|y|z]` or `twist:DEG[:x|y|z]`; repeat to compose.
+    #[arg(long = "deform")]
+    pub deform: Vec<String>,
+    /// Subdivision levels applied at render time.
+    #[arg(long, default_value_t = 0)]
+    pub subdivide: u32,
+    /// Subdivision scheme; default Catmull-Clark for models with polygons, Loop otherwise.
+    #[arg(long, value_enum)]
+    pub scheme: Option<SchemeArg>,
+    /// Render frames START..END (both included); deformers ramp from 0 at START to their
+    /// full angle at END.
+    #[arg(long)]
+    pub frames: Option<String>,
+    /// Print one JSON object of statistics (time, samples, lookups) on stdout.
+    #[arg(long)]
+    pub stats: bool,
+    /// Draw the octex's leaf cells instead of its colours (paper figure 7); needs --octex.
+    #[arg(long, requires = "octex")]
+    pub cells: bool,
+    /// Model-space height of a `bump` value of 1; default 1% of the model's diagonal.
+    #[arg(long)]
+    pub bump_scale: Option<f32>,
+    /// Apply the octex even if it was made for another mesh.
+    #[arg(long)]
+    pub force: bool,
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("size `{s}`: expected WIDTHxHEIGHT"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .map_err(|_| format!("size `{s}`: bad width"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .map_err(|_| format!("size `{s}`: bad height"))?;
+    if w == 0
+        || h == 0
+        || w > octex_render::camera::MAX_IMAGE_EDGE
+        || h > octex_render::camera::MAX_IMAGE_EDGE
+    {
+        return Err(format!(
+            "size `{s}`: each side must be 1..={}",
+            octex_render::camera::MAX_IMAGE_EDGE
+        ));
+    }
+    Ok((w, h))
+}
+
+/// Parses `START..END` or `START..=END` (both included).
+fn parse_frames(s: &str) -> anyhow::Result<(i64, i64)> {
+    let (a, b) = s
+        .split_once("..")
+        .with_context(|| format!("--frames `{s}`: expected START..END"))?;
+    let b = b.strip_prefix('=').unwrap_or(b);
+    let a: i64 = a
+        .trim()
+        .parse()
+        .with_context(|| format!("--frames `{s}`: bad start"))?;
+    let b: i64 = b
+        .trim()
+        .parse()
+        .with_context(|| format!("--frames `{s}`: bad end"))?;
+    if b < a {
+        bail!("--frames `{s}`: end before start");
+    }
+    if b - a >= 100_000 {
+        bail!("--frames `{s}`: at most 100000 frames");
+    }
+    Ok((a, b))
+}
+
+/// The output path of `frame`: `#` runs or `{frame}` replaced, else `_NNNN` before the
+/// extension.
+fn frame_path(pattern: &Path, frame: i64) -> PathBuf {
+    let s = pattern.to_string_lossy();
+    if s.contains("{frame}") {
+        return PathBuf::from(s.replace("{frame}", &format!("{frame:04}")));
+    }
+    if let Some(start) = s.rfind('#') {
+        let mut begin = start;
+        while begin > 0 && s.as_bytes()[begin - 1] == b'#' {
+            begin -= 1;
+        }
+        let width = start + 1 - begin;
+        return PathBuf::from(format!(
+            "{}{:0width$}{}",
+            &s[..begin],
+            frame,
+            &s[start + 1..]
+        ));
+    }
+    let stem = pattern
+        .file_stem()
+        .map(|x| x.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = match pattern.extension() {
+        Some(e) => format!("{stem}_{frame:04}.{}", e.to_string_lossy()),
+        None => format!("{stem}_{frame:04}"),
+    };
+    pattern.with_file_name(name)
+}
+
+fn read_camera(path: &Path) -> anyhow::Result<Camera> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    // A bare camera object, or an object holding one under "camera" (a paint script view).
+    let obj = v.get("camera").cloned().unwrap_or(v);
+    let cam: Camera =
+        serde_json::from_value(obj).with_context(|| format!("{}: camera", path.display()))?;
+    Ok(cam)
+}
 
 /// Runs `octex render`.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`octex render` is not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let ext = args
+        .output
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    if !matches!(ext.as_deref(), Some("png" | "exr")) {
+        bail!(
+            "{}: the output must end in .png or .exr",
+            args.output.display()
+        );
+    }
+    let mesh = octex::mesh::load_model(&args.model)
+        .with_context(|| format!("loading model {}", args.model))?;
+    if mesh.triangles.is_empty() {
+        bail!("{}: the model has no triangles", args.model);
+    }
+    let deformers: Vec<Deformer> = args
+        .deform
+        .iter()
+        .map(|d| d.parse::<Deformer>())
+        .collect::<Result<_, _>>()
+        .context("--deform")?;
+    let frames = match &args.frames {
+        Some(f) => Some(parse_frames(f)?),
+        None => None,
+    };
+    let base = RenderMesh::from_mesh(&mesh).with_context(|| args.model.clone())?;
+    let scheme = match args.scheme {
+        Some(SchemeArg::Cc) => Scheme::CatmullClark,
+        Some(SchemeArg::Loop) => Scheme::Loop,
+        None => Scheme::for_mesh(&base),
+    };
+    // The posed mesh for a deformer amount t in [0, 1].
+    let pose = |t: f32| -> anyhow::Result<RenderMesh> {
+        let mut m = base.clone();
+        let ds: Vec<Deformer> = deformers.iter().map(|d| d.scaled(t)).collect();
+        deform(&mut m, &ds);
+        Ok(subdivide(&m, scheme, args.subdivide).context("--subdivide")?)
+    };
+
+    let mut camera = match &args.camera {
+        Some(p) => read_camera(p)?,
+        None => {
+            // Frame the rest pose and the fully deformed pose together, so an animation keeps
+            // one camera.
+            let mut b = base.bounds();
+            if !deformers.is_empty() {
+                let mut m = base.clone();
+                deform(&mut m, &deformers);
+                b = b.union(&m.bounds());
+            }
+            let (w, h) = args.size.unwrap_or((1024, 768));
+            Camera::framing(&b, w, h)
+        }
+    };
+    if let Some((w, h)) = args.size {
+        camera.width = w;
+        camera.height = h;
+    }
+    camera
+        .validate()
+        .map_err(anyhow::Error::from)
+        .context(match &args.camera {
+            Some(p) => p.display().to_string(),
+            None => "camera".to_string(),
+        })?;
+
+    let tree = match &args.octex {
+        Some(p) => Some(
+            octex::io::load_for(p, &mesh, args.force).with_context(|| p.display().to_string())?,
+        ),
+        None => None,
+    };
+    let packed = tree.as_ref().filter(|_| !args.cells).map(|t| t.pack());
+    let uv_tex = UvTextures::new(&mesh.materials);
+    if args.uv && (mesh.uvs.is_none() || !uv_tex.has_textures()) {
+        bail!("--uv: {} has no UV-mapped texture", args.model);
+    }
+    let base_color = BaseColor::new(&mesh.materials);
+    let octex_tex = packed.as_ref().map(OctexTexturing::new);
+    let cells = tree.as_ref().filter(|_| args.cells).map(CellView::new);
+    let (texturing, mode): (&dyn Texturing, &str) = if let Some(c) = &cells {
+        (c, "cells")
+    } else if let Some(o) = &octex_tex {
+        (o, "octex")
+    } else if args.uv {
+        (&uv_tex, "uv")
+    } else {
+        (&base_color, "base")
+    };
+    let diag = base.ref_bounds().extent().length();
+    let opts = RenderOptions {
+        spp: args.spp,
+        bump_scale: args.bump_scale.unwrap_or(0.01 * diag),
+        ..Default::default()
+    };
+
+    let frame_list: Vec<(i64, f32)> = match frames {
+        None => vec![(0, 1.0)],
+        Some((a, b)) => (a..=b)
+            .map(|f| {
+                (
+                    f,
+                    if b == a {
+                        1.0
+                    } else {
+                        (f - a) as f32 / (b - a) as f32
+                    },
+                )
+            })
+            .collect(),
+    };
+    let bar = if frame_list.len() > 1 {
+        let pb = indicatif::ProgressBar::new(frame_list.len() as u64);
+        pb.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:40} {pos}/{len} frames, {elapsed} elapsed, ETA {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        Some(pb)
+    } else {
+        None
+    };
+    let t0 = Instant::now();
+    let mut total = RenderStats::default();
+    for &(f, t) in &frame_list {
+        let m = pose(t)?;
+        let (img, st) = render(&m, &camera, texturing, &opts)?;
+        let out = if frames.is_some() {
+            frame_path(&args.output, f)
+        } else {
+            args.output.clone()
+        };
+        img.save(&out)?;
+        total.samples += st.samples;
+        total.texture_lookups += st.texture_lookups;
+        total.seconds_in_lookups += st.seconds_in_lookups;
+        total.seconds_shading += st.seconds_shading;
+        total.seconds += st.seconds;
+        total.triangles = st.triangles;
+        total.threads = st.threads;
+        if let Some(pb) = &bar {
+            pb.inc(1);
+        }
+    }
+    if let Some(pb) = bar {
+        pb.finish_and_clear();
+    }
+    if args.stats {
+        let cores = total.threads.max(1) as f64;
+        let sps = total.samples as f64 / total.seconds.max(1e-9);
+        let mut j = serde_json::json!({
+            "seconds": total.seconds,
+            "wall_seconds": t0.elapsed().as_secs_f64(),
+            "samples": total.samples,
+            "texture_lookups": total.texture_lookups,
+            "seconds_in_lookups": total.seconds_in_lookups,
+            "seconds_shading": total.seconds_shading,
+            "samples_per_second": sps,
+            "samples_per_second_per_core": sps / cores,
+            "threads": total.threads,
+            "triangles": total.triangles,
+            "frames": frame_list.len(),
+            "width": camera.width,
+            "height": camera.height,
+            "spp": args.spp,
+            "mode": mode,
+        });
+        if let Some(t) = &tree {
+            j["nodes"] = serde_json::json!(t.node_count());
+        }
+        println!("{j}");
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_patterns() {
+        assert_eq!(
+            frame_path(Path::new("out/a.png"), 7),
+            PathBuf::from("out/a_0007.png")
+        );
+        assert_eq!(
+            frame_path(Path::new("a.###.png"), 7),
+            PathBuf::from("a.007.png")
+        );
+        assert_eq!(
+            frame_path(Path::new("a{frame}.exr"), 12),
+            PathBuf::from("a0012.exr")
+        );
+    }
+
+    #[test]
+    fn frame_and_size_parsing() {
+        assert_eq!(parse_frames("1..24").unwrap(), (1, 24));
+        assert_eq!(parse_frames("0..=3").unwrap(), (0, 3));
+        assert!(parse_frames("5..1").is_err());
+        assert!(parse_frames("a..b").is_err());
+        assert_eq!(parse_size("2048x1200").unwrap(), (2048, 1200));
+        assert!(parse_size("0x10").is_err());
+        assert!(parse_size("10").is_err());
+    }
 }

@@ -1,0 +1,145 @@
+//! Octex texturing: filtered lookups at the reference position with the sample's
+//! model-space footprint and the reference normal, through a per-thread path-caching
+//! accessor; and the cell view (paper figure 7).
+
+use glam::Vec3;
+use octex::{Octex, PackedOctex};
+
+use crate::shade::{
+    bump_slopes, srgb3_to_linear, ShadeInputs, SurfaceSample, TextureCursor, Texturing,
+};
+
+/// Shading from an octex's channels: `diffuse` (colour; the first channel when there is no
+/// channel of that name), and, when present, `specular` (colour), `roughness` (scalar) and
+/// `bump` (scalar height, scaled by the render's bump scale).
+#[derive(Debug, Clone, Copy)]
+pub struct OctexTexturing<'a> {
+    tree: &'a PackedOctex,
+    diffuse: usize,
+    specular: Option<usize>,
+    roughness: Option<usize>,
+    bump: Option<usize>,
+}
+
+impl<'a> OctexTexturing<'a> {
+    /// Over a packed octex.
+    pub fn new(tree: &'a PackedOctex) -> OctexTexturing<'a> {
+        OctexTexturing {
+            tree,
+            diffuse: tree.channel_index("diffuse").unwrap_or(0),
+            specular: tree.channel_index("specular"),
+            roughness: tree.channel_index("roughness"),
+            bump: tree.channel_index("bump"),
+        }
+    }
+}
+
+impl Texturing for OctexTexturing<'_> {
+    fn cursor(&self) -> Box<dyn TextureCursor + '_> {
+        Box::new(OctexCursor {
+            t: *self,
+            acc: self.tree.accessor(),
+        })
+    }
+}
+
+struct OctexCursor<'a> {
+    t: OctexTexturing<'a>,
+    acc: octex::Accessor<'a>,
+}
+
+impl TextureCursor for OctexCursor<'_> {
+    #[inline]
+    fn evaluate(&mut self, s: &SurfaceSample, out: &mut ShadeInputs) -> u32 {
+        let n = Some(s.reference_normal);
+        let p = s.reference;
+        let mut count = 1;
+        out.diffuse = srgb3_to_linear(self.acc.filtered(p, n, s.width, self.t.diffuse));
+        if let Some(c) = self.t.specular {
+            out.specular = srgb3_to_linear(self.acc.filtered(p, n, s.width, c));
+            count += 1;
+        }
+        if let Some(c) = self.t.roughness {
+            out.roughness = self.acc.filtered(p, n, s.width, c)[0];
+            count += 1;
+        }
+        if let Some(c) = self.t.bump {
+            let acc = &mut self.acc;
+            let (du, dv, k) = bump_slopes(s, |q| acc.filtered(q, n, s.width, c)[0]);
+            out.bump_du = du;
+            out.bump_dv = dv;
+            count += k;
+        }
+        count
+    }
+}
+
+/// The octex-cell view: each sample coloured by a hash of the leaf cell it falls in, cell
+/// edges darkened; points whose deepest node is a parent (a potential child never created)
+/// show as holes in dark grey, as in the paper's figure 7.
+#[derive(Debug, Clone, Copy)]
+pub struct CellView<'a> {
+    tree: &'a Octex,
+}
+
+impl<'a> CellView<'a> {
+    /// Over an editable octex (the view needs node identities).
+    pub fn new(tree: &'a Octex) -> CellView<'a> {
+        CellView { tree }
+    }
+}
+
+impl Texturing for CellView<'_> {
+    fn cursor(&self) -> Box<dyn TextureCursor + '_> {
+        Box::new(*self)
+    }
+}
+
+/// Edge lines are this many pixels wide.
+const CELL_EDGE_PIXELS: f32 = 0.8;
+
+impl TextureCursor for CellView<'_> {
+    fn evaluate(&mut self, s: &SurfaceSample, out: &mut ShadeInputs) -> u32 {
+        let (node, cell, depth) = self.tree.probe_leaf(s.reference);
+        out.specular = Vec3::ZERO;
+        if !self.tree.is_leaf(node) {
+            out.diffuse = Vec3::splat(0.02);
+            return 1;
+        }
+        let h = splitmix(node.0 as u64 ^ ((depth as u64) << 40));
+        // A pastel palette: hue from the hash, fixed saturation and value.
+        let hue = (h & 0xffff) as f32 / 65536.0;
+        let val = 0.65 + 0.3 * ((h >> 16) & 0xff) as f32 / 255.0;
+        out.diffuse = srgb3_to_linear(hsv(hue, 0.55, val));
+        let d = (s.reference - cell.min)
+            .min(cell.max - s.reference)
+            .min_element();
+        let px = s.dp_dx.length().max(s.dp_dy.length());
+        if d < CELL_EDGE_PIXELS * px {
+            out.shade_scale = 0.25;
+        }
+        1
+    }
+}
+
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+fn hsv(h: f32, s: f32, v: f32) -> [f32; 4] {
+    let i = (h * 6.0).floor();
+    let f = h * 6.0 - i;
+    let (p, q, t) = (v * (1.0 - s), v * (1.0 - f * s), v * (1.0 - (1.0 - f) * s));
+    let (r, g, b) = match i as i32 % 6 {
+        0 => (v, t, p),
+        1 => (q, v, p),
+        2 => (p, v, t),
+        3 => (p, q, v),
+        4 => (t, p, v),
+        _ => (v, p, q),
+    };
+    [r, g, b, 1.0]
+}
