@@ -120,6 +120,18 @@ export class Viewer {
     this.invalidate();
   }
 
+  /** The model-space point and normal under canvas pixel (x, y) (CSS pixels), if any. */
+  pick(x: number, y: number): { point: [number, number, number]; normal: [number, number, number] } | null {
+    if (!this.mesh) return null;
+    const { width, height } = this.size();
+    const ray = new THREE.Raycaster();
+    ray.setFromCamera(new THREE.Vector2((2 * x) / width - 1, 1 - (2 * y) / height), this.camera);
+    const hit = ray.intersectObject(this.mesh, false)[0];
+    if (!hit || !hit.face) return null;
+    const n = hit.face.normal;
+    return { point: [hit.point.x, hit.point.y, hit.point.z], normal: [n.x, n.y, n.z] };
+  }
+
   cameraJson(): CameraJson {
     const { width, height } = this.size();
     const p = this.camera.position;
