@@ -130,26 +130,20 @@ pub fn triangle_box_overlap(tri: &[Vec3; 3], b: &Aabb) -> bool {
     d.abs() <= r
 }
 
-/// Clips a triangle to a box (Sutherland-Hodgman against the six faces) and returns the area
-/// and centroid of the part inside, or `None` when nothing of positive area is inside.
-pub fn clip_triangle(tri: &[Vec3; 3], b: &Aabb) -> Option<ClippedPiece> {
-    // Fast path: triangle entirely inside.
+/// Clips a triangle to a box (Sutherland-Hodgman against the six faces), writing the
+/// inside polygon's vertices to `out` (at most 9) and returning how many there are (0 when
+/// nothing of positive extent is inside).
+pub fn clip_polygon(tri: &[Vec3; 3], b: &Aabb, out: &mut [Vec3; 12]) -> usize {
     let tmin = tri[0].min(tri[1]).min(tri[2]);
     let tmax = tri[0].max(tri[1]).max(tri[2]);
-    if tmin.cmpge(b.min).all() && tmax.cmple(b.max).all() {
-        let area = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]).length();
-        if area <= 0.0 {
-            return None;
-        }
-        return Some(ClippedPiece { area, centroid: (tri[0] + tri[1] + tri[2]) / 3.0 });
-    }
     if tmin.cmpgt(b.max).any() || tmax.cmplt(b.min).any() {
-        return None;
+        return 0;
     }
-    // A triangle clipped by 6 planes has at most 9 vertices.
-    let mut poly = [Vec3::ZERO; 12];
+    out[..3].copy_from_slice(tri);
+    if tmin.cmpge(b.min).all() && tmax.cmple(b.max).all() {
+        return 3;
+    }
     let mut tmp = [Vec3::ZERO; 12];
-    poly[..3].copy_from_slice(tri);
     let mut n = 3usize;
     for axis in 0..3 {
         for side in 0..2 {
@@ -157,8 +151,8 @@ pub fn clip_triangle(tri: &[Vec3; 3], b: &Aabb) -> Option<ClippedPiece> {
             let inside = |p: Vec3| if keep_below { p[axis] <= lim } else { p[axis] >= lim };
             let mut m = 0usize;
             for i in 0..n {
-                let a = poly[i];
-                let c = poly[(i + 1) % n];
+                let a = out[i];
+                let c = out[(i + 1) % n];
                 let ia = inside(a);
                 let ic = inside(c);
                 if ia {
@@ -175,12 +169,22 @@ pub fn clip_triangle(tri: &[Vec3; 3], b: &Aabb) -> Option<ClippedPiece> {
             }
             n = m;
             if n < 3 {
-                return None;
+                return 0;
             }
-            poly[..n].copy_from_slice(&tmp[..n]);
+            out[..n].copy_from_slice(&tmp[..n]);
         }
     }
-    // Fan area and centroid.
+    n
+}
+
+/// Clips a triangle to a box and returns the area and centroid of the part inside, or
+/// `None` when nothing of positive area is inside.
+pub fn clip_triangle(tri: &[Vec3; 3], b: &Aabb) -> Option<ClippedPiece> {
+    let mut poly = [Vec3::ZERO; 12];
+    let n = clip_polygon(tri, b, &mut poly);
+    if n < 3 {
+        return None;
+    }
     let mut area = 0.0f32;
     let mut centroid = Vec3::ZERO;
     for i in 1..n - 1 {

@@ -21,6 +21,7 @@
 //! assert!((c[1] - 0.5).abs() < 0.01);
 //! ```
 
+pub mod bake;
 pub mod error;
 pub mod geom;
 pub mod io;

@@ -260,7 +260,7 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
             }
             let _ = size_b;
             let node = &mut t.nodes[s as usize];
-            node.first_child = first;
+            node.first_child = if pot == 0 { NONE } else { first };
             node.potential = pot;
             node.exists = exists;
             node.flags |= flag::SPLIT;

@@ -26,18 +26,22 @@ pub(crate) fn child_geometry(surface: &Surface, cell: &Aabb, candidates: &[u32],
     let mut nsum = [Vec3::ZERO; 8];
     let mut first = [Vec3::ZERO; 8];
     let mut spread = [false; 8];
-    let octs: [Aabb; 8] = std::array::from_fn(|o| cell.octant(o));
+    // Clip in cell-centred coordinates: large triangles against tiny cells keep their
+    // precision (areas of sibling cells then add up to their parent's).
     let c = cell.center();
+    let local = Aabb::new(cell.min - c, cell.max - c);
+    let octs: [Aabb; 8] = std::array::from_fn(|o| local.octant(o));
     for &t in candidates {
-        let tri = surface.triangle(t);
+        let world = surface.triangle(t);
+        let tri = &[world[0] - c, world[1] - c, world[2] - c];
         let tmin = tri[0].min(tri[1]).min(tri[2]);
         let tmax = tri[0].max(tri[1]).max(tri[2]);
-        if tmin.cmpgt(cell.max).any() || tmax.cmplt(cell.min).any() {
+        if tmin.cmpgt(local.max).any() || tmax.cmplt(local.min).any() {
             continue;
         }
         // Octants the triangle's bounds reach.
-        let lo = [tmin.x >= c.x, tmin.y >= c.y, tmin.z >= c.z];
-        let hi = [tmax.x >= c.x, tmax.y >= c.y, tmax.z >= c.z];
+        let lo = [tmin.x >= 0.0, tmin.y >= 0.0, tmin.z >= 0.0];
+        let hi = [tmax.x >= 0.0, tmax.y >= 0.0, tmax.z >= 0.0];
         let n = surface.normal(t);
         for o in 0..8usize {
             let bits = [o & 1 != 0, o & 2 != 0, o & 4 != 0];

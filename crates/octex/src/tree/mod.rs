@@ -14,7 +14,7 @@
 //! area-weighted average over all its potential children, missing ones included (the 3D MIP
 //! map), refreshed by [`Octex::update_filtered`].
 
-mod build;
+pub(crate) mod build;
 mod channel;
 mod edit;
 mod filter;

@@ -125,7 +125,7 @@ impl Octex {
             if node.exists & !node.potential != 0 {
                 errs.push(format!("node {n}: children {:08b} outside potential mask {:08b}", node.exists, node.potential));
             }
-            if (node.first_child != NONE) != (node.flags & flag::SPLIT != 0) {
+            if (node.first_child != NONE) != (node.flags & flag::SPLIT != 0 && node.potential != 0) {
                 errs.push(format!("node {n}: split flag and child block disagree"));
             }
             if node.exists != 0 && node.first_child == NONE {
@@ -168,8 +168,11 @@ impl Octex {
                         stack.push(s);
                     }
                 }
+                // f32 clipping of big triangles against small cells: allow 1% of the
+                // area plus a sliver of the cell's face.
                 let a = self.areas[n as usize] as f64;
-                if (child_area - a).abs() > 1e-3 * a.max(1e-12) + 1e-9 {
+                let edge = self.root.cell_size(node.depth) as f64;
+                if (child_area - a).abs() > 1e-2 * a + 1e-4 * edge * edge {
                     errs.push(format!("node {n}: children areas sum to {child_area} but node area is {a}"));
                 }
             }

@@ -1,0 +1,329 @@
+//! Baking a UV-textured model into an octex of matching detail.
+//!
+//! A cell stops subdividing once its edge is at most [`BakeOptions::texel_ratio`] (1.5)
+//! times the edge of the texels it covers, measured on the surface, or once every texel it
+//! covers agrees within [`BakeOptions::epsilon`]. A cell whose texels all equal what its
+//! parent stands for is never created: its parent's sample covers it (the paper's missing
+//! potential children), so a white texture with one red texel bakes to one thin branch.
+//! Leaves take the texture's bilinear value at the surface inside them: the area-weighted
+//! mean of the values at the centroids of the clipped triangle pieces.
+
+use glam::{Vec2, Vec3};
+
+use crate::error::{Error, Result};
+use crate::geom::{barycentric, clip_polygon, Aabb};
+use crate::mesh::Mesh;
+use crate::surface::Surface;
+use crate::tree::{build::child_geometry, ChannelDesc, Limits, Octex, Value};
+
+/// Settings of [`bake`].
+#[derive(Debug, Clone)]
+pub struct BakeOptions {
+    /// The channel to bake into (8-bit RGB).
+    pub channel: String,
+    /// Texels that differ by at most this much (per component, 0..1) count as equal; 0 means
+    /// exactly.
+    pub epsilon: f32,
+    /// Stop when a cell's edge is at most this many texel edges.
+    pub texel_ratio: f32,
+    /// Growth limits.
+    pub limits: Limits,
+}
+
+impl Default for BakeOptions {
+    fn default() -> Self {
+        BakeOptions { channel: "diffuse".into(), epsilon: 0.0, texel_ratio: 1.5, limits: Limits::default() }
+    }
+}
+
+/// Per-triangle texture facts.
+struct TriTex {
+    uv: [Vec2; 3],
+    /// Model-space edge of one texel on this triangle (infinite without a texture).
+    texel_edge: f32,
+    material: usize,
+}
+
+struct Baker<'a> {
+    mesh: &'a Mesh,
+    surface: &'a Surface,
+    tris: Vec<TriTex>,
+    opts: &'a BakeOptions,
+    limit_hit: bool,
+}
+
+/// Bakes `mesh`'s material textures (or base colours) into a new octex with one colour
+/// channel.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] when the mesh has no UVs but a texture, or bad options;
+/// [`Error::Limits`] is never returned: when a limit stops refinement the bake keeps the
+/// coarser cells (see [`BakeReport`]).
+pub fn bake(mesh: &Mesh, opts: &BakeOptions) -> Result<Octex> {
+    bake_with_report(mesh, opts).map(|(t, _)| t)
+}
+
+/// What a bake did beyond the tree itself.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BakeReport {
+    /// True when the depth or node limit stopped refinement somewhere.
+    pub limit_hit: bool,
+}
+
+/// [`bake`], also saying whether a limit stopped it.
+///
+/// # Errors
+/// See [`bake`].
+pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeReport)> {
+    if !(opts.epsilon >= 0.0) || !(opts.texel_ratio > 0.0) {
+        return Err(Error::InvalidParameter("bake: epsilon must be >= 0 and texel ratio > 0".into()));
+    }
+    let textured = mesh.materials.iter().any(|m| m.texture.is_some());
+    let uvs = mesh.uvs.as_ref();
+    if textured && uvs.is_none() {
+        return Err(Error::InvalidParameter(format!("{}: the model has a texture but no texture coordinates", mesh.name)));
+    }
+    let surface = Surface::new(mesh);
+    let tris = (0..mesh.triangles.len())
+        .map(|t| {
+            let idx = mesh.triangles[t];
+            let uv = uvs.map_or([Vec2::ZERO; 3], |u| idx.map(|i| u[i as usize]));
+            let material = mesh.material_of(t);
+            let texel_edge = match mesh.materials.get(material).and_then(|m| m.texture.as_deref()) {
+                Some(tex) => {
+                    let [a, b, c] = mesh.triangle(t);
+                    let area3 = 0.5 * (b - a).cross(c - a).length();
+                    let duv1 = uv[1] - uv[0];
+                    let duv2 = uv[2] - uv[0];
+                    let area_uv = 0.5 * (duv1.x * duv2.y - duv1.y * duv2.x).abs() * tex.width as f32 * tex.height as f32;
+                    if area_uv > 0.0 && area3 > 0.0 {
+                        (area3 / area_uv).sqrt()
+                    } else {
+                        f32::INFINITY
+                    }
+                }
+                None => f32::INFINITY,
+            };
+            TriTex { uv, texel_edge, material }
+        })
+        .collect();
+    let mut t = Octex::new(&surface, vec![ChannelDesc::color(&opts.channel, [1.0; 3])])?;
+    t.set_limits(opts.limits);
+    let mut b = Baker { mesh, surface: &surface, tris, opts, limit_hit: false };
+    let all: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
+    let root_cell = t.root_cell();
+    // The root stands for whatever covers most of the surface.
+    let root_value = match b.uniform_value(&root_cell, &all) {
+        Some(v) => v,
+        None => b.surface_value(&root_cell, &all),
+    };
+    t.set_node_value(Octex::ROOT, 0, root_value);
+    b.refine(&mut t, 0, root_cell, &all, root_value);
+    t.update_filtered();
+    Ok((t, BakeReport { limit_hit: b.limit_hit }))
+}
+
+impl Baker<'_> {
+    fn color_at(&self, tri: usize, p: Vec3) -> Value {
+        let tt = &self.tris[tri];
+        let m = &self.mesh.materials.get(tt.material);
+        match m.and_then(|m| m.texture.as_deref()) {
+            Some(tex) => {
+                let bc = barycentric(self.surface.triangle(tri as u32), p);
+                let uv = tt.uv[0] * bc.x + tt.uv[1] * bc.y + tt.uv[2] * bc.z;
+                tex.bilinear(uv).to_array()
+            }
+            None => m.map_or([1.0; 4], |m| m.base_color),
+        }
+    }
+
+    /// Area-weighted mean of the bilinear texture at the surface inside `cell`.
+    fn surface_value(&self, cell: &Aabb, tris: &[u32]) -> Value {
+        let mut acc = [0.0f64; 4];
+        let mut w = 0.0f64;
+        for &t in tris {
+            if let Some(piece) = crate::geom::clip_triangle(self.surface.triangle(t), cell) {
+                let v = self.color_at(t as usize, piece.centroid);
+                for k in 0..4 {
+                    acc[k] += piece.area as f64 * v[k] as f64;
+                }
+                w += piece.area as f64;
+            }
+        }
+        if w <= 0.0 {
+            return tris.first().map_or([1.0; 4], |&t| {
+                let tri = self.surface.triangle(t);
+                self.color_at(t as usize, (tri[0] + tri[1] + tri[2]) / 3.0)
+            });
+        }
+        acc.map(|x| (x / w) as f32)
+    }
+
+    /// The value every texel under `cell` shares (within epsilon), if they do.
+    fn uniform_value(&self, cell: &Aabb, tris: &[u32]) -> Option<Value> {
+        let eps = self.opts.epsilon;
+        let mut first: Option<[u8; 4]> = None;
+        let mut poly = [Vec3::ZERO; 12];
+        let same = |a: [u8; 4], b: [u8; 4]| -> bool {
+            if eps <= 0.0 {
+                a == b
+            } else {
+                (0..4).all(|k| (a[k] as f32 - b[k] as f32).abs() <= eps * 255.0)
+            }
+        };
+        for &t in tris {
+            let tt = &self.tris[t as usize];
+            let material = self.mesh.materials.get(tt.material);
+            let Some(tex) = material.and_then(|m| m.texture.as_deref()) else {
+                let c = material.map_or([1.0; 4], |m| m.base_color).map(|x| (x.clamp(0.0, 1.0) * 255.0 + 0.5) as u8);
+                match first {
+                    None => first = Some(c),
+                    Some(f) if !same(f, c) => return None,
+                    _ => {}
+                }
+                continue;
+            };
+            let tri = self.surface.triangle(t);
+            let n = clip_polygon(tri, cell, &mut poly);
+            if n < 3 {
+                continue;
+            }
+            let mut lo = Vec2::splat(f32::INFINITY);
+            let mut hi = Vec2::splat(f32::NEG_INFINITY);
+            for p in &poly[..n] {
+                let bc = barycentric(tri, *p);
+                let uv = tt.uv[0] * bc.x + tt.uv[1] * bc.y + tt.uv[2] * bc.z;
+                lo = lo.min(uv);
+                hi = hi.max(uv);
+            }
+            // Texels whose bilinear footprint reaches the covered UV range.
+            let (w, h) = (tex.width as f32, tex.height as f32);
+            let x0 = (lo.x * w - 0.5).floor() as i64;
+            let x1 = (hi.x * w - 0.5).floor() as i64 + 1;
+            let y0 = ((1.0 - hi.y) * h - 0.5).floor() as i64;
+            let y1 = ((1.0 - lo.y) * h - 0.5).floor() as i64 + 1;
+            if (x1 - x0 + 1) * (y1 - y0 + 1) > 4 * (tex.width as i64) * (tex.height as i64) {
+                // Wraps the texture several times: compare the whole image.
+                return None;
+            }
+            for y in y0..=y1 {
+                let yy = y.rem_euclid(tex.height as i64) as u32;
+                for x in x0..=x1 {
+                    let xx = x.rem_euclid(tex.width as i64) as u32;
+                    let c = tex.texel(0, xx, yy);
+                    match first {
+                        None => first = Some(c),
+                        Some(f) if !same(f, c) => return None,
+                        _ => {}
+                    }
+                }
+            }
+        }
+        first.map(|c| c.map(|x| x as f32 / 255.0))
+    }
+
+    fn min_texel_edge(&self, tris: &[u32]) -> f32 {
+        tris.iter().map(|&t| self.tris[t as usize].texel_edge).fold(f32::INFINITY, f32::min)
+    }
+
+    /// Refines node `n` whose cell holds `tris` and whose own sample is `own`.
+    fn refine(&mut self, t: &mut Octex, n: u32, cell: Aabb, tris: &[u32], own: Value) {
+        let depth = t.nodes[n as usize].depth;
+        if depth >= t.limits.max_depth {
+            self.limit_hit = true;
+            return;
+        }
+        let g = child_geometry(self.surface, &cell, tris, t.cos_half_threshold(), true);
+        t.apply_split(n, &g);
+        let child_edge = t.root.cell_size(depth + 1);
+        // Classify children.
+        struct Kid {
+            o: usize,
+            uniform: Option<Value>,
+            leaf_value: Option<Value>,
+        }
+        let mut kids = Vec::new();
+        for o in 0..8 {
+            if g.potential & (1 << o) == 0 {
+                continue;
+            }
+            let cc = cell.octant(o);
+            let ct = &g.tris[o];
+            let uniform = self.uniform_value(&cc, ct);
+            let leaf_value = if uniform.is_none() && child_edge <= self.opts.texel_ratio * self.min_texel_edge(ct) {
+                Some(self.surface_value(&cc, ct))
+            } else {
+                None
+            };
+            kids.push(Kid { o, uniform, leaf_value });
+        }
+        let q = |v: Value| t.channels[0].desc.ty.quantize(v);
+        let own_q = q(own);
+        let mut mask = 0u8;
+        for k in &kids {
+            let eps = self.opts.epsilon;
+            let create = match k.uniform {
+                Some(u) if eps > 0.0 => (0..4).any(|c| (u[c] - own[c]).abs() > eps),
+                Some(u) => q(u) != own_q,
+                None => true,
+            };
+            if create {
+                mask |= 1 << k.o;
+            }
+        }
+        if mask == 0 {
+            return;
+        }
+        if !t.create_children(n, mask) {
+            self.limit_hit = true;
+            return;
+        }
+        let node = t.nodes[n as usize];
+        for k in kids {
+            if mask & (1 << k.o) == 0 {
+                continue;
+            }
+            let s = node.slot_of(k.o);
+            match (k.uniform, k.leaf_value) {
+                (Some(u), _) => t.set_node_value(crate::NodeId(s), 0, u),
+                (None, Some(v)) => t.set_node_value(crate::NodeId(s), 0, v),
+                (None, None) => {
+                    let cc = cell.octant(k.o);
+                    // The child's own sample stands for its uniform grandchildren: pick the
+                    // uniform value covering the most area below it, found while refining.
+                    let tris_o = g.tris[k.o].clone();
+                    let v = self.dominant_value(&cc, &tris_o);
+                    t.set_node_value(crate::NodeId(s), 0, v);
+                    self.refine(t, s, cc, &tris_o, v);
+                }
+            }
+        }
+    }
+
+    /// The value the children of a non-uniform cell most often share (by area), or the
+    /// surface mean when none is uniform: what the cell's own sample should stand for.
+    fn dominant_value(&self, cell: &Aabb, tris: &[u32]) -> Value {
+        let mut best: Option<(Value, f32)> = None;
+        let mut groups: Vec<(Value, f32)> = Vec::new();
+        for o in 0..8 {
+            let cc = cell.octant(o);
+            let ct: Vec<u32> = tris.iter().copied().filter(|&t| crate::geom::triangle_box_overlap(self.surface.triangle(t), &cc)).collect();
+            if ct.is_empty() {
+                continue;
+            }
+            if let Some(u) = self.uniform_value(&cc, &ct) {
+                let a: f32 = ct.iter().filter_map(|&t| crate::geom::clip_triangle(self.surface.triangle(t), &cc)).map(|p| p.area).sum();
+                match groups.iter_mut().find(|(v, _)| *v == u) {
+                    Some(gp) => gp.1 += a,
+                    None => groups.push((u, a)),
+                }
+            }
+        }
+        for gp in groups {
+            if best.is_none_or(|b| gp.1 > b.1) {
+                best = Some(gp);
+            }
+        }
+        best.map_or_else(|| self.surface_value(cell, tris), |b| b.0)
+    }
+}
