@@ -17,7 +17,7 @@
 //! use octex_render::{render, BaseColor, Camera, RenderMesh, RenderOptions};
 //! let mesh = octex::mesh::bezier::teapot(3);
 //! let rm = RenderMesh::from_mesh(&mesh).unwrap();
-//! let cam = Camera::framing(&rm.bounds(), 64, 48);
+//! let cam = octex_render::camera::frame_bounds(&rm.bounds(), 64, 48);
 //! let (frame, stats) = render(&rm, &cam, &BaseColor::new(&mesh.materials), &RenderOptions::default()).unwrap();
 //! assert!(stats.samples > 0 && frame.coverage.iter().any(|&c| c == 1.0));
 //! ```

@@ -141,8 +141,9 @@ fn setup_triangle(
     let idx = mesh.triangles[t];
     let c = idx.map(|i| clip[i as usize]);
     let planes = [
-        // z_clip = w - near for the infinite projection: in front of the near plane.
-        Vec4::new(0.0, 0.0, 1.0, 0.0),
+        // The reversed infinite projection has z_clip = near: in front of the near plane
+        // means w >= z.
+        Vec4::new(0.0, 0.0, -1.0, 1.0),
         Vec4::new(-1.0, 0.0, 0.0, GUARD),
         Vec4::new(1.0, 0.0, 0.0, GUARD),
         Vec4::new(0.0, -1.0, 0.0, GUARD),
@@ -372,7 +373,7 @@ pub fn render(
             }
         }
     }
-    let (right, up, back) = camera.basis();
+    let (right, up, back) = crate::camera::basis(camera);
     let light = Lighting::for_camera(right, up, back);
     let spp = opts.spp;
     let k = strata(spp);

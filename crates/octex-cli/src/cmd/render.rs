@@ -85,12 +85,12 @@ fn parse_size(s: &str) -> Result<(u32, u32), String> {
         .map_err(|_| format!("size `{s}`: bad height"))?;
     if w == 0
         || h == 0
-        || w > octex_render::camera::MAX_IMAGE_EDGE
-        || h > octex_render::camera::MAX_IMAGE_EDGE
+        || w > octex_render::camera::MAX_IMAGE_SIDE
+        || h > octex_render::camera::MAX_IMAGE_SIDE
     {
         return Err(format!(
             "size `{s}`: each side must be 1..={}",
-            octex_render::camera::MAX_IMAGE_EDGE
+            octex_render::camera::MAX_IMAGE_SIDE
         ));
     }
     Ok((w, h))
@@ -215,7 +215,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 b = b.union(&m.bounds());
             }
             let (w, h) = args.size.unwrap_or((1024, 768));
-            Camera::framing(&b, w, h)
+            octex_render::camera::frame_bounds(&b, w, h)
         }
     };
     if let Some((w, h)) = args.size {
