@@ -6,11 +6,13 @@
 //! is refined top-down where the paint varies, down to about a pixel on screen, and the paint
 //! is composited into the samples facing the surface normal.
 
+pub mod apply;
 pub mod brush;
 pub mod camera;
 pub mod raster;
 pub mod stroke;
 
+pub use apply::{apply_stroke, Settings, StrokeReport};
 pub use brush::{Brush, BrushColor, BrushMode};
 pub use camera::Camera;
 pub use raster::{DepthBuffer, ProjectedSurface, ScreenRect};

@@ -1,0 +1,223 @@
+//! Applying strokes: the paper's red dot, thin surfaces, visibility, erase, limits.
+
+mod paint_common;
+
+use glam::Vec3;
+use octex::paint::{Camera, DepthBuffer, ProjectedSurface, ScreenRect, Settings};
+use paint_common::*;
+
+fn front_camera() -> Camera {
+    Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 512, 512)
+}
+
+#[test]
+fn red_dot_creates_nodes_only_under_the_dot_down_to_about_a_pixel() {
+    let (_m, s, mut tex) = white("sphere");
+    let cam = front_camera();
+    let (cx, cy, r) = (256.0f32, 256.0f32, 12.0f32);
+    let rep = paint(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], r), &[[cx, cy]]);
+    assert!(rep.nodes_added > 0 && tex.node_count() > 1);
+    assert!(!rep.limit_hit);
+    let m = cam.screen_from_model();
+    let mut boundary_leaves = 0;
+    for (n, cell) in nodes(&tex) {
+        if n == octex::Octex::ROOT {
+            continue;
+        }
+        // Each node's cell must reach the dot on screen: its centre projects within the dot's
+        // radius plus the cell's own projected size.
+        let c = Camera::project_with(&m, cell.center()).unwrap();
+        let size_px = cell.extent().x * cam.focal_px() / cam.view_depth(cell.center());
+        let d = ((c.x - cx).powi(2) + (c.y - cy).powi(2)).sqrt();
+        assert!(
+            d <= r + size_px + 1.0,
+            "node {n:?} at {d} px from the dot (cell {size_px} px)"
+        );
+        if tex.is_leaf(n) && (d - r).abs() < 1.0 {
+            boundary_leaves += 1;
+            assert!(
+                (0.25..=1.5).contains(&size_px),
+                "leaf on the dot's edge is {size_px} px"
+            );
+        }
+    }
+    assert!(boundary_leaves > 20, "{boundary_leaves}");
+    // The colour: red well inside the dot, white well outside, looked up where the camera
+    // sees the surface.
+    let proj = ProjectedSurface::new(&s, &cam);
+    let depth = DepthBuffer::rasterize(&proj, ScreenRect::full(&cam));
+    let (mut inside, mut outside) = (0, 0);
+    for y in (200..312).step_by(3) {
+        for x in (200..312).step_by(3) {
+            let Some(p) = depth.unproject(&proj, x, y) else {
+                continue;
+            };
+            let n = p.normalize();
+            let d = ((x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cy).powi(2)).sqrt();
+            let v = tex.get_value(p, Some(n), 0);
+            if d < r - 1.5 {
+                assert!(close(v, RED, 0.01), "{v:?} inside at {x},{y}");
+                inside += 1;
+            } else if d > r + 1.5 {
+                assert!(close(v, WHITE, 0.01), "{v:?} outside at {x},{y}");
+                outside += 1;
+            }
+        }
+    }
+    assert!(inside > 30 && outside > 300);
+}
+
+#[test]
+fn thin_wing_keeps_top_red_and_bottom_blue() {
+    let (m, s, mut tex) = white("wing");
+    let top = Camera::new(Vec3::new(0.0, 8.0, 0.0), Vec3::ZERO, Vec3::Z, 512, 512);
+    let bottom = Camera::new(Vec3::new(0.0, -8.0, 0.0), Vec3::ZERO, Vec3::Z, 512, 512);
+    paint(&mut tex, &s, &top, hard([1.0, 0.0, 0.0], 400.0), &[[256.0, 256.0]]);
+    paint(&mut tex, &s, &bottom, hard([0.0, 0.0, 1.0], 400.0), &[[256.0, 256.0]]);
+    let (mut red, mut blue, mut total_top, mut total_bottom) = (0, 0, 0, 0);
+    for (p, n) in centroids(&m) {
+        let v = tex.get_value(p, Some(n), 0);
+        if n.y > 0.3 {
+            total_top += 1;
+            assert!(!close(v, BLUE, 0.3), "blue on top at {p} {v:?}");
+            red += close(v, RED, 0.01) as usize;
+        } else if n.y < -0.3 {
+            total_bottom += 1;
+            assert!(!close(v, RED, 0.3), "red below at {p} {v:?}");
+            blue += close(v, BLUE, 0.01) as usize;
+        }
+    }
+    assert!(
+        red as f32 > 0.95 * total_top as f32,
+        "{red} of {total_top} top samples red"
+    );
+    assert!(
+        blue as f32 > 0.95 * total_bottom as f32,
+        "{blue} of {total_bottom} bottom samples blue"
+    );
+}
+
+#[test]
+fn a_stroke_on_the_front_of_a_sphere_leaves_its_back_white() {
+    let (m, s, mut tex) = white("sphere");
+    let cam = front_camera();
+    // A huge hard dab: the whole visible hemisphere gets paint.
+    paint(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], 2000.0), &[[256.0, 256.0]]);
+    let mut front_red = 0;
+    let mut front = 0;
+    for (p, n) in centroids(&m) {
+        let v = tex.get_value(p, Some(n), 0);
+        // The camera at z = 3 sees the cap z > 1/3; the back is z < 1/3 minus a margin.
+        if p.z < 0.25 {
+            assert!(close(v, WHITE, 0.01), "paint reached the back at {p}: {v:?}");
+        } else if p.z > 0.45 {
+            front += 1;
+            front_red += close(v, RED, 0.01) as usize;
+        }
+    }
+    assert!(front_red == front, "{front_red} of {front} front samples red");
+}
+
+#[test]
+fn erasing_the_same_stroke_shrinks_the_tree_back() {
+    let (_m, s, mut tex) = white("sphere");
+    let cam = front_camera();
+    let start = tex.node_count();
+    let pts = [[200.0, 200.0], [300.0, 260.0], [320.0, 330.0]];
+    let r = paint(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], 10.0), &pts);
+    assert!(tex.node_count() > start + 50, "{r:?}");
+    let mut eraser = hard([0.0, 0.0, 0.0], 10.0);
+    eraser.mode = octex::paint::BrushMode::Erase;
+    paint(&mut tex, &s, &cam, eraser, &pts);
+    assert!(
+        tex.node_count() <= start + 8,
+        "{} nodes left of {start}",
+        tex.node_count()
+    );
+}
+
+#[test]
+fn frozen_octex_gains_no_nodes_but_recolours() {
+    let (_m, s, mut tex) = white("sphere");
+    let cam = front_camera();
+    paint(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], 30.0), &[[256.0, 256.0]]);
+    let before = tex.node_count();
+    let frozen = Settings {
+        frozen: Some(true),
+        ..Settings::default()
+    };
+    let r = paint_with(
+        &mut tex,
+        &s,
+        &cam,
+        hard([0.0, 0.0, 1.0], 8.0),
+        &[[256.0, 256.0]],
+        &frozen,
+    );
+    assert_eq!(r.nodes_added, 0);
+    assert!(tex.node_count() <= before);
+    assert!(r.frozen_blocked);
+    // The centre's leaf is recoloured towards blue, as far as the dab covers it.
+    let v = tex.get_value(Vec3::new(0.0, 0.0, 1.0), Some(Vec3::Z), 0);
+    assert!(v[2] > 0.5 && v[0] < 0.5, "{v:?}");
+}
+
+#[test]
+fn node_limit_is_honoured_and_reported() {
+    let (_m, s, mut tex) = white("sphere");
+    let cam = front_camera();
+    let lim = Settings {
+        max_nodes: Some(60),
+        ..Settings::default()
+    };
+    let r = paint_with(
+        &mut tex,
+        &s,
+        &cam,
+        hard([1.0, 0.0, 0.0], 20.0),
+        &[[100.0, 100.0], [400.0, 400.0]],
+        &lim,
+    );
+    assert!(r.limit_hit);
+    assert!(tex.node_count() <= 60);
+    let depth = Settings {
+        max_depth: Some(4),
+        ..Settings::default()
+    };
+    let r = paint_with(
+        &mut tex,
+        &s,
+        &cam,
+        hard([0.0, 1.0, 0.0], 20.0),
+        &[[100.0, 400.0]],
+        &depth,
+    );
+    assert!(r.depth_limited || r.limit_hit);
+    assert!(super_max_depth(&tex) <= 4 || tex.node_count() <= 60);
+}
+
+fn super_max_depth(tex: &octex::Octex) -> u8 {
+    nodes(tex).iter().map(|(n, _)| tex.depth(*n)).max().unwrap_or(0)
+}
+
+#[test]
+fn painting_one_channel_leaves_the_others_untouched() {
+    let m = octex::mesh::builtin("sphere").unwrap();
+    let s = octex::Surface::new(&m);
+    let mut tex = octex::Octex::new(
+        &s,
+        vec![
+            octex::ChannelDesc::color("diffuse", [1.0, 1.0, 1.0]),
+            octex::ChannelDesc::scalar("bump", 0.25),
+        ],
+    )
+    .unwrap();
+    let cam = front_camera();
+    let mut b = hard([0.0, 0.0, 0.0], 2000.0);
+    b.channel = "bump".into();
+    b.color = octex::paint::BrushColor::Scalar(0.75);
+    paint(&mut tex, &s, &cam, b, &[[256.0, 256.0]]);
+    let p = Vec3::new(0.0, 0.0, 1.0);
+    assert!((tex.get_value(p, Some(Vec3::Z), 1)[0] - 0.75).abs() < 1e-6);
+    assert!(close(tex.get_value(p, Some(Vec3::Z), 0), WHITE, 0.0));
+}
