@@ -333,7 +333,7 @@ fn stl_ascii_and_binary_agree_and_truncation_is_an_error() {
     assert!(expect_mesh_error(&pt).contains("truncated"));
     let (_d4, pt) = temp("short.stl", &bin[..40]);
     expect_mesh_error(&pt);
-    let (_d5, pt) = temp("open.stl", ascii[..ascii.len() * 3 / 4].as_bytes());
+    let (_d5, pt) = temp("open.stl", &ascii.as_bytes()[..ascii.len() * 3 / 4]);
     expect_mesh_error(&pt);
 }
 

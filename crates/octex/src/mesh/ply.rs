@@ -362,7 +362,7 @@ impl ValueReader for BinaryReader<'_> {
 
     fn count(&mut self, ty: Scalar) -> std::result::Result<usize, String> {
         let n = self.scalar(ty)?;
-        if !(n >= 0.0) || n > (self.data.len() - self.pos) as f64 {
+        if n.is_nan() || n < 0.0 || n > (self.data.len() - self.pos) as f64 {
             return Err(format!(
                 "list length {n} is invalid or beyond the end of the file"
             ));
@@ -403,7 +403,7 @@ impl ValueReader for AsciiReader<'_> {
 
     fn count(&mut self, ty: Scalar) -> std::result::Result<usize, String> {
         let n = self.scalar(ty)?;
-        if !(n >= 0.0) || n.fract() != 0.0 || n > (self.text.len() - self.pos) as f64 {
+        if n.is_nan() || n < 0.0 || n.fract() != 0.0 || n > (self.text.len() - self.pos) as f64 {
             return Err(format!(
                 "list length {n} is invalid or beyond the end of the file"
             ));

@@ -1,0 +1,153 @@
+//! The BVH against brute force: box queries return exactly the triangles whose bounding
+//! boxes overlap the box; ray casts return the nearest hit.
+
+use glam::{Vec2, Vec3};
+use octex::mesh::{self, Bvh};
+use octex::Aabb;
+use proptest::prelude::*;
+
+fn tri_box(t: &[Vec3; 3]) -> Aabb {
+    Aabb::new(t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]))
+}
+
+fn brute_box(tris: &[[Vec3; 3]], q: &Aabb) -> Vec<u32> {
+    (0..tris.len() as u32)
+        .filter(|&i| tri_box(&tris[i as usize]).overlaps(q))
+        .collect()
+}
+
+/// Brute-force nearest hit distance (Möller-Trumbore in f64).
+fn brute_ray(tris: &[[Vec3; 3]], o: Vec3, d: Vec3, t_max: f32) -> Option<(f32, u32)> {
+    let mut best: Option<(f32, u32)> = None;
+    for (i, t) in tris.iter().enumerate() {
+        let [a, b, c] = t.map(|p| p.as_dvec3());
+        let (o, d) = (o.as_dvec3(), d.as_dvec3());
+        let (e1, e2) = (b - a, c - a);
+        let p = d.cross(e2);
+        let det = e1.dot(p);
+        if det.abs() < 1e-12 {
+            continue;
+        }
+        let s = o - a;
+        let u = s.dot(p) / det;
+        let q = s.cross(e1);
+        let v = d.dot(q) / det;
+        let th = e2.dot(q) / det;
+        let inside = u >= 0.0 && v >= 0.0 && u + v <= 1.0 && th >= 0.0 && th <= t_max as f64;
+        if inside && best.map_or(true, |(bt, _)| (th as f32) < bt) {
+            best = Some((th as f32, i as u32));
+        }
+    }
+    best
+}
+
+fn vec3() -> impl Strategy<Value = Vec3> {
+    (-10.0f32..10.0, -10.0f32..10.0, -10.0f32..10.0).prop_map(|(x, y, z)| Vec3::new(x, y, z))
+}
+
+fn soup() -> impl Strategy<Value = Vec<[Vec3; 3]>> {
+    prop::collection::vec(
+        (vec3(), vec3(), vec3()).prop_map(|(a, b, c)| {
+            // Small triangles around a random centre, like a mesh's.
+            [a, a + (b - a) * 0.1, a + (c - a) * 0.1]
+        }),
+        0..300,
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    #[test]
+    fn query_box_matches_brute_force(tris in soup(), lo in vec3(), ext in vec3()) {
+        let q = Aabb::new(lo, lo + ext.abs() * 0.5);
+        let bvh = Bvh::from_triangles(tris.clone());
+        let mut got = Vec::new();
+        bvh.query_box(&q, &mut got);
+        got.sort_unstable();
+        prop_assert_eq!(got, brute_box(&tris, &q));
+    }
+
+    #[test]
+    fn raycast_finds_the_nearest_hit(tris in soup(), o in vec3(), target in vec3(), t_max in 0.1f32..3.0) {
+        let d = target - o;
+        let bvh = Bvh::from_triangles(tris.clone());
+        let got = bvh.raycast(o, d, t_max);
+        let want = brute_ray(&tris, o, d, t_max);
+        match (got, want) {
+            (None, None) => {}
+            (Some(h), Some((t, _))) => {
+                prop_assert!((h.t - t).abs() <= 1e-3 * (1.0 + t), "t {} vs {}", h.t, t);
+                // The reported barycentrics give the hit point.
+                let [a, b, c] = bvh.triangle(h.triangle);
+                let p = a * (1.0 - h.bary.x - h.bary.y) + b * h.bary.x + c * h.bary.y;
+                prop_assert!((p - (o + d * h.t)).length() < 1e-2 * (1.0 + d.length()));
+            }
+            (g, w) => {
+                // Only grazing hits (on an edge, within rounding) may differ.
+                let t = g.map(|h| h.t).or(w.map(|w| w.0)).unwrap();
+                let tri = g.map(|h| h.triangle).or(w.map(|w| w.1)).unwrap();
+                let [a, b, c] = tris[tri as usize];
+                let p = o + d * t;
+                let n = (b - a).cross(c - a).normalize_or_zero();
+                let edge_dist = [(a, b), (b, c), (c, a)].iter().map(|&(u, v)| {
+                    let e = v - u;
+                    let s = ((p - u).dot(e) / e.length_squared()).clamp(0.0, 1.0);
+                    (p - (u + e * s)).length()
+                }).fold(f32::INFINITY, f32::min);
+                prop_assert!(edge_dist < 1e-3 || n.dot(d.normalize()).abs() < 1e-3 || (t - t_max).abs() < 1e-3,
+                    "mismatch {:?} vs {:?}", g, w);
+            }
+        }
+    }
+}
+
+#[test]
+fn bunny_box_queries_match_brute_force() {
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/models/bunny.off"
+    );
+    let m = mesh::load(std::path::Path::new(path)).unwrap();
+    let bvh = Bvh::new(&m);
+    assert_eq!(bvh.triangle_count(), m.triangles.len());
+    let tris: Vec<[Vec3; 3]> = (0..m.triangles.len()).map(|t| m.triangle(t)).collect();
+    let b = m.bounds();
+    assert_eq!(bvh.bounds(), b);
+    let mut got = Vec::new();
+    for k in 0..20 {
+        let f = k as f32 / 20.0;
+        let c = b.min + b.extent() * Vec3::new(f, (f * 7.3).fract(), (f * 3.1).fract());
+        let q = Aabb::new(c - b.extent() * 0.03, c + b.extent() * 0.03);
+        got.clear();
+        bvh.query_box(&q, &mut got);
+        got.sort_unstable();
+        assert_eq!(got, brute_box(&tris, &q));
+    }
+    // Memory: nodes + indices + corners, roughly linear in the triangle count.
+    assert!(bvh.memory_bytes() < m.triangles.len() * 80);
+}
+
+#[test]
+fn raycast_square_reports_barycentrics_and_respects_t_max() {
+    let m = mesh::builtin("square").unwrap();
+    let bvh = Bvh::new(&m);
+    let h = bvh
+        .raycast(Vec3::new(0.75, 0.25, 2.0), Vec3::new(0.0, 0.0, -2.0), 10.0)
+        .unwrap();
+    assert!((h.t - 1.0).abs() < 1e-6);
+    let [a, b, c] = bvh.triangle(h.triangle);
+    let p = a * (1.0 - h.bary.x - h.bary.y) + b * h.bary.x + c * h.bary.y;
+    assert!((p - Vec3::new(0.75, 0.25, 0.0)).length() < 1e-6);
+    assert!(bvh
+        .raycast(Vec3::new(0.75, 0.25, 2.0), Vec3::NEG_Z, 1.5)
+        .is_none());
+    assert!(bvh
+        .raycast(Vec3::new(3.0, 0.25, 2.0), Vec3::NEG_Z, 10.0)
+        .is_none());
+    // From behind counts too (both sides).
+    assert!(bvh
+        .raycast(Vec3::new(0.5, 0.5, -1.0), Vec3::Z, 10.0)
+        .is_some());
+    let _ = Vec2::ZERO;
+}
