@@ -164,19 +164,16 @@ export function cliHas(cmd) {
 }
 
 /**
- * Looks the saved octex up at model-space points with `octex sample`; returns one RGBA per
- * point. Points are [x, y, z] or [x, y, z, nx, ny, nz].
+ * Looks the saved octex up with `octex sample` at model-space points ([x, y, z] or
+ * [x, y, z, nx, ny, nz]); returns one value of `channel` per point.
  */
-export function sampleOtx(otx, points, channel = "diffuse") {
+export function sampleOtx(otx, model, points, channel = "diffuse") {
   const dir = tmpDir("sample");
   const file = path.join(dir, "points.txt");
   fs.writeFileSync(file, points.map((p) => p.join(" ")).join("\n") + "\n");
-  const out = octex(["sample", otx, "--points", file, "--channel", channel]);
-  return out
-    .trim()
-    .split("\n")
-    .filter((l) => l.trim() && !l.startsWith("#"))
-    .map((l) => l.trim().split(/[\s,]+/).map(Number).slice(-4));
+  const out = JSON.parse(octex(["sample", otx, model, "--points", file]));
+  fs.rmSync(dir, { recursive: true, force: true });
+  return out.map((v) => v[channel]);
 }
 
 export class Reporter {

@@ -68,7 +68,7 @@ const haveSample = cliHas("sample");
 const havePaint = cliHas("paint");
 const haveInfo = cliHas("info");
 function sampleOrSkip(otx, pts) {
-  return haveSample ? sampleOtx(otx, pts) : null;
+  return haveSample ? sampleOtx(otx, MODEL, pts) : null;
 }
 
 // ---------------------------------------------------------------------------------------
@@ -175,7 +175,7 @@ await rep.run("a stroke replayed with `octex paint` gives the same octex", async
   if (!a.equals(b)) {
     // Byte-equal is the goal; fall back to equal lookups to say how they differ.
     const pts = [...probes.on, ...probes.off];
-    assert(JSON.stringify(sampleOtx(otxA, pts)) === JSON.stringify(sampleOtx(replay, pts)), "same lookups");
+    assert(JSON.stringify(sampleOtx(otxA, MODEL, pts)) === JSON.stringify(sampleOtx(replay, MODEL, pts)), "same lookups");
     throw new Error("files differ in bytes but agree at the probes");
   }
 });

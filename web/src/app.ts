@@ -105,14 +105,13 @@ export class App {
     const info = this.channels.find((c) => c.name === channel);
     const b: Omit<StrokeJson, "points"> = {
       channel,
-      color: rgb,
+      color: info?.kind === "scalar" ? Number(input("value").value) : rgb,
       radius: Number(input("radius").value),
       hardness: Number(input("hardness").value),
       opacity: Number(input("opacity").value),
       spacing: 0.25,
       mode: this.brushMode,
     };
-    if (info?.kind === "scalar") b.value = Number(input("value").value);
     return b;
   }
 

@@ -19,8 +19,8 @@ export interface CameraJson {
 
 export interface StrokeJson {
   channel: string;
-  color: [number, number, number];
-  value?: number;
+  /** RGB for colour channels, one number for scalar channels. */
+  color: [number, number, number] | number;
   radius: number;
   hardness: number;
   opacity: number;

@@ -32,8 +32,20 @@ pub struct Camera {
 fn default_channel() -> String {
     "diffuse".into()
 }
-fn default_color() -> [f32; 3] {
-    [1.0, 0.0, 0.0]
+fn default_color() -> Color {
+    Color::Rgb([0.0, 0.0, 0.0])
+}
+
+/// A brush colour as scripts write it: one number (scalar channels), RGB or RGBA.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Color {
+    /// For scalar channels.
+    Scalar(f32),
+    /// For colour channels.
+    Rgb([f32; 3]),
+    /// For RGBA channels.
+    Rgba([f32; 4]),
 }
 fn default_radius() -> f32 {
     12.0
@@ -58,12 +70,9 @@ pub struct Stroke {
     /// The channel painted.
     #[serde(default = "default_channel")]
     pub channel: String,
-    /// Brush colour (display values 0..1) for colour channels.
+    /// Brush colour (display values 0..1), or the value for scalar channels.
     #[serde(default = "default_color")]
-    pub color: [f32; 3],
-    /// Brush value for scalar channels.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub value: Option<f32>,
+    pub color: Color,
     /// Radius in pixels.
     #[serde(default = "default_radius")]
     pub radius: f32,
@@ -83,43 +92,23 @@ pub struct Stroke {
     pub points: Vec<Vec<f32>>,
 }
 
-fn default_max_depth() -> u8 {
-    14
-}
-fn default_max_nodes() -> usize {
-    20_000_000
-}
-fn default_threshold() -> f32 {
-    90.0
-}
-
-/// Paint settings, exactly the JSON of `octex paint` scripts (`settings`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// Paint settings, exactly the JSON of `octex paint` scripts (`settings`); a field left out
+/// keeps the octex's own value.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Settings {
     /// Deepest level paint may create.
-    #[serde(default = "default_max_depth")]
-    pub max_depth: u8,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_depth: Option<u8>,
     /// Node budget.
-    #[serde(default = "default_max_nodes")]
-    pub max_nodes: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_nodes: Option<usize>,
     /// Recolour existing nodes only.
-    #[serde(default)]
-    pub frozen: bool,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frozen: Option<bool>,
     /// Samples whose normals differ by more than this are kept apart.
-    #[serde(default = "default_threshold")]
-    pub normal_threshold_deg: f32,
-}
-
-impl Default for Settings {
-    fn default() -> Self {
-        Settings {
-            max_depth: default_max_depth(),
-            max_nodes: default_max_nodes(),
-            frozen: false,
-            normal_threshold_deg: default_threshold(),
-        }
-    }
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal_threshold_deg: Option<f32>,
 }
 
 /// The most points one stroke may have (a bound on the work one message can ask for).
@@ -155,7 +144,12 @@ impl Stroke {
         if self.mode != "paint" && self.mode != "erase" {
             return Err("stroke.mode: must be \"paint\" or \"erase\"".into());
         }
-        if self.color.iter().any(|c| !c.is_finite()) {
+        let finite = match self.color {
+            Color::Scalar(v) => v.is_finite(),
+            Color::Rgb(c) => c.iter().all(|v| v.is_finite()),
+            Color::Rgba(c) => c.iter().all(|v| v.is_finite()),
+        };
+        if !finite {
             return Err("stroke.color: not finite".into());
         }
         if cam.width == 0 || cam.height == 0 || cam.width > 16384 || cam.height > 16384 {

@@ -21,9 +21,9 @@
 //! octex_studio::run_blocking(config, |url| println!("{url}")).unwrap();
 //! ```
 
+pub mod core_engine;
 pub mod engine;
 pub mod gpu;
-pub mod placeholder;
 mod security;
 pub mod server;
 
@@ -98,8 +98,7 @@ pub enum Error {
 /// # Errors
 /// [`Error::Open`] naming the file.
 pub fn open_engine(model: &str, octex: &std::path::Path) -> Result<Box<dyn Engine>, Error> {
-    let mesh = placeholder::load_mesh(model).map_err(Error::Open)?;
-    let doc = placeholder::Placeholder::open(mesh, octex).map_err(Error::Open)?;
+    let doc = core_engine::CoreEngine::open(model, octex).map_err(Error::Open)?;
     Ok(Box::new(doc))
 }
 

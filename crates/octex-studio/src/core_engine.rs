@@ -1,0 +1,279 @@
+//! The [`Engine`] of the studio: the core's mesh, tree, `.otx` I/O and paint engine, the same
+//! code `octex paint` runs.
+
+use std::path::Path;
+
+use glam::Vec3;
+use octex::paint::{self, BrushColor, BrushMode, ProjectedSurface, StrokePoint};
+use octex::{Aabb, ChannelDesc, ChannelType, Mesh, NodeId, Octex, Surface};
+
+use crate::engine::{
+    Applied, Camera, ChannelInfo, Changed, Color, Engine, EngineStats, MeshBuffers, NodeSink,
+    Settings, Stroke,
+};
+
+/// Undo keeps at most this many strokes...
+const UNDO_STEPS: usize = 64;
+/// ...and at most this many bytes of snapshots (a snapshot is a clone of the tree).
+const UNDO_BYTES: usize = 1 << 30;
+
+/// A model and its octex, painted with `octex::paint`.
+pub struct CoreEngine {
+    buffers: MeshBuffers,
+    surface: Surface,
+    tex: Octex,
+    undo: Vec<Octex>,
+    redo: Vec<Octex>,
+    projected: Option<ProjectedSurface>,
+    slots: u32,
+    stats: EngineStats,
+}
+
+/// The channels of a new octex: one white `diffuse` colour, as `octex paint` starts.
+pub fn new_channels() -> Vec<ChannelDesc> {
+    vec![ChannelDesc::color("diffuse", [1.0, 1.0, 1.0])]
+}
+
+impl CoreEngine {
+    /// Loads `model` (`builtin:NAME` or a path) and the octex at `otx`, or a new white one
+    /// when the file does not exist. An existing octex must have been made for this mesh.
+    ///
+    /// # Errors
+    /// The core's error, as a message naming the file.
+    pub fn open(model: &str, otx: &Path) -> Result<CoreEngine, String> {
+        let mesh = octex::mesh::load_model(model).map_err(|e| e.to_string())?;
+        let surface = Surface::new(&mesh);
+        let tex = if otx.exists() {
+            octex::io::load_for(otx, &mesh, false).map_err(|e| format!("{}: {e}", otx.display()))?
+        } else {
+            Octex::new(&surface, new_channels()).map_err(|e| e.to_string())?
+        };
+        let mut e = CoreEngine {
+            buffers: buffers(&mesh),
+            surface,
+            tex,
+            undo: Vec::new(),
+            redo: Vec::new(),
+            projected: None,
+            slots: 1,
+            stats: EngineStats::default(),
+        };
+        e.refresh_stats();
+        Ok(e)
+    }
+
+    /// The tree.
+    pub fn octex(&self) -> &Octex {
+        &self.tex
+    }
+
+    fn refresh_stats(&mut self) {
+        let s = self.tex.stats();
+        self.slots = s.slots as u32;
+        self.stats = EngineStats {
+            nodes: s.nodes,
+            leaves: s.leaves,
+            memory_bytes: s.memory.total(),
+            max_depth: s.max_depth,
+        };
+    }
+
+    /// Live slots whose cells overlap `region`, with all their ancestors.
+    fn slots_in(&self, region: &Aabb) -> Vec<u32> {
+        let mut out = Vec::new();
+        let mut stack = vec![(Octex::ROOT, self.tex.root_cell())];
+        while let Some((n, cell)) = stack.pop() {
+            out.push(n.0);
+            for (o, c) in self.tex.children(n) {
+                let cc = cell.octant(o);
+                if overlaps(&cc, region) {
+                    stack.push((c, cc));
+                }
+            }
+        }
+        out
+    }
+
+    fn push_undo(&mut self, snapshot: Octex) {
+        self.undo.push(snapshot);
+        let per = self.stats.memory_bytes.max(1);
+        while self.undo.len() > UNDO_STEPS || self.undo.len() * per > UNDO_BYTES && self.undo.len() > 1 {
+            self.undo.remove(0);
+        }
+        self.redo.clear();
+    }
+}
+
+fn overlaps(a: &Aabb, b: &Aabb) -> bool {
+    a.min.x <= b.max.x
+        && a.max.x >= b.min.x
+        && a.min.y <= b.max.y
+        && a.max.y >= b.min.y
+        && a.min.z <= b.max.z
+        && a.max.z >= b.min.z
+}
+
+fn buffers(mesh: &Mesh) -> MeshBuffers {
+    MeshBuffers {
+        positions: mesh.positions.iter().flat_map(|p| p.to_array()).collect(),
+        normals: mesh.normals.iter().flat_map(|n| n.to_array()).collect(),
+        indices: mesh.triangles.iter().flatten().copied().collect(),
+    }
+}
+
+/// The core's camera for a protocol camera.
+pub fn to_camera(c: &Camera) -> paint::Camera {
+    let mut cam = paint::Camera::new(c.eye.into(), c.target.into(), c.up.into(), c.width, c.height);
+    cam.fov_y = c.fov_y;
+    cam
+}
+
+/// The core's stroke for a protocol stroke.
+pub fn to_stroke(s: &Stroke) -> paint::Stroke {
+    let color = match s.color {
+        Color::Scalar(v) => BrushColor::Scalar(v),
+        Color::Rgb(c) => BrushColor::Rgb(c),
+        Color::Rgba(c) => BrushColor::Rgba(c),
+    };
+    let brush = paint::Brush {
+        channel: s.channel.clone(),
+        color,
+        radius: s.radius,
+        hardness: s.hardness,
+        opacity: s.opacity,
+        spacing: s.spacing,
+        mode: if s.mode == "erase" { BrushMode::Erase } else { BrushMode::Paint },
+    };
+    let points = s
+        .points
+        .iter()
+        .map(|p| StrokePoint { x: p[0], y: p[1], pressure: p.get(2).copied().unwrap_or(1.0) })
+        .collect();
+    paint::Stroke { brush, points }
+}
+
+/// The core's settings for protocol settings.
+pub fn to_settings(s: &Settings) -> paint::Settings {
+    paint::Settings {
+        max_depth: s.max_depth,
+        max_nodes: s.max_nodes,
+        frozen: s.frozen,
+        normal_threshold_deg: s.normal_threshold_deg,
+        ..paint::Settings::default()
+    }
+}
+
+impl Engine for CoreEngine {
+    fn mesh(&self) -> &MeshBuffers {
+        &self.buffers
+    }
+
+    fn channels(&self) -> Vec<ChannelInfo> {
+        self.tex
+            .channels()
+            .into_iter()
+            .map(|c| ChannelInfo {
+                kind: if matches!(c.ty, ChannelType::F32) { "scalar" } else { "color" },
+                name: c.name,
+                default: c.default,
+            })
+            .collect()
+    }
+
+    fn root_cell(&self) -> ([f32; 3], f32) {
+        let c = self.tex.root_cell();
+        (c.min.to_array(), (c.max - c.min).max_element())
+    }
+
+    fn slot_count(&self) -> u32 {
+        self.slots
+    }
+
+    fn write_node(&self, slot: u32, sink: &mut dyn NodeSink) -> bool {
+        if slot >= self.slots {
+            return false;
+        }
+        let n = NodeId(slot);
+        for (o, c) in self.tex.children(n) {
+            sink.child(o, c.0);
+        }
+        let per_channel: Vec<Vec<(Option<Vec3>, octex::Value)>> =
+            (0..self.tex.channel_count()).map(|c| self.tex.node_samples(n, c)).collect();
+        let count = per_channel.first().map_or(0, |s| s.len());
+        let mut values = Vec::with_capacity(per_channel.len());
+        for k in 0..count {
+            values.clear();
+            values.extend(per_channel.iter().map(|s| s.get(k).map_or([0.0; 4], |v| v.1)));
+            let normal = per_channel[0][k].0.map(|v| v.to_array());
+            sink.sample(normal, &values);
+        }
+        true
+    }
+
+    fn apply_stroke(&mut self, camera: &Camera, stroke: &Stroke, settings: &Settings) -> Result<Applied, String> {
+        stroke.validate(camera)?;
+        let cam = to_camera(camera);
+        let st = to_stroke(stroke);
+        let set = to_settings(settings);
+        if self.projected.as_ref().map(|p| *p.camera()) != Some(cam) {
+            self.projected = Some(ProjectedSurface::new(&self.surface, &cam));
+        }
+        let projected = self.projected.as_ref().ok_or("no projection")?;
+        let before = self.tex.clone();
+        let report = paint::apply_stroke(&mut self.tex, &self.surface, projected, &st, &set)
+            .map_err(|e| e.to_string())?;
+        let changed = if report.dirty.min.x <= report.dirty.max.x {
+            self.slots_in(&report.dirty)
+        } else {
+            Vec::new()
+        };
+        let warning = if report.limit_hit {
+            Some("the node limit was reached: detail stopped growing".to_string())
+        } else if report.frozen_blocked {
+            Some("frozen: paint recoloured existing cells only".to_string())
+        } else {
+            None
+        };
+        let unchanged = changed.is_empty() && report.nodes_added == 0 && report.nodes_removed == 0;
+        if !unchanged {
+            self.refresh_stats();
+            self.push_undo(before);
+        }
+        Ok(Applied {
+            changed: Changed::Nodes(changed),
+            added: report.nodes_added,
+            removed: report.nodes_removed,
+            warning,
+        })
+    }
+
+    fn undo(&mut self) -> Option<Changed> {
+        let prev = self.undo.pop()?;
+        self.redo.push(std::mem::replace(&mut self.tex, prev));
+        self.refresh_stats();
+        Some(Changed::All)
+    }
+
+    fn redo(&mut self) -> Option<Changed> {
+        let next = self.redo.pop()?;
+        self.undo.push(std::mem::replace(&mut self.tex, next));
+        self.refresh_stats();
+        Some(Changed::All)
+    }
+
+    fn history(&self) -> (bool, bool) {
+        (!self.undo.is_empty(), !self.redo.is_empty())
+    }
+
+    fn save(&self, path: &Path) -> Result<(), String> {
+        octex::io::save(&self.tex, path).map_err(|e| e.to_string())
+    }
+
+    fn stats(&self) -> EngineStats {
+        self.stats
+    }
+
+    fn sample(&self, p: [f32; 3], normal: Option<[f32; 3]>, channel: usize) -> [f32; 4] {
+        self.tex.get_value(p.into(), normal.map(Vec3::from), channel)
+    }
+}
