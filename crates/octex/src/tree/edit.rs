@@ -167,18 +167,32 @@ impl Octex {
     /// most common child value. Returns the number of nodes removed.
     pub fn prune(&mut self, eps: &dyn Fn(u8) -> f32) -> usize {
         let before = self.live;
-        self.prune_node(0, eps);
+        self.prune_node(0, eps, false);
         before - self.live
     }
 
-    fn prune_node(&mut self, n: u32, eps: &dyn Fn(u8) -> f32) {
+    /// [`Octex::prune`] restricted to the nodes changed since the last
+    /// [`Octex::update_filtered`] (the dirty ones) and their ancestors: after each stroke
+    /// (paint prunes, then refreshes), the rest of the tree is already pruned, so this costs
+    /// as much as the stroke's own nodes, not the whole tree. Call it before `update_filtered`.
+    pub fn prune_dirty(&mut self, eps: &dyn Fn(u8) -> f32) -> usize {
+        let before = self.live;
+        if self.nodes[0].flags & flag::DIRTY != 0 {
+            self.prune_node(0, eps, true);
+        }
+        before - self.live
+    }
+
+    fn prune_node(&mut self, n: u32, eps: &dyn Fn(u8) -> f32, dirty_only: bool) {
         let node = self.nodes[n as usize];
         if node.exists == 0 {
             return;
         }
         let kids: Vec<(usize, u32)> = (0..8).filter(|o| node.exists & (1 << o) != 0).map(|o| (o, node.slot_of(o))).collect();
         for &(_, c) in &kids {
-            self.prune_node(c, eps);
+            if !dirty_only || self.nodes[c as usize].flags & flag::DIRTY != 0 {
+                self.prune_node(c, eps, dirty_only);
+            }
         }
         let e = eps(node.depth + 1);
         for &(_, c) in &kids {
