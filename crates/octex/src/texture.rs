@@ -233,13 +233,13 @@ impl Texture2D {
         // Texel centres at (i + 0.5); image row 0 is the top, v = 0 the bottom.
         let x = uv.x * l.fw - 0.5;
         let y = (1.0 - uv.y) * l.fh - 0.5;
-        let xf = x.floor();
-        let yf = y.floor();
-        let fx = x - xf;
-        let fy = y - yf;
+        let xi = floor_i32(x);
+        let yi = floor_i32(y);
+        let fx = x - xi as f32;
+        let fy = y - yi as f32;
         let (w, h) = (l.width, l.height);
-        let x0 = wrap(xf as i32, w);
-        let y0 = wrap(yf as i32, h);
+        let x0 = wrap(xi, w);
+        let y0 = wrap(yi, h);
         let x1 = if x0 + 1 == w { 0 } else { x0 + 1 };
         let y1 = if y0 + 1 == h { 0 } else { y0 + 1 };
         let r0 = l.offset + (y0 * w) as usize;
@@ -258,6 +258,14 @@ impl Texture2D {
 #[inline(always)]
 fn to_vec4(c: [u8; 4]) -> Vec4 {
     Vec4::new(c[0] as f32, c[1] as f32, c[2] as f32, c[3] as f32)
+}
+
+/// `floor(x)` as an integer without a libm call (`f32::floor` is one on baseline x86-64);
+/// saturates for huge values and maps NaN to 0, like `as`.
+#[inline(always)]
+fn floor_i32(x: f32) -> i32 {
+    let i = x as i32;
+    i.saturating_sub(((i as f32) > x) as i32)
 }
 
 /// `i` modulo `n` (repeat wrap), cheap when `i` is already in range.

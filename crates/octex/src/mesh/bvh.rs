@@ -11,7 +11,7 @@
 //! let m = mesh::builtin("square").unwrap();
 //! let bvh = mesh::Bvh::new(&m);
 //! let mut hits = Vec::new();
-//! bvh.query_box(&Aabb::new(Vec3::splat(0.9), Vec3::splat(1.1)), &mut hits);
+//! bvh.query_box(&Aabb::new(Vec3::new(0.9, 0.9, -0.1), Vec3::new(1.1, 1.1, 0.1)), &mut hits);
 //! assert!(!hits.is_empty());
 //! let hit = bvh.raycast(Vec3::new(0.25, 0.5, 1.0), Vec3::NEG_Z, 10.0).unwrap();
 //! assert!((hit.t - 1.0).abs() < 1e-6);
