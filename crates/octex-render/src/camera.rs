@@ -45,6 +45,49 @@ pub fn frame_bounds(bounds: &Aabb, width: u32, height: u32) -> Camera {
     cam.eye = center + dir * dist;
     cam.target = center;
     cam.near = dist * 1e-3;
+    if bounds.is_empty() {
+        return cam;
+    }
+    // The sphere is loose around long or flat models: move in until the box's corners fill
+    // about 90% of the image along its tighter direction (a few fixed-point steps; the eye
+    // stays outside the bounding sphere).
+    let mut d = dist;
+    for _ in 0..4 {
+        let mut extent = 0.0f32;
+        for i in 0..8 {
+            let p = Vec3::new(
+                if i & 1 == 0 {
+                    bounds.min.x
+                } else {
+                    bounds.max.x
+                },
+                if i & 2 == 0 {
+                    bounds.min.y
+                } else {
+                    bounds.max.y
+                },
+                if i & 4 == 0 {
+                    bounds.min.z
+                } else {
+                    bounds.max.z
+                },
+            );
+            match cam.project(p) {
+                Some(s) => {
+                    let nx = (2.0 * s.x / width as f32 - 1.0).abs();
+                    let ny = (2.0 * s.y / height as f32 - 1.0).abs();
+                    extent = extent.max(nx).max(ny);
+                }
+                None => extent = f32::INFINITY,
+            }
+        }
+        if !extent.is_finite() || extent <= 0.0 {
+            break;
+        }
+        d = (d * extent / 0.9).max(radius * 1.2);
+        cam.eye = center + dir * d;
+        cam.near = d * 1e-3;
+    }
     cam
 }
 
