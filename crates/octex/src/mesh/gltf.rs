@@ -155,8 +155,13 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
                 .map_err(|e| err(format!("{}: {e}", what("POSITION"))))?;
             let nv = pos.len();
             let first = animation.local_positions.len();
-            if first + nv > u32::MAX as usize {
-                return Err(err("more than 2^32 vertices".into()));
+            // Instancing multiplies vertices without more data: bound the total by the
+            // file's size so a small file cannot demand an enormous mesh.
+            if first + nv > (4 * data_bytes).min(u32::MAX as usize) {
+                return Err(err(format!(
+                    "the scene instances more than {} vertices, too many for a {data_bytes}-byte file",
+                    4 * data_bytes
+                )));
             }
             let nrm = match prim.get(&Semantic::Normals) {
                 Some(a) => Some(
@@ -598,7 +603,7 @@ impl Reader<'_> {
                 }
             }
             None => {
-                if count > self.limit {
+                if count.saturating_mul(nc) > self.limit {
                     return Err(format!(
                         "{count} elements without data is more than the file could describe"
                     ));
