@@ -297,7 +297,7 @@ pub fn apply_stroke(
     walk.visit(Octex::ROOT, root_cell, &mut pix, None)?;
     report.nodes_added = tex.node_count().saturating_sub(before);
     let s = *settings;
-    report.nodes_removed = tex.prune(&|d| s.prune_epsilon_at(d));
+    report.nodes_removed = tex.prune_dirty(&|d| s.prune_epsilon_at(d));
     tex.update_filtered();
     Ok(report)
 }
