@@ -75,17 +75,31 @@ impl TextureCursor for OctexCursor<'_> {
 }
 
 /// The octex-cell view: each sample coloured by a hash of the leaf cell it falls in, cell
-/// edges darkened; points whose deepest node is a parent (a potential child never created)
-/// show as holes in dark grey, as in the paper's figure 7.
+/// edges darkened; points whose cell is a potential child never created show as holes in
+/// near-black, as in the paper's figure 7. Cells smaller than [`CELL_MIN_PIXELS`] on screen
+/// are drawn as their ancestor of about that size (a leaf under a pixel would be noise), and
+/// an optional depth limit shows the tree as it stood coarser.
 #[derive(Debug, Clone, Copy)]
 pub struct CellView<'a> {
     tree: &'a Octex,
+    max_depth: u8,
 }
 
 impl<'a> CellView<'a> {
-    /// Over an editable octex (the view needs node identities).
+    /// Over an editable octex (the view needs node identities), down to the leaves.
     pub fn new(tree: &'a Octex) -> CellView<'a> {
-        CellView { tree }
+        CellView {
+            tree,
+            max_depth: u8::MAX,
+        }
+    }
+
+    /// Draws no cell deeper than `depth` (the root is depth 0).
+    pub fn with_max_depth(self, depth: u8) -> CellView<'a> {
+        CellView {
+            max_depth: depth,
+            ..self
+        }
     }
 }
 
@@ -97,26 +111,50 @@ impl Texturing for CellView<'_> {
 
 /// Edge lines are this many pixels wide.
 const CELL_EDGE_PIXELS: f32 = 0.8;
+/// Cells are drawn no smaller than this many pixels across.
+pub const CELL_MIN_PIXELS: f32 = 6.0;
 
 impl TextureCursor for CellView<'_> {
     fn evaluate(&mut self, s: &SurfaceSample, out: &mut ShadeInputs) -> u32 {
-        let (node, cell, depth) = self.tree.probe_leaf(s.reference);
+        let px = s.dp_dx.length().max(s.dp_dy.length());
+        let root = self.tree.root_cell();
+        let p = s.reference;
         out.specular = Vec3::ZERO;
-        if !self.tree.is_leaf(node) {
-            out.diffuse = Vec3::splat(0.02);
-            return 1;
+        let size = root.extent().x;
+        let cap = if px > 0.0 {
+            (size / (CELL_MIN_PIXELS * px)).log2().floor().max(0.0) as u32
+        } else {
+            64
+        };
+        let cap = cap.min(self.max_depth as u32);
+        let (mut node, mut cell, mut depth) = (octex::NodeId(0), root, 0u32);
+        if root.contains(p) {
+            while depth < cap && !self.tree.is_leaf(node) {
+                let c = cell.center();
+                let o = (p.x >= c.x) as usize
+                    | ((p.y >= c.y) as usize) << 1
+                    | ((p.z >= c.z) as usize) << 2;
+                match self.tree.probe_child(node, o) {
+                    Some(child) => {
+                        node = child;
+                        cell = cell.octant(o);
+                        depth += 1;
+                    }
+                    None => {
+                        out.diffuse = Vec3::splat(0.015);
+                        return 1;
+                    }
+                }
+            }
         }
         let h = splitmix(node.0 as u64 ^ ((depth as u64) << 40));
-        // A pastel palette: hue from the hash, fixed saturation and value.
+        // A pastel palette: hue from the hash, fixed saturation, value varied a little.
         let hue = (h & 0xffff) as f32 / 65536.0;
-        let val = 0.65 + 0.3 * ((h >> 16) & 0xff) as f32 / 255.0;
-        out.diffuse = srgb3_to_linear(hsv(hue, 0.55, val));
-        let d = (s.reference - cell.min)
-            .min(cell.max - s.reference)
-            .min_element();
-        let px = s.dp_dx.length().max(s.dp_dy.length());
+        let val = 0.7 + 0.25 * ((h >> 16) & 0xff) as f32 / 255.0;
+        out.diffuse = srgb3_to_linear(hsv(hue, 0.5, val));
+        let d = (p - cell.min).min(cell.max - p).min_element();
         if d < CELL_EDGE_PIXELS * px {
-            out.shade_scale = 0.25;
+            out.shade_scale = 0.3;
         }
         1
     }

@@ -63,6 +63,9 @@ pub struct Args {
     /// Draw the octex's leaf cells instead of its colours (paper figure 7); needs --octex.
     #[arg(long, requires = "octex")]
     pub cells: bool,
+    /// With --cells: draw no cell deeper than this (the tree as it stood coarser).
+    #[arg(long, requires = "cells")]
+    pub cell_depth: Option<u8>,
     /// Model-space height of a `bump` value of 1; default 1% of the model's diagonal.
     #[arg(long)]
     pub bump_scale: Option<f32>,
@@ -174,6 +177,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             args.output.display()
         );
     }
+    if args.spp == 0 || args.spp > octex_render::raster::MAX_SPP {
+        bail!(
+            "--spp {}: must be 1..={}",
+            args.spp,
+            octex_render::raster::MAX_SPP
+        );
+    }
     let mesh = octex::mesh::load_model(&args.model)
         .with_context(|| format!("loading model {}", args.model))?;
     if mesh.triangles.is_empty() {
@@ -200,7 +210,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let mut m = base.clone();
         let ds: Vec<Deformer> = deformers.iter().map(|d| d.scaled(t)).collect();
         deform(&mut m, &ds);
-        Ok(subdivide(&m, scheme, args.subdivide).context("--subdivide")?)
+        subdivide(&m, scheme, args.subdivide).context("--subdivide")
     };
 
     let mut camera = match &args.camera {
@@ -243,7 +253,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let base_color = BaseColor::new(&mesh.materials);
     let octex_tex = packed.as_ref().map(OctexTexturing::new);
-    let cells = tree.as_ref().filter(|_| args.cells).map(CellView::new);
+    let cells = tree.as_ref().filter(|_| args.cells).map(|t| {
+        let v = CellView::new(t);
+        match args.cell_depth {
+            Some(d) => v.with_max_depth(d),
+            None => v,
+        }
+    });
     let (texturing, mode): (&dyn Texturing, &str) = if let Some(c) = &cells {
         (c, "cells")
     } else if let Some(o) = &octex_tex {
