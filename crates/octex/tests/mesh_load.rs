@@ -385,3 +385,30 @@ fn unknown_extension_and_missing_file() {
     let e = mesh::load(Path::new("/nonexistent/model.obj")).unwrap_err();
     assert!(matches!(e, Error::Io { .. }));
 }
+
+#[test]
+fn ply_per_face_texcoords_split_vertices() {
+    // Two triangles sharing the edge 0-2; vertex 2 has a different UV in each.
+    let src = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n\
+               property float z\nelement face 2\nproperty list uchar int vertex_indices\n\
+               property list uchar float texcoord\nend_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n\
+               3 0 1 2 6 0 0 1 0 1 1\n3 0 2 3 6 0 0 0.5 0.5 0 1\n";
+    let (_d, p) = temp("wedge.ply", src.as_bytes());
+    let m = mesh::load(&p).unwrap();
+    check(&m);
+    assert_eq!(m.positions.len(), 5, "vertex 2 split by its two UVs");
+    let uv = m.uvs.as_ref().unwrap();
+    for t in 0..2 {
+        for (c, &v) in m.triangles[t].iter().enumerate() {
+            let want = [
+                [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]],
+                [[0.0, 0.0], [0.5, 0.5], [0.0, 1.0]],
+            ][t][c];
+            assert_eq!(
+                uv[v as usize],
+                glam::Vec2::from(want),
+                "triangle {t} corner {c}"
+            );
+        }
+    }
+}

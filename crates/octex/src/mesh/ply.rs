@@ -196,6 +196,9 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
     let mut nverts = 0usize;
     let mut seen_vertex = false;
     let mut poly: Vec<u32> = Vec::new();
+    let mut corner_uv: Vec<f32> = Vec::new();
+    let mut wedge_uvs: Vec<Option<Vec2>> = Vec::new();
+    let mut split: std::collections::HashMap<(u32, u32, u32), u32> = Default::default();
     for el in &elements {
         let find = |names: &[&str]| {
             el.props
@@ -256,8 +259,14 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
                     "face element before the vertex element".into(),
                 ));
             }
+            // Per-corner texture coordinates (MeshLab writes `list uchar float texcoord`).
+            let tc = el
+                .props
+                .iter()
+                .position(|p| p.list.is_some() && p.name == "texcoord");
             mesh.triangles.reserve(el.count);
             for k in 0..el.count {
+                corner_uv.clear();
                 for (j, p) in el.props.iter().enumerate() {
                     let fail = |r: String, line: usize| err(line, format!("face {k}: {r}"));
                     match p.list {
@@ -287,8 +296,37 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
                                 }
                             } else {
                                 for _ in 0..n {
-                                    reader.scalar(p.ty).map_err(|r| fail(r, reader.line()))?;
+                                    let x =
+                                        reader.scalar(p.ty).map_err(|r| fail(r, reader.line()))?;
+                                    if Some(j) == tc {
+                                        corner_uv.push(x as f32);
+                                    }
                                 }
+                            }
+                        }
+                    }
+                }
+                if tc.is_some() && corner_uv.len() == 2 * poly.len() {
+                    // A vertex takes the first UV it is given; a corner with another UV
+                    // gets a copy of the vertex.
+                    wedge_uvs.resize(mesh.positions.len(), None);
+                    for (c, v) in poly.iter_mut().enumerate() {
+                        let uv = Vec2::new(corner_uv[2 * c], corner_uv[2 * c + 1]);
+                        let key = (*v, uv.x.to_bits(), uv.y.to_bits());
+                        match wedge_uvs[*v as usize] {
+                            None => wedge_uvs[*v as usize] = Some(uv),
+                            Some(old) if old == uv => {}
+                            Some(_) => {
+                                let next = mesh.positions.len() as u32;
+                                let copy = *split.entry(key).or_insert(next);
+                                if copy == next {
+                                    mesh.positions.push(mesh.positions[*v as usize]);
+                                    if has_normals {
+                                        normals.push(normals[*v as usize]);
+                                    }
+                                    wedge_uvs.push(Some(uv));
+                                }
+                                *v = copy;
                             }
                         }
                     }
@@ -315,7 +353,16 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
     if has_normals {
         mesh.normals = normals;
     }
-    if has_uvs {
+    if !wedge_uvs.is_empty() {
+        wedge_uvs.resize(mesh.positions.len(), None);
+        mesh.uvs = Some(
+            wedge_uvs
+                .iter()
+                .enumerate()
+                .map(|(i, w)| w.or_else(|| uvs.get(i).copied()).unwrap_or(Vec2::ZERO))
+                .collect(),
+        );
+    } else if has_uvs {
         mesh.uvs = Some(uvs);
     }
     finish(mesh, path, has_normals)
