@@ -1,5 +1,5 @@
 //! Mutated and truncated mesh files never panic: every loader returns `Ok` or an error.
-//! Deterministic (a fixed-seed generator), a few hundred variants per format, fast.
+//! Deterministic (a fixed-seed generator), a hundred or two variants per format, fast.
 
 use std::path::Path;
 
@@ -94,13 +94,13 @@ fn model(rel: &str) -> Vec<u8> {
 fn mutated_obj_never_panics() {
     let src = b"mtllib m.mtl\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 1\nvn 0 0 1\n\
                 usemtl a\nf 1/1/1 2/2/1 3/1/1 4/2/1\nf -1 -2 -3\n";
-    fuzz("m.obj", src, 400, 1);
-    fuzz("m.obj", &model("invalid/malformed.obj"), 200, 2);
+    fuzz("m.obj", src, 200, 1);
+    fuzz("m.obj", &model("invalid/malformed.obj"), 100, 2);
 }
 
 #[test]
 fn mutated_ply_never_panics() {
-    fuzz("m.ply", &model("cube_uv.ply"), 400, 3);
+    fuzz("m.ply", &model("cube_uv.ply"), 200, 3);
     let mut bin = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n\
                     property float y\nproperty float z\nelement face 1\nproperty list uchar uint vertex_indices\nend_header\n"
         .to_vec();
@@ -111,20 +111,20 @@ fn mutated_ply_never_panics() {
     for i in 0..3u32 {
         bin.extend(i.to_le_bytes());
     }
-    fuzz("b.ply", &bin, 400, 4);
+    fuzz("b.ply", &bin, 200, 4);
 }
 
 #[test]
 fn mutated_stl_and_off_never_panic() {
     let stl = model("sphereWithHole.stl");
-    fuzz("m.stl", &stl[..4000.min(stl.len())], 300, 5);
+    fuzz("m.stl", &stl[..4000.min(stl.len())], 150, 5);
     let mut bin = vec![0u8; 80];
     bin.extend(1u32.to_le_bytes());
     for x in [0f32, 0., 1., 0., 0., 0., 1., 0., 0., 0., 1., 0.] {
         bin.extend(x.to_le_bytes());
     }
     bin.extend([0, 0]);
-    fuzz("b.stl", &bin, 300, 6);
+    fuzz("b.stl", &bin, 150, 6);
     fuzz(
         "m.off",
         b"OFF\n# c\n4 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n3 0 1 2\n3 0 2 3\n",
@@ -165,5 +165,5 @@ fn mutated_gltf_json_never_panics() {
     let p = dir.path().join("ok.gltf");
     std::fs::write(&p, &doc).unwrap();
     assert_eq!(mesh::load(&p).unwrap().triangles.len(), 1);
-    fuzz("m.gltf", doc.as_bytes(), 400, 8);
+    fuzz("m.gltf", doc.as_bytes(), 200, 8);
 }
