@@ -493,8 +493,9 @@ impl Walk<'_> {
                 } else if self.tex.depth(node) >= limits.max_depth {
                     self.report.depth_limited = true;
                 } else if self.tex.touch_children_masked(node, &cell, self.surface, missing)? {
+                    // New children inherit the node's samples: nothing looks different yet,
+                    // so the dirty region grows only where paint is composited.
                     grown = true;
-                    self.report.dirty = self.report.dirty.union(&cell);
                 } else {
                     self.report.limit_hit = true;
                 }

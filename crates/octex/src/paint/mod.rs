@@ -10,10 +10,14 @@ pub mod apply;
 pub mod brush;
 pub mod camera;
 pub mod raster;
+pub mod session;
 pub mod stroke;
+pub mod undo;
 
 pub use apply::{apply_stroke, Settings, StrokeReport};
 pub use brush::{Brush, BrushColor, BrushMode};
 pub use camera::Camera;
 pub use raster::{DepthBuffer, ProjectedSurface, ScreenRect};
+pub use session::Session;
 pub use stroke::{Coverage, Dab, Stroke, StrokePoint};
+pub use undo::Journal;
