@@ -412,3 +412,23 @@ fn ply_per_face_texcoords_split_vertices() {
         }
     }
 }
+
+#[test]
+fn polygons_keep_every_face_when_any_is_not_a_triangle() {
+    let (_d, p) = temp(
+        "mixed.obj",
+        format!("{CUBE_OBJ}v 2 0 0\nf 1 2 3 4\nf 2 5 3\n").as_bytes(),
+    );
+    let m = mesh::load(&p).unwrap();
+    assert_eq!(m.polygons, vec![vec![0, 1, 2, 3], vec![1, 4, 2]]);
+    let (_d, p) = temp(
+        "tris.off",
+        b"OFF\n4 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n3 0 1 2\n3 0 2 3\n",
+    );
+    assert!(mesh::load(&p).unwrap().polygons.is_empty());
+    let c = mesh::builtin("cylinder").unwrap();
+    assert_eq!(
+        c.polygons.iter().map(|p| p.len() - 2).sum::<usize>(),
+        c.triangles.len()
+    );
+}

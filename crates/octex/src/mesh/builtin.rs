@@ -170,7 +170,9 @@ fn cylinder(seg: usize, rings: usize) -> Mesh {
         for i in 0..seg as u32 {
             let (a, b) = (c + 1 + i, c + 1 + (i + 1) % seg as u32);
             // (a - c) x (b - c) points to +y as phi decreases.
-            m.triangles.push(if up { [c, a, b] } else { [c, b, a] });
+            let t = if up { [c, a, b] } else { [c, b, a] };
+            m.triangles.push(t);
+            m.polygons.push(t.to_vec());
         }
     }
     m

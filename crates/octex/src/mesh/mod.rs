@@ -70,7 +70,8 @@ pub struct Mesh {
     /// Materials; at least one when `triangle_materials` is not empty.
     pub materials: Vec<Material>,
     /// The faces as written in the file, before triangulation (indices into `positions`),
-    /// for subdivision schemes; empty when the source had only triangles or did not say.
+    /// for subdivision schemes: every face, triangles included, when at least one face has
+    /// more than three vertices; empty when the source had only triangles or did not say.
     pub polygons: Vec<Vec<u32>>,
     /// Vertex animation (glTF morph targets, skins and animation channels), when the source
     /// file has any; see [`anim::Animation::pose`].
@@ -357,6 +358,9 @@ pub(crate) fn finish(mut mesh: Mesh, path: &Path, has_normals: bool) -> Result<M
             0,
             "a triangle refers to a missing material",
         ));
+    }
+    if mesh.polygons.iter().all(|p| p.len() <= 3) {
+        mesh.polygons = Vec::new();
     }
     if mesh.name.is_empty() {
         mesh.name = stem(path);

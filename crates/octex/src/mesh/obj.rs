@@ -134,9 +134,7 @@ pub(crate) fn load_obj(path: &Path) -> Result<Mesh> {
                 let added = mesh.triangles.len() - before;
                 mesh.triangle_materials
                     .extend(std::iter::repeat(mat).take(added));
-                if face.len() > 3 {
-                    mesh.polygons.push(face.clone());
-                }
+                mesh.polygons.push(face.clone());
             }
             "mtllib" => {
                 let rest = line.trim_start()[key.len()..].trim();

@@ -135,9 +135,7 @@ pub(crate) fn load_off(path: &Path) -> Result<Mesh> {
             poly.push(i as u32);
         }
         triangulate(&poly, &mesh.positions, &mut mesh.triangles);
-        if m > 3 {
-            mesh.polygons.push(poly.clone());
-        }
+        mesh.polygons.push(poly.clone());
     }
     if st {
         mesh.uvs = Some(uvs);

@@ -332,9 +332,7 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
                     }
                 }
                 triangulate(&poly, &mesh.positions, &mut mesh.triangles);
-                if poly.len() > 3 {
-                    mesh.polygons.push(poly.clone());
-                }
+                mesh.polygons.push(poly.clone());
             }
         } else {
             for k in 0..el.count {
