@@ -35,7 +35,7 @@ pub enum BrushColor {
 
 impl Default for BrushColor {
     fn default() -> Self {
-        BrushColor::Rgb([0.0, 0.0, 0.0])
+        BrushColor::Rgb([1.0, 0.0, 0.0])
     }
 }
 
