@@ -128,6 +128,13 @@ fn invalid_obj_files_name_file_and_line() {
     );
     let msg = expect_mesh_error(&model("invalid/malformed2.obj"));
     assert!(msg.contains(":23:") && msg.contains("no vertices"), "{msg}");
+    // Every file in invalid/ (including any added later) is a clear mesh error.
+    let mut n = 0;
+    for e in std::fs::read_dir(model("invalid")).unwrap() {
+        expect_mesh_error(&e.unwrap().path());
+        n += 1;
+    }
+    assert!(n >= 2);
 }
 
 /// Writes `content` to a temp file named `name` and returns (dir guard, path).
