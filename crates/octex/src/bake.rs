@@ -14,7 +14,9 @@ use crate::error::{Error, Result};
 use crate::geom::{barycentric, clip_polygon, Aabb};
 use crate::mesh::Mesh;
 use crate::surface::Surface;
-use crate::tree::{build::child_geometry, ChannelDesc, Limits, Octex, Value};
+use rayon::prelude::*;
+
+use crate::tree::{build::child_geometry, ChannelDesc, ChannelType, Limits, NodeId, Octex, Value};
 
 /// Settings of [`bake`].
 #[derive(Debug, Clone)]
@@ -42,6 +44,29 @@ struct TriTex {
     /// Model-space edge of one texel on this triangle (infinite without a texture).
     texel_edge: f32,
     material: usize,
+}
+
+/// A node waiting to be refined.
+struct Work {
+    node: u32,
+    cell: Aabb,
+    tris: Vec<u32>,
+    own: Value,
+}
+
+/// What becomes of one potential child.
+enum KidAction {
+    /// A leaf of this value.
+    Leaf(Value),
+    /// A parent standing for this value, refined further.
+    Refine(Value),
+}
+
+/// The planned split of one node.
+struct Plan {
+    geometry: Option<crate::tree::build::ChildGeometry>,
+    kids: Vec<(usize, KidAction, Vec<u32>)>,
+    depth_limited: bool,
 }
 
 struct Baker<'a> {
@@ -115,10 +140,10 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
     // The root stands for whatever covers most of the surface.
     let root_value = match b.uniform_value(&root_cell, &all) {
         Some(v) => v,
-        None => b.surface_value(&root_cell, &all),
+        None => b.dominant_value(&root_cell, &all),
     };
     t.set_node_value(Octex::ROOT, 0, root_value);
-    b.refine(&mut t, 0, root_cell, &all, root_value);
+    b.refine(&mut t, Work { node: 0, cell: root_cell, tris: all, own: root_value });
     t.update_filtered();
     Ok((t, BakeReport { limit_hit: b.limit_hit }))
 }
@@ -226,77 +251,77 @@ impl Baker<'_> {
         tris.iter().map(|&t| self.tris[t as usize].texel_edge).fold(f32::INFINITY, f32::min)
     }
 
-    /// Refines node `n` whose cell holds `tris` and whose own sample is `own`.
-    fn refine(&mut self, t: &mut Octex, n: u32, cell: Aabb, tris: &[u32], own: Value) {
-        let depth = t.nodes[n as usize].depth;
-        if depth >= t.limits.max_depth {
-            self.limit_hit = true;
-            return;
+    /// Decides what to do with the children of one node (pure: runs in parallel).
+    fn plan(&self, w: &Work, depth: u8, max_depth: u8, child_edge: f32, cos_half: f32, ty: ChannelType) -> Plan {
+        if depth >= max_depth {
+            return Plan { geometry: None, kids: Vec::new(), depth_limited: true };
         }
-        let g = child_geometry(self.surface, &cell, tris, t.cos_half_threshold(), true);
-        t.apply_split(n, &g);
-        let child_edge = t.root.cell_size(depth + 1);
-        // Classify children.
-        struct Kid {
-            o: usize,
-            uniform: Option<Value>,
-            leaf_value: Option<Value>,
-        }
+        let mut g = child_geometry(self.surface, &w.cell, &w.tris, cos_half, true);
+        let own_q = ty.quantize(w.own);
+        let eps = self.opts.epsilon;
         let mut kids = Vec::new();
         for o in 0..8 {
             if g.potential & (1 << o) == 0 {
                 continue;
             }
-            let cc = cell.octant(o);
-            let ct = &g.tris[o];
-            let uniform = self.uniform_value(&cc, ct);
-            let leaf_value = if uniform.is_none() && child_edge <= self.opts.texel_ratio * self.min_texel_edge(ct) {
-                Some(self.surface_value(&cc, ct))
-            } else {
-                None
+            let cc = w.cell.octant(o);
+            let ct = std::mem::take(&mut g.tris[o]);
+            let uniform = self.uniform_value(&cc, &ct);
+            let action = match uniform {
+                // Equal to what the parent stands for: not created.
+                Some(u) if eps > 0.0 && (0..4).all(|c| (u[c] - w.own[c]).abs() <= eps) => continue,
+                Some(u) if eps <= 0.0 && ty.quantize(u) == own_q => continue,
+                Some(u) => KidAction::Leaf(u),
+                None if child_edge <= self.opts.texel_ratio * self.min_texel_edge(&ct) => KidAction::Leaf(self.surface_value(&cc, &ct)),
+                None => KidAction::Refine(self.dominant_value(&cc, &ct)),
             };
-            kids.push(Kid { o, uniform, leaf_value });
+            kids.push((o, action, ct));
         }
-        let q = |v: Value| t.channels[0].desc.ty.quantize(v);
-        let own_q = q(own);
-        let mut mask = 0u8;
-        for k in &kids {
-            let eps = self.opts.epsilon;
-            let create = match k.uniform {
-                Some(u) if eps > 0.0 => (0..4).any(|c| (u[c] - own[c]).abs() > eps),
-                Some(u) => q(u) != own_q,
-                None => true,
-            };
-            if create {
-                mask |= 1 << k.o;
-            }
-        }
-        if mask == 0 {
-            return;
-        }
-        if !t.create_children(n, mask) {
-            self.limit_hit = true;
-            return;
-        }
-        let node = t.nodes[n as usize];
-        for k in kids {
-            if mask & (1 << k.o) == 0 {
-                continue;
-            }
-            let s = node.slot_of(k.o);
-            match (k.uniform, k.leaf_value) {
-                (Some(u), _) => t.set_node_value(crate::NodeId(s), 0, u),
-                (None, Some(v)) => t.set_node_value(crate::NodeId(s), 0, v),
-                (None, None) => {
-                    let cc = cell.octant(k.o);
-                    // The child's own sample stands for its uniform grandchildren: pick the
-                    // uniform value covering the most area below it, found while refining.
-                    let tris_o = g.tris[k.o].clone();
-                    let v = self.dominant_value(&cc, &tris_o);
-                    t.set_node_value(crate::NodeId(s), 0, v);
-                    self.refine(t, s, cc, &tris_o, v);
+        Plan { geometry: Some(g), kids, depth_limited: false }
+    }
+
+    /// Refines the tree breadth first: each level's nodes are planned in parallel, then
+    /// applied to the tree in order (so the result does not depend on thread timing).
+    fn refine(&mut self, t: &mut Octex, root: Work) {
+        let ty = t.channels[0].desc.ty;
+        let cos_half = t.cos_half_threshold();
+        let max_depth = t.limits.max_depth;
+        let mut frontier = vec![root];
+        while !frontier.is_empty() {
+            let depth = t.nodes[frontier[0].node as usize].depth;
+            let child_edge = t.root.cell_size(depth + 1);
+            let this = &*self;
+            let plans: Vec<Plan> = frontier.par_iter().map(|w| this.plan(w, depth, max_depth, child_edge, cos_half, ty)).collect();
+            let mut next = Vec::new();
+            for (w, plan) in frontier.into_iter().zip(plans) {
+                if plan.depth_limited {
+                    self.limit_hit = true;
+                    continue;
+                }
+                let Some(g) = plan.geometry else { continue };
+                t.apply_split(w.node, &g);
+                let mask = plan.kids.iter().fold(0u8, |m, k| m | 1 << k.0);
+                if mask == 0 {
+                    continue;
+                }
+                if !t.create_children(w.node, mask) {
+                    self.limit_hit = true;
+                    continue;
+                }
+                let node = t.nodes[w.node as usize];
+                for (o, action, tris) in plan.kids {
+                    let s = node.slot_of(o);
+                    match action {
+                        KidAction::Leaf(v) => t.set_node_value(NodeId(s), 0, v),
+                        KidAction::Refine(v) => {
+                            // The child's own sample stands for its uniform grandchildren.
+                            t.set_node_value(NodeId(s), 0, v);
+                            next.push(Work { node: s, cell: w.cell.octant(o), tris, own: v });
+                        }
+                    }
                 }
             }
+            frontier = next;
         }
     }
 

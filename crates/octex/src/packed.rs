@@ -11,48 +11,59 @@
 
 use glam::Vec3;
 
-use crate::geom::Aabb;
-use crate::tree::{normal, ChannelDesc, NodeId, Octex, RootCube, Value};
+use crate::tree::{lattice_octant, normal, ChannelDesc, NodeId, Octex, RootCube, Value, LATTICE_BITS};
 
-/// A bit vector with a rank directory (one u32 per 64 bits).
+/// A bit vector with a rank directory interleaved with the bits (one cache line holds both).
 #[derive(Debug, Clone, Default, PartialEq)]
 struct RankBits {
-    words: Vec<u64>,
-    ranks: Vec<u32>,
+    blocks: Vec<RankBlock>,
     len: usize,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct RankBlock {
+    word: u64,
+    /// Set bits before this word.
+    rank: u32,
 }
 
 impl RankBits {
     fn from_bits(bits: &[bool]) -> RankBits {
-        let mut words = vec![0u64; bits.len().div_ceil(64)];
+        let mut blocks = vec![RankBlock::default(); bits.len().div_ceil(64)];
         for (i, &b) in bits.iter().enumerate() {
             if b {
-                words[i >> 6] |= 1 << (i & 63);
+                blocks[i >> 6].word |= 1 << (i & 63);
             }
         }
-        let mut ranks = Vec::with_capacity(words.len());
         let mut acc = 0u32;
-        for w in &words {
-            ranks.push(acc);
-            acc += w.count_ones();
+        for b in &mut blocks {
+            b.rank = acc;
+            acc += b.word.count_ones();
         }
-        RankBits { words, ranks, len: bits.len() }
+        RankBits { blocks, len: bits.len() }
     }
 
-    #[inline]
+    #[inline(always)]
     fn get(&self, i: usize) -> bool {
-        self.words[i >> 6] >> (i & 63) & 1 != 0
+        self.blocks[i >> 6].word >> (i & 63) & 1 != 0
+    }
+
+    /// Number of set bits before `i`, and bit `i`.
+    #[inline(always)]
+    fn rank_get(&self, i: usize) -> (usize, bool) {
+        let b = self.blocks[i >> 6];
+        let below = b.word & ((1u64 << (i & 63)) - 1);
+        (b.rank as usize + below.count_ones() as usize, b.word >> (i & 63) & 1 != 0)
     }
 
     /// Number of set bits before `i`.
-    #[inline]
+    #[inline(always)]
     fn rank(&self, i: usize) -> usize {
-        let w = self.words[i >> 6] & ((1u64 << (i & 63)) - 1);
-        self.ranks[i >> 6] as usize + w.count_ones() as usize
+        self.rank_get(i).0
     }
 
     fn bytes(&self) -> usize {
-        self.words.len() * 8 + self.ranks.len() * 4
+        self.blocks.len() * std::mem::size_of::<RankBlock>()
     }
 }
 
@@ -80,8 +91,8 @@ struct TaggedSamples {
 pub struct PackedOctex {
     root: RootCube,
     is_parent: RankBits,
-    child_base: Vec<u32>,
-    child_mask: Vec<u8>,
+    /// Per parent (by parent rank): the index of its first child (u32 LE) and its child mask.
+    parents: Vec<[u8; 5]>,
     has_missing: RankBits,
     has_tagged: RankBits,
     tagged: Vec<TaggedSamples>,
@@ -115,8 +126,7 @@ impl Octex {
             i += 1;
         }
         let mut is_parent = Vec::with_capacity(order.len());
-        let mut child_base = Vec::new();
-        let mut child_mask = Vec::new();
+        let mut parents: Vec<[u8; 5]> = Vec::new();
         let mut has_missing = Vec::new();
         let mut has_tagged = Vec::with_capacity(order.len());
         let mut tagged = Vec::new();
@@ -163,8 +173,8 @@ impl Octex {
                 }
             } else {
                 let mask = self.child_mask(id);
-                child_base.push(next);
-                child_mask.push(mask);
+                let b = next.to_le_bytes();
+                parents.push([b[0], b[1], b[2], b[3], mask]);
                 next += mask.count_ones();
                 let missing = mask != self.potential_mask(id);
                 has_missing.push(missing);
@@ -184,8 +194,7 @@ impl Octex {
         PackedOctex {
             root: self.root_cube(),
             is_parent: RankBits::from_bits(&is_parent),
-            child_base,
-            child_mask,
+            parents,
             has_missing: RankBits::from_bits(&has_missing),
             has_tagged: RankBits::from_bits(&has_tagged),
             tagged,
@@ -213,7 +222,7 @@ impl PackedOctex {
 
     /// Number of leaves.
     pub fn leaf_count(&self) -> usize {
-        self.is_parent.len - self.child_base.len()
+        self.is_parent.len - self.parents.len()
     }
 
     /// Deepest node.
@@ -239,8 +248,7 @@ impl PackedOctex {
     /// Bytes of all parts.
     pub fn memory_bytes(&self) -> usize {
         self.is_parent.bytes()
-            + self.child_base.len() * 4
-            + self.child_mask.len()
+            + self.parents.len() * 5
             + self.has_missing.bytes()
             + self.has_tagged.bytes()
             + self.tagged.iter().map(|t| 8 + t.samples.len() * (1 + 24 + 16 * self.channels.len())).sum::<usize>()
@@ -249,7 +257,7 @@ impl PackedOctex {
 
     /// Bytes of the structure alone (no samples).
     pub fn structure_bytes(&self) -> usize {
-        self.is_parent.bytes() + self.child_base.len() * 5 + self.has_missing.bytes() + self.has_tagged.bytes()
+        self.is_parent.bytes() + self.parents.len() * 5 + self.has_missing.bytes() + self.has_tagged.bytes()
     }
 
     #[inline]
@@ -300,7 +308,7 @@ impl PackedOctex {
         t.samples[i].1[channel]
     }
 
-    #[inline]
+    #[inline(always)]
     fn filtered_of(&self, parent_rank: usize, channel: usize) -> Value {
         let ch = &self.channels[channel];
         let b = ch.desc.ty.bytes();
@@ -315,10 +323,9 @@ impl PackedOctex {
 
     /// Filtered lookup for a footprint of model-space width `width` (0 = finest): the
     /// filtered samples of the two levels whose cells are nearest that width, blended.
+    /// For many lookups in a row use an [`Accessor`].
     pub fn filtered(&self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize) -> Value {
-        let (d0, t) = self.level_of(width);
-        let cell = self.root.cell();
-        self.filtered_from(0, 0, cell, p, normal, d0, t, channel)
+        self.accessor().filtered(p, normal, width, channel)
     }
 
     #[inline]
@@ -333,98 +340,131 @@ impl PackedOctex {
         (u32::MAX - 1, 0.0)
     }
 
-    #[allow(clippy::too_many_arguments)]
-    #[inline]
-    fn filtered_from(&self, mut node: usize, mut depth: u32, mut cell: Aabb, p: Vec3, normal: Option<Vec3>, d0: u32, t: f32, channel: usize) -> Value {
-        if !cell.contains(p) && depth == 0 {
-            // Outside the root: the coarsest value.
-            return if self.is_parent.get(0) { self.filtered_of(0, channel) } else { self.own_value(0, Own::Leaf(0), normal, channel) };
-        }
-        let mut v0: Option<Value> = None;
-        loop {
-            let parent = self.is_parent.get(node);
-            let pr = if parent { self.is_parent.rank(node) } else { 0 };
-            let here = |s: &Self| if parent { s.filtered_of(pr, channel) } else { s.own_value(node, Own::Leaf(node - s.is_parent.rank(node)), normal, channel) };
-            if depth == d0 {
-                v0 = Some(here(self));
-            }
-            if !parent || depth > d0 {
-                let v1 = here(self);
-                return lerp(v0.unwrap_or(v1), v1, t);
-            }
-            let c = cell.center();
-            let o = (p.x >= c.x) as u32 | ((p.y >= c.y) as u32) << 1 | ((p.z >= c.z) as u32) << 2;
-            let mask = self.child_mask[pr];
-            if mask & (1 << o) == 0 {
-                let v1 = self.own_value(node, Own::Missing(pr), normal, channel);
-                return lerp(v0.unwrap_or(v1), v1, t);
-            }
-            node = self.child_base[pr] as usize + (mask & ((1u8 << o) - 1)).count_ones() as usize;
-            cell = cell.octant(o as usize);
-            depth += 1;
+    #[inline(always)]
+    fn parent_record(&self, pr: usize) -> (usize, u8) {
+        let r = self.parents[pr];
+        (u32::from_le_bytes([r[0], r[1], r[2], r[3]]) as usize, r[4])
+    }
+
+    /// The value of a path entry at its own level.
+    #[inline(always)]
+    fn entry_value(&self, e: PathEntry, normal: Option<Vec3>, channel: usize) -> Value {
+        if e.parent {
+            self.filtered_of(e.rank as usize, channel)
+        } else {
+            self.own_value(e.node as usize, Own::Leaf((e.node - e.rank) as usize), normal, channel)
         }
     }
 
     /// An accessor that remembers the path of its last lookup, so that coherent lookups
-    /// (scan lines, neighbouring pixels) start from a nearby node instead of the root.
+    /// (scan lines, neighbouring pixels) restart from the deepest node they share with the
+    /// previous one instead of the root (OpenVDB's `ValueAccessor`).
     pub fn accessor(&self) -> Accessor<'_> {
-        Accessor { tree: self, path: Vec::with_capacity(24) }
+        let (rank, parent) = self.is_parent.rank_get(0);
+        let mut path = [PathEntry::default(); LATTICE_BITS as usize + 1];
+        path[0] = PathEntry { node: 0, rank: rank as u32, parent };
+        Accessor { tree: self, path, len: 1, last: [0; 3], width: f32::NAN, level: (0, 0.0), cached: None }
+    }
+}
+
+/// One step of a cached path: a node, the number of parents before it in breadth-first
+/// order, and whether it is a parent.
+#[derive(Debug, Clone, Copy, Default)]
+struct PathEntry {
+    node: u32,
+    rank: u32,
+    parent: bool,
+}
+
+/// A cached path into a [`PackedOctex`] (see [`PackedOctex::accessor`]).
+#[derive(Debug, Clone)]
+pub struct Accessor<'a> {
+    tree: &'a PackedOctex,
+    path: [PathEntry; LATTICE_BITS as usize + 1],
+    /// Valid entries of `path` (the root is always valid).
+    len: usize,
+    /// Lattice point of the last lookup.
+    last: [u32; 3],
+    /// Footprint of the last lookup and its level: neighbouring lookups mostly share it.
+    width: f32,
+    level: (u32, f32),
+    /// The last result, the depth of the node it ended at and its channel: a lookup whose
+    /// lattice point shares that node's cell (and width and channel) has the same answer.
+    /// Never set when the result came from normal-tagged samples.
+    cached: Option<(usize, usize, Value)>,
+}
+
+impl Accessor<'_> {
+    /// Same as [`PackedOctex::filtered`].
+    #[inline]
+    pub fn filtered(&mut self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize) -> Value {
+        let t = self.tree;
+        if width != self.width {
+            self.width = width;
+            self.level = t.level_of(width);
+            self.cached = None;
+        }
+        let (d0, frac) = self.level;
+        let Some(q) = t.root.lattice(p) else {
+            // Outside the root cube: the coarsest value.
+            return t.entry_value(self.path[0], normal, channel);
+        };
+        // Cells agree down to the depth of the highest differing lattice bit.
+        let diff = (q[0] ^ self.last[0]) | (q[1] ^ self.last[1]) | (q[2] ^ self.last[2]);
+        let shared = if diff == 0 { LATTICE_BITS } else { diff.leading_zeros() - (32 - LATTICE_BITS) } as usize;
+        self.last = q;
+        if let Some((end, ch, v)) = self.cached {
+            if shared >= end && ch == channel {
+                return v;
+            }
+        }
+        let mut depth = shared.min(self.len - 1).min(d0 as usize);
+        let mut v0: Option<Value> = None;
+        loop {
+            let e = self.path[depth];
+            if depth as u32 == d0 {
+                v0 = Some(t.entry_value(e, normal, channel));
+            }
+            if !e.parent || depth as u32 > d0 {
+                self.len = depth + 1;
+                let v1 = t.entry_value(e, normal, channel);
+                let v = lerp(v0.unwrap_or(v1), v1, frac);
+                self.remember(depth, channel, v);
+                return v;
+            }
+            let o = lattice_octant(q, depth as u32);
+            let (base, mask) = t.parent_record(e.rank as usize);
+            if mask & (1 << o) == 0 {
+                self.len = depth + 1;
+                let v1 = t.own_value(e.node as usize, Own::Missing(e.rank as usize), normal, channel);
+                let v = lerp(v0.unwrap_or(v1), v1, frac);
+                self.remember(depth, channel, v);
+                return v;
+            }
+            let child = base + (mask & ((1u8 << o) - 1)).count_ones() as usize;
+            let (rank, parent) = t.is_parent.rank_get(child);
+            depth += 1;
+            self.path[depth] = PathEntry { node: child as u32, rank: rank as u32, parent };
+        }
+    }
+
+    /// Caches a result unless a node on its path holds normal-tagged samples (then the
+    /// answer depends on the normal, not only on the cell).
+    #[inline(always)]
+    fn remember(&mut self, end: usize, channel: usize, v: Value) {
+        let t = self.tree;
+        let tagged = !t.tagged.is_empty() && self.path[..=end].iter().any(|e| t.has_tagged.get(e.node as usize));
+        self.cached = if tagged { None } else { Some((end, channel, v)) };
+    }
+
+    /// Point lookup through the cache.
+    #[inline]
+    pub fn lookup(&mut self, p: Vec3, normal: Option<Vec3>, channel: usize) -> Value {
+        self.filtered(p, normal, 0.0, channel)
     }
 }
 
 #[inline]
 fn lerp(a: Value, b: Value, t: f32) -> Value {
     [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t, a[3] + (b[3] - a[3]) * t]
-}
-
-/// A cached path into a [`PackedOctex`] (OpenVDB's `ValueAccessor`).
-#[derive(Debug, Clone)]
-pub struct Accessor<'a> {
-    tree: &'a PackedOctex,
-    /// (node, cell) from the root down to the last node reached.
-    path: Vec<(usize, Aabb)>,
-}
-
-impl Accessor<'_> {
-    /// Same as [`PackedOctex::filtered`], starting from the deepest cached node that holds `p`
-    /// and lies above the requested level.
-    pub fn filtered(&mut self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize) -> Value {
-        let t = self.tree;
-        let (d0, frac) = t.level_of(width);
-        // Pop to a cached ancestor that contains p and is no deeper than d0.
-        while let Some(&(_, cell)) = self.path.last() {
-            if self.path.len() as u32 - 1 <= d0 && cell.contains(p) {
-                break;
-            }
-            self.path.pop();
-        }
-        if self.path.is_empty() {
-            self.path.push((0, t.root.cell()));
-            if !t.root.cell().contains(p) {
-                return t.filtered(p, normal, width, channel);
-            }
-        }
-        // Descend while the walk stays above d0, caching the path.
-        loop {
-            let (node, cell) = *self.path.last().expect("path has the root");
-            let depth = self.path.len() as u32 - 1;
-            if depth >= d0 || !t.is_parent.get(node) {
-                return t.filtered_from(node, depth, cell, p, normal, d0, frac, channel);
-            }
-            let pr = t.is_parent.rank(node);
-            let c = cell.center();
-            let o = (p.x >= c.x) as u32 | ((p.y >= c.y) as u32) << 1 | ((p.z >= c.z) as u32) << 2;
-            let mask = t.child_mask[pr];
-            if mask & (1 << o) == 0 {
-                return t.filtered_from(node, depth, cell, p, normal, d0, frac, channel);
-            }
-            let child = t.child_base[pr] as usize + (mask & ((1u8 << o) - 1)).count_ones() as usize;
-            self.path.push((child, cell.octant(o as usize)));
-        }
-    }
-
-    /// Point lookup through the cache.
-    pub fn lookup(&mut self, p: Vec3, normal: Option<Vec3>, channel: usize) -> Value {
-        self.filtered(p, normal, 0.0, channel)
-    }
 }

@@ -45,6 +45,24 @@ fn random_1024_square_bakes_to_a_million_leaves_with_four_children_per_parent() 
     let cell = t.root_cube().cell_size(s.max_depth);
     assert!(cell <= 1.5 / 1024.0, "leaf edge {} texels", cell * 1024.0);
     t.validate().unwrap();
+
+    // Memory: the packed octex within 1.5x of the 2D texture with its MIP chain, at the
+    // same 8-bit RGB (the paper's pointer tree costs about 2.3x).
+    let tex = m.materials[0].texture.as_deref().unwrap();
+    let mip_bytes: usize = (0..tex.levels()).map(|l| {
+        let (w, h) = tex.level_size(l);
+        (w * h * 3) as usize
+    }).sum();
+    let packed = t.pack();
+    let ratio = packed.memory_bytes() as f64 / mip_bytes as f64;
+    assert!(ratio <= 1.5, "packed octex {} bytes vs 2D with MIPs {mip_bytes}: {ratio:.3}x", packed.memory_bytes());
+
+    // File: the .otx no larger than the PNG of the texture.
+    let otx = octex::io::to_bytes(&t);
+    let rgb: Vec<u8> = (0..1024u32 * 1024).flat_map(|i| { let c = tex.texel(0, i % 1024, i / 1024); [c[0], c[1], c[2]] }).collect();
+    let mut png = Vec::new();
+    image::ImageEncoder::write_image(image::codecs::png::PngEncoder::new(&mut png), &rgb, 1024, 1024, image::ExtendedColorType::Rgb8).unwrap();
+    assert!(otx.len() <= png.len(), ".otx {} bytes vs PNG {} bytes", otx.len(), png.len());
 }
 
 #[test]

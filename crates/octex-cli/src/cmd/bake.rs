@@ -1,10 +1,71 @@
-//! `octex bake`.
+//! `octex bake`: a UV-textured model into an octex of matching detail.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::Context;
+use octex::bake::{bake_with_report, BakeOptions};
+use octex::{Material, Texture2D};
 
 /// Arguments of `octex bake`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// The model: a mesh file with UVs and textures, or builtin:NAME.
+    pub model: String,
+    /// Where to write the .otx file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// The texture image, for a model whose file names none (PLY, OFF, STL, builtins).
+    #[arg(long)]
+    pub texture: Option<PathBuf>,
+    /// Texels within this much (0..1 per component) count as equal; 0 = exactly.
+    #[arg(long, default_value_t = 0.0)]
+    pub epsilon: f32,
+    /// Deepest level to create.
+    #[arg(long, default_value_t = octex::tree::MAX_DEPTH)]
+    pub max_depth: u8,
+    /// Most nodes to create.
+    #[arg(long, default_value_t = octex::tree::DEFAULT_MAX_NODES)]
+    pub max_nodes: usize,
+}
 
 /// Runs `octex bake`.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`octex bake` is not implemented yet")
+pub fn run(args: Args) -> anyhow::Result<()> {
+    if !(args.epsilon >= 0.0 && args.epsilon <= 1.0) {
+        anyhow::bail!("--epsilon must be between 0 and 1, got {}", args.epsilon);
+    }
+    let mut mesh = super::load_model(&args.model)?;
+    if let Some(path) = &args.texture {
+        let tex = Texture2D::load(path)?;
+        if mesh.uvs.is_none() {
+            anyhow::bail!("{}: the model has no texture coordinates, so a texture cannot be baked onto it", args.model);
+        }
+        mesh.materials = vec![Material { texture: Some(Arc::new(tex)), texture_path: Some(path.clone()), ..Material::default() }];
+        mesh.triangle_materials.clear();
+    } else if !mesh.materials.iter().any(|m| m.texture.is_some()) {
+        eprintln!("note: {} has no texture; baking its material colours (use --texture IMAGE)", args.model);
+    }
+    let start = Instant::now();
+    let opts = BakeOptions {
+        epsilon: args.epsilon,
+        limits: octex::Limits { max_depth: args.max_depth.min(octex::tree::MAX_DEPTH), max_nodes: args.max_nodes, frozen: false },
+        ..BakeOptions::default()
+    };
+    let (t, report) = bake_with_report(&mesh, &opts).with_context(|| format!("cannot bake {}", args.model))?;
+    super::save(&t, &args.output)?;
+    let s = t.stats();
+    println!(
+        "baked {} into {}: {} nodes ({} leaves, {} parents, depth {}, {:.2} children per parent) in {:.2}s{}",
+        args.model,
+        args.output.display(),
+        s.nodes,
+        s.leaves,
+        s.parents,
+        s.max_depth,
+        s.avg_children_per_parent,
+        start.elapsed().as_secs_f64(),
+        if report.limit_hit { " (a depth or node limit stopped refinement)" } else { "" }
+    );
+    Ok(())
 }

@@ -1,4 +1,8 @@
-//! One module per subcommand.
+//! One module per subcommand, plus the helpers they share.
+
+use std::path::Path;
+
+use anyhow::Context;
 
 pub mod bake;
 pub mod info;
@@ -8,7 +12,55 @@ pub mod render;
 pub mod sample;
 pub mod studio;
 
-/// `octex models`.
+/// `octex models`: the built-in models, one per line.
 pub fn models() -> anyhow::Result<()> {
+    for (name, about) in octex::mesh::BUILTIN_MODELS {
+        println!("builtin:{name:<14} {about}");
+    }
     Ok(())
+}
+
+/// Loads a MODEL argument: `builtin:NAME` or a mesh file.
+pub fn load_model(spec: &str) -> anyhow::Result<octex::Mesh> {
+    // The core's errors already name the file and the problem.
+    Ok(octex::mesh::load_model(spec)?)
+}
+
+/// Parses `R,G,B` (components in 0..1, or 0..255 when any exceeds 1).
+pub fn parse_color(s: &str) -> Result<[f32; 3], String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    if parts.len() != 3 {
+        return Err(format!("expected R,G,B, got {s:?}"));
+    }
+    let mut c = [0.0f32; 3];
+    for (i, p) in parts.iter().enumerate() {
+        c[i] = p.parse::<f32>().map_err(|_| format!("{p:?} is not a number"))?;
+        if !c[i].is_finite() || c[i] < 0.0 {
+            return Err(format!("{p:?} must be a non-negative number"));
+        }
+    }
+    if c.iter().any(|&x| x > 1.0) {
+        if c.iter().any(|&x| x > 255.0) {
+            return Err(format!("colour components must be in 0..1 or 0..255, got {s:?}"));
+        }
+        c = c.map(|x| x / 255.0);
+    }
+    Ok(c)
+}
+
+/// Saves atomically, naming the file on error.
+pub fn save(t: &octex::Octex, path: &Path) -> anyhow::Result<()> {
+    octex::io::save(t, path).with_context(|| format!("cannot save {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn colors_parse_in_both_ranges() {
+        assert_eq!(super::parse_color("1,0,0.5").unwrap(), [1.0, 0.0, 0.5]);
+        assert_eq!(super::parse_color("255, 0, 51").unwrap(), [1.0, 0.0, 0.2]);
+        assert!(super::parse_color("1,2").is_err());
+        assert!(super::parse_color("a,b,c").is_err());
+        assert!(super::parse_color("300,0,0").is_err());
+    }
 }

@@ -114,7 +114,7 @@ impl ChannelType {
     }
 
     /// Decodes a stored sample.
-    #[inline]
+    #[inline(always)]
     pub fn decode(self, b: &[u8]) -> Value {
         const K: f32 = 1.0 / 255.0;
         match self {

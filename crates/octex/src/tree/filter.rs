@@ -133,12 +133,11 @@ impl Octex {
         let lo = lod.floor().max(0.0);
         let t = if lod.is_finite() { (lod - lo).clamp(0.0, 1.0) } else { 0.0 };
         let d0 = if lod.is_finite() { lo as u32 } else { u32::MAX };
-        let mut cell = self.root.cell();
         let mut n = 0u32;
         let mut depth = 0u32;
-        if !cell.contains(p) {
+        let Some(q) = self.root.lattice(p) else {
             return self.filtered_value(NodeId(0), channel);
-        }
+        };
         // Value at depth d0 and d0 + 1.
         let mut v0: Option<Value> = None;
         loop {
@@ -152,15 +151,13 @@ impl Octex {
                 let a = v0.unwrap_or(v1);
                 return std::array::from_fn(|k| a[k] + (v1[k] - a[k]) * t);
             }
-            let c = cell.center();
-            let o = (p.x >= c.x) as usize | ((p.y >= c.y) as usize) << 1 | ((p.z >= c.z) as usize) << 2;
+            let o = super::lattice_octant(q, depth);
             if node.exists & (1 << o) == 0 {
                 // Missing child: the parent's own sample stands for it at every depth below.
                 let v1 = self.node_value(NodeId(n), normal, channel);
                 let a = v0.unwrap_or(v1);
                 return std::array::from_fn(|k| a[k] + (v1[k] - a[k]) * t);
             }
-            cell = cell.octant(o);
             n = node.slot_of(o);
             depth += 1;
         }

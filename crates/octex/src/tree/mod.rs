@@ -100,6 +100,24 @@ impl RootCube {
         Aabb::cube(self.origin, self.size)
     }
 
+    /// Integer coordinates of `p` on the lattice of the deepest cells: `LATTICE_BITS` bits
+    /// per axis, so the octant a point takes at depth `d` is bit `LATTICE_BITS - 1 - d` of
+    /// each coordinate. Every lookup (editable and packed) descends by these bits, so they
+    /// agree exactly even for points on cell faces. `None` outside the root cube.
+    #[inline]
+    pub fn lattice(&self, p: Vec3) -> Option<[u32; 3]> {
+        let f = (p - self.origin) * (LATTICE_SCALE / self.size);
+        if f.cmpge(Vec3::ZERO).all() && f.cmplt(Vec3::splat(LATTICE_SCALE)).all() {
+            Some([f.x as u32, f.y as u32, f.z as u32])
+        } else if f.cmpge(Vec3::ZERO).all() && f.cmple(Vec3::splat(LATTICE_SCALE)).all() {
+            // On the far faces: clamp into the last cell.
+            let m = (1u32 << LATTICE_BITS) - 1;
+            Some([(f.x as u32).min(m), (f.y as u32).min(m), (f.z as u32).min(m)])
+        } else {
+            None
+        }
+    }
+
     /// Edge length of cells at `depth`.
     pub fn cell_size(&self, depth: u8) -> f32 {
         self.size / (1u32 << depth) as f32
@@ -107,6 +125,17 @@ impl RootCube {
 }
 
 pub(crate) const NONE: u32 = u32::MAX;
+
+/// Bits per axis of [`RootCube::lattice`]: one per level below the root.
+pub const LATTICE_BITS: u32 = MAX_DEPTH as u32 + 1;
+const LATTICE_SCALE: f32 = (1u32 << LATTICE_BITS) as f32;
+
+/// The octant that lattice point `q` falls in below a node at `depth`.
+#[inline(always)]
+pub fn lattice_octant(q: [u32; 3], depth: u32) -> usize {
+    let b = LATTICE_BITS - 1 - depth;
+    (((q[0] >> b) & 1) | ((q[1] >> b) & 1) << 1 | ((q[2] >> b) & 1) << 2) as usize
+}
 
 pub(crate) use flag as flag_bits;
 

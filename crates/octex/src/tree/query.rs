@@ -21,16 +21,15 @@ impl Octex {
     pub fn probe_leaf(&self, p: Vec3) -> (NodeId, Aabb, u8) {
         let mut cell = self.root.cell();
         let mut n = 0u32;
-        if !cell.contains(p) {
+        let Some(q) = self.root.lattice(p) else {
             return (NodeId(0), cell, 0);
-        }
+        };
         loop {
             let node = &self.nodes[n as usize];
             if node.exists == 0 {
                 return (NodeId(n), cell, node.depth);
             }
-            let c = cell.center();
-            let o = (p.x >= c.x) as usize | ((p.y >= c.y) as usize) << 1 | ((p.z >= c.z) as usize) << 2;
+            let o = super::lattice_octant(q, node.depth as u32);
             if node.exists & (1 << o) == 0 {
                 return (NodeId(n), cell, node.depth);
             }
