@@ -390,142 +390,155 @@ pub fn render(
 
     let tiles: Vec<TileOut> = (0..tw * th)
         .into_par_iter()
-        .map(|ti| {
-            let (tx, ty) = (ti % tw, ti / tw);
-            let (x0, y0) = (tx * TILE, ty * TILE);
-            let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
-            let (bw, bh) = (x1 - x0, y1 - y0);
-            let mut hits = vec![NO_HIT; (bw * bh * spp) as usize];
-            for &si in &bins[ti as usize] {
-                let st = &tris[si as usize];
-                let (ax, ay) = (st.x[0] as i64, st.y[0] as i64);
-                let (bx, by) = (st.x[1] as i64, st.y[1] as i64);
-                let (cx, cy) = (st.x[2] as i64, st.y[2] as i64);
-                for py in st.min[1].max(y0)..=st.max[1].min(y1 - 1) {
-                    for px in st.min[0].max(x0)..=st.max[0].min(x1 - 1) {
-                        let base = (((py - y0) * bw + (px - x0)) * spp) as usize;
-                        for s in 0..spp {
-                            let (sx, sy) = sample_pos(px, py, s, k, opts.jitter);
-                            let e0 = edge(bx, by, cx, cy, sx, sy);
-                            let e1 = edge(cx, cy, ax, ay, sx, sy);
-                            let e2 = edge(ax, ay, bx, by, sx, sy);
-                            if (e0 + st.bias[0]) | (e1 + st.bias[1]) | (e2 + st.bias[2]) < 0 {
-                                continue;
-                            }
-                            let l1 = e1 as f32 * st.inv_area;
-                            let l2 = e2 as f32 * st.inv_area;
-                            let l0 = 1.0 - l1 - l2;
-                            let iw = l0 * st.inv_w[0] + l1 * st.inv_w[1] + l2 * st.inv_w[2];
-                            let slot = &mut hits[base + s as usize];
-                            if iw > slot.inv_w {
-                                *slot = Hit {
-                                    inv_w: iw,
-                                    tri: si,
-                                    l1,
-                                    l2,
-                                };
+        .map_init(
+            || (texturing.cursor(), Vec::new()),
+            |(cursor, hits): &mut (Box<dyn crate::shade::TextureCursor + '_>, Vec<Hit>), ti| {
+                let (tx, ty) = (ti % tw, ti / tw);
+                let (x0, y0) = (tx * TILE, ty * TILE);
+                let (x1, y1) = ((x0 + TILE).min(w), (y0 + TILE).min(h));
+                let (bw, bh) = (x1 - x0, y1 - y0);
+                if bins[ti as usize].is_empty() {
+                    return TileOut {
+                        color: Vec::new(),
+                        coverage: Vec::new(),
+                        samples: 0,
+                        lookups: 0,
+                        lookup_secs: 0.0,
+                        shade_secs: 0.0,
+                    };
+                }
+                hits.clear();
+                hits.resize((bw * bh * spp) as usize, NO_HIT);
+                for &si in &bins[ti as usize] {
+                    let st = &tris[si as usize];
+                    let (ax, ay) = (st.x[0] as i64, st.y[0] as i64);
+                    let (bx, by) = (st.x[1] as i64, st.y[1] as i64);
+                    let (cx, cy) = (st.x[2] as i64, st.y[2] as i64);
+                    for py in st.min[1].max(y0)..=st.max[1].min(y1 - 1) {
+                        for px in st.min[0].max(x0)..=st.max[0].min(x1 - 1) {
+                            let base = (((py - y0) * bw + (px - x0)) * spp) as usize;
+                            for s in 0..spp {
+                                let (sx, sy) = sample_pos(px, py, s, k, opts.jitter);
+                                let e0 = edge(bx, by, cx, cy, sx, sy);
+                                let e1 = edge(cx, cy, ax, ay, sx, sy);
+                                let e2 = edge(ax, ay, bx, by, sx, sy);
+                                if (e0 + st.bias[0]) | (e1 + st.bias[1]) | (e2 + st.bias[2]) < 0 {
+                                    continue;
+                                }
+                                let l1 = e1 as f32 * st.inv_area;
+                                let l2 = e2 as f32 * st.inv_area;
+                                let l0 = 1.0 - l1 - l2;
+                                let iw = l0 * st.inv_w[0] + l1 * st.inv_w[1] + l2 * st.inv_w[2];
+                                let slot = &mut hits[base + s as usize];
+                                if iw > slot.inv_w {
+                                    *slot = Hit {
+                                        inv_w: iw,
+                                        tri: si,
+                                        l1,
+                                        l2,
+                                    };
+                                }
                             }
                         }
                     }
                 }
-            }
-            // Shading.
-            let mut cursor = texturing.cursor();
-            let mut color = vec![Vec3::ZERO; (bw * bh) as usize];
-            let mut coverage = vec![0.0f32; (bw * bh) as usize];
-            let (mut samples, mut lookups) = (0u64, 0u64);
-            let (mut lookup_secs, mut shade_secs) = (0.0f64, 0.0f64);
-            let mut counter = 0u32;
-            for p in 0..(bw * bh) as usize {
-                let mut sum = Vec3::ZERO;
-                let mut covered = 0u32;
-                for s in 0..spp as usize {
-                    let hit = hits[p * spp as usize + s];
-                    if hit.tri == u32::MAX {
-                        continue;
-                    }
-                    let st = &tris[hit.tri as usize];
-                    let Some(b) = st.bary(hit.l1, hit.l2) else {
-                        continue;
-                    };
-                    counter = counter.wrapping_add(1);
-                    let timed = counter % TIMING_STRIDE == 0;
-                    let ts = if timed { Some(Instant::now()) } else { None };
-                    let t = st.tri as usize;
-                    let [i0, i1, i2] = mesh.triangles[t].map(|i| i as usize);
-                    let interp3 = |a: &[Vec3], b: Vec3| a[i0] * b.x + a[i1] * b.y + a[i2] * b.z;
-                    let bx = st.bary(hit.l1 + st.dl[0], hit.l2 + st.dl[2]).unwrap_or(b);
-                    let by = st.bary(hit.l1 + st.dl[1], hit.l2 + st.dl[3]).unwrap_or(b);
-                    let r = &mesh.ref_positions;
-                    let reference = interp3(r, b);
-                    let dp_dx = interp3(r, bx) - reference;
-                    let dp_dy = interp3(r, by) - reference;
-                    let (uv, duv_dx, duv_dy) = match &mesh.uvs {
-                        Some(u) => {
-                            let f = |b: Vec3| u[i0] * b.x + u[i1] * b.y + u[i2] * b.z;
-                            let uv = f(b);
-                            (uv, (f(bx) - uv) * width_scale, (f(by) - uv) * width_scale)
+                // Shading.
+                let mut color = vec![Vec3::ZERO; (bw * bh) as usize];
+                let mut coverage = vec![0.0f32; (bw * bh) as usize];
+                let (mut samples, mut lookups) = (0u64, 0u64);
+                let (mut lookup_secs, mut shade_secs) = (0.0f64, 0.0f64);
+                let mut counter = 0u32;
+                for p in 0..(bw * bh) as usize {
+                    let mut sum = Vec3::ZERO;
+                    let mut covered = 0u32;
+                    for s in 0..spp as usize {
+                        let hit = hits[p * spp as usize + s];
+                        if hit.tri == u32::MAX {
+                            continue;
                         }
-                        None => (Vec2::ZERO, Vec2::ZERO, Vec2::ZERO),
-                    };
-                    let sample = SurfaceSample {
-                        reference,
-                        reference_normal: interp3(&mesh.ref_normals, b).normalize_or_zero(),
-                        width: dp_dx.length().max(dp_dy.length()) * width_scale,
-                        dp_dx,
-                        dp_dy,
-                        uv,
-                        duv_dx,
-                        duv_dy,
-                        ref_edges: [r[i1] - r[i0], r[i2] - r[i0]],
-                        material: mesh.material_of(t),
-                        triangle: t as u32,
-                    };
-                    let mut inp = ShadeInputs::default();
-                    let tl = if timed { Some(Instant::now()) } else { None };
-                    lookups += cursor.evaluate(&sample, &mut inp) as u64;
-                    if let Some(tl) = tl {
-                        lookup_secs += tl.elapsed().as_secs_f64();
-                    }
-                    let pp = &mesh.positions;
-                    let pos = interp3(pp, b);
-                    let mut n = interp3(&mesh.normals, b).normalize_or_zero();
-                    if inp.bump_du != 0.0 || inp.bump_dv != 0.0 {
-                        let (q1, q2) = (pp[i1] - pp[i0], pp[i2] - pp[i0]);
-                        let (g11, g12, g22) = (q1.dot(q1), q1.dot(q2), q2.dot(q2));
-                        let det = g11 * g22 - g12 * g12;
-                        if det > 0.0 {
-                            let (g1, g2) =
-                                (inp.bump_du * opts.bump_scale, inp.bump_dv * opts.bump_scale);
-                            let a = (g22 * g1 - g12 * g2) / det;
-                            let c = (g11 * g2 - g12 * g1) / det;
-                            n = (n - (q1 * a + q2 * c)).normalize_or_zero();
+                        let st = &tris[hit.tri as usize];
+                        let Some(b) = st.bary(hit.l1, hit.l2) else {
+                            continue;
+                        };
+                        counter = counter.wrapping_add(1);
+                        let timed = counter % TIMING_STRIDE == 0;
+                        let ts = if timed { Some(Instant::now()) } else { None };
+                        let t = st.tri as usize;
+                        let [i0, i1, i2] = mesh.triangles[t].map(|i| i as usize);
+                        let interp3 = |a: &[Vec3], b: Vec3| a[i0] * b.x + a[i1] * b.y + a[i2] * b.z;
+                        let bx = st.bary(hit.l1 + st.dl[0], hit.l2 + st.dl[2]).unwrap_or(b);
+                        let by = st.bary(hit.l1 + st.dl[1], hit.l2 + st.dl[3]).unwrap_or(b);
+                        let r = &mesh.ref_positions;
+                        let reference = interp3(r, b);
+                        let dp_dx = interp3(r, bx) - reference;
+                        let dp_dy = interp3(r, by) - reference;
+                        let (uv, duv_dx, duv_dy) = match &mesh.uvs {
+                            Some(u) => {
+                                let f = |b: Vec3| u[i0] * b.x + u[i1] * b.y + u[i2] * b.z;
+                                let uv = f(b);
+                                (uv, (f(bx) - uv) * width_scale, (f(by) - uv) * width_scale)
+                            }
+                            None => (Vec2::ZERO, Vec2::ZERO, Vec2::ZERO),
+                        };
+                        let sample = SurfaceSample {
+                            reference,
+                            reference_normal: interp3(&mesh.ref_normals, b).normalize_or_zero(),
+                            width: dp_dx.length().max(dp_dy.length()) * width_scale,
+                            dp_dx,
+                            dp_dy,
+                            uv,
+                            duv_dx,
+                            duv_dy,
+                            ref_edges: [r[i1] - r[i0], r[i2] - r[i0]],
+                            material: mesh.material_of(t),
+                            triangle: t as u32,
+                        };
+                        let mut inp = ShadeInputs::default();
+                        let tl = if timed { Some(Instant::now()) } else { None };
+                        lookups += cursor.evaluate(&sample, &mut inp) as u64;
+                        if let Some(tl) = tl {
+                            lookup_secs += tl.elapsed().as_secs_f64();
+                        }
+                        let pp = &mesh.positions;
+                        let pos = interp3(pp, b);
+                        let mut n = interp3(&mesh.normals, b).normalize_or_zero();
+                        if inp.bump_du != 0.0 || inp.bump_dv != 0.0 {
+                            let (q1, q2) = (pp[i1] - pp[i0], pp[i2] - pp[i0]);
+                            let (g11, g12, g22) = (q1.dot(q1), q1.dot(q2), q2.dot(q2));
+                            let det = g11 * g22 - g12 * g12;
+                            if det > 0.0 {
+                                let (g1, g2) =
+                                    (inp.bump_du * opts.bump_scale, inp.bump_dv * opts.bump_scale);
+                                let a = (g22 * g1 - g12 * g2) / det;
+                                let c = (g11 * g2 - g12 * g1) / det;
+                                n = (n - (q1 * a + q2 * c)).normalize_or_zero();
+                            }
+                        }
+                        if st.backfacing {
+                            n = -n;
+                        }
+                        let v = (eye - pos).normalize_or_zero();
+                        sum += light.shade(&inp, n, v);
+                        covered += 1;
+                        samples += 1;
+                        if let Some(ts) = ts {
+                            shade_secs += ts.elapsed().as_secs_f64();
                         }
                     }
-                    if st.backfacing {
-                        n = -n;
-                    }
-                    let v = (eye - pos).normalize_or_zero();
-                    sum += light.shade(&inp, n, v);
-                    covered += 1;
-                    samples += 1;
-                    if let Some(ts) = ts {
-                        shade_secs += ts.elapsed().as_secs_f64();
-                    }
+                    color[p] = sum / spp as f32;
+                    coverage[p] = covered as f32 / spp as f32;
                 }
-                color[p] = sum / spp as f32;
-                coverage[p] = covered as f32 / spp as f32;
-            }
-            let scale = TIMING_STRIDE as f64;
-            TileOut {
-                color,
-                coverage,
-                samples,
-                lookups,
-                lookup_secs: lookup_secs * scale,
-                shade_secs: shade_secs * scale,
-            }
-        })
+                let scale = TIMING_STRIDE as f64;
+                TileOut {
+                    color,
+                    coverage,
+                    samples,
+                    lookups,
+                    lookup_secs: lookup_secs * scale,
+                    shade_secs: shade_secs * scale,
+                }
+            },
+        )
         .collect();
     let mut frame = Frame::new(w, h);
     let mut stats = RenderStats {
@@ -540,6 +553,9 @@ pub fn render(
         let (tx, ty) = (ti as u32 % tw, ti as u32 / tw);
         let (x0, y0) = (tx * TILE, ty * TILE);
         let bw = (x0 + TILE).min(w) - x0;
+        if t.color.is_empty() {
+            continue;
+        }
         for (i, (c, a)) in t.color.iter().zip(&t.coverage).enumerate() {
             let (x, y) = (x0 + i as u32 % bw, y0 + i as u32 / bw);
             let o = (y * w + x) as usize;
