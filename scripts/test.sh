@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Runs every test of the project: formatting, lints, the Rust workspace's unit, integration
+# and doc tests, and the studio's end-to-end tests in headless Chromium.
+# Needs: Rust (with clippy and rustfmt), Node.js with npm, and Debian's chromium
+# (`.ci/run` installs what a fresh machine lacks).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "== cargo fmt --check"
+cargo fmt --all -- --check
+
+echo "== cargo clippy"
+cargo clippy --workspace --all-targets --quiet -- -D warnings
+
+echo "== cargo test"
+cargo test --workspace --quiet
+
+echo "== studio end-to-end tests (headless Chromium)"
+bash web/e2e/run.sh
