@@ -32,10 +32,12 @@ const rep = new Reporter();
 const browser = await launchBrowser();
 const artifacts = process.env.OCTEX_E2E_ARTIFACTS ?? tmpDir("artifacts");
 const studios = [];
+process.on("exit", () => studios.forEach((s) => s.proc.kill("SIGKILL")));
 
 async function studio(otx, port = 0) {
   const st = await startStudio(MODEL, otx, port);
   studios.push(st);
+  st.proc.on("exit", () => studios.splice(studios.indexOf(st), 1));
   return st;
 }
 

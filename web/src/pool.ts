@@ -53,10 +53,10 @@ export class PoolTextures {
       if (!h.full) throw new Error("pool resized without a full update");
       const n = new Uint32Array(h.width * h.node_rows);
       const s = new Float32Array(h.width * h.sample_rows * 4);
-      h.spans.forEach(([tex, row], i) => {
+      h.spans.forEach(([tex, start], i) => {
         const d = u.data[i]!;
-        if (tex === 0) n.set(d as Uint32Array, row * h.width);
-        else s.set(d as Float32Array, row * h.width * 4);
+        if (tex === 0) n.set(d as Uint32Array, start);
+        else s.set(d as Float32Array, start * 4);
       });
       this.nodes.dispose();
       this.samples.dispose();
@@ -79,23 +79,38 @@ export class PoolTextures {
     gl.pixelStorei(gl.UNPACK_ROW_LENGTH, 0);
     gl.pixelStorei(gl.UNPACK_SKIP_ROWS, 0);
     gl.pixelStorei(gl.UNPACK_SKIP_PIXELS, 0);
-    h.spans.forEach(([tex, row, rows], i) => {
+    const W = h.width;
+    h.spans.forEach(([tex, start, len], i) => {
       const d = u.data[i]!;
       const t = tex === 0 ? this.nodes : this.samples;
+      const c = tex === 0 ? 1 : 4; // array elements per texel
       // Keep the CPU copy current too (a context restore re-uploads it).
-      const mirror = t.image.data as Uint32Array | Float32Array;
-      if (tex === 0) (mirror as Uint32Array).set(d as Uint32Array, row * h.width);
-      else (mirror as Float32Array).set(d as Float32Array, row * h.width * 4);
+      (t.image.data as Uint32Array | Float32Array).set(d as never, start * c);
       const glTex = (props.get(t) as { __webglTexture?: WebGLTexture }).__webglTexture;
       if (!glTex) {
         t.needsUpdate = true;
         return;
       }
       state.bindTexture(gl.TEXTURE_2D, glTex);
-      if (tex === 0) {
-        gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, row, h.width, rows, gl.RED_INTEGER, gl.UNSIGNED_INT, d);
-      } else {
-        gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, row, h.width, rows, gl.RGBA, gl.FLOAT, d);
+      const [format, type] = tex === 0 ? [gl.RED_INTEGER, gl.UNSIGNED_INT] : [gl.RGBA, gl.FLOAT];
+      // A linear texel range is a partial first row, whole rows, a partial last row.
+      let at = start;
+      let off = 0;
+      const end = start + len;
+      while (at < end) {
+        const x = at % W;
+        const y = Math.floor(at / W);
+        const rows = x === 0 ? Math.floor((end - at) / W) : 0;
+        if (rows > 0) {
+          gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, y, W, rows, format, type, d, off * c);
+          at += rows * W;
+          off += rows * W;
+        } else {
+          const w = Math.min(W - x, end - at);
+          gl.texSubImage2D(gl.TEXTURE_2D, 0, x, y, w, 1, format, type, d, off * c);
+          at += w;
+          off += w;
+        }
       }
     });
     gl.bindTexture(gl.TEXTURE_2D, null);

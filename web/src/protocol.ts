@@ -95,7 +95,7 @@ export interface MeshData {
   indices: Uint32Array;
 }
 
-/** [texture (0 nodes, 1 samples), first row, row count] */
+/** [texture (0 nodes, 1 samples), first texel, texel count]; texel i is at (i % width, i / width) */
 export type Span = [number, number, number];
 
 export interface PoolHeader {
@@ -144,8 +144,7 @@ export function decodeBinary(buf: ArrayBuffer): MeshData | PoolUpdate {
     const h = json as PoolHeader;
     const data: (Uint32Array | Float32Array)[] = [];
     let o = offset;
-    for (const [tex, , rows] of h.spans) {
-      const texels = rows * h.width;
+    for (const [tex, , texels] of h.spans) {
       if (tex === 0) {
         data.push(new Uint32Array(buf, o, texels));
         o += 4 * texels;

@@ -277,3 +277,35 @@ impl Engine for CoreEngine {
         self.tex.get_value(p.into(), normal.map(Vec3::from), channel)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::GpuPool;
+
+    fn dab(e: &mut CoreEngine, x: f32, y: f32, color: [f32; 3]) -> Applied {
+        let cam = Camera { eye: [0.0, 0.0, 3.0], target: [0.0; 3], up: [0.0, 1.0, 0.0], fov_y: 40.0, width: 400, height: 400 };
+        let stroke: Stroke = serde_json::from_value(serde_json::json!({
+            "color": color, "radius": 16, "points": [[x, y]]
+        }))
+        .unwrap();
+        e.apply_stroke(&cam, &stroke, &Settings::default()).unwrap()
+    }
+
+    #[test]
+    fn a_dab_sends_only_a_few_rows() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut e = CoreEngine::open("builtin:sphere", &dir.path().join("s.otx")).unwrap();
+        for i in 0..6 {
+            dab(&mut e, 150.0 + 20.0 * i as f32, 200.0, [1.0, 0.0, 0.0]);
+        }
+        let mut pool = GpuPool::new(&e);
+        let full = pool.take_message(serde_json::json!({}), false).len();
+        let a = dab(&mut e, 220.0, 160.0, [0.0, 0.0, 1.0]);
+        pool.update(&e, &a.changed);
+        let msg = pool.take_message(serde_json::json!({}), false);
+        let Changed::Nodes(n) = &a.changed else { panic!() };
+        eprintln!("nodes {} changed {} full {full} dab {}", e.stats().nodes, n.len(), msg.len());
+        assert!(msg.len() * 4 < full, "a dab sent {} of {full} bytes", msg.len());
+    }
+}

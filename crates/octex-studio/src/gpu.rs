@@ -10,8 +10,8 @@
 //!
 //! Slots are the engine's node slots, which stay put while the tree is edited, so a stroke
 //! rewrites only the slots it touched. After each change the pool compares the rewritten
-//! texels with the mirror and sends only the rows that differ (`texSubImage2D` per row
-//! span on the page).
+//! texels with the mirror and sends only the [`SEGMENT`]-texel segments that differ, merged
+//! into linear texel ranges (the page uploads each with one to three `texSubImage2D` calls).
 
 use std::collections::BTreeSet;
 
@@ -23,20 +23,23 @@ pub const POOL_WIDTH: usize = 2048;
 /// Samples kept per node on the GPU. Thin surfaces need two (one per side); a node with more
 /// shows its first two.
 pub const SAMPLES_PER_NODE: usize = 2;
+/// Texels per change-tracking segment: small enough that the scattered slots one dab touches
+/// in a big tree do not drag whole rows along, large enough to keep the span list short.
+pub const SEGMENT: usize = 32;
 /// Smallest capacity in slots (grows by doubling).
 const MIN_SLOTS: u32 = 1024;
 /// Magic of a pool message ("OXPL").
 pub const POOL_MAGIC: u32 = u32::from_le_bytes(*b"OXPL");
 
-/// A span of rows of one texture.
+/// A linear range of texels of one texture (texel `i` is at `(i % POOL_WIDTH, i / POOL_WIDTH)`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Span {
     /// 0 = node pool, 1 = sample pool.
     pub tex: u8,
-    /// First row.
-    pub row: u32,
-    /// Row count.
-    pub rows: u32,
+    /// First texel.
+    pub start: u32,
+    /// Texel count.
+    pub len: u32,
 }
 
 /// The CPU mirror of the two GPU textures.
@@ -202,8 +205,8 @@ impl GpuPool {
     pub fn take_message(&mut self, extra: serde_json::Value, whole: bool) -> Vec<u8> {
         let mut spans = Vec::new();
         if whole || self.full {
-            spans.push(Span { tex: 0, row: 0, rows: self.node_rows() });
-            spans.push(Span { tex: 1, row: 0, rows: self.sample_rows() });
+            spans.push(Span { tex: 0, start: 0, len: self.node_rows() * POOL_WIDTH as u32 });
+            spans.push(Span { tex: 1, start: 0, len: self.sample_rows() * POOL_WIDTH as u32 });
         } else {
             spans.extend(runs(&self.dirty_nodes, 0));
             spans.extend(runs(&self.dirty_samples, 1));
@@ -226,7 +229,7 @@ impl GpuPool {
             "sample_rows": self.sample_rows(),
             "sample_stride": self.sample_stride(),
             "samples_per_node": SAMPLES_PER_NODE,
-            "spans": spans.iter().map(|s| serde_json::json!([s.tex, s.row, s.rows])).collect::<Vec<_>>(),
+            "spans": spans.iter().map(|s| serde_json::json!([s.tex, s.start, s.len])).collect::<Vec<_>>(),
         });
         if let (Some(h), serde_json::Value::Object(e)) = (header.as_object_mut(), extra) {
             h.extend(e);
@@ -235,16 +238,13 @@ impl GpuPool {
         while json.len() % 4 != 0 {
             json.push(b' ');
         }
-        let body: usize = spans
-            .iter()
-            .map(|s| s.rows as usize * POOL_WIDTH * if s.tex == 0 { 4 } else { 16 })
-            .sum();
+        let body: usize = spans.iter().map(|s| s.len as usize * if s.tex == 0 { 4 } else { 16 }).sum();
         let mut out = Vec::with_capacity(8 + json.len() + body);
         out.extend_from_slice(&POOL_MAGIC.to_le_bytes());
         out.extend_from_slice(&(json.len() as u32).to_le_bytes());
         out.extend_from_slice(&json);
         for s in spans {
-            let (a, b) = (s.row as usize * POOL_WIDTH, (s.row + s.rows) as usize * POOL_WIDTH);
+            let (a, b) = (s.start as usize, (s.start + s.len) as usize);
             if s.tex == 0 {
                 for v in &self.nodes[a..b] {
                     out.extend_from_slice(&v.to_le_bytes());
@@ -275,20 +275,20 @@ impl GpuPool {
     }
 }
 
-fn mark(rows: &mut BTreeSet<u32>, texel: usize, count: usize) {
-    let first = texel / POOL_WIDTH;
-    let last = (texel + count - 1) / POOL_WIDTH;
-    for r in first..=last {
-        rows.insert(r as u32);
+fn mark(segments: &mut BTreeSet<u32>, texel: usize, count: usize) {
+    for s in texel / SEGMENT..=(texel + count - 1) / SEGMENT {
+        segments.insert(s as u32);
     }
 }
 
-fn runs(rows: &BTreeSet<u32>, tex: u8) -> Vec<Span> {
+/// Dirty segments merged into texel ranges.
+fn runs(segments: &BTreeSet<u32>, tex: u8) -> Vec<Span> {
+    let seg = SEGMENT as u32;
     let mut out: Vec<Span> = Vec::new();
-    for &r in rows {
+    for &s in segments {
         match out.last_mut() {
-            Some(s) if s.row + s.rows == r => s.rows += 1,
-            _ => out.push(Span { tex, row: r, rows: 1 }),
+            Some(r) if r.start + r.len == s * seg => r.len += seg,
+            _ => out.push(Span { tex, start: s * seg, len: seg }),
         }
     }
     out
@@ -299,11 +299,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn runs_merge_adjacent_rows() {
-        let rows: BTreeSet<u32> = [1, 2, 3, 7, 9, 10].into_iter().collect();
-        let r = runs(&rows, 0);
+    fn runs_merge_adjacent_segments() {
+        let segs: BTreeSet<u32> = [1, 2, 3, 7, 9, 10].into_iter().collect();
+        let r = runs(&segs, 0);
+        let s = SEGMENT as u32;
         assert_eq!(r.len(), 3);
-        assert_eq!((r[0].row, r[0].rows), (1, 3));
-        assert_eq!((r[2].row, r[2].rows), (9, 2));
+        assert_eq!((r[0].start, r[0].len), (s, 3 * s));
+        assert_eq!((r[2].start, r[2].len), (9 * s, 2 * s));
     }
 }
