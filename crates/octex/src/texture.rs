@@ -71,13 +71,7 @@ impl Texture2D {
         let mut levels = Vec::new();
         let (mut w, mut h, mut offset) = (width, height, 0usize);
         loop {
-            levels.push(Level {
-                width: w,
-                height: h,
-                offset,
-                fw: w as f32,
-                fh: h as f32,
-            });
+            levels.push(Level { width: w, height: h, offset, fw: w as f32, fh: h as f32 });
             offset += w as usize * h as usize;
             if w == 1 && h == 1 {
                 break;
@@ -92,12 +86,7 @@ impl Texture2D {
             let down = downsample(&texels[src.offset..src.offset + n_of(&src)], &src, &dst);
             texels.extend_from_slice(&down);
         }
-        Ok(Texture2D {
-            width,
-            height,
-            levels,
-            texels,
-        })
+        Ok(Texture2D { width, height, levels, texels })
     }
 
     /// A texture of one constant colour (1x1).
@@ -105,13 +94,7 @@ impl Texture2D {
         Texture2D {
             width: 1,
             height: 1,
-            levels: vec![Level {
-                width: 1,
-                height: 1,
-                offset: 0,
-                fw: 1.0,
-                fh: 1.0,
-            }],
+            levels: vec![Level { width: 1, height: 1, offset: 0, fw: 1.0, fh: 1.0 }],
             texels: vec![rgba],
         }
     }
@@ -132,10 +115,7 @@ impl Texture2D {
     /// # Errors
     /// [`Error::Image`] naming `name` when the data cannot be decoded or is too large.
     pub fn decode(bytes: &[u8], name: &Path) -> Result<Self> {
-        let img_err = |reason: String| Error::Image {
-            path: name.to_path_buf(),
-            reason,
-        };
+        let img_err = |reason: String| Error::Image { path: name.to_path_buf(), reason };
         let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
             .with_guessed_format()
             .map_err(|e| img_err(e.to_string()))?;
@@ -185,10 +165,7 @@ impl Texture2D {
     #[inline]
     pub fn texel(&self, level: usize, x: u32, y: u32) -> [u8; 4] {
         let l = &self.levels[level];
-        assert!(
-            x < l.width && y < l.height,
-            "texel ({x}, {y}) outside level {level}"
-        );
+        assert!(x < l.width && y < l.height, "texel ({x}, {y}) outside level {level}");
         self.texels[l.offset + y as usize * l.width as usize + x as usize]
     }
 
@@ -284,14 +261,9 @@ fn n_of(l: &Level) -> usize {
 
 fn check_size(width: u32, height: u32) -> Result<()> {
     if width == 0 || height == 0 {
-        return Err(Error::InvalidParameter(format!(
-            "texture size {width}x{height} is empty"
-        )));
+        return Err(Error::InvalidParameter(format!("texture size {width}x{height} is empty")));
     }
-    if width > MAX_TEXTURE_DIM
-        || height > MAX_TEXTURE_DIM
-        || width as u64 * height as u64 > MAX_TEXTURE_TEXELS
-    {
+    if width > MAX_TEXTURE_DIM || height > MAX_TEXTURE_DIM || width as u64 * height as u64 > MAX_TEXTURE_TEXELS {
         return Err(Error::InvalidParameter(format!(
             "texture size {width}x{height} is beyond the limit ({MAX_TEXTURE_DIM} per side, \
              {MAX_TEXTURE_TEXELS} texels)"
@@ -369,10 +341,7 @@ mod tests {
         for l in 0..t.levels() {
             assert!(t.level_texels(l).iter().all(|&c| c == [7; 4]));
         }
-        assert_eq!(
-            t.memory_bytes(),
-            (15 + 2 + 1) * 4 + 3 * std::mem::size_of::<Level>()
-        );
+        assert_eq!(t.memory_bytes(), (15 + 2 + 1) * 4 + 3 * std::mem::size_of::<Level>());
     }
 
     #[test]

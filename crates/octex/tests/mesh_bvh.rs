@@ -11,9 +11,7 @@ fn tri_box(t: &[Vec3; 3]) -> Aabb {
 }
 
 fn brute_box(tris: &[[Vec3; 3]], q: &Aabb) -> Vec<u32> {
-    (0..tris.len() as u32)
-        .filter(|&i| tri_box(&tris[i as usize]).overlaps(q))
-        .collect()
+    (0..tris.len() as u32).filter(|&i| tri_box(&tris[i as usize]).overlaps(q)).collect()
 }
 
 /// Brute-force nearest hit distance (Möller-Trumbore in f64).
@@ -104,10 +102,7 @@ proptest! {
 
 #[test]
 fn bunny_box_queries_match_brute_force() {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/models/bunny.off"
-    );
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models/bunny.off");
     let m = mesh::load(std::path::Path::new(path)).unwrap();
     let bvh = Bvh::new(&m);
     assert_eq!(bvh.triangle_count(), m.triangles.len());
@@ -132,22 +127,14 @@ fn bunny_box_queries_match_brute_force() {
 fn raycast_square_reports_barycentrics_and_respects_t_max() {
     let m = mesh::builtin("square").unwrap();
     let bvh = Bvh::new(&m);
-    let h = bvh
-        .raycast(Vec3::new(0.75, 0.25, 2.0), Vec3::new(0.0, 0.0, -2.0), 10.0)
-        .unwrap();
+    let h = bvh.raycast(Vec3::new(0.75, 0.25, 2.0), Vec3::new(0.0, 0.0, -2.0), 10.0).unwrap();
     assert!((h.t - 1.0).abs() < 1e-6);
     let [a, b, c] = bvh.triangle(h.triangle);
     let p = a * (1.0 - h.bary.x - h.bary.y) + b * h.bary.x + c * h.bary.y;
     assert!((p - Vec3::new(0.75, 0.25, 0.0)).length() < 1e-6);
-    assert!(bvh
-        .raycast(Vec3::new(0.75, 0.25, 2.0), Vec3::NEG_Z, 1.5)
-        .is_none());
-    assert!(bvh
-        .raycast(Vec3::new(3.0, 0.25, 2.0), Vec3::NEG_Z, 10.0)
-        .is_none());
+    assert!(bvh.raycast(Vec3::new(0.75, 0.25, 2.0), Vec3::NEG_Z, 1.5).is_none());
+    assert!(bvh.raycast(Vec3::new(3.0, 0.25, 2.0), Vec3::NEG_Z, 10.0).is_none());
     // From behind counts too (both sides).
-    assert!(bvh
-        .raycast(Vec3::new(0.5, 0.5, -1.0), Vec3::Z, 10.0)
-        .is_some());
+    assert!(bvh.raycast(Vec3::new(0.5, 0.5, -1.0), Vec3::Z, 10.0).is_some());
     let _ = Vec2::ZERO;
 }

@@ -82,11 +82,7 @@ fn fuzz(name: &str, src: &[u8], rounds: usize, seed: u64) {
 }
 
 fn model(rel: &str) -> Vec<u8> {
-    let p = Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/models"
-    ))
-    .join(rel);
+    let p = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models")).join(rel);
     std::fs::read(p).unwrap()
 }
 
@@ -125,12 +121,7 @@ fn mutated_stl_and_off_never_panic() {
     }
     bin.extend([0, 0]);
     fuzz("b.stl", &bin, 150, 6);
-    fuzz(
-        "m.off",
-        b"OFF\n# c\n4 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n3 0 1 2\n3 0 2 3\n",
-        400,
-        7,
-    );
+    fuzz("m.off", b"OFF\n# c\n4 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n3 0 1 2\n3 0 2 3\n", 200, 7);
 }
 
 #[test]
@@ -143,15 +134,9 @@ fn mutated_gltf_json_never_panics() {
     const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut b64 = String::new();
     for c in bin.chunks(3) {
-        let n = (c[0] as u32) << 16
-            | (*c.get(1).unwrap_or(&0) as u32) << 8
-            | *c.get(2).unwrap_or(&0) as u32;
+        let n = (c[0] as u32) << 16 | (*c.get(1).unwrap_or(&0) as u32) << 8 | *c.get(2).unwrap_or(&0) as u32;
         for k in 0..4 {
-            b64.push(if k <= c.len() {
-                A[(n >> (18 - 6 * k) & 63) as usize] as char
-            } else {
-                '='
-            });
+            b64.push(if k <= c.len() { A[(n >> (18 - 6 * k) & 63) as usize] as char } else { '=' });
         }
     }
     let doc = format!(

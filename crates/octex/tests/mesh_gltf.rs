@@ -21,8 +21,7 @@ impl Builder {
         while self.bin.len() % 4 != 0 {
             self.bin.push(0);
         }
-        self.views
-            .push(json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()}));
+        self.views.push(json!({"buffer": 0, "byteOffset": self.bin.len(), "byteLength": bytes.len()}));
         self.bin.extend_from_slice(bytes);
         self.views.len() - 1
     }
@@ -38,8 +37,7 @@ impl Builder {
         };
         let bytes: Vec<u8> = data.iter().flat_map(|x| x.to_le_bytes()).collect();
         let v = self.view(&bytes);
-        let mut acc =
-            json!({"bufferView": v, "componentType": 5126, "count": data.len() / n, "type": ty});
+        let mut acc = json!({"bufferView": v, "componentType": 5126, "count": data.len() / n, "type": ty});
         if bounds {
             let mut lo = vec![f32::INFINITY; n];
             let mut hi = vec![f32::NEG_INFINITY; n];
@@ -60,9 +58,7 @@ impl Builder {
         let bytes: Vec<u8> = data.iter().flat_map(|x| x.to_le_bytes()).collect();
         let n = if ty == "VEC4" { 4 } else { 1 };
         let v = self.view(&bytes);
-        self.accessors.push(
-            json!({"bufferView": v, "componentType": 5123, "count": data.len() / n, "type": ty}),
-        );
+        self.accessors.push(json!({"bufferView": v, "componentType": 5123, "count": data.len() / n, "type": ty}));
         self.accessors.len() - 1
     }
 }
@@ -71,9 +67,7 @@ fn b64(data: &[u8]) -> String {
     const A: &[u8] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
     let mut s = String::new();
     for c in data.chunks(3) {
-        let n = (c[0] as u32) << 16
-            | (*c.get(1).unwrap_or(&0) as u32) << 8
-            | *c.get(2).unwrap_or(&0) as u32;
+        let n = (c[0] as u32) << 16 | (*c.get(1).unwrap_or(&0) as u32) << 8 | *c.get(2).unwrap_or(&0) as u32;
         for k in 0..4 {
             if k <= c.len() {
                 s.push(A[(n >> (18 - 6 * k) & 63) as usize] as char);
@@ -95,16 +89,8 @@ fn png_bytes(rgba: [u8; 4]) -> Vec<u8> {
 /// A unit quad in the xy plane (two triangles, normals +z, UVs with glTF's v down), placed by
 /// a node translated by (10, 0, 0) and scaled by 2, with a textured material.
 fn quad_document(b: &mut Builder, image: Value) -> Value {
-    let pos = b.f32s(
-        &[0., 0., 0., 1., 0., 0., 1., 1., 0., 0., 1., 0.],
-        "VEC3",
-        true,
-    );
-    let nrm = b.f32s(
-        &[0., 0., 1., 0., 0., 1., 0., 0., 1., 0., 0., 1.],
-        "VEC3",
-        false,
-    );
+    let pos = b.f32s(&[0., 0., 0., 1., 0., 0., 1., 1., 0., 0., 1., 0.], "VEC3", true);
+    let nrm = b.f32s(&[0., 0., 1., 0., 0., 1., 0., 0., 1., 0., 0., 1.], "VEC3", false);
     let uv = b.f32s(&[0., 1., 1., 1., 1., 0., 0., 0.], "VEC2", false);
     let idx = b.u16s(&[0, 1, 2, 0, 2, 3], "SCALAR");
     json!({
@@ -169,22 +155,14 @@ fn gltf_with_embedded_base64_buffer_and_image() {
 fn gltf_with_external_buffer_and_image() {
     let mut b = Builder::default();
     let doc = quad_document(&mut b, json!({"uri": "tex%20ture.png"}));
-    let doc = finish(
-        doc,
-        &b,
-        json!({"byteLength": b.bin.len(), "uri": "quad.bin"}),
-    );
+    let doc = finish(doc, &b, json!({"byteLength": b.bin.len(), "uri": "quad.bin"}));
     let dir = tempfile::tempdir().unwrap();
     write(dir.path(), "quad.bin", &b.bin);
     write(dir.path(), "tex ture.png", &png_bytes([1, 2, 3, 255]));
     let p = write(dir.path(), "quad.GLTF", doc.to_string().as_bytes());
     let m = mesh::load(&p).unwrap();
     check_quad(&m);
-    assert!(m.materials[0]
-        .texture_path
-        .as_ref()
-        .unwrap()
-        .ends_with("tex ture.png"));
+    assert!(m.materials[0].texture_path.as_ref().unwrap().ends_with("tex ture.png"));
     // A missing buffer file is an error naming it.
     std::fs::remove_file(dir.path().join("quad.bin")).unwrap();
     let e = mesh::load(&p).unwrap_err().to_string();
@@ -242,19 +220,12 @@ fn hostile_gltf_accessors_are_errors() {
     let uri = format!("data:application/octet-stream;base64,{}", b64(&b.bin));
     // An accessor claiming far more elements than its view holds.
     b.accessors[0]["count"] = json!(1_000_000_000u64);
-    doc = finish(
-        doc,
-        &b,
-        json!({"byteLength": b.bin.len(), "uri": uri.clone()}),
-    );
+    doc = finish(doc, &b, json!({"byteLength": b.bin.len(), "uri": uri.clone()}));
     let dir = tempfile::tempdir().unwrap();
     let p = write(dir.path(), "big.gltf", doc.to_string().as_bytes());
     match mesh::load(&p) {
         Err(e @ Error::Mesh { .. }) => assert!(e.to_string().contains("big.gltf"), "{e}"),
-        other => panic!(
-            "expected a mesh error, got {:?}",
-            other.map(|m| m.triangles.len())
-        ),
+        other => panic!("expected a mesh error, got {:?}", other.map(|m| m.triangles.len())),
     }
     // An index out of range.
     let mut b = Builder::default();
@@ -286,29 +257,18 @@ fn hostile_gltf_accessors_are_errors() {
 /// the morph weight goes 0 -> 1, and joint 0 jumps (STEP) by +5 x at t = 2.
 fn skinned_document() -> (Value, Vec<u8>) {
     let mut b = Builder::default();
-    let pos: Vec<f32> = (0..3)
-        .flat_map(|r| [0.0, r as f32, 0.0, 1.0, r as f32, 0.0])
-        .collect();
+    let pos: Vec<f32> = (0..3).flat_map(|r| [0.0, r as f32, 0.0, 1.0, r as f32, 0.0]).collect();
     let pa = b.f32s(&pos, "VEC3", true);
     let idx = b.u16s(&[0, 1, 3, 0, 3, 2, 2, 3, 5, 2, 5, 4], "SCALAR");
     // Bottom row joint 0, middle half/half, top joint 1.
     let joints: Vec<u16> = (0..6).flat_map(|_| [0, 1, 0, 0]).collect();
     let ja = b.u16s(&joints, "VEC4");
-    let w: Vec<f32> = [
-        [1.0, 0.0],
-        [1.0, 0.0],
-        [0.5, 0.5],
-        [0.5, 0.5],
-        [0.0, 1.0],
-        [0.0, 1.0],
-    ]
-    .iter()
-    .flat_map(|w| [w[0], w[1], 0.0, 0.0])
-    .collect();
-    let wa = b.f32s(&w, "VEC4", false);
-    let delta: Vec<f32> = (0..6)
-        .flat_map(|v| if v >= 4 { [0.0, 0.0, 1.0] } else { [0.0; 3] })
+    let w: Vec<f32> = [[1.0, 0.0], [1.0, 0.0], [0.5, 0.5], [0.5, 0.5], [0.0, 1.0], [0.0, 1.0]]
+        .iter()
+        .flat_map(|w| [w[0], w[1], 0.0, 0.0])
         .collect();
+    let wa = b.f32s(&w, "VEC4", false);
+    let delta: Vec<f32> = (0..6).flat_map(|v| if v >= 4 { [0.0, 0.0, 1.0] } else { [0.0; 3] }).collect();
     let ta = b.f32s(&delta, "VEC3", true);
     // Inverse bind matrices: identity, translate(0, -1, 0). Column-major.
     let mut ibm = glam::Mat4::IDENTITY.to_cols_array().to_vec();
@@ -373,33 +333,23 @@ fn skin_and_morph_animation_poses() {
     let (p1, n1) = anim.pose(&m, 1.0);
     for x in 0..2 {
         let top = p1[4 + x];
-        assert!(
-            (top - Vec3::new(-1.0, 1.0 + x as f32, 1.0)).length() < 1e-4,
-            "top {x}: {top}"
-        );
+        assert!((top - Vec3::new(-1.0, 1.0 + x as f32, 1.0)).length() < 1e-4, "top {x}: {top}");
         // The bottom row follows joint 0, which has not moved yet.
         assert!((p1[x] - Vec3::new(x as f32, 0.0, 0.0)).length() < 1e-5);
     }
     // Middle row: half rest (x, 1, 0), half rotated about (0, 1, 0) ((0, 1 + x, 0)).
     let mid = p1[3];
     assert!((mid - Vec3::new(0.5, 1.5, 0.0)).length() < 1e-4, "{mid}");
-    assert!(n1
-        .iter()
-        .all(|n| n.is_finite() && (n.length() - 1.0).abs() < 1e-4));
+    assert!(n1.iter().all(|n| n.is_finite() && (n.length() - 1.0).abs() < 1e-4));
     // t = 0.5: slerp half way (45 degrees) and weight 0.5.
     let (ph, _) = anim.pose(&m, 0.5);
-    let want = Vec3::new(0.0, 1.0, 0.0)
-        + Quat::from_rotation_z(std::f32::consts::FRAC_PI_4) * Vec3::new(1.0, 1.0, 0.5);
+    let want = Vec3::new(0.0, 1.0, 0.0) + Quat::from_rotation_z(std::f32::consts::FRAC_PI_4) * Vec3::new(1.0, 1.0, 0.5);
     assert!((ph[5] - want).length() < 1e-4, "{} vs {want}", ph[5]);
     // STEP: joint 0 translation jumps to +5 x only at t = 2 (everything moves with it).
     let (pa, _) = anim.pose(&m, 1.99);
     assert!((pa[0] - Vec3::ZERO).length() < 1e-5);
     let (pb, _) = anim.pose(&m, 2.0);
-    assert!(
-        (pb[0] - Vec3::new(5.0, 0.0, 0.0)).length() < 1e-5,
-        "{}",
-        pb[0]
-    );
+    assert!((pb[0] - Vec3::new(5.0, 0.0, 0.0)).length() < 1e-5, "{}", pb[0]);
     assert!((pb[4] - (p1[4] + Vec3::new(5.0, 0.0, 0.0))).length() < 1e-4);
     // A different mesh gets its own positions back.
     let sq = mesh::builtin("square").unwrap();

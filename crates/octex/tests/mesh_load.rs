@@ -6,11 +6,7 @@ use std::path::{Path, PathBuf};
 use octex::{mesh, Error, Mesh};
 
 fn model(rel: &str) -> PathBuf {
-    Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/models"
-    ))
-    .join(rel)
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models")).join(rel)
 }
 
 /// Checks the invariants every loader promises.
@@ -19,10 +15,7 @@ fn check(m: &Mesh) {
     assert_eq!(m.normals.len(), m.positions.len());
     let n = m.positions.len() as u32;
     assert!(m.triangles.iter().all(|t| t.iter().all(|&i| i < n)));
-    assert!(
-        m.normals.iter().all(|v| (v.length() - 1.0).abs() < 1e-3),
-        "unit normals"
-    );
+    assert!(m.normals.iter().all(|v| (v.length() - 1.0).abs() < 1e-3), "unit normals");
     assert!(!m.materials.is_empty());
     assert!(m.triangle_materials.is_empty() || m.triangle_materials.len() == m.triangles.len());
     if let Some(uv) = &m.uvs {
@@ -38,11 +31,7 @@ fn expect_mesh_error(path: &Path) -> String {
             assert!(msg.contains(&*name), "message {msg:?} does not name {name}");
             msg
         }
-        other => panic!(
-            "{}: expected Error::Mesh, got {:?}",
-            path.display(),
-            other.map(|m| m.triangles.len())
-        ),
+        other => panic!("{}: expected Error::Mesh, got {:?}", path.display(), other.map(|m| m.triangles.len())),
     }
 }
 
@@ -70,12 +59,7 @@ fn stl_sphere_with_hole_is_welded() {
     let m = mesh::load(&model("sphereWithHole.stl")).unwrap();
     check(&m);
     // Welded: far fewer vertices than 3 per triangle.
-    assert!(
-        m.positions.len() * 2 < m.triangles.len() * 3,
-        "{} {}",
-        m.positions.len(),
-        m.triangles.len()
-    );
+    assert!(m.positions.len() * 2 < m.triangles.len() * 3, "{} {}", m.positions.len(), m.triangles.len());
 }
 
 #[test]
@@ -95,26 +79,16 @@ fn ply_cube_has_uvs_and_normals() {
 fn spider_obj_has_five_textured_materials() {
     let m = mesh::load(&model("spider/spider.obj")).unwrap();
     check(&m);
-    assert_eq!(
-        m.materials.len(),
-        5,
-        "{:?}",
-        m.materials.iter().map(|m| &m.name).collect::<Vec<_>>()
-    );
+    assert_eq!(m.materials.len(), 5, "{:?}", m.materials.iter().map(|m| &m.name).collect::<Vec<_>>());
     for mat in &m.materials {
-        let tex = mat
-            .texture
-            .as_ref()
-            .unwrap_or_else(|| panic!("{}: no texture; {:?}", mat.name, m.warnings));
+        let tex = mat.texture.as_ref().unwrap_or_else(|| panic!("{}: no texture; {:?}", mat.name, m.warnings));
         assert!(tex.width > 1 && tex.height > 1);
         assert!(mat.texture_path.as_ref().unwrap().exists());
     }
     assert!(m.uvs.is_some());
     assert_eq!(m.triangle_materials.len(), m.triangles.len());
     // Four of the five are used (the file never says `usemtl Brusttex`).
-    let used = (0..5u32)
-        .filter(|k| m.triangle_materials.contains(k))
-        .count();
+    let used = (0..5u32).filter(|k| m.triangle_materials.contains(k)).count();
     assert_eq!(used, 4);
     assert!(m.warnings.is_empty(), "{:?}", m.warnings);
 }
@@ -122,10 +96,7 @@ fn spider_obj_has_five_textured_materials() {
 #[test]
 fn invalid_obj_files_name_file_and_line() {
     let msg = expect_mesh_error(&model("invalid/malformed.obj"));
-    assert!(
-        msg.contains(":23:") && msg.contains("out of range"),
-        "{msg}"
-    );
+    assert!(msg.contains(":23:") && msg.contains("out of range"), "{msg}");
     let msg = expect_mesh_error(&model("invalid/malformed2.obj"));
     assert!(msg.contains(":23:") && msg.contains("no vertices"), "{msg}");
     // Every file in invalid/ (including any added later) is a clear mesh error.
@@ -155,10 +126,7 @@ fn obj_index_errors_are_clear() {
     assert!(expect_mesh_error(&p).contains("out of range"));
     let (_d, p) = temp("two.obj", format!("{CUBE_OBJ}f 1 2\n").as_bytes());
     assert!(expect_mesh_error(&p).contains("at least 3"));
-    let (_d, p) = temp(
-        "uv.obj",
-        format!("{CUBE_OBJ}vt 0 0\nf 1/2 2/1 3/1\n").as_bytes(),
-    );
+    let (_d, p) = temp("uv.obj", format!("{CUBE_OBJ}vt 0 0\nf 1/2 2/1 3/1\n").as_bytes());
     assert!(expect_mesh_error(&p).contains("texture coordinate index 2"));
     let (_d, p) = temp("nofaces.obj", CUBE_OBJ.as_bytes());
     expect_mesh_error(&p);
@@ -171,11 +139,7 @@ fn obj_missing_material_is_an_error_when_a_library_is_loaded() {
     let dir = tempfile::tempdir().unwrap();
     std::fs::write(dir.path().join("m.mtl"), "newmtl red\nKd 1 0 0\n").unwrap();
     let p = dir.path().join("a.obj");
-    std::fs::write(
-        &p,
-        format!("mtllib m.mtl\n{CUBE_OBJ}usemtl blue\nf 1 2 3\n"),
-    )
-    .unwrap();
+    std::fs::write(&p, format!("mtllib m.mtl\n{CUBE_OBJ}usemtl blue\nf 1 2 3\n")).unwrap();
     let msg = expect_mesh_error(&p);
     assert!(msg.contains("\"blue\"") && msg.contains("m.mtl"), "{msg}");
     std::fs::write(&p, format!("mtllib m.mtl\n{CUBE_OBJ}usemtl red\nf 1 2 3\n")).unwrap();
@@ -189,11 +153,7 @@ fn obj_quads_split_vertices_with_several_uvs_and_windows_texture_paths() {
     let img = image::RgbaImage::from_pixel(2, 2, image::Rgba([10, 20, 30, 255]));
     std::fs::create_dir(dir.path().join("tex")).unwrap();
     img.save(dir.path().join("tex/t.png")).unwrap();
-    std::fs::write(
-        dir.path().join("m.mtl"),
-        "newmtl a\nmap_Kd -s 1 1 1 .\\tex\\t.png\n",
-    )
-    .unwrap();
+    std::fs::write(dir.path().join("m.mtl"), "newmtl a\nmap_Kd -s 1 1 1 .\\tex\\t.png\n").unwrap();
     let p = dir.path().join("q.OBJ");
     // Two quads sharing an edge; the shared positions 2 and 3 have different UVs in each.
     let src = "mtllib m.mtl\nusemtl a\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 2 0 0\nv 2 1 0\n\
@@ -204,23 +164,14 @@ fn obj_quads_split_vertices_with_several_uvs_and_windows_texture_paths() {
     assert_eq!(m.triangles.len(), 4);
     assert_eq!(m.polygons.len(), 2);
     assert_eq!(m.positions.len(), 8, "positions 2 and 3 split by their UVs");
-    assert!(m
-        .normals
-        .iter()
-        .all(|n| (*n - glam::Vec3::Z).length() < 1e-5));
-    let t = m.materials[0]
-        .texture
-        .as_ref()
-        .expect("texture through a Windows path");
+    assert!(m.normals.iter().all(|n| (*n - glam::Vec3::Z).length() < 1e-5));
+    let t = m.materials[0].texture.as_ref().expect("texture through a Windows path");
     assert_eq!(t.texel(0, 0, 0), [10, 20, 30, 255]);
 }
 
 #[test]
 fn obj_concave_polygon_is_triangulated() {
-    let (_d, p) = temp(
-        "l.obj",
-        b"v 0 0 0\nv 2 0 0\nv 2 1 0\nv 1 1 0\nv 1 2 0\nv 0 2 0\nf 1 2 3 4 5 6\n",
-    );
+    let (_d, p) = temp("l.obj", b"v 0 0 0\nv 2 0 0\nv 2 1 0\nv 1 1 0\nv 1 2 0\nv 0 2 0\nf 1 2 3 4 5 6\n");
     let m = mesh::load(&p).unwrap();
     assert_eq!(m.triangles.len(), 4);
     assert!((m.area() - 3.0).abs() < 1e-5);
@@ -243,28 +194,15 @@ fn ply_binary_both_endians_match_ascii() {
     }
     ascii.extend(b"4 0 1 2 3\n");
     let bin = |big: bool| {
-        let mut b = header(if big {
-            "binary_big_endian"
-        } else {
-            "binary_little_endian"
-        })
-        .into_bytes();
+        let mut b = header(if big { "binary_big_endian" } else { "binary_little_endian" }).into_bytes();
         for (p, t) in pos.iter().zip(&uv) {
             for x in p.iter().chain(t) {
-                b.extend(if big {
-                    x.to_be_bytes()
-                } else {
-                    x.to_le_bytes()
-                });
+                b.extend(if big { x.to_be_bytes() } else { x.to_le_bytes() });
             }
         }
         b.push(4);
         for i in 0..4i32 {
-            b.extend(if big {
-                i.to_be_bytes()
-            } else {
-                i.to_le_bytes()
-            });
+            b.extend(if big { i.to_be_bytes() } else { i.to_le_bytes() });
         }
         b
     };
@@ -287,16 +225,12 @@ fn ply_binary_both_endians_match_ascii() {
     // A header claiming 10^12 vertices is refused before allocating.
     let huge = String::from_utf8(bin(false)).unwrap_or_default();
     let _ = huge;
-    let mut lie = header("binary_little_endian")
-        .replace("vertex 4", "vertex 1000000000000")
-        .into_bytes();
+    let mut lie = header("binary_little_endian").replace("vertex 4", "vertex 1000000000000").into_bytes();
     lie.extend([0u8; 64]);
     let (_d5, ph) = temp("huge.ply", &lie);
     assert!(expect_mesh_error(&ph).contains("truncated"));
     // Bad index.
-    let bad = String::from_utf8(ascii.clone())
-        .unwrap()
-        .replace("4 0 1 2 3", "4 0 1 2 9");
+    let bad = String::from_utf8(ascii.clone()).unwrap().replace("4 0 1 2 3", "4 0 1 2 9");
     let (_d6, pi) = temp("idx.ply", bad.as_bytes());
     assert!(expect_mesh_error(&pi).contains("out of range"));
 }
@@ -309,10 +243,7 @@ fn stl_ascii_and_binary_agree_and_truncation_is_an_error() {
     for f in facets {
         ascii.push_str("facet normal 0 0 1\nouter loop\n");
         for i in f {
-            ascii.push_str(&format!(
-                "vertex {} {} {}\n",
-                tri[i][0], tri[i][1], tri[i][2]
-            ));
+            ascii.push_str(&format!("vertex {} {} {}\n", tri[i][0], tri[i][1], tri[i][2]));
         }
         ascii.push_str("endloop\nendfacet\n");
     }
@@ -346,13 +277,13 @@ fn stl_ascii_and_binary_agree_and_truncation_is_an_error() {
 
 #[test]
 fn off_variants_comments_and_hostile_counts() {
-    let (_d, p) = temp("c.off", b"# a comment\nCOFF\n# more\n3 1 0\n0 0 0 255 0 0 255\n1 0 0 0 255 0 255\n0 1 0 0 0 255 255\n3 0 1 2\n");
+    let (_d, p) = temp(
+        "c.off",
+        b"# a comment\nCOFF\n# more\n3 1 0\n0 0 0 255 0 0 255\n1 0 0 0 255 0 255\n0 1 0 0 0 255 255\n3 0 1 2\n",
+    );
     let m = mesh::load(&p).unwrap();
     check(&m);
-    let (_d, p) = temp(
-        "n.off",
-        b"NOFF 3 1 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2 1 0 0\n",
-    );
+    let (_d, p) = temp("n.off", b"NOFF 3 1 0\n0 0 0 0 0 1\n1 0 0 0 0 1\n0 1 0 0 0 1\n3 0 1 2 1 0 0\n");
     let m = mesh::load(&p).unwrap();
     assert_eq!(m.normals[0], glam::Vec3::Z);
     let (_d, p) = temp("huge.off", b"OFF\n1000000000000 1000000000000 0\n0 0 0\n");
@@ -370,10 +301,7 @@ fn empty_and_garbage_files_are_errors() {
     for name in ["e.obj", "e.ply", "e.stl", "e.off", "e.gltf", "e.glb"] {
         let (_d, p) = temp(name, b"");
         assert!(mesh::load(&p).is_err(), "{name}");
-        let (_d, p) = temp(
-            name,
-            &[0xff, 0x00, 0x13, 0x37, 0x42, 0x99, 0x01, 0x02].repeat(37),
-        );
+        let (_d, p) = temp(name, &[0xff, 0x00, 0x13, 0x37, 0x42, 0x99, 0x01, 0x02].repeat(37));
         assert!(mesh::load(&p).is_err(), "{name}");
     }
     for name in ["e.ply", "e.stl", "e.off"] {
@@ -385,10 +313,7 @@ fn empty_and_garbage_files_are_errors() {
 #[test]
 fn unknown_extension_and_missing_file() {
     let e = mesh::load(Path::new("model.xyz")).unwrap_err();
-    assert!(
-        e.to_string().contains("model.xyz") && e.to_string().contains("obj"),
-        "{e}"
-    );
+    assert!(e.to_string().contains("model.xyz") && e.to_string().contains("obj"), "{e}");
     let e = mesh::load(Path::new("/nonexistent/model.obj")).unwrap_err();
     assert!(matches!(e, Error::Io { .. }));
 }
@@ -407,35 +332,19 @@ fn ply_per_face_texcoords_split_vertices() {
     let uv = m.uvs.as_ref().unwrap();
     for t in 0..2 {
         for (c, &v) in m.triangles[t].iter().enumerate() {
-            let want = [
-                [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]],
-                [[0.0, 0.0], [0.5, 0.5], [0.0, 1.0]],
-            ][t][c];
-            assert_eq!(
-                uv[v as usize],
-                glam::Vec2::from(want),
-                "triangle {t} corner {c}"
-            );
+            let want = [[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], [[0.0, 0.0], [0.5, 0.5], [0.0, 1.0]]][t][c];
+            assert_eq!(uv[v as usize], glam::Vec2::from(want), "triangle {t} corner {c}");
         }
     }
 }
 
 #[test]
 fn polygons_keep_every_face_when_any_is_not_a_triangle() {
-    let (_d, p) = temp(
-        "mixed.obj",
-        format!("{CUBE_OBJ}v 2 0 0\nf 1 2 3 4\nf 2 5 3\n").as_bytes(),
-    );
+    let (_d, p) = temp("mixed.obj", format!("{CUBE_OBJ}v 2 0 0\nf 1 2 3 4\nf 2 5 3\n").as_bytes());
     let m = mesh::load(&p).unwrap();
     assert_eq!(m.polygons, vec![vec![0, 1, 2, 3], vec![1, 4, 2]]);
-    let (_d, p) = temp(
-        "tris.off",
-        b"OFF\n4 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n3 0 1 2\n3 0 2 3\n",
-    );
+    let (_d, p) = temp("tris.off", b"OFF\n4 2 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n3 0 1 2\n3 0 2 3\n");
     assert!(mesh::load(&p).unwrap().polygons.is_empty());
     let c = mesh::builtin("cylinder").unwrap();
-    assert_eq!(
-        c.polygons.iter().map(|p| p.len() - 2).sum::<usize>(),
-        c.triangles.len()
-    );
+    assert_eq!(c.polygons.iter().map(|p| p.len() - 2).sum::<usize>(), c.triangles.len());
 }

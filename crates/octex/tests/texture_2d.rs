@@ -55,12 +55,7 @@ fn bilinear_interpolates_between_centres_and_wraps() {
 #[test]
 fn mip_chain_averages_boxes() {
     // 2x2 -> 1x1 is the mean.
-    let t = Texture2D::from_rgba8(
-        2,
-        2,
-        vec![0, 0, 0, 0, 100, 0, 0, 0, 0, 200, 0, 0, 100, 200, 0, 0],
-    )
-    .unwrap();
+    let t = Texture2D::from_rgba8(2, 2, vec![0, 0, 0, 0, 100, 0, 0, 0, 0, 200, 0, 0, 100, 200, 0, 0]).unwrap();
     assert_eq!(t.levels(), 2);
     assert_eq!(t.texel(1, 0, 0), [50, 100, 0, 0]);
     // Odd width: 3 -> 1 is the mean of the three (box filter, all levels to 1x1).
@@ -86,10 +81,7 @@ fn trilinear_matches_levels_at_integer_lod_and_blends_between() {
     assert!(close(mid, want));
     // Clamped to the chain.
     assert!(close(t.trilinear(uv, -3.0), t.bilinear(uv)));
-    assert!(close(
-        t.trilinear(uv, 99.0),
-        t.bilinear_level(uv, t.levels() - 1)
-    ));
+    assert!(close(t.trilinear(uv, 99.0), t.bilinear_level(uv, t.levels() - 1)));
 }
 
 #[test]
@@ -103,17 +95,12 @@ fn memory_counts_all_levels() {
 fn load_png_round_trip_and_spider_jpeg() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("t.png");
-    let img = image::RgbaImage::from_fn(3, 2, |x, y| {
-        image::Rgba([x as u8 * 10, y as u8 * 20, 7, 255])
-    });
+    let img = image::RgbaImage::from_fn(3, 2, |x, y| image::Rgba([x as u8 * 10, y as u8 * 20, 7, 255]));
     img.save(&p).unwrap();
     let t = Texture2D::load(&p).unwrap();
     assert_eq!((t.width, t.height), (3, 2));
     assert_eq!(t.texel(0, 2, 1), [20, 20, 7, 255]);
-    let spider = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/models/spider/SpiderTex.jpg"
-    );
+    let spider = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models/spider/SpiderTex.jpg");
     let t = Texture2D::load(std::path::Path::new(spider)).unwrap();
     assert!(t.width > 1 && t.height > 1);
 }

@@ -115,10 +115,7 @@ pub struct Clip {
 impl Clip {
     /// The time of the last key of any channel (0 for no keys).
     pub fn duration(&self) -> f32 {
-        self.channels
-            .iter()
-            .filter_map(|c| c.times.last().copied())
-            .fold(0.0, f32::max)
+        self.channels.iter().filter_map(|c| c.times.last().copied()).fold(0.0, f32::max)
     }
 }
 
@@ -245,14 +242,9 @@ impl Animation {
                         .joints
                         .iter()
                         .zip(&skin.inverse_bind)
-                        .map(|(&j, ibm)| {
-                            world.get(j as usize).copied().unwrap_or(Mat4::IDENTITY) * *ibm
-                        })
+                        .map(|(&j, ibm)| world.get(j as usize).copied().unwrap_or(Mat4::IDENTITY) * *ibm)
                         .collect();
-                    let fallback = world
-                        .get(inst.node as usize)
-                        .copied()
-                        .unwrap_or(Mat4::IDENTITY);
+                    let fallback = world.get(inst.node as usize).copied().unwrap_or(Mat4::IDENTITY);
                     for v in first..first + count {
                         let (js, wts) = (self.joints.get(v), self.weights.get(v));
                         let mut m = Mat4::ZERO;
@@ -267,20 +259,13 @@ impl Animation {
                                 }
                             }
                         }
-                        let m = if total > 0.0 {
-                            m * (1.0 / total)
-                        } else {
-                            fallback
-                        };
+                        let m = if total > 0.0 { m * (1.0 / total) } else { fallback };
                         pos[v] = m.transform_point3(pos[v]);
                         nrm[v] = normal_matrix(&m) * nrm[v];
                     }
                 }
                 None => {
-                    let m = world
-                        .get(inst.node as usize)
-                        .copied()
-                        .unwrap_or(Mat4::IDENTITY);
+                    let m = world.get(inst.node as usize).copied().unwrap_or(Mat4::IDENTITY);
                     let nm = normal_matrix(&m);
                     for v in first..first + count {
                         pos[v] = m.transform_point3(pos[v]);
@@ -335,11 +320,7 @@ fn sample(ch: &Channel, time: f32, out: &mut Vec<f32>) -> bool {
     let (k0, k1) = (k - 1, k);
     let (t0, t1) = (ch.times[k0], ch.times[k1]);
     let dt = t1 - t0;
-    let u = if dt > 0.0 {
-        ((time - t0) / dt).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let u = if dt > 0.0 { ((time - t0) / dt).clamp(0.0, 1.0) } else { 0.0 };
     match ch.interpolation {
         Interpolation::Step => out.extend_from_slice(val(k0)),
         Interpolation::Linear if ch.property == Property::Rotation && w == 4 => {
@@ -359,11 +340,7 @@ fn sample(ch: &Channel, time: f32, out: &mut Vec<f32>) -> bool {
             let out_tan = &ch.values[k0 * stride + 2 * w..k0 * stride + 3 * w];
             let in_tan = &ch.values[k1 * stride..k1 * stride + w];
             let (v0, v1) = (val(k0), val(k1));
-            out.extend(
-                (0..w).map(|i| {
-                    h00 * v0[i] + h10 * dt * out_tan[i] + h01 * v1[i] + h11 * dt * in_tan[i]
-                }),
-            );
+            out.extend((0..w).map(|i| h00 * v0[i] + h10 * dt * out_tan[i] + h01 * v1[i] + h11 * dt * in_tan[i]));
             if ch.property == Property::Rotation && w == 4 {
                 let q = Quat::from_xyzw(out[0], out[1], out[2], out[3]).normalize();
                 out.copy_from_slice(&q.to_array());
@@ -378,34 +355,20 @@ mod tests {
     use super::*;
 
     fn channel(interp: Interpolation, times: Vec<f32>, values: Vec<f32>) -> Channel {
-        Channel {
-            node: 0,
-            property: Property::Translation,
-            interpolation: interp,
-            times,
-            values,
-            width: 3,
-        }
+        Channel { node: 0, property: Property::Translation, interpolation: interp, times, values, width: 3 }
     }
 
     #[test]
     fn linear_step_and_cubic_sampling() {
         let mut out = Vec::new();
-        let lin = channel(
-            Interpolation::Linear,
-            vec![0.0, 2.0],
-            vec![0.0, 0.0, 0.0, 2.0, 4.0, 6.0],
-        );
+        let lin = channel(Interpolation::Linear, vec![0.0, 2.0], vec![0.0, 0.0, 0.0, 2.0, 4.0, 6.0]);
         assert!(sample(&lin, 1.0, &mut out));
         assert_eq!(out, vec![1.0, 2.0, 3.0]);
         sample(&lin, -5.0, &mut out);
         assert_eq!(out, vec![0.0; 3]);
         sample(&lin, 9.0, &mut out);
         assert_eq!(out, vec![2.0, 4.0, 6.0]);
-        let step = Channel {
-            interpolation: Interpolation::Step,
-            ..lin.clone()
-        };
+        let step = Channel { interpolation: Interpolation::Step, ..lin.clone() };
         sample(&step, 1.9, &mut out);
         assert_eq!(out, vec![0.0; 3]);
         sample(&step, 2.0, &mut out);

@@ -18,27 +18,12 @@ use crate::error::{Error, Result};
 /// The built-in models: `(name, one-line description)`, in the order `octex models` lists
 /// them.
 pub const BUILTIN_MODELS: &[(&str, &str)] = &[
-    (
-        "figure-eight",
-        "closed genus-2 surface (the paper's figure 10), ~19k triangles",
-    ),
+    ("figure-eight", "closed genus-2 surface (the paper's figure 10), ~19k triangles"),
     ("sphere", "UV sphere of radius 1 with texture coordinates"),
-    (
-        "cylinder",
-        "capped cylinder along +y, height 4 (y in -2..2), radius 0.5, 128 rings, with UVs",
-    ),
-    (
-        "wing",
-        "thin closed airfoil plate: chord 2 (x), span 4 (z), 0.02 thick (y)",
-    ),
-    (
-        "square",
-        "the unit square [0,1]x[0,1] at z = 0, normal +z, UVs = (x, y)",
-    ),
-    (
-        "teapot",
-        "the Utah teapot (32 Bezier patches, 8x8 quads each), y up",
-    ),
+    ("cylinder", "capped cylinder along +y, height 4 (y in -2..2), radius 0.5, 128 rings, with UVs"),
+    ("wing", "thin closed airfoil plate: chord 2 (x), span 4 (z), 0.02 thick (y)"),
+    ("square", "the unit square [0,1]x[0,1] at z = 0, normal +z, UVs = (x, y)"),
+    ("teapot", "the Utah teapot (32 Bezier patches, 8x8 quads each), y up"),
 ];
 
 /// Builds a built-in model by name (see [`BUILTIN_MODELS`]).
@@ -63,10 +48,7 @@ pub fn builtin(name: &str) -> Result<Mesh> {
     };
     m.name = name.to_string();
     if m.materials.is_empty() {
-        m.materials.push(Material {
-            name: "default".into(),
-            ..Material::default()
-        });
+        m.materials.push(Material { name: "default".into(), ..Material::default() });
     }
     Ok(m)
 }
@@ -132,11 +114,7 @@ fn sphere(seg: usize, rings: usize) -> Mesh {
         let (phi, theta) = (u * TAU, v * PI);
         // v = 0 at the south pole (-y); u around y, counter-clockwise seen from +y is
         // clockwise seen from outside, so run phi backwards for outward-facing triangles.
-        let p = Vec3::new(
-            theta.sin() * phi.cos(),
-            -theta.cos(),
-            -theta.sin() * phi.sin(),
-        );
+        let p = Vec3::new(theta.sin() * phi.cos(), -theta.cos(), -theta.sin() * phi.sin());
         (p, p)
     });
     drop_degenerate(&mut m);
@@ -186,15 +164,12 @@ fn wing() -> Mesh {
     const MAX_T: f32 = 0.02;
     // NACA 00xx half-thickness at x in 0..1 (closed trailing edge), scaled to MAX_T total.
     let half = |x: f32| {
-        let t = 0.2969 * x.sqrt() - 0.1260 * x - 0.3516 * x * x + 0.2843 * x.powi(3)
-            - 0.1036 * x.powi(4);
+        let t = 0.2969 * x.sqrt() - 0.1260 * x - 0.3516 * x * x + 0.2843 * x.powi(3) - 0.1036 * x.powi(4);
         (t / 0.1) * (MAX_T / 2.0)
     };
     // Profile loop: cosine-spaced chord stations, top from trailing edge to leading edge,
     // then bottom back (counter-clockwise seen from +z).
-    let xs: Vec<f32> = (0..=CHORD)
-        .map(|i| 0.5 - 0.5 * (PI * i as f32 / CHORD as f32).cos())
-        .collect();
+    let xs: Vec<f32> = (0..=CHORD).map(|i| 0.5 - 0.5 * (PI * i as f32 / CHORD as f32).cos()).collect();
     let mut prof: Vec<Vec2> = Vec::new();
     for &x in xs.iter().rev() {
         prof.push(Vec2::new(2.0 * x - 1.0, half(x)));
@@ -209,10 +184,7 @@ fn wing() -> Mesh {
         let z = -2.0 + 4.0 * j as f32 / SPAN as f32;
         for p in &prof {
             m.positions.push(Vec3::new(p.x, p.y, z));
-            uvs.push(Vec2::new(
-                (p.x + 1.0) / 2.0 * 0.5 + if p.y < 0.0 { 0.5 } else { 0.0 },
-                j as f32 / SPAN as f32,
-            ));
+            uvs.push(Vec2::new((p.x + 1.0) / 2.0 * 0.5 + if p.y < 0.0 { 0.5 } else { 0.0 }, j as f32 / SPAN as f32));
         }
     }
     for j in 0..SPAN {
@@ -238,11 +210,7 @@ fn wing() -> Mesh {
         }
         // Fan around the loop, from the trailing-edge vertex (the profile is convex).
         for i in 1..n as u32 - 1 {
-            m.triangles.push(if nz > 0.0 {
-                [base, base + i, base + i + 1]
-            } else {
-                [base, base + i + 1, base + i]
-            });
+            m.triangles.push(if nz > 0.0 { [base, base + i, base + i + 1] } else { [base, base + i + 1, base + i] });
         }
     }
     m.uvs = Some(uvs);
@@ -254,9 +222,7 @@ fn drop_degenerate(m: &mut Mesh) {
     let pos = &m.positions;
     m.triangles.retain(|t| {
         let [a, b, c] = t.map(|i| pos[i as usize]);
-        a.distance_squared(b) > 1e-14
-            && b.distance_squared(c) > 1e-14
-            && a.distance_squared(c) > 1e-14
+        a.distance_squared(b) > 1e-14 && b.distance_squared(c) > 1e-14 && a.distance_squared(c) > 1e-14
     });
     m.polygons.clear();
 }
@@ -273,19 +239,11 @@ fn figure_eight() -> Mesh {
     };
     let grad = |p: Vec3| {
         let g = p.x.powi(4) - p.x * p.x + p.y * p.y;
-        Vec3::new(
-            2.0 * g * (4.0 * p.x.powi(3) - 2.0 * p.x),
-            4.0 * g * p.y,
-            0.5 * p.z,
-        )
+        Vec3::new(2.0 * g * (4.0 * p.x.powi(3) - 2.0 * p.x), 4.0 * g * p.y, 0.5 * p.z)
     };
     // Odd offsets keep grid points off the surface's symmetry planes (no exact zeros).
     let lo = Vec3::new(-1.1513, -0.7037, -0.3021);
-    let dims = [
-        (2.3 / H) as usize + 1,
-        (1.4 / H) as usize + 1,
-        (0.6 / H) as usize + 1,
-    ];
+    let dims = [(2.3 / H) as usize + 1, (1.4 / H) as usize + 1, (0.6 / H) as usize + 1];
     let idx = |i: usize, j: usize, k: usize| (k * (dims[1] + 1) + j) * (dims[0] + 1) + i;
     let gp = |i: usize, j: usize, k: usize| lo + Vec3::new(i as f32, j as f32, k as f32) * H;
     let mut vals = vec![0f32; (dims[0] + 1) * (dims[1] + 1) * (dims[2] + 1)];
@@ -300,38 +258,30 @@ fn figure_eight() -> Mesh {
     }
     // Cube corners (bit 0: +x, bit 1: +y, bit 2: +z) and the six tetrahedra around the 0-7
     // diagonal: the split is the same in every cube, so shared faces match.
-    const TETS: [[usize; 4]; 6] = [
-        [0, 1, 3, 7],
-        [0, 3, 2, 7],
-        [0, 2, 6, 7],
-        [0, 6, 4, 7],
-        [0, 4, 5, 7],
-        [0, 5, 1, 7],
-    ];
+    const TETS: [[usize; 4]; 6] = [[0, 1, 3, 7], [0, 3, 2, 7], [0, 2, 6, 7], [0, 6, 4, 7], [0, 4, 5, 7], [0, 5, 1, 7]];
     let mut m = Mesh::default();
     let mut edge_vertex: HashMap<(usize, usize), u32> = HashMap::new();
-    let mut vertex =
-        |m: &mut Mesh, a: usize, b: usize, pa: Vec3, pb: Vec3, fa: f32, fb: f32| -> u32 {
-            let key = if a < b { (a, b) } else { (b, a) };
-            *edge_vertex.entry(key).or_insert_with(|| {
-                let mut p = pa + (pb - pa) * (fa / (fa - fb));
-                // Two Newton steps onto the surface along the gradient, kept on the segment's
-                // neighbourhood.
-                for _ in 0..2 {
-                    let g = grad(p);
-                    let gg = g.length_squared();
-                    if gg > 1e-12 {
-                        let step = g * (f(p) / gg);
-                        if step.length() < H {
-                            p -= step;
-                        }
+    let mut vertex = |m: &mut Mesh, a: usize, b: usize, pa: Vec3, pb: Vec3, fa: f32, fb: f32| -> u32 {
+        let key = if a < b { (a, b) } else { (b, a) };
+        *edge_vertex.entry(key).or_insert_with(|| {
+            let mut p = pa + (pb - pa) * (fa / (fa - fb));
+            // Two Newton steps onto the surface along the gradient, kept on the segment's
+            // neighbourhood.
+            for _ in 0..2 {
+                let g = grad(p);
+                let gg = g.length_squared();
+                if gg > 1e-12 {
+                    let step = g * (f(p) / gg);
+                    if step.length() < H {
+                        p -= step;
                     }
                 }
-                m.positions.push(p);
-                m.normals.push(grad(p).try_normalize().unwrap_or(Vec3::Z));
-                m.positions.len() as u32 - 1
-            })
-        };
+            }
+            m.positions.push(p);
+            m.normals.push(grad(p).try_normalize().unwrap_or(Vec3::Z));
+            m.positions.len() as u32 - 1
+        })
+    };
     for k in 0..dims[2] {
         for j in 0..dims[1] {
             for i in 0..dims[0] {
@@ -354,17 +304,8 @@ fn figure_eight() -> Mesh {
                         let (a, b, d) = corner(c);
                         gp(a, b, d)
                     };
-                    let mut v = |a: usize, b: usize| {
-                        vertex(
-                            &mut m,
-                            cid[a],
-                            cid[b],
-                            p(a),
-                            p(b),
-                            vals[cid[a]],
-                            vals[cid[b]],
-                        )
-                    };
+                    let mut v =
+                        |a: usize, b: usize| vertex(&mut m, cid[a], cid[b], p(a), p(b), vals[cid[a]], vals[cid[b]]);
                     // Orientation from the signs of determinants of grid corners (exact on a
                     // grid), not from the crossing points, which may nearly coincide.
                     let det = |a: usize, b: usize, c: usize, o: usize| {
@@ -431,11 +372,7 @@ mod tests {
     #[test]
     fn figure_eight_is_closed_oriented_genus_two() {
         let m = builtin("figure-eight").unwrap();
-        assert!(
-            (10_000..=30_000).contains(&m.triangles.len()),
-            "{}",
-            m.triangles.len()
-        );
+        assert!((10_000..=30_000).contains(&m.triangles.len()), "{}", m.triangles.len());
         assert!(closed_and_oriented(&m));
         // Euler characteristic V - E + F = 2 - 2g = -2 for genus 2.
         let e = m.triangles.len() * 3 / 2;
@@ -451,10 +388,7 @@ mod tests {
                 fnrm.dot(n) <= 0.0 && fnrm.length() > 1e-7
             })
             .count();
-        assert!(
-            bad * 1000 < m.triangles.len(),
-            "{bad} faces disagree with their normals"
-        );
+        assert!(bad * 1000 < m.triangles.len(), "{bad} faces disagree with their normals");
     }
 
     #[test]
@@ -464,10 +398,7 @@ mod tests {
         assert!(m.uvs.as_ref().unwrap().len() == m.positions.len());
         for t in 0..m.triangles.len() {
             let [a, b, c] = m.triangle(t);
-            assert!(
-                (b - a).cross(c - a).dot(a + b + c) > 0.0,
-                "triangle {t} faces in"
-            );
+            assert!((b - a).cross(c - a).dot(a + b + c) > 0.0, "triangle {t} faces in");
         }
         assert!((m.area() - 4.0 * PI).abs() < 0.05);
     }
@@ -489,11 +420,7 @@ mod tests {
         let m = builtin("wing").unwrap();
         let b = m.bounds();
         assert!((b.extent().x - 2.0).abs() < 1e-3 && (b.extent().z - 4.0).abs() < 1e-3);
-        assert!(
-            b.extent().y <= 0.0201 && b.extent().y > 0.015,
-            "{:?}",
-            b.extent()
-        );
+        assert!(b.extent().y <= 0.0201 && b.extent().y > 0.015, "{:?}", b.extent());
         assert!(signed_volume(&m) > 0.0);
         // Away from the edges the normals point straight up on top and down below.
         for (p, n) in m.positions.iter().zip(&m.normals) {
@@ -526,9 +453,6 @@ mod tests {
             assert!(!m.materials.is_empty(), "{name}");
         }
         let e = builtin("torus").unwrap_err().to_string();
-        assert!(
-            e.contains("torus") && e.contains("figure-eight") && e.contains("square"),
-            "{e}"
-        );
+        assert!(e.contains("torus") && e.contains("figure-eight") && e.contains("square"), "{e}");
     }
 }

@@ -72,20 +72,14 @@ impl Bvh {
     /// # Complexity
     /// O(n log n) time, O(n) memory for n triangles.
     pub fn new(mesh: &Mesh) -> Self {
-        let tris: Vec<[Vec3; 3]> = (0..mesh.triangles.len())
-            .map(|t| mesh.triangle(t))
-            .collect();
+        let tris: Vec<[Vec3; 3]> = (0..mesh.triangles.len()).map(|t| mesh.triangle(t)).collect();
         Self::from_triangles(tris)
     }
 
     /// Builds the hierarchy over a triangle soup (triangle `i` is `tris[i]`).
     pub fn from_triangles(tris: Vec<[Vec3; 3]>) -> Self {
         let n = tris.len();
-        let mut bvh = Bvh {
-            nodes: Vec::with_capacity(2 * n / MAX_LEAF + 1),
-            tri_index: (0..n as u32).collect(),
-            tris,
-        };
+        let mut bvh = Bvh { nodes: Vec::with_capacity(2 * n / MAX_LEAF + 1), tri_index: (0..n as u32).collect(), tris };
         if n == 0 {
             return bvh;
         }
@@ -99,14 +93,7 @@ impl Bvh {
 
     /// Builds the subtree over `idx` (a slice of `tri_index` starting at `offset`) and
     /// returns its node index.
-    fn build(
-        &mut self,
-        idx: &mut [u32],
-        offset: usize,
-        depth: usize,
-        boxes: &[Aabb],
-        cent: &[Vec3],
-    ) -> u32 {
+    fn build(&mut self, idx: &mut [u32], offset: usize, depth: usize, boxes: &[Aabb], cent: &[Vec3]) -> u32 {
         let mut bounds = Aabb::EMPTY;
         let mut cbounds = Aabb::EMPTY;
         for &i in idx.iter() {
@@ -123,11 +110,7 @@ impl Bvh {
         if idx.len() <= MAX_LEAF {
             return me;
         }
-        let split = if depth < SAH_DEPTH {
-            sah_split(idx, boxes, cent, &cbounds, &bounds)
-        } else {
-            None
-        };
+        let split = if depth < SAH_DEPTH { sah_split(idx, boxes, cent, &cbounds, &bounds) } else { None };
         let mid = match split {
             Some((axis, pos)) => {
                 let mut mid = partition(idx, |i| cent[i as usize][axis] < pos);
@@ -232,11 +215,7 @@ impl Bvh {
                     if let Some((th, u, v)) = intersect(&self.tris[t as usize], origin, dir) {
                         if th <= t_best {
                             t_best = th;
-                            best = Some(RayHit {
-                                t: th,
-                                triangle: t,
-                                bary: Vec2::new(u, v),
-                            });
+                            best = Some(RayHit { t: th, triangle: t, bary: Vec2::new(u, v) });
                         }
                     }
                 }
@@ -277,18 +256,12 @@ impl Bvh {
 
 #[inline]
 fn node_box(n: &Node) -> Aabb {
-    Aabb {
-        min: Vec3::from(n.min),
-        max: Vec3::from(n.max),
-    }
+    Aabb { min: Vec3::from(n.min), max: Vec3::from(n.max) }
 }
 
 #[inline]
 fn tri_box(t: &[Vec3; 3]) -> Aabb {
-    Aabb {
-        min: t[0].min(t[1]).min(t[2]),
-        max: t[0].max(t[1]).max(t[2]),
-    }
+    Aabb { min: t[0].min(t[1]).min(t[2]), max: t[0].max(t[1]).max(t[2]) }
 }
 
 /// Ray-box slab test; the entry distance when the ray meets the box within `0..=t_max`.
@@ -352,13 +325,7 @@ fn half_area(b: &Aabb) -> f32 {
 
 /// Binned SAH: the best `(axis, position)` to split centroids at, or `None` when no split
 /// beats a leaf (or all centroids coincide).
-fn sah_split(
-    idx: &[u32],
-    boxes: &[Aabb],
-    cent: &[Vec3],
-    cb: &Aabb,
-    bounds: &Aabb,
-) -> Option<(usize, f32)> {
+fn sah_split(idx: &[u32], boxes: &[Aabb], cent: &[Vec3], cb: &Aabb, bounds: &Aabb) -> Option<(usize, f32)> {
     let mut best: Option<(f32, usize, f32)> = None;
     let ext = cb.extent();
     for axis in 0..3 {

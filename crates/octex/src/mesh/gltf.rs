@@ -14,9 +14,7 @@ use glam::{Mat4, Quat, Vec2, Vec3};
 use gltf::accessor::{DataType, Dimensions};
 use gltf::mesh::{Mode, Semantic};
 
-use super::anim::{
-    AnimNode, Animation, Channel, Clip, Instance, Interpolation, MorphTarget, Property, Skin,
-};
+use super::anim::{AnimNode, Animation, Channel, Clip, Instance, Interpolation, MorphTarget, Property, Skin};
 use super::{finish, read_file, Material, Mesh};
 use crate::error::{Error, Result};
 use crate::texture::Texture2D;
@@ -28,18 +26,13 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
     if bytes.is_empty() {
         return Err(err("empty file".into()));
     }
-    let gltf::Gltf {
-        document: doc,
-        blob,
-    } = gltf::Gltf::from_slice(&bytes).map_err(|e| err(format!("not a valid glTF file: {e}")))?;
+    let gltf::Gltf { document: doc, blob } =
+        gltf::Gltf::from_slice(&bytes).map_err(|e| err(format!("not a valid glTF file: {e}")))?;
     let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
     let buffers = load_buffers(&doc, blob, &dir).map_err(err)?;
     // Counts of view-less accessors (zero-filled) are bounded by the data the file holds.
     let data_bytes = bytes.len() + buffers.iter().map(Vec::len).sum::<usize>();
-    let rd = Reader {
-        buffers: &buffers,
-        limit: data_bytes,
-    };
+    let rd = Reader { buffers: &buffers, limit: data_bytes };
 
     // Nodes and their hierarchy.
     let mut nodes: Vec<AnimNode> = doc
@@ -65,16 +58,13 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
         }
     }
     let gnodes: Vec<gltf::Node> = doc.nodes().collect();
-    let order =
-        topological_order(&nodes).ok_or_else(|| err("the node hierarchy has a cycle".into()))?;
+    let order = topological_order(&nodes).ok_or_else(|| err("the node hierarchy has a cycle".into()))?;
 
     // The nodes to draw: the default scene's (or the first scene's, or every root).
     let scene = doc.default_scene().or_else(|| doc.scenes().next());
     let roots: Vec<usize> = match &scene {
         Some(s) => s.nodes().map(|n| n.index()).collect(),
-        None => (0..nodes.len())
-            .filter(|&i| nodes[i].parent.is_none())
-            .collect(),
+        None => (0..nodes.len()).filter(|&i| nodes[i].parent.is_none()).collect(),
     };
     let mut drawn = Vec::new();
     let mut stack: Vec<usize> = roots.into_iter().rev().collect();
@@ -120,11 +110,7 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
     }
     let mut default_mat: Option<u32> = None;
 
-    let mut animation = Animation {
-        nodes,
-        order,
-        ..Animation::default()
-    };
+    let mut animation = Animation { nodes, order, ..Animation::default() };
     let mut any_uv = false;
     let mut uvs: Vec<Vec2> = Vec::new();
     let mut skinned_or_morphed = false;
@@ -134,10 +120,7 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
         let skin = node.skin().map(|s| s.index() as u32);
         for prim in gmesh.primitives() {
             let mode = prim.mode();
-            if !matches!(
-                mode,
-                Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan
-            ) {
+            if !matches!(mode, Mode::Triangles | Mode::TriangleStrip | Mode::TriangleFan) {
                 mesh.warnings.push(format!(
                     "{}: mesh {} primitive {}: {mode:?} skipped (only triangles are used)",
                     path.display(),
@@ -150,9 +133,7 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
             let Some(pacc) = prim.get(&Semantic::Positions) else {
                 return Err(err(what("has no POSITION")));
             };
-            let pos = rd
-                .vec3(&pacc)
-                .map_err(|e| err(format!("{}: {e}", what("POSITION"))))?;
+            let pos = rd.vec3(&pacc).map_err(|e| err(format!("{}: {e}", what("POSITION"))))?;
             let nv = pos.len();
             let first = animation.local_positions.len();
             // Instancing multiplies vertices without more data: bound the total by the
@@ -164,53 +145,35 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
                 )));
             }
             let nrm = match prim.get(&Semantic::Normals) {
-                Some(a) => Some(
-                    rd.vec3(&a)
-                        .map_err(|e| err(format!("{}: {e}", what("NORMAL"))))?,
-                ),
+                Some(a) => Some(rd.vec3(&a).map_err(|e| err(format!("{}: {e}", what("NORMAL"))))?),
                 None => None,
             };
             let mat = match prim.material().index() {
                 Some(i) => i as u32,
                 None => *default_mat.get_or_insert_with(|| {
-                    mesh.materials.push(Material {
-                        name: "default".into(),
-                        ..Material::default()
-                    });
+                    mesh.materials.push(Material { name: "default".into(), ..Material::default() });
                     tex_sets.push(0);
                     mesh.materials.len() as u32 - 1
                 }),
             };
             let set = tex_sets.get(mat as usize).copied().unwrap_or(0);
             let uv = match prim.get(&Semantic::TexCoords(set)) {
-                Some(a) => Some(
-                    rd.read(&a, 2)
-                        .map_err(|e| err(format!("{}: {e}", what("TEXCOORD"))))?,
-                ),
+                Some(a) => Some(rd.read(&a, 2).map_err(|e| err(format!("{}: {e}", what("TEXCOORD"))))?),
                 None => None,
             };
-            for (name, got) in [
-                ("NORMAL", nrm.as_ref().map(Vec::len)),
-                ("TEXCOORD", uv.as_ref().map(|u| u.len() / 2)),
-            ] {
+            for (name, got) in [("NORMAL", nrm.as_ref().map(Vec::len)), ("TEXCOORD", uv.as_ref().map(|u| u.len() / 2))]
+            {
                 if got.is_some_and(|g| g != nv) {
-                    return Err(err(what(&format!(
-                        "{name} has {} items for {nv} positions",
-                        got.unwrap_or(0)
-                    ))));
+                    return Err(err(what(&format!("{name} has {} items for {nv} positions", got.unwrap_or(0)))));
                 }
             }
             // Indices, then triangles by mode.
             let idx: Vec<u32> = match prim.indices() {
-                Some(a) => rd
-                    .indices(&a)
-                    .map_err(|e| err(format!("{}: {e}", what("indices"))))?,
+                Some(a) => rd.indices(&a).map_err(|e| err(format!("{}: {e}", what("indices"))))?,
                 None => (0..nv as u32).collect(),
             };
             if let Some(&bad) = idx.iter().find(|&&i| i as usize >= nv) {
-                return Err(err(what(&format!(
-                    "index {bad} is out of range ({nv} vertices)"
-                ))));
+                return Err(err(what(&format!("index {bad} is out of range ({nv} vertices)"))));
             }
             let base = first as u32;
             let before = mesh.triangles.len();
@@ -237,8 +200,7 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
                 }
             }
             let added = mesh.triangles.len() - before;
-            mesh.triangle_materials
-                .extend(std::iter::repeat(mat).take(added));
+            mesh.triangle_materials.extend(std::iter::repeat(mat).take(added));
             // A mirroring node transform flips the winding.
             if skin.is_none() {
                 let w = world_rest(&animation, n);
@@ -253,31 +215,21 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
             let mut targets = Vec::new();
             for (k, t) in prim.morph_targets().enumerate() {
                 let positions = match t.positions() {
-                    Some(a) => rd
-                        .vec3(&a)
-                        .map_err(|e| err(format!("{}: {e}", what(&format!("morph target {k}")))))?,
+                    Some(a) => rd.vec3(&a).map_err(|e| err(format!("{}: {e}", what(&format!("morph target {k}")))))?,
                     None => vec![Vec3::ZERO; nv],
                 };
                 let normals = match t.normals() {
-                    Some(a) => rd
-                        .vec3(&a)
-                        .map_err(|e| err(format!("{}: {e}", what(&format!("morph target {k}")))))?,
+                    Some(a) => rd.vec3(&a).map_err(|e| err(format!("{}: {e}", what(&format!("morph target {k}")))))?,
                     None => Vec::new(),
                 };
                 if positions.len() != nv || (!normals.is_empty() && normals.len() != nv) {
-                    return Err(err(what(&format!(
-                        "morph target {k} does not match the vertex count"
-                    ))));
+                    return Err(err(what(&format!("morph target {k} does not match the vertex count"))));
                 }
                 targets.push(MorphTarget { positions, normals });
             }
             if !targets.is_empty() {
                 skinned_or_morphed = true;
-                let w = node
-                    .weights()
-                    .or(gmesh.weights())
-                    .map(|w| w.to_vec())
-                    .unwrap_or_default();
+                let w = node.weights().or(gmesh.weights()).map(|w| w.to_vec()).unwrap_or_default();
                 let mut w = w;
                 w.resize(targets.len(), 0.0);
                 let slot = &mut animation.nodes[n].weights;
@@ -291,31 +243,19 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
             if let Some(s) = node.skin() {
                 skinned_or_morphed = true;
                 let nj = s.joints().count();
-                let ja = prim
-                    .get(&Semantic::Joints(0))
-                    .ok_or_else(|| err(what("is skinned but has no JOINTS_0")))?;
-                let wa = prim
-                    .get(&Semantic::Weights(0))
-                    .ok_or_else(|| err(what("is skinned but has no WEIGHTS_0")))?;
-                let j = rd
-                    .read(&ja, 4)
-                    .map_err(|e| err(format!("{}: {e}", what("JOINTS_0"))))?;
-                let wv = rd
-                    .read(&wa, 4)
-                    .map_err(|e| err(format!("{}: {e}", what("WEIGHTS_0"))))?;
+                let ja = prim.get(&Semantic::Joints(0)).ok_or_else(|| err(what("is skinned but has no JOINTS_0")))?;
+                let wa = prim.get(&Semantic::Weights(0)).ok_or_else(|| err(what("is skinned but has no WEIGHTS_0")))?;
+                let j = rd.read(&ja, 4).map_err(|e| err(format!("{}: {e}", what("JOINTS_0"))))?;
+                let wv = rd.read(&wa, 4).map_err(|e| err(format!("{}: {e}", what("WEIGHTS_0"))))?;
                 if j.len() != 4 * nv || wv.len() != 4 * nv {
-                    return Err(err(what(
-                        "JOINTS_0/WEIGHTS_0 do not match the vertex count",
-                    )));
+                    return Err(err(what("JOINTS_0/WEIGHTS_0 do not match the vertex count")));
                 }
                 for v in 0..nv {
                     for k in 0..4 {
                         let ji = j[4 * v + k];
                         let wk = wv[4 * v + k] as f32;
                         if wk != 0.0 && !(ji >= 0.0 && (ji as usize) < nj) {
-                            return Err(err(what(&format!(
-                                "joint index {ji} is out of range ({nj} joints)"
-                            ))));
+                            return Err(err(what(&format!("joint index {ji} is out of range ({nj} joints)"))));
                         }
                         joints[v][k] = ji as u16;
                         weights[v][k] = if wk.is_finite() { wk } else { 0.0 };
@@ -331,10 +271,7 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
                 Some(uv) => {
                     any_uv = true;
                     // glTF's v runs down from the top of the image; ours runs up.
-                    uvs.extend(
-                        uv.chunks_exact(2)
-                            .map(|c| Vec2::new(c[0] as f32, 1.0 - c[1] as f32)),
-                    );
+                    uvs.extend(uv.chunks_exact(2).map(|c| Vec2::new(c[0] as f32, 1.0 - c[1] as f32)));
                 }
                 None => uvs.extend(std::iter::repeat(Vec2::ZERO).take(nv)),
             }
@@ -353,20 +290,13 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
         let joints: Vec<u32> = s.joints().map(|j| j.index() as u32).collect();
         let mut ibm = match s.inverse_bind_matrices() {
             Some(a) => {
-                let m = rd
-                    .read(&a, 16)
-                    .map_err(|e| err(format!("skin {} inverse bind matrices: {e}", s.index())))?;
-                m.chunks_exact(16)
-                    .map(|c| Mat4::from_cols_array(&std::array::from_fn(|i| c[i] as f32)))
-                    .collect()
+                let m = rd.read(&a, 16).map_err(|e| err(format!("skin {} inverse bind matrices: {e}", s.index())))?;
+                m.chunks_exact(16).map(|c| Mat4::from_cols_array(&std::array::from_fn(|i| c[i] as f32))).collect()
             }
             None => Vec::new(),
         };
         ibm.resize(joints.len(), Mat4::IDENTITY);
-        animation.skins.push(Skin {
-            joints,
-            inverse_bind: ibm,
-        });
+        animation.skins.push(Skin { joints, inverse_bind: ibm });
     }
 
     // Animations.
@@ -387,19 +317,8 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
                 gltf::animation::Interpolation::Step => Interpolation::Step,
                 gltf::animation::Interpolation::CubicSpline => Interpolation::CubicSpline,
             };
-            let cerr = |e: String| {
-                err(format!(
-                    "animation {} channel {}: {e}",
-                    a.index(),
-                    ch.index()
-                ))
-            };
-            let times: Vec<f32> = rd
-                .read(&sampler.input(), 1)
-                .map_err(cerr)?
-                .iter()
-                .map(|&t| t as f32)
-                .collect();
+            let cerr = |e: String| err(format!("animation {} channel {}: {e}", a.index(), ch.index()));
+            let times: Vec<f32> = rd.read(&sampler.input(), 1).map_err(cerr)?.iter().map(|&t| t as f32).collect();
             if times.iter().any(|t| !t.is_finite()) || times.windows(2).any(|w| w[1] < w[0]) {
                 return Err(cerr("key times must be finite and increasing".into()));
             }
@@ -412,41 +331,17 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
                 Property::Weights => 1,
                 _ => width,
             };
-            let values: Vec<f32> = rd
-                .read(&sampler.output(), comps)
-                .map_err(cerr)?
-                .iter()
-                .map(|&v| v as f32)
-                .collect();
-            let per_key = width
-                * if interpolation == Interpolation::CubicSpline {
-                    3
-                } else {
-                    1
-                };
+            let values: Vec<f32> = rd.read(&sampler.output(), comps).map_err(cerr)?.iter().map(|&v| v as f32).collect();
+            let per_key = width * if interpolation == Interpolation::CubicSpline { 3 } else { 1 };
             if width == 0 {
                 continue; // weights of a node without morph targets
             }
             if values.len() != times.len() * per_key {
-                return Err(cerr(format!(
-                    "{} output values for {} keys of {per_key}",
-                    values.len(),
-                    times.len()
-                )));
+                return Err(cerr(format!("{} output values for {} keys of {per_key}", values.len(), times.len())));
             }
-            channels.push(Channel {
-                node: node as u32,
-                property,
-                interpolation,
-                times,
-                values,
-                width,
-            });
+            channels.push(Channel { node: node as u32, property, interpolation, times, values, width });
         }
-        animation.clips.push(Clip {
-            name: a.name().unwrap_or("").to_string(),
-            channels,
-        });
+        animation.clips.push(Clip { name: a.name().unwrap_or("").to_string(), channels });
     }
 
     if animation.instances.is_empty() {
@@ -522,9 +417,7 @@ fn local_normals(pos: &[Vec3], tris: &[[u32; 3]], base: u32) -> Vec<Vec3> {
         n[b] += f;
         n[c] += f;
     }
-    n.iter()
-        .map(|v| v.try_normalize().unwrap_or(Vec3::Z))
-        .collect()
+    n.iter().map(|v| v.try_normalize().unwrap_or(Vec3::Z)).collect()
 }
 
 /// Bounds-checked accessor reads.
@@ -540,9 +433,7 @@ impl Reader<'_> {
         if let Some(x) = v.iter().find(|x| !x.is_finite()) {
             return Err(format!("non-finite value {x}"));
         }
-        Ok(v.chunks_exact(3)
-            .map(|c| Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32))
-            .collect())
+        Ok(v.chunks_exact(3).map(|c| Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32)).collect())
     }
 
     fn indices(&self, a: &gltf::Accessor) -> std::result::Result<Vec<u32>, String> {
@@ -557,9 +448,7 @@ impl Reader<'_> {
     fn read(&self, a: &gltf::Accessor, comps: usize) -> std::result::Result<Vec<f64>, String> {
         let nc = dims(a.dimensions());
         if nc != comps {
-            return Err(format!(
-                "expected {comps} components per element, the accessor has {nc}"
-            ));
+            return Err(format!("expected {comps} components per element, the accessor has {nc}"));
         }
         let ty = a.data_type();
         let cs = ty.size();
@@ -571,42 +460,28 @@ impl Reader<'_> {
                 let data = self.view_slice(&view)?;
                 let stride = view.stride().unwrap_or(elem);
                 if stride < elem {
-                    return Err(format!(
-                        "byte stride {stride} is smaller than an element ({elem} bytes)"
-                    ));
+                    return Err(format!("byte stride {stride} is smaller than an element ({elem} bytes)"));
                 }
                 let start = a.offset();
                 let need = if count == 0 {
                     start
                 } else {
-                    (count - 1)
-                        .checked_mul(stride)
-                        .and_then(|x| x.checked_add(start + elem))
-                        .ok_or("size overflow")?
+                    (count - 1).checked_mul(stride).and_then(|x| x.checked_add(start + elem)).ok_or("size overflow")?
                 };
                 if need > data.len() {
-                    return Err(format!(
-                        "{count} elements need {need} bytes, the buffer view has {}",
-                        data.len()
-                    ));
+                    return Err(format!("{count} elements need {need} bytes, the buffer view has {}", data.len()));
                 }
                 out = Vec::with_capacity(count * nc);
                 for i in 0..count {
                     let o = start + i * stride;
                     for c in 0..nc {
-                        out.push(component(
-                            &data[o + c * cs..o + c * cs + cs],
-                            ty,
-                            a.normalized(),
-                        ));
+                        out.push(component(&data[o + c * cs..o + c * cs + cs], ty, a.normalized()));
                     }
                 }
             }
             None => {
                 if count.saturating_mul(nc) > self.limit {
-                    return Err(format!(
-                        "{count} elements without data is more than the file could describe"
-                    ));
+                    return Err(format!("{count} elements without data is more than the file could describe"));
                 }
                 out = vec![0.0; count * nc];
             }
@@ -623,27 +498,15 @@ impl Reader<'_> {
             let vals = sp.values();
             let vdata = self.view_slice(&vals.view())?;
             let (io, vo) = (ind.offset(), vals.offset());
-            let ineed = n
-                .checked_mul(it.size())
-                .and_then(|x| x.checked_add(io))
-                .ok_or("size overflow")?;
-            let vneed = n
-                .checked_mul(elem)
-                .and_then(|x| x.checked_add(vo))
-                .ok_or("size overflow")?;
+            let ineed = n.checked_mul(it.size()).and_then(|x| x.checked_add(io)).ok_or("size overflow")?;
+            let vneed = n.checked_mul(elem).and_then(|x| x.checked_add(vo)).ok_or("size overflow")?;
             if ineed > idata.len() || vneed > vdata.len() {
                 return Err("sparse data is larger than its buffer views".into());
             }
             for k in 0..n {
-                let i = component(
-                    &idata[io + k * it.size()..io + (k + 1) * it.size()],
-                    it,
-                    false,
-                ) as usize;
+                let i = component(&idata[io + k * it.size()..io + (k + 1) * it.size()], it, false) as usize;
                 if i >= count {
-                    return Err(format!(
-                        "sparse index {i} is out of range ({count} elements)"
-                    ));
+                    return Err(format!("sparse index {i} is out of range ({count} elements)"));
                 }
                 for c in 0..nc {
                     let o = vo + k * elem + c * cs;
@@ -655,10 +518,7 @@ impl Reader<'_> {
     }
 
     fn view_slice(&self, view: &gltf::buffer::View) -> std::result::Result<&[u8], String> {
-        let buf = self
-            .buffers
-            .get(view.buffer().index())
-            .ok_or("missing buffer")?;
+        let buf = self.buffers.get(view.buffer().index()).ok_or("missing buffer")?;
         let (o, l) = (view.offset(), view.length());
         o.checked_add(l).and_then(|e| buf.get(o..e)).ok_or_else(|| {
             format!(
@@ -703,9 +563,7 @@ fn component(b: &[u8], ty: DataType, normalized: bool) -> f64 {
                 v
             }
         }
-        DataType::U16 => {
-            u16::from_le_bytes([b[0], b[1]]) as f64 / if normalized { 65535.0 } else { 1.0 }
-        }
+        DataType::U16 => u16::from_le_bytes([b[0], b[1]]) as f64 / if normalized { 65535.0 } else { 1.0 },
         DataType::U32 => u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
         DataType::F32 => f32::from_le_bytes([b[0], b[1], b[2], b[3]]) as f64,
     }
@@ -721,20 +579,11 @@ fn load_buffers(
     let mut out = Vec::new();
     for b in doc.buffers() {
         let data = match b.source() {
-            gltf::buffer::Source::Bin => blob
-                .take()
-                .ok_or("buffer refers to a missing GLB binary chunk")?,
-            gltf::buffer::Source::Uri(uri) => {
-                read_uri(uri, dir).map_err(|e| format!("buffer {}: {e}", b.index()))?
-            }
+            gltf::buffer::Source::Bin => blob.take().ok_or("buffer refers to a missing GLB binary chunk")?,
+            gltf::buffer::Source::Uri(uri) => read_uri(uri, dir).map_err(|e| format!("buffer {}: {e}", b.index()))?,
         };
         if data.len() < b.length() {
-            return Err(format!(
-                "buffer {} holds {} bytes, the file says {}",
-                b.index(),
-                data.len(),
-                b.length()
-            ));
+            return Err(format!("buffer {} holds {} bytes, the file says {}", b.index(), data.len(), b.length()));
         }
         out.push(data);
     }
@@ -744,9 +593,7 @@ fn load_buffers(
 /// The bytes behind a URI: `data:...;base64,...` or a relative/`file:` path.
 fn read_uri(uri: &str, dir: &Path) -> std::result::Result<Vec<u8>, String> {
     if let Some(rest) = uri.strip_prefix("data:") {
-        let (_, payload) = rest
-            .split_once(";base64,")
-            .ok_or("only base64 data URIs are supported")?;
+        let (_, payload) = rest.split_once(";base64,").ok_or("only base64 data URIs are supported")?;
         return base64_decode(payload).ok_or_else(|| "invalid base64 data".to_string());
     }
     let p = uri_path(uri, dir);
@@ -772,22 +619,12 @@ fn image_path(img: &gltf::Image, dir: &Path, file: &Path) -> PathBuf {
     }
 }
 
-fn load_image(
-    img: &gltf::Image,
-    buffers: &[Vec<u8>],
-    dir: &Path,
-    file: &Path,
-) -> Result<Texture2D> {
+fn load_image(img: &gltf::Image, buffers: &[Vec<u8>], dir: &Path, file: &Path) -> Result<Texture2D> {
     let name = image_path(img, dir, file);
-    let ierr = |reason: String| Error::Image {
-        path: name.clone(),
-        reason,
-    };
+    let ierr = |reason: String| Error::Image { path: name.clone(), reason };
     match img.source() {
         gltf::image::Source::View { view, .. } => {
-            let buf = buffers
-                .get(view.buffer().index())
-                .ok_or_else(|| ierr("missing buffer".into()))?;
+            let buf = buffers.get(view.buffer().index()).ok_or_else(|| ierr("missing buffer".into()))?;
             let bytes = view
                 .offset()
                 .checked_add(view.length())

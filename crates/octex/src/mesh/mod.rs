@@ -42,12 +42,7 @@ pub struct Material {
 
 impl Default for Material {
     fn default() -> Self {
-        Material {
-            name: String::new(),
-            base_color: [1.0; 4],
-            texture: None,
-            texture_path: None,
-        }
+        Material { name: String::new(), base_color: [1.0; 4], texture: None, texture_path: None }
     }
 }
 
@@ -95,11 +90,7 @@ impl Mesh {
     #[inline]
     pub fn triangle(&self, t: usize) -> [Vec3; 3] {
         let [a, b, c] = self.triangles[t];
-        [
-            self.positions[a as usize],
-            self.positions[b as usize],
-            self.positions[c as usize],
-        ]
+        [self.positions[a as usize], self.positions[b as usize], self.positions[c as usize]]
     }
 
     /// The material index of triangle `t`.
@@ -178,11 +169,7 @@ pub const MESH_EXTENSIONS: &[&str] = &["obj", "ply", "stl", "off", "gltf", "glb"
 /// for text formats) when it is malformed, truncated or holds no triangles,
 /// [`Error::Unsupported`] for an unknown extension.
 pub fn load(path: &Path) -> Result<Mesh> {
-    let ext = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase())
-        .unwrap_or_default();
+    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).unwrap_or_default();
     match ext.as_str() {
         "obj" => obj::load_obj(path),
         "ply" => ply::load_ply(path),
@@ -205,9 +192,7 @@ pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>> {
 
 /// The file stem, for [`Mesh::name`].
 pub(crate) fn stem(path: &Path) -> String {
-    path.file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_default()
+    path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default()
 }
 
 /// Splits a polygon (indices into `positions`) into triangles: a fan for triangles and convex
@@ -232,11 +217,7 @@ pub(crate) fn triangulate(poly: &[u32], positions: &[Vec3], out: &mut Vec<[u32; 
     let mut nrm = Vec3::ZERO;
     for i in 0..n {
         let (a, b) = (p(i), p((i + 1) % n));
-        nrm += Vec3::new(
-            (a.y - b.y) * (a.z + b.z),
-            (a.z - b.z) * (a.x + b.x),
-            (a.x - b.x) * (a.y + b.y),
-        );
+        nrm += Vec3::new((a.y - b.y) * (a.z + b.z), (a.z - b.z) * (a.x + b.x), (a.x - b.x) * (a.y + b.y));
     }
     let convex = (0..n).all(|i| {
         let (a, b, c) = (p(i), p((i + 1) % n), p((i + 2) % n));
@@ -298,25 +279,14 @@ pub(crate) fn finish(mut mesh: Mesh, path: &Path, has_normals: bool) -> Result<M
         return Err(Error::mesh(path, 0, "more than 2^32 vertices"));
     }
     if let Some(i) = mesh.positions.iter().position(|p| !p.is_finite()) {
-        return Err(Error::mesh(
-            path,
-            0,
-            format!("vertex {i} has a non-finite coordinate"),
-        ));
+        return Err(Error::mesh(path, 0, format!("vertex {i} has a non-finite coordinate")));
     }
     let nv = mesh.positions.len() as u32;
     if let Some(t) = mesh.triangles.iter().find(|t| t.iter().any(|&i| i >= nv)) {
-        return Err(Error::mesh(
-            path,
-            0,
-            format!("triangle {t:?} refers to a missing vertex"),
-        ));
+        return Err(Error::mesh(path, 0, format!("triangle {t:?} refers to a missing vertex")));
     }
     if has_normals && mesh.normals.len() == mesh.positions.len() {
-        let bad = mesh
-            .normals
-            .iter()
-            .any(|n| !n.is_finite() || n.length_squared() < 1e-20);
+        let bad = mesh.normals.iter().any(|n| !n.is_finite() || n.length_squared() < 1e-20);
         if bad {
             let given = std::mem::take(&mut mesh.normals);
             mesh.compute_normals();
@@ -342,22 +312,13 @@ pub(crate) fn finish(mut mesh: Mesh, path: &Path, has_normals: bool) -> Result<M
         }
     }
     if mesh.materials.is_empty() {
-        mesh.materials.push(Material {
-            name: "default".into(),
-            ..Material::default()
-        });
+        mesh.materials.push(Material { name: "default".into(), ..Material::default() });
     }
     let nm = mesh.materials.len() as u32;
-    if mesh.triangle_materials.len() != mesh.triangles.len()
-        || mesh.triangle_materials.iter().all(|&m| m == 0)
-    {
+    if mesh.triangle_materials.len() != mesh.triangles.len() || mesh.triangle_materials.iter().all(|&m| m == 0) {
         mesh.triangle_materials.clear();
     } else if mesh.triangle_materials.iter().any(|&m| m >= nm) {
-        return Err(Error::mesh(
-            path,
-            0,
-            "a triangle refers to a missing material",
-        ));
+        return Err(Error::mesh(path, 0, "a triangle refers to a missing material"));
     }
     if mesh.polygons.iter().all(|p| p.len() <= 3) {
         mesh.polygons = Vec::new();

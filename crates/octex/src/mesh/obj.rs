@@ -52,44 +52,31 @@ pub(crate) fn load_obj(path: &Path) -> Result<Mesh> {
         let mut tok = line.split_ascii_whitespace();
         let Some(key) = tok.next() else { continue };
         match key {
-            "v" => v.push(parse_vec3(&mut tok).ok_or_else(|| {
-                err(
-                    lineno,
-                    "a vertex needs three finite numbers: v x y z".into(),
-                )
-            })?),
+            "v" => v.push(
+                parse_vec3(&mut tok)
+                    .ok_or_else(|| err(lineno, "a vertex needs three finite numbers: v x y z".into()))?,
+            ),
             "vt" => {
                 let u = tok.next().and_then(parse_f32);
                 let w = tok.next().map(parse_f32).unwrap_or(Some(0.0));
                 match (u, w) {
                     (Some(u), Some(w)) => vt.push(Vec2::new(u, w)),
-                    _ => {
-                        return Err(err(
-                            lineno,
-                            "a texture coordinate needs numbers: vt u v".into(),
-                        ))
-                    }
+                    _ => return Err(err(lineno, "a texture coordinate needs numbers: vt u v".into())),
                 }
             }
-            "vn" => vn.push(parse_vec3(&mut tok).ok_or_else(|| {
-                err(
-                    lineno,
-                    "a normal needs three finite numbers: vn x y z".into(),
-                )
-            })?),
+            "vn" => vn.push(
+                parse_vec3(&mut tok)
+                    .ok_or_else(|| err(lineno, "a normal needs three finite numbers: vn x y z".into()))?,
+            ),
             "f" | "fo" => {
                 face.clear();
                 for c in tok {
                     let mut parts = c.split('/');
                     let pi = resolve(parts.next(), v.len(), "vertex")
                         .map_err(|r| err(lineno, r))?
-                        .ok_or_else(|| {
-                            err(lineno, format!("face corner {c:?} has no vertex index"))
-                        })?;
-                    let ti = resolve(parts.next(), vt.len(), "texture coordinate")
-                        .map_err(|r| err(lineno, r))?;
-                    let ni =
-                        resolve(parts.next(), vn.len(), "normal").map_err(|r| err(lineno, r))?;
+                        .ok_or_else(|| err(lineno, format!("face corner {c:?} has no vertex index")))?;
+                    let ti = resolve(parts.next(), vt.len(), "texture coordinate").map_err(|r| err(lineno, r))?;
+                    let ni = resolve(parts.next(), vn.len(), "normal").map_err(|r| err(lineno, r))?;
                     let key = (pi, ti.map_or(0, |t| t + 1), ni.map_or(0, |n| n + 1));
                     let next = mesh.positions.len() as u32;
                     let idx = *corner_map.entry(key).or_insert(next);
@@ -111,41 +98,25 @@ pub(crate) fn load_obj(path: &Path) -> Result<Mesh> {
                     return Err(err(lineno, "a face with no vertices".into()));
                 }
                 if face.len() < 3 {
-                    return Err(err(
-                        lineno,
-                        format!(
-                            "a face needs at least 3 vertices, this one has {}",
-                            face.len()
-                        ),
-                    ));
+                    return Err(err(lineno, format!("a face needs at least 3 vertices, this one has {}", face.len())));
                 }
                 let mat = match current {
                     Some(m) => m,
                     None => *default_mat.get_or_insert_with(|| {
-                        mesh.materials.push(Material {
-                            name: "default".into(),
-                            ..Material::default()
-                        });
+                        mesh.materials.push(Material { name: "default".into(), ..Material::default() });
                         mesh.materials.len() as u32 - 1
                     }),
                 };
                 let before = mesh.triangles.len();
                 triangulate(&face, &mesh.positions, &mut mesh.triangles);
                 let added = mesh.triangles.len() - before;
-                mesh.triangle_materials
-                    .extend(std::iter::repeat(mat).take(added));
+                mesh.triangle_materials.extend(std::iter::repeat(mat).take(added));
                 mesh.polygons.push(face.clone());
             }
             "mtllib" => {
                 let rest = line.trim_start()[key.len()..].trim();
                 for lib in mtl_names(rest, &dir) {
-                    match load_mtl(
-                        &lib,
-                        &mut mesh.materials,
-                        &mut mat_index,
-                        &mut textures,
-                        &mut mesh.warnings,
-                    ) {
+                    match load_mtl(&lib, &mut mesh.materials, &mut mat_index, &mut textures, &mut mesh.warnings) {
                         Ok(()) => libs.push(lib),
                         Err(Error::Io { .. }) => mesh.warnings.push(format!(
                             "{}:{lineno}: material library {} not found; using default materials",
@@ -165,20 +136,14 @@ pub(crate) fn load_obj(path: &Path) -> Result<Mesh> {
                             lineno,
                             format!(
                                 "material {name:?} is not defined in {}",
-                                libs.iter()
-                                    .map(|l| l.display().to_string())
-                                    .collect::<Vec<_>>()
-                                    .join(", ")
+                                libs.iter().map(|l| l.display().to_string()).collect::<Vec<_>>().join(", ")
                             ),
                         ))
                     }
                     None => {
                         // No library at all: a plain material of that name (common for files
                         // exported without their MTL).
-                        mesh.materials.push(Material {
-                            name: name.to_string(),
-                            ..Material::default()
-                        });
+                        mesh.materials.push(Material { name: name.to_string(), ..Material::default() });
                         let m = mesh.materials.len() as u32 - 1;
                         mat_index.insert(name.to_string(), m);
                         m
@@ -216,22 +181,16 @@ fn resolve(part: Option<&str>, len: usize, what: &str) -> std::result::Result<Op
     let Some(s) = part.filter(|s| !s.is_empty()) else {
         return Ok(None);
     };
-    let i: i64 = s
-        .parse()
-        .map_err(|_| format!("{what} index {s:?} is not an integer"))?;
+    let i: i64 = s.parse().map_err(|_| format!("{what} index {s:?} is not an integer"))?;
     let r = if i > 0 {
         i - 1
     } else if i < 0 {
         len as i64 + i
     } else {
-        return Err(format!(
-            "{what} index 0 is invalid (OBJ indices start at 1)"
-        ));
+        return Err(format!("{what} index 0 is invalid (OBJ indices start at 1)"));
     };
     if r < 0 || r >= len as i64 {
-        return Err(format!(
-            "{what} index {i} is out of range ({len} defined so far)"
-        ));
+        return Err(format!("{what} index {i} is out of range ({len} defined so far)"));
     }
     Ok(Some(r as u32))
 }
@@ -242,11 +201,7 @@ pub(crate) fn resolve_file(written: &str, dir: &Path) -> PathBuf {
     let norm = written.trim().trim_matches('"').replace('\\', "/");
     let norm = norm.trim_start_matches("./");
     let p = Path::new(norm);
-    let full = if p.is_absolute() {
-        p.to_path_buf()
-    } else {
-        dir.join(p)
-    };
+    let full = if p.is_absolute() { p.to_path_buf() } else { dir.join(p) };
     if full.exists() {
         return full;
     }
@@ -263,9 +218,7 @@ fn mtl_names(rest: &str, dir: &Path) -> Vec<PathBuf> {
     if whole.exists() || !rest.contains(char::is_whitespace) {
         return vec![whole];
     }
-    rest.split_ascii_whitespace()
-        .map(|n| resolve_file(n, dir))
-        .collect()
+    rest.split_ascii_whitespace().map(|n| resolve_file(n, dir)).collect()
 }
 
 /// Parses an MTL file, appending its materials. Textures are loaded relative to the MTL's
@@ -290,16 +243,12 @@ fn load_mtl(
         let mut tok = line.split_ascii_whitespace();
         let Some(key) = tok.next() else { continue };
         let rest = line[key.len()..].trim();
-        let need_mat = |cur: Option<usize>| {
-            cur.ok_or_else(|| Error::mesh(path, lineno, format!("{key} before any newmtl")))
-        };
+        let need_mat =
+            |cur: Option<usize>| cur.ok_or_else(|| Error::mesh(path, lineno, format!("{key} before any newmtl")));
         match key {
             "newmtl" => {
                 let name = rest.to_string();
-                let m = Material {
-                    name: name.clone(),
-                    ..Material::default()
-                };
+                let m = Material { name: name.clone(), ..Material::default() };
                 match index.get(&name) {
                     // A redefinition replaces the earlier one.
                     Some(&k) => {
@@ -341,10 +290,7 @@ fn load_mtl(
                     .or_insert_with(|| match Texture2D::load(&file) {
                         Ok(t) => Some(Arc::new(t)),
                         Err(e) => {
-                            warnings.push(format!(
-                                "{}:{lineno}: texture not loaded: {e}",
-                                path.display()
-                            ));
+                            warnings.push(format!("{}:{lineno}: texture not loaded: {e}", path.display()));
                             None
                         }
                     })
@@ -366,8 +312,7 @@ fn strip_map_options(rest: &str) -> String {
         let args = match toks[i] {
             "-o" | "-s" | "-t" => 3,
             "-mm" => 2,
-            "-blendu" | "-blendv" | "-cc" | "-clamp" | "-texres" | "-bm" | "-boost"
-            | "-imfchan" | "-type" => 1,
+            "-blendu" | "-blendv" | "-cc" | "-clamp" | "-texres" | "-bm" | "-boost" | "-imfchan" | "-type" => 1,
             _ => 0,
         };
         i += 1;

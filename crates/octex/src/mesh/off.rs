@@ -35,23 +35,15 @@ pub(crate) fn load_off(path: &Path) -> Result<Mesh> {
         }
     }
     if !k.is_empty() {
-        return Err(Error::Unsupported(format!(
-            "{}: OFF variant {magic:?}",
-            path.display()
-        )));
+        return Err(Error::Unsupported(format!("{}: OFF variant {magic:?}", path.display())));
     }
     if htok.clone().next() == Some("BINARY") {
-        return Err(Error::Unsupported(format!(
-            "{}: binary OFF",
-            path.display()
-        )));
+        return Err(Error::Unsupported(format!("{}: binary OFF", path.display())));
     }
     // Counts may follow the keyword on the same line.
     let rest: Vec<&str> = htok.collect();
     let (cl, counts) = if rest.is_empty() {
-        let (cl, l) = lines
-            .next()
-            .ok_or_else(|| err(hl, "missing vertex/face counts".into()))?;
+        let (cl, l) = lines.next().ok_or_else(|| err(hl, "missing vertex/face counts".into()))?;
         (cl, l.split_ascii_whitespace().collect::<Vec<_>>())
     } else {
         (hl, rest)
@@ -68,32 +60,18 @@ pub(crate) fn load_off(path: &Path) -> Result<Mesh> {
     if nv.saturating_add(nf) > bytes.len() / 2 {
         return Err(err(
             cl,
-            format!(
-                "counts ({nv} vertices, {nf} faces) exceed what a {}-byte file can hold",
-                bytes.len()
-            ),
+            format!("counts ({nv} vertices, {nf} faces) exceed what a {}-byte file can hold", bytes.len()),
         ));
     }
-    let mut mesh = Mesh {
-        positions: Vec::with_capacity(nv),
-        ..Mesh::default()
-    };
+    let mut mesh = Mesh { positions: Vec::with_capacity(nv), ..Mesh::default() };
     let mut uvs = Vec::new();
     for k in 0..nv {
-        let (l, line) = lines
-            .next()
-            .ok_or_else(|| err(0, format!("file ends after {k} of {nv} vertices")))?;
-        let vals: Vec<f32> = line
-            .split_ascii_whitespace()
-            .map_while(|s| s.parse::<f32>().ok())
-            .collect();
+        let (l, line) = lines.next().ok_or_else(|| err(0, format!("file ends after {k} of {nv} vertices")))?;
+        let vals: Vec<f32> = line.split_ascii_whitespace().map_while(|s| s.parse::<f32>().ok()).collect();
         // x y z [nx ny nz] [r g b [a]] [s t]
         let need = 3 + if n { 3 } else { 0 } + if c { 3 } else { 0 } + if st { 2 } else { 0 };
         if vals.len() < need {
-            return Err(err(
-                l,
-                format!("vertex {k}: expected {need} numbers, found {}", vals.len()),
-            ));
+            return Err(err(l, format!("vertex {k}: expected {need} numbers, found {}", vals.len())));
         }
         mesh.positions.push(Vec3::new(vals[0], vals[1], vals[2]));
         if n {
@@ -106,19 +84,14 @@ pub(crate) fn load_off(path: &Path) -> Result<Mesh> {
     }
     let mut poly = Vec::new();
     for k in 0..nf {
-        let (l, line) = lines
-            .next()
-            .ok_or_else(|| err(0, format!("file ends after {k} of {nf} faces")))?;
+        let (l, line) = lines.next().ok_or_else(|| err(0, format!("file ends after {k} of {nf} faces")))?;
         let mut tok = line.split_ascii_whitespace();
         let m: usize = tok
             .next()
             .and_then(|s| s.parse().ok())
             .ok_or_else(|| err(l, format!("face {k}: expected a vertex count")))?;
         if m < 3 {
-            return Err(err(
-                l,
-                format!("face {k} has {m} vertices (at least 3 needed)"),
-            ));
+            return Err(err(l, format!("face {k} has {m} vertices (at least 3 needed)")));
         }
         poly.clear();
         for _ in 0..m {
@@ -127,10 +100,7 @@ pub(crate) fn load_off(path: &Path) -> Result<Mesh> {
                 .and_then(|s| s.parse().ok())
                 .ok_or_else(|| err(l, format!("face {k}: expected {m} vertex indices")))?;
             if i >= nv {
-                return Err(err(
-                    l,
-                    format!("face {k}: vertex index {i} is out of range ({nv} vertices)"),
-                ));
+                return Err(err(l, format!("face {k}: vertex index {i} is out of range ({nv} vertices)")));
             }
             poly.push(i as u32);
         }

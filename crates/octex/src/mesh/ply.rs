@@ -86,9 +86,7 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
             .iter()
             .position(|&b| b == b'\n')
             .ok_or_else(|| err(lineno, "header does not end (no end_header line)".into()))?;
-        let line = String::from_utf8_lossy(&bytes[pos..pos + end])
-            .trim()
-            .to_string();
+        let line = String::from_utf8_lossy(&bytes[pos..pos + end]).trim().to_string();
         pos += end + 1;
         lineno += 1;
         let mut tok = line.split_ascii_whitespace();
@@ -114,36 +112,21 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
                     .next()
                     .and_then(|s| s.parse::<usize>().ok())
                     .ok_or_else(|| err(lineno, format!("element {name:?} needs a count")))?;
-                elements.push(Element {
-                    name,
-                    count,
-                    props: Vec::new(),
-                    line: lineno,
-                });
+                elements.push(Element { name, count, props: Vec::new(), line: lineno });
             }
             "property" => {
-                let el = elements
-                    .last_mut()
-                    .ok_or_else(|| err(lineno, "property before any element".into()))?;
+                let el = elements.last_mut().ok_or_else(|| err(lineno, "property before any element".into()))?;
                 let t = tok.next().unwrap_or("");
                 let prop = if t == "list" {
                     let ct = tok.next().and_then(Scalar::parse);
                     let it = tok.next().and_then(Scalar::parse);
                     match (ct, it, tok.next()) {
-                        (Some(ct), Some(it), Some(name)) => Property {
-                            name: name.into(),
-                            list: Some(ct),
-                            ty: it,
-                        },
+                        (Some(ct), Some(it), Some(name)) => Property { name: name.into(), list: Some(ct), ty: it },
                         _ => return Err(err(lineno, "malformed list property".into())),
                     }
                 } else {
                     match (Scalar::parse(t), tok.next()) {
-                        (Some(ty), Some(name)) => Property {
-                            name: name.into(),
-                            list: None,
-                            ty,
-                        },
+                        (Some(ty), Some(name)) => Property { name: name.into(), list: None, ty },
                         _ => return Err(err(lineno, format!("malformed property (type {t:?})"))),
                     }
                 };
@@ -161,32 +144,23 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
     for el in &elements {
         let min_size: usize = match encoding {
             Encoding::Ascii => 2 * el.props.len().max(1),
-            _ => el
-                .props
-                .iter()
-                .map(|p| p.list.map_or(p.ty.size(), |c| c.size()))
-                .sum(),
+            _ => el.props.iter().map(|p| p.list.map_or(p.ty.size(), |c| c.size())).sum(),
         };
         min_total += el.count as u128 * min_size as u128;
     }
     if min_total > body.len() as u128 {
         return Err(err(
             0,
-            format!("element counts need at least {min_total} bytes, the file body has {} (truncated or corrupt)", body.len()),
+            format!(
+                "element counts need at least {min_total} bytes, the file body has {} (truncated or corrupt)",
+                body.len()
+            ),
         ));
     }
 
     let mut reader: Box<dyn ValueReader + '_> = match encoding {
-        Encoding::Ascii => Box::new(AsciiReader {
-            text: body,
-            pos: 0,
-            line: lineno,
-        }),
-        e => Box::new(BinaryReader {
-            data: body,
-            pos: 0,
-            big: e == Encoding::Big,
-        }),
+        Encoding::Ascii => Box::new(AsciiReader { text: body, pos: 0, line: lineno }),
+        e => Box::new(BinaryReader { data: body, pos: 0, big: e == Encoding::Big }),
     };
     let mut mesh = Mesh::default();
     let mut normals = Vec::new();
@@ -200,11 +174,7 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
     let mut wedge_uvs: Vec<Option<Vec2>> = Vec::new();
     let mut split: std::collections::HashMap<(u32, u32, u32), u32> = Default::default();
     for el in &elements {
-        let find = |names: &[&str]| {
-            el.props
-                .iter()
-                .position(|p| p.list.is_none() && names.contains(&p.name.as_str()))
-        };
+        let find = |names: &[&str]| el.props.iter().position(|p| p.list.is_none() && names.contains(&p.name.as_str()));
         if el.name == "vertex" {
             seen_vertex = true;
             let xyz = [find(&["x"]), find(&["y"]), find(&["z"])];
@@ -213,10 +183,7 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
             }
             let nrm = [find(&["nx"]), find(&["ny"]), find(&["nz"])];
             has_normals = nrm.iter().all(Option::is_some);
-            let uv = [
-                find(&["s", "u", "texture_u", "texture_s"]),
-                find(&["t", "v", "texture_v", "texture_t"]),
-            ];
+            let uv = [find(&["s", "u", "texture_u", "texture_s"]), find(&["t", "v", "texture_v", "texture_t"])];
             has_uvs = uv.iter().all(Option::is_some);
             nverts = el.count;
             mesh.positions.reserve(el.count);
@@ -234,8 +201,7 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
                     .map_err(|r| err(reader.line(), format!("vertex {k}: {r}")))?;
                 }
                 let g = |i: Option<usize>| vals[i.unwrap_or(0)] as f32;
-                mesh.positions
-                    .push(Vec3::new(g(xyz[0]), g(xyz[1]), g(xyz[2])));
+                mesh.positions.push(Vec3::new(g(xyz[0]), g(xyz[1]), g(xyz[2])));
                 if has_normals {
                     normals.push(Vec3::new(g(nrm[0]), g(nrm[1]), g(nrm[2])));
                 }
@@ -244,26 +210,18 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
                 }
             }
         } else if el.name == "face" {
-            let vi = el.props.iter().position(|p| {
-                p.list.is_some() && (p.name == "vertex_indices" || p.name == "vertex_index")
-            });
-            let Some(vi) = vi else {
-                return Err(err(
-                    el.line,
-                    "face element has no vertex_indices list".into(),
-                ));
-            };
-            if !seen_vertex {
-                return Err(err(
-                    el.line,
-                    "face element before the vertex element".into(),
-                ));
-            }
-            // Per-corner texture coordinates (MeshLab writes `list uchar float texcoord`).
-            let tc = el
+            let vi = el
                 .props
                 .iter()
-                .position(|p| p.list.is_some() && p.name == "texcoord");
+                .position(|p| p.list.is_some() && (p.name == "vertex_indices" || p.name == "vertex_index"));
+            let Some(vi) = vi else {
+                return Err(err(el.line, "face element has no vertex_indices list".into()));
+            };
+            if !seen_vertex {
+                return Err(err(el.line, "face element before the vertex element".into()));
+            }
+            // Per-corner texture coordinates (MeshLab writes `list uchar float texcoord`).
+            let tc = el.props.iter().position(|p| p.list.is_some() && p.name == "texcoord");
             mesh.triangles.reserve(el.count);
             for k in 0..el.count {
                 corner_uv.clear();
@@ -278,8 +236,7 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
                             if j == vi {
                                 poly.clear();
                                 for _ in 0..n {
-                                    let i =
-                                        reader.scalar(p.ty).map_err(|r| fail(r, reader.line()))?;
+                                    let i = reader.scalar(p.ty).map_err(|r| fail(r, reader.line()))?;
                                     if !(i >= 0.0 && (i as usize) < nverts) || i.fract() != 0.0 {
                                         return Err(fail(
                                             format!("vertex index {i} is out of range ({nverts} vertices)"),
@@ -289,15 +246,11 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
                                     poly.push(i as u32);
                                 }
                                 if n < 3 {
-                                    return Err(fail(
-                                        format!("a face with {n} vertices"),
-                                        reader.line(),
-                                    ));
+                                    return Err(fail(format!("a face with {n} vertices"), reader.line()));
                                 }
                             } else {
                                 for _ in 0..n {
-                                    let x =
-                                        reader.scalar(p.ty).map_err(|r| fail(r, reader.line()))?;
+                                    let x = reader.scalar(p.ty).map_err(|r| fail(r, reader.line()))?;
                                     if Some(j) == tc {
                                         corner_uv.push(x as f32);
                                     }
@@ -339,9 +292,9 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
                 for p in &el.props {
                     let r = match p.list {
                         None => reader.scalar(p.ty).map(|_| ()),
-                        Some(ct) => reader
-                            .count(ct)
-                            .and_then(|n| (0..n).try_for_each(|_| reader.scalar(p.ty).map(|_| ()))),
+                        Some(ct) => {
+                            reader.count(ct).and_then(|n| (0..n).try_for_each(|_| reader.scalar(p.ty).map(|_| ())))
+                        }
                     };
                     r.map_err(|r| err(reader.line(), format!("{} {k}: {r}", el.name)))?;
                 }
@@ -408,9 +361,7 @@ impl ValueReader for BinaryReader<'_> {
     fn count(&mut self, ty: Scalar) -> std::result::Result<usize, String> {
         let n = self.scalar(ty)?;
         if n.is_nan() || n < 0.0 || n > (self.data.len() - self.pos) as f64 {
-            return Err(format!(
-                "list length {n} is invalid or beyond the end of the file"
-            ));
+            return Err(format!("list length {n} is invalid or beyond the end of the file"));
         }
         Ok(n as usize)
     }
@@ -442,16 +393,13 @@ impl ValueReader for AsciiReader<'_> {
             return Err("file ends early (truncated)".into());
         }
         let s = std::str::from_utf8(&self.text[start..self.pos]).unwrap_or("");
-        s.parse::<f64>()
-            .map_err(|_| format!("{s:?} is not a number"))
+        s.parse::<f64>().map_err(|_| format!("{s:?} is not a number"))
     }
 
     fn count(&mut self, ty: Scalar) -> std::result::Result<usize, String> {
         let n = self.scalar(ty)?;
         if n.is_nan() || n < 0.0 || n.fract() != 0.0 || n > (self.text.len() - self.pos) as f64 {
-            return Err(format!(
-                "list length {n} is invalid or beyond the end of the file"
-            ));
+            return Err(format!("list length {n} is invalid or beyond the end of the file"));
         }
         Ok(n as usize)
     }

@@ -17,14 +17,12 @@ pub(crate) fn load_stl(path: &Path) -> Result<Mesh> {
     if bytes.is_empty() {
         return Err(Error::mesh(path, 0, "empty file"));
     }
-    let binary_size = (bytes.len() >= 84)
-        .then(|| 84 + 50 * u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64);
+    let binary_size =
+        (bytes.len() >= 84).then(|| 84 + 50 * u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64);
     // Binary files may start with "solid" too; a text file has no control bytes.
     let head = &bytes[..bytes.len().min(512)];
     let looks_ascii = bytes.trim_ascii_start().starts_with(b"solid")
-        && head
-            .iter()
-            .all(|&b| b.is_ascii_graphic() || b.is_ascii_whitespace());
+        && head.iter().all(|&b| b.is_ascii_graphic() || b.is_ascii_whitespace());
     if binary_size == Some(bytes.len() as u64) || !looks_ascii {
         load_binary(path, &bytes)
     } else {
@@ -64,10 +62,7 @@ fn load_binary(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         return Err(Error::mesh(
             path,
             0,
-            format!(
-                "binary STL truncated: {} bytes, the header alone is 84",
-                bytes.len()
-            ),
+            format!("binary STL truncated: {} bytes, the header alone is 84", bytes.len()),
         ));
     }
     let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64;
@@ -76,10 +71,7 @@ fn load_binary(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         return Err(Error::mesh(
             path,
             0,
-            format!(
-                "binary STL truncated: header promises {n} facets ({need} bytes), file has {}",
-                bytes.len()
-            ),
+            format!("binary STL truncated: header promises {n} facets ({need} bytes), file has {}", bytes.len()),
         ));
     }
     let mut w = Welder::default();
@@ -89,11 +81,7 @@ fn load_binary(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         let o = 84 + 50 * k + 12; // skip the facet normal
         let c = [0, 1, 2].map(|j| Vec3::new(f(o + 12 * j), f(o + 12 * j + 4), f(o + 12 * j + 8)));
         if c.iter().any(|p| !p.is_finite()) {
-            return Err(Error::mesh(
-                path,
-                0,
-                format!("facet {k} has a non-finite coordinate"),
-            ));
+            return Err(Error::mesh(path, 0, format!("facet {k} has a non-finite coordinate")));
         }
         w.facet(c);
     }
@@ -119,21 +107,13 @@ fn load_ascii(path: &Path, bytes: &[u8]) -> Result<Mesh> {
                 }
                 let v: Vec<f32> = tok.take(3).filter_map(|s| s.parse().ok()).collect();
                 if v.len() != 3 || v.iter().any(|x| !x.is_finite()) {
-                    return Err(Error::mesh(
-                        path,
-                        lineno,
-                        "a vertex needs three finite numbers",
-                    ));
+                    return Err(Error::mesh(path, lineno, "a vertex needs three finite numbers"));
                 }
                 corners.push(Vec3::new(v[0], v[1], v[2]));
             }
             Some("endloop") => {
                 if corners.len() < 3 {
-                    return Err(Error::mesh(
-                        path,
-                        lineno,
-                        format!("a facet loop with {} vertices", corners.len()),
-                    ));
+                    return Err(Error::mesh(path, lineno, format!("a facet loop with {} vertices", corners.len())));
                 }
                 // Facets are triangles; a rare polygon loop is fanned.
                 for j in 1..corners.len() - 1 {
@@ -145,11 +125,7 @@ fn load_ascii(path: &Path, bytes: &[u8]) -> Result<Mesh> {
         }
     }
     if in_loop {
-        return Err(Error::mesh(
-            path,
-            0,
-            "file ends inside a facet (truncated?)",
-        ));
+        return Err(Error::mesh(path, 0, "file ends inside a facet (truncated?)"));
     }
     finish(w.mesh, path, false)
 }
