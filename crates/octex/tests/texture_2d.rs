@@ -119,3 +119,23 @@ fn load_garbage_names_the_file() {
     assert!(matches!(Texture2D::load(&p), Err(Error::Image { .. })));
     assert!(Texture2D::load(&dir.path().join("missing.png")).is_err());
 }
+
+#[test]
+fn load_refuses_absurd_sizes_before_decoding() {
+    // A PNG whose header claims 100000 x 100000 pixels (40 GB of RGBA), and nothing else.
+    let mut ihdr = b"IHDR".to_vec();
+    ihdr.extend(100_000u32.to_be_bytes());
+    ihdr.extend(100_000u32.to_be_bytes());
+    ihdr.extend([8, 6, 0, 0, 0]);
+    let mut png = b"\x89PNG\r\n\x1a\n".to_vec();
+    png.extend(13u32.to_be_bytes());
+    png.extend(&ihdr);
+    png.extend(crc32fast::hash(&ihdr).to_be_bytes());
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("huge.png");
+    std::fs::write(&p, &png).unwrap();
+    match Texture2D::load(&p) {
+        Err(e @ Error::Image { .. }) => assert!(e.to_string().contains("huge.png"), "{e}"),
+        other => panic!("expected Error::Image, got {other:?}"),
+    }
+}
