@@ -57,7 +57,7 @@ pub enum Error {
     #[error("unsupported: {0}")]
     Unsupported(String),
     /// The octex was made for another mesh (fingerprints differ).
-    #[error("the octex was made for another mesh (fingerprint {expected:016x}, this mesh has {found:016x}); pass force to apply it anyway")]
+    #[error("the octex was made for another mesh (fingerprint {expected:016x}, this mesh has {found:016x}); use --force to apply it anyway")]
     MeshMismatch {
         /// The fingerprint stored in the octex.
         expected: u64,

@@ -23,7 +23,11 @@ pub fn models() -> anyhow::Result<()> {
 /// Loads a MODEL argument: `builtin:NAME` or a mesh file.
 pub fn load_model(spec: &str) -> anyhow::Result<octex::Mesh> {
     // The core's errors already name the file and the problem.
-    Ok(octex::mesh::load_model(spec)?)
+    let mesh = octex::mesh::load_model(spec)?;
+    for w in &mesh.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(mesh)
 }
 
 /// Parses `R,G,B` (components in 0..1, or 0..255 when any exceeds 1).

@@ -34,9 +34,13 @@ pub(crate) mod tag {
     pub const TAGS: [u8; 4] = *b"TAGS";
 }
 
-/// zstd level: 19 is slow to write; 9 keeps saves of million-node trees well under a second
-/// while staying within a few percent of the best size for this data.
+/// zstd level for sections under [`ZSTD_SMALL`] bytes: the best ratio, still fast at that size.
+pub(crate) const ZSTD_LEVEL_SMALL: i32 = 19;
+/// zstd level for larger sections: 19 would take seconds per save (the studio autosaves);
+/// 9 stays within about 5% of its size for this data.
 pub(crate) const ZSTD_LEVEL: i32 = 9;
+/// Section size below which [`ZSTD_LEVEL_SMALL`] is used.
+pub(crate) const ZSTD_SMALL: usize = 4 << 20;
 
 /// Largest uncompressed section accepted (a tree of about a billion nodes).
 pub(crate) const MAX_SECTION_BYTES: u64 = 8 << 30;

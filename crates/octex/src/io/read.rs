@@ -287,7 +287,10 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
     }
     for ch in 0..t.channels.len() {
         let b = t.channels[ch].desc.ty.bytes();
-        let src = sm.take(holders.len() * b)?;
+        let mut src = sm.take(holders.len() * b)?.to_vec();
+        for i in b..src.len() {
+            src[i] = src[i].wrapping_add(src[i - b]);
+        }
         for (k, &s) in holders.iter().enumerate() {
             t.channels[ch].values[s as usize * b..s as usize * b + b].copy_from_slice(&src[k * b..k * b + b]);
         }

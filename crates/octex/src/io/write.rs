@@ -1,6 +1,6 @@
 //! Writing `.otx` bytes.
 
-use super::{tag, MAGIC, VERSION, ZSTD_LEVEL};
+use super::{tag, MAGIC, VERSION, ZSTD_LEVEL, ZSTD_LEVEL_SMALL, ZSTD_SMALL};
 use crate::tree::{NodeId, Octex};
 
 /// Section codec byte: 0 stored, 1 zstd.
@@ -72,6 +72,12 @@ pub fn to_bytes(octex: &Octex) -> Vec<u8> {
         for (k, &n) in holders.iter().enumerate() {
             octex.raw_primary(n, c, &mut smpl[start + k * b..start + k * b + b]);
         }
+        // Delta-code each byte against the same byte of the previous sample: breadth-first
+        // order is Morton order within a level, so neighbours are usually similar and the
+        // differences compress far better (PNG's "sub" filter, across the tree).
+        for i in (start + b..smpl.len()).rev() {
+            smpl[i] = smpl[i].wrapping_sub(smpl[i - b]);
+        }
     }
     for &n in &holders {
         smpl.push(octex.primary_normal_code(n));
@@ -106,7 +112,8 @@ pub fn to_bytes(octex: &Octex) -> Vec<u8> {
     let crc = crc32fast::hash(&out);
     out.extend_from_slice(&crc.to_le_bytes());
     for (t, raw) in sections {
-        let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL).expect("zstd compression of an in-memory buffer");
+        let level = if raw.len() < ZSTD_SMALL { ZSTD_LEVEL_SMALL } else { ZSTD_LEVEL };
+        let stored = zstd::bulk::compress(&raw, level).expect("zstd compression of an in-memory buffer");
         let mut h = Vec::with_capacity(32);
         h.extend_from_slice(&t);
         h.push(ZSTD);
