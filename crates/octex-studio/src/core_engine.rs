@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use glam::Vec3;
-use octex::paint::{self, BrushColor, BrushMode, ProjectedSurface, StrokePoint};
+use octex::paint::{self, BrushColor, BrushMode, Session, StrokePoint};
 use octex::{Aabb, ChannelDesc, ChannelType, Mesh, NodeId, Octex, Surface};
 
 use crate::engine::{
@@ -12,19 +12,11 @@ use crate::engine::{
     Settings, Stroke,
 };
 
-/// Undo keeps at most this many strokes...
-const UNDO_STEPS: usize = 64;
-/// ...and at most this many bytes of snapshots (a snapshot is a clone of the tree).
-const UNDO_BYTES: usize = 1 << 30;
-
-/// A model and its octex, painted with `octex::paint`.
+/// A model and its octex, painted with `octex::paint::Session` (which keeps the undo
+/// journal and the projected surface of the last camera).
 pub struct CoreEngine {
     buffers: MeshBuffers,
-    surface: Surface,
-    tex: Octex,
-    undo: Vec<Octex>,
-    redo: Vec<Octex>,
-    projected: Option<ProjectedSurface>,
+    session: Session,
     slots: u32,
     stats: EngineStats,
 }
@@ -48,27 +40,18 @@ impl CoreEngine {
         } else {
             Octex::new(&surface, new_channels()).map_err(|e| e.to_string())?
         };
-        let mut e = CoreEngine {
-            buffers: buffers(&mesh),
-            surface,
-            tex,
-            undo: Vec::new(),
-            redo: Vec::new(),
-            projected: None,
-            slots: 1,
-            stats: EngineStats::default(),
-        };
+        let mut e = CoreEngine { buffers: buffers(&mesh), session: Session::new(tex, surface), slots: 1, stats: EngineStats::default() };
         e.refresh_stats();
         Ok(e)
     }
 
     /// The tree.
     pub fn octex(&self) -> &Octex {
-        &self.tex
+        self.session.octex()
     }
 
     fn refresh_stats(&mut self) {
-        let s = self.tex.stats();
+        let s = self.octex().stats();
         self.slots = s.slots as u32;
         self.stats = EngineStats {
             nodes: s.nodes,
@@ -78,29 +61,28 @@ impl CoreEngine {
         };
     }
 
-    /// Live slots whose cells overlap `region`, with all their ancestors.
-    fn slots_in(&self, region: &Aabb) -> Vec<u32> {
+    /// Live slots whose cells overlap `region`, with all their ancestors; raises the slot
+    /// count to cover them (slots only ever grow, so no full scan is needed).
+    fn slots_in(&mut self, region: &Aabb) -> Vec<u32> {
         let mut out = Vec::new();
-        let mut stack = vec![(Octex::ROOT, self.tex.root_cell())];
+        if region.min.x > region.max.x {
+            return out;
+        }
+        let tex = self.session.octex();
+        let mut stack = vec![(Octex::ROOT, tex.root_cell())];
         while let Some((n, cell)) = stack.pop() {
             out.push(n.0);
-            for (o, c) in self.tex.children(n) {
+            for (o, c) in tex.children(n) {
                 let cc = cell.octant(o);
                 if overlaps(&cc, region) {
                     stack.push((c, cc));
                 }
             }
         }
+        let top = out.iter().copied().max().unwrap_or(0) + 1;
+        self.slots = self.slots.max(top);
+        self.stats.nodes = tex.node_count();
         out
-    }
-
-    fn push_undo(&mut self, snapshot: Octex) {
-        self.undo.push(snapshot);
-        let per = self.stats.memory_bytes.max(1);
-        while self.undo.len() > UNDO_STEPS || self.undo.len() * per > UNDO_BYTES && self.undo.len() > 1 {
-            self.undo.remove(0);
-        }
-        self.redo.clear();
     }
 }
 
@@ -169,7 +151,7 @@ impl Engine for CoreEngine {
     }
 
     fn channels(&self) -> Vec<ChannelInfo> {
-        self.tex
+        self.octex()
             .channels()
             .into_iter()
             .map(|c| ChannelInfo {
@@ -181,7 +163,7 @@ impl Engine for CoreEngine {
     }
 
     fn root_cell(&self) -> ([f32; 3], f32) {
-        let c = self.tex.root_cell();
+        let c = self.octex().root_cell();
         (c.min.to_array(), (c.max - c.min).max_element())
     }
 
@@ -194,11 +176,12 @@ impl Engine for CoreEngine {
             return false;
         }
         let n = NodeId(slot);
-        for (o, c) in self.tex.children(n) {
+        let tex = self.octex();
+        for (o, c) in tex.children(n) {
             sink.child(o, c.0);
         }
         let per_channel: Vec<Vec<(Option<Vec3>, octex::Value)>> =
-            (0..self.tex.channel_count()).map(|c| self.tex.node_samples(n, c)).collect();
+            (0..tex.channel_count()).map(|c| tex.node_samples(n, c)).collect();
         let count = per_channel.first().map_or(0, |s| s.len());
         let mut values = Vec::with_capacity(per_channel.len());
         for k in 0..count {
@@ -215,18 +198,8 @@ impl Engine for CoreEngine {
         let cam = to_camera(camera);
         let st = to_stroke(stroke);
         let set = to_settings(settings);
-        if self.projected.as_ref().map(|p| *p.camera()) != Some(cam) {
-            self.projected = Some(ProjectedSurface::new(&self.surface, &cam));
-        }
-        let projected = self.projected.as_ref().ok_or("no projection")?;
-        let before = self.tex.clone();
-        let report = paint::apply_stroke(&mut self.tex, &self.surface, projected, &st, &set)
-            .map_err(|e| e.to_string())?;
-        let changed = if report.dirty.min.x <= report.dirty.max.x {
-            self.slots_in(&report.dirty)
-        } else {
-            Vec::new()
-        };
+        let report = self.session.apply_stroke(&cam, &st, &set).map_err(|e| e.to_string())?;
+        let changed = self.slots_in(&report.dirty);
         let warning = if report.limit_hit {
             Some("the node limit was reached: detail stopped growing".to_string())
         } else if report.frozen_blocked {
@@ -234,11 +207,6 @@ impl Engine for CoreEngine {
         } else {
             None
         };
-        let unchanged = changed.is_empty() && report.nodes_added == 0 && report.nodes_removed == 0;
-        if !unchanged {
-            self.refresh_stats();
-            self.push_undo(before);
-        }
         Ok(Applied {
             changed: Changed::Nodes(changed),
             added: report.nodes_added,
@@ -248,25 +216,28 @@ impl Engine for CoreEngine {
     }
 
     fn undo(&mut self) -> Option<Changed> {
-        let prev = self.undo.pop()?;
-        self.redo.push(std::mem::replace(&mut self.tex, prev));
-        self.refresh_stats();
-        Some(Changed::All)
+        let region = self.session.undo()?;
+        Some(Changed::Nodes(self.slots_in(&region)))
     }
 
     fn redo(&mut self) -> Option<Changed> {
-        let next = self.redo.pop()?;
-        self.undo.push(std::mem::replace(&mut self.tex, next));
+        let region = self.session.redo()?;
+        Some(Changed::Nodes(self.slots_in(&region)))
+    }
+
+    fn idle(&mut self) {
+        // Off the pointer-to-pixel path: the copy the next stroke's undo step needs, and the
+        // full statistics for the status bar.
+        self.session.prepare();
         self.refresh_stats();
-        Some(Changed::All)
     }
 
     fn history(&self) -> (bool, bool) {
-        (!self.undo.is_empty(), !self.redo.is_empty())
+        (self.session.can_undo(), self.session.can_redo())
     }
 
     fn save(&self, path: &Path) -> Result<(), String> {
-        octex::io::save(&self.tex, path).map_err(|e| e.to_string())
+        octex::io::save(self.octex(), path).map_err(|e| e.to_string())
     }
 
     fn stats(&self) -> EngineStats {
@@ -274,7 +245,7 @@ impl Engine for CoreEngine {
     }
 
     fn sample(&self, p: [f32; 3], normal: Option<[f32; 3]>, channel: usize) -> [f32; 4] {
-        self.tex.get_value(p.into(), normal.map(Vec3::from), channel)
+        self.octex().get_value(p.into(), normal.map(Vec3::from), channel)
     }
 }
 

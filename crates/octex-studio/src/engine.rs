@@ -259,6 +259,9 @@ pub trait Engine: Send {
     fn undo(&mut self) -> Option<Changed>;
     /// Redoes the last undone stroke; `None` when there is nothing to redo.
     fn redo(&mut self) -> Option<Changed>;
+    /// Work that can wait until the change has been sent (caches for the next stroke,
+    /// statistics). Called after every change.
+    fn idle(&mut self) {}
     /// (can undo, can redo).
     fn history(&self) -> (bool, bool);
     /// Writes the octex to `path` atomically.

@@ -482,8 +482,18 @@ async fn client(shared: Arc<Shared>, mut socket: WebSocket) {
                 let sh = shared.clone();
                 let reply = tokio::task::spawn_blocking(move || handle(&sh, id, &text)).await;
                 let reply = reply.unwrap_or_else(|e| json!({"type":"ack","ok":false,"error":e.to_string()}));
+                let changed = reply["revision"].is_u64() && reply["ok"] == true;
                 if send(&mut socket, Out::Text(reply.to_string().into())).await.is_err() {
                     return;
+                }
+                if changed {
+                    // After the update went out: caches for the next stroke, full statistics.
+                    let sh = shared.clone();
+                    tokio::task::spawn_blocking(move || {
+                        let mut d = sh.lock();
+                        d.engine.idle();
+                        let _ = sh.tx.send(Out::Text(d.status().to_string().into()));
+                    });
                 }
             }
             out = rx.recv() => {
