@@ -6,6 +6,9 @@
 //! random lookups visit the same points shuffled. Run with `cargo bench -p octex --bench
 //! lookup`; the set-up also prints the memory and file-size comparison.
 
+// criterion_group! generates an undocumented function.
+#![allow(missing_docs)]
+
 use std::hint::black_box;
 use std::sync::Arc;
 

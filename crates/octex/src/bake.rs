@@ -100,7 +100,7 @@ pub struct BakeReport {
 /// # Errors
 /// See [`bake`].
 pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeReport)> {
-    if !(opts.epsilon >= 0.0) || !(opts.texel_ratio > 0.0) {
+    if opts.epsilon.is_nan() || opts.epsilon < 0.0 || opts.texel_ratio.is_nan() || opts.texel_ratio <= 0.0 {
         return Err(Error::InvalidParameter("bake: epsilon must be >= 0 and texel ratio > 0".into()));
     }
     let textured = mesh.materials.iter().any(|m| m.texture.is_some());

@@ -3,7 +3,7 @@
 use serde::Serialize;
 
 use super::build::child_geometry;
-use super::{flag, normal, NodeId, Octex, NONE};
+use super::{flag, NodeId, Octex, NONE};
 use crate::surface::Surface;
 
 /// Bytes held by each part of a tree.
@@ -136,7 +136,7 @@ impl Octex {
                 errs.push(format!("node {n}: extras flag disagrees with the extras table"));
             }
             if let Some(ex) = self.extras.get(&n) {
-                if ex.iter().any(|e| e.data.len() != rec || e.normal == normal::UNTAGGED && false) {
+                if ex.iter().any(|e| e.data.len() != rec) {
                     errs.push(format!("node {n}: malformed extra sample"));
                 }
             }
