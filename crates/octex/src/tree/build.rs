@@ -241,3 +241,38 @@ impl Octex {
         }
     }
 }
+
+impl Octex {
+    /// The node at `depth` whose cell holds `p`, creating nodes along the way (each new
+    /// child inherits its parent's samples). Stops early, returning the deepest node reached,
+    /// where `p` is off the surface (no potential child holds it) or where the tree is frozen
+    /// or a depth or node limit forbids growth.
+    ///
+    /// # Errors
+    /// None at present; the `Result` leaves room for surfaces that fail to evaluate.
+    pub fn touch_leaf(&mut self, p: Vec3, depth: u8, surface: &Surface) -> Result<NodeId> {
+        loop {
+            let (n, cell, d) = self.probe_leaf(p);
+            if d >= depth {
+                return Ok(n);
+            }
+            let Some(q) = self.root.lattice(p) else { return Ok(n) };
+            let o = super::lattice_octant(q, d as u32);
+            if !self.touch_children_masked(n, &cell, surface, 1 << o)? || self.probe_child(n, o).is_none() {
+                return Ok(n);
+            }
+        }
+    }
+
+    /// Writes `value` into `channel` of the cell holding `p` at `depth` (created as needed,
+    /// see [`Octex::touch_leaf`]), as a sample facing `normal` when one is given. Returns the
+    /// node written.
+    ///
+    /// # Errors
+    /// See [`Octex::touch_leaf`].
+    pub fn set_value_at(&mut self, p: Vec3, depth: u8, normal: Option<Vec3>, channel: usize, value: super::Value, surface: &Surface) -> Result<NodeId> {
+        let n = self.touch_leaf(p, depth, surface)?;
+        self.composite(n, normal, channel, |_| value);
+        Ok(n)
+    }
+}

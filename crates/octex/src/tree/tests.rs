@@ -250,3 +250,21 @@ fn packed_lookups_match_the_editable_tree() {
         assert_eq!(t.get_value(p, None, 0), packed.lookup(p, None, 0));
     }
 }
+
+#[test]
+fn set_value_at_creates_the_path_and_only_the_path() {
+    let m = square();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    let p = Vec3::new(0.71, 0.23, 0.0);
+    let n = t.set_value_at(p, 7, None, 0, red(), &s).unwrap();
+    assert_eq!(t.depth(n), 7);
+    assert_eq!(t.node_count(), 8, "one node per level, no siblings");
+    assert_eq!(t.get_value(p, None, 0), red());
+    assert_eq!(t.get_value(Vec3::new(0.2, 0.8, 0.0), None, 0), [1.0; 4]);
+    // Off the surface, the walk stops where no potential child holds the point.
+    let off = t.touch_leaf(Vec3::new(0.5, 0.5, 0.3), 7, &s).unwrap();
+    assert!(t.depth(off) < 7);
+    t.update_filtered();
+    t.validate_geometry(&s).unwrap();
+}
