@@ -63,6 +63,8 @@ export class App {
   readonly conn: Connection;
   status: StatusMsg | null = null;
   channels: ChannelInfo[] = [];
+  /** The octex's normal threshold: samples whose tags differ by more are kept apart. */
+  normalThresholdDeg = 90;
   revision = -1;
   client = 0;
   mouseMode: "paint" | "orbit" = "paint";
@@ -118,9 +120,7 @@ export class App {
   settings(): SettingsJson {
     return {
       max_depth: Math.max(1, Math.min(20, Number(input("max-depth").value) || 14)),
-      max_nodes: 20_000_000,
       frozen: input("frozen").checked,
-      normal_threshold_deg: 90,
     };
   }
 
@@ -221,6 +221,10 @@ export class App {
   private onBinary(m: MeshData | PoolUpdate, at: number): void {
     if (isMesh(m)) {
       this.channels = m.header.channels;
+      const st = m.header.settings;
+      this.normalThresholdDeg = st.normal_threshold_deg;
+      input("max-depth").value = String(st.max_depth);
+      input("frozen").checked = st.frozen;
       this.viewer.setMesh(m);
       this.fillChannelLists();
       this.meshLoaded = true;
@@ -260,7 +264,7 @@ export class App {
     const v = ($("view") as HTMLSelectElement).value || "shaded";
     const mode: ViewMode = v.startsWith("channel") ? "channel" : v === "cells" ? "cells" : "shaded";
     const idx = v.startsWith("channel:") ? Number(v.slice(8)) : 0;
-    this.viewer.setView(mode, idx, this.settings().normal_threshold_deg);
+    this.viewer.setView(mode, idx, this.normalThresholdDeg);
   }
 
   private renderStatus(): void {

@@ -29,11 +29,12 @@ export interface StrokeJson {
   points: number[][];
 }
 
+/** A field left out keeps the octex's own value (the octex stores its limits). */
 export interface SettingsJson {
-  max_depth: number;
-  max_nodes: number;
-  frozen: boolean;
-  normal_threshold_deg: number;
+  max_depth?: number;
+  max_nodes?: number;
+  frozen?: boolean;
+  normal_threshold_deg?: number;
 }
 
 export interface ChannelInfo {
@@ -85,6 +86,8 @@ export interface MeshHeader {
   root_min: [number, number, number];
   root_size: number;
   channels: ChannelInfo[];
+  /** The octex's own limits and normal threshold. */
+  settings: Required<SettingsJson>;
   model: string;
 }
 

@@ -225,6 +225,16 @@ impl Engine for CoreEngine {
         Some(Changed::Nodes(self.slots_in(&region)))
     }
 
+    fn settings(&self) -> Settings {
+        let l = self.octex().limits();
+        Settings {
+            max_depth: Some(l.max_depth),
+            max_nodes: Some(l.max_nodes),
+            frozen: Some(l.frozen),
+            normal_threshold_deg: Some(self.octex().normal_threshold_deg()),
+        }
+    }
+
     fn idle(&mut self) {
         // Off the pointer-to-pixel path: the copy the next stroke's undo step needs, and the
         // full statistics for the status bar.

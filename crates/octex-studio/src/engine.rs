@@ -33,7 +33,8 @@ fn default_channel() -> String {
     "diffuse".into()
 }
 fn default_color() -> Color {
-    Color::Rgb([0.0, 0.0, 0.0])
+    // As in `octex paint` scripts.
+    Color::Rgb([1.0, 0.0, 0.0])
 }
 
 /// A brush colour as scripts write it: one number (scalar channels), RGB or RGBA.
@@ -259,6 +260,8 @@ pub trait Engine: Send {
     fn undo(&mut self) -> Option<Changed>;
     /// Redoes the last undone stroke; `None` when there is nothing to redo.
     fn redo(&mut self) -> Option<Changed>;
+    /// The octex's own limits and normal threshold (what a stroke without settings uses).
+    fn settings(&self) -> Settings;
     /// Work that can wait until the change has been sent (caches for the next stroke,
     /// statistics). Called after every change.
     fn idle(&mut self) {}

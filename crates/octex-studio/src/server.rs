@@ -149,6 +149,7 @@ impl Doc {
             "root_min": root_min,
             "root_size": root_size,
             "channels": self.engine.channels(),
+            "settings": self.engine.settings(),
             "model": self.model,
         });
         let mut j = serde_json::to_vec(&header).unwrap_or_default();
@@ -168,7 +169,12 @@ impl Doc {
         out
     }
 
-    fn script(&self) -> serde_json::Value {
+    /// The strokes applied since start (and not undone) as one `octex paint` script, or why
+    /// they cannot be one (a script has one `settings` for all its strokes).
+    fn script(&self) -> Result<serde_json::Value, String> {
+        if self.log.windows(2).any(|w| w[0].settings != w[1].settings) {
+            return Err("the settings changed between strokes: one script cannot hold them".into());
+        }
         let mut views: Vec<serde_json::Value> = Vec::new();
         let mut last_cam: Option<&Camera> = None;
         for e in &self.log {
@@ -181,7 +187,7 @@ impl Doc {
             }
         }
         let settings = self.log.last().map(|e| e.settings.clone()).unwrap_or_default();
-        json!({"views": views, "settings": settings})
+        Ok(json!({"views": views, "settings": settings}))
     }
 }
 
@@ -334,8 +340,10 @@ async fn status_handler(State(shared): State<Arc<Shared>>) -> Response {
 }
 
 async fn script_handler(State(shared): State<Arc<Shared>>) -> Response {
-    let s = shared.lock().script();
-    axum::Json(s).into_response()
+    match shared.lock().script() {
+        Ok(s) => axum::Json(s).into_response(),
+        Err(e) => refuse(StatusCode::CONFLICT, e),
+    }
 }
 
 #[derive(Deserialize)]

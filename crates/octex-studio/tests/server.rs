@@ -290,7 +290,19 @@ fn stroke_undo_redo_save_and_broadcast() {
         b"",
     );
     assert_eq!(code, 200);
-    assert!(text.contains("\"views\"") && text.contains("\"points\""), "{text}");
+    let body = &text[text.find("\r\n\r\n").unwrap() + 4..];
+
+    // The CLI's script path (octex::paint::Script, as `octex paint` runs it) on a fresh
+    // octex gives the file the studio saved, byte for byte.
+    let script = octex::paint::script::Script::from_json(body).unwrap();
+    let mesh = octex::mesh::load_model(MODEL).unwrap();
+    let surface = octex::Surface::new(&mesh);
+    let fresh = octex::Octex::new(&surface, octex_studio::core_engine::new_channels()).unwrap();
+    let mut session = octex::paint::Session::with_undo_budget(fresh, surface, 0);
+    script.run(&mut session).unwrap();
+    let replay = otx.with_file_name("replay.otx");
+    octex::io::save(session.octex(), &replay).unwrap();
+    assert!(std::fs::read(&replay).unwrap() == std::fs::read(&otx).unwrap(), "replayed script differs from the studio's file");
 }
 
 #[test]
