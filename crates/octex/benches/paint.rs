@@ -4,9 +4,13 @@
 //! starting tree (the clone is not timed). "cached" reuses the camera's projected surface
 //! (as the studio does while the camera stays put); "cold" includes projecting the mesh.
 
+#![allow(missing_docs)] // criterion_group! generates undocumented items.
+
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use glam::Vec3;
-use octex::paint::{apply_stroke, Brush, BrushColor, Camera, ProjectedSurface, Settings, Stroke};
+use octex::paint::{
+    apply_stroke, apply_stroke_with, Brush, BrushColor, Camera, ProjectedSurface, Scratch, Settings, Stroke,
+};
 use octex::{mesh, ChannelDesc, Octex, Surface};
 
 fn white(s: &Surface) -> Octex {
@@ -19,11 +23,14 @@ fn brush(radius: f32) -> Brush {
 
 fn bench(c: &mut Criterion) {
     let settings = Settings::default();
+    // Buffers kept between strokes, as a painting session does.
+    let mut scratch = Scratch::default();
     let mut g = c.benchmark_group("paint");
     g.sample_size(20);
     for model in ["sphere", "bunny"] {
         let m = if model == "bunny" {
-            mesh::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models/bunny.off"))).unwrap()
+            mesh::load(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models/bunny.off")))
+                .unwrap()
         } else {
             mesh::builtin(model).unwrap()
         };
@@ -42,7 +49,11 @@ fn bench(c: &mut Criterion) {
         for radius in [32.0f32, 64.0] {
             let dab = Stroke::new(brush(radius), &[[960.0, 540.0]]);
             g.bench_function(format!("{model}/dab_r{radius}_cached"), |bn| {
-                bn.iter_batched(|| start.clone(), |mut t| apply_stroke(&mut t, &s, &proj, &dab, &settings).unwrap(), BatchSize::LargeInput)
+                bn.iter_batched(
+                    || start.clone(),
+                    |mut t| apply_stroke_with(&mut t, &s, &proj, &dab, &settings, &mut scratch).unwrap(),
+                    BatchSize::LargeInput,
+                )
             });
         }
         let dab = Stroke::new(brush(32.0), &[[960.0, 540.0]]);
@@ -65,11 +76,19 @@ fn bench(c: &mut Criterion) {
     let start = white(&s);
     let full = Stroke::new(Brush { hardness: 1.0, ..brush(2400.0) }, &[[960.0, 540.0]]);
     g.bench_function("sphere/full_view_1920x1080_hard", |bn| {
-        bn.iter_batched(|| start.clone(), |mut t| apply_stroke(&mut t, &s, &proj, &full, &settings).unwrap(), BatchSize::LargeInput)
+        bn.iter_batched(
+            || start.clone(),
+            |mut t| apply_stroke_with(&mut t, &s, &proj, &full, &settings, &mut scratch).unwrap(),
+            BatchSize::LargeInput,
+        )
     });
     let soft = Stroke::new(Brush { hardness: 0.5, ..brush(1200.0) }, &[[960.0, 540.0]]);
     g.bench_function("sphere/full_view_1920x1080_soft", |bn| {
-        bn.iter_batched(|| start.clone(), |mut t| apply_stroke(&mut t, &s, &proj, &soft, &settings).unwrap(), BatchSize::LargeInput)
+        bn.iter_batched(
+            || start.clone(),
+            |mut t| apply_stroke_with(&mut t, &s, &proj, &soft, &settings, &mut scratch).unwrap(),
+            BatchSize::LargeInput,
+        )
     });
     g.finish();
 }

@@ -119,10 +119,9 @@ impl Settings {
                 return bad("normal_threshold_deg: must be between 0 and 180".into());
             }
         }
-        for (name, v) in [
-            ("prune_epsilon", self.prune_epsilon),
-            ("prune_epsilon_per_depth", self.prune_epsilon_per_depth),
-        ] {
+        for (name, v) in
+            [("prune_epsilon", self.prune_epsilon), ("prune_epsilon_per_depth", self.prune_epsilon_per_depth)]
+        {
             if let Some(v) = v {
                 if !(v >= 0.0 && v.is_finite()) {
                     return bad(format!("{name}: must be a non-negative number"));
@@ -184,6 +183,24 @@ pub struct StrokeReport {
     pub changed_nodes: Vec<NodeId>,
     /// Model-space bounds of every cell that changed ([`Aabb::EMPTY`] when none did).
     pub dirty: Aabb,
+    /// Where the time went.
+    pub timings: StrokeTimings,
+}
+
+/// Wall-clock time of each phase of a stroke (summed over strokes by
+/// [`StrokeReport::absorb`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StrokeTimings {
+    /// Dabs and the coverage buffer.
+    pub coverage: std::time::Duration,
+    /// The depth buffer of the stroke's rectangle.
+    pub raster: std::time::Duration,
+    /// Unprojecting pixels into model-space samples.
+    pub gather: std::time::Duration,
+    /// The tree walk: refinement and compositing.
+    pub walk: std::time::Duration,
+    /// Prune and filtered-sample refresh.
+    pub prune: std::time::Duration,
 }
 
 impl Default for StrokeReport {
@@ -197,6 +214,7 @@ impl Default for StrokeReport {
             pixels_painted: 0,
             changed_nodes: Vec::new(),
             dirty: Aabb::EMPTY,
+            timings: StrokeTimings::default(),
         }
     }
 }
@@ -212,17 +230,13 @@ impl StrokeReport {
         self.pixels_painted += o.pixels_painted;
         self.changed_nodes.extend(o.changed_nodes);
         self.dirty = self.dirty.union(&o.dirty);
+        let (a, b) = (&mut self.timings, o.timings);
+        a.coverage += b.coverage;
+        a.raster += b.raster;
+        a.gather += b.gather;
+        a.walk += b.walk;
+        a.prune += b.prune;
     }
-}
-
-/// One visible pixel of the stroke, in model space.
-#[derive(Debug, Clone, Copy)]
-struct Px {
-    p: Vec3,
-    n: Vec3,
-    coverage: f32,
-    /// Surface area this pixel stands for.
-    area: f32,
 }
 
 /// Applies `stroke`, seen through `projected`'s camera, to `tex`.
@@ -241,6 +255,41 @@ pub fn apply_stroke(
     projected: &ProjectedSurface,
     stroke: &Stroke,
     settings: &Settings,
+) -> Result<StrokeReport> {
+    apply_stroke_with(tex, surface, projected, stroke, settings, &mut Scratch::default())
+}
+
+/// Per-pixel buffers kept between strokes (coverage, depth, pixel samples), so that a large
+/// stroke does not pay the operating system for fresh zeroed pages each time (a full-HD
+/// stroke touches about 150 MB). Holds on to the memory of the largest stroke so far.
+#[derive(Debug, Default)]
+pub struct Scratch {
+    coverage: Vec<f32>,
+    depth: (Vec<f32>, Vec<u32>),
+    src: Vec<Px>,
+    dst: Vec<Px>,
+}
+
+impl Scratch {
+    /// Bytes held.
+    pub fn bytes(&self) -> usize {
+        self.coverage.capacity() * 4
+            + (self.depth.0.capacity() + self.depth.1.capacity()) * 4
+            + (self.src.capacity() + self.dst.capacity()) * std::mem::size_of::<Px>()
+    }
+}
+
+/// [`apply_stroke`] with buffers kept in `scratch` between calls.
+///
+/// # Errors
+/// As [`apply_stroke`].
+pub fn apply_stroke_with(
+    tex: &mut Octex,
+    surface: &Surface,
+    projected: &ProjectedSurface,
+    stroke: &Stroke,
+    settings: &Settings,
+    scratch: &mut Scratch,
 ) -> Result<StrokeReport> {
     let cam = *projected.camera();
     cam.validate()?;
@@ -267,17 +316,41 @@ pub fn apply_stroke(
     let dabs = stroke.dabs()?;
     settings.apply_to(tex);
 
-    let coverage = Coverage::from_dabs(&dabs, brush.hardness, cam.width, cam.height);
+    let mut clock = std::time::Instant::now();
+    let mut lap = || {
+        let now = std::time::Instant::now();
+        let d = now - clock;
+        clock = now;
+        d
+    };
+    let coverage = Coverage::from_dabs_reusing(
+        &dabs,
+        brush.hardness,
+        cam.width,
+        cam.height,
+        std::mem::take(&mut scratch.coverage),
+    );
     let mut report = StrokeReport::default();
+    report.timings.coverage = lap();
     if coverage.is_empty() {
+        scratch.coverage = coverage.into_values();
         return Ok(report);
     }
-    let depth = DepthBuffer::rasterize(projected, coverage.rect());
-    let mut pix = gather(projected, surface, &depth, &coverage, &tex.root_cell());
-    report.pixels_painted = pix.iter().filter(|p| p.coverage > 0.0).count();
+    let depth = DepthBuffer::rasterize_reusing(projected, coverage.rect(), std::mem::take(&mut scratch.depth));
+    report.timings.raster = lap();
+    let mut src = std::mem::take(&mut scratch.src);
+    gather(projected, surface, &depth, &coverage, &mut src);
+    scratch.depth = depth.into_parts();
+    scratch.coverage = coverage.into_values();
+    report.timings.gather = lap();
+    report.pixels_painted = src.iter().filter(|p| p.coverage > 0.0).count();
     if report.pixels_painted == 0 {
+        scratch.src = src;
         return Ok(report);
     }
+    let mut dst = std::mem::take(&mut scratch.dst);
+    dst.clear();
+    dst.resize(src.len(), Px::default());
 
     let before = tex.node_count();
     let mut walk = Walk {
@@ -289,17 +362,142 @@ pub fn apply_stroke(
         eye: cam.eye,
         view_dir: (cam.target - cam.eye).normalize_or_zero(),
         cos_threshold: 0.0,
+        near: cam.near,
         erase: brush.mode == BrushMode::Erase,
         report: &mut report,
     };
     walk.cos_threshold = walk.tex.normal_threshold_deg().to_radians().cos();
     let root_cell = walk.tex.root_cell();
-    walk.visit(Octex::ROOT, root_cell, &mut pix, None)?;
+    let all = walk.summarize(&src);
+    let walked = walk.visit(Octex::ROOT, root_cell, &mut src, &mut dst, &all);
+    scratch.src = src;
+    scratch.dst = dst;
+    walked?;
+    report.timings.walk = lap();
     report.nodes_added = tex.node_count().saturating_sub(before);
     let s = *settings;
     report.nodes_removed = tex.prune_dirty(&|d| s.prune_epsilon_at(d));
     tex.update_filtered();
+    report.timings.prune = lap();
     Ok(report)
+}
+
+/// One visible pixel of the stroke, in model space.
+#[derive(Debug, Clone, Copy, Default)]
+struct Px {
+    p: Vec3,
+    /// The triangle seen there; its normal is the surface normal.
+    tri: u32,
+    coverage: f32,
+    /// Surface area this pixel stands for.
+    area: f32,
+}
+
+/// Coverage range and area of a set of pixel samples.
+#[derive(Debug, Clone, Copy)]
+struct Summary {
+    count: usize,
+    cmin: f32,
+    cmax: f32,
+    csum: f32,
+    area: f32,
+}
+
+impl Summary {
+    const EMPTY: Summary = Summary { count: 0, cmin: f32::INFINITY, cmax: 0.0, csum: 0.0, area: 0.0 };
+
+    #[inline]
+    fn add(&mut self, q: &Px) {
+        self.count += 1;
+        self.cmin = self.cmin.min(q.coverage);
+        self.cmax = self.cmax.max(q.coverage);
+        self.csum += q.coverage;
+        self.area += q.area;
+    }
+
+    fn merge(&mut self, o: &Summary) {
+        self.count += o.count;
+        self.cmin = self.cmin.min(o.cmin);
+        self.cmax = self.cmax.max(o.cmax);
+        self.csum += o.csum;
+        self.area += o.area;
+    }
+}
+
+/// Pixel samples per parallel chunk when splitting (large views only).
+const SPLIT_CHUNK: usize = 64 * 1024;
+
+/// The octant of `p` around `c` (bit 0: x >= c.x, bit 1: y, bit 2: z, as the tree's lookups).
+#[inline]
+fn octant_of(p: Vec3, c: Vec3) -> usize {
+    (p.x >= c.x) as usize | ((p.y >= c.y) as usize) << 1 | ((p.z >= c.z) as usize) << 2
+}
+
+/// Where each octant's run starts in a split buffer, and where the last ends.
+fn runs_of(sums: &[Summary; 8]) -> [usize; 9] {
+    let mut r = [0usize; 9];
+    for o in 0..8 {
+        r[o + 1] = r[o] + sums[o].count;
+    }
+    r
+}
+
+/// Copies `src` into `dst` grouped by octant around `c` (octant 0 first) and returns each
+/// octant's summary: one pass to count, one to scatter. Large inputs run in fixed chunks on
+/// all cores; the chunking does not depend on the thread count, so results are the same
+/// bits on every machine.
+fn split(src: &[Px], dst: &mut [Px], c: Vec3) -> [Summary; 8] {
+    let count = |ch: &[Px]| {
+        let mut s = [Summary::EMPTY; 8];
+        for q in ch {
+            s[octant_of(q.p, c)].add(q);
+        }
+        s
+    };
+    if src.len() < 2 * SPLIT_CHUNK {
+        let sums = count(src);
+        let mut at = runs_of(&sums);
+        for q in src {
+            let o = octant_of(q.p, c);
+            dst[at[o]] = *q;
+            at[o] += 1;
+        }
+        return sums;
+    }
+    let per_chunk: Vec<[Summary; 8]> = src.par_chunks(SPLIT_CHUNK).map(count).collect();
+    let mut sums = [Summary::EMPTY; 8];
+    for s in &per_chunk {
+        for o in 0..8 {
+            sums[o].merge(&s[o]);
+        }
+    }
+    // Carve dst into one piece per (chunk, octant), in octant-major order.
+    let mut pieces: Vec<Vec<&mut [Px]>> = (0..per_chunk.len()).map(|_| Vec::with_capacity(8)).collect();
+    let mut by_octant: Vec<Vec<&mut [Px]>> = Vec::with_capacity(8);
+    let mut rest = dst;
+    for o in 0..8 {
+        let mut v = Vec::with_capacity(per_chunk.len());
+        for s in &per_chunk {
+            let (piece, tail) = rest.split_at_mut(s[o].count);
+            v.push(piece);
+            rest = tail;
+        }
+        by_octant.push(v);
+    }
+    for v in by_octant {
+        for (k, piece) in v.into_iter().enumerate() {
+            pieces[k].push(piece);
+        }
+    }
+    src.par_chunks(SPLIT_CHUNK).zip(pieces.into_par_iter()).for_each(|(ch, mut outs)| {
+        let mut at = [0usize; 8];
+        for q in ch {
+            let o = octant_of(q.p, c);
+            outs[o][at[o]] = *q;
+            at[o] += 1;
+        }
+    });
+    sums
 }
 
 /// Turns the visible, front-facing pixels of the depth buffer into pixel samples.
@@ -308,8 +506,8 @@ fn gather(
     surface: &Surface,
     depth: &DepthBuffer,
     coverage: &Coverage,
-    root: &Aabb,
-) -> Vec<Px> {
+    out: &mut Vec<Px>,
+) {
     let cam = projected.camera();
     let rect = depth.rect();
     let crect = coverage.rect();
@@ -318,75 +516,55 @@ fn gather(
     let view_dir = (cam.target - cam.eye).normalize_or_zero();
     let f2 = cam.focal_px() * cam.focal_px();
     let w = rect.width() as usize;
-    let rows = |(ci, (zs, ts)): (usize, (&[f32], &[u32]))| -> Vec<Px> {
-        let mut out = Vec::with_capacity(zs.len());
-        for (i, (&z, &t)) in zs.iter().zip(ts).enumerate() {
-            if t == super::raster::NO_TRIANGLE || !projected.front_facing(t) {
-                continue;
+    let visible = |t: u32| t != super::raster::NO_TRIANGLE && projected.front_facing(t);
+    let same_rect = rect == crect;
+    let fill = |ci: usize, zs: &[f32], ts: &[u32], out: &mut [Px]| {
+        let mut k = 0;
+        for (r, (zrow, trow)) in zs.chunks(w).zip(ts.chunks(w)).enumerate() {
+            let y = rect.y0 + (ci * GATHER_ROWS + r) as u32;
+            let row_start = (ci * GATHER_ROWS + r) * w;
+            let qy = y as f32 + 0.5;
+            for (i, (&z, &t)) in zrow.iter().zip(trow).enumerate() {
+                if !visible(t) {
+                    continue;
+                }
+                let x = rect.x0 + i as u32;
+                let c = if same_rect {
+                    coverage.values()[row_start + i]
+                } else if crect.contains(x, y) {
+                    coverage.values()[crect.index(x, y)]
+                } else {
+                    0.0
+                };
+                // The paper's z-buffer method: the inverse projection of the pixel's depth.
+                let p = super::camera::Camera::unproject_with(&m, Vec3::new(x as f32 + 0.5, qy, z));
+                let to_eye = eye - p;
+                let zv = view_dir.dot(-to_eye);
+                let facing = surface.normal(t).dot(to_eye).abs().max(GRAZING_COS * to_eye.length());
+                out[k] = Px { p, tri: t, coverage: c, area: zv * zv * zv / (f2 * facing) };
+                k += 1;
             }
-            let x = rect.x0 + (i % w) as u32;
-            let y = rect.y0 + (ci * GATHER_ROWS + i / w) as u32;
-            let c = if crect.contains(x, y) {
-                coverage.values()[crect.index(x, y)]
-            } else {
-                0.0
-            };
-            let p = super::camera::Camera::unproject_with(&m, Vec3::new(x as f32 + 0.5, y as f32 + 0.5, z));
-            if !root.contains(p) {
-                continue;
-            }
-            let n = surface.normal(t);
-            let to_eye = eye - p;
-            let zv = view_dir.dot(-to_eye);
-            let facing = n.dot(to_eye).abs().max(GRAZING_COS * to_eye.length());
-            out.push(Px {
-                p,
-                n,
-                coverage: c,
-                area: zv * zv * zv / (f2 * facing),
-            });
         }
-        out
     };
-    let chunks = depth
-        .depths()
-        .chunks(w * GATHER_ROWS)
-        .zip(depth.triangles().chunks(w * GATHER_ROWS))
-        .enumerate();
+    let chunk = w * GATHER_ROWS;
+    let counts: Vec<usize> =
+        depth.triangles().chunks(chunk).map(|ts| ts.iter().filter(|&&t| visible(t)).count()).collect();
+    let total: usize = counts.iter().sum();
+    out.clear();
+    out.resize(total, Px::default());
+    let mut pieces: Vec<&mut [Px]> = Vec::with_capacity(counts.len());
+    let mut rest = out.as_mut_slice();
+    for &n in &counts {
+        let (piece, tail) = rest.split_at_mut(n);
+        pieces.push(piece);
+        rest = tail;
+    }
+    let jobs = depth.depths().chunks(chunk).zip(depth.triangles().chunks(chunk)).zip(pieces).enumerate();
     if rect.area() >= 64 * 1024 {
-        let parts: Vec<Vec<Px>> = chunks.collect::<Vec<_>>().into_par_iter().map(rows).collect();
-        parts.concat()
+        jobs.collect::<Vec<_>>().into_par_iter().for_each(|(ci, ((zs, ts), piece))| fill(ci, zs, ts, piece));
     } else {
-        chunks.flat_map(rows).collect()
+        jobs.for_each(|(ci, ((zs, ts), piece))| fill(ci, zs, ts, piece));
     }
-}
-
-/// Splits `pix` in place into the eight octants around `c` (bit 0: x >= c.x, bit 1: y, bit
-/// 2: z, as the tree's lookups do); returns the start of each octant's run and the end.
-fn partition(pix: &mut [Px], c: Vec3) -> [usize; 9] {
-    fn split(pix: &mut [Px], pred: impl Fn(&Px) -> bool) -> usize {
-        // Stable order is not needed; a two-pointer partition touches each element once.
-        let (mut i, mut j) = (0usize, pix.len());
-        while i < j {
-            if pred(&pix[i]) {
-                j -= 1;
-                pix.swap(i, j);
-            } else {
-                i += 1;
-            }
-        }
-        i
-    }
-    let n = pix.len();
-    let z = split(pix, |q| q.p.z >= c.z);
-    let (lo, hi) = pix.split_at_mut(z);
-    let y0 = split(lo, |q| q.p.y >= c.y);
-    let y1 = z + split(hi, |q| q.p.y >= c.y);
-    let x0 = split(&mut pix[..y0], |q| q.p.x >= c.x);
-    let x1 = y0 + split(&mut pix[y0..z], |q| q.p.x >= c.x);
-    let x2 = z + split(&mut pix[z..y1], |q| q.p.x >= c.x);
-    let x3 = y1 + split(&mut pix[y1..n], |q| q.p.x >= c.x);
-    [0, x0, y0, x1, z, x2, y1, x3, n]
 }
 
 struct Walk<'a> {
@@ -398,38 +576,12 @@ struct Walk<'a> {
     eye: Vec3,
     view_dir: Vec3,
     cos_threshold: f32,
+    near: f32,
     /// Erasing: a cell smaller than a pixel takes the strongest eraser coverage among its
     /// pixels rather than their mean, so that erasing a stroke with the same brush leaves no
     /// tinted fringe (and the tree shrinks back).
     erase: bool,
     report: &'a mut StrokeReport,
-}
-
-/// Coverage range, area and nearest depth of a set of samples.
-struct Summary {
-    cmin: f32,
-    cmax: f32,
-    csum: f32,
-    area: f32,
-    min_depth: f32,
-}
-
-fn summarize(eye: Vec3, view_dir: Vec3, pix: &[Px]) -> Summary {
-    let mut s = Summary {
-        cmin: f32::INFINITY,
-        cmax: 0.0,
-        csum: 0.0,
-        area: 0.0,
-        min_depth: f32::INFINITY,
-    };
-    for q in pix {
-        s.cmin = s.cmin.min(q.coverage);
-        s.cmax = s.cmax.max(q.coverage);
-        s.csum += q.coverage;
-        s.area += q.area;
-        s.min_depth = s.min_depth.min(view_dir.dot(q.p - eye));
-    }
-    s
 }
 
 #[inline]
@@ -438,49 +590,56 @@ fn lerp(v: Value, t: Value, c: f32) -> Value {
         return t;
     }
     let k = 1.0 - c;
-    [
-        v[0] * k + t[0] * c,
-        v[1] * k + t[1] * c,
-        v[2] * k + t[2] * c,
-        v[3] * k + t[3] * c,
-    ]
+    [v[0] * k + t[0] * c, v[1] * k + t[1] * c, v[2] * k + t[2] * c, v[3] * k + t[3] * c]
 }
 
 impl Walk<'_> {
-    fn visit(&mut self, node: NodeId, cell: Aabb, pix: &mut [Px], whole: Option<(f32, Vec3)>) -> Result<()> {
-        if let Some((c, n_parent)) = whole {
-            return self.paint_whole(node, cell, pix, c, n_parent);
+    fn summarize(&self, pix: &[Px]) -> Summary {
+        let mut s = Summary::EMPTY;
+        if pix.len() < 2 * SPLIT_CHUNK {
+            for q in pix {
+                s.add(q);
+            }
+            return s;
         }
-        if pix.is_empty() {
-            return Ok(());
+        let parts: Vec<Summary> = pix
+            .par_chunks(SPLIT_CHUNK)
+            .map(|ch| {
+                let mut s = Summary::EMPTY;
+                for q in ch {
+                    s.add(q);
+                }
+                s
+            })
+            .collect();
+        for p in &parts {
+            s.merge(p);
         }
-        let s = summarize(self.eye, self.view_dir, pix);
-        if s.cmax <= 0.0 {
+        s
+    }
+
+    /// Visits `node` with its pixel samples in `src` (`dst` is scratch of the same length;
+    /// both are scrambled on return).
+    fn visit(&mut self, node: NodeId, cell: Aabb, src: &mut [Px], dst: &mut [Px], s: &Summary) -> Result<()> {
+        if s.count == 0 || s.cmax <= 0.0 {
             return Ok(());
         }
         let uniform = s.cmax - s.cmin <= COVERAGE_EPSILON;
-        if uniform && pix.len() >= MIN_WHOLE_PIXELS {
-            let tol = AREA_TOLERANCE_BASE + AREA_TOLERANCE_EDGE / (pix.len() as f32).sqrt();
+        if uniform && s.count >= MIN_WHOLE_PIXELS {
+            let tol = AREA_TOLERANCE_BASE + AREA_TOLERANCE_EDGE / (s.count as f32).sqrt();
             if s.area >= self.tex.node_area(node) * (1.0 - tol) {
-                let n = mean_normal(pix);
-                return self.paint_whole(node, cell, pix, s.csum / pix.len() as f32, n);
+                return self.paint_whole(node, cell, src, dst, s.csum / s.count as f32, None);
             }
         }
-        let cell_px = cell.extent().x * self.focal / s.min_depth.max(f32::MIN_POSITIVE);
+        let cell_px = self.cell_px(&cell);
         let refine = cell_px > LEAF_PIXELS;
         if !refine && self.tex.is_leaf(node) {
-            self.composite_pixels(node, &cell, &[&*pix]);
+            self.composite_pixels(node, &cell, &[&*src]);
             return Ok(());
         }
-        let runs = partition(pix, cell.center());
-        let painted_mask = (0..8).fold(0u8, |m, o| {
-            let run = &pix[runs[o]..runs[o + 1]];
-            if run.iter().any(|q| q.coverage > 0.0) {
-                m | 1 << o
-            } else {
-                m
-            }
-        });
+        let sums = split(src, dst, cell.center());
+        let runs = runs_of(&sums);
+        let painted_mask = (0..8).fold(0u8, |m, o| if sums[o].cmax > 0.0 { m | 1 << o } else { m });
         let mut grown = false;
         if refine {
             let missing = painted_mask & !self.tex.child_mask(node);
@@ -501,44 +660,56 @@ impl Walk<'_> {
                 }
             }
         }
-        let mut orphans: Vec<&[Px]> = Vec::new();
-        let (mut rest, mut offset) = (&mut *pix, 0usize);
-        for o in 0..8 {
-            let (run, tail) = rest.split_at_mut(runs[o + 1] - offset);
-            rest = tail;
-            offset = runs[o + 1];
-            if run.is_empty() || painted_mask & (1 << o) == 0 {
-                continue;
-            }
-            match self.tex.probe_child(node, o) {
-                Some(child) => self.visit(child, cell.octant(o), run, None)?,
-                None => orphans.push(run),
-            }
-        }
-        // Paint that falls where no child exists goes to the node's own sample (which stands
-        // for its missing children) when growth was not possible; after a successful split
-        // such pixels lie in no potential child (rounding at a cell face) and are dropped.
+        // The node's own sample (standing for its missing children) is painted before the
+        // children are visited: `dst` is intact only until then.
         let has_own = self.tex.is_leaf(node) || self.tex.potential_mask(node) & !self.tex.child_mask(node) != 0;
         if has_own && cell_px <= 2.0 * LEAF_PIXELS {
             // The missing children are sub-pixel: pixel centres may miss them (a steep strip
             // of surface between two pixel centres), but the pixels around them hold their
             // paint, as the paper's "paint in the area the node covers" has it.
-            self.composite_pixels(node, &cell, &[&*pix]);
-        } else if !orphans.is_empty() && !grown && has_own {
-            self.composite_pixels(node, &cell, &orphans);
+            self.composite_pixels(node, &cell, &[&*dst]);
+        } else if has_own && !grown {
+            // Growth was blocked: paint that falls where no child exists goes to the node's
+            // own sample. (After a successful split such pixels lie in no potential child,
+            // a rounding at a cell face, and are dropped.)
+            let orphans: Vec<&[Px]> = (0..8)
+                .filter(|&o| painted_mask & (1 << o) != 0 && self.tex.probe_child(node, o).is_none())
+                .map(|o| &dst[runs[o]..runs[o + 1]])
+                .collect();
+            if !orphans.is_empty() {
+                self.composite_pixels(node, &cell, &orphans);
+            }
+        }
+        for o in 0..8 {
+            if painted_mask & (1 << o) == 0 {
+                continue;
+            }
+            if let Some(child) = self.tex.probe_child(node, o) {
+                let r = runs[o]..runs[o + 1];
+                self.visit(child, cell.octant(o), &mut dst[r.clone()], &mut src[r], &sums[o])?;
+            }
         }
         Ok(())
     }
 
-    /// Paints a node and all its existing descendants with coverage `c`.
-    fn paint_whole(&mut self, node: NodeId, cell: Aabb, pix: &mut [Px], c: f32, n_parent: Vec3) -> Result<()> {
-        let n = if pix.is_empty() { n_parent } else { mean_normal(pix) };
-        let has_own = self.tex.is_leaf(node) || self.tex.child_mask(node) != self.tex.potential_mask(node);
+    /// Paints a node and all its existing descendants with coverage `c`. `n_parent` is the
+    /// normal used for cells that no pixel sees (`None` at the top).
+    fn paint_whole(
+        &mut self,
+        node: NodeId,
+        cell: Aabb,
+        src: &mut [Px],
+        dst: &mut [Px],
+        c: f32,
+        n_parent: Option<Vec3>,
+    ) -> Result<()> {
+        let has_own = self.tex.is_leaf(node) || self.tex.potential_mask(node) & !self.tex.child_mask(node) != 0;
+        let n = if src.is_empty() { n_parent } else { Some(self.mean_normal(src)) };
         if has_own && c > 0.0 {
             let (t, ch) = (self.target, self.channel);
             if self.tex.is_mixed(node) {
                 // A thin part: paint only the samples facing the painted side.
-                self.composite_groups(node, &[&*pix], Some((n, c)));
+                self.composite_groups(node, &[&*src], n.map(|n| (n, c)));
             } else {
                 self.tex.composite(node, None, ch, |v| lerp(v, t, c));
                 self.report.changed_nodes.push(node);
@@ -548,13 +719,30 @@ impl Walk<'_> {
         if self.tex.is_leaf(node) {
             return Ok(());
         }
-        let runs = partition(pix, cell.center());
+        let sums = split(src, dst, cell.center());
+        let runs = runs_of(&sums);
         let kids: Vec<(usize, NodeId)> = self.tex.children(node).collect();
         for (o, child) in kids {
-            let run = &mut pix[runs[o]..runs[o + 1]];
-            self.paint_whole(child, cell.octant(o), run, c, n)?;
+            let r = runs[o]..runs[o + 1];
+            self.paint_whole(child, cell.octant(o), &mut dst[r.clone()], &mut src[r], c, n)?;
         }
         Ok(())
+    }
+
+    /// The cell's edge in pixels at the depth of its nearest corner (a bound on its size on
+    /// screen near the pixels that see it).
+    fn cell_px(&self, cell: &Aabb) -> f32 {
+        let e = cell.extent();
+        let mut near = f32::INFINITY;
+        for o in 0..8 {
+            let corner = cell.min + Vec3::new((o & 1) as f32 * e.x, ((o >> 1) & 1) as f32 * e.y, (o >> 2) as f32 * e.z);
+            near = near.min(self.view_dir.dot(corner - self.eye));
+        }
+        e.x * self.focal / near.max(self.near)
+    }
+
+    fn mean_normal(&self, pix: &[Px]) -> Vec3 {
+        pix.iter().fold(Vec3::ZERO, |a, q| a + self.surface.normal(q.tri)).try_normalize().unwrap_or(Vec3::Z)
     }
 
     /// Composites the mean coverage of `runs` into the node's samples facing their normals.
@@ -564,42 +752,35 @@ impl Walk<'_> {
     }
 
     /// Groups samples by normal (one group unless the node holds a thin part) and composites
-    /// each group's mean coverage (maximum when erasing) with its mean normal. `fallback` (normal, coverage) is used
-    /// when `runs` hold no sample (whole painting of a cell no pixel sees).
+    /// each group's mean coverage (maximum when erasing) with its mean normal. `fallback`
+    /// (normal, coverage) is used when `runs` hold no sample (whole painting of a cell no
+    /// pixel sees).
     fn composite_groups(&mut self, node: NodeId, runs: &[&[Px]], fallback: Option<(Vec3, f32)>) {
         const MAX_GROUPS: usize = 6;
         let mixed = self.tex.is_mixed(node);
-        let mut groups: Vec<(Vec3, Vec3, f32, usize)> = Vec::new(); // (seed, sum n, sum c, count)
+        // (seed normal, sum of normals, coverage sum or max, count)
+        let mut groups: Vec<(Vec3, Vec3, f32, usize)> = Vec::new();
+        let erase = self.erase;
+        let add = |g: &mut (Vec3, Vec3, f32, usize), n: Vec3, c: f32| {
+            g.1 += n;
+            g.2 = if erase { g.2.max(c) } else { g.2 + c };
+            g.3 += 1;
+        };
         for q in runs.iter().flat_map(|r| r.iter()) {
-            let g = if mixed {
-                groups.iter().position(|g| g.0.dot(q.n) >= self.cos_threshold)
-            } else if groups.is_empty() {
-                None
+            let n = self.surface.normal(q.tri);
+            let g = if !mixed {
+                (!groups.is_empty()).then_some(0)
             } else {
-                Some(0)
+                groups.iter().position(|g| g.0.dot(n) >= self.cos_threshold)
             };
             match g {
-                Some(i) => {
-                    groups[i].1 += q.n;
-                    groups[i].2 = if self.erase {
-                        groups[i].2.max(q.coverage)
-                    } else {
-                        groups[i].2 + q.coverage
-                    };
-                    groups[i].3 += 1;
-                }
-                None if groups.len() < MAX_GROUPS => groups.push((q.n, q.n, q.coverage, 1)),
+                Some(i) => add(&mut groups[i], n, q.coverage),
+                None if groups.len() < MAX_GROUPS => groups.push((n, n, q.coverage, 1)),
                 None => {
                     let i = (0..groups.len())
-                        .max_by(|&a, &b| groups[a].0.dot(q.n).total_cmp(&groups[b].0.dot(q.n)))
+                        .max_by(|&a, &b| groups[a].0.dot(n).total_cmp(&groups[b].0.dot(n)))
                         .unwrap_or(0);
-                    groups[i].1 += q.n;
-                    groups[i].2 = if self.erase {
-                        groups[i].2.max(q.coverage)
-                    } else {
-                        groups[i].2 + q.coverage
-                    };
-                    groups[i].3 += 1;
+                    add(&mut groups[i], n, q.coverage);
                 }
             }
         }
@@ -610,11 +791,7 @@ impl Walk<'_> {
         }
         let (t, ch) = (self.target, self.channel);
         for (seed, sum_n, sum_c, count) in groups {
-            let c = if count == 0 || self.erase {
-                sum_c
-            } else {
-                sum_c / count as f32
-            };
+            let c = if count == 0 || self.erase { sum_c } else { sum_c / count as f32 };
             if c <= 0.0 {
                 continue;
             }
@@ -625,45 +802,34 @@ impl Walk<'_> {
     }
 }
 
-fn mean_normal(pix: &[Px]) -> Vec3 {
-    pix.iter()
-        .fold(Vec3::ZERO, |a, q| a + q.n)
-        .try_normalize()
-        .unwrap_or(Vec3::Z)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn px(x: f32, y: f32, z: f32) -> Px {
-        Px {
-            p: Vec3::new(x, y, z),
-            n: Vec3::Z,
-            coverage: 1.0,
-            area: 1.0,
-        }
+        Px { p: Vec3::new(x, y, z), tri: 0, coverage: 1.0, area: 1.0 }
     }
 
     #[test]
-    fn partition_sorts_points_into_octants() {
-        let mut v: Vec<Px> = (0..200)
-            .map(|i| {
-                px(
-                    (i * 37 % 17) as f32 - 8.0,
-                    (i * 11 % 13) as f32 - 6.0,
-                    (i * 7 % 19) as f32 - 9.0,
-                )
-            })
-            .collect();
-        let c = Vec3::new(0.5, -0.5, 0.25);
-        let runs = partition(&mut v, c);
-        assert_eq!(runs[8], 200);
-        for o in 0..8 {
-            for q in &v[runs[o]..runs[o + 1]] {
-                let got = (q.p.x >= c.x) as usize | ((q.p.y >= c.y) as usize) << 1 | ((q.p.z >= c.z) as usize) << 2;
-                assert_eq!(got, o);
+    fn split_groups_points_by_octant_in_both_paths() {
+        for n in [200usize, 3 * SPLIT_CHUNK + 17] {
+            let v: Vec<Px> = (0..n)
+                .map(|i| px((i * 37 % 17) as f32 - 8.0, (i * 11 % 13) as f32 - 6.0, (i * 7 % 19) as f32 - 9.0))
+                .collect();
+            let mut dst = vec![Px::default(); n];
+            let c = Vec3::new(0.5, -0.5, 0.25);
+            let sums = split(&v, &mut dst, c);
+            let runs = runs_of(&sums);
+            assert_eq!(runs[8], n);
+            for o in 0..8 {
+                assert_eq!(sums[o].count, runs[o + 1] - runs[o]);
+                for q in &dst[runs[o]..runs[o + 1]] {
+                    assert_eq!(octant_of(q.p, c), o);
+                }
             }
+            let total: f32 = dst.iter().map(|q| q.p.x + 2.0 * q.p.y + 3.0 * q.p.z).sum();
+            let want: f32 = v.iter().map(|q| q.p.x + 2.0 * q.p.y + 3.0 * q.p.z).sum();
+            assert!((total - want).abs() < 1e-3 * want.abs().max(1.0));
         }
     }
 
@@ -673,22 +839,9 @@ mod tests {
         assert_eq!(s.max_depth, Some(9));
         assert_eq!(s.frozen, None);
         assert!(serde_json::from_str::<Settings>(r#"{"depth": 9}"#).is_err());
-        assert!(Settings {
-            max_depth: Some(30),
-            ..Settings::default()
-        }
-        .validate()
-        .is_err());
-        assert!(Settings {
-            prune_epsilon: Some(-1.0),
-            ..Settings::default()
-        }
-        .validate()
-        .is_err());
-        let d = Settings {
-            prune_epsilon_per_depth: Some(0.01),
-            ..Settings::default()
-        };
+        assert!(Settings { max_depth: Some(30), ..Settings::default() }.validate().is_err());
+        assert!(Settings { prune_epsilon: Some(-1.0), ..Settings::default() }.validate().is_err());
+        let d = Settings { prune_epsilon_per_depth: Some(0.01), ..Settings::default() };
         assert!((d.prune_epsilon_at(10) - (DEFAULT_PRUNE_EPSILON + 0.1)).abs() < 1e-6);
     }
 

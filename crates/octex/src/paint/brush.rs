@@ -57,15 +57,9 @@ impl BrushColor {
                     [r, g, b, 1.0]
                 }
             }
-            (_, true) => {
-                return Err(Error::InvalidParameter(
-                    "color: a scalar channel takes one number".into(),
-                ))
-            }
+            (_, true) => return Err(Error::InvalidParameter("color: a scalar channel takes one number".into())),
             (_, false) => {
-                return Err(Error::InvalidParameter(
-                    "color: a colour channel takes [r, g, b] or [r, g, b, a]".into(),
-                ))
+                return Err(Error::InvalidParameter("color: a colour channel takes [r, g, b] or [r, g, b, a]".into()))
             }
         };
         if v.iter().all(|c| c.is_finite()) {
@@ -229,10 +223,7 @@ mod tests {
         let rgb = BrushColor::Rgb([1.0, 0.5, 0.0]);
         assert_eq!(rgb.value_for(ChannelType::Rgb8).unwrap(), [1.0, 0.5, 0.0, 1.0]);
         assert!(rgb.value_for(ChannelType::F32).is_err());
-        assert_eq!(
-            BrushColor::Scalar(0.25).value_for(ChannelType::F32).unwrap(),
-            [0.25, 0.0, 0.0, 0.0]
-        );
+        assert_eq!(BrushColor::Scalar(0.25).value_for(ChannelType::F32).unwrap(), [0.25, 0.0, 0.0, 0.0]);
         assert!(BrushColor::Scalar(0.25).value_for(ChannelType::Rgb8).is_err());
         let rgba = BrushColor::Rgba([1.0, 0.0, 0.0, 0.5]);
         assert_eq!(rgba.value_for(ChannelType::Rgba8).unwrap()[3], 0.5);
@@ -253,15 +244,9 @@ mod tests {
 
     #[test]
     fn validate_names_the_field() {
-        let b = Brush {
-            radius: -1.0,
-            ..Brush::default()
-        };
+        let b = Brush { radius: -1.0, ..Brush::default() };
         assert!(b.validate().unwrap_err().to_string().contains("radius"));
-        let b = Brush {
-            opacity: 2.0,
-            ..Brush::default()
-        };
+        let b = Brush { opacity: 2.0, ..Brush::default() };
         assert!(b.validate().unwrap_err().to_string().contains("opacity"));
         Brush::default().validate().unwrap();
     }

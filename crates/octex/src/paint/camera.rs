@@ -69,15 +69,7 @@ fn default_near() -> f32 {
 impl Camera {
     /// A camera with the default field of view (40 degrees) and near plane (0.01).
     pub fn new(eye: Vec3, target: Vec3, up: Vec3, width: u32, height: u32) -> Camera {
-        Camera {
-            eye,
-            target,
-            up,
-            fov_y: default_fov_y(),
-            width,
-            height,
-            near: default_near(),
-        }
+        Camera { eye, target, up, fov_y: default_fov_y(), width, height, near: default_near() }
     }
 
     /// A camera at `eye` looking at `target`, framing a sphere of `radius` around the target
@@ -87,15 +79,7 @@ impl Camera {
         let dist = radius / (0.5 * fov_y.to_radians()).sin();
         let dir = direction.try_normalize().unwrap_or(Vec3::Z);
         let up = if dir.y.abs() > 0.99 { Vec3::Z } else { Vec3::Y };
-        Camera {
-            eye: target + dir * dist,
-            target,
-            up,
-            fov_y,
-            width,
-            height,
-            near: dist * 1e-3,
-        }
+        Camera { eye: target + dir * dist, target, up, fov_y, width, height, near: dist * 1e-3 }
     }
 
     /// Checks that the camera is usable: finite values, eye away from target, up not parallel
@@ -125,14 +109,10 @@ impl Camera {
             return bad("fov_y: must be between 0 and 180 degrees");
         }
         if self.width == 0 || self.width > MAX_IMAGE_SIDE {
-            return Err(Error::InvalidParameter(format!(
-                "camera.width: must be 1..={MAX_IMAGE_SIDE}"
-            )));
+            return Err(Error::InvalidParameter(format!("camera.width: must be 1..={MAX_IMAGE_SIDE}")));
         }
         if self.height == 0 || self.height > MAX_IMAGE_SIDE {
-            return Err(Error::InvalidParameter(format!(
-                "camera.height: must be 1..={MAX_IMAGE_SIDE}"
-            )));
+            return Err(Error::InvalidParameter(format!("camera.height: must be 1..={MAX_IMAGE_SIDE}")));
         }
         if !(self.near > 0.0 && self.near.is_finite()) {
             return bad("near: must be positive");

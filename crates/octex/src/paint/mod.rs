@@ -15,7 +15,7 @@ pub mod session;
 pub mod stroke;
 pub mod undo;
 
-pub use apply::{apply_stroke, Settings, StrokeReport};
+pub use apply::{apply_stroke, apply_stroke_with, Scratch, Settings, StrokeReport, StrokeTimings};
 pub use brush::{Brush, BrushColor, BrushMode};
 pub use camera::Camera;
 pub use raster::{DepthBuffer, ProjectedSurface, ScreenRect};

@@ -47,12 +47,7 @@ pub struct ScreenRect {
 impl ScreenRect {
     /// The whole image of `camera`.
     pub fn full(camera: &Camera) -> ScreenRect {
-        ScreenRect {
-            x0: 0,
-            y0: 0,
-            x1: camera.width,
-            y1: camera.height,
-        }
+        ScreenRect { x0: 0, y0: 0, x1: camera.width, y1: camera.height }
     }
 
     /// The pixels whose centres may lie within `[min, max]` (screen coordinates), clipped to
@@ -63,12 +58,7 @@ impl ScreenRect {
         if !(min.is_finite() && max.is_finite()) || min.x > max.x || min.y > max.y {
             return ScreenRect::default();
         }
-        ScreenRect {
-            x0: lo(min.x, width),
-            y0: lo(min.y, height),
-            x1: hi(max.x, width),
-            y1: hi(max.y, height),
-        }
+        ScreenRect { x0: lo(min.x, width), y0: lo(min.y, height), x1: hi(max.x, width), y1: hi(max.y, height) }
     }
 
     /// Columns.
@@ -175,13 +165,7 @@ impl ProjectedSurface {
             pieces.extend(p.into_iter().flatten());
             front.push(f);
         }
-        ProjectedSurface {
-            camera: *camera,
-            screen_from_model,
-            model_from_screen,
-            pieces,
-            front,
-        }
+        ProjectedSurface { camera: *camera, screen_from_model, model_from_screen, pieces, front }
     }
 
     /// The camera this projection was made with.
@@ -219,12 +203,7 @@ fn make_piece(triangle: u32, screen: [Vec3; 3]) -> Option<Piece> {
     }
     let min = screen[0].truncate().min(screen[1].truncate()).min(screen[2].truncate());
     let max = screen[0].truncate().max(screen[1].truncate()).max(screen[2].truncate());
-    Some(Piece {
-        triangle,
-        screen,
-        min,
-        max,
-    })
+    Some(Piece { triangle, screen, min, max })
 }
 
 /// Depth and triangle per pixel of a [`ScreenRect`].
@@ -246,6 +225,17 @@ impl DepthBuffer {
     /// # Complexity
     /// O(pieces) for the cull plus O(covered pixels); parallel over bands of rows.
     pub fn rasterize(projected: &ProjectedSurface, rect: ScreenRect) -> DepthBuffer {
+        DepthBuffer::rasterize_reusing(projected, rect, (Vec::new(), Vec::new()))
+    }
+
+    /// [`DepthBuffer::rasterize`] into the memory of `buffers` (from
+    /// [`DepthBuffer::into_parts`]), so that a session does not pay for fresh pages per stroke.
+    pub fn rasterize_reusing(
+        projected: &ProjectedSurface,
+        rect: ScreenRect,
+        buffers: (Vec<f32>, Vec<u32>),
+    ) -> DepthBuffer {
+        let (mut depth, mut triangle) = buffers;
         let cam = &projected.camera;
         let rect = ScreenRect {
             x0: rect.x0.min(cam.width),
@@ -254,18 +244,15 @@ impl DepthBuffer {
             y1: rect.y1.min(cam.height),
         };
         let area = rect.area();
-        let mut buf = DepthBuffer {
-            rect,
-            depth: vec![0.0; area],
-            triangle: vec![NO_TRIANGLE; area],
-        };
+        depth.clear();
+        depth.resize(area, 0.0);
+        triangle.clear();
+        triangle.resize(area, NO_TRIANGLE);
+        let mut buf = DepthBuffer { rect, depth, triangle };
         if area == 0 {
             return buf;
         }
-        let (rmin, rmax) = (
-            Vec2::new(rect.x0 as f32, rect.y0 as f32),
-            Vec2::new(rect.x1 as f32, rect.y1 as f32),
-        );
+        let (rmin, rmax) = (Vec2::new(rect.x0 as f32, rect.y0 as f32), Vec2::new(rect.x1 as f32, rect.y1 as f32));
         let overlaps = |p: &&Piece| p.max.cmpge(rmin).all() && p.min.cmple(rmax).all();
         let candidates: Vec<&Piece> = if projected.pieces.len() >= PARALLEL_MIN {
             projected.pieces.par_iter().filter(overlaps).collect()
@@ -277,27 +264,26 @@ impl DepthBuffer {
         let draw_band = |(bi, (depth, tri)): (usize, (&mut [f32], &mut [u32]))| {
             let y0 = rect.y0 + bi as u32 * BAND_ROWS;
             let y1 = (y0 + BAND_ROWS).min(rect.y1);
-            let band = ScreenRect {
-                x0: rect.x0,
-                y0,
-                x1: rect.x1,
-                y1,
-            };
+            let band = ScreenRect { x0: rect.x0, y0, x1: rect.x1, y1 };
             for p in &candidates {
                 draw_piece(p, &band, depth, tri);
             }
         };
-        let bands = buf
-            .depth
-            .chunks_mut(band_len)
-            .zip(buf.triangle.chunks_mut(band_len))
-            .enumerate();
         if area >= PARALLEL_MIN && candidates.len() > 1 {
-            bands.par_bridge().for_each(draw_band);
+            buf.depth
+                .par_chunks_mut(band_len)
+                .zip(buf.triangle.par_chunks_mut(band_len))
+                .enumerate()
+                .for_each(draw_band);
         } else {
-            bands.for_each(draw_band);
+            buf.depth.chunks_mut(band_len).zip(buf.triangle.chunks_mut(band_len)).enumerate().for_each(draw_band);
         }
         buf
+    }
+
+    /// Gives the buffers back for reuse.
+    pub fn into_parts(self) -> (Vec<f32>, Vec<u32>) {
+        (self.depth, self.triangle)
     }
 
     /// The rectangle this buffer covers.
@@ -329,10 +315,7 @@ impl DepthBuffer {
     /// its depth, or `None` where no surface was drawn.
     pub fn unproject(&self, projected: &ProjectedSurface, x: u32, y: u32) -> Option<Vec3> {
         let (z, _) = self.at(x, y)?;
-        Some(Camera::unproject_with(
-            &projected.model_from_screen,
-            Vec3::new(x as f32 + 0.5, y as f32 + 0.5, z),
-        ))
+        Some(Camera::unproject_with(&projected.model_from_screen, Vec3::new(x as f32 + 0.5, y as f32 + 0.5, z)))
     }
 
     /// True when model-space point `p` is the surface the camera sees: it projects into this
@@ -387,7 +370,25 @@ fn draw_piece(p: &Piece, band: &ScreenRect, depth: &mut [f32], tri: &mut [u32]) 
         // bits whatever rectangle it is drawn in: a dab and a full view agree exactly.
         let row_terms = [e[0].0 * (qy - e[0].3), e[1].0 * (qy - e[1].3), e[2].0 * (qy - e[2].3)];
         let row = (y - band.y0) as usize * w;
-        for x in x0..x1 {
+        // The row's span, from the three edge lines, widened by a pixel each way: the exact
+        // test below decides, so the span only saves the tests outside the triangle.
+        let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
+        for k in 0..3 {
+            let dy = e[k].1;
+            if dy > 0.0 {
+                hi = hi.min(e[k].2 + row_terms[k] / dy);
+            } else if dy < 0.0 {
+                lo = lo.max(e[k].2 + row_terms[k] / dy);
+            } else if row_terms[k] < 0.0 {
+                hi = f32::NEG_INFINITY;
+            }
+        }
+        if lo > hi || lo.is_nan() || hi.is_nan() {
+            continue;
+        }
+        let sx0 = ((lo - 0.5).ceil() - 1.0).clamp(x0 as f32, x1 as f32) as u32;
+        let sx1 = ((hi - 0.5).floor() + 2.0).clamp(x0 as f32, x1 as f32) as u32;
+        for x in sx0..sx1 {
             let qx = x as f32 + 0.5;
             let w0 = row_terms[0] - e[0].1 * (qx - e[0].2);
             let w1 = row_terms[1] - e[1].1 * (qx - e[1].2);
@@ -412,16 +413,12 @@ mod tests {
 
     /// A UV sphere of radius `r`, counter-clockwise from outside.
     pub(crate) fn sphere(r: f32, rings: u32, segs: u32) -> Mesh {
-        let mut m = Mesh {
-            name: "sphere".into(),
-            ..Default::default()
-        };
+        let mut m = Mesh { name: "sphere".into(), ..Default::default() };
         for i in 0..=rings {
             let th = std::f32::consts::PI * i as f32 / rings as f32;
             for j in 0..segs {
                 let ph = std::f32::consts::TAU * j as f32 / segs as f32;
-                m.positions
-                    .push(Vec3::new(th.sin() * ph.cos(), th.cos(), th.sin() * ph.sin()) * r);
+                m.positions.push(Vec3::new(th.sin() * ph.cos(), th.cos(), th.sin() * ph.sin()) * r);
             }
         }
         for i in 0..rings {
@@ -495,12 +492,7 @@ mod tests {
         let (s, c) = setup();
         let proj = ProjectedSurface::new(&s, &c);
         let full = DepthBuffer::rasterize(&proj, ScreenRect::full(&c));
-        let r = ScreenRect {
-            x0: 150,
-            y0: 100,
-            x1: 190,
-            y1: 131,
-        };
+        let r = ScreenRect { x0: 150, y0: 100, x1: 190, y1: 131 };
         let part = DepthBuffer::rasterize(&proj, r);
         for y in r.y0..r.y1 {
             for x in r.x0..r.x1 {
@@ -532,15 +524,7 @@ mod tests {
     #[test]
     fn rect_covering_clips_to_the_image() {
         let r = ScreenRect::covering(Vec2::new(-5.0, 3.2), Vec2::new(10.0, 1e9), 100, 50);
-        assert_eq!(
-            r,
-            ScreenRect {
-                x0: 0,
-                y0: 2,
-                x1: 10,
-                y1: 50
-            }
-        );
+        assert_eq!(r, ScreenRect { x0: 0, y0: 2, x1: 10, y1: 50 });
         assert!(ScreenRect::covering(Vec2::splat(f32::NAN), Vec2::ONE, 10, 10).is_empty());
     }
 }

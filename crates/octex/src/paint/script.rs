@@ -177,9 +177,7 @@ impl Script {
     /// line and column), an unknown field, a missing camera or points, or a value out of range.
     pub fn from_json(text: &str) -> Result<Script> {
         if text.len() > MAX_SCRIPT_BYTES {
-            return Err(Error::InvalidParameter(format!(
-                "script: larger than {MAX_SCRIPT_BYTES} bytes"
-            )));
+            return Err(Error::InvalidParameter(format!("script: larger than {MAX_SCRIPT_BYTES} bytes")));
         }
         // serde also fills structs from arrays; a script is an object.
         if !text.trim_start().starts_with('{') {
@@ -329,17 +327,11 @@ mod tests {
     fn errors_name_the_field() {
         let bad_radius = EXAMPLE.replace("\"radius\": 12", "\"radius\": \"big\"");
         let e = err(&bad_radius);
-        assert!(
-            e.contains("views[0].strokes[0].radius: invalid type: string \"big\", expected a number"),
-            "{e}"
-        );
+        assert!(e.contains("views[0].strokes[0].radius: invalid type: string \"big\", expected a number"), "{e}");
         let e = err(&EXAMPLE.replace("\"radius\": 12", "\"radius\": -3"));
         assert!(e.contains("views[0].strokes[0].radius: must be"), "{e}");
         let e = err(&EXAMPLE.replace("\"hardness\"", "\"hardnes\""));
-        assert!(
-            e.contains("views[0].strokes[0]") && e.contains("unknown field `hardnes`"),
-            "{e}"
-        );
+        assert!(e.contains("views[0].strokes[0]") && e.contains("unknown field `hardnes`"), "{e}");
         let e = err(&EXAMPLE.replace("\"fov_y\": 40", "\"fov_y\": 400"));
         assert!(e.contains("views[0].camera.fov_y"), "{e}");
         let e = err(&EXAMPLE.replace("\"mode\": \"paint\"", "\"mode\": \"smudge\""));

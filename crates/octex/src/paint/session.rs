@@ -22,7 +22,7 @@
 
 use std::collections::VecDeque;
 
-use super::apply::{apply_stroke, Settings, StrokeReport};
+use super::apply::{apply_stroke_with, Scratch, Settings, StrokeReport};
 use super::camera::Camera;
 use super::raster::ProjectedSurface;
 use super::stroke::Stroke;
@@ -47,6 +47,7 @@ pub struct Session {
     surface: Surface,
     journal: Journal,
     projected: Option<ProjectedSurface>,
+    scratch: Scratch,
     /// A copy of `octex` taken in idle time, with the generation it equals.
     spare: Option<(u64, Octex)>,
     generation: u64,
@@ -66,6 +67,7 @@ impl Session {
             surface,
             journal: Journal::new(budget_bytes),
             projected: None,
+            scratch: Scratch::default(),
             spare: None,
             generation: 0,
             changes: VecDeque::new(),
@@ -97,17 +99,14 @@ impl Session {
         self.octex = octex;
         self.journal.clear();
         self.spare = None;
-        self.bump(Aabb {
-            min: glam::Vec3::splat(f32::NEG_INFINITY),
-            max: glam::Vec3::splat(f32::INFINITY),
-        });
+        self.bump(Aabb { min: glam::Vec3::splat(f32::NEG_INFINITY), max: glam::Vec3::splat(f32::INFINITY) });
     }
 
-    /// Applies one stroke seen through `camera`, with `settings` (see [`apply_stroke`]), and
-    /// records it for undo. A stroke that paints no pixel records nothing.
+    /// Applies one stroke seen through `camera`, with `settings`, and
+    /// records it for undo (see [`apply_stroke`](super::apply_stroke)). A stroke that paints no pixel records nothing.
     ///
     /// # Errors
-    /// As [`apply_stroke`]; the tree is unchanged after an error.
+    /// As [`apply_stroke`](super::apply_stroke); the tree is unchanged after an error.
     pub fn apply_stroke(&mut self, camera: &Camera, stroke: &Stroke, settings: &Settings) -> Result<StrokeReport> {
         camera.validate()?;
         if self.projected.as_ref().map(|p| p.camera()) != Some(camera) {
@@ -118,7 +117,7 @@ impl Session {
             _ => self.octex.clone(),
         };
         let projected = self.projected.as_ref().expect("projected surface set above");
-        match apply_stroke(&mut self.octex, &self.surface, projected, stroke, settings) {
+        match apply_stroke_with(&mut self.octex, &self.surface, projected, stroke, settings, &mut self.scratch) {
             Ok(report) => {
                 if report.pixels_painted == 0 && self.octex == before {
                     self.spare = Some((self.generation, before));
@@ -183,12 +182,7 @@ impl Session {
             Some(&(first, _)) if first <= g + 1 => {}
             _ => return None,
         }
-        Some(
-            self.changes
-                .iter()
-                .filter(|(gen, _)| *gen > g)
-                .fold(Aabb::EMPTY, |a, (_, b)| a.union(b)),
-        )
+        Some(self.changes.iter().filter(|(gen, _)| *gen > g).fold(Aabb::EMPTY, |a, (_, b)| a.union(b)))
     }
 
     fn bump(&mut self, dirty: Aabb) {

@@ -82,11 +82,7 @@ impl<'de> Deserialize<'de> for StrokePoint {
                 if n < 2 {
                     return Err(de::Error::invalid_length(n, &self));
                 }
-                Ok(StrokePoint {
-                    x: c[0],
-                    y: c[1],
-                    pressure: c[2],
-                })
+                Ok(StrokePoint { x: c[0], y: c[1], pressure: c[2] })
             }
         }
         d.deserialize_seq(V)
@@ -116,10 +112,7 @@ pub struct Dab {
 impl Stroke {
     /// A stroke of `brush` through `points` at full pressure.
     pub fn new(brush: Brush, points: &[[f32; 2]]) -> Stroke {
-        Stroke {
-            brush,
-            points: points.iter().map(|p| StrokePoint::new(p[0], p[1])).collect(),
-        }
+        Stroke { brush, points: points.iter().map(|p| StrokePoint::new(p[0], p[1])).collect() }
     }
 
     /// Checks the brush and the points; messages start with the field's name.
@@ -130,20 +123,14 @@ impl Stroke {
     pub fn validate(&self) -> Result<()> {
         self.brush.validate()?;
         if self.points.is_empty() {
-            return Err(Error::InvalidParameter(
-                "points: a stroke needs at least one point".into(),
-            ));
+            return Err(Error::InvalidParameter("points: a stroke needs at least one point".into()));
         }
         for (i, p) in self.points.iter().enumerate() {
             if !(p.x.is_finite() && p.y.is_finite()) {
-                return Err(Error::InvalidParameter(format!(
-                    "points[{i}]: coordinates must be finite"
-                )));
+                return Err(Error::InvalidParameter(format!("points[{i}]: coordinates must be finite")));
             }
             if !(0.0..=1.0).contains(&p.pressure) {
-                return Err(Error::InvalidParameter(format!(
-                    "points[{i}]: pressure must be between 0 and 1"
-                )));
+                return Err(Error::InvalidParameter(format!("points[{i}]: pressure must be between 0 and 1")));
             }
         }
         Ok(())
@@ -159,11 +146,8 @@ impl Stroke {
     pub fn dabs(&self) -> Result<Vec<Dab>> {
         self.validate()?;
         let b = &self.brush;
-        let dab = |p: Vec2, pressure: f32| Dab {
-            center: p,
-            radius: b.radius * pressure,
-            opacity: b.opacity * pressure,
-        };
+        let dab =
+            |p: Vec2, pressure: f32| Dab { center: p, radius: b.radius * pressure, opacity: b.opacity * pressure };
         let step_at = |pressure: f32| (b.spacing * b.radius * pressure).max(MIN_DAB_STEP_PX);
         let first = self.points[0];
         let mut out = vec![dab(first.pos(), first.pressure)];
@@ -185,10 +169,7 @@ impl Stroke {
                 s += need;
                 since = 0.0;
                 let t = s / len;
-                out.push(dab(
-                    a.pos().lerp(c.pos(), t),
-                    a.pressure + (c.pressure - a.pressure) * t,
-                ));
+                out.push(dab(a.pos().lerp(c.pos(), t), a.pressure + (c.pressure - a.pressure) * t));
                 if out.len() > MAX_DABS {
                     return Err(Error::Limits(format!(
                         "a stroke may lay at most {MAX_DABS} dabs; use a larger spacing"
@@ -215,6 +196,13 @@ impl Coverage {
     /// Rasterizes `dabs` of a brush of `hardness` into a `width` x `height` image; the buffer
     /// covers only the dabs' bounding rectangle (clipped to the image).
     pub fn from_dabs(dabs: &[Dab], hardness: f32, width: u32, height: u32) -> Coverage {
+        Coverage::from_dabs_reusing(dabs, hardness, width, height, Vec::new())
+    }
+
+    /// [`Coverage::from_dabs`] writing into `buffer`'s memory (see [`Coverage::into_values`]):
+    /// a painting session reuses its buffers so that a large stroke does not pay for fresh
+    /// pages every time.
+    pub fn from_dabs_reusing(dabs: &[Dab], hardness: f32, width: u32, height: u32, buffer: Vec<f32>) -> Coverage {
         let mut min = Vec2::splat(f32::INFINITY);
         let mut max = Vec2::splat(f32::NEG_INFINITY);
         for d in dabs.iter().filter(|d| d.radius > 0.0 && d.opacity > 0.0) {
@@ -222,7 +210,9 @@ impl Coverage {
             max = max.max(d.center + d.radius);
         }
         let rect = ScreenRect::covering(min, max, width, height);
-        let mut values = vec![0f32; rect.area()];
+        let mut values = buffer;
+        values.clear();
+        values.resize(rect.area(), 0.0);
         if values.is_empty() {
             return Coverage { rect, values };
         }
@@ -259,6 +249,11 @@ impl Coverage {
         Coverage { rect, values }
     }
 
+    /// Gives the buffer back for reuse.
+    pub fn into_values(self) -> Vec<f32> {
+        self.values
+    }
+
     /// The rectangle covered.
     pub fn rect(&self) -> ScreenRect {
         self.rect
@@ -289,12 +284,7 @@ mod tests {
     use super::*;
 
     fn brush(radius: f32, spacing: f32) -> Brush {
-        Brush {
-            radius,
-            spacing,
-            hardness: 1.0,
-            ..Brush::default()
-        }
+        Brush { radius, spacing, hardness: 1.0, ..Brush::default() }
     }
 
     #[test]
@@ -337,14 +327,8 @@ mod tests {
 
     #[test]
     fn overlapping_dabs_do_not_stack_beyond_the_opacity() {
-        let b = Brush {
-            opacity: 0.5,
-            ..brush(8.0, 0.05)
-        };
-        let s = Stroke {
-            brush: b,
-            points: vec![StrokePoint::new(50.0, 50.0), StrokePoint::new(60.0, 50.0)],
-        };
+        let b = Brush { opacity: 0.5, ..brush(8.0, 0.05) };
+        let s = Stroke { brush: b, points: vec![StrokePoint::new(50.0, 50.0), StrokePoint::new(60.0, 50.0)] };
         let c = Coverage::from_dabs(&s.dabs().unwrap(), 1.0, 200, 100);
         assert!(c.values().iter().all(|&v| v <= 0.5));
         assert_eq!(c.at(55, 50), 0.5);

@@ -58,12 +58,7 @@ impl Journal {
     /// An empty journal keeping at most about `budget_bytes` of snapshots (at least one undo
     /// step is always kept).
     pub fn new(budget_bytes: usize) -> Journal {
-        Journal {
-            undo: VecDeque::new(),
-            redo: Vec::new(),
-            budget_bytes,
-            bytes: 0,
-        }
+        Journal { undo: VecDeque::new(), redo: Vec::new(), budget_bytes, bytes: 0 }
     }
 
     /// Records `before`, the state just before a change that touched `dirty`; clears redo.
@@ -73,11 +68,7 @@ impl Journal {
         }
         let bytes = tree_bytes(&before);
         self.bytes += bytes;
-        self.undo.push_back(Entry {
-            tree: before,
-            bytes,
-            dirty,
-        });
+        self.undo.push_back(Entry { tree: before, bytes, dirty });
         while self.bytes > self.budget_bytes && self.undo.len() > 1 {
             if let Some(e) = self.undo.pop_front() {
                 self.bytes -= e.bytes;
