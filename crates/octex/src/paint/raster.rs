@@ -111,6 +111,89 @@ pub struct ProjectedSurface {
     model_from_screen: Mat4,
     pieces: Vec<Piece>,
     front: Vec<bool>,
+    bins: Bins,
+}
+
+/// Side of a screen bin, in pixels: a dab's rectangle looks at a few bins, not every piece.
+const BIN_PX: u32 = 32;
+
+/// Pieces spanning more bins than this go to the always-checked list (large on screen).
+const MAX_BINS_PER_PIECE: u32 = 16;
+
+/// A screen-space grid of the pieces (compressed rows: `start[b]..start[b + 1]` in `items`).
+#[derive(Debug, Clone, Default)]
+struct Bins {
+    cols: u32,
+    rows: u32,
+    start: Vec<u32>,
+    items: Vec<u32>,
+    large: Vec<u32>,
+}
+
+impl Bins {
+    fn range(p: &Piece, cols: u32, rows: u32) -> Option<(u32, u32, u32, u32)> {
+        let r = ScreenRect::covering(p.min, p.max, cols * BIN_PX, rows * BIN_PX);
+        (!r.is_empty()).then(|| (r.x0 / BIN_PX, r.y0 / BIN_PX, (r.x1 - 1) / BIN_PX, (r.y1 - 1) / BIN_PX))
+    }
+
+    fn new(pieces: &[Piece], width: u32, height: u32) -> Bins {
+        let cols = width.div_ceil(BIN_PX).max(1);
+        let rows = height.div_ceil(BIN_PX).max(1);
+        let n = (cols * rows) as usize;
+        let mut count = vec![0u32; n + 1];
+        let mut large = Vec::new();
+        for (i, p) in pieces.iter().enumerate() {
+            if let Some((bx0, by0, bx1, by1)) = Self::range(p, cols, rows) {
+                if (bx1 - bx0 + 1) * (by1 - by0 + 1) > MAX_BINS_PER_PIECE {
+                    large.push(i as u32);
+                    continue;
+                }
+                for by in by0..=by1 {
+                    for bx in bx0..=bx1 {
+                        count[(by * cols + bx) as usize + 1] += 1;
+                    }
+                }
+            }
+        }
+        for b in 0..n {
+            count[b + 1] += count[b];
+        }
+        let mut at = count.clone();
+        let mut items = vec![0u32; count[n] as usize];
+        for (i, p) in pieces.iter().enumerate() {
+            if let Some((bx0, by0, bx1, by1)) = Self::range(p, cols, rows) {
+                if (bx1 - bx0 + 1) * (by1 - by0 + 1) > MAX_BINS_PER_PIECE {
+                    continue;
+                }
+                for by in by0..=by1 {
+                    for bx in bx0..=bx1 {
+                        let b = (by * cols + bx) as usize;
+                        items[at[b] as usize] = i as u32;
+                        at[b] += 1;
+                    }
+                }
+            }
+        }
+        Bins { cols, rows, start: count, items, large }
+    }
+
+    /// Indices of the pieces that may overlap `rect`, sorted and without repeats.
+    fn query(&self, rect: &ScreenRect) -> Vec<u32> {
+        let mut out = self.large.clone();
+        if !rect.is_empty() {
+            let bx1 = ((rect.x1 - 1) / BIN_PX).min(self.cols - 1);
+            let by1 = ((rect.y1 - 1) / BIN_PX).min(self.rows - 1);
+            for by in (rect.y0 / BIN_PX).min(by1)..=by1 {
+                for bx in (rect.x0 / BIN_PX).min(bx1)..=bx1 {
+                    let b = (by * self.cols + bx) as usize;
+                    out.extend_from_slice(&self.items[self.start[b] as usize..self.start[b + 1] as usize]);
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
 }
 
 impl ProjectedSurface {
@@ -165,7 +248,8 @@ impl ProjectedSurface {
             pieces.extend(p.into_iter().flatten());
             front.push(f);
         }
-        ProjectedSurface { camera: *camera, screen_from_model, model_from_screen, pieces, front }
+        let bins = Bins::new(&pieces, camera.width, camera.height);
+        ProjectedSurface { camera: *camera, screen_from_model, model_from_screen, pieces, front, bins }
     }
 
     /// The camera this projection was made with.
@@ -254,7 +338,10 @@ impl DepthBuffer {
         }
         let (rmin, rmax) = (Vec2::new(rect.x0 as f32, rect.y0 as f32), Vec2::new(rect.x1 as f32, rect.y1 as f32));
         let overlaps = |p: &&Piece| p.max.cmpge(rmin).all() && p.min.cmple(rmax).all();
-        let candidates: Vec<&Piece> = if projected.pieces.len() >= PARALLEL_MIN {
+        // A small rectangle looks up its bins; a large one scans every piece.
+        let candidates: Vec<&Piece> = if area * 16 < cam.width as usize * cam.height as usize {
+            projected.bins.query(&rect).into_iter().map(|i| &projected.pieces[i as usize]).filter(overlaps).collect()
+        } else if projected.pieces.len() >= PARALLEL_MIN {
             projected.pieces.par_iter().filter(overlaps).collect()
         } else {
             projected.pieces.iter().filter(overlaps).collect()
