@@ -46,7 +46,8 @@ fn bench(c: &mut Criterion) {
             apply_stroke(&mut start, &s, &proj, &st, &settings).unwrap();
         }
         // Dabs at the centre of the view, which shows the model there.
-        for radius in [32.0f32, 64.0] {
+        // 4.5 px: a dab of 64 pixels' area; 32 px: 64 pixels across.
+        for radius in [4.5f32, 32.0, 64.0] {
             let dab = Stroke::new(brush(radius), &[[960.0, 540.0]]);
             g.bench_function(format!("{model}/dab_r{radius}_cached"), |bn| {
                 bn.iter_batched(

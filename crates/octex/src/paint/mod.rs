@@ -1,10 +1,37 @@
 //! Painting into an octex (paper sections 4 and 5).
 //!
-//! The pipeline of one stroke: a [`Camera`] looks at the reference mesh; the stroke's dabs
-//! give a per-pixel coverage; the mesh is rasterized into a depth buffer only where the stroke
-//! lies; each painted pixel is unprojected back to a model-space point and normal; the tree
-//! is refined top-down where the paint varies, down to about a pixel on screen, and the paint
-//! is composited into the samples facing the surface normal.
+//! The pipeline of one stroke ([`apply_stroke`]): a [`Camera`] looks at the reference mesh;
+//! the stroke's dabs give a per-pixel [`Coverage`] (the maximum over the stroke's dabs, so one
+//! stroke never stacks beyond its opacity); the mesh is rasterized into a [`DepthBuffer`] only
+//! over the stroke's rectangle; each visible, front-facing pixel is unprojected back to a
+//! model-space point (the paper's z-buffer method) with its triangle's normal; the tree is
+//! refined top-down where the paint varies, down to about a pixel on screen, and the paint is
+//! composited into the samples facing the surface normal (thin parts keep both sides apart);
+//! then the stroke's nodes are pruned and the filtered (MIP) samples refreshed.
+//!
+//! # The facade: [`Session`]
+//!
+//! The CLI (`octex paint`), the studio and the bindings drive the engine through one type:
+//!
+//! ```text
+//! Session::new(octex: Octex, surface: Surface) -> Session
+//! session.apply_stroke(&Camera, &Stroke, &Settings) -> Result<StrokeReport>   // undoable
+//! session.undo() -> Option<Aabb>          // the model-space region that changed
+//! session.redo() -> Option<Aabb>
+//! session.can_undo() / can_redo()
+//! session.prepare()                       // idle time: take the next undo snapshot now
+//! session.generation() -> u64             // bumped by every change
+//! session.changes_since(g) -> Option<Aabb>   // region to re-upload; None = everything
+//! session.octex() / surface() / into_octex() / replace_octex(Octex)
+//! ```
+//!
+//! [`StrokeReport`] says `nodes_added`, `nodes_removed`, `limit_hit` (node limit),
+//! `depth_limited`, `frozen_blocked`, `pixels_painted`, `changed_nodes` (ids composited; some
+//! may have been pruned since), `dirty` (model-space box of the changed cells) and per-phase
+//! `timings`. A GPU view that packed the tree at generation `g` re-packs the cells overlapping
+//! `changes_since(g)`. Scripts ([`Script`]) are the JSON of `octex paint`; the studio can send
+//! a camera and a stroke in the same JSON and replay them bit for bit: the engine is
+//! deterministic (no result depends on thread count or timing).
 
 pub mod apply;
 pub mod brush;
