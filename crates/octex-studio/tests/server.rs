@@ -147,7 +147,7 @@ impl Ws {
             let (op, p) = self.recv().expect("connection closed while waiting");
             if op == 1 {
                 let v: serde_json::Value = serde_json::from_slice(&p).unwrap();
-                if v["type"] == kind && seq.map_or(true, |s| v["seq"] == s) {
+                if v["type"] == kind && (seq.is_none() || v["seq"].as_u64() == seq) {
                     return v;
                 }
             }
