@@ -663,10 +663,12 @@ impl Walk<'_> {
         // The node's own sample (standing for its missing children) is painted before the
         // children are visited: `dst` is intact only until then.
         let has_own = self.tex.is_leaf(node) || self.tex.potential_mask(node) & !self.tex.child_mask(node) != 0;
-        if has_own && cell_px <= 2.0 * LEAF_PIXELS {
+        if has_own && cell_px <= 2.0 * LEAF_PIXELS && s.cmin > 0.0 {
             // The missing children are sub-pixel: pixel centres may miss them (a steep strip
             // of surface between two pixel centres), but the pixels around them hold their
-            // paint, as the paper's "paint in the area the node covers" has it.
+            // paint, as the paper's "paint in the area the node covers" has it. Only where
+            // every pixel of the node is painted: at the brush's edge this would spread paint
+            // a pixel or two beyond it.
             self.composite_pixels(node, &cell, &[&*dst]);
         } else if has_own && !grown {
             // Growth was blocked: paint that falls where no child exists goes to the node's

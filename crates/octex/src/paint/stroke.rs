@@ -22,6 +22,9 @@ pub const MIN_DAB_STEP_PX: f32 = 0.25;
 /// The most dabs one stroke may lay (about 4 000 screen widths of a 1-pixel brush).
 pub const MAX_DABS: usize = 1 << 20;
 
+/// Unpainted pixels kept around a stroke's dabs in its coverage rectangle.
+pub const COVERAGE_MARGIN_PX: f32 = 2.0;
+
 /// Rows per parallel band of the coverage buffer.
 const BAND_ROWS: usize = 16;
 
@@ -209,7 +212,11 @@ impl Coverage {
             min = min.min(d.center - d.radius);
             max = max.max(d.center + d.radius);
         }
-        let rect = ScreenRect::covering(min, max, width, height);
+        // A margin of unpainted pixels all round: the walk sees that a cell reaching past the
+        // paint is not uniformly painted (without it, a cell straddling the rectangle's edge
+        // would look uniform, its outside part having no samples at all).
+        let margin = Vec2::splat(COVERAGE_MARGIN_PX);
+        let rect = ScreenRect::covering(min - margin, max + margin, width, height);
         let mut values = buffer;
         values.clear();
         values.resize(rect.area(), 0.0);
