@@ -8,8 +8,7 @@ use octex::paint::{self, BrushColor, BrushMode, Session, StrokePoint};
 use octex::{Aabb, ChannelDesc, ChannelType, Mesh, NodeId, Octex, Surface};
 
 use crate::engine::{
-    Applied, Camera, ChannelInfo, Changed, Color, Engine, EngineStats, MeshBuffers, NodeSink,
-    Settings, Stroke,
+    Applied, Camera, Changed, ChannelInfo, Color, Engine, EngineStats, MeshBuffers, NodeSink, Settings, Stroke,
 };
 
 /// A model and its octex, painted with `octex::paint::Session` (which keeps the undo
@@ -40,7 +39,12 @@ impl CoreEngine {
         } else {
             Octex::new(&surface, new_channels()).map_err(|e| e.to_string())?
         };
-        let mut e = CoreEngine { buffers: buffers(&mesh), session: Session::new(tex, surface), slots: 1, stats: EngineStats::default() };
+        let mut e = CoreEngine {
+            buffers: buffers(&mesh),
+            session: Session::new(tex, surface),
+            slots: 1,
+            stats: EngineStats::default(),
+        };
         e.refresh_stats();
         Ok(e)
     }
@@ -53,12 +57,8 @@ impl CoreEngine {
     fn refresh_stats(&mut self) {
         let s = self.octex().stats();
         self.slots = s.slots as u32;
-        self.stats = EngineStats {
-            nodes: s.nodes,
-            leaves: s.leaves,
-            memory_bytes: s.memory.total(),
-            max_depth: s.max_depth,
-        };
+        self.stats =
+            EngineStats { nodes: s.nodes, leaves: s.leaves, memory_bytes: s.memory.total(), max_depth: s.max_depth };
     }
 
     /// Live slots whose cells overlap `region`, with all their ancestors; raises the slot
@@ -126,11 +126,8 @@ pub fn to_stroke(s: &Stroke) -> paint::Stroke {
         spacing: s.spacing,
         mode: if s.mode == "erase" { BrushMode::Erase } else { BrushMode::Paint },
     };
-    let points = s
-        .points
-        .iter()
-        .map(|p| StrokePoint { x: p[0], y: p[1], pressure: p.get(2).copied().unwrap_or(1.0) })
-        .collect();
+    let points =
+        s.points.iter().map(|p| StrokePoint { x: p[0], y: p[1], pressure: p.get(2).copied().unwrap_or(1.0) }).collect();
     paint::Stroke { brush, points }
 }
 
@@ -265,7 +262,14 @@ mod tests {
     use crate::gpu::GpuPool;
 
     fn dab(e: &mut CoreEngine, x: f32, y: f32, color: [f32; 3]) -> Applied {
-        let cam = Camera { eye: [0.0, 0.0, 3.0], target: [0.0; 3], up: [0.0, 1.0, 0.0], fov_y: 40.0, width: 400, height: 400 };
+        let cam = Camera {
+            eye: [0.0, 0.0, 3.0],
+            target: [0.0; 3],
+            up: [0.0, 1.0, 0.0],
+            fov_y: 40.0,
+            width: 400,
+            height: 400,
+        };
         let stroke: Stroke = serde_json::from_value(serde_json::json!({
             "color": color, "radius": 16, "points": [[x, y]]
         }))

@@ -189,7 +189,6 @@ pub struct MeshBuffers {
     pub indices: Vec<u32>,
 }
 
-
 /// Node contents written into the GPU pool by an engine.
 pub trait NodeSink {
     /// Sets the child slot of `octant` (bit 0: x ≥ centre, bit 1: y, bit 2: z).
@@ -250,12 +249,7 @@ pub trait Engine: Send {
     ///
     /// # Errors
     /// A message for the user when the stroke or settings are invalid.
-    fn apply_stroke(
-        &mut self,
-        camera: &Camera,
-        stroke: &Stroke,
-        settings: &Settings,
-    ) -> Result<Applied, String>;
+    fn apply_stroke(&mut self, camera: &Camera, stroke: &Stroke, settings: &Settings) -> Result<Applied, String>;
     /// Undoes the last stroke; `None` when there is nothing to undo.
     fn undo(&mut self) -> Option<Changed>;
     /// Redoes the last undone stroke; `None` when there is nothing to redo.

@@ -151,12 +151,7 @@ impl GpuPool {
         let mut nodes = [0u32; 8];
         let mut samples = vec![0f32; st * 4];
         if slot < engine.slot_count() {
-            let mut w = Writer {
-                nodes: &mut nodes,
-                samples: &mut samples,
-                stride: self.sample_stride(),
-                count: 0,
-            };
+            let mut w = Writer { nodes: &mut nodes, samples: &mut samples, stride: self.sample_stride(), count: 0 };
             engine.write_node(slot, &mut w);
         }
         if self.nodes[n0..n0 + 8] != nodes {

@@ -374,11 +374,7 @@ fn safe_name(name: &str) -> Option<(String, String)> {
     Some((stem, ext))
 }
 
-async fn open_handler(
-    State(shared): State<Arc<Shared>>,
-    Query(q): Query<OpenQuery>,
-    body: Bytes,
-) -> Response {
+async fn open_handler(State(shared): State<Arc<Shared>>, Query(q): Query<OpenQuery>, body: Bytes) -> Response {
     let Some((stem, ext)) = safe_name(&q.name) else {
         return refuse(
             StatusCode::BAD_REQUEST,
@@ -424,11 +420,7 @@ async fn open_handler(
     }
 }
 
-async fn ws_handler(
-    State(shared): State<Arc<Shared>>,
-    _headers: HeaderMap,
-    ws: WebSocketUpgrade,
-) -> Response {
+async fn ws_handler(State(shared): State<Arc<Shared>>, _headers: HeaderMap, ws: WebSocketUpgrade) -> Response {
     let limit = shared.limits.max_message;
     ws.max_message_size(limit).max_frame_size(limit).on_upgrade(move |s| client(shared, s))
 }
@@ -457,7 +449,15 @@ async fn client(shared: Arc<Shared>, mut socket: WebSocket) {
             let mesh = d.mesh_message();
             let rev = d.revision;
             let pool = d.pool.take_message(json!({"revision": rev}), true);
-            (rx, vec![Out::Text(hello.into()), Out::Binary(mesh.into()), Out::Binary(pool.into()), Out::Text(status.into())])
+            (
+                rx,
+                vec![
+                    Out::Text(hello.into()),
+                    Out::Binary(mesh.into()),
+                    Out::Binary(pool.into()),
+                    Out::Text(status.into()),
+                ],
+            )
         })
         .await;
         match r {
@@ -612,8 +612,8 @@ async fn autosave_loop(shared: Arc<Shared>) {
         let _ = tokio::task::spawn_blocking(move || {
             let mut d = sh.lock();
             let Some(first) = d.first_unsaved else { return };
-            let due = d.last_change.elapsed() >= sh.limits.autosave_idle
-                || first.elapsed() >= sh.limits.autosave_max_delay;
+            let due =
+                d.last_change.elapsed() >= sh.limits.autosave_idle || first.elapsed() >= sh.limits.autosave_max_delay;
             if due && d.revision != d.saved_revision {
                 let _ = d.save();
                 let _ = sh.tx.send(Out::Text(d.status().to_string().into()));

@@ -302,7 +302,10 @@ fn stroke_undo_redo_save_and_broadcast() {
     script.run(&mut session).unwrap();
     let replay = otx.with_file_name("replay.otx");
     octex::io::save(session.octex(), &replay).unwrap();
-    assert!(std::fs::read(&replay).unwrap() == std::fs::read(&otx).unwrap(), "replayed script differs from the studio's file");
+    assert!(
+        std::fs::read(&replay).unwrap() == std::fs::read(&otx).unwrap(),
+        "replayed script differs from the studio's file"
+    );
 }
 
 #[test]
