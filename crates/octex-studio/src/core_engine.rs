@@ -31,11 +31,11 @@ impl CoreEngine {
     ///
     /// # Errors
     /// The core's error, as a message naming the file.
-    pub fn open(model: &str, otx: &Path) -> Result<CoreEngine, String> {
+    pub fn open(model: &str, otx: &Path, force: bool) -> Result<CoreEngine, String> {
         let mesh = octex::mesh::load_model(model).map_err(|e| e.to_string())?;
         let surface = Surface::new(&mesh);
         let tex = if otx.exists() {
-            octex::io::load_for(otx, &mesh, false).map_err(|e| format!("{}: {e}", otx.display()))?
+            octex::io::load_for(otx, &mesh, force).map_err(|e| format!("{}: {e}", otx.display()))?
         } else {
             Octex::new(&surface, new_channels()).map_err(|e| e.to_string())?
         };
@@ -280,7 +280,7 @@ mod tests {
     #[test]
     fn a_dab_sends_only_a_few_rows() {
         let dir = tempfile::tempdir().unwrap();
-        let mut e = CoreEngine::open("builtin:sphere", &dir.path().join("s.otx")).unwrap();
+        let mut e = CoreEngine::open("builtin:sphere", &dir.path().join("s.otx"), false).unwrap();
         for i in 0..6 {
             dab(&mut e, 150.0 + 20.0 * i as f32, 200.0, [1.0, 0.0, 0.0]);
         }

@@ -72,12 +72,14 @@ pub struct Config {
     pub port: u16,
     /// Bounds.
     pub limits: Limits,
+    /// Open the octex even if it was made for another mesh.
+    pub force: bool,
 }
 
 impl Config {
     /// A config with port 0 and default limits.
     pub fn new(model: &str, octex: PathBuf) -> Self {
-        Config { model: model.into(), octex, port: 0, limits: Limits::default() }
+        Config { model: model.into(), octex, port: 0, limits: Limits::default(), force: false }
     }
 }
 
@@ -97,8 +99,8 @@ pub enum Error {
 ///
 /// # Errors
 /// [`Error::Open`] naming the file.
-pub fn open_engine(model: &str, octex: &std::path::Path) -> Result<Box<dyn Engine>, Error> {
-    let doc = core_engine::CoreEngine::open(model, octex).map_err(Error::Open)?;
+pub fn open_engine(model: &str, octex: &std::path::Path, force: bool) -> Result<Box<dyn Engine>, Error> {
+    let doc = core_engine::CoreEngine::open(model, octex, force).map_err(Error::Open)?;
     Ok(Box::new(doc))
 }
 

@@ -79,8 +79,8 @@ impl Shared {
 }
 
 impl Doc {
-    fn open(model: &str, otx: &Path) -> Result<Doc, Error> {
-        let engine = crate::open_engine(model, otx)?;
+    fn open(model: &str, otx: &Path, force: bool) -> Result<Doc, Error> {
+        let engine = crate::open_engine(model, otx, force)?;
         if !otx.exists() {
             engine.save(otx).map_err(Error::Open)?;
         }
@@ -207,7 +207,8 @@ pub async fn bind(config: Config) -> Result<Bound, Error> {
     let addr = listener.local_addr()?;
     let otx = config.octex.clone();
     let model = config.model.clone();
-    let doc = tokio::task::spawn_blocking(move || Doc::open(&model, &otx))
+    let force = config.force;
+    let doc = tokio::task::spawn_blocking(move || Doc::open(&model, &otx, force))
         .await
         .map_err(|e| Error::Open(e.to_string()))??;
     let upload_dir = match config.octex.parent() {
@@ -401,7 +402,7 @@ async fn open_handler(State(shared): State<Arc<Shared>>, Query(q): Query<OpenQue
                 .map_err(|e| format!("{}: {e}", model.display()))?;
         }
         let spec = model.to_string_lossy().into_owned();
-        let new = Doc::open(&spec, &otx).map_err(|e| e.to_string())?;
+        let new = Doc::open(&spec, &otx, false).map_err(|e| e.to_string())?;
         let mut d = sh.lock();
         if d.revision != d.saved_revision {
             let _ = d.save();

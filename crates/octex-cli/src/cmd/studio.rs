@@ -20,6 +20,9 @@ pub struct Args {
     /// Do not open a browser.
     #[arg(long)]
     pub no_open: bool,
+    /// Use the octex even if it was made for another mesh.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// The default octex path for `model`.
@@ -37,6 +40,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let octex = args.octex.clone().unwrap_or_else(|| default_octex(&args.model));
     let mut config = octex_studio::Config::new(&args.model, octex.clone());
     config.port = args.port;
+    config.force = args.force;
     let no_open = args.no_open;
     octex_studio::run_blocking(config, |url| {
         println!("octex studio: {url}  (painting {} into {})", args.model, octex.display());
@@ -50,9 +54,5 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .spawn();
         }
     })
-    .with_context(|| format!("studio on {} / {}", args.model, octex_or(&args.octex)))
-}
-
-fn octex_or(p: &Option<PathBuf>) -> String {
-    p.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "default .otx".into())
+    .context("octex studio")
 }
