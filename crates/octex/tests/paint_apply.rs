@@ -29,16 +29,10 @@ fn red_dot_creates_nodes_only_under_the_dot_down_to_about_a_pixel() {
         let c = Camera::project_with(&m, cell.center()).unwrap();
         let size_px = cell.extent().x * cam.focal_px() / cam.view_depth(cell.center());
         let d = ((c.x - cx).powi(2) + (c.y - cy).powi(2)).sqrt();
-        assert!(
-            d <= r + size_px + 1.0,
-            "node {n:?} at {d} px from the dot (cell {size_px} px)"
-        );
+        assert!(d <= r + size_px + 1.0, "node {n:?} at {d} px from the dot (cell {size_px} px)");
         if tex.is_leaf(n) && (d - r).abs() < 1.0 {
             boundary_leaves += 1;
-            assert!(
-                (0.25..=1.5).contains(&size_px),
-                "leaf on the dot's edge is {size_px} px"
-            );
+            assert!((0.25..=1.5).contains(&size_px), "leaf on the dot's edge is {size_px} px");
         }
     }
     assert!(boundary_leaves > 20, "{boundary_leaves}");
@@ -87,14 +81,8 @@ fn thin_wing_keeps_top_red_and_bottom_blue() {
             blue += close(v, BLUE, 0.01) as usize;
         }
     }
-    assert!(
-        red as f32 > 0.95 * total_top as f32,
-        "{red} of {total_top} top samples red"
-    );
-    assert!(
-        blue as f32 > 0.95 * total_bottom as f32,
-        "{blue} of {total_bottom} bottom samples blue"
-    );
+    assert!(red as f32 > 0.95 * total_top as f32, "{red} of {total_top} top samples red");
+    assert!(blue as f32 > 0.95 * total_bottom as f32, "{blue} of {total_bottom} bottom samples blue");
 }
 
 #[test]
@@ -129,11 +117,7 @@ fn erasing_the_same_stroke_shrinks_the_tree_back() {
     let mut eraser = hard([0.0, 0.0, 0.0], 10.0);
     eraser.mode = octex::paint::BrushMode::Erase;
     paint(&mut tex, &s, &cam, eraser, &pts);
-    assert!(
-        tex.node_count() <= start + 8,
-        "{} nodes left of {start}",
-        tex.node_count()
-    );
+    assert!(tex.node_count() <= start + 8, "{} nodes left of {start}", tex.node_count());
 }
 
 #[test]
@@ -142,18 +126,8 @@ fn frozen_octex_gains_no_nodes_but_recolours() {
     let cam = front_camera();
     paint(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], 30.0), &[[256.0, 256.0]]);
     let before = tex.node_count();
-    let frozen = Settings {
-        frozen: Some(true),
-        ..Settings::default()
-    };
-    let r = paint_with(
-        &mut tex,
-        &s,
-        &cam,
-        hard([0.0, 0.0, 1.0], 8.0),
-        &[[256.0, 256.0]],
-        &frozen,
-    );
+    let frozen = Settings { frozen: Some(true), ..Settings::default() };
+    let r = paint_with(&mut tex, &s, &cam, hard([0.0, 0.0, 1.0], 8.0), &[[256.0, 256.0]], &frozen);
     assert_eq!(r.nodes_added, 0);
     assert!(tex.node_count() <= before);
     assert!(r.frozen_blocked);
@@ -166,32 +140,12 @@ fn frozen_octex_gains_no_nodes_but_recolours() {
 fn node_limit_is_honoured_and_reported() {
     let (_m, s, mut tex) = white("sphere");
     let cam = front_camera();
-    let lim = Settings {
-        max_nodes: Some(60),
-        ..Settings::default()
-    };
-    let r = paint_with(
-        &mut tex,
-        &s,
-        &cam,
-        hard([1.0, 0.0, 0.0], 20.0),
-        &[[100.0, 100.0], [400.0, 400.0]],
-        &lim,
-    );
+    let lim = Settings { max_nodes: Some(60), ..Settings::default() };
+    let r = paint_with(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], 20.0), &[[100.0, 100.0], [400.0, 400.0]], &lim);
     assert!(r.limit_hit);
     assert!(tex.node_count() <= 60);
-    let depth = Settings {
-        max_depth: Some(4),
-        ..Settings::default()
-    };
-    let r = paint_with(
-        &mut tex,
-        &s,
-        &cam,
-        hard([0.0, 1.0, 0.0], 20.0),
-        &[[100.0, 400.0]],
-        &depth,
-    );
+    let depth = Settings { max_depth: Some(4), ..Settings::default() };
+    let r = paint_with(&mut tex, &s, &cam, hard([0.0, 1.0, 0.0], 20.0), &[[100.0, 400.0]], &depth);
     assert!(r.depth_limited || r.limit_hit);
     assert!(super_max_depth(&tex) <= 4 || tex.node_count() <= 60);
 }
@@ -206,10 +160,7 @@ fn painting_one_channel_leaves_the_others_untouched() {
     let s = octex::Surface::new(&m);
     let mut tex = octex::Octex::new(
         &s,
-        vec![
-            octex::ChannelDesc::color("diffuse", [1.0, 1.0, 1.0]),
-            octex::ChannelDesc::scalar("bump", 0.25),
-        ],
+        vec![octex::ChannelDesc::color("diffuse", [1.0, 1.0, 1.0]), octex::ChannelDesc::scalar("bump", 0.25)],
     )
     .unwrap();
     let cam = front_camera();

@@ -18,42 +18,22 @@ fn undo_after_any_sequence_restores_exactly_and_redo_replays() {
     let side = Camera::new(Vec3::new(3.0, 0.5, 0.0), Vec3::ZERO, Vec3::Y, 320, 240);
     let mut states = vec![ses.octex().clone()];
     let strokes: Vec<(Camera, Stroke, Settings)> = vec![
+        (front, Stroke::new(hard([1.0, 0.0, 0.0], 10.0), &[[100.0, 100.0], [200.0, 150.0]]), Settings::default()),
+        (side, Stroke::new(hard([0.0, 0.0, 1.0], 25.0), &[[160.0, 120.0]]), Settings::default()),
         (
             front,
-            Stroke::new(hard([1.0, 0.0, 0.0], 10.0), &[[100.0, 100.0], [200.0, 150.0]]),
-            Settings::default(),
-        ),
-        (
-            side,
-            Stroke::new(hard([0.0, 0.0, 1.0], 25.0), &[[160.0, 120.0]]),
-            Settings::default(),
-        ),
-        (
-            front,
-            Stroke::new(
-                octex::paint::Brush {
-                    mode: BrushMode::Erase,
-                    ..hard([0.0; 3], 8.0)
-                },
-                &[[150.0, 125.0]],
-            ),
+            Stroke::new(octex::paint::Brush { mode: BrushMode::Erase, ..hard([0.0; 3], 8.0) }, &[[150.0, 125.0]]),
             Settings::default(),
         ),
         (
             front,
             Stroke::new(hard([0.0, 1.0, 0.0], 6.0), &[[180.0, 90.0]]),
-            Settings {
-                frozen: Some(true),
-                ..Settings::default()
-            },
+            Settings { frozen: Some(true), ..Settings::default() },
         ),
         (
             side,
             Stroke::new(hard([1.0, 1.0, 0.0], 5.0), &[[140.0, 100.0], [170.0, 140.0]]),
-            Settings {
-                max_nodes: Some(400),
-                ..Settings::default()
-            },
+            Settings { max_nodes: Some(400), ..Settings::default() },
         ),
     ];
     for (cam, st, set) in &strokes {
@@ -77,12 +57,8 @@ fn undo_after_any_sequence_restores_exactly_and_redo_replays() {
     assert!(*ses.octex() == states[strokes.len()]);
     // A new stroke after an undo clears the redo side.
     ses.undo();
-    ses.apply_stroke(
-        &front,
-        &Stroke::new(hard([0.5, 0.5, 0.5], 4.0), &[[160.0, 120.0]]),
-        &Settings::default(),
-    )
-    .unwrap();
+    ses.apply_stroke(&front, &Stroke::new(hard([0.5, 0.5, 0.5], 4.0), &[[160.0, 120.0]]), &Settings::default())
+        .unwrap();
     assert!(!ses.can_redo());
     ses.undo();
     assert!(*ses.octex() == states[strokes.len() - 1]);
@@ -94,20 +70,10 @@ fn prepared_snapshots_give_the_same_undo() {
     let cam = Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 320, 240);
     let start = ses.octex().clone();
     ses.prepare();
-    ses.apply_stroke(
-        &cam,
-        &Stroke::new(hard([1.0, 0.0, 0.0], 10.0), &[[160.0, 120.0]]),
-        &Settings::default(),
-    )
-    .unwrap();
+    ses.apply_stroke(&cam, &Stroke::new(hard([1.0, 0.0, 0.0], 10.0), &[[160.0, 120.0]]), &Settings::default()).unwrap();
     let after = ses.octex().clone();
     ses.prepare();
-    ses.apply_stroke(
-        &cam,
-        &Stroke::new(hard([0.0, 1.0, 0.0], 10.0), &[[150.0, 110.0]]),
-        &Settings::default(),
-    )
-    .unwrap();
+    ses.apply_stroke(&cam, &Stroke::new(hard([0.0, 1.0, 0.0], 10.0), &[[150.0, 110.0]]), &Settings::default()).unwrap();
     ses.undo();
     assert!(*ses.octex() == after);
     ses.undo();
@@ -118,13 +84,8 @@ fn prepared_snapshots_give_the_same_undo() {
 fn a_stroke_that_misses_the_model_records_nothing() {
     let mut ses = session();
     let cam = Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 320, 240);
-    let r = ses
-        .apply_stroke(
-            &cam,
-            &Stroke::new(hard([1.0, 0.0, 0.0], 5.0), &[[5.0, 5.0]]),
-            &Settings::default(),
-        )
-        .unwrap();
+    let r =
+        ses.apply_stroke(&cam, &Stroke::new(hard([1.0, 0.0, 0.0], 5.0), &[[5.0, 5.0]]), &Settings::default()).unwrap();
     assert_eq!(r.pixels_painted, 0);
     assert!(!ses.can_undo());
 }
@@ -136,9 +97,7 @@ fn a_rejected_stroke_leaves_the_tree_unchanged() {
     let start = ses.octex().clone();
     let mut b = hard([1.0, 0.0, 0.0], 5.0);
     b.channel = "nope".into();
-    let e = ses
-        .apply_stroke(&cam, &Stroke::new(b, &[[160.0, 120.0]]), &Settings::default())
-        .unwrap_err();
+    let e = ses.apply_stroke(&cam, &Stroke::new(b, &[[160.0, 120.0]]), &Settings::default()).unwrap_err();
     assert!(e.to_string().contains("nope"));
     assert!(*ses.octex() == start);
     assert!(!ses.can_undo());
@@ -150,12 +109,7 @@ fn changes_since_reports_the_painted_region() {
     let cam = Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 320, 240);
     let g = ses.generation();
     assert!(ses.changes_since(g).unwrap().is_empty());
-    ses.apply_stroke(
-        &cam,
-        &Stroke::new(hard([1.0, 0.0, 0.0], 6.0), &[[160.0, 120.0]]),
-        &Settings::default(),
-    )
-    .unwrap();
+    ses.apply_stroke(&cam, &Stroke::new(hard([1.0, 0.0, 0.0], 6.0), &[[160.0, 120.0]]), &Settings::default()).unwrap();
     let d = ses.changes_since(g).unwrap();
     assert!(d.contains(Vec3::new(0.0, 0.0, 1.0)), "{d:?}");
     assert!(!d.contains(Vec3::new(0.0, 0.0, -1.0)));

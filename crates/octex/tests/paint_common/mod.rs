@@ -17,12 +17,7 @@ pub fn white(model: &str) -> (mesh::Mesh, Surface, Octex) {
 }
 
 pub fn hard(color: [f32; 3], radius: f32) -> Brush {
-    Brush {
-        color: BrushColor::Rgb(color),
-        radius,
-        hardness: 1.0,
-        ..Brush::default()
-    }
+    Brush { color: BrushColor::Rgb(color), radius, hardness: 1.0, ..Brush::default() }
 }
 
 pub fn paint(tex: &mut Octex, s: &Surface, cam: &Camera, brush: Brush, points: &[[f32; 2]]) -> StrokeReport {
