@@ -55,8 +55,8 @@ export class PoolTextures {
       const s = new Float32Array(h.width * h.sample_rows * 4);
       h.spans.forEach(([tex, start], i) => {
         const d = u.data[i]!;
-        if (tex === 0) n.set(d as Uint32Array, start);
-        else s.set(d as Float32Array, start * 4);
+        if (tex === 0) n.set(d, start);
+        else s.set(d, start * 4);
       });
       this.nodes.dispose();
       this.samples.dispose();
@@ -85,7 +85,7 @@ export class PoolTextures {
       const t = tex === 0 ? this.nodes : this.samples;
       const c = tex === 0 ? 1 : 4; // array elements per texel
       // Keep the CPU copy current too (a context restore re-uploads it).
-      (t.image.data as Uint32Array | Float32Array).set(d as never, start * c);
+      (t.image.data as Uint32Array | Float32Array).set(d, start * c);
       const glTex = (props.get(t) as { __webglTexture?: WebGLTexture }).__webglTexture;
       if (!glTex) {
         t.needsUpdate = true;
