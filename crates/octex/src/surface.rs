@@ -11,6 +11,7 @@ use crate::mesh::Mesh;
 pub struct Surface {
     tris: Vec<[Vec3; 3]>,
     normals: Vec<Vec3>,
+    areas: Vec<f32>,
     bounds: Aabb,
     fingerprint: u64,
     index: TriangleIndex,
@@ -20,12 +21,10 @@ impl Surface {
     /// Prepares `mesh` (its reference pose).
     pub fn new(mesh: &Mesh) -> Surface {
         let tris: Vec<[Vec3; 3]> = (0..mesh.triangles.len()).map(|t| mesh.triangle(t)).collect();
-        let normals = tris
-            .iter()
-            .map(|t| (t[1] - t[0]).cross(t[2] - t[0]).try_normalize().unwrap_or(Vec3::Z))
-            .collect();
+        let normals = tris.iter().map(|t| (t[1] - t[0]).cross(t[2] - t[0]).try_normalize().unwrap_or(Vec3::Z)).collect();
+        let areas = tris.iter().map(|t| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length()).collect();
         let index = TriangleIndex::new(&tris);
-        Surface { bounds: mesh.bounds(), fingerprint: mesh.fingerprint(), tris, normals, index }
+        Surface { bounds: mesh.bounds(), fingerprint: mesh.fingerprint(), tris, normals, areas, index }
     }
 
     /// Number of triangles.
@@ -50,6 +49,12 @@ impl Surface {
         self.normals[t as usize]
     }
 
+    /// Area of triangle `t`.
+    #[inline]
+    pub fn area(&self, t: u32) -> f32 {
+        self.areas[t as usize]
+    }
+
     /// Bounds of the whole surface.
     pub fn bounds(&self) -> Aabb {
         self.bounds
@@ -68,7 +73,7 @@ impl Surface {
 
     /// Bytes held by this structure.
     pub fn memory_bytes(&self) -> usize {
-        self.tris.len() * (36 + 12) + self.index.memory_bytes()
+        self.tris.len() * (36 + 12 + 4) + self.index.memory_bytes()
     }
 }
 

@@ -43,6 +43,25 @@ pub(crate) fn child_geometry(surface: &Surface, cell: &Aabb, candidates: &[u32],
         let lo = [tmin.x >= 0.0, tmin.y >= 0.0, tmin.z >= 0.0];
         let hi = [tmax.x >= 0.0, tmax.y >= 0.0, tmax.z >= 0.0];
         let n = surface.normal(t);
+        if lo == hi && tmin.cmpge(local.min).all() && tmax.cmple(local.max).all() {
+            // Inside one octant: no test or clipping needed (the common case deep down).
+            let o = lo[0] as usize | (lo[1] as usize) << 1 | (lo[2] as usize) << 2;
+            let area = surface.area(t);
+            if area > 0.0 {
+                if g.potential & (1 << o) == 0 {
+                    first[o] = n;
+                } else if n.dot(first[o]) < cos_half_threshold {
+                    spread[o] = true;
+                }
+                g.potential |= 1 << o;
+                g.area[o] += area;
+                nsum[o] += n * area;
+                if keep_tris {
+                    g.tris[o].push(t);
+                }
+            }
+            continue;
+        }
         for o in 0..8usize {
             let bits = [o & 1 != 0, o & 2 != 0, o & 4 != 0];
             if (0..3).any(|a| (bits[a] && !hi[a]) || (!bits[a] && lo[a])) {

@@ -53,7 +53,11 @@ impl Octex {
     }
 
     /// Number of samples (primary plus extras) the node holds.
+    #[inline]
     pub fn sample_count(&self, node: NodeId) -> usize {
+        if self.nodes[node.0 as usize].flags & flag::EXTRAS == 0 {
+            return 1;
+        }
         1 + self.extras.get(&node.0).map_or(0, |e| e.len())
     }
 
