@@ -1,7 +1,8 @@
 // Studio benchmarks (prints figures, asserts nothing):
-//  1. pointer-to-pixel latency of one 64-pixel dab (radius 32), split into server paint,
-//     server pool update + encode, transfer (round trip minus server work), GPU upload
-//     (texSubImage2D) and update-to-finished-frame;
+//  1. pointer-to-pixel latency of one 64-pixel dab (radius 32), split into server paint
+//     (octex::paint), server pack (finding the changed slots, rewriting and diffing the GPU
+//     pool, encoding), transfer (round trip minus server work), GPU upload (texSubImage2D)
+//     and update-to-finished-frame (the next animation frame, drawn and read back);
 //  2. frame rate while orbiting, on the fresh octex and on one grown past a million nodes.
 // In headless Chromium here WebGL runs in software (SwiftShader): frame rates are those of a
 // CPU rasterizer on this machine, not of a GPU.

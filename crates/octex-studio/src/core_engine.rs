@@ -195,7 +195,9 @@ impl Engine for CoreEngine {
         let cam = to_camera(camera);
         let st = to_stroke(stroke);
         let set = to_settings(settings);
+        let t = std::time::Instant::now();
         let report = self.session.apply_stroke(&cam, &st, &set).map_err(|e| e.to_string())?;
+        let paint_ms = t.elapsed().as_secs_f64() * 1e3;
         let changed = self.slots_in(&report.dirty);
         let warning = if report.limit_hit {
             Some("the node limit was reached: detail stopped growing".to_string())
@@ -209,6 +211,7 @@ impl Engine for CoreEngine {
             added: report.nodes_added,
             removed: report.nodes_removed,
             warning,
+            paint_ms,
         })
     }
 

@@ -218,6 +218,9 @@ pub struct Applied {
     pub removed: usize,
     /// A warning for the user (node limit reached ...).
     pub warning: Option<String>,
+    /// Time spent in the paint engine itself, milliseconds (the rest of `apply_stroke` is
+    /// finding the changed slots).
+    pub paint_ms: f64,
 }
 
 /// Size figures for the status bar.

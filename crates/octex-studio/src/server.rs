@@ -555,11 +555,12 @@ fn handle(shared: &Shared, client: u64, text: &str) -> serde_json::Value {
                 Ok(a) => a,
                 Err(e) => return ack(false, Some(e), json!({})),
             };
-            let paint_ms = t0.elapsed().as_secs_f64() * 1e3;
+            let paint_ms = applied.paint_ms;
+            let find_ms = t0.elapsed().as_secs_f64() * 1e3 - paint_ms;
             let t1 = Instant::now();
             let Doc { engine, pool, .. } = &mut *d;
             pool.update(engine.as_ref(), &applied.changed);
-            let pack_ms = t1.elapsed().as_secs_f64() * 1e3;
+            let pack_ms = find_ms + t1.elapsed().as_secs_f64() * 1e3;
             d.log.push(Entry { camera, stroke, settings });
             d.undone.clear();
             d.changed();
