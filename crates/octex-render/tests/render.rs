@@ -7,18 +7,15 @@ use octex::{Mesh, Surface};
 use octex_render::camera::frame_bounds;
 use octex_render::image::{display_values, eroded_mask, psnr};
 use octex_render::{
-    deform, render, subdivide, BaseColor, Camera, Deformer, Frame, OctexTexturing, RenderMesh,
-    RenderOptions, Scheme, ShadeInputs, SurfaceSample, TextureCursor, Texturing, UvTextures,
+    deform, render, subdivide, BaseColor, Camera, Deformer, Frame, OctexTexturing, RenderMesh, RenderOptions, Scheme,
+    ShadeInputs, SurfaceSample, TextureCursor, Texturing, UvTextures,
 };
 
 const W: u32 = 128;
 const H: u32 = 96;
 
 fn model(name: &str) -> String {
-    format!(
-        "{}/../../../shared/models/{name}",
-        env!("CARGO_MANIFEST_DIR")
-    )
+    format!("{}/../../../shared/models/{name}", env!("CARGO_MANIFEST_DIR"))
 }
 
 /// Pixels that are not fully covered although their four neighbours are: a crack.
@@ -36,9 +33,7 @@ fn cracks(f: &Frame) -> Vec<(u32, u32)> {
 }
 
 fn render_base(rm: &RenderMesh, cam: &Camera) -> Frame {
-    render(rm, cam, &BaseColor::new(&[]), &RenderOptions::default())
-        .unwrap()
-        .0
+    render(rm, cam, &BaseColor::new(&[]), &RenderOptions::default()).unwrap().0
 }
 
 /// The cameras the crack tests look from: a three-quarter view and views along the axes.
@@ -46,18 +41,8 @@ fn crack_cameras(rm: &RenderMesh) -> Vec<Camera> {
     let b = rm.bounds();
     let mut cams = vec![frame_bounds(&b, W, H)];
     let r = b.extent().length();
-    for dir in [
-        Vec3::new(0.0, 0.3, 1.0),
-        Vec3::new(1.0, 0.8, 0.2),
-        Vec3::new(-0.3, -1.0, 0.5),
-    ] {
-        let mut c = Camera::new(
-            b.center() + dir.normalize() * r * 1.6,
-            b.center(),
-            Vec3::Y,
-            W,
-            H,
-        );
+    for dir in [Vec3::new(0.0, 0.3, 1.0), Vec3::new(1.0, 0.8, 0.2), Vec3::new(-0.3, -1.0, 0.5)] {
+        let mut c = Camera::new(b.center() + dir.normalize() * r * 1.6, b.center(), Vec3::Y, W, H);
         c.near = r * 1e-3;
         cams.push(c);
     }
@@ -79,8 +64,7 @@ fn catmull_clark_subdivided_models_render_without_cracks() {
     // The teapot's quads, and a PLY cube whose vertices are split at UV seams (welded before
     // subdivision).
     let teapot = RenderMesh::from_mesh(&octex::mesh::bezier::teapot(3)).unwrap();
-    let cube =
-        RenderMesh::from_mesh(&octex::mesh::load_model(&model("cube_uv.ply")).unwrap()).unwrap();
+    let cube = RenderMesh::from_mesh(&octex::mesh::load_model(&model("cube_uv.ply")).unwrap()).unwrap();
     for (name, rm, levels) in [("teapot", teapot, 1), ("cube_uv", cube, 3)] {
         let sub = subdivide(&rm, Scheme::CatmullClark, levels).unwrap();
         assert!(sub.triangles.len() > rm.triangles.len() * 3);
@@ -143,11 +127,7 @@ fn painted_dot_stays_on_its_surface_point_under_bend() {
     let surface = Surface::new(&mesh);
     // A white octex with a red dot on the front of the cylinder, 3/4 of the way up: the
     // depth-6 cells holding surface points within 0.15 of the dot's centre.
-    let mut tex = octex::Octex::new(
-        &surface,
-        vec![octex::ChannelDesc::color("diffuse", [1.0; 3])],
-    )
-    .unwrap();
+    let mut tex = octex::Octex::new(&surface, vec![octex::ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
     let mut red_cells: Vec<(octex::NodeId, octex::Aabb)> = Vec::new();
     for i in -4..=4 {
         for j in -4..=4 {
@@ -185,15 +165,9 @@ fn painted_dot_stays_on_its_surface_point_under_bend() {
     let mut bent = rest.clone();
     deform(&mut bent, &[bend]);
     let cam = frame_bounds(&rest.bounds().union(&bent.bounds()), W, H);
-    let opts = RenderOptions {
-        jitter: false,
-        ..Default::default()
-    };
+    let opts = RenderOptions { jitter: false, ..Default::default() };
     let mut seen = Vec::new();
-    for (name, rm, at) in [
-        ("rest", &rest, dot),
-        ("bent", &bent, bend.apply_point(&rest.bounds(), dot)),
-    ] {
+    for (name, rm, at) in [("rest", &rest, dot), ("bent", &bent, bend.apply_point(&rest.bounds(), dot))] {
         let (f, _) = render(rm, &cam, &texturing, &opts).unwrap();
         let c = red_centroid(&f).unwrap_or_else(|| panic!("{name}: no red pixels"));
         let p = cam.project(at).unwrap();
@@ -203,10 +177,7 @@ fn painted_dot_stays_on_its_surface_point_under_bend() {
         );
         seen.push(c);
     }
-    assert!(
-        (seen[0] - seen[1]).length() > 8.0,
-        "the bend should move the dot on screen"
-    );
+    assert!((seen[0] - seen[1]).length() > 8.0, "the bend should move the dot on screen");
 }
 
 /// A quad `[-1, 1]^2` at z = 0 facing +z, with UVs `(x, y) / 2 + 0.5`.
@@ -222,12 +193,7 @@ fn quad() -> Mesh {
         triangles: vec![[0, 1, 2], [0, 2, 3]],
         ..Default::default()
     };
-    m.uvs = Some(
-        m.positions
-            .iter()
-            .map(|p| Vec2::new(p.x, p.y) * 0.5 + 0.5)
-            .collect(),
-    );
+    m.uvs = Some(m.positions.iter().map(|p| Vec2::new(p.x, p.y) * 0.5 + 0.5).collect());
     m.compute_normals();
     m
 }
@@ -245,11 +211,7 @@ fn flat_square_matches_the_analytic_image() {
     let (f, stats) = render(&rm, &cam, &tex, &opts).unwrap();
     let (r, u, b) = octex_render::camera::basis(&cam);
     let light = octex_render::shade::Lighting::for_camera(r, u, b);
-    let inp = ShadeInputs {
-        diffuse: albedo,
-        specular: Vec3::ZERO,
-        ..Default::default()
-    };
+    let inp = ShadeInputs { diffuse: albedo, specular: Vec3::ZERO, ..Default::default() };
     let inside = light.shade(&inp, Vec3::Z, Vec3::Z);
     // The square's screen rectangle.
     let lo = cam.project(Vec3::new(-1.0, 1.0, 0.0)).unwrap();
@@ -280,10 +242,7 @@ fn flat_square_matches_the_analytic_image() {
         .map(|((a, b), _)| (*a - *b).abs().max_element())
         .fold(0.0f32, f32::max);
     assert!(worst < 1e-4, "interior error {worst}");
-    assert_eq!(
-        stats.samples as f32,
-        f.coverage.iter().sum::<f32>() * opts.spp as f32
-    );
+    assert_eq!(stats.samples as f32, f.coverage.iter().sum::<f32>() * opts.spp as f32);
 }
 
 #[test]
@@ -291,21 +250,11 @@ fn interpolation_is_perspective_correct() {
     // A checkerboard in UV on a plane seen at a grazing angle, one sample at each pixel
     // centre, against the checker at the ray-plane intersection through the same centre.
     let rm = RenderMesh::from_mesh(&quad()).unwrap();
-    let mut cam = Camera::new(
-        Vec3::new(0.0, -2.2, 0.7),
-        Vec3::new(0.0, 0.3, 0.0),
-        Vec3::Z,
-        W,
-        H,
-    );
+    let mut cam = Camera::new(Vec3::new(0.0, -2.2, 0.7), Vec3::new(0.0, 0.3, 0.0), Vec3::Z, W, H);
     cam.near = 0.01;
     let checker = |uv: Vec2| ((uv.x * 8.0).floor() as i32 + (uv.y * 8.0).floor() as i32) & 1 == 0;
     let tex = Procedural(|s: &SurfaceSample| if checker(s.uv) { Vec3::ONE } else { Vec3::ZERO });
-    let opts = RenderOptions {
-        spp: 1,
-        jitter: false,
-        ..Default::default()
-    };
+    let opts = RenderOptions { spp: 1, jitter: false, ..Default::default() };
     let (f, _) = render(&rm, &cam, &tex, &opts).unwrap();
     let (mut covered, mut wrong) = (0, 0);
     for y in 0..H {
@@ -324,10 +273,7 @@ fn interpolation_is_perspective_correct() {
     }
     assert!(covered > 3000, "{covered}");
     // Only pixels whose centre lies within rounding of a checker edge may differ.
-    assert!(
-        wrong * 200 < covered,
-        "{wrong} of {covered} pixels disagree"
-    );
+    assert!(wrong * 200 < covered, "{wrong} of {covered} pixels disagree");
 }
 
 #[test]
@@ -335,13 +281,8 @@ fn spider_octex_matches_its_uv_textures() {
     // The spider baked from its UV textures (depth-limited: at this image size the lookups
     // use levels well above the limit) and rendered with --octex and with --uv.
     let mesh = octex::mesh::load_model(&model("spider/spider.obj")).unwrap();
-    let opts = octex::bake::BakeOptions {
-        limits: octex::Limits {
-            max_depth: 9,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
+    let opts =
+        octex::bake::BakeOptions { limits: octex::Limits { max_depth: 9, ..Default::default() }, ..Default::default() };
     let tex = octex::bake::bake(&mesh, &opts).unwrap();
     let packed = tex.pack();
     let rm = RenderMesh::from_mesh(&mesh).unwrap();
@@ -351,17 +292,102 @@ fn spider_octex_matches_its_uv_textures() {
     let (b, sb) = render(&rm, &cam, &UvTextures::new(&mesh.materials), &ropts).unwrap();
     assert_eq!(sa.samples, sb.samples);
     let mask = eroded_mask(&b, 1.0, 2);
-    assert!(
-        mask.iter().filter(|&&m| m).count() > 300,
-        "too few interior pixels"
-    );
+    assert!(mask.iter().filter(|&&m| m).count() > 300, "too few interior pixels");
     let p = psnr(&display_values(&a), &display_values(&b), &mask);
-    eprintln!(
-        "octex vs UV: PSNR {p:.1} dB over {} interior pixels",
-        mask.iter().filter(|&&m| m).count()
-    );
-    assert!(
-        p >= 35.0,
-        "octex vs UV: PSNR {p:.1} dB away from silhouettes"
-    );
+    eprintln!("octex vs UV: PSNR {p:.1} dB over {} interior pixels", mask.iter().filter(|&&m| m).count());
+    assert!(p >= 35.0, "octex vs UV: PSNR {p:.1} dB away from silhouettes");
+}
+
+#[test]
+fn bump_slope_tilts_the_shading_normal_by_the_height_gradient() {
+    // Height h = 0.2 x on the flat square: the shading normal must be (-0.2 s, 0, 1)
+    // normalized, s the bump scale, and the image the lighting of that normal.
+    struct Ramp;
+    impl Texturing for Ramp {
+        fn cursor(&self) -> Box<dyn TextureCursor + '_> {
+            Box::new(RampCursor)
+        }
+    }
+    struct RampCursor;
+    impl TextureCursor for RampCursor {
+        fn evaluate(&mut self, s: &SurfaceSample, out: &mut ShadeInputs) -> u32 {
+            out.diffuse = Vec3::splat(0.5);
+            out.specular = Vec3::ZERO;
+            let (du, dv, n) = octex_render::shade::bump_slopes(s, |p| 0.2 * p.x);
+            out.bump_du = du;
+            out.bump_dv = dv;
+            n
+        }
+    }
+    let rm = RenderMesh::from_mesh(&quad()).unwrap();
+    let mut cam = Camera::new(Vec3::new(0.0, 0.0, 5.0), Vec3::ZERO, Vec3::Y, W, H);
+    cam.near = 0.01;
+    let opts = RenderOptions { bump_scale: 2.0, ..Default::default() };
+    let (f, stats) = render(&rm, &cam, &Ramp, &opts).unwrap();
+    assert_eq!(stats.texture_lookups, stats.samples * 4);
+    let (r, u, b) = octex_render::camera::basis(&cam);
+    let light = octex_render::shade::Lighting::for_camera(r, u, b);
+    let inp = ShadeInputs { diffuse: Vec3::splat(0.5), specular: Vec3::ZERO, ..Default::default() };
+    let n = Vec3::new(-0.4, 0.0, 1.0).normalize();
+    let want = light.shade(&inp, n, Vec3::Z);
+    let flat = light.shade(&inp, Vec3::Z, Vec3::Z);
+    let got = f.composited(W / 2, H / 2);
+    assert!((got - want).abs().max_element() < 1e-3, "{got:?} vs {want:?}");
+    assert!((want - flat).abs().max_element() > 0.02, "the test needs a visible change");
+}
+
+#[test]
+fn octex_painted_on_one_tessellation_renders_on_another() {
+    // A red dot in an octex made over a coarse teapot lands on the same pixels when a finer
+    // tessellation of the same patches is drawn.
+    let coarse = octex::mesh::bezier::teapot(4);
+    let fine = octex::mesh::bezier::teapot(12);
+    let surface = Surface::new(&coarse);
+    let mut tex = octex::Octex::new(&surface, vec![octex::ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    // The dot's centre: the coarse mesh's vertex nearest the front of the body.
+    let hit_point = *coarse
+        .positions
+        .iter()
+        .min_by(|a, b| a.distance(Vec3::new(0.0, 1.4, 2.0)).total_cmp(&b.distance(Vec3::new(0.0, 1.4, 2.0))))
+        .unwrap();
+    // Points of the patch surface around it (both tessellations approximate the patches).
+    let mut spots = Vec::new();
+    for patch in octex::mesh::bezier::teapot_patches() {
+        for i in 0..=64 {
+            for j in 0..=64 {
+                let (p, _, _) = patch.eval(i as f32 / 64.0, j as f32 / 64.0);
+                if p.distance(hit_point) < 0.3 {
+                    spots.push(p);
+                }
+            }
+        }
+    }
+    assert!(spots.len() > 4, "{hit_point:?}: {} spots", spots.len());
+    for p in spots {
+        let mut last = None;
+        loop {
+            let (node, cell, depth) = tex.probe_leaf(p);
+            if depth >= 7 || last == Some(depth) {
+                tex.composite(node, None, 0, |_| [1.0, 0.0, 0.0, 1.0]);
+                break;
+            }
+            last = Some(depth);
+            tex.touch_children(node, &cell, &surface).unwrap();
+        }
+    }
+    tex.update_filtered();
+    let packed = tex.pack();
+    let texturing = OctexTexturing::new(&packed);
+    let mut cam = Camera::new(Vec3::new(0.0, 1.6, 9.0), Vec3::new(0.0, 1.4, 0.0), Vec3::Y, W, H);
+    cam.near = 0.01;
+    let opts = RenderOptions { jitter: false, ..Default::default() };
+    let centroids: Vec<Vec2> = [&coarse, &fine]
+        .iter()
+        .map(|m| {
+            let rm = RenderMesh::from_mesh(m).unwrap();
+            let (f, _) = render(&rm, &cam, &texturing, &opts).unwrap();
+            red_centroid(&f).expect("red pixels")
+        })
+        .collect();
+    assert!((centroids[0] - centroids[1]).length() < 1.0, "{centroids:?}");
 }

@@ -272,6 +272,11 @@ impl PackedOctex {
         match own {
             Own::Leaf(k) => ch.desc.ty.decode(&ch.leaves[k * b..k * b + b]),
             Own::Missing(pr) => {
+                // A point in an octant the surface does not cross (a retessellated or
+                // subdivided surface strays there): the parent's filtered value.
+                if !self.has_missing.get(pr) {
+                    return self.filtered_of(pr, channel);
+                }
                 let k = self.has_missing.rank(pr);
                 ch.desc.ty.decode(&ch.missing[k * b..k * b + b])
             }
