@@ -5,6 +5,8 @@
 //! samples per pixel, as in the paper's comparison; `octex render --stats` at
 //! 1024 x 768 gives the report's figures (see the crate README).
 
+#![allow(missing_docs)] // criterion_group! generates an undocumented function.
+
 use criterion::{criterion_group, criterion_main, Criterion};
 use octex_render::camera::frame_bounds;
 use octex_render::{render, OctexTexturing, RenderMesh, RenderOptions, UvTextures};

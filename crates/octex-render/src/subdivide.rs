@@ -401,7 +401,7 @@ pub fn subdivide(mesh: &RenderMesh, scheme: Scheme, levels: u32) -> Result<Rende
             materials = materials
                 .iter()
                 .zip(&per_face)
-                .flat_map(|(&m, &n)| std::iter::repeat(m).take(n))
+                .flat_map(|(&m, &n)| (0..n).map(move |_| m))
                 .collect();
         }
         wfaces = nw;
