@@ -270,6 +270,39 @@ await rep.run("a message over the limit is refused (connection closed, no change
   assert(tooBig === 413, `over-limit upload status ${tooBig}`);
 });
 
+await rep.run("pen pressure reaches the stroke; dropping a file opens it", async () => {
+  const before = (await page.evaluate(async () => (await fetch("/api/script")).json())).views.length;
+  const n0 = await page.evaluate(() => window.octexStudio.timings.length);
+  await page.evaluate(([a, b]) => {
+    const c = document.getElementById("gl");
+    const r = c.getBoundingClientRect();
+    const ev = (type, x, y, pressure) =>
+      c.dispatchEvent(new PointerEvent(type, { bubbles: true, pointerId: 7, pointerType: "pen", button: 0,
+        buttons: type === "pointerup" ? 0 : 1, pressure, clientX: r.left + x, clientY: r.top + y }));
+    ev("pointerdown", a[0], a[1], 0.2);
+    for (let i = 1; i <= 8; i++) ev("pointermove", a[0] + ((b[0] - a[0]) * i) / 8, a[1] + 30, 0.2 + 0.1 * i);
+    ev("pointerup", b[0], a[1] + 30, 0);
+  }, [line.a, line.b]);
+  await page.waitForFunction((n) => window.octexStudio.timings.length > n, n0, { timeout: 20000 });
+  const script = await page.evaluate(async () => (await fetch("/api/script")).json());
+  const last = script.views.at(-1).strokes.at(-1);
+  assert(script.views.length >= before, "stroke logged");
+  const p = last.points.map((q) => q[2]);
+  assert(p[0] > 0.15 && p[0] < 0.25 && p.at(-1) > 0.9, `pressures ${JSON.stringify(p)}`);
+  // Drop a model file on the view.
+  const text = fs.readFileSync(path.join(modelsDir, "camel.off"), "latin1");
+  await page.evaluate((text) => {
+    const dt = new DataTransfer();
+    dt.items.add(new File([text], "camel.off"));
+    const area = document.getElementById("view-area");
+    area.dispatchEvent(new DragEvent("drop", { bubbles: true, cancelable: true, dataTransfer: dt }));
+  }, text);
+  await page.waitForFunction(() => /camel\.off$/.test(window.octexStudio.status?.model ?? "") && window.octexStudio.meshLoaded, null, {
+    timeout: 20000,
+  });
+  assert(fs.existsSync(path.join(dirA, "camel.otx")), "camel.otx beside the first octex");
+});
+
 await rep.run("open another model from the page", async () => {
   const text = fs.readFileSync(path.join(modelsDir, "bull.off"));
   const s0 = await status(page);

@@ -383,7 +383,11 @@ export class App {
         const pan = e.button === 1 || (e.button === 2 && e.shiftKey);
         this.drag = { kind: pan ? "pan" : "orbit", x, y, pointer: e.pointerId };
       }
-      canvas.setPointerCapture(e.pointerId);
+      try {
+        canvas.setPointerCapture(e.pointerId);
+      } catch {
+        // A synthetic event's pointer cannot be captured; the drag still works.
+      }
       e.preventDefault();
     });
     canvas.addEventListener("pointermove", (e) => {
