@@ -443,7 +443,9 @@ impl Accessor<'_> {
                 self.len = depth + 1;
                 let v1 = t.own_value(e.node as usize, Own::Missing(e.rank as usize), normal, channel);
                 let v = lerp(v0.unwrap_or(v1), v1, frac);
-                self.remember(depth, channel, v);
+                // The answer depends on the missing child's cell too (a sibling point in an
+                // existing child gets another value): cache it one level deeper.
+                self.remember(depth + 1, channel, v);
                 return v;
             }
             let child = base + (mask & ((1u8 << o) - 1)).count_ones() as usize;

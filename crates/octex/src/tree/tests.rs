@@ -229,10 +229,24 @@ fn packed_lookups_match_the_editable_tree() {
         t.set_node_value(leaf, 1, [x * 3.0, 0.0, 0.0, 0.0]);
         x = (x + 0.137).fract();
     }
+    // Prune so that parents have missing children (their samples stand for them).
+    t.prune(&|_| 0.0);
     t.update_filtered();
     t.validate_geometry(&s).unwrap();
     let packed = t.pack();
     assert_eq!(packed.node_count(), t.node_count());
+    assert!((0..t.nodes.len() as u32).any(|n| t.nodes[n as usize].flags & flag::FREE == 0 && t.nodes[n as usize].exists != 0 && t.nodes[n as usize].exists != t.nodes[n as usize].potential), "some parent misses children");
+    // Regression: the accessor's result cache once answered a point in an existing child
+    // with the value of a missing sibling looked up just before (octex sample depended on
+    // the order of the points). Sorted, coherent points exercise the cache.
+    let sorted: Vec<Vec3> =
+        (0..250 * 250).map(|i| Vec3::new((i % 250) as f32 / 250.0 + 0.001, (i / 250) as f32 / 250.0 + 0.001, 0.0)).collect();
+    for w in [0.0, 0.004, 0.02] {
+        let mut acc = packed.accessor();
+        for &p in &sorted {
+            assert_eq!(acc.filtered(p, None, w, 0), t.get_filtered(p, None, w, 0), "accessor at {p} w {w}");
+        }
+    }
     let mut acc = packed.accessor();
     for i in 0..2000 {
         let p = Vec3::new((i as f32 * 0.618).fract(), (i as f32 * 0.377).fract(), 0.0);
