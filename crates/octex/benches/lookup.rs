@@ -50,22 +50,36 @@ fn scene() -> Scene {
     m.triangle_materials = vec![0; m.triangles.len()];
     let t = bake(&m, &BakeOptions::default()).unwrap();
     let packed = t.pack();
-    let levels: usize = (0..tex.levels()).map(|l| {
-        let (w, h) = tex.level_size(l);
-        (w * h * 3) as usize
-    }).sum();
+    let levels: usize = (0..tex.levels())
+        .map(|l| {
+            let (w, h) = tex.level_size(l);
+            (w * h * 3) as usize
+        })
+        .sum();
     let bytes = octex::io::to_bytes(&t);
     let mut png = Vec::new();
-    let rgb: Vec<u8> = (0..N * N).flat_map(|i| { let c = tex.texel(0, (i % N) as u32, (i / N) as u32); [c[0], c[1], c[2]] }).collect();
+    let rgb: Vec<u8> = (0..N * N)
+        .flat_map(|i| {
+            let c = tex.texel(0, (i % N) as u32, (i / N) as u32);
+            [c[0], c[1], c[2]]
+        })
+        .collect();
     image::codecs::png::PngEncoder::new(&mut png)
         .write_image(&rgb, N as u32, N as u32, image::ExtendedColorType::Rgb8)
         .unwrap();
     eprintln!(
         "square 1024^2: {} leaves, {} nodes; packed octex {} bytes ({:.2} per leaf), editable {} bytes; \
          2D RGB8 with MIP chain {} bytes; ratio packed/2D = {:.3}; .otx {} bytes vs PNG {} bytes (ratio {:.3})",
-        packed.leaf_count(), packed.node_count(), packed.memory_bytes(),
-        packed.memory_bytes() as f64 / packed.leaf_count() as f64, t.stats().memory.total(), levels,
-        packed.memory_bytes() as f64 / levels as f64, bytes.len(), png.len(), bytes.len() as f64 / png.len() as f64
+        packed.leaf_count(),
+        packed.node_count(),
+        packed.memory_bytes(),
+        packed.memory_bytes() as f64 / packed.leaf_count() as f64,
+        t.stats().memory.total(),
+        levels,
+        packed.memory_bytes() as f64 / levels as f64,
+        bytes.len(),
+        png.len(),
+        bytes.len() as f64 / png.len() as f64
     );
     let mut coherent = Vec::with_capacity(SIDE * SIDE);
     for j in 0..SIDE {
@@ -125,7 +139,12 @@ fn interleaved(s: &Scene, rounds: usize) {
         eprintln!(
             "{order}: 2d bilinear {:.1} ns, 2d trilinear {:.1} ns, octex point {:.1} ns, octex filtered {:.1} ns; \
              filtered/trilinear = {:.2}, point/bilinear = {:.2}",
-            best[0], best[1], best[2], best[3], best[3] / best[1], best[2] / best[0]
+            best[0],
+            best[1],
+            best[2],
+            best[3],
+            best[3] / best[1],
+            best[2] / best[0]
         );
     }
 }

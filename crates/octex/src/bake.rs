@@ -106,7 +106,10 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
     let textured = mesh.materials.iter().any(|m| m.texture.is_some());
     let uvs = mesh.uvs.as_ref();
     if textured && uvs.is_none() {
-        return Err(Error::InvalidParameter(format!("{}: the model has a texture but no texture coordinates", mesh.name)));
+        return Err(Error::InvalidParameter(format!(
+            "{}: the model has a texture but no texture coordinates",
+            mesh.name
+        )));
     }
     let surface = Surface::new(mesh);
     let tris = (0..mesh.triangles.len())
@@ -120,7 +123,8 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
                     let area3 = 0.5 * (b - a).cross(c - a).length();
                     let duv1 = uv[1] - uv[0];
                     let duv2 = uv[2] - uv[0];
-                    let area_uv = 0.5 * (duv1.x * duv2.y - duv1.y * duv2.x).abs() * tex.width as f32 * tex.height as f32;
+                    let area_uv =
+                        0.5 * (duv1.x * duv2.y - duv1.y * duv2.x).abs() * tex.width as f32 * tex.height as f32;
                     if area_uv > 0.0 && area3 > 0.0 {
                         (area3 / area_uv).sqrt()
                     } else {
@@ -272,7 +276,9 @@ impl Baker<'_> {
                 Some(u) if eps > 0.0 && (0..4).all(|c| (u[c] - w.own[c]).abs() <= eps) => continue,
                 Some(u) if eps <= 0.0 && ty.quantize(u) == own_q => continue,
                 Some(u) => KidAction::Leaf(u),
-                None if child_edge <= self.opts.texel_ratio * self.min_texel_edge(&ct) => KidAction::Leaf(self.surface_value(&cc, &ct)),
+                None if child_edge <= self.opts.texel_ratio * self.min_texel_edge(&ct) => {
+                    KidAction::Leaf(self.surface_value(&cc, &ct))
+                }
                 None => KidAction::Refine(self.dominant_value(&cc, &ct)),
             };
             kids.push((o, action, ct));
@@ -291,7 +297,8 @@ impl Baker<'_> {
             let depth = t.nodes[frontier[0].node as usize].depth;
             let child_edge = t.root.cell_size(depth + 1);
             let this = &*self;
-            let plans: Vec<Plan> = frontier.par_iter().map(|w| this.plan(w, depth, max_depth, child_edge, cos_half, ty)).collect();
+            let plans: Vec<Plan> =
+                frontier.par_iter().map(|w| this.plan(w, depth, max_depth, child_edge, cos_half, ty)).collect();
             let mut next = Vec::new();
             for (w, plan) in frontier.into_iter().zip(plans) {
                 if plan.depth_limited {
@@ -332,12 +339,20 @@ impl Baker<'_> {
         let mut groups: Vec<(Value, f32)> = Vec::new();
         for o in 0..8 {
             let cc = cell.octant(o);
-            let ct: Vec<u32> = tris.iter().copied().filter(|&t| crate::geom::triangle_box_overlap(self.surface.triangle(t), &cc)).collect();
+            let ct: Vec<u32> = tris
+                .iter()
+                .copied()
+                .filter(|&t| crate::geom::triangle_box_overlap(self.surface.triangle(t), &cc))
+                .collect();
             if ct.is_empty() {
                 continue;
             }
             if let Some(u) = self.uniform_value(&cc, &ct) {
-                let a: f32 = ct.iter().filter_map(|&t| crate::geom::clip_triangle(self.surface.triangle(t), &cc)).map(|p| p.area).sum();
+                let a: f32 = ct
+                    .iter()
+                    .filter_map(|&t| crate::geom::clip_triangle(self.surface.triangle(t), &cc))
+                    .map(|p| p.area)
+                    .sum();
                 match groups.iter_mut().find(|(v, _)| *v == u) {
                     Some(gp) => gp.1 += a,
                     None => groups.push((u, a)),

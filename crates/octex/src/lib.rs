@@ -27,16 +27,16 @@ pub mod geom;
 pub mod io;
 pub mod mesh;
 pub mod packed;
-pub mod surface;
 pub mod paint;
+pub mod surface;
 pub mod texture;
 pub mod tree;
 
 pub use error::{Error, Result};
 pub use geom::Aabb;
+pub use mesh::{Bvh, RayHit};
 pub use mesh::{Material, Mesh};
 pub use packed::{Accessor, PackedOctex};
 pub use surface::Surface;
 pub use texture::Texture2D;
 pub use tree::{ChannelDesc, ChannelType, Limits, NodeId, Octex, RootCube, Stats, Value};
-pub use mesh::{Bvh, RayHit};

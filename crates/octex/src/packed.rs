@@ -145,9 +145,7 @@ impl Octex {
             let count = self.sample_count(id);
             has_tagged.push(count > 1);
             if count > 1 {
-                let samples = (0..self.channel_count())
-                    .map(|c| self.node_samples(id, c))
-                    .collect::<Vec<_>>();
+                let samples = (0..self.channel_count()).map(|c| self.node_samples(id, c)).collect::<Vec<_>>();
                 let per_sample = (0..count)
                     .map(|s| {
                         let code = samples[0][s].0.map_or(normal::UNTAGGED, normal::encode);

@@ -21,7 +21,8 @@ impl Surface {
     /// Prepares `mesh` (its reference pose).
     pub fn new(mesh: &Mesh) -> Surface {
         let tris: Vec<[Vec3; 3]> = (0..mesh.triangles.len()).map(|t| mesh.triangle(t)).collect();
-        let normals = tris.iter().map(|t| (t[1] - t[0]).cross(t[2] - t[0]).try_normalize().unwrap_or(Vec3::Z)).collect();
+        let normals =
+            tris.iter().map(|t| (t[1] - t[0]).cross(t[2] - t[0]).try_normalize().unwrap_or(Vec3::Z)).collect();
         let areas = tris.iter().map(|t| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length()).collect();
         let index = TriangleIndex::new(&tris);
         Surface { bounds: mesh.bounds(), fingerprint: mesh.fingerprint(), tris, normals, areas, index }
@@ -98,10 +99,8 @@ const LEAF_SIZE: usize = 4;
 impl TriangleIndex {
     fn new(tris: &[[Vec3; 3]]) -> TriangleIndex {
         let mut order: Vec<u32> = (0..tris.len() as u32).collect();
-        let boxes: Vec<Aabb> = tris
-            .iter()
-            .map(|t| Aabb::new(t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2])))
-            .collect();
+        let boxes: Vec<Aabb> =
+            tris.iter().map(|t| Aabb::new(t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]))).collect();
         let mut nodes = Vec::with_capacity(2 * tris.len() / LEAF_SIZE + 1);
         if !tris.is_empty() {
             Self::build(&boxes, &mut order, 0, &mut nodes);
@@ -122,7 +121,13 @@ impl TriangleIndex {
             return me;
         }
         let e = cb.extent();
-        let axis = if e.x >= e.y && e.x >= e.z { 0 } else if e.y >= e.z { 1 } else { 2 };
+        let axis = if e.x >= e.y && e.x >= e.z {
+            0
+        } else if e.y >= e.z {
+            1
+        } else {
+            2
+        };
         let mid = order.len() / 2;
         order.select_nth_unstable_by(mid, |&a, &c| {
             boxes[a as usize].center()[axis].total_cmp(&boxes[c as usize].center()[axis])

@@ -40,7 +40,11 @@ fn random_1024_square_bakes_to_a_million_leaves_with_four_children_per_parent() 
     assert!(s.leaves > 800_000 && s.leaves < 1_200_000, "about a million leaves: {}", s.leaves);
     let ratio = s.parents as f64 / s.leaves as f64;
     assert!((0.30..0.36).contains(&ratio), "about one parent per three leaves: {ratio}");
-    assert!((3.8..4.2).contains(&s.avg_children_per_parent), "about four children per parent: {}", s.avg_children_per_parent);
+    assert!(
+        (3.8..4.2).contains(&s.avg_children_per_parent),
+        "about four children per parent: {}",
+        s.avg_children_per_parent
+    );
     // Leaf cells are at most 1.5 texels wide.
     let cell = t.root_cube().cell_size(s.max_depth);
     assert!(cell <= 1.5 / 1024.0, "leaf edge {} texels", cell * 1024.0);
@@ -49,19 +53,33 @@ fn random_1024_square_bakes_to_a_million_leaves_with_four_children_per_parent() 
     // Memory: the packed octex within 1.5x of the 2D texture with its MIP chain, at the
     // same 8-bit RGB (the paper's pointer tree costs about 2.3x).
     let tex = m.materials[0].texture.as_deref().unwrap();
-    let mip_bytes: usize = (0..tex.levels()).map(|l| {
-        let (w, h) = tex.level_size(l);
-        (w * h * 3) as usize
-    }).sum();
+    let mip_bytes: usize = (0..tex.levels())
+        .map(|l| {
+            let (w, h) = tex.level_size(l);
+            (w * h * 3) as usize
+        })
+        .sum();
     let packed = t.pack();
     let ratio = packed.memory_bytes() as f64 / mip_bytes as f64;
     assert!(ratio <= 1.5, "packed octex {} bytes vs 2D with MIPs {mip_bytes}: {ratio:.3}x", packed.memory_bytes());
 
     // File: the .otx no larger than the PNG of the texture.
     let otx = octex::io::to_bytes(&t);
-    let rgb: Vec<u8> = (0..1024u32 * 1024).flat_map(|i| { let c = tex.texel(0, i % 1024, i / 1024); [c[0], c[1], c[2]] }).collect();
+    let rgb: Vec<u8> = (0..1024u32 * 1024)
+        .flat_map(|i| {
+            let c = tex.texel(0, i % 1024, i / 1024);
+            [c[0], c[1], c[2]]
+        })
+        .collect();
     let mut png = Vec::new();
-    image::ImageEncoder::write_image(image::codecs::png::PngEncoder::new(&mut png), &rgb, 1024, 1024, image::ExtendedColorType::Rgb8).unwrap();
+    image::ImageEncoder::write_image(
+        image::codecs::png::PngEncoder::new(&mut png),
+        &rgb,
+        1024,
+        1024,
+        image::ExtendedColorType::Rgb8,
+    )
+    .unwrap();
     assert!(otx.len() <= png.len(), ".otx {} bytes vs PNG {} bytes", otx.len(), png.len());
 }
 
@@ -101,7 +119,9 @@ fn uniform_texture_bakes_to_one_node() {
 #[test]
 fn epsilon_merges_nearly_equal_texels() {
     // Two shades 2/255 apart: exact baking keeps the detail, epsilon 0.01 drops it.
-    let px: Vec<u8> = (0..64 * 64).flat_map(|i| if (i / 64 + i % 64) % 2 == 0 { [100u8, 100, 100, 255] } else { [102, 102, 102, 255] }).collect();
+    let px: Vec<u8> = (0..64 * 64)
+        .flat_map(|i| if (i / 64 + i % 64) % 2 == 0 { [100u8, 100, 100, 255] } else { [102, 102, 102, 255] })
+        .collect();
     let tex = Texture2D::from_rgba8(64, 64, px).unwrap();
     let m = square_with(tex);
     let exact = bake(&m, &BakeOptions::default()).unwrap();
@@ -114,7 +134,11 @@ fn epsilon_merges_nearly_equal_texels() {
 fn spider_bakes_every_material() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models/spider/spider.obj");
     let m = mesh::load(std::path::Path::new(path)).unwrap();
-    let t = bake(&m, &BakeOptions { limits: octex::Limits { max_depth: 9, ..Default::default() }, ..BakeOptions::default() }).unwrap();
+    let t = bake(
+        &m,
+        &BakeOptions { limits: octex::Limits { max_depth: 9, ..Default::default() }, ..BakeOptions::default() },
+    )
+    .unwrap();
     t.validate().unwrap();
     // Every textured material's colour shows up: sample each triangle's centroid and
     // compare with the bilinear texture there.

@@ -32,7 +32,7 @@ fn brute_ray(tris: &[[Vec3; 3]], o: Vec3, d: Vec3, t_max: f32) -> Option<(f32, u
         let v = d.dot(q) / det;
         let th = e2.dot(q) / det;
         let inside = u >= 0.0 && v >= 0.0 && u + v <= 1.0 && th >= 0.0 && th <= t_max as f64;
-        if inside && best.map_or(true, |(bt, _)| (th as f32) < bt) {
+        if inside && best.is_none_or(|(bt, _)| (th as f32) < bt) {
             best = Some((th as f32, i as u32));
         }
     }

@@ -64,7 +64,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => std::path::PathBuf::from("."),
     };
-    let name = path.file_name().ok_or_else(|| Error::InvalidParameter(format!("{}: not a file name", path.display())))?;
+    let name =
+        path.file_name().ok_or_else(|| Error::InvalidParameter(format!("{}: not a file name", path.display())))?;
     let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
     let io = |e| Error::io(path, e);
     let result = (|| {

@@ -132,10 +132,16 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
         let dc = u32::from_le_bytes(h[24..28].try_into().expect("4 bytes"));
         let body = pos + 32;
         if stored_len > (bytes.len() - body) as u64 {
-            return Err(fe(body, format!("section {} claims {stored_len} bytes but the file ends sooner (truncated)", tag_name(&t))));
+            return Err(fe(
+                body,
+                format!("section {} claims {stored_len} bytes but the file ends sooner (truncated)", tag_name(&t)),
+            ));
         }
         if raw_len > MAX_SECTION_BYTES {
-            return Err(fe(pos + 8, format!("section {} claims {raw_len} bytes uncompressed, over the limit", tag_name(&t))));
+            return Err(fe(
+                pos + 8,
+                format!("section {} claims {raw_len} bytes uncompressed, over the limit", tag_name(&t)),
+            ));
         }
         let stored = &bytes[body..body + stored_len as usize];
         if crc32fast::hash(stored) != dc {
@@ -146,14 +152,20 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
             1 => {
                 // Stream so memory grows only with what really decompresses.
                 let mut out = Vec::new();
-                let dec = zstd::stream::read::Decoder::with_buffer(stored).map_err(|e| fe(body, format!("section {}: {e}", tag_name(&t))))?;
-                dec.take(raw_len + 1).read_to_end(&mut out).map_err(|e| fe(body, format!("section {}: bad compressed data: {e}", tag_name(&t))))?;
+                let dec = zstd::stream::read::Decoder::with_buffer(stored)
+                    .map_err(|e| fe(body, format!("section {}: {e}", tag_name(&t))))?;
+                dec.take(raw_len + 1)
+                    .read_to_end(&mut out)
+                    .map_err(|e| fe(body, format!("section {}: bad compressed data: {e}", tag_name(&t))))?;
                 out
             }
             c => return Err(fe(pos + 4, format!("section {}: unknown codec {c}", tag_name(&t)))),
         };
         if raw.len() as u64 != raw_len {
-            return Err(fe(body, format!("section {}: {} bytes after decompression, header says {raw_len}", tag_name(&t), raw.len())));
+            return Err(fe(
+                body,
+                format!("section {}: {} bytes after decompression, header says {raw_len}", tag_name(&t), raw.len()),
+            ));
         }
         if sections.insert(t, (body, raw)).is_some() {
             return Err(fe(pos, format!("section {} appears twice", tag_name(&t))));
@@ -247,7 +259,10 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
                     continue;
                 }
                 let q = area.u16()? as f32 / 65535.0;
-                t.push_slot(Node { first_child: NONE, parent: s, potential: 0, exists: 0, depth: depth + 1, flags: flag::FREE }, q * parent_area);
+                t.push_slot(
+                    Node { first_child: NONE, parent: s, potential: 0, exists: 0, depth: depth + 1, flags: flag::FREE },
+                    q * parent_area,
+                );
                 if exists & (1 << o) != 0 {
                     let cs = first + (pot & ((1u8 << o) - 1)).count_ones();
                     t.nodes[cs as usize].flags &= !flag::FREE;
@@ -283,7 +298,12 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
     let mut sm = get(tag::SMPL, "SMPL")?;
     let rec: usize = t.record_bytes();
     if sm.data.len() != holders.len() * (rec + 1) {
-        return Err(sm.err(format!("{} bytes for {} samples (expected {})", sm.data.len(), holders.len(), holders.len() * (rec + 1))));
+        return Err(sm.err(format!(
+            "{} bytes for {} samples (expected {})",
+            sm.data.len(),
+            holders.len(),
+            holders.len() * (rec + 1)
+        )));
     }
     for ch in 0..t.channels.len() {
         let b = t.channels[ch].desc.ty.bytes();

@@ -49,7 +49,8 @@ fn save_load_round_trip_gives_identical_lookups() {
     assert_eq!(u.stats().leaves, t.stats().leaves);
     assert_eq!(to_bytes(&u), to_bytes(&t), "canonical bytes survive a round trip");
     for i in 0..3000 {
-        let p = Vec3::new((i as f32 * 0.618).fract(), (i as f32 * 0.377).fract(), if i % 2 == 0 { 0.001 } else { -0.001 });
+        let p =
+            Vec3::new((i as f32 * 0.618).fract(), (i as f32 * 0.377).fract(), if i % 2 == 0 { 0.001 } else { -0.001 });
         for nrm in [None, Some(Vec3::Z), Some(-Vec3::Z)] {
             for c in 0..3 {
                 assert_eq!(t.get_value(p, nrm, c), u.get_value(p, nrm, c));
@@ -125,13 +126,19 @@ fn hostile_counts_are_rejected_without_allocating() {
     let bytes = to_bytes(&t);
     assert!(from_bytes(&reseal(&bytes, tag::META, |_| {}), Path::new("h.otx")).is_ok(), "reseal itself is faithful");
     // A node count of 2^60.
-    let e = from_bytes(&reseal(&bytes, tag::META, |m| m[28..36].copy_from_slice(&(1u64 << 60).to_le_bytes())), Path::new("h.otx")).unwrap_err();
+    let e = from_bytes(
+        &reseal(&bytes, tag::META, |m| m[28..36].copy_from_slice(&(1u64 << 60).to_le_bytes())),
+        Path::new("h.otx"),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("nodes"), "{e}");
     // A child mask outside the potential mask.
     let e = from_bytes(&reseal(&bytes, tag::TREE, |m| m[1] = !m[0]), Path::new("h.otx")).unwrap_err();
     assert!(e.to_string().contains("potential"), "{e}");
     // Too many tagged nodes.
-    let e = from_bytes(&reseal(&bytes, tag::TAGS, |m| m[..4].copy_from_slice(&u32::MAX.to_le_bytes())), Path::new("h.otx")).unwrap_err();
+    let e =
+        from_bytes(&reseal(&bytes, tag::TAGS, |m| m[..4].copy_from_slice(&u32::MAX.to_le_bytes())), Path::new("h.otx"))
+            .unwrap_err();
     assert!(e.to_string().contains("tagged"), "{e}");
     // An unknown channel type.
     let e = from_bytes(&reseal(&bytes, tag::CHAN, |m| m[2 + 1 + 7] = 99), Path::new("h.otx")).unwrap_err();

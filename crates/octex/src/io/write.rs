@@ -102,8 +102,14 @@ pub fn to_bytes(octex: &Octex) -> Vec<u8> {
     let mut tags_full = tagged.to_le_bytes().to_vec();
     tags_full.extend_from_slice(&tags);
 
-    let sections: [([u8; 4], Vec<u8>); 6] =
-        [(tag::META, meta), (tag::CHAN, chan), (tag::TREE, tree), (tag::AREA, area), (tag::SMPL, smpl), (tag::TAGS, tags_full)];
+    let sections: [([u8; 4], Vec<u8>); 6] = [
+        (tag::META, meta),
+        (tag::CHAN, chan),
+        (tag::TREE, tree),
+        (tag::AREA, area),
+        (tag::SMPL, smpl),
+        (tag::TAGS, tags_full),
+    ];
     let mut out = Vec::new();
     out.extend_from_slice(&MAGIC);
     out.extend_from_slice(&VERSION.to_le_bytes());

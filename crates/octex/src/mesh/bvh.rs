@@ -356,7 +356,7 @@ fn sah_split(idx: &[u32], boxes: &[Aabb], cent: &[Vec3], cb: &Aabb, bounds: &Aab
                 continue;
             }
             let cost = half_area(&lb) * ln as f32 + right_cost[b + 1];
-            if best.map_or(true, |(c, _, _)| cost < c) {
+            if best.is_none_or(|(c, _, _)| cost < c) {
                 best = Some((cost, axis, cb.min[axis] + (b + 1) as f32 / scale));
             }
         }

@@ -200,7 +200,7 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
                 }
             }
             let added = mesh.triangles.len() - before;
-            mesh.triangle_materials.extend(std::iter::repeat(mat).take(added));
+            mesh.triangle_materials.extend(std::iter::repeat_n(mat, added));
             // A mirroring node transform flips the winding.
             if skin.is_none() {
                 let w = world_rest(&animation, n);
@@ -273,7 +273,7 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
                     // glTF's v runs down from the top of the image; ours runs up.
                     uvs.extend(uv.chunks_exact(2).map(|c| Vec2::new(c[0] as f32, 1.0 - c[1] as f32)));
                 }
-                None => uvs.extend(std::iter::repeat(Vec2::ZERO).take(nv)),
+                None => uvs.extend(std::iter::repeat_n(Vec2::ZERO, nv)),
             }
             animation.instances.push(Instance {
                 node: n as u32,

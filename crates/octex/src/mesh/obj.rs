@@ -110,7 +110,7 @@ pub(crate) fn load_obj(path: &Path) -> Result<Mesh> {
                 let before = mesh.triangles.len();
                 triangulate(&face, &mesh.positions, &mut mesh.triangles);
                 let added = mesh.triangles.len() - before;
-                mesh.triangle_materials.extend(std::iter::repeat(mat).take(added));
+                mesh.triangle_materials.extend(std::iter::repeat_n(mat, added));
                 mesh.polygons.push(face.clone());
             }
             "mtllib" => {

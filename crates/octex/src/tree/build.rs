@@ -21,7 +21,13 @@ pub(crate) struct ChildGeometry {
 }
 
 /// Splits the triangles `candidates` among the octants of `cell`.
-pub(crate) fn child_geometry(surface: &Surface, cell: &Aabb, candidates: &[u32], cos_half_threshold: f32, keep_tris: bool) -> ChildGeometry {
+pub(crate) fn child_geometry(
+    surface: &Surface,
+    cell: &Aabb,
+    candidates: &[u32],
+    cos_half_threshold: f32,
+    keep_tris: bool,
+) -> ChildGeometry {
     let mut g = ChildGeometry::default();
     let mut nsum = [Vec3::ZERO; 8];
     let mut first = [Vec3::ZERO; 8];
@@ -110,7 +116,14 @@ impl Octex {
         }
         let start = self.nodes.len() as u32;
         for _ in 0..n {
-            self.nodes.push(Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::FREE });
+            self.nodes.push(Node {
+                first_child: NONE,
+                parent: NONE,
+                potential: 0,
+                exists: 0,
+                depth: 0,
+                flags: flag::FREE,
+            });
             self.normals.push(normal::UNTAGGED);
             self.areas.push(0.0);
         }
@@ -129,7 +142,8 @@ impl Octex {
         if n.first_child != NONE {
             let size = n.potential.count_ones() as usize;
             for s in n.first_child..n.first_child + size as u32 {
-                self.nodes[s as usize] = Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::FREE };
+                self.nodes[s as usize] =
+                    Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::FREE };
                 self.areas[s as usize] = 0.0;
                 self.normals[s as usize] = normal::UNTAGGED;
             }
@@ -289,7 +303,15 @@ impl Octex {
     ///
     /// # Errors
     /// See [`Octex::touch_leaf`].
-    pub fn set_value_at(&mut self, p: Vec3, depth: u8, normal: Option<Vec3>, channel: usize, value: super::Value, surface: &Surface) -> Result<NodeId> {
+    pub fn set_value_at(
+        &mut self,
+        p: Vec3,
+        depth: u8,
+        normal: Option<Vec3>,
+        channel: usize,
+        value: super::Value,
+        surface: &Surface,
+    ) -> Result<NodeId> {
         let n = self.touch_leaf(p, depth, surface)?;
         self.composite(n, normal, channel, |_| value);
         Ok(n)

@@ -63,10 +63,11 @@ impl ChannelType {
 
     /// The type for a name given by [`ChannelType::name`].
     pub fn from_name(name: &str) -> Result<ChannelType> {
-        Self::ALL
-            .into_iter()
-            .find(|t| t.name() == name)
-            .ok_or_else(|| Error::InvalidParameter(format!("unknown channel type {name:?} (expected rgb8, rgba8, rgb16f, rgba16f or f32)")))
+        Self::ALL.into_iter().find(|t| t.name() == name).ok_or_else(|| {
+            Error::InvalidParameter(format!(
+                "unknown channel type {name:?} (expected rgb8, rgba8, rgb16f, rgba16f or f32)"
+            ))
+        })
     }
 
     /// The file code of this type.

@@ -46,7 +46,13 @@ impl Octex {
     /// closest one) and `f` applied to it. On a cell that holds only one side of the surface
     /// the first tagged paint simply tags the node's sample. Without a normal, `f` is applied
     /// to every sample of the node.
-    pub fn composite(&mut self, node: NodeId, normal_dir: Option<Vec3>, channel: usize, mut f: impl FnMut(Value) -> Value) {
+    pub fn composite(
+        &mut self,
+        node: NodeId,
+        normal_dir: Option<Vec3>,
+        channel: usize,
+        mut f: impl FnMut(Value) -> Value,
+    ) {
         let n = node.0;
         self.mark_dirty(n);
         let Some(dir) = normal_dir.and_then(|d| d.try_normalize()) else {
@@ -188,7 +194,8 @@ impl Octex {
         if node.exists == 0 {
             return;
         }
-        let kids: Vec<(usize, u32)> = (0..8).filter(|o| node.exists & (1 << o) != 0).map(|o| (o, node.slot_of(o))).collect();
+        let kids: Vec<(usize, u32)> =
+            (0..8).filter(|o| node.exists & (1 << o) != 0).map(|o| (o, node.slot_of(o))).collect();
         for &(_, c) in &kids {
             if !dirty_only || self.nodes[c as usize].flags & flag::DIRTY != 0 {
                 self.prune_node(c, eps, dirty_only);
@@ -200,7 +207,8 @@ impl Octex {
                 self.collapse_samples(c, e);
             }
         }
-        let leaves: Vec<(usize, u32)> = kids.iter().copied().filter(|&(_, c)| self.nodes[c as usize].exists == 0).collect();
+        let leaves: Vec<(usize, u32)> =
+            kids.iter().copied().filter(|&(_, c)| self.nodes[c as usize].exists == 0).collect();
         if leaves.is_empty() {
             return;
         }

@@ -107,7 +107,11 @@ impl Octex {
                     continue;
                 }
                 let s = node.slot_of(o) as usize;
-                let v = if node.exists & (1 << o) != 0 { ch.desc.ty.decode(&ch.filtered[s * b..s * b + b]) } else { self.own_mean(n, channel) };
+                let v = if node.exists & (1 << o) != 0 {
+                    ch.desc.ty.decode(&ch.filtered[s * b..s * b + b])
+                } else {
+                    self.own_mean(n, channel)
+                };
                 for k in 0..4 {
                     acc[k] += v[k] / total as f32;
                 }
@@ -144,10 +148,18 @@ impl Octex {
             let node = self.nodes[n as usize];
             let here_leaf = node.exists == 0;
             if depth == d0 {
-                v0 = Some(if here_leaf { self.node_value(NodeId(n), normal, channel) } else { self.filtered_value(NodeId(n), channel) });
+                v0 = Some(if here_leaf {
+                    self.node_value(NodeId(n), normal, channel)
+                } else {
+                    self.filtered_value(NodeId(n), channel)
+                });
             }
             if depth == d0.saturating_add(1) || here_leaf {
-                let v1 = if here_leaf { self.node_value(NodeId(n), normal, channel) } else { self.filtered_value(NodeId(n), channel) };
+                let v1 = if here_leaf {
+                    self.node_value(NodeId(n), normal, channel)
+                } else {
+                    self.filtered_value(NodeId(n), channel)
+                };
                 let a = v0.unwrap_or(v1);
                 return std::array::from_fn(|k| a[k] + (v1[k] - a[k]) * t);
             }

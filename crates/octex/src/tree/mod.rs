@@ -232,7 +232,12 @@ impl Octex {
     }
 
     /// A one-node octex over an explicit root cube (for loaders and tests).
-    pub(crate) fn with_root(root: RootCube, root_area: f32, fingerprint: u64, channels: Vec<ChannelDesc>) -> Result<Octex> {
+    pub(crate) fn with_root(
+        root: RootCube,
+        root_area: f32,
+        fingerprint: u64,
+        channels: Vec<ChannelDesc>,
+    ) -> Result<Octex> {
         if channels.is_empty() {
             return Err(Error::InvalidParameter("an octex needs at least one channel".into()));
         }
@@ -247,7 +252,14 @@ impl Octex {
         let mut t = Octex {
             root,
             channels: Vec::new(),
-            nodes: vec![Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::MIXED }],
+            nodes: vec![Node {
+                first_child: NONE,
+                parent: NONE,
+                potential: 0,
+                exists: 0,
+                depth: 0,
+                flags: flag::MIXED,
+            }],
             normals: vec![normal::UNTAGGED],
             areas: vec![root_area],
             extras: HashMap::new(),

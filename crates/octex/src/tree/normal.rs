@@ -29,11 +29,8 @@ pub fn decode(code: u8) -> Option<Vec3> {
     let f = |c: u8| (c as f32 + 0.5) / 16.0 * 2.0 - 1.0;
     let p = Vec2::new(f(code & 15), f(code >> 4));
     let z = 1.0 - p.x.abs() - p.y.abs();
-    let (x, y) = if z < 0.0 {
-        ((1.0 - p.y.abs()) * p.x.signum(), (1.0 - p.x.abs()) * p.y.signum())
-    } else {
-        (p.x, p.y)
-    };
+    let (x, y) =
+        if z < 0.0 { ((1.0 - p.y.abs()) * p.x.signum(), (1.0 - p.x.abs()) * p.y.signum()) } else { (p.x, p.y) };
     Some(Vec3::new(x, y, z).normalize())
 }
 

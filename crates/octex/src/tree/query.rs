@@ -63,7 +63,10 @@ impl Octex {
 
     /// The samples of a node as (normal, value of `channel`) pairs, primary first.
     pub fn node_samples(&self, node: NodeId, channel: usize) -> Vec<(Option<Vec3>, Value)> {
-        let mut v = vec![(normal::decode(self.normals[node.0 as usize]), self.sample_value(node.0, SampleRef::Primary, channel))];
+        let mut v = vec![(
+            normal::decode(self.normals[node.0 as usize]),
+            self.sample_value(node.0, SampleRef::Primary, channel),
+        )];
         if let Some(ex) = self.extras.get(&node.0) {
             for (i, e) in ex.iter().enumerate() {
                 v.push((normal::decode(e.normal), self.sample_value(node.0, SampleRef::Extra(i), channel)));

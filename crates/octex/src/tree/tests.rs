@@ -10,7 +10,12 @@ use crate::surface::Surface;
 pub(crate) fn square() -> Mesh {
     let mut m = Mesh {
         name: "square".into(),
-        positions: vec![Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0), Vec3::new(1.0, 1.0, 0.0), Vec3::new(0.0, 1.0, 0.0)],
+        positions: vec![
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(0.0, 1.0, 0.0),
+        ],
         uvs: Some(vec![Vec2::new(0.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(1.0, 1.0), Vec2::new(0.0, 1.0)]),
         triangles: vec![[0, 1, 2], [0, 2, 3]],
         ..Default::default()
@@ -27,7 +32,12 @@ pub(crate) fn thin_plate() -> Mesh {
         p.z = h;
     }
     let base = m.positions.len() as u32;
-    m.positions.extend([Vec3::new(0.0, 0.0, -h), Vec3::new(1.0, 0.0, -h), Vec3::new(1.0, 1.0, -h), Vec3::new(0.0, 1.0, -h)]);
+    m.positions.extend([
+        Vec3::new(0.0, 0.0, -h),
+        Vec3::new(1.0, 0.0, -h),
+        Vec3::new(1.0, 1.0, -h),
+        Vec3::new(0.0, 1.0, -h),
+    ]);
     m.uvs = None;
     m.triangles.extend([[base, base + 2, base + 1], [base, base + 3, base + 2]]);
     m.compute_normals();
@@ -88,7 +98,8 @@ pub(crate) fn leaves_of(t: &Octex) -> Vec<NodeId> {
 fn children_inherit_and_lookups_find_the_deepest_node() {
     let m = square();
     let s = Surface::new(&m);
-    let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3]), ChannelDesc::scalar("bump", 0.25)]).unwrap();
+    let mut t =
+        Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3]), ChannelDesc::scalar("bump", 0.25)]).unwrap();
     let p = Vec3::new(0.3, 0.6, 0.0);
     let leaf = refine_at(&mut t, &s, p, 6);
     assert_eq!(t.depth(leaf), 6);
@@ -220,7 +231,8 @@ fn thin_plate_keeps_both_sides_apart() {
 fn packed_lookups_match_the_editable_tree() {
     let m = square();
     let s = Surface::new(&m);
-    let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3]), ChannelDesc::scalar("bump", 0.0)]).unwrap();
+    let mut t =
+        Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3]), ChannelDesc::scalar("bump", 0.0)]).unwrap();
     let mut x = 0.05f32;
     for i in 0..40 {
         let p = Vec3::new(x, (x * 7.3).fract(), 0.0);
@@ -235,12 +247,18 @@ fn packed_lookups_match_the_editable_tree() {
     t.validate_geometry(&s).unwrap();
     let packed = t.pack();
     assert_eq!(packed.node_count(), t.node_count());
-    assert!((0..t.nodes.len() as u32).any(|n| t.nodes[n as usize].flags & flag::FREE == 0 && t.nodes[n as usize].exists != 0 && t.nodes[n as usize].exists != t.nodes[n as usize].potential), "some parent misses children");
+    assert!(
+        (0..t.nodes.len() as u32).any(|n| t.nodes[n as usize].flags & flag::FREE == 0
+            && t.nodes[n as usize].exists != 0
+            && t.nodes[n as usize].exists != t.nodes[n as usize].potential),
+        "some parent misses children"
+    );
     // Regression: the accessor's result cache once answered a point in an existing child
     // with the value of a missing sibling looked up just before (octex sample depended on
     // the order of the points). Sorted, coherent points exercise the cache.
-    let sorted: Vec<Vec3> =
-        (0..250 * 250).map(|i| Vec3::new((i % 250) as f32 / 250.0 + 0.001, (i / 250) as f32 / 250.0 + 0.001, 0.0)).collect();
+    let sorted: Vec<Vec3> = (0..250 * 250)
+        .map(|i| Vec3::new((i % 250) as f32 / 250.0 + 0.001, (i / 250) as f32 / 250.0 + 0.001, 0.0))
+        .collect();
     for w in [0.0, 0.004, 0.02] {
         let mut acc = packed.accessor();
         for &p in &sorted {

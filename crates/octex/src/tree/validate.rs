@@ -60,7 +60,11 @@ pub struct Stats {
 impl Octex {
     /// Counts and memory of the tree.
     pub fn stats(&self) -> Stats {
-        let mut s = Stats { leaves_per_depth: vec![0; super::MAX_DEPTH as usize + 1], slots: self.nodes.len(), ..Default::default() };
+        let mut s = Stats {
+            leaves_per_depth: vec![0; super::MAX_DEPTH as usize + 1],
+            slots: self.nodes.len(),
+            ..Default::default()
+        };
         let mut kids = 0usize;
         let mut pot = 0usize;
         for n in &self.nodes {
@@ -91,7 +95,8 @@ impl Octex {
             filtered: self.channels.iter().map(|c| c.filtered.capacity()).sum(),
             areas: self.areas.capacity() * 4,
             normals: self.normals.capacity(),
-            extras: self.extras.values().map(|e| 16 + e.len() * (rec + 32)).sum::<usize>() + self.extras.capacity() * 48,
+            extras: self.extras.values().map(|e| 16 + e.len() * (rec + 32)).sum::<usize>()
+                + self.extras.capacity() * 48,
         };
         s
     }
@@ -123,7 +128,10 @@ impl Octex {
                 errs.push(format!("node {n}: reachable but marked free"));
             }
             if node.exists & !node.potential != 0 {
-                errs.push(format!("node {n}: children {:08b} outside potential mask {:08b}", node.exists, node.potential));
+                errs.push(format!(
+                    "node {n}: children {:08b} outside potential mask {:08b}",
+                    node.exists, node.potential
+                ));
             }
             if (node.first_child != NONE) != (node.flags & flag::SPLIT != 0 && node.potential != 0) {
                 errs.push(format!("node {n}: split flag and child block disagree"));
@@ -140,7 +148,10 @@ impl Octex {
                     errs.push(format!("node {n}: malformed extra sample"));
                 }
             }
-            if node.flags & flag::DIRTY != 0 && node.parent != NONE && self.nodes[node.parent as usize].flags & flag::DIRTY == 0 {
+            if node.flags & flag::DIRTY != 0
+                && node.parent != NONE
+                && self.nodes[node.parent as usize].flags & flag::DIRTY == 0
+            {
                 errs.push(format!("node {n}: dirty below a clean parent"));
             }
             if node.first_child != NONE {
@@ -219,7 +230,10 @@ impl Octex {
             surface.query_box(&cell, &mut buf);
             let g = child_geometry(surface, &cell, &buf, self.cos_half_threshold(), false);
             if g.potential != node.potential {
-                errs.push(format!("node {n}: potential mask {:08b} but the surface crosses {:08b}", node.potential, g.potential));
+                errs.push(format!(
+                    "node {n}: potential mask {:08b} but the surface crosses {:08b}",
+                    node.potential, g.potential
+                ));
                 continue;
             }
             for o in 0..8 {
