@@ -36,7 +36,9 @@ fn new_info_and_sample_agree() {
     let info = octex(&["info", s(&otx), "--json"]);
     assert!(info.status.success());
     let v: serde_json::Value = serde_json::from_slice(&info.stdout).unwrap();
-    for key in ["nodes", "leaves", "parents", "max_depth", "avg_children_per_parent", "memory_bytes", "file_bytes", "channels"] {
+    for key in
+        ["nodes", "leaves", "parents", "max_depth", "avg_children_per_parent", "memory_bytes", "file_bytes", "channels"]
+    {
         assert!(v.get(key).is_some(), "info --json has {key}: {v}");
     }
     assert_eq!(v["nodes"], 1);

@@ -41,7 +41,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if mesh.uvs.is_none() {
             anyhow::bail!("{}: the model has no texture coordinates, so a texture cannot be baked onto it", args.model);
         }
-        mesh.materials = vec![Material { texture: Some(Arc::new(tex)), texture_path: Some(path.clone()), ..Material::default() }];
+        mesh.materials =
+            vec![Material { texture: Some(Arc::new(tex)), texture_path: Some(path.clone()), ..Material::default() }];
         mesh.triangle_materials.clear();
     } else if !mesh.materials.iter().any(|m| m.texture.is_some()) {
         eprintln!("note: {} has no texture; baking its material colours (use --texture IMAGE)", args.model);
@@ -49,7 +50,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let start = Instant::now();
     let opts = BakeOptions {
         epsilon: args.epsilon,
-        limits: octex::Limits { max_depth: args.max_depth.min(octex::tree::MAX_DEPTH), max_nodes: args.max_nodes, frozen: false },
+        limits: octex::Limits {
+            max_depth: args.max_depth.min(octex::tree::MAX_DEPTH),
+            max_nodes: args.max_nodes,
+            frozen: false,
+        },
         ..BakeOptions::default()
     };
     let (t, report) = bake_with_report(&mesh, &opts).with_context(|| format!("cannot bake {}", args.model))?;

@@ -20,7 +20,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let file_bytes = std::fs::metadata(&args.file).map(|m| m.len()).unwrap_or(0);
     let s = t.stats();
     let packed = t.pack();
-    let channels: Vec<_> = t.channels().iter().map(|c| json!({"name": c.name, "type": c.ty.name(), "default": c.default})).collect();
+    let channels: Vec<_> =
+        t.channels().iter().map(|c| json!({"name": c.name, "type": c.ty.name(), "default": c.default})).collect();
     let root = t.root_cube();
     let v = json!({
         "file": args.file.display().to_string(),
@@ -49,7 +50,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!("{}", args.file.display());
     println!("  nodes        {} ({} leaves, {} parents)", s.nodes, s.leaves, s.parents);
     println!("  depth        {} (leaves per depth {:?})", s.max_depth, s.leaves_per_depth);
-    println!("  children     {:.2} per parent ({:.2} potential)", s.avg_children_per_parent, s.avg_potential_per_parent);
+    println!(
+        "  children     {:.2} per parent ({:.2} potential)",
+        s.avg_children_per_parent, s.avg_potential_per_parent
+    );
     println!("  samples      {} ({} normal-tagged)", s.samples, s.extra_samples);
     println!("  memory       {} bytes editable, {} bytes packed", s.memory.total(), packed.memory_bytes());
     println!("  file         {file_bytes} bytes");

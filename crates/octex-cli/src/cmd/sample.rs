@@ -35,7 +35,11 @@ pub fn parse_points(text: &str, name: &str) -> anyhow::Result<Vec<(Vec3, Option<
         if line.is_empty() {
             continue;
         }
-        let nums: Result<Vec<f32>, _> = line.split(|c: char| c.is_whitespace() || c == ',').filter(|s| !s.is_empty()).map(str::parse::<f32>).collect();
+        let nums: Result<Vec<f32>, _> = line
+            .split(|c: char| c.is_whitespace() || c == ',')
+            .filter(|s| !s.is_empty())
+            .map(str::parse::<f32>)
+            .collect();
         let nums = nums.map_err(|_| anyhow::anyhow!("{name}:{}: expected numbers, got {line:?}", i + 1))?;
         if nums.iter().any(|x| !x.is_finite()) {
             anyhow::bail!("{name}:{}: numbers must be finite", i + 1);
@@ -60,7 +64,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let mesh = super::load_model(&args.model)?;
     let t = octex::io::load_for(&args.file, &mesh, args.force).with_context(|| format!("{}", args.file.display()))?;
-    let text = std::fs::read_to_string(&args.points).with_context(|| format!("cannot read {}", args.points.display()))?;
+    let text =
+        std::fs::read_to_string(&args.points).with_context(|| format!("cannot read {}", args.points.display()))?;
     let points = parse_points(&text, &args.points.display().to_string())?;
     let packed = t.pack();
     let mut acc = packed.accessor();
