@@ -391,3 +391,39 @@ fn octex_painted_on_one_tessellation_renders_on_another() {
         .collect();
     assert!((centroids[0] - centroids[1]).length() < 1.0, "{centroids:?}");
 }
+
+#[test]
+fn cell_view_shows_distinct_cells_with_dark_edges() {
+    let mesh = octex::mesh::builtin("sphere").unwrap();
+    let surface = Surface::new(&mesh);
+    let mut tex = octex::Octex::new(&surface, vec![octex::ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    // Refine every node to depth 3: 8 x 8 cells across the sphere.
+    for _ in 0..3 {
+        let leaves: Vec<Vec3> = mesh.positions.clone();
+        for p in leaves {
+            let (node, cell, depth) = tex.probe_leaf(p);
+            if depth < 3 && tex.is_leaf(node) {
+                tex.touch_children(node, &cell, &surface).unwrap();
+            }
+        }
+    }
+    let rm = RenderMesh::from_mesh(&mesh).unwrap();
+    let cam = frame_bounds(&rm.bounds(), W, H);
+    let (f, _) = render(&rm, &cam, &octex_render::CellView::new(&tex), &RenderOptions::default()).unwrap();
+    let mask = eroded_mask(&f, 1.0, 1);
+    let mut colours: Vec<[u8; 3]> = Vec::new();
+    let mut dark = 0;
+    for (i, c) in display_values(&f).iter().enumerate() {
+        if !mask[i] {
+            continue;
+        }
+        let q = [(c.x * 16.0) as u8, (c.y * 16.0) as u8, (c.z * 16.0) as u8];
+        if c.max_element() < 0.25 {
+            dark += 1;
+        } else if !colours.contains(&q) {
+            colours.push(q);
+        }
+    }
+    assert!(colours.len() >= 8, "{} distinct cell colours", colours.len());
+    assert!(dark > 50, "{dark} edge pixels");
+}
