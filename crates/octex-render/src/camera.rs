@@ -56,21 +56,9 @@ pub fn frame_bounds(bounds: &Aabb, width: u32, height: u32) -> Camera {
         let mut extent = 0.0f32;
         for i in 0..8 {
             let p = Vec3::new(
-                if i & 1 == 0 {
-                    bounds.min.x
-                } else {
-                    bounds.max.x
-                },
-                if i & 2 == 0 {
-                    bounds.min.y
-                } else {
-                    bounds.max.y
-                },
-                if i & 4 == 0 {
-                    bounds.min.z
-                } else {
-                    bounds.max.z
-                },
+                if i & 1 == 0 { bounds.min.x } else { bounds.max.x },
+                if i & 2 == 0 { bounds.min.y } else { bounds.max.y },
+                if i & 4 == 0 { bounds.min.z } else { bounds.max.z },
             );
             match cam.project(p) {
                 Some(s) => {
@@ -119,10 +107,7 @@ mod tests {
                     if i & 4 == 0 { b.min.z } else { b.max.z },
                 );
                 let s = c.project(p).unwrap();
-                assert!(
-                    s.x >= 0.0 && s.x <= w as f32 && s.y >= 0.0 && s.y <= h as f32,
-                    "{s:?}"
-                );
+                assert!(s.x >= 0.0 && s.x <= w as f32 && s.y >= 0.0 && s.y <= h as f32, "{s:?}");
             }
         }
     }

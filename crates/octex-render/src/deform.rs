@@ -60,11 +60,7 @@ pub struct Deformer {
 impl FromStr for Deformer {
     type Err = Error;
     fn from_str(s: &str) -> Result<Deformer> {
-        let bad = || {
-            Error::InvalidParameter(format!(
-                "deformer `{s}`: expected bend:DEG[:x|y|z] or twist:DEG[:x|y|z]"
-            ))
-        };
+        let bad = || Error::InvalidParameter(format!("deformer `{s}`: expected bend:DEG[:x|y|z] or twist:DEG[:x|y|z]"));
         let parts: Vec<&str> = s.split(':').collect();
         if parts.len() < 2 || parts.len() > 3 {
             return Err(bad());
@@ -84,21 +80,14 @@ impl FromStr for Deformer {
             "z" | "Z" => Axis::Z,
             _ => return Err(bad()),
         };
-        Ok(Deformer {
-            kind,
-            degrees,
-            axis,
-        })
+        Ok(Deformer { kind, degrees, axis })
     }
 }
 
 impl Deformer {
     /// The same deformer with its angle scaled by `t` (animation: 0 at the first frame).
     pub fn scaled(&self, t: f32) -> Deformer {
-        Deformer {
-            degrees: self.degrees * t,
-            ..*self
-        }
+        Deformer { degrees: self.degrees * t, ..*self }
     }
 
     /// The deformed position of `p`, for a model whose reference bounds are `b`.
@@ -142,8 +131,7 @@ impl Deformer {
     /// The Jacobian of the deformation at `p` (central differences; the maps are smooth).
     pub fn jacobian(&self, b: &Aabb, p: Vec3) -> Mat3 {
         let h = (b.extent().length() * 1e-4).max(1e-7);
-        let col =
-            |d: Vec3| (self.apply_point(b, p + d * h) - self.apply_point(b, p - d * h)) / (2.0 * h);
+        let col = |d: Vec3| (self.apply_point(b, p + d * h) - self.apply_point(b, p - d * h)) / (2.0 * h);
         Mat3::from_cols(col(Vec3::X), col(Vec3::Y), col(Vec3::Z))
     }
 
@@ -178,18 +166,8 @@ mod tests {
     #[test]
     fn parse_forms() {
         assert_eq!("bend:45".parse::<Deformer>().unwrap().axis, Axis::Y);
-        assert_eq!(
-            "twist:-90:x".parse::<Deformer>().unwrap().kind,
-            DeformKind::Twist
-        );
-        for bad in [
-            "bend",
-            "bend:x",
-            "wobble:3",
-            "bend:10:w",
-            "bend:1:y:2",
-            "bend:nan",
-        ] {
+        assert_eq!("twist:-90:x".parse::<Deformer>().unwrap().kind, DeformKind::Twist);
+        for bad in ["bend", "bend:x", "wobble:3", "bend:10:w", "bend:1:y:2", "bend:nan"] {
             assert!(bad.parse::<Deformer>().is_err(), "{bad}");
         }
     }
@@ -205,10 +183,7 @@ mod tests {
         let n = d.apply_normal(&b, Vec3::new(0.5, 2.0, 0.0), Vec3::X);
         assert!((n - Vec3::Y).length() < 1e-3, "{n:?}");
         // The fixed end does not move.
-        assert!(
-            (d.apply_point(&b, Vec3::new(0.3, 0.0, 0.1)) - Vec3::new(0.3, 0.0, 0.1)).length()
-                < 1e-6
-        );
+        assert!((d.apply_point(&b, Vec3::new(0.3, 0.0, 0.1)) - Vec3::new(0.3, 0.0, 0.1)).length() < 1e-6);
     }
 
     #[test]

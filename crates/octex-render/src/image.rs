@@ -28,13 +28,7 @@ impl Frame {
     /// A blank (uncovered) frame.
     pub fn new(width: u32, height: u32) -> Frame {
         let n = width as usize * height as usize;
-        Frame {
-            width,
-            height,
-            color: vec![Vec3::ZERO; n],
-            coverage: vec![0.0; n],
-            background: Vec3::ZERO,
-        }
+        Frame { width, height, color: vec![Vec3::ZERO; n], coverage: vec![0.0; n], background: Vec3::ZERO }
     }
 
     /// The pixel's colour over the background, linear.
@@ -71,17 +65,11 @@ impl Frame {
     /// [`Error::Unsupported`] for another extension, [`Error::Io`] / [`Error::Image`] when
     /// writing fails.
     pub fn save(&self, path: &Path) -> Result<()> {
-        let ext = path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(|e| e.to_ascii_lowercase());
+        let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
         match ext.as_deref() {
             Some("png") => self.save_png(path),
             Some("exr") => self.save_exr(path),
-            _ => Err(Error::Unsupported(format!(
-                "{}: output must be .png or .exr",
-                path.display()
-            ))),
+            _ => Err(Error::Unsupported(format!("{}: output must be .png or .exr", path.display()))),
         }
     }
 
@@ -90,17 +78,8 @@ impl Frame {
     /// # Errors
     /// [`Error::Image`] when encoding or writing fails.
     pub fn save_png(&self, path: &Path) -> Result<()> {
-        image::save_buffer(
-            path,
-            &self.to_srgb8(),
-            self.width,
-            self.height,
-            image::ExtendedColorType::Rgb8,
-        )
-        .map_err(|e| Error::Image {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
-        })
+        image::save_buffer(path, &self.to_srgb8(), self.width, self.height, image::ExtendedColorType::Rgb8)
+            .map_err(|e| Error::Image { path: path.to_path_buf(), reason: e.to_string() })
     }
 
     /// Writes a linear float OpenEXR (RGBA, premultiplied alpha = coverage).
@@ -114,10 +93,7 @@ impl Frame {
             let c = self.color[i];
             (c.x, c.y, c.z, self.coverage[i])
         })
-        .map_err(|e| Error::Image {
-            path: path.to_path_buf(),
-            reason: e.to_string(),
-        })
+        .map_err(|e| Error::Image { path: path.to_path_buf(), reason: e.to_string() })
     }
 }
 
@@ -146,11 +122,7 @@ pub fn display_values(f: &Frame) -> Vec<Vec3> {
     for y in 0..f.height {
         for x in 0..f.width {
             let c = f.composited(x, y);
-            out.push(Vec3::new(
-                linear_to_srgb(c.x),
-                linear_to_srgb(c.y),
-                linear_to_srgb(c.z),
-            ));
+            out.push(Vec3::new(linear_to_srgb(c.x), linear_to_srgb(c.y), linear_to_srgb(c.z)));
         }
     }
     out
@@ -161,14 +133,11 @@ pub fn display_values(f: &Frame) -> Vec<Vec3> {
 pub fn eroded_mask(f: &Frame, threshold: f32, radius: u32) -> Vec<bool> {
     let (w, h) = (f.width as i64, f.height as i64);
     let r = radius as i64;
-    let inside = |x: i64, y: i64| {
-        x >= 0 && y >= 0 && x < w && y < h && f.coverage[(y * w + x) as usize] >= threshold
-    };
+    let inside = |x: i64, y: i64| x >= 0 && y >= 0 && x < w && y < h && f.coverage[(y * w + x) as usize] >= threshold;
     let mut out = vec![false; f.coverage.len()];
     for y in 0..h {
         for x in 0..w {
-            out[(y * w + x) as usize] =
-                (-r..=r).all(|dy| (-r..=r).all(|dx| inside(x + dx, y + dy)));
+            out[(y * w + x) as usize] = (-r..=r).all(|dy| (-r..=r).all(|dx| inside(x + dx, y + dy)));
         }
     }
     out

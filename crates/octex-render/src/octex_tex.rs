@@ -5,9 +5,7 @@
 use glam::Vec3;
 use octex::{Octex, PackedOctex};
 
-use crate::shade::{
-    bump_slopes, srgb3_to_linear, ShadeInputs, SurfaceSample, TextureCursor, Texturing,
-};
+use crate::shade::{bump_slopes, srgb3_to_linear, ShadeInputs, SurfaceSample, TextureCursor, Texturing};
 
 /// Shading from an octex's channels: `diffuse` (colour; the first channel when there is no
 /// channel of that name), and, when present, `specular` (colour), `roughness` (scalar) and
@@ -36,10 +34,7 @@ impl<'a> OctexTexturing<'a> {
 
 impl Texturing for OctexTexturing<'_> {
     fn cursor(&self) -> Box<dyn TextureCursor + '_> {
-        Box::new(OctexCursor {
-            t: *self,
-            acc: self.tree.accessor(),
-        })
+        Box::new(OctexCursor { t: *self, acc: self.tree.accessor() })
     }
 }
 
@@ -88,18 +83,12 @@ pub struct CellView<'a> {
 impl<'a> CellView<'a> {
     /// Over an editable octex (the view needs node identities), down to the leaves.
     pub fn new(tree: &'a Octex) -> CellView<'a> {
-        CellView {
-            tree,
-            max_depth: u8::MAX,
-        }
+        CellView { tree, max_depth: u8::MAX }
     }
 
     /// Draws no cell deeper than `depth` (the root is depth 0).
     pub fn with_max_depth(self, depth: u8) -> CellView<'a> {
-        CellView {
-            max_depth: depth,
-            ..self
-        }
+        CellView { max_depth: depth, ..self }
     }
 }
 
@@ -121,19 +110,13 @@ impl TextureCursor for CellView<'_> {
         let p = s.reference;
         out.specular = Vec3::ZERO;
         let size = root.extent().x;
-        let cap = if px > 0.0 {
-            (size / (CELL_MIN_PIXELS * px)).log2().floor().max(0.0) as u32
-        } else {
-            64
-        };
+        let cap = if px > 0.0 { (size / (CELL_MIN_PIXELS * px)).log2().floor().max(0.0) as u32 } else { 64 };
         let cap = cap.min(self.max_depth as u32);
         let (mut node, mut cell, mut depth) = (octex::NodeId(0), root, 0u32);
         if root.contains(p) {
             while depth < cap && !self.tree.is_leaf(node) {
                 let c = cell.center();
-                let o = (p.x >= c.x) as usize
-                    | ((p.y >= c.y) as usize) << 1
-                    | ((p.z >= c.z) as usize) << 2;
+                let o = (p.x >= c.x) as usize | ((p.y >= c.y) as usize) << 1 | ((p.z >= c.z) as usize) << 2;
                 match self.tree.probe_child(node, o) {
                     Some(child) => {
                         node = child;

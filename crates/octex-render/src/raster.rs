@@ -52,12 +52,7 @@ pub struct RenderOptions {
 
 impl Default for RenderOptions {
     fn default() -> Self {
-        RenderOptions {
-            spp: 4,
-            background: Vec3::splat(0.045),
-            bump_scale: 0.0,
-            jitter: true,
-        }
+        RenderOptions { spp: 4, background: Vec3::splat(0.045), bump_scale: 0.0, jitter: true }
     }
 }
 
@@ -129,15 +124,7 @@ fn clip_poly(poly: &[(Vec4, Vec3)], plane: Vec4, out: &mut Vec<(Vec4, Vec3)>) {
     }
 }
 
-fn setup_triangle(
-    t: usize,
-    clip: &[Vec4],
-    mesh: &RenderMesh,
-    eye: Vec3,
-    w: u32,
-    h: u32,
-    out: &mut Vec<ScreenTri>,
-) {
+fn setup_triangle(t: usize, clip: &[Vec4], mesh: &RenderMesh, eye: Vec3, w: u32, h: u32, out: &mut Vec<ScreenTri>) {
     let idx = mesh.triangles[t];
     let c = idx.map(|i| clip[i as usize]);
     let planes = [
@@ -156,11 +143,7 @@ fn setup_triangle(
         Vec4::new(0.0, -1.0, 0.0, 1.0),
         Vec4::new(0.0, 1.0, 0.0, 1.0),
     ];
-    if view
-        .iter()
-        .chain(planes[..1].iter())
-        .any(|p| c.iter().all(|v| p.dot(*v) < 0.0))
-    {
+    if view.iter().chain(planes[..1].iter()).any(|p| c.iter().all(|v| p.dot(*v) < 0.0)) {
         return;
     }
     let p = idx.map(|i| mesh.positions[i as usize]);
@@ -184,24 +167,12 @@ fn setup_triangle(
             let iw = 1.0 / v.w;
             let sx = (v.x * iw * 0.5 + 0.5) * wf;
             let sy = (0.5 - v.y * iw * 0.5) * hf;
-            (
-                (sx * SUBPIXEL).round() as i32,
-                (sy * SUBPIXEL).round() as i32,
-                iw,
-                b,
-            )
+            ((sx * SUBPIXEL).round() as i32, (sy * SUBPIXEL).round() as i32, iw, b)
         })
         .collect();
     for k in 1..snapped.len() - 1 {
         let mut v = [snapped[0], snapped[k], snapped[k + 1]];
-        let mut area = edge(
-            v[0].0 as i64,
-            v[0].1 as i64,
-            v[1].0 as i64,
-            v[1].1 as i64,
-            v[2].0 as i64,
-            v[2].1 as i64,
-        );
+        let mut area = edge(v[0].0 as i64, v[0].1 as i64, v[1].0 as i64, v[1].1 as i64, v[2].0 as i64, v[2].1 as i64);
         if area == 0 {
             continue;
         }
@@ -276,19 +247,13 @@ fn sample_pos(px: u32, py: u32, s: u32, k: (u32, u32), jitter: bool) -> (i64, i6
     let (sx, sy) = (s % kx, s / kx);
     let (jx, jy) = if jitter {
         let r = hash(((py as u64) << 32 | px as u64) ^ ((s as u64) << 58) ^ 0x5eed);
-        (
-            (r & 0xffff) as f32 / 65536.0,
-            ((r >> 16) & 0xffff) as f32 / 65536.0,
-        )
+        ((r & 0xffff) as f32 / 65536.0, ((r >> 16) & 0xffff) as f32 / 65536.0)
     } else {
         (0.5, 0.5)
     };
     let ox = ((sx as f32 + jx) / kx as f32 * SUBPIXEL) as i64;
     let oy = ((sy as f32 + jy) / ky as f32 * SUBPIXEL) as i64;
-    (
-        ((px as i64) << SUBPIXEL_BITS) + ox,
-        ((py as i64) << SUBPIXEL_BITS) + oy,
-    )
+    (((px as i64) << SUBPIXEL_BITS) + ox, ((py as i64) << SUBPIXEL_BITS) + oy)
 }
 
 impl ScreenTri {
@@ -315,12 +280,7 @@ struct Hit {
     l2: f32,
 }
 
-const NO_HIT: Hit = Hit {
-    inv_w: 0.0,
-    tri: u32::MAX,
-    l1: 0.0,
-    l2: 0.0,
-};
+const NO_HIT: Hit = Hit { inv_w: 0.0, tri: u32::MAX, l1: 0.0, l2: 0.0 };
 
 /// Renders `mesh` seen by `camera`, textured by `texturing`.
 ///
@@ -334,19 +294,12 @@ pub fn render(
 ) -> Result<(Frame, RenderStats)> {
     camera.validate()?;
     if opts.spp == 0 || opts.spp > MAX_SPP {
-        return Err(Error::InvalidParameter(format!(
-            "spp {} must be in 1..={MAX_SPP}",
-            opts.spp
-        )));
+        return Err(Error::InvalidParameter(format!("spp {} must be in 1..={MAX_SPP}", opts.spp)));
     }
     let t0 = Instant::now();
     let (w, h) = (camera.width, camera.height);
     let vp = camera.proj() * camera.view();
-    let clip: Vec<Vec4> = mesh
-        .positions
-        .par_iter()
-        .map(|p| vp * p.extend(1.0))
-        .collect();
+    let clip: Vec<Vec4> = mesh.positions.par_iter().map(|p| vp * p.extend(1.0)).collect();
     let eye = camera.eye;
     let tris: Vec<ScreenTri> = (0..mesh.triangles.len())
         .into_par_iter()
@@ -431,12 +384,7 @@ pub fn render(
                                 let iw = l0 * st.inv_w[0] + l1 * st.inv_w[1] + l2 * st.inv_w[2];
                                 let slot = &mut hits[base + s as usize];
                                 if iw > slot.inv_w {
-                                    *slot = Hit {
-                                        inv_w: iw,
-                                        tri: si,
-                                        l1,
-                                        l2,
-                                    };
+                                    *slot = Hit { inv_w: iw, tri: si, l1, l2 };
                                 }
                             }
                         }
@@ -507,8 +455,7 @@ pub fn render(
                             let (g11, g12, g22) = (q1.dot(q1), q1.dot(q2), q2.dot(q2));
                             let det = g11 * g22 - g12 * g12;
                             if det > 0.0 {
-                                let (g1, g2) =
-                                    (inp.bump_du * opts.bump_scale, inp.bump_dv * opts.bump_scale);
+                                let (g1, g2) = (inp.bump_du * opts.bump_scale, inp.bump_dv * opts.bump_scale);
                                 let a = (g22 * g1 - g12 * g2) / det;
                                 let c = (g11 * g2 - g12 * g1) / det;
                                 n = (n - (q1 * a + q2 * c)).normalize_or_zero();

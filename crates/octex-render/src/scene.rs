@@ -38,19 +38,13 @@ impl RenderMesh {
     pub fn from_mesh(mesh: &Mesh) -> Result<RenderMesh> {
         let n = mesh.positions.len();
         let bad = |m: String| Err(Error::InvalidParameter(format!("mesh {}: {m}", mesh.name)));
-        if let Some(t) = mesh
-            .triangles
-            .iter()
-            .find(|t| t.iter().any(|&i| i as usize >= n))
-        {
+        if let Some(t) = mesh.triangles.iter().find(|t| t.iter().any(|&i| i as usize >= n)) {
             return bad(format!("triangle {t:?} indexes past {n} vertices"));
         }
         if mesh.positions.iter().any(|p| !p.is_finite()) {
             return bad("non-finite vertex position".into());
         }
-        if !mesh.triangle_materials.is_empty()
-            && mesh.triangle_materials.len() != mesh.triangles.len()
-        {
+        if !mesh.triangle_materials.is_empty() && mesh.triangle_materials.len() != mesh.triangles.len() {
             return bad("triangle_materials and triangles differ in length".into());
         }
         if let Some(uv) = &mesh.uvs {
@@ -72,15 +66,8 @@ impl RenderMesh {
         let mut polygons = Vec::new();
         let mut face_materials = Vec::new();
         if !mesh.polygons.is_empty() {
-            let fan_count: usize = mesh
-                .polygons
-                .iter()
-                .map(|f| f.len().saturating_sub(2))
-                .sum();
-            let in_range = mesh
-                .polygons
-                .iter()
-                .all(|f| f.len() >= 3 && f.iter().all(|&i| (i as usize) < n));
+            let fan_count: usize = mesh.polygons.iter().map(|f| f.len().saturating_sub(2)).sum();
+            let in_range = mesh.polygons.iter().all(|f| f.len() >= 3 && f.iter().all(|&i| (i as usize) < n));
             if fan_count == mesh.triangles.len() && in_range {
                 let mut t = 0;
                 for f in &mesh.polygons {
@@ -102,11 +89,7 @@ impl RenderMesh {
             triangles: mesh.triangles.clone(),
             triangle_materials: mesh.triangle_materials.clone(),
             polygons,
-            face_materials: if mesh.triangle_materials.is_empty() {
-                Vec::new()
-            } else {
-                face_materials
-            },
+            face_materials: if mesh.triangle_materials.is_empty() { Vec::new() } else { face_materials },
         })
     }
 
@@ -121,10 +104,7 @@ impl RenderMesh {
         if !self.polygons.is_empty() {
             (self.polygons.clone(), self.face_materials.clone())
         } else {
-            (
-                self.triangles.iter().map(|t| t.to_vec()).collect(),
-                self.triangle_materials.clone(),
-            )
+            (self.triangles.iter().map(|t| t.to_vec()).collect(), self.triangle_materials.clone())
         }
     }
 

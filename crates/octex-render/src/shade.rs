@@ -107,11 +107,7 @@ pub fn linear_to_srgb(c: f32) -> f32 {
 /// sRGB colour to linear, per component.
 #[inline]
 pub fn srgb3_to_linear(c: [f32; 4]) -> Vec3 {
-    Vec3::new(
-        srgb_to_linear(c[0]),
-        srgb_to_linear(c[1]),
-        srgb_to_linear(c[2]),
-    )
+    Vec3::new(srgb_to_linear(c[0]), srgb_to_linear(c[1]), srgb_to_linear(c[2]))
 }
 
 /// Bump slopes by central differences of `height` (a filtered lookup, model units) along
@@ -195,9 +191,6 @@ mod tests {
             ..Default::default()
         };
         let (du, dv, _) = bump_slopes(&s, |p| 3.0 * p.x - p.y);
-        assert!(
-            (du - 6.0).abs() < 1e-3 && (dv + 0.5).abs() < 1e-3,
-            "{du} {dv}"
-        );
+        assert!((du - 6.0).abs() < 1e-3 && (dv + 0.5).abs() < 1e-3, "{du} {dv}");
     }
 }

@@ -58,10 +58,7 @@ struct Out {
 
 impl Out {
     fn with_capacity(k: usize, n: usize) -> Out {
-        Out {
-            k,
-            v: Vec::with_capacity(k * n),
-        }
+        Out { k, v: Vec::with_capacity(k * n) }
     }
     fn push(&mut self, terms: &[(f32, &[f32])]) {
         let start = self.v.len();
@@ -93,11 +90,7 @@ struct Edges {
 }
 
 fn edges_of(faces: &[Vec<u32>]) -> Edges {
-    let mut e = Edges {
-        ids: HashMap::new(),
-        ends: Vec::new(),
-        faces: Vec::new(),
-    };
+    let mut e = Edges { ids: HashMap::new(), ends: Vec::new(), faces: Vec::new() };
     for (fi, f) in faces.iter().enumerate() {
         for k in 0..f.len() {
             let (a, b) = (f[k], f[(k + 1) % f.len()]);
@@ -128,10 +121,7 @@ fn catmull_clark_step(faces: &[Vec<u32>], d: &Data) -> (Vec<Vec<u32>>, Data) {
     for f in faces {
         face_pts.push_avg(d, f);
     }
-    let fp = Data {
-        k: d.k,
-        v: face_pts.v,
-    };
+    let fp = Data { k: d.k, v: face_pts.v };
     let mut out = Out::with_capacity(d.k, nv + ne + nf);
     // Vertex adjacency.
     let mut v_faces: Vec<Vec<u32>> = vec![Vec::new(); nv];
@@ -148,11 +138,7 @@ fn catmull_clark_step(faces: &[Vec<u32>], d: &Data) -> (Vec<Vec<u32>>, Data) {
     for v in 0..nv {
         let x = d.get(v as u32);
         let edges = &v_edges[v];
-        let boundary: Vec<u32> = edges
-            .iter()
-            .copied()
-            .filter(|&ei| e.faces[ei as usize].len() != 2)
-            .collect();
+        let boundary: Vec<u32> = edges.iter().copied().filter(|&ei| e.faces[ei as usize].len() != 2).collect();
         let n = edges.len();
         if n == 0 {
             out.push(&[(1.0, x)]);
@@ -181,11 +167,7 @@ fn catmull_clark_step(faces: &[Vec<u32>], d: &Data) -> (Vec<Vec<u32>>, Data) {
                     a
                 }
             };
-            out.push(&[
-                (0.75, x),
-                (0.125, d.get(other(boundary[0]))),
-                (0.125, d.get(other(boundary[1]))),
-            ]);
+            out.push(&[(0.75, x), (0.125, d.get(other(boundary[0]))), (0.125, d.get(other(boundary[1])))]);
         } else {
             // A corner or non-manifold vertex stays put.
             out.push(&[(1.0, x)]);
@@ -194,12 +176,7 @@ fn catmull_clark_step(faces: &[Vec<u32>], d: &Data) -> (Vec<Vec<u32>>, Data) {
     for (ei, &(a, b)) in e.ends.iter().enumerate() {
         let fs = &e.faces[ei];
         if fs.len() == 2 {
-            out.push(&[
-                (0.25, d.get(a)),
-                (0.25, d.get(b)),
-                (0.25, fp.get(fs[0])),
-                (0.25, fp.get(fs[1])),
-            ]);
+            out.push(&[(0.25, d.get(a)), (0.25, d.get(b)), (0.25, fp.get(fs[0])), (0.25, fp.get(fs[1]))]);
         } else {
             out.push(&[(0.5, d.get(a)), (0.5, d.get(b))]);
         }
@@ -252,11 +229,7 @@ fn loop_step(faces: &[Vec<u32>], d: &Data) -> (Vec<Vec<u32>>, Data) {
             }
             out.push(&terms);
         } else if boundary_nbrs[v].len() == 2 {
-            out.push(&[
-                (0.75, x),
-                (0.125, d.get(boundary_nbrs[v][0])),
-                (0.125, d.get(boundary_nbrs[v][1])),
-            ]);
+            out.push(&[(0.75, x), (0.125, d.get(boundary_nbrs[v][0])), (0.125, d.get(boundary_nbrs[v][1]))]);
         } else {
             out.push(&[(1.0, x)]);
         }
@@ -264,19 +237,8 @@ fn loop_step(faces: &[Vec<u32>], d: &Data) -> (Vec<Vec<u32>>, Data) {
     for (ei, &(a, b)) in e.ends.iter().enumerate() {
         let fs = &e.faces[ei];
         if fs.len() == 2 {
-            let opp = |f: u32| {
-                faces[f as usize]
-                    .iter()
-                    .copied()
-                    .find(|&i| i != a && i != b)
-                    .unwrap_or(a)
-            };
-            out.push(&[
-                (0.375, d.get(a)),
-                (0.375, d.get(b)),
-                (0.125, d.get(opp(fs[0]))),
-                (0.125, d.get(opp(fs[1]))),
-            ]);
+            let opp = |f: u32| faces[f as usize].iter().copied().find(|&i| i != a && i != b).unwrap_or(a);
+            out.push(&[(0.375, d.get(a)), (0.375, d.get(b)), (0.125, d.get(opp(fs[0]))), (0.125, d.get(opp(fs[1])))]);
         } else {
             out.push(&[(0.5, d.get(a)), (0.5, d.get(b))]);
         }
@@ -306,10 +268,7 @@ pub fn subdivide(mesh: &RenderMesh, scheme: Scheme, levels: u32) -> Result<Rende
     }
     let (mut faces, mut materials) = match scheme {
         Scheme::CatmullClark => mesh.faces(),
-        Scheme::Loop => (
-            mesh.triangles.iter().map(|t| t.to_vec()).collect(),
-            mesh.triangle_materials.clone(),
-        ),
+        Scheme::Loop => (mesh.triangles.iter().map(|t| t.to_vec()).collect(), mesh.triangle_materials.clone()),
     };
     // Estimate the size first, so an absurd level count fails before allocating.
     let mut est: f64 = match scheme {
@@ -336,15 +295,9 @@ pub fn subdivide(mesh: &RenderMesh, scheme: Scheme, levels: u32) -> Result<Rende
         });
         welded.push(id);
     }
-    let mut wfaces: Vec<Vec<u32>> = faces
-        .iter()
-        .map(|f| f.iter().map(|&i| welded[i as usize]).collect())
-        .collect();
+    let mut wfaces: Vec<Vec<u32>> = faces.iter().map(|f| f.iter().map(|&i| welded[i as usize]).collect()).collect();
     // Faces that collapse when welded are dropped from both topologies.
-    let keep: Vec<bool> = wfaces
-        .iter()
-        .map(|f| (0..f.len()).all(|k| f[k] != f[(k + 1) % f.len()]))
-        .collect();
+    let keep: Vec<bool> = wfaces.iter().map(|f| (0..f.len()).all(|k| f[k] != f[(k + 1) % f.len()])).collect();
     if keep.iter().any(|k| !k) {
         let mut i = 0;
         wfaces.retain(|_| {
@@ -364,20 +317,12 @@ pub fn subdivide(mesh: &RenderMesh, scheme: Scheme, levels: u32) -> Result<Rende
             });
         }
     }
-    let mut geo = Data {
-        k: 6,
-        v: Vec::with_capacity(reps.len() * 6),
-    };
+    let mut geo = Data { k: 6, v: Vec::with_capacity(reps.len() * 6) };
     for &r in &reps {
-        geo.v
-            .extend_from_slice(&mesh.positions[r as usize].to_array());
-        geo.v
-            .extend_from_slice(&mesh.ref_positions[r as usize].to_array());
+        geo.v.extend_from_slice(&mesh.positions[r as usize].to_array());
+        geo.v.extend_from_slice(&mesh.ref_positions[r as usize].to_array());
     }
-    let mut uv = mesh.uvs.as_ref().map(|uvs| Data {
-        k: 2,
-        v: uvs.iter().flat_map(|t| t.to_array()).collect(),
-    });
+    let mut uv = mesh.uvs.as_ref().map(|uvs| Data { k: 2, v: uvs.iter().flat_map(|t| t.to_array()).collect() });
     let mut ufaces = faces;
     for _ in 0..levels {
         let per_face: Vec<usize> = wfaces
@@ -398,11 +343,7 @@ pub fn subdivide(mesh: &RenderMesh, scheme: Scheme, levels: u32) -> Result<Rende
             uv = Some(nd);
         }
         if !materials.is_empty() {
-            materials = materials
-                .iter()
-                .zip(&per_face)
-                .flat_map(|(&m, &n)| (0..n).map(move |_| m))
-                .collect();
+            materials = materials.iter().zip(&per_face).flat_map(|(&m, &n)| (0..n).map(move |_| m)).collect();
         }
         wfaces = nw;
         geo = ng;
@@ -452,16 +393,8 @@ mod tests {
     fn cube() -> RenderMesh {
         // A unit cube with split vertices per face (as a loader with per-face UVs makes it).
         let mut m = RenderMesh::default();
-        let c =
-            |i: u32| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32) - 0.5;
-        let quads = [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ];
+        let c = |i: u32| Vec3::new((i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32) - 0.5;
+        let quads = [[0, 2, 3, 1], [4, 5, 7, 6], [0, 1, 5, 4], [2, 6, 7, 3], [0, 4, 6, 2], [1, 3, 7, 5]];
         for q in quads {
             let base = m.positions.len() as u32;
             for &v in &q {
@@ -501,11 +434,7 @@ mod tests {
         }
         assert!(count.values().all(|&c| c == 2));
         // Corners move in towards the limit surface (the cube's limit corner is at ~0.28).
-        let r = m
-            .ref_positions
-            .iter()
-            .map(|p| p.length())
-            .fold(0.0f32, f32::max);
+        let r = m.ref_positions.iter().map(|p| p.length()).fold(0.0f32, f32::max);
         assert!(r < 0.866 && r > 0.4, "{r}");
         // Posed follows reference exactly when nothing is deformed.
         assert_eq!(m.positions, m.ref_positions);
@@ -517,19 +446,12 @@ mod tests {
         cube.polygons.clear();
         let m = subdivide(&cube, Scheme::Loop, 2).unwrap();
         assert_eq!(m.triangles.len(), 12 * 16);
-        let r = m
-            .ref_positions
-            .iter()
-            .map(|p| p.length())
-            .fold(0.0f32, f32::max);
+        let r = m.ref_positions.iter().map(|p| p.length()).fold(0.0f32, f32::max);
         assert!(r < 0.866);
     }
 
     #[test]
     fn too_many_levels_is_a_limit_error() {
-        assert!(matches!(
-            subdivide(&cube(), Scheme::CatmullClark, 20),
-            Err(Error::Limits(_))
-        ));
+        assert!(matches!(subdivide(&cube(), Scheme::CatmullClark, 20), Err(Error::Limits(_))));
     }
 }

@@ -15,10 +15,7 @@ pub struct BaseColor {
 impl BaseColor {
     /// From the mesh's materials (white when there are none).
     pub fn new(materials: &[Material]) -> BaseColor {
-        let mut colors: Vec<Vec3> = materials
-            .iter()
-            .map(|m| srgb3_to_linear(m.base_color))
-            .collect();
+        let mut colors: Vec<Vec3> = materials.iter().map(|m| srgb3_to_linear(m.base_color)).collect();
         if colors.is_empty() {
             colors.push(Vec3::splat(0.8));
         }
@@ -51,10 +48,7 @@ pub struct UvTextures<'a> {
 impl<'a> UvTextures<'a> {
     /// Over the mesh's materials.
     pub fn new(materials: &'a [Material]) -> UvTextures<'a> {
-        UvTextures {
-            materials,
-            fallback: BaseColor::new(materials),
-        }
+        UvTextures { materials, fallback: BaseColor::new(materials) }
     }
 
     /// True when at least one material has a texture.

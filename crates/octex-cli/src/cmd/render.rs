@@ -6,8 +6,8 @@ use std::time::Instant;
 
 use anyhow::{bail, Context};
 use octex_render::{
-    deform, render, subdivide, BaseColor, Camera, CellView, Deformer, OctexTexturing, RenderMesh,
-    RenderOptions, RenderStats, Scheme, Texturing, UvTextures,
+    deform, render, subdivide, BaseColor, Camera, CellView, Deformer, OctexTexturing, RenderMesh, RenderOptions,
+    RenderStats, Scheme, Texturing, UvTextures,
 };
 
 /// Subdivision scheme names on the command line.
@@ -75,44 +75,21 @@ pub struct Args {
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("size `{s}`: expected WIDTHxHEIGHT"))?;
-    let w: u32 = w
-        .trim()
-        .parse()
-        .map_err(|_| format!("size `{s}`: bad width"))?;
-    let h: u32 = h
-        .trim()
-        .parse()
-        .map_err(|_| format!("size `{s}`: bad height"))?;
-    if w == 0
-        || h == 0
-        || w > octex_render::camera::MAX_IMAGE_SIDE
-        || h > octex_render::camera::MAX_IMAGE_SIDE
-    {
-        return Err(format!(
-            "size `{s}`: each side must be 1..={}",
-            octex_render::camera::MAX_IMAGE_SIDE
-        ));
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("size `{s}`: expected WIDTHxHEIGHT"))?;
+    let w: u32 = w.trim().parse().map_err(|_| format!("size `{s}`: bad width"))?;
+    let h: u32 = h.trim().parse().map_err(|_| format!("size `{s}`: bad height"))?;
+    if w == 0 || h == 0 || w > octex_render::camera::MAX_IMAGE_SIDE || h > octex_render::camera::MAX_IMAGE_SIDE {
+        return Err(format!("size `{s}`: each side must be 1..={}", octex_render::camera::MAX_IMAGE_SIDE));
     }
     Ok((w, h))
 }
 
 /// Parses `START..END` or `START..=END` (both included).
 fn parse_frames(s: &str) -> anyhow::Result<(i64, i64)> {
-    let (a, b) = s
-        .split_once("..")
-        .with_context(|| format!("--frames `{s}`: expected START..END"))?;
+    let (a, b) = s.split_once("..").with_context(|| format!("--frames `{s}`: expected START..END"))?;
     let b = b.strip_prefix('=').unwrap_or(b);
-    let a: i64 = a
-        .trim()
-        .parse()
-        .with_context(|| format!("--frames `{s}`: bad start"))?;
-    let b: i64 = b
-        .trim()
-        .parse()
-        .with_context(|| format!("--frames `{s}`: bad end"))?;
+    let a: i64 = a.trim().parse().with_context(|| format!("--frames `{s}`: bad start"))?;
+    let b: i64 = b.trim().parse().with_context(|| format!("--frames `{s}`: bad end"))?;
     if b < a {
         bail!("--frames `{s}`: end before start");
     }
@@ -135,17 +112,9 @@ fn frame_path(pattern: &Path, frame: i64) -> PathBuf {
             begin -= 1;
         }
         let width = start + 1 - begin;
-        return PathBuf::from(format!(
-            "{}{:0width$}{}",
-            &s[..begin],
-            frame,
-            &s[start + 1..]
-        ));
+        return PathBuf::from(format!("{}{:0width$}{}", &s[..begin], frame, &s[start + 1..]));
     }
-    let stem = pattern
-        .file_stem()
-        .map(|x| x.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let stem = pattern.file_stem().map(|x| x.to_string_lossy().into_owned()).unwrap_or_default();
     let name = match pattern.extension() {
         Some(e) => format!("{stem}_{frame:04}.{}", e.to_string_lossy()),
         None => format!("{stem}_{frame:04}"),
@@ -155,46 +124,28 @@ fn frame_path(pattern: &Path, frame: i64) -> PathBuf {
 
 fn read_camera(path: &Path) -> anyhow::Result<Camera> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
-    let v: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
     // A bare camera object, or an object holding one under "camera" (a paint script view).
     let obj = v.get("camera").cloned().unwrap_or(v);
-    let cam: Camera =
-        serde_json::from_value(obj).with_context(|| format!("{}: camera", path.display()))?;
+    let cam: Camera = serde_json::from_value(obj).with_context(|| format!("{}: camera", path.display()))?;
     Ok(cam)
 }
 
 /// Runs `octex render`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let ext = args
-        .output
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(|e| e.to_ascii_lowercase());
+    let ext = args.output.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
     if !matches!(ext.as_deref(), Some("png" | "exr")) {
-        bail!(
-            "{}: the output must end in .png or .exr",
-            args.output.display()
-        );
+        bail!("{}: the output must end in .png or .exr", args.output.display());
     }
     if args.spp == 0 || args.spp > octex_render::raster::MAX_SPP {
-        bail!(
-            "--spp {}: must be 1..={}",
-            args.spp,
-            octex_render::raster::MAX_SPP
-        );
+        bail!("--spp {}: must be 1..={}", args.spp, octex_render::raster::MAX_SPP);
     }
-    let mesh = octex::mesh::load_model(&args.model)
-        .with_context(|| format!("loading model {}", args.model))?;
+    let mesh = octex::mesh::load_model(&args.model).with_context(|| format!("loading model {}", args.model))?;
     if mesh.triangles.is_empty() {
         bail!("{}: the model has no triangles", args.model);
     }
-    let deformers: Vec<Deformer> = args
-        .deform
-        .iter()
-        .map(|d| d.parse::<Deformer>())
-        .collect::<Result<_, _>>()
-        .context("--deform")?;
+    let deformers: Vec<Deformer> =
+        args.deform.iter().map(|d| d.parse::<Deformer>()).collect::<Result<_, _>>().context("--deform")?;
     let frames = match &args.frames {
         Some(f) => Some(parse_frames(f)?),
         None => None,
@@ -232,18 +183,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         camera.width = w;
         camera.height = h;
     }
-    camera
-        .validate()
-        .map_err(anyhow::Error::from)
-        .context(match &args.camera {
-            Some(p) => p.display().to_string(),
-            None => "camera".to_string(),
-        })?;
+    camera.validate().map_err(anyhow::Error::from).context(match &args.camera {
+        Some(p) => p.display().to_string(),
+        None => "camera".to_string(),
+    })?;
 
     let tree = match &args.octex {
-        Some(p) => Some(
-            octex::io::load_for(p, &mesh, args.force).with_context(|| p.display().to_string())?,
-        ),
+        Some(p) => Some(octex::io::load_for(p, &mesh, args.force).with_context(|| p.display().to_string())?),
         None => None,
     };
     let packed = tree.as_ref().filter(|_| !args.cells).map(|t| t.pack());
@@ -270,34 +216,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         (&base_color, "base")
     };
     let diag = base.ref_bounds().extent().length();
-    let opts = RenderOptions {
-        spp: args.spp,
-        bump_scale: args.bump_scale.unwrap_or(0.01 * diag),
-        ..Default::default()
-    };
+    let opts =
+        RenderOptions { spp: args.spp, bump_scale: args.bump_scale.unwrap_or(0.01 * diag), ..Default::default() };
 
     let frame_list: Vec<(i64, f32)> = match frames {
         None => vec![(0, 1.0)],
-        Some((a, b)) => (a..=b)
-            .map(|f| {
-                (
-                    f,
-                    if b == a {
-                        1.0
-                    } else {
-                        (f - a) as f32 / (b - a) as f32
-                    },
-                )
-            })
-            .collect(),
+        Some((a, b)) => (a..=b).map(|f| (f, if b == a { 1.0 } else { (f - a) as f32 / (b - a) as f32 })).collect(),
     };
     let bar = if frame_list.len() > 1 {
         let pb = indicatif::ProgressBar::new(frame_list.len() as u64);
         pb.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{bar:40} {pos}/{len} frames, {elapsed} elapsed, ETA {eta}",
-            )
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} frames, {elapsed} elapsed, ETA {eta}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         Some(pb)
     } else {
@@ -308,11 +238,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     for &(f, t) in &frame_list {
         let m = pose(t)?;
         let (img, st) = render(&m, &camera, texturing, &opts)?;
-        let out = if frames.is_some() {
-            frame_path(&args.output, f)
-        } else {
-            args.output.clone()
-        };
+        let out = if frames.is_some() { frame_path(&args.output, f) } else { args.output.clone() };
         img.save(&out)?;
         total.samples += st.samples;
         total.texture_lookups += st.texture_lookups;
@@ -362,18 +288,9 @@ mod tests {
 
     #[test]
     fn frame_patterns() {
-        assert_eq!(
-            frame_path(Path::new("out/a.png"), 7),
-            PathBuf::from("out/a_0007.png")
-        );
-        assert_eq!(
-            frame_path(Path::new("a.###.png"), 7),
-            PathBuf::from("a.007.png")
-        );
-        assert_eq!(
-            frame_path(Path::new("a{frame}.exr"), 12),
-            PathBuf::from("a0012.exr")
-        );
+        assert_eq!(frame_path(Path::new("out/a.png"), 7), PathBuf::from("out/a_0007.png"));
+        assert_eq!(frame_path(Path::new("a.###.png"), 7), PathBuf::from("a.007.png"));
+        assert_eq!(frame_path(Path::new("a{frame}.exr"), 12), PathBuf::from("a0012.exr"));
     }
 
     #[test]
