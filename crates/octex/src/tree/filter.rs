@@ -165,8 +165,13 @@ impl Octex {
             }
             let o = super::lattice_octant(q, depth);
             if node.exists & (1 << o) == 0 {
-                // Missing child: the parent's own sample stands for it at every depth below.
-                let v1 = self.node_value(NodeId(n), normal, channel);
+                // Missing child: the parent's own sample stands for it at every depth below
+                // (off the surface, below a parent with all its children, the filtered one).
+                let v1 = if node.exists == node.potential {
+                    self.filtered_value(NodeId(n), channel)
+                } else {
+                    self.node_value(NodeId(n), normal, channel)
+                };
                 let a = v0.unwrap_or(v1);
                 return std::array::from_fn(|k| a[k] + (v1[k] - a[k]) * t);
             }

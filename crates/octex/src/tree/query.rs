@@ -42,6 +42,12 @@ impl Octex {
     /// faces `normal` when the node has several.
     pub fn get_value(&self, p: Vec3, normal: Option<Vec3>, channel: usize) -> Value {
         let (n, _, _) = self.probe_leaf(p);
+        if !self.holds_sample(n) {
+            // `p` is off the surface, in an octant no potential child covers, below a parent
+            // whose children all exist: its sample stands for nothing, so use the filtered
+            // one (as the packed form does).
+            return self.filtered_value(n, channel);
+        }
         self.node_value(n, normal, channel)
     }
 
