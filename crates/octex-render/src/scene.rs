@@ -93,6 +93,24 @@ impl RenderMesh {
         })
     }
 
+    /// This mesh posed by `mesh`'s glTF animation (morph targets and skins) at `time` seconds;
+    /// the reference positions and normals, the texture coordinates of the octex, stay as
+    /// they are, so the texture sticks to the surface. A mesh without animation, or whose
+    /// vertices do not match this one, is returned unchanged.
+    pub fn posed(&self, mesh: &Mesh, time: f32) -> RenderMesh {
+        let mut m = self.clone();
+        if let Some(anim) = &mesh.animation {
+            if mesh.positions.len() == self.positions.len() {
+                let (p, n) = anim.pose(mesh, time);
+                if p.len() == m.positions.len() && p.iter().all(|v| v.is_finite()) {
+                    m.positions = p;
+                    m.normals = n;
+                }
+            }
+        }
+        m
+    }
+
     /// The material of triangle `t`.
     #[inline]
     pub fn material_of(&self, t: usize) -> u32 {

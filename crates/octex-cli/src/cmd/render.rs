@@ -47,6 +47,13 @@ pub struct Args {
     /// Deformer `bend:DEG[:x|y|z]` or `twist:DEG[:x|y|z]`; repeat to compose.
     #[arg(long = "deform")]
     pub deform: Vec<String>,
+    /// Pose a glTF model's animation (morph targets, skins) at this time in seconds; with
+    /// `--frames`, frame F is posed at F / --fps.
+    #[arg(long)]
+    pub time: Option<f32>,
+    /// Frames per second of `--frames` for glTF animation.
+    #[arg(long, default_value_t = 24.0)]
+    pub fps: f32,
     /// Subdivision levels applied at render time.
     #[arg(long, default_value_t = 0)]
     pub subdivide: u32,
@@ -156,9 +163,27 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(SchemeArg::Loop) => Scheme::Loop,
         None => Scheme::for_mesh(&base),
     };
-    // The posed mesh for a deformer amount t in [0, 1].
-    let pose = |t: f32| -> anyhow::Result<RenderMesh> {
-        let mut m = base.clone();
+    // glTF animation time of a frame: `--time` for a single image, frame / fps in a sequence.
+    let anim = mesh.animation.as_ref();
+    if args.time.is_some() && anim.is_none() {
+        bail!("--time: {} has no animation (glTF morph targets or skins)", args.model);
+    }
+    if !(args.fps > 0.0 && args.fps.is_finite()) {
+        bail!("--fps {}: must be a positive number", args.fps);
+    }
+    let anim_time = |frame: Option<i64>| -> Option<f32> {
+        anim?;
+        match frame {
+            Some(f) => Some(f as f32 / args.fps),
+            None => args.time,
+        }
+    };
+    // The posed mesh for a deformer amount t in [0, 1] and an animation time.
+    let pose = |t: f32, time: Option<f32>| -> anyhow::Result<RenderMesh> {
+        let mut m = match time {
+            Some(s) => base.posed(&mesh, s),
+            None => base.clone(),
+        };
         let ds: Vec<Deformer> = deformers.iter().map(|d| d.scaled(t)).collect();
         deform(&mut m, &ds);
         subdivide(&m, scheme, args.subdivide).context("--subdivide")
@@ -170,6 +195,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             // Frame the rest pose and the fully deformed pose together, so an animation keeps
             // one camera.
             let mut b = base.bounds();
+            if let Some(a) = anim {
+                // Frame every pose the animation reaches (sampled), so the camera holds still.
+                for k in 0..=16 {
+                    b = b.union(&base.posed(&mesh, a.duration() * k as f32 / 16.0).bounds());
+                }
+            }
             if !deformers.is_empty() {
                 let mut m = base.clone();
                 deform(&mut m, &deformers);
@@ -236,7 +267,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let mut total = RenderStats::default();
     for &(f, t) in &frame_list {
-        let m = pose(t)?;
+        let m = pose(t, anim_time(frames.map(|_| f)))?;
         let (img, st) = render(&m, &camera, texturing, &opts)?;
         let out = if frames.is_some() { frame_path(&args.output, f) } else { args.output.clone() };
         img.save(&out)?;
