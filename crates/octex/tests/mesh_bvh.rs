@@ -138,3 +138,38 @@ fn raycast_square_reports_barycentrics_and_respects_t_max() {
     assert!(bvh.raycast(Vec3::new(0.5, 0.5, -1.0), Vec3::Z, 10.0).is_some());
     let _ = Vec2::ZERO;
 }
+
+/// Regression: axis-parallel rays whose origin lies in a node's bounding plane (x = 0 on the
+/// symmetric teapot) gave 0 * inf = NaN in the slab test and missed.
+#[test]
+fn axis_parallel_rays_in_a_bounding_plane_hit() {
+    let m = octex::mesh::builtin("teapot").unwrap();
+    let bvh = octex::mesh::Bvh::new(&m);
+    for (o, d) in [
+        (glam::Vec3::new(0.0, 1.4, 10.0), glam::Vec3::NEG_Z),
+        (glam::Vec3::new(0.0, 10.0, 0.0), glam::Vec3::NEG_Y),
+        (glam::Vec3::new(10.0, 1.0, 0.0), glam::Vec3::NEG_X),
+    ] {
+        let brute = (0..m.triangles.len())
+            .filter_map(|t| {
+                let [a, b, c] = m.triangle(t);
+                let (e1, e2) = (b - a, c - a);
+                let p = d.cross(e2);
+                let det = e1.dot(p);
+                if det.abs() < 1e-12 {
+                    return None;
+                }
+                let s = o - a;
+                let u = s.dot(p) / det;
+                let q = s.cross(e1);
+                let v = d.dot(q) / det;
+                let t = e2.dot(q) / det;
+                (u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t >= 0.0).then_some(t)
+            })
+            .fold(f32::INFINITY, f32::min);
+        let hit = bvh
+            .raycast(o, d, f32::INFINITY)
+            .unwrap_or_else(|| panic!("ray from {o} along {d} missed (brute force: {brute})"));
+        assert!((hit.t - brute).abs() < 1e-3, "{} vs {brute}", hit.t);
+    }
+}

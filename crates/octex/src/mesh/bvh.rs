@@ -269,12 +269,22 @@ fn tri_box(t: &[Vec3; 3]) -> Aabb {
 fn slab(n: &Node, o: Vec3, inv: Vec3, t_max: f32) -> Option<f32> {
     let t0 = (Vec3::from(n.min) - o) * inv;
     let t1 = (Vec3::from(n.max) - o) * inv;
-    // NaN (0 * inf, a ray in a slab's plane) must not reject: min/max of glam ignore NaN
-    // the way f32::min does, picking the other operand.
-    let tmin = t0.min(t1);
-    let tmax = t0.max(t1);
-    let enter = tmin.x.max(tmin.y).max(tmin.z).max(0.0);
-    let exit = tmax.x.min(tmax.y).min(tmax.z).min(t_max);
+    // A ray parallel to a slab (dir = 0 on that axis, inv = inf) gives 0 * inf = NaN when its
+    // origin lies in the slab's plane: such axes are tested by position instead.
+    let mut enter = 0.0f32;
+    let mut exit = t_max;
+    for a in 0..3 {
+        if inv[a].is_infinite() {
+            // Parallel to this slab: inside it or never.
+            if o[a] < n.min[a] || o[a] > n.max[a] {
+                return None;
+            }
+            continue;
+        }
+        let (lo, hi) = (t0[a].min(t1[a]), t0[a].max(t1[a]));
+        enter = enter.max(lo);
+        exit = exit.min(hi);
+    }
     (enter <= exit * (1.0 + 4.0 * f32::EPSILON)).then_some(enter)
 }
 
@@ -290,13 +300,16 @@ fn intersect(tri: &[Vec3; 3], o: Vec3, d: Vec3) -> Option<(f32, f32, f32)> {
     }
     let inv = 1.0 / det;
     let s = o - tri[0];
+    // A ray through a shared edge must hit one of its two triangles: rounding can put it
+    // just outside both, so the edges get a tolerance of a few ulps.
+    const EDGE_EPS: f32 = 1e-6;
     let u = s.dot(p) * inv;
-    if !(0.0..=1.0).contains(&u) {
+    if !(-EDGE_EPS..=1.0 + EDGE_EPS).contains(&u) {
         return None;
     }
     let q = s.cross(e1);
     let v = d.dot(q) * inv;
-    if v < 0.0 || u + v > 1.0 {
+    if v < -EDGE_EPS || u + v > 1.0 + EDGE_EPS {
         return None;
     }
     let t = e2.dot(q) * inv;
