@@ -198,6 +198,85 @@ pub fn clip_triangle(tri: &[Vec3; 3], b: &Aabb) -> Option<ClippedPiece> {
     Some(ClippedPiece { area, centroid: centroid / area })
 }
 
+/// Splits a convex polygon by the plane `p[axis] = 0` into the parts below and above it.
+fn split_polygon(poly: &[Vec3], axis: usize, below: &mut [Vec3; 16], above: &mut [Vec3; 16]) -> (usize, usize) {
+    let (mut nb, mut na) = (0usize, 0usize);
+    let n = poly.len();
+    for i in 0..n {
+        let a = poly[i];
+        let c = poly[(i + 1) % n];
+        let (da, dc) = (a[axis], c[axis]);
+        if da <= 0.0 && nb < 16 {
+            below[nb] = a;
+            nb += 1;
+        }
+        if da >= 0.0 && na < 16 {
+            above[na] = a;
+            na += 1;
+        }
+        if (da < 0.0 && dc > 0.0) || (da > 0.0 && dc < 0.0) {
+            let t = da / (da - dc);
+            let mut q = a + (c - a) * t;
+            q[axis] = 0.0;
+            if nb < 16 {
+                below[nb] = q;
+                nb += 1;
+            }
+            if na < 16 {
+                above[na] = q;
+                na += 1;
+            }
+        }
+    }
+    (nb, na)
+}
+
+fn polygon_area(poly: &[Vec3]) -> f32 {
+    if poly.len() < 3 {
+        return 0.0;
+    }
+    let mut cross = Vec3::ZERO;
+    for i in 1..poly.len() - 1 {
+        cross += (poly[i] - poly[0]).cross(poly[i + 1] - poly[0]);
+    }
+    0.5 * cross.length()
+}
+
+/// The area of a triangle inside each octant of a box centred on the origin (`half` is the
+/// box's half extent): the triangle is clipped to the box once, then split by the three
+/// centre planes, instead of being clipped eight times. `tri` must be in box-centred
+/// coordinates. Octant bits: 1 = +x, 2 = +y, 4 = +z.
+pub fn octant_areas(tri: &[Vec3; 3], half: Vec3) -> [f32; 8] {
+    let mut out = [0.0f32; 8];
+    let mut clipped = [Vec3::ZERO; 12];
+    let n = clip_polygon(tri, &Aabb::new(-half, half), &mut clipped);
+    if n < 3 {
+        return out;
+    }
+    let mut xb = [Vec3::ZERO; 16];
+    let mut xa = [Vec3::ZERO; 16];
+    let (nxb, nxa) = split_polygon(&clipped[..n], 0, &mut xb, &mut xa);
+    for (ix, (xpoly, nx)) in [(&xb, nxb), (&xa, nxa)].into_iter().enumerate() {
+        if nx < 3 {
+            continue;
+        }
+        let mut yb = [Vec3::ZERO; 16];
+        let mut ya = [Vec3::ZERO; 16];
+        let (nyb, nya) = split_polygon(&xpoly[..nx], 1, &mut yb, &mut ya);
+        for (iy, (ypoly, ny)) in [(&yb, nyb), (&ya, nya)].into_iter().enumerate() {
+            if ny < 3 {
+                continue;
+            }
+            let mut zb = [Vec3::ZERO; 16];
+            let mut za = [Vec3::ZERO; 16];
+            let (nzb, nza) = split_polygon(&ypoly[..ny], 2, &mut zb, &mut za);
+            out[ix | iy << 1] = polygon_area(&zb[..nzb]);
+            out[ix | iy << 1 | 4] = polygon_area(&za[..nza]);
+        }
+    }
+    out
+}
+
 /// Barycentric coordinates of `p` (assumed in the triangle's plane) with respect to `tri`.
 pub fn barycentric(tri: &[Vec3; 3], p: Vec3) -> Vec3 {
     let v0 = tri[1] - tri[0];
@@ -253,6 +332,22 @@ mod tests {
     }
 
     proptest::proptest! {
+        #[test]
+        fn octant_areas_match_clipping_each_octant(
+            a in proptest::array::uniform3(-1.5f32..1.5),
+            b in proptest::array::uniform3(-1.5f32..1.5),
+            c in proptest::array::uniform3(-1.5f32..1.5),
+        ) {
+            let t = [Vec3::from(a), Vec3::from(b), Vec3::from(c)];
+            let cube = Aabb::new(Vec3::splat(-1.0), Vec3::ONE);
+            let fast = octant_areas(&t, Vec3::ONE);
+            let whole = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
+            for o in 0..8 {
+                let slow = clip_triangle(&t, &cube.octant(o)).map_or(0.0, |p| p.area);
+                proptest::prop_assert!((fast[o] - slow).abs() <= 1e-4 * whole.max(1e-3), "octant {o}: {} vs {slow}", fast[o]);
+            }
+        }
+
         #[test]
         fn clipped_areas_over_octants_sum_to_the_whole(
             a in proptest::array::uniform3(0.01f32..0.99),

@@ -4,7 +4,7 @@ use glam::Vec3;
 
 use super::{flag, normal, Extra, Node, NodeId, Octex, NONE};
 use crate::error::Result;
-use crate::geom::{clip_triangle, triangle_box_overlap, Aabb};
+use crate::geom::{octant_areas, Aabb};
 use crate::surface::Surface;
 
 /// What the surface does inside each octant of a cell.
@@ -36,7 +36,7 @@ pub(crate) fn child_geometry(
     // precision (areas of sibling cells then add up to their parent's).
     let c = cell.center();
     let local = Aabb::new(cell.min - c, cell.max - c);
-    let octs: [Aabb; 8] = std::array::from_fn(|o| local.octant(o));
+    let half = local.max;
     for &t in candidates {
         let world = surface.triangle(t);
         let tri = &[world[0] - c, world[1] - c, world[2] - c];
@@ -68,23 +68,21 @@ pub(crate) fn child_geometry(
             }
             continue;
         }
-        for o in 0..8usize {
-            let bits = [o & 1 != 0, o & 2 != 0, o & 4 != 0];
-            if (0..3).any(|a| (bits[a] && !hi[a]) || (!bits[a] && lo[a])) {
+        // Clip to the cell once and split by the three centre planes: the surface crosses an
+        // octant exactly when the piece inside it has positive area.
+        let areas = octant_areas(tri, half);
+        for (o, &piece_area) in areas.iter().enumerate() {
+            if piece_area <= 0.0 {
                 continue;
             }
-            if !triangle_box_overlap(tri, &octs[o]) {
-                continue;
-            }
-            let Some(piece) = clip_triangle(tri, &octs[o]) else { continue };
             if g.potential & (1 << o) == 0 {
                 first[o] = n;
             } else if n.dot(first[o]) < cos_half_threshold {
                 spread[o] = true;
             }
             g.potential |= 1 << o;
-            g.area[o] += piece.area;
-            nsum[o] += n * piece.area;
+            g.area[o] += piece_area;
+            nsum[o] += n * piece_area;
             if keep_tris {
                 g.tris[o].push(t);
             }
