@@ -280,8 +280,16 @@ fn stroke_undo_redo_save_and_broadcast() {
     a.send_json(serde_json::json!({"type": "save", "seq": 4}));
     assert_eq!(a.wait_text("ack", Some(4))["ok"], true);
     assert_ne!(std::fs::read(&otx).unwrap(), before, "save wrote nothing new");
-    let saved = a.wait_text("status", None);
-    assert_eq!(saved["saved"], true);
+    // A status sent for the redo may still be queued behind the save's ack; the save's own
+    // status follows it. (Regression: this read the redo's status and flaked under load.)
+    let mut saved = a.wait_text("status", None);
+    for _ in 0..8 {
+        if saved["saved"] == true {
+            break;
+        }
+        saved = a.wait_text("status", None);
+    }
+    assert_eq!(saved["saved"], true, "{saved}");
 
     // The applied strokes come back as an `octex paint` script.
     let (code, text) = http(
