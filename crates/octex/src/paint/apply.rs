@@ -5,8 +5,11 @@
 //!    shows a front-facing triangle becomes a *pixel sample*: its model-space point (the
 //!    inverse projection of its depth), the triangle's normal, its coverage, and the surface
 //!    area it stands for.
-//! 3. The tree is walked top-down with the samples that fall in each cell (partitioned in
-//!    place by octant, so each level costs one pass over the samples still in play):
+//! 3. Each sample gets the Morton key of its lattice point (the octants the tree's lookups
+//!    take). The tree is walked top-down with the run of samples that falls in each cell:
+//!    the walk groups a run by the next three levels of key digits when it first needs them
+//!    (a most-significant-digit radix sort that goes only as deep as the walk), children's
+//!    runs are found by binary search, and prefix sums give a run's count, coverage and area:
 //!    - a cell with no paint is left alone;
 //!    - a cell whose samples all carry the same coverage *and* whose visible samples account
 //!      for all of its surface area (nothing of it is hidden, back-facing or outside the
@@ -30,12 +33,13 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::brush::BrushMode;
+use super::morton;
 use super::raster::{DepthBuffer, ProjectedSurface};
 use super::stroke::{Coverage, Stroke};
 use crate::error::{Error, Result};
 use crate::geom::Aabb;
 use crate::surface::Surface;
-use crate::tree::{Limits, NodeId, Octex, Value, MAX_DEPTH};
+use crate::tree::{Limits, NodeId, Octex, RootCube, Value, MAX_DEPTH};
 
 /// The most pixels a paint camera may have (4096 x 4096): bounds the per-pixel buffers of one
 /// stroke to about 700 MiB in the worst case (a brush covering the whole image).
@@ -268,6 +272,7 @@ pub struct Scratch {
     depth: (Vec<f32>, Vec<u32>),
     src: Vec<Px>,
     dst: Vec<Px>,
+    prefix: Prefix,
 }
 
 impl Scratch {
@@ -276,6 +281,7 @@ impl Scratch {
         self.coverage.capacity() * 4
             + (self.depth.0.capacity() + self.depth.1.capacity()) * 4
             + (self.src.capacity() + self.dst.capacity()) * std::mem::size_of::<Px>()
+            + self.prefix.bytes()
     }
 }
 
@@ -339,7 +345,7 @@ pub fn apply_stroke_with(
     let depth = DepthBuffer::rasterize_reusing(projected, coverage.rect(), std::mem::take(&mut scratch.depth));
     report.timings.raster = lap();
     let mut src = std::mem::take(&mut scratch.src);
-    gather(projected, surface, &depth, &coverage, &mut src);
+    gather(projected, surface, &tex.root_cube(), &depth, &coverage, &mut src);
     scratch.depth = depth.into_parts();
     scratch.coverage = coverage.into_values();
     report.timings.gather = lap();
@@ -351,6 +357,16 @@ pub fn apply_stroke_with(
     let mut dst = std::mem::take(&mut scratch.dst);
     dst.clear();
     dst.resize(src.len(), Px::default());
+    // Samples off the root cube (none in practice) are skipped.
+    if src.iter().any(|q| q.key == OFF_CUBE) {
+        src.retain(|q| q.key != OFF_CUBE);
+    }
+    let on = src.len();
+    // The root always needs its first digits (it is never painted whole but by a stroke that
+    // sees all of the model): group them before the prefix sums are taken.
+    let (sorted, _) = morton::group(&mut src, &mut dst[..on], &|q: &Px| q.key, KEY_BITS, GROUP_BITS);
+    let mut prefix = std::mem::take(&mut scratch.prefix);
+    prefix.build(&src);
 
     let before = tex.node_count();
     let mut walk = Walk {
@@ -364,14 +380,17 @@ pub fn apply_stroke_with(
         cos_threshold: 0.0,
         near: cam.near,
         erase: brush.mode == BrushMode::Erase,
+        px: &mut src[..on],
+        tmp: &mut dst[..on],
+        prefix: &mut prefix,
         report: &mut report,
     };
     walk.cos_threshold = walk.tex.normal_threshold_deg().to_radians().cos();
     let root_cell = walk.tex.root_cell();
-    let all = walk.summarize(&src);
-    let walked = walk.visit(Octex::ROOT, root_cell, &mut src, &mut dst, &all);
+    let walked = walk.visit(Octex::ROOT, root_cell, 0, on, sorted);
     scratch.src = src;
     scratch.dst = dst;
+    scratch.prefix = prefix;
     walked?;
     report.timings.walk = lap();
     report.nodes_added = tex.node_count().saturating_sub(before);
@@ -385,7 +404,8 @@ pub fn apply_stroke_with(
 /// One visible pixel of the stroke, in model space.
 #[derive(Debug, Clone, Copy, Default)]
 struct Px {
-    p: Vec3,
+    /// Morton key of its model-space point on the root cube's lattice ([`OFF_CUBE`] off it).
+    key: u64,
     /// The triangle seen there; its normal is the surface normal.
     tri: u32,
     coverage: f32,
@@ -393,117 +413,99 @@ struct Px {
     area: f32,
 }
 
-/// Coverage range and area of a set of pixel samples.
+/// The key of a pixel sample off the root cube (above every Morton key).
+const OFF_CUBE: u64 = u64::MAX;
+
+/// Bits of a Morton key.
+const KEY_BITS: u32 = 3 * crate::tree::LATTICE_BITS;
+
+/// Key bits the samples of a cell are grouped by at a time, when the walk first needs them
+/// (three levels).
+const GROUP_BITS: u32 = 9;
+
+/// Prefix sums over the key-sorted pixel samples: entry `i` sums samples `0..i`.
+#[derive(Debug, Default)]
+struct Prefix {
+    csum: Vec<f64>,
+    area: Vec<f64>,
+    /// Samples with coverage > 0.
+    painted: Vec<u32>,
+    /// Samples `j` (0 < j < i) whose coverage differs from sample `j - 1`'s.
+    changes: Vec<u32>,
+}
+
+impl Prefix {
+    fn build(&mut self, px: &[Px]) {
+        let n = px.len() + 1;
+        for v in [&mut self.csum, &mut self.area] {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+        for v in [&mut self.painted, &mut self.changes] {
+            v.clear();
+            v.resize(n, 0);
+        }
+        self.rebuild(px, 0, px.len());
+    }
+
+    /// Recomputes the entries after samples `a..b` were reordered (entries past `b` then
+    /// differ from exact by constants that cancel in every difference of two of them).
+    fn rebuild(&mut self, px: &[Px], a: usize, b: usize) {
+        let (mut c, mut ar, mut p, mut d) = (self.csum[a], self.area[a], self.painted[a], self.changes[a]);
+        let mut prev =
+            if a > 0 { px[a - 1].coverage.to_bits() } else { px.first().map_or(0, |q| q.coverage.to_bits()) };
+        for (i, q) in px[a..b].iter().enumerate() {
+            c += f64::from(q.coverage);
+            ar += f64::from(q.area);
+            p += u32::from(q.coverage > 0.0);
+            let bits = q.coverage.to_bits();
+            d += u32::from(bits != prev);
+            prev = bits;
+            let k = a + i + 1;
+            self.csum[k] = c;
+            self.area[k] = ar;
+            self.painted[k] = p;
+            self.changes[k] = d;
+        }
+    }
+
+    fn bytes(&self) -> usize {
+        (self.csum.capacity() + self.area.capacity()) * 8 + (self.painted.capacity() + self.changes.capacity()) * 4
+    }
+
+    /// The summary of samples `a..b`.
+    #[inline]
+    fn summary(&self, a: usize, b: usize) -> Summary {
+        Summary {
+            count: b - a,
+            csum: (self.csum[b] - self.csum[a]) as f32,
+            area: (self.area[b] - self.area[a]) as f32,
+            painted: (self.painted[b] - self.painted[a]) as usize,
+        }
+    }
+
+    /// Whether samples `a..b` (not empty) all carry exactly the same coverage.
+    #[inline]
+    fn exactly_uniform(&self, a: usize, b: usize) -> bool {
+        self.changes[b] == self.changes[a + 1]
+    }
+}
+
+/// Count, coverage and area of a run of pixel samples.
 #[derive(Debug, Clone, Copy)]
 struct Summary {
     count: usize,
-    cmin: f32,
-    cmax: f32,
     csum: f32,
     area: f32,
-}
-
-impl Summary {
-    const EMPTY: Summary = Summary { count: 0, cmin: f32::INFINITY, cmax: 0.0, csum: 0.0, area: 0.0 };
-
-    #[inline]
-    fn add(&mut self, q: &Px) {
-        self.count += 1;
-        self.cmin = self.cmin.min(q.coverage);
-        self.cmax = self.cmax.max(q.coverage);
-        self.csum += q.coverage;
-        self.area += q.area;
-    }
-
-    fn merge(&mut self, o: &Summary) {
-        self.count += o.count;
-        self.cmin = self.cmin.min(o.cmin);
-        self.cmax = self.cmax.max(o.cmax);
-        self.csum += o.csum;
-        self.area += o.area;
-    }
-}
-
-/// Pixel samples per parallel chunk when splitting (large views only).
-const SPLIT_CHUNK: usize = 64 * 1024;
-
-/// The octant of `p` around `c` (bit 0: x >= c.x, bit 1: y, bit 2: z, as the tree's lookups).
-#[inline]
-fn octant_of(p: Vec3, c: Vec3) -> usize {
-    (p.x >= c.x) as usize | ((p.y >= c.y) as usize) << 1 | ((p.z >= c.z) as usize) << 2
-}
-
-/// Where each octant's run starts in a split buffer, and where the last ends.
-fn runs_of(sums: &[Summary; 8]) -> [usize; 9] {
-    let mut r = [0usize; 9];
-    for o in 0..8 {
-        r[o + 1] = r[o] + sums[o].count;
-    }
-    r
-}
-
-/// Copies `src` into `dst` grouped by octant around `c` (octant 0 first) and returns each
-/// octant's summary: one pass to count, one to scatter. Large inputs run in fixed chunks on
-/// all cores; the chunking does not depend on the thread count, so results are the same
-/// bits on every machine.
-fn split(src: &[Px], dst: &mut [Px], c: Vec3) -> [Summary; 8] {
-    let count = |ch: &[Px]| {
-        let mut s = [Summary::EMPTY; 8];
-        for q in ch {
-            s[octant_of(q.p, c)].add(q);
-        }
-        s
-    };
-    if src.len() < 2 * SPLIT_CHUNK {
-        let sums = count(src);
-        let mut at = runs_of(&sums);
-        for q in src {
-            let o = octant_of(q.p, c);
-            dst[at[o]] = *q;
-            at[o] += 1;
-        }
-        return sums;
-    }
-    let per_chunk: Vec<[Summary; 8]> = src.par_chunks(SPLIT_CHUNK).map(count).collect();
-    let mut sums = [Summary::EMPTY; 8];
-    for s in &per_chunk {
-        for o in 0..8 {
-            sums[o].merge(&s[o]);
-        }
-    }
-    // Carve dst into one piece per (chunk, octant), in octant-major order.
-    let mut pieces: Vec<Vec<&mut [Px]>> = (0..per_chunk.len()).map(|_| Vec::with_capacity(8)).collect();
-    let mut by_octant: Vec<Vec<&mut [Px]>> = Vec::with_capacity(8);
-    let mut rest = dst;
-    for o in 0..8 {
-        let mut v = Vec::with_capacity(per_chunk.len());
-        for s in &per_chunk {
-            let (piece, tail) = rest.split_at_mut(s[o].count);
-            v.push(piece);
-            rest = tail;
-        }
-        by_octant.push(v);
-    }
-    for v in by_octant {
-        for (k, piece) in v.into_iter().enumerate() {
-            pieces[k].push(piece);
-        }
-    }
-    src.par_chunks(SPLIT_CHUNK).zip(pieces.into_par_iter()).for_each(|(ch, mut outs)| {
-        let mut at = [0usize; 8];
-        for q in ch {
-            let o = octant_of(q.p, c);
-            outs[o][at[o]] = *q;
-            at[o] += 1;
-        }
-    });
-    sums
+    /// Samples with coverage > 0.
+    painted: usize,
 }
 
 /// Turns the visible, front-facing pixels of the depth buffer into pixel samples.
 fn gather(
     projected: &ProjectedSurface,
     surface: &Surface,
+    root: &RootCube,
     depth: &DepthBuffer,
     coverage: &Coverage,
     out: &mut Vec<Px>,
@@ -518,6 +520,7 @@ fn gather(
     let w = rect.width() as usize;
     let visible = |t: u32| t != super::raster::NO_TRIANGLE && projected.front_facing(t);
     let same_rect = rect == crect;
+    let lattice = Lattice::new(root);
     let fill = |ci: usize, zs: &[f32], ts: &[u32], out: &mut [Px]| {
         let mut k = 0;
         for (r, (zrow, trow)) in zs.chunks(w).zip(ts.chunks(w)).enumerate() {
@@ -541,7 +544,8 @@ fn gather(
                 let to_eye = eye - p;
                 let zv = view_dir.dot(-to_eye);
                 let facing = surface.normal(t).dot(to_eye).abs().max(GRAZING_COS * to_eye.length());
-                out[k] = Px { p, tri: t, coverage: c, area: zv * zv * zv / (f2 * facing) };
+                let key = lattice.key(p);
+                out[k] = Px { key, tri: t, coverage: c, area: zv * zv * zv / (f2 * facing) };
                 k += 1;
             }
         }
@@ -567,6 +571,32 @@ fn gather(
     }
 }
 
+/// [`RootCube::lattice`] with its scale computed once, and the Morton key of the point.
+struct Lattice {
+    origin: Vec3,
+    scale: f32,
+}
+
+impl Lattice {
+    const SCALE: f32 = (1u32 << crate::tree::LATTICE_BITS) as f32;
+
+    fn new(root: &RootCube) -> Lattice {
+        Lattice { origin: root.origin, scale: Self::SCALE / root.size }
+    }
+
+    /// The key of `p`'s lattice point ([`OFF_CUBE`] off the cube): the same arithmetic as
+    /// [`RootCube::lattice`].
+    #[inline]
+    fn key(&self, p: Vec3) -> u64 {
+        let f = (p - self.origin) * self.scale;
+        if !(f.cmpge(Vec3::ZERO).all() && f.cmple(Vec3::splat(Self::SCALE)).all()) {
+            return OFF_CUBE;
+        }
+        let m = (1u32 << crate::tree::LATTICE_BITS) - 1;
+        morton::encode([(f.x as u32).min(m), (f.y as u32).min(m), (f.z as u32).min(m)])
+    }
+}
+
 struct Walk<'a> {
     tex: &'a mut Octex,
     surface: &'a Surface,
@@ -581,6 +611,11 @@ struct Walk<'a> {
     /// pixels rather than their mean, so that erasing a stroke with the same brush leaves no
     /// tinted fringe (and the tree shrinks back).
     erase: bool,
+    /// The pixel samples on the root cube; those of a cell the walk reaches are grouped by
+    /// key as far as it needs (a radix sort driven by the walk).
+    px: &'a mut [Px],
+    tmp: &'a mut [Px],
+    prefix: &'a mut Prefix,
     report: &'a mut StrokeReport,
 }
 
@@ -594,52 +629,82 @@ fn lerp(v: Value, t: Value, c: f32) -> Value {
 }
 
 impl Walk<'_> {
-    fn summarize(&self, pix: &[Px]) -> Summary {
-        let mut s = Summary::EMPTY;
-        if pix.len() < 2 * SPLIT_CHUNK {
-            for q in pix {
-                s.add(q);
+    /// The coverage of samples `a..b` (at least one) when they all carry the same paint
+    /// (within [`COVERAGE_EPSILON`]): their mean.
+    fn uniform(&self, a: usize, b: usize, s: &Summary) -> Option<f32> {
+        let px = &self.px[a..b];
+        if self.prefix.exactly_uniform(a, b) {
+            return Some(px[0].coverage);
+        }
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for q in px {
+            lo = lo.min(q.coverage);
+            hi = hi.max(q.coverage);
+            if hi - lo > COVERAGE_EPSILON {
+                return None;
             }
-            return s;
         }
-        let parts: Vec<Summary> = pix
-            .par_chunks(SPLIT_CHUNK)
-            .map(|ch| {
-                let mut s = Summary::EMPTY;
-                for q in ch {
-                    s.add(q);
-                }
-                s
-            })
-            .collect();
-        for p in &parts {
-            s.merge(p);
-        }
-        s
+        Some(s.csum / s.count as f32)
     }
 
-    /// Visits `node` with its pixel samples in `src` (`dst` is scratch of the same length;
-    /// both are scrambled on return).
-    fn visit(&mut self, node: NodeId, cell: Aabb, src: &mut [Px], dst: &mut [Px], s: &Summary) -> Result<()> {
-        if s.count == 0 || s.cmax <= 0.0 {
+    /// Where each octant's run of samples starts within `a..b`, the run of a node at `depth`
+    /// (and where the last ends).
+    fn runs(&self, a: usize, b: usize, depth: u8) -> [usize; 9] {
+        let sh = morton::shift(u32::from(depth));
+        let px = &self.px[a..b];
+        let mut r = [a; 9];
+        r[8] = b;
+        for o in 1..8 {
+            r[o] = a + px.partition_point(|q| ((q.key >> sh) & 7) < o as u64);
+        }
+        r
+    }
+
+    /// Makes samples `a..b`, grouped by the key bits from `sorted` up, grouped by the octant
+    /// digit below a node at `depth` too; returns the bit they are grouped from now.
+    fn group(&mut self, a: usize, b: usize, depth: u8, sorted: u32) -> u32 {
+        if sorted <= morton::shift(u32::from(depth)) {
+            return sorted;
+        }
+        let key = |q: &Px| q.key;
+        let (now, moved) = morton::group(&mut self.px[a..b], &mut self.tmp[a..b], &key, sorted, GROUP_BITS);
+        if moved {
+            self.prefix.rebuild(self.px, a, b);
+        }
+        now
+    }
+
+    /// Visits `node` with its pixel samples `a..b`, grouped by key from bit `sorted` up.
+    fn visit(&mut self, node: NodeId, cell: Aabb, a: usize, b: usize, sorted: u32) -> Result<()> {
+        let s = self.prefix.summary(a, b);
+        if s.count == 0 || s.painted == 0 {
             return Ok(());
         }
-        let uniform = s.cmax - s.cmin <= COVERAGE_EPSILON;
-        if uniform && s.count >= MIN_WHOLE_PIXELS {
-            let tol = AREA_TOLERANCE_BASE + AREA_TOLERANCE_EDGE / (s.count as f32).sqrt();
-            if s.area >= self.tex.node_area(node) * (1.0 - tol) {
-                return self.paint_whole(node, cell, src, dst, s.csum / s.count as f32, None);
+        if s.count >= MIN_WHOLE_PIXELS {
+            if let Some(c) = self.uniform(a, b, &s) {
+                let tol = AREA_TOLERANCE_BASE + AREA_TOLERANCE_EDGE / (s.count as f32).sqrt();
+                if s.area >= self.tex.node_area(node) * (1.0 - tol) {
+                    return self.paint_whole(node, cell, a, b, sorted, c, None);
+                }
             }
         }
         let cell_px = self.cell_px(&cell);
         let refine = cell_px > LEAF_PIXELS;
         if !refine && self.tex.is_leaf(node) {
-            self.composite_pixels(node, &cell, &[&*src]);
+            let px = std::mem::take(&mut self.px);
+            self.composite_pixels(node, &cell, &[&px[a..b]]);
+            self.px = px;
             return Ok(());
         }
-        let sums = split(src, dst, cell.center());
-        let runs = runs_of(&sums);
-        let painted_mask = (0..8).fold(0u8, |m, o| if sums[o].cmax > 0.0 { m | 1 << o } else { m });
+        let sorted = self.group(a, b, self.tex.depth(node), sorted);
+        let runs = self.runs(a, b, self.tex.depth(node));
+        let painted_mask = (0..8).fold(0u8, |m, o| {
+            if self.prefix.painted[runs[o + 1]] > self.prefix.painted[runs[o]] {
+                m | 1 << o
+            } else {
+                m
+            }
+        });
         let mut grown = false;
         if refine {
             let missing = painted_mask & !self.tex.child_mask(node);
@@ -660,73 +725,78 @@ impl Walk<'_> {
                 }
             }
         }
-        // The node's own sample (standing for its missing children) is painted before the
-        // children are visited: `dst` is intact only until then.
+        // The node's own sample stands for its missing children.
         let has_own = self.tex.is_leaf(node) || self.tex.potential_mask(node) & !self.tex.child_mask(node) != 0;
-        if has_own && cell_px <= 2.0 * LEAF_PIXELS && s.cmin > 0.0 {
+        let px = std::mem::take(&mut self.px);
+        if has_own && cell_px <= 2.0 * LEAF_PIXELS && s.painted == s.count {
             // The missing children are sub-pixel: pixel centres may miss them (a steep strip
             // of surface between two pixel centres), but the pixels around them hold their
             // paint, as the paper's "paint in the area the node covers" has it. Only where
             // every pixel of the node is painted: at the brush's edge this would spread paint
             // a pixel or two beyond it.
-            self.composite_pixels(node, &cell, &[&*dst]);
+            self.composite_pixels(node, &cell, &[&px[a..b]]);
         } else if has_own && !grown {
             // Growth was blocked: paint that falls where no child exists goes to the node's
             // own sample. (After a successful split such pixels lie in no potential child,
             // a rounding at a cell face, and are dropped.)
             let orphans: Vec<&[Px]> = (0..8)
                 .filter(|&o| painted_mask & (1 << o) != 0 && self.tex.probe_child(node, o).is_none())
-                .map(|o| &dst[runs[o]..runs[o + 1]])
+                .map(|o| &px[runs[o]..runs[o + 1]])
                 .collect();
             if !orphans.is_empty() {
                 self.composite_pixels(node, &cell, &orphans);
             }
         }
+        self.px = px;
         for o in 0..8 {
             if painted_mask & (1 << o) == 0 {
                 continue;
             }
             if let Some(child) = self.tex.probe_child(node, o) {
-                let r = runs[o]..runs[o + 1];
-                self.visit(child, cell.octant(o), &mut dst[r.clone()], &mut src[r], &sums[o])?;
+                self.visit(child, cell.octant(o), runs[o], runs[o + 1], sorted)?;
             }
         }
         Ok(())
     }
 
-    /// Paints a node and all its existing descendants with coverage `c`. `n_parent` is the
-    /// normal used for cells that no pixel sees (`None` at the top).
+    /// Paints a node (samples `a..b`, grouped by key from bit `sorted` up) and all its
+    /// existing descendants with coverage `c`. `n_parent` is the normal used for cells that
+    /// no pixel sees (`None` at the top).
+    #[allow(clippy::too_many_arguments)]
     fn paint_whole(
         &mut self,
         node: NodeId,
         cell: Aabb,
-        src: &mut [Px],
-        dst: &mut [Px],
+        a: usize,
+        b: usize,
+        sorted: u32,
         c: f32,
         n_parent: Option<Vec3>,
     ) -> Result<()> {
+        let px = std::mem::take(&mut self.px);
+        let src = &px[a..b];
         let has_own = self.tex.is_leaf(node) || self.tex.potential_mask(node) & !self.tex.child_mask(node) != 0;
         let n = if src.is_empty() { n_parent } else { Some(self.mean_normal(src)) };
         if has_own && c > 0.0 {
             let (t, ch) = (self.target, self.channel);
             if self.tex.is_mixed(node) {
                 // A thin part: paint only the samples facing the painted side.
-                self.composite_groups(node, &[&*src], n.map(|n| (n, c)));
+                self.composite_groups(node, &[src], n.map(|n| (n, c)));
             } else {
                 self.tex.composite(node, None, ch, |v| lerp(v, t, c));
                 self.report.changed_nodes.push(node);
             }
             self.report.dirty = self.report.dirty.union(&cell);
         }
+        self.px = px;
         if self.tex.is_leaf(node) {
             return Ok(());
         }
-        let sums = split(src, dst, cell.center());
-        let runs = runs_of(&sums);
+        let sorted = self.group(a, b, self.tex.depth(node), sorted);
+        let runs = self.runs(a, b, self.tex.depth(node));
         let kids: Vec<(usize, NodeId)> = self.tex.children(node).collect();
         for (o, child) in kids {
-            let r = runs[o]..runs[o + 1];
-            self.paint_whole(child, cell.octant(o), &mut dst[r.clone()], &mut src[r], c, n)?;
+            self.paint_whole(child, cell.octant(o), runs[o], runs[o + 1], sorted, c, n)?;
         }
         Ok(())
     }
@@ -808,30 +878,19 @@ impl Walk<'_> {
 mod tests {
     use super::*;
 
-    fn px(x: f32, y: f32, z: f32) -> Px {
-        Px { p: Vec3::new(x, y, z), tri: 0, coverage: 1.0, area: 1.0 }
-    }
-
     #[test]
-    fn split_groups_points_by_octant_in_both_paths() {
-        for n in [200usize, 3 * SPLIT_CHUNK + 17] {
-            let v: Vec<Px> = (0..n)
-                .map(|i| px((i * 37 % 17) as f32 - 8.0, (i * 11 % 13) as f32 - 6.0, (i * 7 % 19) as f32 - 9.0))
-                .collect();
-            let mut dst = vec![Px::default(); n];
-            let c = Vec3::new(0.5, -0.5, 0.25);
-            let sums = split(&v, &mut dst, c);
-            let runs = runs_of(&sums);
-            assert_eq!(runs[8], n);
-            for o in 0..8 {
-                assert_eq!(sums[o].count, runs[o + 1] - runs[o]);
-                for q in &dst[runs[o]..runs[o + 1]] {
-                    assert_eq!(octant_of(q.p, c), o);
-                }
-            }
-            let total: f32 = dst.iter().map(|q| q.p.x + 2.0 * q.p.y + 3.0 * q.p.z).sum();
-            let want: f32 = v.iter().map(|q| q.p.x + 2.0 * q.p.y + 3.0 * q.p.z).sum();
-            assert!((total - want).abs() < 1e-3 * want.abs().max(1.0));
+    fn lattice_keys_agree_with_the_root_cube() {
+        let root = RootCube { origin: Vec3::new(-0.53, -0.51, -0.49), size: 1.06 };
+        let l = Lattice::new(&root);
+        let mut x = 7u64;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 40) as f32 / (1u64 << 24) as f32 * 1.2 - 0.6
+        };
+        let mut pts: Vec<Vec3> = (0..20000).map(|_| Vec3::new(next(), next(), next())).collect();
+        pts.extend([root.origin, root.origin + Vec3::splat(root.size), root.origin - Vec3::splat(1e-7)]);
+        for p in pts {
+            assert_eq!(l.key(p), root.lattice(p).map_or(OFF_CUBE, morton::encode), "{p}");
         }
     }
 

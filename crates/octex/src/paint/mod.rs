@@ -36,6 +36,7 @@
 pub mod apply;
 pub mod brush;
 pub mod camera;
+mod morton;
 pub mod raster;
 pub mod script;
 pub mod session;
