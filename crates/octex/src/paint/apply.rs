@@ -349,16 +349,21 @@ pub fn apply_stroke_with(
     scratch.depth = depth.into_parts();
     scratch.coverage = coverage.into_values();
     report.timings.gather = lap();
-    report.pixels_painted = src.iter().filter(|p| p.coverage > 0.0).count();
+    let (painted, off_cube) =
+        src.iter().fold((0, false), |(n, off), q| (n + usize::from(q.coverage > 0.0), off | (q.key == OFF_CUBE)));
+    report.pixels_painted = painted;
     if report.pixels_painted == 0 {
         scratch.src = src;
         return Ok(report);
     }
     let mut dst = std::mem::take(&mut scratch.dst);
-    dst.clear();
-    dst.resize(src.len(), Px::default());
+    // Scratch for the radix passes, which write every element before reading any: what the
+    // last stroke left there need not be cleared.
+    if dst.len() < src.len() {
+        dst.resize(src.len(), Px::default());
+    }
     // Samples off the root cube (none in practice) are skipped.
-    if src.iter().any(|q| q.key == OFF_CUBE) {
+    if off_cube {
         src.retain(|q| q.key != OFF_CUBE);
     }
     let on = src.len();
