@@ -13,6 +13,9 @@ echo "== cargo clippy"
 cargo clippy --workspace --all-targets --quiet -- -D warnings
 
 echo "== cargo test"
+# Property tests draw their cases from this seed, so a CI run is reproducible; set
+# PROPTEST_RNG_SEED=random (or another number) to explore new cases.
+if [ "${PROPTEST_RNG_SEED:-}" = random ]; then unset PROPTEST_RNG_SEED; else export PROPTEST_RNG_SEED="${PROPTEST_RNG_SEED:-20021}"; fi
 cargo test --workspace --quiet
 
 echo "== studio end-to-end tests (headless Chromium)"

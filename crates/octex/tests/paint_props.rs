@@ -68,3 +68,32 @@ proptest! {
         }
     }
 }
+
+/// Regression: a hard dab once left a pixel well inside it white (proptest found it with a
+/// random seed; kept here so it runs every time).
+#[test]
+fn hard_dab_regression_theta_2_83() {
+    let (theta, phi, dist, cx, cy, r) =
+        (2.8302224f32, 0.63446176f32, 2.7864466f32, 102.29738f32, 96.63753f32, 20.067806f32);
+    let (_m, s, mut tex) = white("sphere");
+    let cam = camera(theta, phi, dist);
+    paint(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], r), &[[cx, cy]]);
+    let proj = ProjectedSurface::new(&s, &cam);
+    let depth = DepthBuffer::rasterize(&proj, ScreenRect::full(&cam));
+    let mut bad = Vec::new();
+    for y in 0..cam.height {
+        for x in 0..cam.width {
+            let Some((_, t)) = depth.at(x, y) else { continue };
+            if !proj.front_facing(t) {
+                continue;
+            }
+            let p = depth.unproject(&proj, x, y).unwrap();
+            let d = ((x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cy).powi(2)).sqrt();
+            let v = tex.get_value(p, Some(s.normal(t)), 0);
+            if (d < r - 2.5 && !close(v, RED, 0.01)) || (d > r + 2.5 && !close(v, WHITE, 0.01)) {
+                bad.push((x, y, v));
+            }
+        }
+    }
+    assert!(bad.is_empty(), "{} wrong pixels, e.g. {:?}", bad.len(), &bad[..bad.len().min(5)]);
+}
