@@ -14,6 +14,34 @@ fn camera(theta: f32, phi: f32, dist: f32) -> Camera {
     Camera::new(dir * dist, Vec3::ZERO, Vec3::Y, 200, 160)
 }
 
+/// Paints one hard red dab of radius `r` at (`cx`, `cy`) on a white sphere seen from the
+/// camera, and returns the visible pixels that disagree with the brute-force answer: every
+/// pixel well inside the dab is red, every one well outside is white. A leaf of about a pixel
+/// spans up to sqrt(3) pixels on screen seen corner-on, hence the 2.5-pixel margin.
+fn wrong_pixels(theta: f32, phi: f32, dist: f32, cx: f32, cy: f32, r: f32) -> Vec<(u32, u32, octex::Value)> {
+    let (_m, s, mut tex) = white("sphere");
+    let cam = camera(theta, phi, dist);
+    paint(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], r), &[[cx, cy]]);
+    let proj = ProjectedSurface::new(&s, &cam);
+    let depth = DepthBuffer::rasterize(&proj, ScreenRect::full(&cam));
+    let mut bad = Vec::new();
+    for y in 0..cam.height {
+        for x in 0..cam.width {
+            let Some((_, t)) = depth.at(x, y) else { continue };
+            if !proj.front_facing(t) {
+                continue;
+            }
+            let p = depth.unproject(&proj, x, y).unwrap();
+            let d = ((x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cy).powi(2)).sqrt();
+            let v = tex.get_value(p, Some(s.normal(t)), 0);
+            if (d < r - 2.5 && !close(v, RED, 0.01)) || (d > r + 2.5 && !close(v, WHITE, 0.01)) {
+                bad.push((x, y, v));
+            }
+        }
+    }
+    bad
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
 
@@ -22,28 +50,8 @@ proptest! {
         theta in 0.0f32..std::f32::consts::TAU, phi in -1.2f32..1.2, dist in 2.2f32..4.0,
         cx in 70.0f32..130.0, cy in 55.0f32..105.0, r in 4.0f32..25.0,
     ) {
-        let (_m, s, mut tex) = white("sphere");
-        let cam = camera(theta, phi, dist);
-        paint(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], r), &[[cx, cy]]);
-        let proj = ProjectedSurface::new(&s, &cam);
-        let depth = DepthBuffer::rasterize(&proj, ScreenRect::full(&cam));
-        for y in 0..cam.height {
-            for x in 0..cam.width {
-                let Some((_, t)) = depth.at(x, y) else { continue };
-                if !proj.front_facing(t) {
-                    continue;
-                }
-                let p = depth.unproject(&proj, x, y).unwrap();
-                let d = ((x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cy).powi(2)).sqrt();
-                let v = tex.get_value(p, Some(s.normal(t)), 0);
-                // A leaf of about a pixel spans up to sqrt(3) pixels on screen seen corner-on.
-                if d < r - 2.5 {
-                    prop_assert!(close(v, RED, 0.01), "pixel {x},{y} inside the dab is {v:?}");
-                } else if d > r + 2.5 {
-                    prop_assert!(close(v, WHITE, 0.01), "pixel {x},{y} outside the dab is {v:?}");
-                }
-            }
-        }
+        let bad = wrong_pixels(theta, phi, dist, cx, cy, r);
+        prop_assert!(bad.is_empty(), "{} wrong pixels, e.g. {:?}", bad.len(), &bad[..bad.len().min(5)]);
     }
 
     #[test]
@@ -73,27 +81,6 @@ proptest! {
 /// random seed; kept here so it runs every time).
 #[test]
 fn hard_dab_regression_theta_2_83() {
-    let (theta, phi, dist, cx, cy, r) =
-        (2.8302224f32, 0.63446176f32, 2.7864466f32, 102.29738f32, 96.63753f32, 20.067806f32);
-    let (_m, s, mut tex) = white("sphere");
-    let cam = camera(theta, phi, dist);
-    paint(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], r), &[[cx, cy]]);
-    let proj = ProjectedSurface::new(&s, &cam);
-    let depth = DepthBuffer::rasterize(&proj, ScreenRect::full(&cam));
-    let mut bad = Vec::new();
-    for y in 0..cam.height {
-        for x in 0..cam.width {
-            let Some((_, t)) = depth.at(x, y) else { continue };
-            if !proj.front_facing(t) {
-                continue;
-            }
-            let p = depth.unproject(&proj, x, y).unwrap();
-            let d = ((x as f32 + 0.5 - cx).powi(2) + (y as f32 + 0.5 - cy).powi(2)).sqrt();
-            let v = tex.get_value(p, Some(s.normal(t)), 0);
-            if (d < r - 2.5 && !close(v, RED, 0.01)) || (d > r + 2.5 && !close(v, WHITE, 0.01)) {
-                bad.push((x, y, v));
-            }
-        }
-    }
+    let bad = wrong_pixels(2.8302224, 0.63446176, 2.7864466, 102.29738, 96.63753, 20.067806);
     assert!(bad.is_empty(), "{} wrong pixels, e.g. {:?}", bad.len(), &bad[..bad.len().min(5)]);
 }
