@@ -42,6 +42,7 @@ pub mod script;
 pub mod session;
 pub mod stroke;
 pub mod undo;
+mod walk;
 
 pub use apply::{apply_stroke, apply_stroke_with, Scratch, Settings, StrokeReport, StrokeTimings};
 pub use brush::{Brush, BrushColor, BrushMode};

@@ -219,6 +219,40 @@ impl Octex {
         Ok(self.create_children(n, mask))
     }
 
+    /// The split of `node` (its potential children, their areas and thin parts) computed from
+    /// the surface without changing the tree, for [`Octex::touch_children_planned`]; `None`
+    /// when the node is split already. Splits of many cells can so be computed in parallel.
+    pub(crate) fn plan_split(&self, node: NodeId, cell: &Aabb, surface: &Surface) -> Option<ChildGeometry> {
+        if self.nodes[node.0 as usize].flags & flag::SPLIT != 0 {
+            return None;
+        }
+        let mut cands = Vec::new();
+        surface.query_box(cell, &mut cands);
+        Some(child_geometry(surface, cell, &cands, self.cos_half_threshold(), false))
+    }
+
+    /// [`Octex::touch_children_masked`] with the node's split from [`Octex::plan_split`]
+    /// (computed here when `split` is `None` and the node is not split yet).
+    pub(crate) fn touch_children_planned(
+        &mut self,
+        node: NodeId,
+        cell: &Aabb,
+        surface: &Surface,
+        split: Option<&ChildGeometry>,
+        mask: u8,
+    ) -> Result<bool> {
+        let n = node.0;
+        let depth = self.nodes[n as usize].depth;
+        if self.limits.frozen || depth >= self.limits.max_depth {
+            return Ok(false);
+        }
+        match split {
+            Some(g) if self.nodes[n as usize].flags & flag::SPLIT == 0 => self.apply_split(n, g),
+            _ => self.ensure_split(n, cell, surface, None),
+        }
+        Ok(self.create_children(n, mask))
+    }
+
     /// Creates all potential children of `node` (see [`Octex::touch_children_masked`]).
     pub fn touch_children(&mut self, node: NodeId, cell: &Aabb, surface: &Surface) -> Result<bool> {
         self.touch_children_masked(node, cell, surface, 0xff)

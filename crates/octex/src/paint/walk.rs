@@ -1,0 +1,884 @@
+//! The tree walk of a stroke: refining where the paint varies and compositing it (paper
+//! section 4, with the normals of section 5).
+//!
+//! Every visible pixel of the stroke is a [`Px`]: the Morton key of its model-space point on
+//! the root cube's lattice, its triangle, its coverage and the surface area it stands for.
+//! The walk goes down the tree one level at a time (breadth first), each cell with the run of
+//! pixels that falls in it:
+//! - a cell with no paint is left alone;
+//! - a cell whose pixels all carry the same coverage *and* whose visible pixels account for
+//!   all of its surface area (nothing of it is hidden, back-facing or outside the stroke) is
+//!   painted as a whole: it and all its existing descendants;
+//! - otherwise, while the cell is larger than about a pixel on screen, its potential children
+//!   that receive paint are created (they inherit its samples) and the walk goes on in them;
+//! - a cell of about a pixel gets the mean coverage of its pixels, composited into the
+//!   sample facing their normal (cells holding a thin part group the pixels by normal).
+//!
+//! A cell's run is grouped by the next levels of key digits only when the walk first needs
+//! them (a most-significant-digit radix sort that goes only as deep as the walk, between two
+//! buffers that swap roles), and the grouping pass also sums each group's count, coverage and
+//! area: every cell below learns its summary from those sums without another pass over its
+//! pixels.
+//!
+//! Each level runs in two phases. The *plan* reads the tree and the pixels of every cell of
+//! the level, groups their runs and computes the geometry of the children to create; cells
+//! are independent, so this runs on all cores. The *apply* phase then changes the tree in
+//! level order on one thread. Nothing depends on the thread count: node ids, the order of
+//! compositing and where a node limit stops refinement are the same on any machine.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::apply::{StrokeReport, LEAF_PIXELS};
+use super::morton;
+use crate::error::Result;
+use crate::geom::Aabb;
+use crate::surface::Surface;
+use crate::tree::build::ChildGeometry;
+use crate::tree::{NodeId, Octex, Value, LATTICE_BITS};
+
+/// One visible pixel of a stroke, in model space. 16 bytes: a full view moves millions of
+/// them several times.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(super) struct Px {
+    /// Morton key of its model-space point on the root cube's lattice.
+    pub key: u64,
+    /// The triangle seen there; its normal is the surface normal.
+    pub tri: u32,
+    /// Brush coverage in steps of 1/65535 (0: no paint).
+    coverage: u16,
+    /// Surface area the pixel stands for: the upper half of its `f32` bits (a bfloat16),
+    /// truncated, so never more than the true area and the area test errs towards refining.
+    area: u16,
+}
+
+/// Coverage steps: a coverage is stored as `round(c * COVERAGE_ONE)`.
+const COVERAGE_ONE: f32 = 65535.0;
+
+impl Px {
+    /// A pixel with coverage `c` (clamped to 0..=1) and area `area` (positive).
+    pub fn new(key: u64, tri: u32, c: f32, area: f32) -> Px {
+        Px {
+            key,
+            tri,
+            coverage: (c.clamp(0.0, 1.0) * COVERAGE_ONE).round() as u16,
+            area: (area.max(0.0).to_bits() >> 16) as u16,
+        }
+    }
+
+    /// Coverage in 0..=1.
+    #[inline]
+    pub fn coverage(&self) -> f32 {
+        f32::from(self.coverage) / COVERAGE_ONE
+    }
+
+    /// Surface area (rounded down to 8 significant bits).
+    #[inline]
+    pub fn area(&self) -> f32 {
+        f32::from_bits(u32::from(self.area) << 16)
+    }
+
+    /// True when the brush reaches the pixel.
+    #[inline]
+    pub fn painted(&self) -> bool {
+        self.coverage > 0
+    }
+}
+
+/// Coverages within this of each other count as "the same paint" (well under one 8-bit step).
+const COVERAGE_EPSILON: f32 = 1.0 / 1024.0;
+
+/// A cell is painted whole only when at least this many pixels see it: below, the area
+/// estimate is too coarse to prove that nothing of the cell is hidden.
+const MIN_WHOLE_PIXELS: u32 = 16;
+
+/// Area test: visible area >= (1 - tolerance) * cell area, with tolerance
+/// `BASE + EDGE / sqrt(pixels)`: the estimate errs by about a pixel row along the cell's
+/// outline. Smaller values refine more (more nodes, slower) and leak less.
+const AREA_TOLERANCE_BASE: f32 = 0.02;
+const AREA_TOLERANCE_EDGE: f32 = 1.0;
+
+/// Runs up to this length are sorted outright (insertion sort) instead of grouped.
+const SMALL: usize = 32;
+
+/// Elements per parallel chunk of a grouping pass (runs of at least two chunks).
+const CHUNK: usize = 64 * 1024;
+
+/// A level's plan runs on all cores when it holds at least this many cells or pixels (below,
+/// starting the threads costs more than it saves).
+const PARALLEL_CELLS: usize = 48;
+const PARALLEL_PIXELS: usize = 32 * 1024;
+
+/// Count, coverage and area of a run of pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Summary {
+    count: u32,
+    /// Pixels with coverage > 0.
+    painted: u32,
+    /// Sum of the coverage steps (exact).
+    csum: u64,
+    area: f64,
+    /// Smallest and largest coverage step.
+    lo: u16,
+    hi: u16,
+}
+
+impl Summary {
+    const EMPTY: Summary = Summary { count: 0, painted: 0, csum: 0, area: 0.0, lo: u16::MAX, hi: 0 };
+
+    #[inline]
+    fn add(&mut self, q: &Px) {
+        self.count += 1;
+        self.painted += u32::from(q.painted());
+        self.csum += u64::from(q.coverage);
+        self.area += f64::from(q.area());
+        self.lo = self.lo.min(q.coverage);
+        self.hi = self.hi.max(q.coverage);
+    }
+
+    #[inline]
+    fn merge(&mut self, o: &Summary) {
+        self.count += o.count;
+        self.painted += o.painted;
+        self.csum += o.csum;
+        self.area += o.area;
+        self.lo = self.lo.min(o.lo);
+        self.hi = self.hi.max(o.hi);
+    }
+
+    fn of(px: &[Px]) -> Summary {
+        let mut s = Summary::EMPTY;
+        for q in px {
+            s.add(q);
+        }
+        s
+    }
+
+    fn of_all(t: &[Summary]) -> Summary {
+        let mut s = Summary::EMPTY;
+        for b in t {
+            s.merge(b);
+        }
+        s
+    }
+
+    /// The coverage of the run (not empty) when all its pixels carry the same paint (within
+    /// [`COVERAGE_EPSILON`]): their mean.
+    fn uniform(&self) -> Option<f32> {
+        if self.count == 0 {
+            return None;
+        }
+        if self.lo == self.hi {
+            return Some(f32::from(self.lo) / COVERAGE_ONE);
+        }
+        if f32::from(self.hi - self.lo) / COVERAGE_ONE > COVERAGE_EPSILON {
+            return None;
+        }
+        Some((self.csum as f64 / f64::from(self.count)) as f32 / COVERAGE_ONE)
+    }
+}
+
+/// Where the summaries of a cell's children come from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Table {
+    /// The run is not grouped below the cell's digit: group it first.
+    None,
+    /// The run is sorted by key outright (a short run): scan it.
+    Sorted,
+    /// Buckets `lo..lo + len` of table `id` (len a power of 8, at least 8) are the cell's run
+    /// grouped by its next `log8(len)` levels of digits, in key order.
+    Buckets { id: u32, lo: u32, len: u32 },
+}
+
+/// Why a cell is visited.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    /// Paint where the run says.
+    Paint,
+    /// Inside a cell painted whole with coverage `c`; `n` is the normal for cells no pixel
+    /// sees.
+    Whole { c: f32, n: Option<Vec3> },
+}
+
+/// A cell of the current level and its run of pixels.
+#[derive(Debug, Clone, Copy)]
+struct Item {
+    node: NodeId,
+    cell: Aabb,
+    a: usize,
+    b: usize,
+    /// Which buffer holds the run.
+    buf: u8,
+    sum: Summary,
+    table: Table,
+    kind: Kind,
+}
+
+/// A child's run as a cell's plan found it.
+#[derive(Debug, Clone, Copy)]
+struct ChildRun {
+    octant: u8,
+    a: usize,
+    b: usize,
+    sum: Summary,
+    /// `Buckets` with `id == NEW_TABLE` refer to the plan's new table.
+    table: Table,
+}
+
+/// The `id` of a table made by the plan that refers to it (given its real id on apply).
+const NEW_TABLE: u32 = u32::MAX;
+
+/// What to do to one cell, worked out without changing the tree.
+#[derive(Debug, Default)]
+struct Plan {
+    /// Samples to composite: (normal, coverage); no normal paints every sample.
+    composites: Vec<(Option<Vec3>, f32)>,
+    /// Whether `composites` were planned (the node counts as changed).
+    changed: bool,
+    /// Children to create and, when the node is not split yet, its split.
+    create: u8,
+    split: Option<ChildGeometry>,
+    /// Whether the cell wanted finer cells (and so whether paint where none could be made
+    /// goes to its own sample).
+    refine: bool,
+    /// Whether the node holds a sample of its own that orphaned paint may fall back to.
+    orphans: bool,
+    frozen_blocked: bool,
+    depth_limited: bool,
+    /// The children's runs (painted ones, or all for a cell painted whole).
+    children: Vec<ChildRun>,
+    kind_of_children: Option<Kind>,
+    /// The buffer the run is in after grouping.
+    buf: u8,
+    /// A table made while grouping the run.
+    new_table: Option<Vec<Summary>>,
+}
+
+/// The walk's read-only context.
+pub(super) struct Walk<'a> {
+    pub surface: &'a Surface,
+    pub channel: usize,
+    pub target: Value,
+    pub focal: f32,
+    pub eye: Vec3,
+    pub view_dir: Vec3,
+    pub near: f32,
+    /// Erasing: a cell smaller than a pixel takes the strongest eraser coverage among its
+    /// pixels rather than their mean, so that erasing a stroke with the same brush leaves no
+    /// tinted fringe (and the tree shrinks back).
+    pub erase: bool,
+}
+
+#[inline]
+fn lerp(v: Value, t: Value, c: f32) -> Value {
+    if c >= 1.0 {
+        return t;
+    }
+    let k = 1.0 - c;
+    [v[0] * k + t[0] * c, v[1] * k + t[1] * c, v[2] * k + t[2] * c, v[3] * k + t[3] * c]
+}
+
+impl Walk<'_> {
+    /// Paints the pixels `px` (any order; `tmp` is scratch of the same length) into `tex`.
+    pub fn run(&self, tex: &mut Octex, px: &mut [Px], tmp: &mut [Px], report: &mut StrokeReport) -> Result<()> {
+        if px.is_empty() {
+            return Ok(());
+        }
+        let cos_threshold = tex.normal_threshold_deg().to_radians().cos();
+        let mut tables: Vec<Vec<Summary>> = Vec::new();
+        // The root's run, grouped by its first digits.
+        let root = {
+            let mut it = Item {
+                node: Octex::ROOT,
+                cell: tex.root_cell(),
+                a: 0,
+                b: px.len(),
+                buf: 0,
+                sum: Summary::EMPTY,
+                table: Table::None,
+                kind: Kind::Paint,
+            };
+            let (t, moved) = group(px, tmp, 0, levels(0, px.len()));
+            match t {
+                None => {
+                    it.sum = Summary::of(px);
+                    it.table = Table::Sorted;
+                }
+                Some(t) => {
+                    it.sum = Summary::of_all(&t);
+                    it.table = Table::Buckets { id: 0, lo: 0, len: t.len() as u32 };
+                    tables.push(t);
+                }
+            }
+            it.buf = u8::from(moved);
+            it
+        };
+        // The level at which each table was made: a table made at level m is read while
+        // planning levels m + 1 and m + 2 at most, then freed.
+        let mut made_at = vec![0usize; tables.len()];
+        let mut freed = 0;
+        let mut level = vec![root];
+        let mut depth = 0usize;
+        while !level.is_empty() {
+            while freed < tables.len() && made_at[freed] + 3 <= depth {
+                tables[freed] = Vec::new();
+                freed += 1;
+            }
+            let plans = self.plan_level(tex, &level, px, tmp, &tables, cos_threshold);
+            let mut next = Vec::new();
+            for (it, plan) in level.iter().zip(plans) {
+                self.apply(tex, it, plan, px, tmp, &mut tables, &mut next, cos_threshold, report)?;
+            }
+            made_at.resize(tables.len(), depth);
+            depth += 1;
+            level = next;
+        }
+        Ok(())
+    }
+
+    /// Plans every cell of a level (in parallel when the level is large).
+    fn plan_level(
+        &self,
+        tex: &Octex,
+        level: &[Item],
+        b0: &mut [Px],
+        b1: &mut [Px],
+        tables: &[Vec<Summary>],
+        cos_threshold: f32,
+    ) -> Vec<Plan> {
+        // Each cell's run, from both buffers: runs are disjoint and in order.
+        let mut runs: Vec<(&Item, &mut [Px], &mut [Px])> = Vec::with_capacity(level.len());
+        let (mut r0, mut r1) = (b0, b1);
+        let mut at = 0;
+        let mut pixels = 0;
+        for it in level {
+            let (_, t0) = std::mem::take(&mut r0).split_at_mut(it.a - at);
+            let (_, t1) = std::mem::take(&mut r1).split_at_mut(it.a - at);
+            let (s0, t0) = t0.split_at_mut(it.b - it.a);
+            let (s1, t1) = t1.split_at_mut(it.b - it.a);
+            r0 = t0;
+            r1 = t1;
+            at = it.b;
+            pixels += it.b - it.a;
+            runs.push((it, s0, s1));
+        }
+        let plan = |(it, s0, s1): (&Item, &mut [Px], &mut [Px])| {
+            let (cur, other) = if it.buf == 0 { (s0, s1) } else { (s1, s0) };
+            self.plan(tex, it, cur, other, tables, cos_threshold)
+        };
+        if level.len() >= PARALLEL_CELLS || pixels >= PARALLEL_PIXELS {
+            runs.into_par_iter().with_max_len(8).map(plan).collect()
+        } else {
+            runs.into_iter().map(plan).collect()
+        }
+    }
+
+    /// Plans one cell; `cur` holds its run, `other` is the other buffer's same range.
+    fn plan(
+        &self,
+        tex: &Octex,
+        it: &Item,
+        cur: &mut [Px],
+        other: &mut [Px],
+        tables: &[Vec<Summary>],
+        cos_threshold: f32,
+    ) -> Plan {
+        if let Kind::Whole { c, n } = it.kind {
+            return self.plan_whole(tex, it, c, n, cur, other, tables, cos_threshold);
+        }
+        let mut p = Plan { buf: it.buf, ..Plan::default() };
+        let node = it.node;
+        let s = it.sum;
+        if s.count == 0 || s.painted == 0 {
+            return p;
+        }
+        if s.count >= MIN_WHOLE_PIXELS {
+            if let Some(c) = s.uniform() {
+                let tol = AREA_TOLERANCE_BASE + AREA_TOLERANCE_EDGE / (s.count as f32).sqrt();
+                if s.area >= f64::from(tex.node_area(node) * (1.0 - tol)) {
+                    return self.plan_whole(tex, it, c, None, cur, other, tables, cos_threshold);
+                }
+            }
+        }
+        let cell_px = self.cell_px(&it.cell);
+        p.refine = cell_px > LEAF_PIXELS;
+        if !p.refine && tex.is_leaf(node) {
+            p.composites = self.groups(tex, node, &[cur], None, cos_threshold);
+            p.changed = true;
+            return p;
+        }
+        let depth = tex.depth(node);
+        let (children, moved, new_table) = split_run(it, depth, cur, other, tables);
+        let cur: &[Px] = if moved { other } else { cur };
+        p.buf = it.buf ^ u8::from(moved);
+        p.new_table = new_table;
+        let painted_mask = children.iter().filter(|c| c.sum.painted > 0).fold(0u8, |m, c| m | 1 << c.octant);
+        if p.refine {
+            let missing = painted_mask & !tex.child_mask(node);
+            if missing != 0 {
+                let limits = tex.limits();
+                if limits.frozen {
+                    p.frozen_blocked = true;
+                } else if depth >= limits.max_depth {
+                    p.depth_limited = true;
+                } else {
+                    p.create = missing;
+                    p.split = tex.plan_split(node, &it.cell, self.surface);
+                }
+            }
+        }
+        // The node's own sample stands for its missing children.
+        let has_own = tex.is_leaf(node) || tex.potential_mask(node) & !tex.child_mask(node) != 0;
+        if has_own && cell_px <= 2.0 * LEAF_PIXELS && s.painted == s.count {
+            // The missing children are sub-pixel: pixel centres may miss them (a steep strip
+            // of surface between two pixel centres), but the pixels around them hold their
+            // paint, as the paper's "paint in the area the node covers" has it. Only where
+            // every pixel of the node is painted: at the brush's edge this would spread paint
+            // a pixel or two beyond it.
+            p.composites = self.groups(tex, node, &[cur], None, cos_threshold);
+            p.changed = true;
+        } else if has_own {
+            p.orphans = true;
+        }
+        let base = it.a;
+        p.children = children
+            .into_iter()
+            .filter(|c| c.sum.painted > 0)
+            .map(|c| ChildRun { a: base + c.a, b: base + c.b, ..c })
+            .collect();
+        p.kind_of_children = Some(Kind::Paint);
+        p
+    }
+
+    /// Plans a cell painted whole with coverage `c` (and, later, its existing descendants).
+    #[allow(clippy::too_many_arguments)]
+    fn plan_whole(
+        &self,
+        tex: &Octex,
+        it: &Item,
+        c: f32,
+        n_parent: Option<Vec3>,
+        cur: &mut [Px],
+        other: &mut [Px],
+        tables: &[Vec<Summary>],
+        cos_threshold: f32,
+    ) -> Plan {
+        let node = it.node;
+        let mut p = Plan { buf: it.buf, ..Plan::default() };
+        let has_own = tex.is_leaf(node) || tex.potential_mask(node) & !tex.child_mask(node) != 0;
+        let n = if cur.is_empty() { n_parent } else { Some(self.mean_normal(cur)) };
+        if has_own && c > 0.0 {
+            p.changed = true;
+            p.composites = if tex.is_mixed(node) {
+                // A thin part: paint only the samples facing the painted side.
+                self.groups(tex, node, &[cur], n.map(|n| (n, c)), cos_threshold)
+            } else {
+                vec![(None, c)]
+            };
+        }
+        if tex.is_leaf(node) {
+            return p;
+        }
+        let (children, moved, new_table) = split_run(it, tex.depth(node), cur, other, tables);
+        p.buf = it.buf ^ u8::from(moved);
+        p.new_table = new_table;
+        let mask = tex.child_mask(node);
+        // Every existing child, in octant order; those no pixel sees get an empty run where
+        // they would start (runs stay in order).
+        let mut at = it.a;
+        for o in (0..8u8).filter(|&o| mask & (1 << o) != 0) {
+            let r = match children.iter().find(|r| r.octant == o) {
+                Some(r) => ChildRun { a: it.a + r.a, b: it.a + r.b, ..*r },
+                None => ChildRun { octant: o, a: at, b: at, sum: Summary::EMPTY, table: Table::Sorted },
+            };
+            at = r.b;
+            p.children.push(r);
+        }
+        p.kind_of_children = Some(Kind::Whole { c, n });
+        p
+    }
+
+    /// Carries out a cell's plan and queues its children for the next level.
+    #[allow(clippy::too_many_arguments)]
+    fn apply(
+        &self,
+        tex: &mut Octex,
+        it: &Item,
+        mut p: Plan,
+        b0: &[Px],
+        b1: &[Px],
+        tables: &mut Vec<Vec<Summary>>,
+        next: &mut Vec<Item>,
+        cos_threshold: f32,
+        report: &mut StrokeReport,
+    ) -> Result<()> {
+        let node = it.node;
+        report.frozen_blocked |= p.frozen_blocked;
+        report.depth_limited |= p.depth_limited;
+        let grown = if !p.refine {
+            false
+        } else if p.create == 0 {
+            !(p.frozen_blocked || p.depth_limited)
+        } else if tex.touch_children_planned(node, &it.cell, self.surface, p.split.as_ref(), p.create)? {
+            // New children inherit the node's samples: nothing looks different yet, so the
+            // dirty region grows only where paint is composited.
+            true
+        } else {
+            report.limit_hit = true;
+            false
+        };
+        let buf = if p.buf == 0 { b0 } else { b1 };
+        if p.orphans && !grown {
+            // Growth was blocked (or the cell is small enough): paint that falls where no
+            // child exists goes to the node's own sample. (After a successful split such
+            // pixels lie in no potential child, a rounding at a cell face, and are dropped.)
+            let orphans: Vec<&[Px]> = p
+                .children
+                .iter()
+                .filter(|r| tex.probe_child(node, usize::from(r.octant)).is_none())
+                .map(|r| &buf[r.a..r.b])
+                .collect();
+            if !orphans.is_empty() {
+                p.composites = self.groups(tex, node, &orphans, None, cos_threshold);
+                p.changed = true;
+            }
+        }
+        if p.changed {
+            let (t, ch) = (self.target, self.channel);
+            for &(n, c) in &p.composites {
+                tex.composite(node, n, ch, |v| lerp(v, t, c));
+            }
+            report.changed_nodes.push(node);
+            report.dirty = report.dirty.union(&it.cell);
+        }
+        let new_id = p.new_table.take().map(|t| {
+            tables.push(t);
+            (tables.len() - 1) as u32
+        });
+        let Some(kind) = p.kind_of_children else { return Ok(()) };
+        for r in &p.children {
+            let Some(child) = tex.probe_child(node, usize::from(r.octant)) else { continue };
+            let table = match r.table {
+                Table::Buckets { id: NEW_TABLE, lo, len } => {
+                    Table::Buckets { id: new_id.unwrap_or(NEW_TABLE), lo, len }
+                }
+                t => t,
+            };
+            next.push(Item {
+                node: child,
+                cell: it.cell.octant(usize::from(r.octant)),
+                a: r.a,
+                b: r.b,
+                buf: p.buf,
+                sum: r.sum,
+                table,
+                kind,
+            });
+        }
+        Ok(())
+    }
+
+    /// The cell's edge in pixels at the depth of its nearest corner (a bound on its size on
+    /// screen near the pixels that see it).
+    fn cell_px(&self, cell: &Aabb) -> f32 {
+        let e = cell.extent();
+        let mut near = f32::INFINITY;
+        for o in 0..8 {
+            let corner = cell.min + Vec3::new((o & 1) as f32 * e.x, ((o >> 1) & 1) as f32 * e.y, (o >> 2) as f32 * e.z);
+            near = near.min(self.view_dir.dot(corner - self.eye));
+        }
+        e.x * self.focal / near.max(self.near)
+    }
+
+    fn mean_normal(&self, pix: &[Px]) -> Vec3 {
+        pix.iter().fold(Vec3::ZERO, |a, q| a + self.surface.normal(q.tri)).try_normalize().unwrap_or(Vec3::Z)
+    }
+
+    /// Groups the pixels of `runs` by normal (one group unless the node holds a thin part)
+    /// and returns each group's mean normal and mean coverage (maximum when erasing).
+    /// `fallback` (normal, coverage) is used when `runs` hold no pixel (whole painting of a
+    /// cell no pixel sees).
+    fn groups(
+        &self,
+        tex: &Octex,
+        node: NodeId,
+        runs: &[&[Px]],
+        fallback: Option<(Vec3, f32)>,
+        cos_threshold: f32,
+    ) -> Vec<(Option<Vec3>, f32)> {
+        const MAX_GROUPS: usize = 6;
+        let mixed = tex.is_mixed(node);
+        // (seed normal, sum of normals, coverage sum or max, count)
+        let mut groups: Vec<(Vec3, Vec3, f32, usize)> = Vec::new();
+        let erase = self.erase;
+        let add = |g: &mut (Vec3, Vec3, f32, usize), n: Vec3, c: f32| {
+            g.1 += n;
+            g.2 = if erase { g.2.max(c) } else { g.2 + c };
+            g.3 += 1;
+        };
+        for q in runs.iter().flat_map(|r| r.iter()) {
+            let n = self.surface.normal(q.tri);
+            let c = q.coverage();
+            let g = if !mixed {
+                (!groups.is_empty()).then_some(0)
+            } else {
+                groups.iter().position(|g| g.0.dot(n) >= cos_threshold)
+            };
+            match g {
+                Some(i) => add(&mut groups[i], n, c),
+                None if groups.len() < MAX_GROUPS => groups.push((n, n, c, 1)),
+                None => {
+                    let i = (0..groups.len())
+                        .max_by(|&a, &b| groups[a].0.dot(n).total_cmp(&groups[b].0.dot(n)))
+                        .unwrap_or(0);
+                    add(&mut groups[i], n, c);
+                }
+            }
+        }
+        if groups.is_empty() {
+            if let Some((n, c)) = fallback {
+                groups.push((n, n, c, 0));
+            }
+        }
+        groups
+            .into_iter()
+            .filter_map(|(seed, sum_n, sum_c, count)| {
+                let c = if count == 0 || erase { sum_c } else { sum_c / count as f32 };
+                (c > 0.0).then(|| (Some(sum_n.try_normalize().unwrap_or(seed)), c))
+            })
+            .collect()
+    }
+}
+
+/// Levels of digits to group a run of `n` pixels by below a node at `depth`: as many as the
+/// run can use (a table of 8^k buckets for at least about 2 * 8^k pixels).
+fn levels(depth: u8, n: usize) -> u32 {
+    let k = if n >= 1024 {
+        3
+    } else if n >= 128 {
+        2
+    } else {
+        1
+    };
+    k.min(LATTICE_BITS - u32::from(depth)).max(1)
+}
+
+/// The runs of a cell's children within its run (offsets relative to the run), grouping the
+/// run first when its table does not reach the children. Returns the runs of the octants
+/// that hold pixels, whether the run moved to `other`, and the table grouping made.
+fn split_run(
+    it: &Item,
+    depth: u8,
+    cur: &mut [Px],
+    other: &mut [Px],
+    tables: &[Vec<Summary>],
+) -> (Vec<ChildRun>, bool, Option<Vec<Summary>>) {
+    match it.table {
+        Table::Buckets { id, lo, len } => {
+            let t = &tables[id as usize][lo as usize..(lo + len) as usize];
+            (bucket_children(t, id, lo), false, None)
+        }
+        Table::Sorted => (sorted_children(cur, depth), false, None),
+        Table::None => match group(cur, other, depth, levels(depth, cur.len())) {
+            (None, moved) => (sorted_children(if moved { other } else { cur }, depth), moved, None),
+            (Some(t), moved) => (bucket_children(&t, NEW_TABLE, 0), moved, Some(t)),
+        },
+    }
+}
+
+/// The children's runs from a cell's buckets `t` (buckets `lo..` of table `id`).
+fn bucket_children(t: &[Summary], id: u32, lo: u32) -> Vec<ChildRun> {
+    let sub = t.len() / 8;
+    let mut out = Vec::with_capacity(8);
+    let mut at = 0usize;
+    for o in 0..8u8 {
+        let part = &t[usize::from(o) * sub..(usize::from(o) + 1) * sub];
+        let sum = Summary::of_all(part);
+        if sum.count == 0 {
+            continue;
+        }
+        let n = sum.count as usize;
+        let table = if sub > 1 {
+            Table::Buckets { id, lo: lo + (usize::from(o) * sub) as u32, len: sub as u32 }
+        } else {
+            Table::None
+        };
+        out.push(ChildRun { octant: o, a: at, b: at + n, sum, table });
+        at += n;
+    }
+    out
+}
+
+/// The children's runs of a run sorted by key outright.
+fn sorted_children(run: &[Px], depth: u8) -> Vec<ChildRun> {
+    let sh = morton::shift(u32::from(depth));
+    let mut out = Vec::new();
+    let mut a = 0;
+    while a < run.len() {
+        let o = ((run[a].key >> sh) & 7) as u8;
+        let b = a + run[a..].partition_point(|q| ((q.key >> sh) & 7) as u8 == o);
+        out.push(ChildRun { octant: o, a, b, sum: Summary::of(&run[a..b]), table: Table::Sorted });
+        a = b;
+    }
+    out
+}
+
+/// Groups `v` (the run of a node at `depth`, whose keys agree above its digit) by the `k`
+/// levels of digits from the node's down, stably, into `tmp`, and sums each group. Returns
+/// the table of the groups (`None` when the run was short and sorted outright instead) and
+/// whether the result is in `tmp` (nothing moves when one group holds everything).
+fn group(v: &mut [Px], tmp: &mut [Px], depth: u8, k: u32) -> (Option<Vec<Summary>>, bool) {
+    if v.len() <= SMALL {
+        insertion(v);
+        return (None, false);
+    }
+    let bits = 3 * k;
+    let shift = morton::shift(u32::from(depth)) + 3 - bits;
+    let nb = 1usize << bits;
+    let digit = |q: &Px| ((q.key >> shift) as usize) & (nb - 1);
+    let hist = |ch: &[Px]| {
+        let mut h = vec![Summary::EMPTY; nb];
+        for q in ch {
+            h[digit(q)].add(q);
+        }
+        h
+    };
+    let hists: Vec<Vec<Summary>> =
+        if v.len() >= 2 * CHUNK { v.par_chunks(CHUNK).map(hist).collect() } else { vec![hist(v)] };
+    let mut table = hists[0].clone();
+    for h in &hists[1..] {
+        for (t, s) in table.iter_mut().zip(h) {
+            t.merge(s);
+        }
+    }
+    if table.iter().any(|s| s.count as usize == v.len()) {
+        return (Some(table), false);
+    }
+    if hists.len() == 1 {
+        let mut at = vec![0usize; nb];
+        let mut start = 0;
+        for (d, s) in table.iter().enumerate() {
+            at[d] = start;
+            start += s.count as usize;
+        }
+        for q in v.iter() {
+            let d = digit(q);
+            tmp[at[d]] = *q;
+            at[d] += 1;
+        }
+        return (Some(table), true);
+    }
+    // Carve tmp into one piece per (chunk, digit), digit-major, so the result is stable.
+    let mut pieces: Vec<Vec<&mut [Px]>> = (0..hists.len()).map(|_| Vec::with_capacity(nb)).collect();
+    let mut rest = tmp;
+    for d in 0..nb {
+        for (c, h) in hists.iter().enumerate() {
+            let (piece, tail) = rest.split_at_mut(h[d].count as usize);
+            pieces[c].push(piece);
+            rest = tail;
+        }
+    }
+    v.par_chunks(CHUNK).zip(pieces.into_par_iter()).for_each(|(ch, mut outs)| {
+        let mut at = vec![0usize; nb];
+        for q in ch {
+            let d = digit(q);
+            outs[d][at[d]] = *q;
+            at[d] += 1;
+        }
+    });
+    (Some(table), true)
+}
+
+fn insertion(v: &mut [Px]) {
+    for i in 1..v.len() {
+        let t = v[i];
+        let mut j = i;
+        while j > 0 && v[j - 1].key > t.key {
+            v[j] = v[j - 1];
+            j -= 1;
+        }
+        v[j] = t;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pixels(n: usize, seed: u64) -> Vec<Px> {
+        let mut x = seed;
+        (0..n)
+            .map(|i| {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                // Few distinct digits and many ties, as the pixels of a stroke have.
+                let key = ((x >> 20) & 0x7f0f_0000_0000_0000) | (x >> 40) & 0x1ff;
+                Px::new(key, i as u32, ((x >> 8) & 0xff) as f32 / 255.0, 1e-4 * (1.0 + (i % 7) as f32))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn pixels_round_trip_coverage_and_round_area_down() {
+        let q = Px::new(5, 7, 1.0, 3.0e-5);
+        assert_eq!(q.coverage(), 1.0);
+        assert!(q.painted());
+        assert!(!Px::new(5, 7, 0.0, 1.0).painted());
+        assert!(q.area() <= 3.0e-5 && q.area() > 3.0e-5 * (1.0 - 1.0 / 128.0));
+        assert_eq!(std::mem::size_of::<Px>(), 16);
+    }
+
+    #[test]
+    fn grouping_is_stable_and_sums_every_group() {
+        for n in [0usize, 1, 20, SMALL + 1, 500, 5000, 2 * CHUNK + 5] {
+            let v = pixels(n, 12345 + n as u64);
+            for k in 1..=3 {
+                let (mut got, mut tmp) = (v.clone(), v.clone());
+                let (table, moved) = group(&mut got, &mut tmp, 0, k);
+                let got = if moved { tmp } else { got };
+                let mut want = v.clone();
+                match &table {
+                    None => want.sort_by_key(|q| q.key),
+                    Some(t) => {
+                        let sh = 63 - 3 * k;
+                        want.sort_by_key(|q| q.key >> sh);
+                        assert_eq!(t.len(), 1 << (3 * k));
+                        let mut at = 0;
+                        for (d, s) in t.iter().enumerate() {
+                            let run = &want[at..at + s.count as usize];
+                            assert!(run.iter().all(|q| (q.key >> sh) as usize == d), "{n} {k} {d}");
+                            let e = Summary::of(run);
+                            assert_eq!(
+                                (s.count, s.painted, s.csum, s.lo, s.hi),
+                                (e.count, e.painted, e.csum, e.lo, e.hi)
+                            );
+                            assert!((s.area - e.area).abs() <= 1e-12 * e.area.max(1.0));
+                            at += s.count as usize;
+                        }
+                        assert_eq!(at, n);
+                    }
+                }
+                assert_eq!(got, want, "{n} {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn uniform_runs_are_recognised() {
+        let mut s = Summary::EMPTY;
+        assert_eq!(s.uniform(), None);
+        s.add(&Px::new(0, 0, 0.5, 1.0));
+        s.add(&Px::new(0, 0, 0.5, 1.0));
+        assert_eq!(s.uniform(), Some(f32::from(s.lo) / COVERAGE_ONE));
+        s.add(&Px::new(0, 0, 0.5 + 0.5 / 1024.0, 1.0));
+        assert!((s.uniform().unwrap() - 0.5).abs() < 1e-3);
+        s.add(&Px::new(0, 0, 0.6, 1.0));
+        assert_eq!(s.uniform(), None);
+    }
+
+    #[test]
+    fn lerp_reaches_the_target_exactly() {
+        let v = [0.3, 0.2, 0.1, 1.0];
+        assert_eq!(lerp(v, [1.0, 1.0, 1.0, 1.0], 1.0), [1.0; 4]);
+        assert_eq!(lerp(v, [1.0; 4], 0.0), v);
+    }
+}
