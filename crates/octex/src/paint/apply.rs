@@ -382,9 +382,8 @@ fn gather(
     let cam = projected.camera();
     let rect = depth.rect();
     let crect = coverage.rect();
-    let m = *projected.model_from_screen();
-    let eye = cam.eye;
-    let view_dir = (cam.target - cam.eye).normalize_or_zero();
+    let rays = Rays::new(cam, projected.model_from_screen());
+    let (eye, near) = (cam.eye, cam.near);
     let f2 = cam.focal_px() * cam.focal_px();
     let w = rect.width() as usize;
     let visible = |t: u32| t != super::raster::NO_TRIANGLE && projected.front_facing(t);
@@ -395,7 +394,7 @@ fn gather(
         for (r, (zrow, trow)) in zs.chunks(w).zip(ts.chunks(w)).enumerate() {
             let y = rect.y0 + (ci * GATHER_ROWS + r) as u32;
             let row_start = (ci * GATHER_ROWS + r) * w;
-            let qy = y as f32 + 0.5;
+            let row_ray = rays.a + rays.c * (y as f32 + 0.5);
             for (i, (&z, &t)) in zrow.iter().zip(trow).enumerate() {
                 if !visible(t) {
                     continue;
@@ -408,13 +407,18 @@ fn gather(
                 } else {
                     0.0
                 };
-                // The paper's z-buffer method: the inverse projection of the pixel's depth.
-                let p = super::camera::Camera::unproject_with(&m, Vec3::new(x as f32 + 0.5, qy, z));
-                let to_eye = eye - p;
-                let zv = view_dir.dot(-to_eye);
-                let facing = surface.normal(t).dot(to_eye).abs().max(GRAZING_COS * to_eye.length());
-                let key = lattice.key(p);
-                out[k] = Px::new(key, t, c, zv * zv * zv / (f2 * facing));
+                // The paper's z-buffer method: the pixel's ray at the view depth its depth
+                // value stands for (z = near / view depth). The pixel stands for the area
+                // zv^2 / (f^2 cos) of surface, cos the (clamped) cosine between the normal
+                // and the ray: both from one division.
+                let ray = row_ray + rays.b * (x as f32 + 0.5);
+                let nr = surface.normal(t).dot(ray).abs();
+                let rr = ray.length_squared();
+                let m = if nr * nr >= GRAZING_COS * GRAZING_COS * rr { nr } else { GRAZING_COS * rr.sqrt() };
+                let zv = near / z;
+                let area = zv * zv / (f2 * m);
+                let key = lattice.key(eye + ray * zv);
+                out[k] = Px::new(key, t, c, area);
                 k += 1;
             }
         }
@@ -441,6 +445,27 @@ fn gather(
         jobs.collect::<Vec<_>>().into_par_iter().for_each(|(ci, ((zs, ts), piece))| fill(ci, zs, ts, piece));
     } else {
         jobs.for_each(|(ci, ((zs, ts), piece))| fill(ci, zs, ts, piece));
+    }
+}
+
+/// The rays through the pixels of a camera scaled to unit view depth, `a + x b + y c` at
+/// screen position `(x, y)`: the point at view depth `zv` seen there is `eye + zv ray`.
+struct Rays {
+    a: Vec3,
+    b: Vec3,
+    c: Vec3,
+}
+
+impl Rays {
+    /// From the inverse projection: the points at view depth 1 (depth value `near`) of the
+    /// image's corners (differences over the whole image keep the steps precise).
+    fn new(cam: &super::camera::Camera, model_from_screen: &glam::Mat4) -> Rays {
+        let at = |x: f32, y: f32| {
+            super::camera::Camera::unproject_with(model_from_screen, Vec3::new(x, y, cam.near)) - cam.eye
+        };
+        let (w, h) = (cam.width as f32, cam.height as f32);
+        let a = at(0.0, 0.0);
+        Rays { a, b: (at(w, 0.0) - a) / w, c: (at(0.0, h) - a) / h }
     }
 }
 
@@ -487,6 +512,20 @@ mod tests {
         pts.extend([root.origin, root.origin + Vec3::splat(root.size), root.origin - Vec3::splat(1e-7)]);
         for p in pts {
             assert_eq!(l.key(p), root.lattice(p).map_or(OFF_CUBE, morton::encode), "{p}");
+        }
+    }
+
+    #[test]
+    fn pixel_rays_agree_with_the_inverse_projection() {
+        let cam = super::super::Camera::new(Vec3::new(0.3, 0.4, 2.5), Vec3::new(0.0, 0.1, 0.0), Vec3::Y, 640, 480);
+        let m = cam.model_from_screen();
+        let rays = Rays::new(&cam, &m);
+        for (x, y, z) in [(0.5, 0.5, 0.004), (320.5, 240.5, 0.01), (639.5, 10.5, 0.002), (77.5, 479.5, 0.007)] {
+            let want = super::super::Camera::unproject_with(&m, Vec3::new(x, y, z));
+            let zv = cam.near / z;
+            let got = cam.eye + (rays.a + rays.b * x + rays.c * y) * zv;
+            assert!((got - want).length() < 1e-5 * (1.0 + want.length()), "{x} {y}: {got} vs {want}");
+            assert!((cam.view_depth(want) - zv).abs() < 1e-4 * zv);
         }
     }
 

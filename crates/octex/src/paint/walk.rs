@@ -736,11 +736,11 @@ fn group(v: &mut [Px], tmp: &mut [Px], depth: u8, k: u32) -> (Option<Vec<Summary
     let shift = morton::shift(u32::from(depth)) + 3 - bits;
     let nb = 1usize << bits;
     let digit = |q: &Px| ((q.key >> shift) as usize) & (nb - 1);
+    // Neighbouring pixels mostly share their digits: both passes work on runs of equal
+    // digits (sums in registers, one copy per run) rather than bucket by bucket.
     let hist = |ch: &[Px]| {
         let mut h = vec![Summary::EMPTY; nb];
-        for q in ch {
-            h[digit(q)].add(q);
-        }
+        for_runs(ch, &digit, |d, run| h[d].merge(&Summary::of(run)));
         h
     };
     let hists: Vec<Vec<Summary>> =
@@ -761,11 +761,10 @@ fn group(v: &mut [Px], tmp: &mut [Px], depth: u8, k: u32) -> (Option<Vec<Summary
             at[d] = start;
             start += s.count as usize;
         }
-        for q in v.iter() {
-            let d = digit(q);
-            tmp[at[d]] = *q;
-            at[d] += 1;
-        }
+        for_runs(v, &digit, |d, run| {
+            tmp[at[d]..at[d] + run.len()].copy_from_slice(run);
+            at[d] += run.len();
+        });
         return (Some(table), true);
     }
     // Carve tmp into one piece per (chunk, digit), digit-major, so the result is stable.
@@ -780,13 +779,27 @@ fn group(v: &mut [Px], tmp: &mut [Px], depth: u8, k: u32) -> (Option<Vec<Summary
     }
     v.par_chunks(CHUNK).zip(pieces.into_par_iter()).for_each(|(ch, mut outs)| {
         let mut at = vec![0usize; nb];
-        for q in ch {
-            let d = digit(q);
-            outs[d][at[d]] = *q;
-            at[d] += 1;
-        }
+        for_runs(ch, &digit, |d, run| {
+            outs[d][at[d]..at[d] + run.len()].copy_from_slice(run);
+            at[d] += run.len();
+        });
     });
     (Some(table), true)
+}
+
+/// Calls `f(digit, run)` for every maximal run of pixels with equal digits, in order.
+#[inline]
+fn for_runs(v: &[Px], digit: &impl Fn(&Px) -> usize, mut f: impl FnMut(usize, &[Px])) {
+    let mut a = 0;
+    while a < v.len() {
+        let d = digit(&v[a]);
+        let mut b = a + 1;
+        while b < v.len() && digit(&v[b]) == d {
+            b += 1;
+        }
+        f(d, &v[a..b]);
+        a = b;
+    }
 }
 
 fn insertion(v: &mut [Px]) {
