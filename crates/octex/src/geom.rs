@@ -1,7 +1,7 @@
 //! Small geometric types and exact triangle-box predicates shared by the tree, baking,
 //! painting and rendering.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 /// An axis-aligned box, `min` inclusive, `max` inclusive.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -148,6 +148,11 @@ pub fn clip_polygon(tri: &[Vec3; 3], b: &Aabb, out: &mut [Vec3; 12]) -> usize {
     for axis in 0..3 {
         for side in 0..2 {
             let (lim, keep_below) = if side == 0 { (b.min[axis], false) } else { (b.max[axis], true) };
+            // Planes the triangle lies wholly inside of cut nothing (the clipped polygon stays
+            // inside the triangle): most triangles cross one or two of the six.
+            if (keep_below && tmax[axis] <= lim) || (!keep_below && tmin[axis] >= lim) {
+                continue;
+            }
             let inside = |p: Vec3| if keep_below { p[axis] <= lim } else { p[axis] >= lim };
             let mut m = 0usize;
             for i in 0..n {
@@ -199,12 +204,12 @@ pub fn clip_triangle(tri: &[Vec3; 3], b: &Aabb) -> Option<ClippedPiece> {
 }
 
 /// Splits a convex polygon by the plane `p[axis] = 0` into the parts below and above it.
-fn split_polygon(poly: &[Vec3], axis: usize, below: &mut [Vec3; 16], above: &mut [Vec3; 16]) -> (usize, usize) {
+fn split_polygon(poly: &[Vec3A], axis: usize, below: &mut [Vec3A; 16], above: &mut [Vec3A; 16]) -> (usize, usize) {
     let (mut nb, mut na) = (0usize, 0usize);
     let n = poly.len();
     for i in 0..n {
         let a = poly[i];
-        let c = poly[(i + 1) % n];
+        let c = if i + 1 < n { poly[i + 1] } else { poly[0] };
         let (da, dc) = (a[axis], c[axis]);
         if da <= 0.0 && nb < 16 {
             below[nb] = a;
@@ -231,50 +236,105 @@ fn split_polygon(poly: &[Vec3], axis: usize, below: &mut [Vec3; 16], above: &mut
     (nb, na)
 }
 
-fn polygon_area(poly: &[Vec3]) -> f32 {
+fn polygon_area(poly: &[Vec3A]) -> f32 {
     if poly.len() < 3 {
         return 0.0;
     }
-    let mut cross = Vec3::ZERO;
+    let mut cross = Vec3A::ZERO;
     for i in 1..poly.len() - 1 {
         cross += (poly[i] - poly[0]).cross(poly[i + 1] - poly[0]);
     }
     0.5 * cross.length()
 }
 
+/// One Sutherland-Hodgman step: the part of the convex polygon `src` on the kept side of
+/// the plane `p[axis] = lim`, written to `dst`; returns its vertex count.
+#[inline]
+fn clip_plane(src: &[Vec3A], dst: &mut [Vec3A; 12], axis: usize, lim: f32, keep_below: bool) -> usize {
+    let inside = |p: Vec3A| if keep_below { p[axis] <= lim } else { p[axis] >= lim };
+    let n = src.len();
+    let mut m = 0usize;
+    for i in 0..n {
+        let a = src[i];
+        let c = if i + 1 < n { src[i + 1] } else { src[0] };
+        let (ia, ic) = (inside(a), inside(c));
+        if ia && m < 12 {
+            dst[m] = a;
+            m += 1;
+        }
+        if ia != ic && m < 12 {
+            let t = (lim - a[axis]) / (c[axis] - a[axis]);
+            let mut q = a + (c - a) * t;
+            q[axis] = lim;
+            dst[m] = q;
+            m += 1;
+        }
+    }
+    m
+}
+
 /// The area of a triangle inside each octant of a box centred on the origin (`half` is the
 /// box's half extent): the triangle is clipped to the box once, then split by the three
 /// centre planes, instead of being clipped eight times. `tri` must be in box-centred
-/// coordinates. Octant bits: 1 = +x, 2 = +y, 4 = +z.
+/// coordinates. Octant bits: 1 = +x, 2 = +y, 4 = +z. (In SIMD vectors: the tree computes
+/// this for every triangle of every cell it splits.)
 pub fn octant_areas(tri: &[Vec3; 3], half: Vec3) -> [f32; 8] {
     let mut out = [0.0f32; 8];
-    let mut clipped = [Vec3::ZERO; 12];
-    let n = clip_polygon(tri, &Aabb::new(-half, half), &mut clipped);
-    if n < 3 {
+    let t = [Vec3A::from(tri[0]), Vec3A::from(tri[1]), Vec3A::from(tri[2])];
+    let tmin = t[0].min(t[1]).min(t[2]);
+    let tmax = t[0].max(t[1]).max(t[2]);
+    let h = Vec3A::from(half);
+    if tmin.cmpgt(h).any() || tmax.cmplt(-h).any() {
         return out;
     }
-    let mut xb = [Vec3::ZERO; 16];
-    let mut xa = [Vec3::ZERO; 16];
-    let (nxb, nxa) = split_polygon(&clipped[..n], 0, &mut xb, &mut xa);
-    for (ix, (xpoly, nx)) in [(&xb, nxb), (&xa, nxa)].into_iter().enumerate() {
-        if nx < 3 {
-            continue;
-        }
-        let mut yb = [Vec3::ZERO; 16];
-        let mut ya = [Vec3::ZERO; 16];
-        let (nyb, nya) = split_polygon(&xpoly[..nx], 1, &mut yb, &mut ya);
-        for (iy, (ypoly, ny)) in [(&yb, nyb), (&ya, nya)].into_iter().enumerate() {
-            if ny < 3 {
+    let (mut a, mut b) = ([Vec3A::ZERO; 12], [Vec3A::ZERO; 12]);
+    a[..3].copy_from_slice(&t);
+    let (mut src, mut dst) = (&mut a, &mut b);
+    let mut n = 3;
+    for axis in 0..3 {
+        for keep_below in [false, true] {
+            let lim = if keep_below { h[axis] } else { -h[axis] };
+            // Planes the triangle lies wholly inside of cut nothing (the clipped polygon stays
+            // inside the triangle): most triangles cross one or two of the six.
+            if (keep_below && tmax[axis] <= lim) || (!keep_below && tmin[axis] >= lim) {
                 continue;
             }
-            let mut zb = [Vec3::ZERO; 16];
-            let mut za = [Vec3::ZERO; 16];
-            let (nzb, nza) = split_polygon(&ypoly[..ny], 2, &mut zb, &mut za);
-            out[ix | iy << 1] = polygon_area(&zb[..nzb]);
-            out[ix | iy << 1 | 4] = polygon_area(&za[..nza]);
+            n = clip_plane(&src[..n], dst, axis, lim, keep_below);
+            if n < 3 {
+                return out;
+            }
+            std::mem::swap(&mut src, &mut dst);
         }
     }
+    split_into_octants(&src[..n], 0, 0, &mut out);
     out
+}
+
+/// Splits the convex polygon `poly` by the centre planes from `axis` on, adding each piece's
+/// area to its octant (`octant`: the bits fixed so far). A polygon on one side of a plane is
+/// passed on whole (most are, deep down); one lying in the plane counts on both sides, as
+/// [`split_polygon`] has it.
+fn split_into_octants(poly: &[Vec3A], axis: usize, octant: usize, out: &mut [f32; 8]) {
+    if axis == 3 {
+        out[octant] += polygon_area(poly);
+        return;
+    }
+    let (lo, hi) = poly.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), p| (l.min(p[axis]), h.max(p[axis])));
+    let up = octant | 1 << axis;
+    if hi <= 0.0 && lo < 0.0 {
+        split_into_octants(poly, axis + 1, octant, out);
+    } else if lo >= 0.0 && hi > 0.0 {
+        split_into_octants(poly, axis + 1, up, out);
+    } else if lo == 0.0 && hi == 0.0 {
+        split_into_octants(poly, axis + 1, octant, out);
+        split_into_octants(poly, axis + 1, up, out);
+    } else {
+        let mut below = [Vec3A::ZERO; 16];
+        let mut above = [Vec3A::ZERO; 16];
+        let (nb, na) = split_polygon(poly, axis, &mut below, &mut above);
+        split_into_octants(&below[..nb], axis + 1, octant, out);
+        split_into_octants(&above[..na], axis + 1, up, out);
+    }
 }
 
 /// Barycentric coordinates of `p` (assumed in the triangle's plane) with respect to `tri`.

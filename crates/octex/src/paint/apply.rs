@@ -26,7 +26,7 @@ use super::brush::BrushMode;
 use super::morton;
 use super::raster::{DepthBuffer, ProjectedSurface};
 use super::stroke::{Coverage, Stroke};
-use super::walk::{Px, Walk};
+use super::walk::{Parallel, Px, Walk};
 use crate::error::{Error, Result};
 use crate::geom::Aabb;
 use crate::surface::Surface;
@@ -273,6 +273,19 @@ pub fn apply_stroke_with(
     settings: &Settings,
     scratch: &mut Scratch,
 ) -> Result<StrokeReport> {
+    apply_stroke_walking(tex, surface, projected, stroke, settings, scratch, Parallel::Auto)
+}
+
+/// [`apply_stroke_with`], choosing when the walk plans on all cores.
+fn apply_stroke_walking(
+    tex: &mut Octex,
+    surface: &Surface,
+    projected: &ProjectedSurface,
+    stroke: &Stroke,
+    settings: &Settings,
+    scratch: &mut Scratch,
+    parallel: Parallel,
+) -> Result<StrokeReport> {
     let cam = *projected.camera();
     cam.validate()?;
     settings.validate()?;
@@ -353,6 +366,8 @@ pub fn apply_stroke_with(
         view_dir: (cam.target - cam.eye).normalize_or_zero(),
         near: cam.near,
         erase: brush.mode == BrushMode::Erase,
+        cos_threshold: tex.normal_threshold_deg().to_radians().cos(),
+        parallel,
     };
     let walked = walk.run(tex, &mut src[..on], &mut dst[..on], &mut report);
     scratch.src = src;
@@ -527,6 +542,43 @@ mod tests {
             assert!((got - want).length() < 1e-5 * (1.0 + want.length()), "{x} {y}: {got} vs {want}");
             assert!((cam.view_depth(want) - zv).abs() < 1e-4 * zv);
         }
+    }
+
+    #[test]
+    fn the_walk_gives_the_same_tree_on_one_core_and_on_all() {
+        use super::super::{Brush, BrushColor, Camera};
+        let m = crate::mesh::builtin("sphere").unwrap();
+        let s = Surface::new(&m);
+        let start = Octex::new(&s, vec![crate::ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+        let cam = Camera::new(Vec3::new(0.3, 0.2, 2.6), Vec3::ZERO, Vec3::Y, 320, 240);
+        let proj = ProjectedSurface::new(&s, &cam);
+        let strokes = [
+            Stroke::new(
+                Brush { color: BrushColor::Rgb([1.0, 0.0, 0.0]), radius: 30.0, hardness: 0.6, ..Brush::default() },
+                &[[100.0, 80.0], [220.0, 150.0]],
+            ),
+            // Whole painting of cells painted before, and erasing.
+            Stroke::new(Brush { radius: 500.0, hardness: 1.0, ..Brush::default() }, &[[160.0, 120.0]]),
+            Stroke::new(
+                Brush { mode: BrushMode::Erase, radius: 20.0, hardness: 0.3, ..Brush::default() },
+                &[[120.0, 120.0], [200.0, 100.0]],
+            ),
+        ];
+        let mut trees = Vec::new();
+        for parallel in [Parallel::Never, Parallel::Always, Parallel::Auto] {
+            let mut t = start.clone();
+            let mut scratch = Scratch::default();
+            let mut nodes = Vec::new();
+            for st in &strokes {
+                let r =
+                    apply_stroke_walking(&mut t, &s, &proj, st, &Settings::default(), &mut scratch, parallel).unwrap();
+                nodes.push((r.nodes_added, r.nodes_removed, r.pixels_painted));
+            }
+            t.validate().unwrap();
+            trees.push((t, nodes));
+        }
+        assert!(trees[0].0.node_count() > start.node_count() + 100);
+        assert!(trees[0] == trees[1] && trees[1] == trees[2], "{:?} {:?}", trees[0].1, trees[1].1);
     }
 
     #[test]

@@ -106,8 +106,66 @@ const CHUNK: usize = 64 * 1024;
 
 /// A level's plan runs on all cores when it holds at least this many cells or pixels (below,
 /// starting the threads costs more than it saves).
-const PARALLEL_CELLS: usize = 48;
-const PARALLEL_PIXELS: usize = 32 * 1024;
+const PARALLEL_CELLS: usize = 4096;
+const PARALLEL_PIXELS: usize = 64 * 1024;
+
+/// A list of at most `N` items kept inline: the walk makes a few small lists per cell, and
+/// cells come by the million.
+#[derive(Debug, Clone, Copy)]
+struct Few<T: Copy + Default, const N: usize> {
+    items: [T; N],
+    len: usize,
+}
+
+impl<T: Copy + Default, const N: usize> Default for Few<T, N> {
+    fn default() -> Self {
+        Few { items: [T::default(); N], len: 0 }
+    }
+}
+
+impl<T: Copy + Default, const N: usize> Few<T, N> {
+    /// Appends `t`; the callers never hold more than `N` (octants, normal groups).
+    #[inline]
+    fn push(&mut self, t: T) {
+        debug_assert!(self.len < N);
+        if self.len < N {
+            self.items[self.len] = t;
+            self.len += 1;
+        }
+    }
+}
+
+impl<T: Copy + Default, const N: usize> std::ops::Deref for Few<T, N> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        &self.items[..self.len]
+    }
+}
+
+impl<T: Copy + Default, const N: usize> std::ops::DerefMut for Few<T, N> {
+    fn deref_mut(&mut self) -> &mut [T] {
+        &mut self.items[..self.len]
+    }
+}
+
+impl<T: Copy + Default, const N: usize> FromIterator<T> for Few<T, N> {
+    fn from_iter<I: IntoIterator<Item = T>>(iter: I) -> Self {
+        let mut f = Few::default();
+        for t in iter {
+            f.push(t);
+        }
+        f
+    }
+}
+
+/// The children's runs of a cell.
+type ChildRuns = Few<ChildRun, 8>;
+
+/// Most normal groups a cell's pixels are split into.
+const MAX_GROUPS: usize = 6;
+
+/// Samples to composite into a node: (normal, coverage); no normal paints every sample.
+type Composites = Few<(Option<Vec3>, f32), MAX_GROUPS>;
 
 /// Count, coverage and area of a run of pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,6 +179,12 @@ pub(super) struct Summary {
     /// Smallest and largest coverage step.
     lo: u16,
     hi: u16,
+}
+
+impl Default for Summary {
+    fn default() -> Self {
+        Summary::EMPTY
+    }
 }
 
 impl Summary {
@@ -179,15 +243,18 @@ impl Summary {
 }
 
 /// Where the summaries of a cell's children come from.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 enum Table {
     /// The run is not grouped below the cell's digit: group it first.
+    #[default]
     None,
     /// The run is sorted by key outright (a short run): scan it.
     Sorted,
     /// Buckets `lo..lo + len` of table `id` (len a power of 8, at least 8) are the cell's run
     /// grouped by its next `log8(len)` levels of digits, in key order.
     Buckets { id: u32, lo: u32, len: u32 },
+    /// Bucket `index` of table `id` sums the cell's run, which is not grouped further.
+    Bucket { id: u32, index: u32 },
 }
 
 /// Why a cell is visited.
@@ -209,35 +276,57 @@ struct Item {
     b: usize,
     /// Which buffer holds the run.
     buf: u8,
-    sum: Summary,
+    /// Where the run's summary and its children's runs come from.
     table: Table,
     kind: Kind,
+    /// Triangles that may cross the cell (a superset), inherited from a parent split in this
+    /// stroke: `start..start + len` of the level's list ([`NO_CANDIDATES`] when none).
+    cands: (u32, u32),
+}
+
+/// [`Item::cands`] when the cell inherits no candidate triangles (they come from the BVH).
+const NO_CANDIDATES: (u32, u32) = (u32::MAX, 0);
+
+/// What the plans of a level read besides the tree.
+struct LevelCtx<'a> {
+    tables: &'a [Vec<Summary>],
+    /// The candidate triangles the level's cells inherit.
+    cands: &'a [u32],
 }
 
 /// A child's run as a cell's plan found it.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct ChildRun {
     octant: u8,
-    a: usize,
-    b: usize,
-    sum: Summary,
-    /// `Buckets` with `id == NEW_TABLE` refer to the plan's new table.
+    /// Whether any of its pixels is painted.
+    painted: bool,
+    a: u32,
+    b: u32,
+    /// Tables with `id == NEW_TABLE` refer to the plan's new table.
     table: Table,
 }
 
 /// The `id` of a table made by the plan that refers to it (given its real id on apply).
 const NEW_TABLE: u32 = u32::MAX;
 
+/// A node's split as a plan holds it ([`ChildGeometry`] without triangle lists).
+#[derive(Debug, Clone, Copy)]
+struct Split {
+    potential: u8,
+    mixed: u8,
+    area: [f32; 8],
+}
+
 /// What to do to one cell, worked out without changing the tree.
 #[derive(Debug, Default)]
 struct Plan {
-    /// Samples to composite: (normal, coverage); no normal paints every sample.
-    composites: Vec<(Option<Vec3>, f32)>,
+    /// Samples to composite.
+    composites: Composites,
     /// Whether `composites` were planned (the node counts as changed).
     changed: bool,
     /// Children to create and, when the node is not split yet, its split.
     create: u8,
-    split: Option<ChildGeometry>,
+    split: Option<Split>,
     /// Whether the cell wanted finer cells (and so whether paint where none could be made
     /// goes to its own sample).
     refine: bool,
@@ -246,12 +335,36 @@ struct Plan {
     frozen_blocked: bool,
     depth_limited: bool,
     /// The children's runs (painted ones, or all for a cell painted whole).
-    children: Vec<ChildRun>,
+    children: ChildRuns,
     kind_of_children: Option<Kind>,
     /// The buffer the run is in after grouping.
     buf: u8,
     /// A table made while grouping the run.
     new_table: Option<Vec<Summary>>,
+    /// The candidate triangles found for the split, when they are not in the planner's
+    /// scratch (plans made in parallel).
+    cands: Option<Vec<u32>>,
+}
+
+/// Where applying a level's plans puts its results.
+struct Out<'a> {
+    next: &'a mut Vec<Item>,
+    /// The candidate triangles the next level's cells inherit.
+    cands: &'a mut Vec<u32>,
+    report: &'a mut StrokeReport,
+}
+
+/// When a level's cells are planned on all cores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Parallel {
+    /// For levels of at least [`PARALLEL_CELLS`] cells or [`PARALLEL_PIXELS`] pixels.
+    Auto,
+    /// Always (tests: the result must not change).
+    #[cfg_attr(not(test), allow(dead_code))]
+    Always,
+    /// Never.
+    #[cfg_attr(not(test), allow(dead_code))]
+    Never,
 }
 
 /// The walk's read-only context.
@@ -267,6 +380,9 @@ pub(super) struct Walk<'a> {
     /// pixels rather than their mean, so that erasing a stroke with the same brush leaves no
     /// tinted fringe (and the tree shrinks back).
     pub erase: bool,
+    /// Cosine of the octex's normal threshold: pixels further apart go to separate samples.
+    pub cos_threshold: f32,
+    pub parallel: Parallel,
 }
 
 #[inline]
@@ -284,7 +400,6 @@ impl Walk<'_> {
         if px.is_empty() {
             return Ok(());
         }
-        let cos_threshold = tex.normal_threshold_deg().to_radians().cos();
         let mut tables: Vec<Vec<Summary>> = Vec::new();
         // The root's run, grouped by its first digits.
         let root = {
@@ -294,63 +409,73 @@ impl Walk<'_> {
                 a: 0,
                 b: px.len(),
                 buf: 0,
-                sum: Summary::EMPTY,
-                table: Table::None,
+                table: Table::Sorted,
                 kind: Kind::Paint,
+                cands: NO_CANDIDATES,
             };
             let (t, moved) = group(px, tmp, 0, levels(0, px.len()));
-            match t {
-                None => {
-                    it.sum = Summary::of(px);
-                    it.table = Table::Sorted;
-                }
-                Some(t) => {
-                    it.sum = Summary::of_all(&t);
-                    it.table = Table::Buckets { id: 0, lo: 0, len: t.len() as u32 };
-                    tables.push(t);
-                }
+            if let Some(t) = t {
+                it.table = Table::Buckets { id: 0, lo: 0, len: t.len() as u32 };
+                tables.push(t);
             }
             it.buf = u8::from(moved);
             it
         };
         // The level at which each table was made: a table made at level m is read while
-        // planning levels m + 1 and m + 2 at most, then freed.
+        // planning levels m + 1 to m + 3 at most, then freed.
         let mut made_at = vec![0usize; tables.len()];
         let mut freed = 0;
         let mut level = vec![root];
         let mut depth = 0usize;
+        let mut scratch = Vec::new();
+        let (mut cands, mut next_cands) = (Vec::new(), Vec::new());
         while !level.is_empty() {
-            while freed < tables.len() && made_at[freed] + 3 <= depth {
+            while freed < tables.len() && made_at[freed] + 4 <= depth {
                 tables[freed] = Vec::new();
                 freed += 1;
             }
-            let plans = self.plan_level(tex, &level, px, tmp, &tables, cos_threshold);
             let mut next = Vec::new();
-            for (it, plan) in level.iter().zip(plans) {
-                self.apply(tex, it, plan, px, tmp, &mut tables, &mut next, cos_threshold, report)?;
+            next_cands.clear();
+            let pixels = level.last().map_or(0, |it| it.b) - level[0].a;
+            let mut out = Out { next: &mut next, cands: &mut next_cands, report: &mut *report };
+            let parallel = match self.parallel {
+                Parallel::Auto => level.len() >= PARALLEL_CELLS || pixels >= PARALLEL_PIXELS,
+                Parallel::Always => true,
+                Parallel::Never => false,
+            };
+            if parallel {
+                let ctx = LevelCtx { tables: &tables, cands: &cands };
+                let plans = self.plan_level(tex, &level, px, tmp, &ctx);
+                for (it, mut plan) in level.iter().zip(plans) {
+                    let found = plan.cands.take().unwrap_or_default();
+                    self.apply(tex, it, plan, px, tmp, &mut tables, &found, &mut out)?;
+                }
+            } else {
+                // One cell at a time: a cell's plan reads only the cell's own node and run,
+                // which the cells before it on the level do not change, so this gives what
+                // planning the whole level first gives, without holding every plan.
+                for it in &level {
+                    let (b0, b1) = (&mut px[it.a..it.b], &mut tmp[it.a..it.b]);
+                    let (cur, other) = if it.buf == 0 { (b0, b1) } else { (b1, b0) };
+                    let ctx = LevelCtx { tables: &tables, cands: &cands };
+                    let plan = self.plan(tex, it, cur, other, &ctx, &mut scratch);
+                    self.apply(tex, it, plan, px, tmp, &mut tables, &scratch, &mut out)?;
+                }
             }
             made_at.resize(tables.len(), depth);
             depth += 1;
             level = next;
+            std::mem::swap(&mut cands, &mut next_cands);
         }
         Ok(())
     }
 
-    /// Plans every cell of a level (in parallel when the level is large).
-    fn plan_level(
-        &self,
-        tex: &Octex,
-        level: &[Item],
-        b0: &mut [Px],
-        b1: &mut [Px],
-        tables: &[Vec<Summary>],
-        cos_threshold: f32,
-    ) -> Vec<Plan> {
+    /// Plans every cell of a level on all cores.
+    fn plan_level(&self, tex: &Octex, level: &[Item], b0: &mut [Px], b1: &mut [Px], ctx: &LevelCtx) -> Vec<Plan> {
         // Each cell's run, from both buffers: runs are disjoint and in order.
         let mut runs: Vec<(&Item, &mut [Px], &mut [Px])> = Vec::with_capacity(level.len());
         let (mut r0, mut r1) = (b0, b1);
         let mut at = 0;
-        let mut pixels = 0;
         for it in level {
             let (_, t0) = std::mem::take(&mut r0).split_at_mut(it.a - at);
             let (_, t1) = std::mem::take(&mut r1).split_at_mut(it.a - at);
@@ -359,18 +484,17 @@ impl Walk<'_> {
             r0 = t0;
             r1 = t1;
             at = it.b;
-            pixels += it.b - it.a;
             runs.push((it, s0, s1));
         }
-        let plan = |(it, s0, s1): (&Item, &mut [Px], &mut [Px])| {
+        let plan = |scratch: &mut Vec<u32>, (it, s0, s1): (&Item, &mut [Px], &mut [Px])| {
             let (cur, other) = if it.buf == 0 { (s0, s1) } else { (s1, s0) };
-            self.plan(tex, it, cur, other, tables, cos_threshold)
+            let mut p = self.plan(tex, it, cur, other, ctx, scratch);
+            if p.split.is_some() {
+                p.cands = Some(scratch.clone());
+            }
+            p
         };
-        if level.len() >= PARALLEL_CELLS || pixels >= PARALLEL_PIXELS {
-            runs.into_par_iter().with_max_len(8).map(plan).collect()
-        } else {
-            runs.into_iter().map(plan).collect()
-        }
+        runs.into_par_iter().with_min_len(64).map_init(Vec::new, plan).collect()
     }
 
     /// Plans one cell; `cur` holds its run, `other` is the other buffer's same range.
@@ -380,15 +504,17 @@ impl Walk<'_> {
         it: &Item,
         cur: &mut [Px],
         other: &mut [Px],
-        tables: &[Vec<Summary>],
-        cos_threshold: f32,
+        ctx: &LevelCtx,
+        scratch: &mut Vec<u32>,
     ) -> Plan {
+        let tables = ctx.tables;
+        let cos_threshold = self.cos_threshold;
         if let Kind::Whole { c, n } = it.kind {
-            return self.plan_whole(tex, it, c, n, cur, other, tables, cos_threshold);
+            return self.plan_whole(tex, it, c, n, cur, other, tables);
         }
         let mut p = Plan { buf: it.buf, ..Plan::default() };
         let node = it.node;
-        let s = it.sum;
+        let s = summary(it, cur, tables);
         if s.count == 0 || s.painted == 0 {
             return p;
         }
@@ -396,7 +522,7 @@ impl Walk<'_> {
             if let Some(c) = s.uniform() {
                 let tol = AREA_TOLERANCE_BASE + AREA_TOLERANCE_EDGE / (s.count as f32).sqrt();
                 if s.area >= f64::from(tex.node_area(node) * (1.0 - tol)) {
-                    return self.plan_whole(tex, it, c, None, cur, other, tables, cos_threshold);
+                    return self.plan_whole(tex, it, c, None, cur, other, tables);
                 }
             }
         }
@@ -412,7 +538,7 @@ impl Walk<'_> {
         let cur: &[Px] = if moved { other } else { cur };
         p.buf = it.buf ^ u8::from(moved);
         p.new_table = new_table;
-        let painted_mask = children.iter().filter(|c| c.sum.painted > 0).fold(0u8, |m, c| m | 1 << c.octant);
+        let painted_mask = children.iter().filter(|c| c.painted).fold(0u8, |m, c| m | 1 << c.octant);
         if p.refine {
             let missing = painted_mask & !tex.child_mask(node);
             if missing != 0 {
@@ -423,7 +549,7 @@ impl Walk<'_> {
                     p.depth_limited = true;
                 } else {
                     p.create = missing;
-                    p.split = tex.plan_split(node, &it.cell, self.surface);
+                    p.split = self.plan_split(tex, it, ctx.cands, scratch);
                 }
             }
         }
@@ -440,12 +566,9 @@ impl Walk<'_> {
         } else if has_own {
             p.orphans = true;
         }
-        let base = it.a;
-        p.children = children
-            .into_iter()
-            .filter(|c| c.sum.painted > 0)
-            .map(|c| ChildRun { a: base + c.a, b: base + c.b, ..c })
-            .collect();
+        let base = it.a as u32;
+        p.children =
+            children.iter().filter(|c| c.painted).map(|c| ChildRun { a: base + c.a, b: base + c.b, ..*c }).collect();
         p.kind_of_children = Some(Kind::Paint);
         p
     }
@@ -461,9 +584,9 @@ impl Walk<'_> {
         cur: &mut [Px],
         other: &mut [Px],
         tables: &[Vec<Summary>],
-        cos_threshold: f32,
     ) -> Plan {
         let node = it.node;
+        let cos_threshold = self.cos_threshold;
         let mut p = Plan { buf: it.buf, ..Plan::default() };
         let has_own = tex.is_leaf(node) || tex.potential_mask(node) & !tex.child_mask(node) != 0;
         let n = if cur.is_empty() { n_parent } else { Some(self.mean_normal(cur)) };
@@ -473,7 +596,7 @@ impl Walk<'_> {
                 // A thin part: paint only the samples facing the painted side.
                 self.groups(tex, node, &[cur], n.map(|n| (n, c)), cos_threshold)
             } else {
-                vec![(None, c)]
+                [(None, c)].into_iter().collect()
             };
         }
         if tex.is_leaf(node) {
@@ -485,11 +608,12 @@ impl Walk<'_> {
         let mask = tex.child_mask(node);
         // Every existing child, in octant order; those no pixel sees get an empty run where
         // they would start (runs stay in order).
-        let mut at = it.a;
+        let base = it.a as u32;
+        let mut at = base;
         for o in (0..8u8).filter(|&o| mask & (1 << o) != 0) {
             let r = match children.iter().find(|r| r.octant == o) {
-                Some(r) => ChildRun { a: it.a + r.a, b: it.a + r.b, ..*r },
-                None => ChildRun { octant: o, a: at, b: at, sum: Summary::EMPTY, table: Table::Sorted },
+                Some(r) => ChildRun { a: base + r.a, b: base + r.b, ..*r },
+                None => ChildRun { octant: o, painted: false, a: at, b: at, table: Table::Sorted },
             };
             at = r.b;
             p.children.push(r);
@@ -508,18 +632,27 @@ impl Walk<'_> {
         b0: &[Px],
         b1: &[Px],
         tables: &mut Vec<Vec<Summary>>,
-        next: &mut Vec<Item>,
-        cos_threshold: f32,
-        report: &mut StrokeReport,
+        found: &[u32],
+        out: &mut Out,
     ) -> Result<()> {
         let node = it.node;
+        let cos_threshold = self.cos_threshold;
+        let report = &mut *out.report;
         report.frozen_blocked |= p.frozen_blocked;
         report.depth_limited |= p.depth_limited;
         let grown = if !p.refine {
             false
         } else if p.create == 0 {
             !(p.frozen_blocked || p.depth_limited)
-        } else if tex.touch_children_planned(node, &it.cell, self.surface, p.split.as_ref(), p.create)? {
+        } else if tex.touch_children_planned(
+            node,
+            &it.cell,
+            self.surface,
+            p.split
+                .map(|g| ChildGeometry { potential: g.potential, area: g.area, mixed: g.mixed, ..Default::default() })
+                .as_ref(),
+            p.create,
+        )? {
             // New children inherit the node's samples: nothing looks different yet, so the
             // dirty region grows only where paint is composited.
             true
@@ -536,7 +669,7 @@ impl Walk<'_> {
                 .children
                 .iter()
                 .filter(|r| tex.probe_child(node, usize::from(r.octant)).is_none())
-                .map(|r| &buf[r.a..r.b])
+                .map(|r| &buf[r.a as usize..r.b as usize])
                 .collect();
             if !orphans.is_empty() {
                 p.composites = self.groups(tex, node, &orphans, None, cos_threshold);
@@ -545,7 +678,7 @@ impl Walk<'_> {
         }
         if p.changed {
             let (t, ch) = (self.target, self.channel);
-            for &(n, c) in &p.composites {
+            for &(n, c) in p.composites.iter() {
                 tex.composite(node, n, ch, |v| lerp(v, t, c));
             }
             report.changed_nodes.push(node);
@@ -556,26 +689,58 @@ impl Walk<'_> {
             (tables.len() - 1) as u32
         });
         let Some(kind) = p.kind_of_children else { return Ok(()) };
-        for r in &p.children {
+        // Children of a node split here inherit the triangles found for it; others go on
+        // with what their parent inherited.
+        let cands = if p.split.is_some() {
+            let start = out.cands.len() as u32;
+            out.cands.extend_from_slice(found);
+            (start, found.len() as u32)
+        } else {
+            NO_CANDIDATES
+        };
+        for r in p.children.iter() {
             let Some(child) = tex.probe_child(node, usize::from(r.octant)) else { continue };
             let table = match r.table {
                 Table::Buckets { id: NEW_TABLE, lo, len } => {
                     Table::Buckets { id: new_id.unwrap_or(NEW_TABLE), lo, len }
                 }
+                Table::Bucket { id: NEW_TABLE, index } => Table::Bucket { id: new_id.unwrap_or(NEW_TABLE), index },
                 t => t,
             };
-            next.push(Item {
+            out.next.push(Item {
                 node: child,
                 cell: it.cell.octant(usize::from(r.octant)),
-                a: r.a,
-                b: r.b,
+                a: r.a as usize,
+                b: r.b as usize,
                 buf: p.buf,
-                sum: r.sum,
                 table,
                 kind,
+                cands,
             });
         }
         Ok(())
+    }
+
+    /// The split of the item's node when it is not split yet, from the candidate triangles
+    /// it inherits (those whose bounds meet the cell) or else from the BVH; the candidates
+    /// are left in `scratch`.
+    fn plan_split(&self, tex: &Octex, it: &Item, inherited: &[u32], scratch: &mut Vec<u32>) -> Option<Split> {
+        if tex.is_split(it.node) {
+            return None;
+        }
+        scratch.clear();
+        if it.cands == NO_CANDIDATES {
+            self.surface.query_box(&it.cell, scratch);
+        } else {
+            let (start, len) = (it.cands.0 as usize, it.cands.1 as usize);
+            let cell = it.cell;
+            scratch.extend(inherited[start..start + len].iter().copied().filter(|&t| {
+                let [a, b, c] = *self.surface.triangle(t);
+                cell.overlaps(&Aabb::new(a.min(b).min(c), a.max(b).max(c)))
+            }));
+        }
+        let g = tex.split_geometry(&it.cell, self.surface, scratch);
+        Some(Split { potential: g.potential, mixed: g.mixed, area: g.area })
     }
 
     /// The cell's edge in pixels at the depth of its nearest corner (a bound on its size on
@@ -605,11 +770,10 @@ impl Walk<'_> {
         runs: &[&[Px]],
         fallback: Option<(Vec3, f32)>,
         cos_threshold: f32,
-    ) -> Vec<(Option<Vec3>, f32)> {
-        const MAX_GROUPS: usize = 6;
+    ) -> Composites {
         let mixed = tex.is_mixed(node);
         // (seed normal, sum of normals, coverage sum or max, count)
-        let mut groups: Vec<(Vec3, Vec3, f32, usize)> = Vec::new();
+        let mut groups: Few<(Vec3, Vec3, f32, usize), MAX_GROUPS> = Few::default();
         let erase = self.erase;
         let add = |g: &mut (Vec3, Vec3, f32, usize), n: Vec3, c: f32| {
             g.1 += n;
@@ -641,12 +805,21 @@ impl Walk<'_> {
             }
         }
         groups
-            .into_iter()
-            .filter_map(|(seed, sum_n, sum_c, count)| {
+            .iter()
+            .filter_map(|&(seed, sum_n, sum_c, count)| {
                 let c = if count == 0 || erase { sum_c } else { sum_c / count as f32 };
                 (c > 0.0).then(|| (Some(sum_n.try_normalize().unwrap_or(seed)), c))
             })
             .collect()
+    }
+}
+
+/// The summary of a cell's run `run` (in the buffer that holds it).
+fn summary(it: &Item, run: &[Px], tables: &[Vec<Summary>]) -> Summary {
+    match it.table {
+        Table::Buckets { id, lo, len } => Summary::of_all(&tables[id as usize][lo as usize..(lo + len) as usize]),
+        Table::Bucket { id, index } => tables[id as usize][index as usize],
+        Table::Sorted | Table::None => Summary::of(run),
     }
 }
 
@@ -672,14 +845,14 @@ fn split_run(
     cur: &mut [Px],
     other: &mut [Px],
     tables: &[Vec<Summary>],
-) -> (Vec<ChildRun>, bool, Option<Vec<Summary>>) {
+) -> (ChildRuns, bool, Option<Vec<Summary>>) {
     match it.table {
         Table::Buckets { id, lo, len } => {
             let t = &tables[id as usize][lo as usize..(lo + len) as usize];
             (bucket_children(t, id, lo), false, None)
         }
         Table::Sorted => (sorted_children(cur, depth), false, None),
-        Table::None => match group(cur, other, depth, levels(depth, cur.len())) {
+        Table::None | Table::Bucket { .. } => match group(cur, other, depth, levels(depth, cur.len())) {
             (None, moved) => (sorted_children(if moved { other } else { cur }, depth), moved, None),
             (Some(t), moved) => (bucket_children(&t, NEW_TABLE, 0), moved, Some(t)),
         },
@@ -687,37 +860,38 @@ fn split_run(
 }
 
 /// The children's runs from a cell's buckets `t` (buckets `lo..` of table `id`).
-fn bucket_children(t: &[Summary], id: u32, lo: u32) -> Vec<ChildRun> {
+fn bucket_children(t: &[Summary], id: u32, lo: u32) -> ChildRuns {
     let sub = t.len() / 8;
-    let mut out = Vec::with_capacity(8);
-    let mut at = 0usize;
+    let mut out = ChildRuns::default();
+    let mut at = 0u32;
     for o in 0..8u8 {
         let part = &t[usize::from(o) * sub..(usize::from(o) + 1) * sub];
         let sum = Summary::of_all(part);
         if sum.count == 0 {
             continue;
         }
-        let n = sum.count as usize;
+        let first = lo + (usize::from(o) * sub) as u32;
         let table = if sub > 1 {
-            Table::Buckets { id, lo: lo + (usize::from(o) * sub) as u32, len: sub as u32 }
+            Table::Buckets { id, lo: first, len: sub as u32 }
         } else {
-            Table::None
+            Table::Bucket { id, index: first }
         };
-        out.push(ChildRun { octant: o, a: at, b: at + n, sum, table });
-        at += n;
+        out.push(ChildRun { octant: o, painted: sum.painted > 0, a: at, b: at + sum.count, table });
+        at += sum.count;
     }
     out
 }
 
 /// The children's runs of a run sorted by key outright.
-fn sorted_children(run: &[Px], depth: u8) -> Vec<ChildRun> {
+fn sorted_children(run: &[Px], depth: u8) -> ChildRuns {
     let sh = morton::shift(u32::from(depth));
-    let mut out = Vec::new();
+    let mut out = ChildRuns::default();
     let mut a = 0;
     while a < run.len() {
         let o = ((run[a].key >> sh) & 7) as u8;
         let b = a + run[a..].partition_point(|q| ((q.key >> sh) & 7) as u8 == o);
-        out.push(ChildRun { octant: o, a, b, sum: Summary::of(&run[a..b]), table: Table::Sorted });
+        let painted = run[a..b].iter().any(Px::painted);
+        out.push(ChildRun { octant: o, painted, a: a as u32, b: b as u32, table: Table::Sorted });
         a = b;
     }
     out

@@ -219,19 +219,15 @@ impl Octex {
         Ok(self.create_children(n, mask))
     }
 
-    /// The split of `node` (its potential children, their areas and thin parts) computed from
-    /// the surface without changing the tree, for [`Octex::touch_children_planned`]; `None`
-    /// when the node is split already. Splits of many cells can so be computed in parallel.
-    pub(crate) fn plan_split(&self, node: NodeId, cell: &Aabb, surface: &Surface) -> Option<ChildGeometry> {
-        if self.nodes[node.0 as usize].flags & flag::SPLIT != 0 {
-            return None;
-        }
-        let mut cands = Vec::new();
-        surface.query_box(cell, &mut cands);
-        Some(child_geometry(surface, cell, &cands, self.cos_half_threshold(), false))
+    /// The split of `cell` (its potential children, their areas and thin parts) from
+    /// `cands`, a superset of the triangles crossing it, without changing the tree: for
+    /// [`Octex::touch_children_planned`], so that splits of many cells can be computed in
+    /// parallel.
+    pub(crate) fn split_geometry(&self, cell: &Aabb, surface: &Surface, cands: &[u32]) -> ChildGeometry {
+        child_geometry(surface, cell, cands, self.cos_half_threshold(), false)
     }
 
-    /// [`Octex::touch_children_masked`] with the node's split from [`Octex::plan_split`]
+    /// [`Octex::touch_children_masked`] with the node's split from [`Octex::split_geometry`]
     /// (computed here when `split` is `None` and the node is not split yet).
     pub(crate) fn touch_children_planned(
         &mut self,
