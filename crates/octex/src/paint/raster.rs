@@ -142,29 +142,32 @@ impl Bins {
         let n = (cols * rows) as usize;
         let mut count = vec![0u32; n + 1];
         let mut large = Vec::new();
-        for (i, p) in pieces.iter().enumerate() {
-            if let Some((bx0, by0, bx1, by1)) = Self::range(p, cols, rows) {
+        // Each piece's bin range, worked out once for both passes.
+        let ranges: Vec<Option<(u32, u32, u32, u32)>> = pieces
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let r = Self::range(p, cols, rows)?;
+                let (bx0, by0, bx1, by1) = r;
                 if (bx1 - bx0 + 1) * (by1 - by0 + 1) > MAX_BINS_PER_PIECE {
                     large.push(i as u32);
-                    continue;
+                    return None;
                 }
                 for by in by0..=by1 {
                     for bx in bx0..=bx1 {
                         count[(by * cols + bx) as usize + 1] += 1;
                     }
                 }
-            }
-        }
+                Some(r)
+            })
+            .collect();
         for b in 0..n {
             count[b + 1] += count[b];
         }
         let mut at = count.clone();
         let mut items = vec![0u32; count[n] as usize];
-        for (i, p) in pieces.iter().enumerate() {
-            if let Some((bx0, by0, bx1, by1)) = Self::range(p, cols, rows) {
-                if (bx1 - bx0 + 1) * (by1 - by0 + 1) > MAX_BINS_PER_PIECE {
-                    continue;
-                }
+        for (i, r) in ranges.iter().enumerate() {
+            if let Some((bx0, by0, bx1, by1)) = *r {
                 for by in by0..=by1 {
                     for bx in bx0..=bx1 {
                         let b = (by * cols + bx) as usize;
@@ -237,16 +240,29 @@ impl ProjectedSurface {
             }
             (out, front)
         };
-        let results: Vec<([Option<Piece>; 2], bool)> = if surface.len() >= PARALLEL_MIN {
-            (0..n).into_par_iter().map(project_one).collect()
-        } else {
-            (0..n).map(project_one).collect()
+        // Fixed chunks of triangles, each projected into its own lists, joined in order.
+        const CHUNK: u32 = 8192;
+        let project_chunk = |c: u32| {
+            let ts = c * CHUNK..((c + 1) * CHUNK).min(n);
+            let mut pieces = Vec::with_capacity(ts.len());
+            let mut front = Vec::with_capacity(ts.len());
+            for t in ts {
+                let (p, f) = project_one(t);
+                pieces.extend(p.into_iter().flatten());
+                front.push(f);
+            }
+            (pieces, front)
         };
-        let mut pieces = Vec::with_capacity(results.len());
-        let mut front = Vec::with_capacity(results.len());
-        for (p, f) in results {
-            pieces.extend(p.into_iter().flatten());
-            front.push(f);
+        let chunks: Vec<(Vec<Piece>, Vec<bool>)> = if surface.len() >= PARALLEL_MIN {
+            (0..n.div_ceil(CHUNK)).into_par_iter().map(project_chunk).collect()
+        } else {
+            (0..n.div_ceil(CHUNK)).map(project_chunk).collect()
+        };
+        let mut pieces = Vec::with_capacity(chunks.iter().map(|c| c.0.len()).sum());
+        let mut front = Vec::with_capacity(n as usize);
+        for (p, f) in chunks {
+            pieces.extend_from_slice(&p);
+            front.extend_from_slice(&f);
         }
         let bins = Bins::new(&pieces, camera.width, camera.height);
         ProjectedSurface { camera: *camera, screen_from_model, model_from_screen, pieces, front, bins }
