@@ -51,7 +51,7 @@ impl Default for Journal {
 
 /// Approximate heap bytes of a tree (what a snapshot costs).
 pub fn tree_bytes(t: &Octex) -> usize {
-    t.stats().memory.total() + std::mem::size_of::<Octex>()
+    t.memory().total() + std::mem::size_of::<Octex>()
 }
 
 impl Journal {

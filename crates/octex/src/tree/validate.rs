@@ -87,8 +87,15 @@ impl Octex {
         s.avg_potential_per_parent = if s.parents > 0 { pot as f64 / s.parents as f64 } else { 0.0 };
         s.extra_samples = self.extras.values().map(|e| e.len()).sum();
         s.samples = s.nodes + s.extra_samples;
+        s.memory = self.memory();
+        s
+    }
+
+    /// Bytes held, part by part (what [`Octex::stats`] reports as `memory`), without walking
+    /// the nodes: from the arrays' capacities and the normal-tagged extras.
+    pub fn memory(&self) -> MemoryBreakdown {
         let rec = self.record_bytes();
-        s.memory = MemoryBreakdown {
+        MemoryBreakdown {
             nodes: self.nodes.capacity() * std::mem::size_of::<super::Node>()
                 + self.free_blocks.iter().map(|f| f.capacity() * 4).sum::<usize>(),
             samples: self.channels.iter().map(|c| c.values.capacity()).sum(),
@@ -97,8 +104,7 @@ impl Octex {
             normals: self.normals.capacity(),
             extras: self.extras.values().map(|e| 16 + e.len() * (rec + 32)).sum::<usize>()
                 + self.extras.capacity() * 48,
-        };
-        s
+        }
     }
 
     /// Checks every structural invariant and the filtered samples of nodes that are not
