@@ -172,3 +172,56 @@ fn painting_one_channel_leaves_the_others_untouched() {
     assert!((tex.get_value(p, Some(Vec3::Z), 1)[0] - 0.75).abs() < 1e-6);
     assert!(close(tex.get_value(p, Some(Vec3::Z), 0), WHITE, 0.0));
 }
+
+/// The surface a stroke covers is painted, not only the points under pixel centres: a view
+/// that samples the surface between them (a GPU rasterizing with other rounding, a zoom, a
+/// turn of the model) must not find pinholes of the old colour inside the stroke.
+#[test]
+fn a_stroke_leaves_no_pinholes_between_pixel_centres() {
+    let m = octex::mesh::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/models/fandisk.off"
+    )))
+    .unwrap();
+    let s = octex::Surface::new(&m);
+    let mut tex = octex::Octex::new(&s, vec![octex::ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    let b = m.bounds();
+    let cam = Camera::framing(b.center(), b.extent().length() * 0.5, Vec3::new(0.3, 0.4, 1.0).normalize(), 770, 674);
+    let (a, e, r) = ([300.0f32, 330.0f32], [460.0f32, 340.0f32], 16.0f32);
+    paint(&mut tex, &s, &cam, octex::paint::Brush { hardness: 0.8, ..hard([1.0, 0.0, 0.0], r) }, &[a, e]);
+    let proj = ProjectedSurface::new(&s, &cam);
+    let depth = DepthBuffer::rasterize(&proj, ScreenRect::full(&cam));
+    let (mut probes, mut holes) = (0, 0);
+    for y in 300..370u32 {
+        for x in 280..480u32 {
+            let Some((_, t)) = depth.at(x, y) else { continue };
+            if !proj.front_facing(t) {
+                continue;
+            }
+            let (px, py) = (x as f32 + 0.5, y as f32 + 0.5);
+            let k = (((px - a[0]) * (e[0] - a[0]) + (py - a[1]) * (e[1] - a[1]))
+                / ((e[0] - a[0]).powi(2) + (e[1] - a[1]).powi(2)))
+            .clamp(0.0, 1.0);
+            if ((px - a[0] - k * (e[0] - a[0])).powi(2) + (py - a[1] - k * (e[1] - a[1])).powi(2)).sqrt() > 0.7 * r {
+                continue;
+            }
+            // Points of the same triangle a third of a pixel off the centre.
+            let (tri, n) = (*s.triangle(t), s.normal(t));
+            for (dx, dy) in [(0.33f32, 0.0f32), (-0.33, 0.0), (0.0, 0.33), (0.0, -0.33)] {
+                let (o, dir) = cam.ray(glam::Vec2::new(px + dx, py + dy));
+                let q = o + dir * (n.dot(tri[0] - o) / n.dot(dir));
+                let w = octex::geom::barycentric(&tri, q);
+                if w.min_element() < 0.0 {
+                    continue;
+                }
+                probes += 1;
+                if !close(tex.get_value(q, Some(n), 0), RED, 0.05) {
+                    holes += 1;
+                }
+            }
+        }
+    }
+    assert!(probes > 10_000, "{probes}");
+    // Before cells' sub-pixel leftovers were painted with them, 2% of these points were white.
+    assert!(holes * 500 <= probes, "{holes} of {probes} points between pixel centres are not red");
+}

@@ -98,6 +98,10 @@ const MIN_WHOLE_PIXELS: u32 = 16;
 const AREA_TOLERANCE_BASE: f32 = 0.02;
 const AREA_TOLERANCE_EDGE: f32 = 1.0;
 
+/// A cell's missing children count as slivers (painted with the cell, see
+/// [`Walk::slivers`]) while they hold at most this many pixels' worth of surface.
+const SLIVER_PIXELS: f32 = 4.0;
+
 /// Runs up to this length are sorted outright (insertion sort) instead of grouped.
 const SMALL: usize = 32;
 
@@ -226,6 +230,14 @@ impl Summary {
         s
     }
 
+    /// The mean coverage of the run (0 when empty).
+    fn mean_coverage(&self) -> f32 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        (self.csum as f64 / f64::from(self.count)) as f32 / COVERAGE_ONE
+    }
+
     /// The coverage of the run (not empty) when all its pixels carry the same paint (within
     /// [`COVERAGE_EPSILON`]): their mean.
     fn uniform(&self) -> Option<f32> {
@@ -238,7 +250,7 @@ impl Summary {
         if f32::from(self.hi - self.lo) / COVERAGE_ONE > COVERAGE_EPSILON {
             return None;
         }
-        Some((self.csum as f64 / f64::from(self.count)) as f32 / COVERAGE_ONE)
+        Some(self.mean_coverage())
     }
 }
 
@@ -508,7 +520,6 @@ impl Walk<'_> {
         scratch: &mut Vec<u32>,
     ) -> Plan {
         let tables = ctx.tables;
-        let cos_threshold = self.cos_threshold;
         if let Kind::Whole { c, n } = it.kind {
             return self.plan_whole(tex, it, c, n, cur, other, tables);
         }
@@ -529,7 +540,7 @@ impl Walk<'_> {
         let cell_px = self.cell_px(&it.cell);
         p.refine = cell_px > LEAF_PIXELS;
         if !p.refine && tex.is_leaf(node) {
-            p.composites = self.groups(tex, node, &[cur], None, cos_threshold);
+            p.composites = self.groups_of_run(tex, node, cur, &s);
             p.changed = true;
             return p;
         }
@@ -555,13 +566,15 @@ impl Walk<'_> {
         }
         // The node's own sample stands for its missing children.
         let has_own = tex.is_leaf(node) || tex.potential_mask(node) & !tex.child_mask(node) != 0;
-        if has_own && cell_px <= 2.0 * LEAF_PIXELS && s.painted == s.count {
-            // The missing children are sub-pixel: pixel centres may miss them (a steep strip
-            // of surface between two pixel centres), but the pixels around them hold their
-            // paint, as the paper's "paint in the area the node covers" has it. Only where
-            // every pixel of the node is painted: at the brush's edge this would spread paint
-            // a pixel or two beyond it.
-            p.composites = self.groups(tex, node, &[cur], None, cos_threshold);
+        if has_own && s.painted == s.count && (cell_px <= 2.0 * LEAF_PIXELS || self.slivers(tex, &p, node, &s)) {
+            // What no pixel centre hit of the cell is sub-pixel: the cell is, or its missing
+            // children hold at most a sliver's worth of surface (a steep strip between two
+            // pixel centres, a corner the surface just clips). The pixels around them hold
+            // their paint, as the paper's "paint in the area the node covers" has it;
+            // left alone they would show as pinholes of the old colour once the view moves.
+            // Only where every pixel of the node is painted: at the brush's edge this would
+            // spread paint a pixel or two beyond it.
+            p.composites = self.groups_of_run(tex, node, cur, &s);
             p.changed = true;
         } else if has_own {
             p.orphans = true;
@@ -743,6 +756,20 @@ impl Walk<'_> {
         Some(Split { potential: g.potential, mixed: g.mixed, area: g.area })
     }
 
+    /// Whether the potential children of `node` that will not exist after plan `p` (no
+    /// pixel of summary `s` falls in them) hold at most [`SLIVER_PIXELS`] pixels' worth of
+    /// surface.
+    fn slivers(&self, tex: &Octex, p: &Plan, node: NodeId, s: &Summary) -> bool {
+        let (potential, area): (u8, [f32; 8]) = match &p.split {
+            Some(g) => (g.potential, g.area),
+            None if tex.is_split(node) => (tex.potential_mask(node), std::array::from_fn(|o| tex.octant_area(node, o))),
+            None => return false,
+        };
+        let missing = potential & !(tex.child_mask(node) | p.create);
+        let left: f32 = (0..8).filter(|o| missing & (1 << o) != 0).map(|o| area[o]).sum();
+        f64::from(left) <= f64::from(SLIVER_PIXELS) * s.area / f64::from(s.count.max(1))
+    }
+
     /// The cell's edge in pixels at the depth of its nearest corner (a bound on its size on
     /// screen near the pixels that see it).
     fn cell_px(&self, cell: &Aabb) -> f32 {
@@ -755,8 +782,30 @@ impl Walk<'_> {
         e.x * self.focal / near.max(self.near)
     }
 
+    /// The mean normal of the pixels `pix` (of at most 64 of them, evenly spread: a cell
+    /// that is not a thin part has normals within the merge threshold, and big cells have
+    /// up to millions of pixels).
     fn mean_normal(&self, pix: &[Px]) -> Vec3 {
-        pix.iter().fold(Vec3::ZERO, |a, q| a + self.surface.normal(q.tri)).try_normalize().unwrap_or(Vec3::Z)
+        let step = pix.len().div_ceil(64).max(1);
+        pix.iter()
+            .step_by(step)
+            .fold(Vec3::ZERO, |a, q| a + self.surface.normal(q.tri))
+            .try_normalize()
+            .unwrap_or(Vec3::Z)
+    }
+
+    /// [`Walk::groups`] of a cell's whole run `run` with summary `s`: for a cell that is not
+    /// a thin part, one group straight from the summary and the mean normal.
+    fn groups_of_run(&self, tex: &Octex, node: NodeId, run: &[Px], s: &Summary) -> Composites {
+        if tex.is_mixed(node) || run.is_empty() {
+            return self.groups(tex, node, &[run], None, self.cos_threshold);
+        }
+        let c = if self.erase { f32::from(s.hi) / COVERAGE_ONE } else { s.mean_coverage() };
+        let mut out = Composites::default();
+        if c > 0.0 {
+            out.push((Some(self.mean_normal(run)), c));
+        }
+        out
     }
 
     /// Groups the pixels of `runs` by normal (one group unless the node holds a thin part)

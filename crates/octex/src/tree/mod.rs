@@ -401,6 +401,16 @@ impl Octex {
         self.areas[node.0 as usize]
     }
 
+    /// Surface area inside octant `octant` of a split node's cell (whether or not that child
+    /// exists); 0 for octants the surface does not cross or nodes not split yet.
+    pub fn octant_area(&self, node: NodeId, octant: usize) -> f32 {
+        let n = &self.nodes[node.0 as usize];
+        if n.potential & (1 << octant) == 0 {
+            return 0.0;
+        }
+        self.areas[n.slot_of(octant) as usize]
+    }
+
     /// True when the node's cell holds surfaces whose normals are further apart than the
     /// threshold (a thin part: paint there keeps samples apart by normal).
     pub fn is_mixed(&self, node: NodeId) -> bool {
