@@ -8,7 +8,8 @@ use octex::paint::{self, BrushColor, BrushMode, Session, StrokePoint};
 use octex::{Aabb, ChannelDesc, ChannelType, Mesh, NodeId, Octex, Surface};
 
 use crate::engine::{
-    Applied, Camera, Changed, ChannelInfo, Color, Engine, EngineStats, MeshBuffers, NodeSink, Settings, Stroke,
+    Applied, Camera, Changed, ChannelInfo, Color, Engine, EngineStats, MeshBuffers, NodeSink, Settings, Snapshot,
+    Stroke,
 };
 
 /// A model and its octex, painted with `octex::paint::Session` (which keeps the undo
@@ -83,6 +84,15 @@ impl CoreEngine {
         self.slots = self.slots.max(top);
         self.stats.nodes = tex.node_count();
         out
+    }
+}
+
+/// [`Snapshot`] of the core: the session's shared copy of the tree.
+struct TreeSnapshot(std::sync::Arc<Octex>);
+
+impl Snapshot for TreeSnapshot {
+    fn save(&self, path: &Path) -> Result<(), String> {
+        octex::io::save(&self.0, path).map_err(|e| e.to_string())
     }
 }
 
@@ -248,6 +258,10 @@ impl Engine for CoreEngine {
 
     fn save(&self, path: &Path) -> Result<(), String> {
         octex::io::save(self.octex(), path).map_err(|e| e.to_string())
+    }
+
+    fn snapshot(&mut self) -> Box<dyn Snapshot> {
+        Box::new(TreeSnapshot(self.session.snapshot()))
     }
 
     fn stats(&self) -> EngineStats {

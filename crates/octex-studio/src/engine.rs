@@ -236,6 +236,15 @@ pub struct EngineStats {
     pub max_depth: u8,
 }
 
+/// A copy of a document's octex taken at one moment, to be written while painting goes on.
+pub trait Snapshot: Send {
+    /// Writes the copy to `path` atomically.
+    ///
+    /// # Errors
+    /// A message naming the file.
+    fn save(&self, path: &Path) -> Result<(), String>;
+}
+
 /// A paintable document: a model and its octex, with undo.
 pub trait Engine: Send {
     /// The reference surface.
@@ -269,6 +278,9 @@ pub trait Engine: Send {
     /// # Errors
     /// A message naming the file.
     fn save(&self, path: &Path) -> Result<(), String>;
+    /// The octex as it is now, cheaply (shared with the undo journal's next copy), to be
+    /// saved on another thread without holding the document.
+    fn snapshot(&mut self) -> Box<dyn Snapshot>;
     /// Size figures.
     fn stats(&self) -> EngineStats;
     /// Looks up `channel` at `p` (with `normal` for tagged samples).

@@ -67,6 +67,9 @@ struct Shared {
     limits: Limits,
     upload_dir: PathBuf,
     doc: Mutex<Doc>,
+    /// Held while a file is written outside the document lock ([`save_unlocked`]): one save
+    /// at a time, so an older copy never lands after a newer one.
+    saving: Mutex<()>,
     tx: broadcast::Sender<Out>,
     next_client: std::sync::atomic::AtomicU64,
 }
@@ -221,6 +224,7 @@ pub async fn bind(config: Config) -> Result<Bound, Error> {
         limits: config.limits,
         upload_dir,
         doc: Mutex::new(doc),
+        saving: Mutex::new(()),
         tx,
         next_client: 1.into(),
     });
@@ -257,6 +261,8 @@ impl Bound {
         })
         .await?;
         tokio::task::spawn_blocking(move || {
+            // After any save in progress (lock order: saving, then the document).
+            let _one_at_a_time = shared.saving.lock().unwrap_or_else(|p| p.into_inner());
             let mut d = shared.lock();
             if d.revision != d.saved_revision {
                 d.save().map_err(Error::Open)?;
@@ -403,6 +409,8 @@ async fn open_handler(State(shared): State<Arc<Shared>>, Query(q): Query<OpenQue
         }
         let spec = model.to_string_lossy().into_owned();
         let new = Doc::open(&spec, &otx, false).map_err(|e| e.to_string())?;
+        // After any save in progress (lock order: saving, then the document).
+        let _one_at_a_time = sh.saving.lock().unwrap_or_else(|p| p.into_inner());
         let mut d = sh.lock();
         if d.revision != d.saved_revision {
             let _ = d.save();
@@ -594,7 +602,9 @@ fn handle(shared: &Shared, client: u64, text: &str) -> serde_json::Value {
             ack(true, None, json!({"revision": d.revision}))
         }
         "save" => {
-            let r = d.save();
+            drop(d);
+            let r = save_unlocked(shared);
+            let d = shared.lock();
             let _ = shared.tx.send(Out::Text(d.status().to_string().into()));
             match r {
                 Ok(()) => ack(true, None, json!({"path": d.otx.display().to_string()})),
@@ -606,18 +616,54 @@ fn handle(shared: &Shared, client: u64, text: &str) -> serde_json::Value {
     }
 }
 
+/// Saves the document without holding it while the file is written: the octex is
+/// snapshotted under the lock (the copy the next undo step takes anyway, so nearly free), then
+/// serialized, compressed and written atomically with the lock released, so strokes go on
+/// meanwhile (a million-node tree takes about a second to write). The saved revision is the
+/// snapshot's; changes made during the write stay unsaved (and due for the next autosave).
+fn save_unlocked(shared: &Shared) -> Result<(), String> {
+    let _one_at_a_time = shared.saving.lock().unwrap_or_else(|p| p.into_inner());
+    let (snapshot, revision, generation, path, started) = {
+        let mut d = shared.lock();
+        if d.revision == d.saved_revision {
+            return Ok(());
+        }
+        (d.engine.snapshot(), d.revision, d.generation, d.otx.clone(), Instant::now())
+    };
+    let r = snapshot.save(&path);
+    let mut d = shared.lock();
+    if d.generation != generation {
+        // Another model was opened meanwhile; its document has its own bookkeeping.
+        return r;
+    }
+    match &r {
+        Ok(()) => {
+            d.saved_revision = d.saved_revision.max(revision);
+            d.save_error = None;
+            // Changes since the snapshot are still unsaved: they began at the latest when
+            // the snapshot was taken.
+            d.first_unsaved = (d.revision != d.saved_revision).then_some(started);
+        }
+        Err(e) => d.save_error = Some(e.clone()),
+    }
+    r
+}
+
 async fn autosave_loop(shared: Arc<Shared>) {
     let mut tick = tokio::time::interval(Duration::from_millis(250));
     loop {
         tick.tick().await;
         let sh = shared.clone();
         let _ = tokio::task::spawn_blocking(move || {
-            let mut d = sh.lock();
-            let Some(first) = d.first_unsaved else { return };
-            let due =
-                d.last_change.elapsed() >= sh.limits.autosave_idle || first.elapsed() >= sh.limits.autosave_max_delay;
-            if due && d.revision != d.saved_revision {
-                let _ = d.save();
+            let due = {
+                let d = sh.lock();
+                let Some(first) = d.first_unsaved else { return };
+                (d.last_change.elapsed() >= sh.limits.autosave_idle || first.elapsed() >= sh.limits.autosave_max_delay)
+                    && d.revision != d.saved_revision
+            };
+            if due {
+                let _ = save_unlocked(&sh);
+                let d = sh.lock();
                 let _ = sh.tx.send(Out::Text(d.status().to_string().into()));
             }
         })
@@ -628,6 +674,134 @@ async fn autosave_loop(shared: Arc<Shared>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::engine::{Applied, Changed, ChannelInfo, EngineStats, MeshBuffers, NodeSink, Snapshot};
+    use std::sync::mpsc;
+
+    /// The core engine, with snapshots whose save waits for a signal.
+    struct SlowSaves {
+        inner: Box<dyn Engine>,
+        started: mpsc::Sender<()>,
+        release: Arc<Mutex<mpsc::Receiver<()>>>,
+    }
+
+    struct SlowSnapshot {
+        inner: Box<dyn Snapshot>,
+        started: mpsc::Sender<()>,
+        release: Arc<Mutex<mpsc::Receiver<()>>>,
+    }
+
+    impl Snapshot for SlowSnapshot {
+        fn save(&self, path: &Path) -> Result<(), String> {
+            let _ = self.started.send(());
+            let _ = self.release.lock().unwrap().recv();
+            self.inner.save(path)
+        }
+    }
+
+    impl Engine for SlowSaves {
+        fn mesh(&self) -> &MeshBuffers {
+            self.inner.mesh()
+        }
+        fn channels(&self) -> Vec<ChannelInfo> {
+            self.inner.channels()
+        }
+        fn root_cell(&self) -> ([f32; 3], f32) {
+            self.inner.root_cell()
+        }
+        fn slot_count(&self) -> u32 {
+            self.inner.slot_count()
+        }
+        fn write_node(&self, slot: u32, sink: &mut dyn NodeSink) -> bool {
+            self.inner.write_node(slot, sink)
+        }
+        fn apply_stroke(&mut self, c: &Camera, s: &Stroke, t: &Settings) -> Result<Applied, String> {
+            self.inner.apply_stroke(c, s, t)
+        }
+        fn undo(&mut self) -> Option<Changed> {
+            self.inner.undo()
+        }
+        fn redo(&mut self) -> Option<Changed> {
+            self.inner.redo()
+        }
+        fn settings(&self) -> Settings {
+            self.inner.settings()
+        }
+        fn history(&self) -> (bool, bool) {
+            self.inner.history()
+        }
+        fn save(&self, path: &Path) -> Result<(), String> {
+            self.inner.save(path)
+        }
+        fn snapshot(&mut self) -> Box<dyn Snapshot> {
+            Box::new(SlowSnapshot {
+                inner: self.inner.snapshot(),
+                started: self.started.clone(),
+                release: self.release.clone(),
+            })
+        }
+        fn stats(&self) -> EngineStats {
+            self.inner.stats()
+        }
+        fn sample(&self, p: [f32; 3], n: Option<[f32; 3]>, ch: usize) -> [f32; 4] {
+            self.inner.sample(p, n, ch)
+        }
+    }
+
+    fn stroke_request(seq: u64, x: f32) -> String {
+        json!({"type": "stroke", "seq": seq,
+               "camera": {"eye": [0, 0, 3], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40, "width": 400, "height": 400},
+               "stroke": {"color": [1, 0, 0], "radius": 20, "points": [[x, 200]]}})
+        .to_string()
+    }
+
+    #[test]
+    fn strokes_go_on_while_a_save_writes_and_stay_unsaved_after_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let otx = dir.path().join("s.otx");
+        let mut doc = Doc::open("builtin:sphere", &otx, false).unwrap();
+        let (started_tx, started) = mpsc::channel();
+        let (release, release_rx) = mpsc::channel();
+        let inner = std::mem::replace(&mut doc.engine, crate::open_engine("builtin:sphere", &otx, false).unwrap());
+        doc.engine = Box::new(SlowSaves { inner, started: started_tx, release: Arc::new(Mutex::new(release_rx)) });
+        let shared = Arc::new(Shared {
+            port: 1,
+            limits: Limits::default(),
+            upload_dir: dir.path().into(),
+            doc: Mutex::new(doc),
+            saving: Mutex::new(()),
+            tx: broadcast::channel(64).0,
+            next_client: 1.into(),
+        });
+        assert_eq!(handle(&shared, 1, &stroke_request(1, 180.0))["ok"], true);
+        let sh = shared.clone();
+        let saver = std::thread::spawn(move || save_unlocked(&sh));
+        // The save has its snapshot and is writing: the document is free for strokes.
+        started.recv().unwrap();
+        let (done_tx, done) = mpsc::channel();
+        let sh = shared.clone();
+        std::thread::spawn(move || done_tx.send(handle(&sh, 1, &stroke_request(2, 220.0))));
+        // (Were the document held during the write, the stroke would wait for the save,
+        // which waits for this test: fail instead of hanging.)
+        let during = done.recv_timeout(Duration::from_secs(60));
+        release.send(()).unwrap();
+        let during = during.expect("a stroke waited for the save to finish");
+        assert_eq!(during["ok"], true, "{during}");
+        saver.join().unwrap().unwrap();
+        let d = shared.lock();
+        assert_eq!(d.revision, 2);
+        assert_eq!(d.saved_revision, 1, "the save holds the state of its snapshot");
+        assert!(d.first_unsaved.is_some(), "the stroke made during the save is due for the next autosave");
+        drop(d);
+        // The file holds the first stroke only.
+        let mesh = octex::mesh::builtin("sphere").unwrap();
+        let saved = octex::io::load_for(&otx, &mesh, false).unwrap();
+        assert!(saved.node_count() > 1);
+        release.send(()).unwrap();
+        save_unlocked(&shared).unwrap();
+        let again = octex::io::load_for(&otx, &mesh, false).unwrap();
+        assert!(again.node_count() != saved.node_count() || again != saved);
+        assert_eq!(shared.lock().saved_revision, 2);
+    }
 
     #[test]
     fn upload_names_cannot_escape_the_directory() {

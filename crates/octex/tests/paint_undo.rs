@@ -117,3 +117,22 @@ fn changes_since_reports_the_painted_region() {
     ses.undo();
     assert!(ses.changes_since(g2).unwrap().contains(Vec3::new(0.0, 0.0, 1.0)));
 }
+
+#[test]
+fn a_snapshot_held_by_a_save_stays_as_it_was_while_painting_goes_on() {
+    let mut ses = session();
+    let cam = Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 320, 240);
+    ses.apply_stroke(&cam, &Stroke::new(hard([1.0, 0.0, 0.0], 10.0), &[[100.0, 100.0]]), &Settings::default()).unwrap();
+    let before = ses.octex().clone();
+    let snap = ses.snapshot();
+    assert!(*snap == before);
+    // The next stroke's undo step is the same copy: while the snapshot is held it is copied.
+    ses.apply_stroke(&cam, &Stroke::new(hard([0.0, 0.0, 1.0], 20.0), &[[160.0, 120.0]]), &Settings::default()).unwrap();
+    assert!(*snap == before && *ses.octex() != before);
+    ses.undo();
+    assert!(*ses.octex() == before);
+    drop(snap);
+    // Without a holder the copy moves into the journal as before.
+    let snap2 = ses.snapshot();
+    assert!(*snap2 == before);
+}

@@ -66,7 +66,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     };
     let name =
         path.file_name().ok_or_else(|| Error::InvalidParameter(format!("{}: not a file name", path.display())))?;
-    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    // Unique per call, so that two saves of one file at once (a studio autosave and a final
+    // save, say) never write the same temporary file.
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = dir.join(format!(".{}.tmp{}.{n}", name.to_string_lossy(), std::process::id()));
     let io = |e| Error::io(path, e);
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;

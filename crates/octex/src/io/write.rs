@@ -1,5 +1,7 @@
 //! Writing `.otx` bytes.
 
+use rayon::prelude::*;
+
 use super::{tag, MAGIC, VERSION, ZSTD_LEVEL, ZSTD_LEVEL_SMALL, ZSTD_SMALL};
 use crate::tree::{NodeId, Octex};
 
@@ -117,14 +119,21 @@ pub fn to_bytes(octex: &Octex) -> Vec<u8> {
     out.extend_from_slice(&(sections.len() as u32).to_le_bytes());
     let crc = crc32fast::hash(&out);
     out.extend_from_slice(&crc.to_le_bytes());
-    for (t, raw) in sections {
-        let level = if raw.len() < ZSTD_SMALL { ZSTD_LEVEL_SMALL } else { ZSTD_LEVEL };
-        let stored = zstd::bulk::compress(&raw, level).expect("zstd compression of an in-memory buffer");
+    // Sections compress independently: on all cores (the output does not depend on it).
+    let compressed: Vec<([u8; 4], usize, Vec<u8>)> = sections
+        .into_par_iter()
+        .map(|(t, raw)| {
+            let level = if raw.len() < ZSTD_SMALL { ZSTD_LEVEL_SMALL } else { ZSTD_LEVEL };
+            let stored = zstd::bulk::compress(&raw, level).expect("zstd compression of an in-memory buffer");
+            (t, raw.len(), stored)
+        })
+        .collect();
+    for (t, raw_len, stored) in compressed {
         let mut h = Vec::with_capacity(32);
         h.extend_from_slice(&t);
         h.push(ZSTD);
         h.extend_from_slice(&[0, 0, 0]);
-        h.extend_from_slice(&(raw.len() as u64).to_le_bytes());
+        h.extend_from_slice(&(raw_len as u64).to_le_bytes());
         h.extend_from_slice(&(stored.len() as u64).to_le_bytes());
         h.extend_from_slice(&crc32fast::hash(&stored).to_le_bytes());
         let hc = crc32fast::hash(&h);

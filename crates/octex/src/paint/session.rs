@@ -21,6 +21,7 @@
 //! ```
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 use super::apply::{apply_stroke_with, Scratch, Settings, StrokeReport};
 use super::camera::Camera;
@@ -48,8 +49,9 @@ pub struct Session {
     journal: Journal,
     projected: Option<ProjectedSurface>,
     scratch: Scratch,
-    /// A copy of `octex` taken in idle time, with the generation it equals.
-    spare: Option<(u64, Octex)>,
+    /// A copy of `octex` taken in idle time, with the generation it equals; shared with
+    /// whoever holds a [`Session::snapshot`] (a save in progress).
+    spare: Option<(u64, Arc<Octex>)>,
     generation: u64,
     changes: VecDeque<(u64, Aabb)>,
 }
@@ -113,14 +115,15 @@ impl Session {
             self.projected = Some(ProjectedSurface::new(&self.surface, camera));
         }
         let before = match self.spare.take() {
-            Some((g, t)) if g == self.generation => t,
+            // Copied only if a snapshot of it is still being saved.
+            Some((g, t)) if g == self.generation => Arc::try_unwrap(t).unwrap_or_else(|t| (*t).clone()),
             _ => self.octex.clone(),
         };
         let projected = self.projected.as_ref().expect("projected surface set above");
         match apply_stroke_with(&mut self.octex, &self.surface, projected, stroke, settings, &mut self.scratch) {
             Ok(report) => {
                 if report.pixels_painted == 0 && self.octex == before {
-                    self.spare = Some((self.generation, before));
+                    self.spare = Some((self.generation, Arc::new(before)));
                     return Ok(report);
                 }
                 self.journal.record(before, report.dirty);
@@ -163,7 +166,18 @@ impl Session {
     /// (after the viewer got its update), so the next stroke does not pay for it.
     pub fn prepare(&mut self) {
         if !matches!(self.spare, Some((g, _)) if g == self.generation) {
-            self.spare = Some((self.generation, self.octex.clone()));
+            self.spare = Some((self.generation, Arc::new(self.octex.clone())));
+        }
+    }
+
+    /// The tree as it is now, as a shared immutable copy: the one [`Session::prepare`] takes
+    /// (taking it now if it is not current), so that a save can serialize it on another
+    /// thread while painting goes on, without a second copy.
+    pub fn snapshot(&mut self) -> Arc<Octex> {
+        self.prepare();
+        match &self.spare {
+            Some((_, t)) => Arc::clone(t),
+            None => Arc::new(self.octex.clone()),
         }
     }
 
