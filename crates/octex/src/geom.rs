@@ -203,14 +203,34 @@ pub fn clip_triangle(tri: &[Vec3; 3], b: &Aabb) -> Option<ClippedPiece> {
     Some(ClippedPiece { area, centroid: centroid / area })
 }
 
-/// Splits a convex polygon by the plane `p[axis] = 0` into the parts below and above it.
-fn split_polygon(poly: &[Vec3A], axis: usize, below: &mut [Vec3A; 16], above: &mut [Vec3A; 16]) -> (usize, usize) {
+/// Coordinate `A` of `p` (the axis a compile-time constant: no branch on it).
+#[inline(always)]
+fn lane<const A: usize>(p: Vec3A) -> f32 {
+    match A {
+        0 => p.x,
+        1 => p.y,
+        _ => p.z,
+    }
+}
+
+/// `p` with coordinate `A` set to `v`.
+#[inline(always)]
+fn with_lane<const A: usize>(p: Vec3A, v: f32) -> Vec3A {
+    match A {
+        0 => Vec3A::new(v, p.y, p.z),
+        1 => Vec3A::new(p.x, v, p.z),
+        _ => Vec3A::new(p.x, p.y, v),
+    }
+}
+
+/// Splits a convex polygon by the plane `p[A] = 0` into the parts below and above it.
+fn split_polygon<const A: usize>(poly: &[Vec3A], below: &mut [Vec3A; 16], above: &mut [Vec3A; 16]) -> (usize, usize) {
     let (mut nb, mut na) = (0usize, 0usize);
     let n = poly.len();
     for i in 0..n {
         let a = poly[i];
         let c = if i + 1 < n { poly[i + 1] } else { poly[0] };
-        let (da, dc) = (a[axis], c[axis]);
+        let (da, dc) = (lane::<A>(a), lane::<A>(c));
         if da <= 0.0 && nb < 16 {
             below[nb] = a;
             nb += 1;
@@ -221,8 +241,7 @@ fn split_polygon(poly: &[Vec3A], axis: usize, below: &mut [Vec3A; 16], above: &m
         }
         if (da < 0.0 && dc > 0.0) || (da > 0.0 && dc < 0.0) {
             let t = da / (da - dc);
-            let mut q = a + (c - a) * t;
-            q[axis] = 0.0;
+            let q = with_lane::<A>(a + (c - a) * t, 0.0);
             if nb < 16 {
                 below[nb] = q;
                 nb += 1;
@@ -248,10 +267,10 @@ fn polygon_area(poly: &[Vec3A]) -> f32 {
 }
 
 /// One Sutherland-Hodgman step: the part of the convex polygon `src` on the kept side of
-/// the plane `p[axis] = lim`, written to `dst`; returns its vertex count.
+/// the plane `p[A] = lim`, written to `dst`; returns its vertex count.
 #[inline]
-fn clip_plane(src: &[Vec3A], dst: &mut [Vec3A; 12], axis: usize, lim: f32, keep_below: bool) -> usize {
-    let inside = |p: Vec3A| if keep_below { p[axis] <= lim } else { p[axis] >= lim };
+fn clip_plane<const A: usize>(src: &[Vec3A], dst: &mut [Vec3A; 12], lim: f32, keep_below: bool) -> usize {
+    let inside = |p: Vec3A| if keep_below { lane::<A>(p) <= lim } else { lane::<A>(p) >= lim };
     let n = src.len();
     let mut m = 0usize;
     for i in 0..n {
@@ -263,14 +282,40 @@ fn clip_plane(src: &[Vec3A], dst: &mut [Vec3A; 12], axis: usize, lim: f32, keep_
             m += 1;
         }
         if ia != ic && m < 12 {
-            let t = (lim - a[axis]) / (c[axis] - a[axis]);
-            let mut q = a + (c - a) * t;
-            q[axis] = lim;
-            dst[m] = q;
+            let t = (lim - lane::<A>(a)) / (lane::<A>(c) - lane::<A>(a));
+            dst[m] = with_lane::<A>(a + (c - a) * t, lim);
             m += 1;
         }
     }
     m
+}
+
+/// Clips the polygon in `src` (`n` vertices) by the two faces of the box `-h..h` across axis
+/// `A` that the triangle's bounds `tmin..tmax` cross; the result ends in `src`. Returns the
+/// vertex count (below 3: nothing left).
+#[inline]
+fn clip_axis<'a, const A: usize>(
+    src: &mut &'a mut [Vec3A; 12],
+    dst: &mut &'a mut [Vec3A; 12],
+    mut n: usize,
+    tmin: Vec3A,
+    tmax: Vec3A,
+    h: Vec3A,
+) -> usize {
+    for keep_below in [false, true] {
+        let lim = if keep_below { lane::<A>(h) } else { -lane::<A>(h) };
+        // Planes the triangle lies wholly inside of cut nothing (the clipped polygon stays
+        // inside the triangle): most triangles cross one or two of the six.
+        if (keep_below && lane::<A>(tmax) <= lim) || (!keep_below && lane::<A>(tmin) >= lim) {
+            continue;
+        }
+        n = clip_plane::<A>(&src[..n], dst, lim, keep_below);
+        if n < 3 {
+            return n;
+        }
+        std::mem::swap(src, dst);
+    }
+    n
 }
 
 /// The area of a triangle inside each octant of a box centred on the origin (`half` is the
@@ -290,50 +335,46 @@ pub fn octant_areas(tri: &[Vec3; 3], half: Vec3) -> [f32; 8] {
     let (mut a, mut b) = ([Vec3A::ZERO; 12], [Vec3A::ZERO; 12]);
     a[..3].copy_from_slice(&t);
     let (mut src, mut dst) = (&mut a, &mut b);
-    let mut n = 3;
-    for axis in 0..3 {
-        for keep_below in [false, true] {
-            let lim = if keep_below { h[axis] } else { -h[axis] };
-            // Planes the triangle lies wholly inside of cut nothing (the clipped polygon stays
-            // inside the triangle): most triangles cross one or two of the six.
-            if (keep_below && tmax[axis] <= lim) || (!keep_below && tmin[axis] >= lim) {
-                continue;
-            }
-            n = clip_plane(&src[..n], dst, axis, lim, keep_below);
-            if n < 3 {
-                return out;
-            }
-            std::mem::swap(&mut src, &mut dst);
-        }
+    let mut n = clip_axis::<0>(&mut src, &mut dst, 3, tmin, tmax, h);
+    if n >= 3 {
+        n = clip_axis::<1>(&mut src, &mut dst, n, tmin, tmax, h);
     }
-    split_into_octants(&src[..n], 0, 0, &mut out);
+    if n >= 3 {
+        n = clip_axis::<2>(&mut src, &mut dst, n, tmin, tmax, h);
+    }
+    if n < 3 {
+        return out;
+    }
+    split_into_octants::<0>(&src[..n], 0, &mut out);
     out
 }
 
-/// Splits the convex polygon `poly` by the centre planes from `axis` on, adding each piece's
-/// area to its octant (`octant`: the bits fixed so far). A polygon on one side of a plane is
-/// passed on whole (most are, deep down); one lying in the plane counts on both sides, as
-/// [`split_polygon`] has it.
-fn split_into_octants(poly: &[Vec3A], axis: usize, octant: usize, out: &mut [f32; 8]) {
-    if axis == 3 {
-        out[octant] += polygon_area(poly);
-        return;
-    }
-    let (lo, hi) = poly.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), p| (l.min(p[axis]), h.max(p[axis])));
-    let up = octant | 1 << axis;
+/// Splits the convex polygon `poly` by the centre planes from axis `A` on, adding each
+/// piece's area to its octant (`octant`: the bits fixed so far). A polygon on one side of a
+/// plane is passed on whole (most are, deep down); one lying in the plane counts on both
+/// sides, as [`split_polygon`] has it.
+fn split_into_octants<const A: usize>(poly: &[Vec3A], octant: usize, out: &mut [f32; 8]) {
+    let next = |poly: &[Vec3A], octant: usize, out: &mut [f32; 8]| match A {
+        0 => split_into_octants::<1>(poly, octant, out),
+        1 => split_into_octants::<2>(poly, octant, out),
+        _ => out[octant] += polygon_area(poly),
+    };
+    let (lo, hi) =
+        poly.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &p| (l.min(lane::<A>(p)), h.max(lane::<A>(p))));
+    let up = octant | 1 << A;
     if hi <= 0.0 && lo < 0.0 {
-        split_into_octants(poly, axis + 1, octant, out);
+        next(poly, octant, out);
     } else if lo >= 0.0 && hi > 0.0 {
-        split_into_octants(poly, axis + 1, up, out);
+        next(poly, up, out);
     } else if lo == 0.0 && hi == 0.0 {
-        split_into_octants(poly, axis + 1, octant, out);
-        split_into_octants(poly, axis + 1, up, out);
+        next(poly, octant, out);
+        next(poly, up, out);
     } else {
         let mut below = [Vec3A::ZERO; 16];
         let mut above = [Vec3A::ZERO; 16];
-        let (nb, na) = split_polygon(poly, axis, &mut below, &mut above);
-        split_into_octants(&below[..nb], axis + 1, octant, out);
-        split_into_octants(&above[..na], axis + 1, up, out);
+        let (nb, na) = split_polygon::<A>(poly, &mut below, &mut above);
+        next(&below[..nb], octant, out);
+        next(&above[..na], up, out);
     }
 }
 
