@@ -23,6 +23,7 @@ use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
+use axum::serve::ListenerExt;
 use axum::Router;
 use serde::Deserialize;
 use serde_json::json;
@@ -280,7 +281,12 @@ impl Bound {
         let shared = self.shared.clone();
         let autosave = tokio::spawn(autosave_loop(shared.clone()));
         let app = router(shared);
-        let r = axum::serve(self.listener, app).with_graceful_shutdown(shutdown).await;
+        // Small WebSocket frames (an ack, then the pool update) must not wait for the
+        // page's delayed ACK (Nagle's algorithm: 40 ms stalls on localhost).
+        let listener = self.listener.tap_io(|tcp| {
+            let _ = tcp.set_nodelay(true);
+        });
+        let r = axum::serve(listener, app).with_graceful_shutdown(shutdown).await;
         autosave.abort();
         r.map_err(Error::Io)
     }
@@ -630,7 +636,8 @@ fn save_unlocked(shared: &Shared) -> Result<(), String> {
         }
         (d.engine.snapshot(), d.revision, d.generation, d.otx.clone(), Instant::now())
     };
-    let r = snapshot.save(&path);
+    let target = path.clone();
+    let r = on_save_thread(move || snapshot.save(&target));
     let mut d = shared.lock();
     if d.generation != generation {
         // Another model was opened meanwhile; its document has its own bookkeeping.
@@ -647,6 +654,21 @@ fn save_unlocked(shared: &Shared) -> Result<(), String> {
         Err(e) => d.save_error = Some(e.clone()),
     }
     r
+}
+
+/// Runs `f` on the save thread: compressing a big tree takes about a second of CPU at a
+/// million nodes, spread over every core by default; on one thread of its own it leaves the
+/// other cores to the strokes painted and sent meanwhile. Runs `f` here if that thread cannot
+/// be started.
+fn on_save_thread<T: Send>(f: impl FnOnce() -> T + Send) -> T {
+    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    let pool = POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new().num_threads(1).thread_name(|_| "octex-save".into()).build().ok()
+    });
+    match pool {
+        Some(p) => p.install(f),
+        None => f(),
+    }
 }
 
 async fn autosave_loop(shared: Arc<Shared>) {
