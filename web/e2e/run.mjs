@@ -113,23 +113,26 @@ await rep.run("the page shows per pixel what the file holds (GPU walk = octex sa
   const img = await screenshot(page);
   await page.selectOption("#view", "shaded");
   const near = (a, b, tol) => a.every((v, k) => Math.abs(v - b[k]) <= tol);
-  let compared = 0;
-  const bad = [];
+  const probes = [];
   for (let y = line.a[1] - 24; y <= line.a[1] + 24; y += 6) {
     for (let x = line.a[0] - 24; x <= line.b[0] + 24; x += 12) {
       const c = img.at(x, y);
       // Only pixels inside a flat patch: edges of cells and of the brush fall between pixels.
       const flat = [[-2, 0], [2, 0], [0, -2], [0, 2]].every(([dx, dy]) => near(img.at(x + dx, y + dy), c, 3));
       const q = flat && (await pick(page, x + 0.5, y + 0.5));
-      if (!q) continue;
-      // One point per call: `octex sample` with many points mixes up results (lead informed).
-      const [v] = sampleOtx(otxA, MODEL, [[...q.point, ...q.normal]]);
-      compared++;
-      if (!near(v.map((k) => k * 255), c, 12)) bad.push([x, y, v, c]);
+      if (q) probes.push({ x, y, c, q });
     }
   }
+  // All points in one `octex sample` call (its answers do not depend on the points' order).
+  const values = sampleOtx(otxA, MODEL, probes.map(({ q }) => [...q.point, ...q.normal]));
+  const compared = probes.length;
+  const bad = [];
+  probes.forEach(({ x, y, c }, i) => {
+    if (!near(values[i].map((k) => k * 255), c, 12)) bad.push([x, y, values[i], c]);
+  });
+  console.log(`      ${compared} pixels compared, ${bad.length} differ`);
   assert(compared >= 20, `compared ${compared} pixels`);
-  assert(bad.length <= compared * 0.05, `${bad.length} of ${compared} pixels differ from the file: ${JSON.stringify(bad.slice(0, 4))}`);
+  assert(bad.length <= compared * 0.02, `${bad.length} of ${compared} pixels differ from the file: ${JSON.stringify(bad.slice(0, 4))}`);
 });
 
 await rep.run("orbiting (right drag, Alt+drag, orbit mode) never paints", async () => {

@@ -2,7 +2,7 @@ import * as THREE from "three";
 import { Orbit } from "./orbit";
 import { PoolTextures } from "./pool";
 import type { CameraJson, ChannelInfo, MeshData, PoolUpdate } from "./protocol";
-import { octexFragment, octexVertex } from "./shaders/octex.glsl";
+import { LATTICE_CELLS, octexFragment, octexVertex } from "./shaders/octex.glsl";
 
 export type ViewMode = "shaded" | "channel" | "cells";
 
@@ -38,6 +38,7 @@ export class Viewer {
         uSamples: { value: this.pool.samples },
         uRootMin: { value: new THREE.Vector3() },
         uRootSize: { value: 1 },
+        uLatticeScale: { value: LATTICE_CELLS },
         uStride: { value: 2 },
         uSamplesPerNode: { value: 2 },
         uChannel: { value: 0 },
@@ -94,6 +95,8 @@ export class Viewer {
     const u = this.material.uniforms;
     u.uRootMin!.value = new THREE.Vector3(...m.header.root_min);
     u.uRootSize!.value = m.header.root_size;
+    // As the core computes it: 2^21 / size, rounded to f32.
+    u.uLatticeScale!.value = Math.fround(LATTICE_CELLS / m.header.root_size);
     this.channels = m.header.channels;
     const s = g.boundingSphere!;
     this.orbit.frame(s.center, s.radius);

@@ -3,7 +3,10 @@
 // Layout: crates/octex-studio/src/gpu.rs.
 
 export const POOL_WIDTH = 2048;
-export const MAX_WALK_DEPTH = 24;
+/// Levels of the core's lattice (`octex::tree::LATTICE_BITS`): depths 0..=20.
+export const LATTICE_BITS = 21;
+/// Lattice points per root edge, 2^LATTICE_BITS.
+export const LATTICE_CELLS = 2 ** LATTICE_BITS;
 
 export const octexVertex = /* glsl */ `
 varying vec3 vRef;
@@ -29,6 +32,7 @@ uniform usampler2D uNodes;
 uniform sampler2D uSamples;
 uniform vec3 uRootMin;
 uniform float uRootSize;
+uniform float uLatticeScale;  // 2^21 / root size, in f32 as the core computes it
 uniform int uStride;          // texels per sample: 1 + channels
 uniform int uSamplesPerNode;
 uniform int uChannel;         // channel shown (mode 1) or shaded (mode 0)
@@ -46,22 +50,24 @@ const int W = ${POOL_WIDTH};
 
 ivec2 at(int i) { return ivec2(i % W, i / W); }
 
-// Walks to the deepest node holding p; returns its slot, depth and cell.
+// Walks to the deepest node holding p; returns its slot, depth and cell. Descends by the bits
+// of p's lattice coordinates, the same arithmetic as the core's RootCube::lattice, so the page
+// and \`octex sample\` pick the same cell for a point even on a cell face.
 int walk(vec3 p, out int depth, out vec3 cmin, out float csize) {
+  vec3 f = (p - uRootMin) * uLatticeScale;
+  uvec3 q = uvec3(clamp(f, vec3(0.0), vec3(${LATTICE_CELLS - 1}.0)));
   int node = 0;
   cmin = uRootMin;
   csize = uRootSize;
   depth = 0;
-  for (int d = 0; d < ${MAX_WALK_DEPTH}; d++) {
-    float h = 0.5 * csize;
-    vec3 c = cmin + vec3(h);
-    ivec3 o = ivec3(greaterThanEqual(p, c));
-    int oct = o.x | (o.y << 1) | (o.z << 2);
+  for (int d = 0; d < ${LATTICE_BITS} - 1; d++) {
+    uvec3 o = (q >> uint(${LATTICE_BITS} - 1 - d)) & 1u;
+    int oct = int(o.x | (o.y << 1) | (o.z << 2));
     uint child = texelFetch(uNodes, at(node * 8 + oct), 0).r;
     if (child == 0u) break;
     node = int(child) - 1;
-    cmin += vec3(o) * h;
-    csize = h;
+    csize *= 0.5;
+    cmin += vec3(o) * csize;
     depth = d + 1;
   }
   return node;
