@@ -264,7 +264,7 @@ impl Octex {
         if !self.may_grow(node.depth, new.count_ones() as usize) {
             return false;
         }
-        let extras = self.extras.get(&n).cloned();
+        let extras = self.extras_of(n).cloned();
         for o in 0..8 {
             if new & (1 << o) == 0 {
                 continue;
@@ -297,7 +297,10 @@ impl Octex {
                 self.extras.insert(to, e.to_vec());
             }
             _ => {
-                self.extras.remove(&to);
+                // Only a node flagged EXTRAS has an entry (free slots have none).
+                if self.nodes[to as usize].flags & flag::EXTRAS != 0 {
+                    self.extras.remove(&to);
+                }
             }
         }
     }

@@ -194,21 +194,33 @@ impl Octex {
         if node.exists == 0 {
             return;
         }
-        let kids: Vec<(usize, u32)> =
-            (0..8).filter(|o| node.exists & (1 << o) != 0).map(|o| (o, node.slot_of(o))).collect();
-        for &(_, c) in &kids {
+        // (octant, slot) of the children, then of the leaf children (no allocation: this runs
+        // for every dirty parent after every stroke).
+        let mut kids = [(0usize, 0u32); 8];
+        let mut nk = 0;
+        for o in (0..8).filter(|o| node.exists & (1 << o) != 0) {
+            kids[nk] = (o, node.slot_of(o));
+            nk += 1;
+        }
+        let kids = &kids[..nk];
+        for &(_, c) in kids {
             if !dirty_only || self.nodes[c as usize].flags & flag::DIRTY != 0 {
                 self.prune_node(c, eps, dirty_only);
             }
         }
         let e = eps(node.depth + 1);
-        for &(_, c) in &kids {
+        for &(_, c) in kids {
             if self.nodes[c as usize].exists == 0 {
                 self.collapse_samples(c, e);
             }
         }
-        let leaves: Vec<(usize, u32)> =
-            kids.iter().copied().filter(|&(_, c)| self.nodes[c as usize].exists == 0).collect();
+        let mut leaves = [(0usize, 0u32); 8];
+        let mut nl = 0;
+        for &(o, c) in kids.iter().filter(|&&(_, c)| self.nodes[c as usize].exists == 0) {
+            leaves[nl] = (o, c);
+            nl += 1;
+        }
+        let leaves = &leaves[..nl];
         if leaves.is_empty() {
             return;
         }
@@ -218,7 +230,7 @@ impl Octex {
             // ties, so that near-equal paint does not creep up the tree.
             let own = leaves.iter().filter(|&&(_, b)| self.nodes_match(n, b, e)).count();
             let mut best = (own, n);
-            for &(_, a) in &leaves {
+            for &(_, a) in leaves {
                 let m = leaves.iter().filter(|&&(_, b)| self.nodes_match(a, b, e)).count();
                 if m > best.0 {
                     best = (m, a);
@@ -230,12 +242,12 @@ impl Octex {
                 return;
             }
             if best.1 != n {
-                let ex = self.extras.get(&best.1).cloned();
+                let ex = self.extras_of(best.1).cloned();
                 self.copy_samples_keep_filtered(best.1, n, ex.as_deref());
             }
         }
         let mut removed = 0u8;
-        for &(o, c) in &leaves {
+        for &(o, c) in leaves {
             if self.nodes_match(c, n, e) {
                 self.kill(c);
                 removed |= 1 << o;
@@ -263,8 +275,10 @@ impl Octex {
                 self.nodes[to as usize].flags |= flag::EXTRAS;
             }
             _ => {
-                self.extras.remove(&to);
-                self.nodes[to as usize].flags &= !flag::EXTRAS;
+                if self.nodes[to as usize].flags & flag::EXTRAS != 0 {
+                    self.extras.remove(&to);
+                    self.nodes[to as usize].flags &= !flag::EXTRAS;
+                }
             }
         }
     }
@@ -274,7 +288,9 @@ impl Octex {
         if self.nodes[c as usize].first_child != super::NONE {
             self.free_block(c);
         }
-        self.extras.remove(&c);
+        if self.nodes[c as usize].flags & flag::EXTRAS != 0 {
+            self.extras.remove(&c);
+        }
         let node = &mut self.nodes[c as usize];
         node.flags = (node.flags & flag::MIXED) | flag::FREE;
         node.exists = 0;

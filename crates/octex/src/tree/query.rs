@@ -2,7 +2,7 @@
 
 use glam::Vec3;
 
-use super::{flag, normal, NodeId, Octex, Value};
+use super::{flag, normal, Extra, NodeId, Octex, Value};
 use crate::geom::Aabb;
 
 /// Which of a node's samples a lookup picked.
@@ -56,6 +56,16 @@ impl Octex {
     pub fn node_value(&self, node: NodeId, normal: Option<Vec3>, channel: usize) -> Value {
         let r = self.pick_sample(node.0, normal);
         self.sample_value(node.0, r, channel)
+    }
+
+    /// The normal-tagged extra samples of slot `n` (looked up only when it is flagged as
+    /// having some).
+    #[inline]
+    pub(crate) fn extras_of(&self, n: u32) -> Option<&Vec<Extra>> {
+        if self.nodes[n as usize].flags & flag::EXTRAS == 0 {
+            return None;
+        }
+        self.extras.get(&n)
     }
 
     /// Number of samples (primary plus extras) the node holds.
