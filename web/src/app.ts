@@ -61,6 +61,7 @@ function input(id: string): HTMLInputElement {
 export class App {
   readonly viewer: Viewer;
   readonly conn: Connection;
+  private viewTimer: number | undefined;
   status: StatusMsg | null = null;
   channels: ChannelInfo[] = [];
   /** The octex's normal threshold: samples whose tags differ by more are kept apart. */
@@ -228,6 +229,7 @@ export class App {
       this.viewer.setMesh(m);
       this.fillChannelLists();
       this.meshLoaded = true;
+      this.viewSettled(0);
       return;
     }
     const t = performance.now();
@@ -413,6 +415,7 @@ export class App {
       if (!d || d.pointer !== e.pointerId) return;
       this.drag = null;
       if (d.kind === "paint") void this.sendStroke(d.points);
+      else this.viewSettled(0);
     };
     canvas.addEventListener("pointerup", end);
     canvas.addEventListener("pointercancel", end);
@@ -422,9 +425,22 @@ export class App {
         e.preventDefault();
         this.viewer.orbit.zoom(Math.exp(e.deltaY * 0.001));
         this.viewer.invalidate();
+        this.viewSettled(150);
       },
       { passive: false },
     );
+  }
+
+  /**
+   * Tells the server where the camera stopped, `delayMs` after the last call: it projects the
+   * model for that view in idle time, so the first stroke after an orbit does not wait for it
+   * (about 30 ns a triangle: 2 ms for the bunny, tens of ms for a scan).
+   */
+  private viewSettled(delayMs: number): void {
+    window.clearTimeout(this.viewTimer);
+    this.viewTimer = window.setTimeout(() => {
+      if (this.connected) void this.conn.request({ type: "view", camera: this.viewer.cameraJson() }).ack;
+    }, delayMs);
   }
 
   private local(e: PointerEvent, canvas: HTMLCanvasElement): { x: number; y: number } {

@@ -1,7 +1,7 @@
 // The studio's wire protocol (server: crates/octex-studio/src/server.rs and gpu.rs).
 //
 // Page -> server, text JSON: {type: "stroke", seq, camera, stroke, settings} | {type: "undo" |
-// "redo" | "save" | "status", seq}. Camera and stroke are exactly the JSON of `octex paint`
+// "redo" | "save" | "status", seq} | {type: "view", seq, camera} (where the camera stopped). Camera and stroke are exactly the JSON of `octex paint`
 // scripts; width/height are the canvas size in CSS pixels and points are CSS pixels from the
 // canvas's top-left corner.
 // Server -> page: text {type: "hello" | "ack" | "status" | "reload"}; binary "OXMS" (mesh) and

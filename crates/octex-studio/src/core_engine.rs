@@ -225,6 +225,10 @@ impl Engine for CoreEngine {
         })
     }
 
+    fn prepare_view(&mut self, camera: &Camera) -> Result<(), String> {
+        self.session.prepare_view(&to_camera(camera)).map_err(|e| e.to_string())
+    }
+
     fn undo(&mut self) -> Option<Changed> {
         let region = self.session.undo()?;
         Some(Changed::Nodes(self.slots_in(&region)))

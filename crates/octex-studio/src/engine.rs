@@ -262,6 +262,12 @@ pub trait Engine: Send {
     /// # Errors
     /// A message for the user when the stroke or settings are invalid.
     fn apply_stroke(&mut self, camera: &Camera, stroke: &Stroke, settings: &Settings) -> Result<Applied, String>;
+    /// Gets ready for strokes seen from `camera` (the view the user stopped at), in idle
+    /// time.
+    ///
+    /// # Errors
+    /// A message for the user when the camera is invalid.
+    fn prepare_view(&mut self, camera: &Camera) -> Result<(), String>;
     /// Undoes the last stroke; `None` when there is nothing to undo.
     fn undo(&mut self) -> Option<Changed>;
     /// Redoes the last undone stroke; `None` when there is nothing to redo.

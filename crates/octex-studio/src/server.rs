@@ -618,6 +618,15 @@ fn handle(shared: &Shared, client: u64, text: &str) -> serde_json::Value {
             }
         }
         "status" => ack(true, None, d.status()),
+        "view" => {
+            let Some(camera) = req.camera else {
+                return ack(false, Some("view: needs a camera".into()), json!({}));
+            };
+            match d.engine.prepare_view(&camera) {
+                Ok(()) => ack(true, None, json!({})),
+                Err(e) => ack(false, Some(e), json!({})),
+            }
+        }
         other => ack(false, Some(format!("unknown request type {other:?}")), json!({})),
     }
 }
@@ -739,6 +748,9 @@ mod tests {
         fn apply_stroke(&mut self, c: &Camera, s: &Stroke, t: &Settings) -> Result<Applied, String> {
             self.inner.apply_stroke(c, s, t)
         }
+        fn prepare_view(&mut self, c: &Camera) -> Result<(), String> {
+            self.inner.prepare_view(c)
+        }
         fn undo(&mut self) -> Option<Changed> {
             self.inner.undo()
         }
@@ -774,6 +786,37 @@ mod tests {
                "camera": {"eye": [0, 0, 3], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40, "width": 400, "height": 400},
                "stroke": {"color": [1, 0, 0], "radius": 20, "points": [[x, 200]]}})
         .to_string()
+    }
+
+    fn shared_on(dir: &Path) -> Arc<Shared> {
+        let doc = Doc::open("builtin:sphere", &dir.join("s.otx"), false).unwrap();
+        Arc::new(Shared {
+            port: 1,
+            limits: Limits::default(),
+            upload_dir: dir.into(),
+            doc: Mutex::new(doc),
+            saving: Mutex::new(()),
+            tx: broadcast::channel(64).0,
+            next_client: 1.into(),
+        })
+    }
+
+    #[test]
+    fn a_view_request_prepares_without_changing_the_document() {
+        let dir = tempfile::tempdir().unwrap();
+        let shared = shared_on(dir.path());
+        let cam =
+            json!({"eye": [0, 0, 3], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40, "width": 400, "height": 400});
+        let ok = handle(&shared, 1, &json!({"type": "view", "seq": 1, "camera": cam}).to_string());
+        assert_eq!(ok["ok"], true, "{ok}");
+        assert_eq!(shared.lock().revision, 0);
+        let none = handle(&shared, 1, &json!({"type": "view", "seq": 2}).to_string());
+        assert_eq!(none["ok"], false);
+        let mut bad = cam.clone();
+        bad["fov_y"] = json!(0);
+        let bad = handle(&shared, 1, &json!({"type": "view", "seq": 3, "camera": bad}).to_string());
+        assert_eq!(bad["ok"], false);
+        assert!(bad["error"].as_str().unwrap().contains("fov_y"), "{bad}");
     }
 
     #[test]

@@ -136,3 +136,21 @@ fn a_snapshot_held_by_a_save_stays_as_it_was_while_painting_goes_on() {
     let snap2 = ses.snapshot();
     assert!(*snap2 == before);
 }
+
+#[test]
+fn a_prepared_view_is_the_projection_the_next_stroke_uses() {
+    let mut ses = session();
+    let a = Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 320, 240);
+    let b = Camera::new(Vec3::new(3.0, 0.0, 0.0), Vec3::ZERO, Vec3::Y, 320, 240);
+    assert!(ses.projected_camera().is_none());
+    ses.prepare_view(&a).unwrap();
+    assert_eq!(ses.projected_camera(), Some(&a));
+    let before = ses.octex().clone();
+    ses.prepare_view(&b).unwrap();
+    assert_eq!(ses.projected_camera(), Some(&b));
+    // Preparing changes nothing painted and nothing undoable.
+    assert!(*ses.octex() == before && !ses.can_undo());
+    ses.apply_stroke(&b, &Stroke::new(hard([1.0, 0.0, 0.0], 10.0), &[[160.0, 120.0]]), &Settings::default()).unwrap();
+    assert_eq!(ses.projected_camera(), Some(&b));
+    assert!(ses.prepare_view(&Camera { fov_y: 0.0, ..a }).is_err());
+}

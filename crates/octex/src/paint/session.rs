@@ -104,16 +104,32 @@ impl Session {
         self.bump(Aabb { min: glam::Vec3::splat(f32::NEG_INFINITY), max: glam::Vec3::splat(f32::INFINITY) });
     }
 
+    /// Projects the surface for `camera` now, if it is not the camera of the last stroke or
+    /// view: idle-time work (a viewer calls it when the user stops orbiting), so the next
+    /// stroke from that view does not pay for it (about 30 ns a triangle).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) for an invalid camera.
+    pub fn prepare_view(&mut self, camera: &Camera) -> Result<()> {
+        camera.validate()?;
+        if self.projected.as_ref().map(|p| p.camera()) != Some(camera) {
+            self.projected = Some(ProjectedSurface::new(&self.surface, camera));
+        }
+        Ok(())
+    }
+
+    /// The camera the surface is projected for now (that of the last stroke or view).
+    pub fn projected_camera(&self) -> Option<&Camera> {
+        self.projected.as_ref().map(|p| p.camera())
+    }
+
     /// Applies one stroke seen through `camera`, with `settings`, and
     /// records it for undo (see [`apply_stroke`](super::apply_stroke)). A stroke that paints no pixel records nothing.
     ///
     /// # Errors
     /// As [`apply_stroke`](super::apply_stroke); the tree is unchanged after an error.
     pub fn apply_stroke(&mut self, camera: &Camera, stroke: &Stroke, settings: &Settings) -> Result<StrokeReport> {
-        camera.validate()?;
-        if self.projected.as_ref().map(|p| p.camera()) != Some(camera) {
-            self.projected = Some(ProjectedSurface::new(&self.surface, camera));
-        }
+        self.prepare_view(camera)?;
         let before = match self.spare.take() {
             // Copied only if a snapshot of it is still being saved.
             Some((g, t)) if g == self.generation => Arc::try_unwrap(t).unwrap_or_else(|t| (*t).clone()),
