@@ -1,9 +1,10 @@
 //! Where the time of one full-view stroke goes, phase by phase.
 //!
-//! `cargo run --release -p octex --example paint_phases [RUNS]` paints a hard brush over a
-//! sphere that fills a 1920x1080 view (the `full_view` case of `benches/paint.rs`) into a
-//! fresh white octex RUNS times (default 20) and prints the best time of each phase of
-//! [`octex::paint::StrokeTimings`]. The benchmark gives the statistics; this gives the split.
+//! `cargo run --release -p octex --example paint_phases [RUNS] [soft]` paints a hard brush (or
+//! with `soft`, the soft one) over a sphere that fills a 1920x1080 view (the `full_view`
+//! cases of `benches/paint.rs`) into a fresh white octex RUNS times (default 20) and prints
+//! the best time of each phase of [`octex::paint::StrokeTimings`]. The benchmark gives the
+//! statistics; this gives the split.
 
 use glam::Vec3;
 use octex::paint::{apply_stroke_with, Brush, BrushColor, Camera, ProjectedSurface, Scratch, Settings, Stroke};
@@ -16,7 +17,9 @@ fn main() {
     let cam = Camera::new(Vec3::new(0.0, 0.0, 1.6), Vec3::ZERO, Vec3::Y, 1920, 1080);
     let proj = ProjectedSurface::new(&s, &cam);
     let start = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0, 1.0, 1.0])]).expect("a white octex");
-    let brush = Brush { color: BrushColor::Rgb([1.0, 0.0, 0.0]), radius: 2400.0, hardness: 1.0, ..Brush::default() };
+    let soft = std::env::args().any(|a| a == "soft");
+    let (radius, hardness) = if soft { (1200.0, 0.5) } else { (2400.0, 1.0) };
+    let brush = Brush { color: BrushColor::Rgb([1.0, 0.0, 0.0]), radius, hardness, ..Brush::default() };
     let full = Stroke::new(brush, &[[960.0, 540.0]]);
     let mut scratch = Scratch::default();
     let mut best = [f64::MAX; 6];
