@@ -33,7 +33,9 @@ use crate::surface::Surface;
 use crate::tree::{Limits, NodeId, Octex, RootCube, MAX_DEPTH};
 
 /// The most pixels a paint camera may have (4096 x 4096): bounds the per-pixel buffers of one
-/// stroke to about 700 MiB in the worst case (a brush covering the whole image).
+/// stroke (coverage 4, depth 8, two pixel-sample buffers 32 and the walk's group sums at most
+/// 32 bytes a pixel) to about 1.2 GiB in the worst case, a brush covering the whole image
+/// (a full-HD view: about 150 MB).
 pub const MAX_PAINT_PIXELS: usize = 4096 * 4096;
 
 /// Cells are refined while larger than this many pixels on screen (edge length at the depth
