@@ -2,13 +2,15 @@ import * as THREE from "three";
 import type { PoolUpdate } from "./protocol";
 
 /**
- * The two data textures of the octex (node pool R32UI, sample pool RGBA32F). A full update
- * replaces the textures; a partial one uploads only the changed row spans with
- * texSubImage2D on three.js's own WebGL texture objects.
+ * The three data textures of the octex (node pool R32UI, sample pool RGBA32F, grid R32UI:
+ * crates/octex-studio/src/gpu.rs). A full update replaces the textures; a partial one
+ * uploads only the changed row spans with texSubImage2D on three.js's own WebGL texture
+ * objects.
  */
 export class PoolTextures {
   nodes: THREE.DataTexture;
   samples: THREE.DataTexture;
+  grid: THREE.DataTexture;
   width = 0;
   stride = 2;
   samplesPerNode = 2;
@@ -16,6 +18,7 @@ export class PoolTextures {
   constructor(private readonly renderer: THREE.WebGLRenderer) {
     this.nodes = PoolTextures.nodeTexture(new Uint32Array(8), 8, 1);
     this.samples = PoolTextures.sampleTexture(new Float32Array(4), 1, 1);
+    this.grid = PoolTextures.nodeTexture(new Uint32Array(8), 8, 1);
   }
 
   private static nodeTexture(data: Uint32Array, w: number, h: number): THREE.DataTexture {
@@ -48,25 +51,31 @@ export class PoolTextures {
       h.full ||
       h.width !== this.width ||
       h.node_rows !== this.nodes.image.height ||
-      h.sample_rows !== this.samples.image.height;
+      h.sample_rows !== this.samples.image.height ||
+      h.grid_rows !== this.grid.image.height;
     if (resized) {
       if (!h.full) throw new Error("pool resized without a full update");
       const n = new Uint32Array(h.width * h.node_rows);
       const s = new Float32Array(h.width * h.sample_rows * 4);
+      const g = new Uint32Array(h.width * h.grid_rows);
       h.spans.forEach(([tex, start], i) => {
         const d = u.data[i]!;
         if (tex === 0) n.set(d, start);
-        else s.set(d, start * 4);
+        else if (tex === 1) s.set(d, start * 4);
+        else g.set(d, start);
       });
       this.nodes.dispose();
       this.samples.dispose();
+      this.grid.dispose();
       this.nodes = PoolTextures.nodeTexture(n, h.width, h.node_rows);
       this.samples = PoolTextures.sampleTexture(s, h.width, h.sample_rows);
+      this.grid = PoolTextures.nodeTexture(g, h.width, h.grid_rows);
       this.width = h.width;
       this.stride = h.sample_stride;
       this.samplesPerNode = h.samples_per_node;
       this.renderer.initTexture(this.nodes);
       this.renderer.initTexture(this.samples);
+      this.renderer.initTexture(this.grid);
       return true;
     }
     const gl = this.renderer.getContext() as WebGL2RenderingContext;
@@ -82,8 +91,8 @@ export class PoolTextures {
     const W = h.width;
     h.spans.forEach(([tex, start, len], i) => {
       const d = u.data[i]!;
-      const t = tex === 0 ? this.nodes : this.samples;
-      const c = tex === 0 ? 1 : 4; // array elements per texel
+      const t = tex === 0 ? this.nodes : tex === 1 ? this.samples : this.grid;
+      const c = tex === 1 ? 4 : 1; // array elements per texel
       // Keep the CPU copy current too (a context restore re-uploads it).
       (t.image.data as Uint32Array | Float32Array).set(d, start * c);
       const glTex = (props.get(t) as { __webglTexture?: WebGLTexture }).__webglTexture;
@@ -92,7 +101,7 @@ export class PoolTextures {
         return;
       }
       state.bindTexture(gl.TEXTURE_2D, glTex);
-      const [format, type] = tex === 0 ? [gl.RED_INTEGER, gl.UNSIGNED_INT] : [gl.RGBA, gl.FLOAT];
+      const [format, type] = tex === 1 ? [gl.RGBA, gl.FLOAT] : [gl.RED_INTEGER, gl.UNSIGNED_INT];
       // A linear texel range is a partial first row, whole rows, a partial last row.
       let at = start;
       let off = 0;

@@ -107,6 +107,10 @@ export interface PoolHeader {
   width: number;
   node_rows: number;
   sample_rows: number;
+  /** Rows of the grid texture (R32UI, `width` texels a row). */
+  grid_rows: number;
+  /** Depth of the cells the grid indexes (its side is 2^grid_depth). */
+  grid_depth: number;
   sample_stride: number;
   samples_per_node: number;
   spans: Span[];
@@ -117,7 +121,7 @@ export interface PoolHeader {
 
 export interface PoolUpdate {
   header: PoolHeader;
-  /** One typed array per span, in order: Uint32Array for nodes, Float32Array for samples. */
+  /** One typed array per span, in order: Uint32Array for nodes and grid, Float32Array for samples. */
   data: (Uint32Array | Float32Array)[];
   bytes: number;
 }
@@ -148,7 +152,7 @@ export function decodeBinary(buf: ArrayBuffer): MeshData | PoolUpdate {
     const data: (Uint32Array | Float32Array)[] = [];
     let o = offset;
     for (const [tex, , texels] of h.spans) {
-      if (tex === 0) {
+      if (tex !== 1) {
         data.push(new Uint32Array(buf, o, texels));
         o += 4 * texels;
       } else {

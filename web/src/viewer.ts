@@ -36,6 +36,7 @@ export class Viewer {
       uniforms: {
         uNodes: { value: this.pool.nodes },
         uSamples: { value: this.pool.samples },
+        uGrid: { value: this.pool.grid },
         uRootMin: { value: new THREE.Vector3() },
         uRootSize: { value: 1 },
         uLatticeScale: { value: LATTICE_CELLS },
@@ -108,6 +109,7 @@ export class Viewer {
       const un = this.material.uniforms;
       un.uNodes!.value = this.pool.nodes;
       un.uSamples!.value = this.pool.samples;
+      un.uGrid!.value = this.pool.grid;
       un.uStride!.value = this.pool.stride;
       un.uSamplesPerNode!.value = this.pool.samplesPerNode;
     }

@@ -299,6 +299,40 @@ mod tests {
     }
 
     #[test]
+    fn the_grid_names_the_deepest_node_of_each_top_cell() {
+        use crate::gpu::{GRID_DEPTH, GRID_DEPTH_SHIFT, GRID_SIDE};
+        let dir = tempfile::tempdir().unwrap();
+        let mut e = CoreEngine::open("builtin:sphere", &dir.path().join("s.otx"), false).unwrap();
+        let mut pool = GpuPool::new(&e);
+        let mut deep = 0;
+        for i in 0..8 {
+            let a = dab(&mut e, 120.0 + 25.0 * i as f32, 200.0, [1.0, 0.0, 0.0]);
+            pool.update(&e, &a.changed);
+        }
+        for z in 0..GRID_SIDE {
+            for y in 0..GRID_SIDE {
+                for x in 0..GRID_SIDE {
+                    // Walk the node texels from the root along the cell's octants.
+                    let (mut slot, mut depth) = (0u32, 0u32);
+                    while depth < GRID_DEPTH {
+                        let b = GRID_DEPTH - 1 - depth;
+                        let o = ((x >> b) & 1) | ((y >> b) & 1) << 1 | ((z >> b) & 1) << 2;
+                        let c = pool.node_texel(slot as usize * 8 + o);
+                        if c == 0 {
+                            break;
+                        }
+                        slot = c - 1;
+                        depth += 1;
+                    }
+                    deep += usize::from(depth == GRID_DEPTH);
+                    assert_eq!(pool.grid_texel(x, y, z), (slot + 1) | depth << GRID_DEPTH_SHIFT, "cell {x} {y} {z}");
+                }
+            }
+        }
+        assert!(deep > 0, "some cells reach the grid's depth");
+    }
+
+    #[test]
     fn a_dab_sends_only_a_few_rows() {
         let dir = tempfile::tempdir().unwrap();
         let mut e = CoreEngine::open("builtin:sphere", &dir.path().join("s.otx"), false).unwrap();

@@ -8,6 +8,11 @@
 //!   `1 + channels` texels: `(nx, ny, nz, flag)` with flag 0 = unused, 1 = untagged,
 //!   2 = tagged with that normal, then one RGBA texel per channel.
 //!
+//! - the **grid** (`R32UI`, [`GRID_TEXELS`] texels) is a shortcut past the top of the tree:
+//!   texel `x + 32 y + 1024 z` names the deepest node at depth <= [`GRID_DEPTH`] holding the
+//!   depth-5 cell `(x, y, z)` of the root cube, as `(slot + 1) | depth << 27`, so the shader
+//!   starts its walk there (five dependent texture fetches fewer a pixel).
+//!
 //! Slots are the engine's node slots, which stay put while the tree is edited, so a stroke
 //! rewrites only the slots it touched. After each change the pool compares the rewritten
 //! texels with the mirror and sends only the [`SEGMENT`]-texel segments that differ, merged
@@ -28,13 +33,21 @@ pub const SAMPLES_PER_NODE: usize = 2;
 pub const SEGMENT: usize = 32;
 /// Smallest capacity in slots (grows by doubling).
 const MIN_SLOTS: u32 = 1024;
+/// Depth of the cells the grid indexes.
+pub const GRID_DEPTH: u32 = 5;
+/// Cells along each axis of the grid.
+pub const GRID_SIDE: usize = 1 << GRID_DEPTH;
+/// Texels of the grid texture (`GRID_SIDE^3`, laid out in rows of [`POOL_WIDTH`]).
+pub const GRID_TEXELS: usize = GRID_SIDE * GRID_SIDE * GRID_SIDE;
+/// Bit of a grid texel where the node's depth starts (slots take the bits below).
+pub const GRID_DEPTH_SHIFT: u32 = 27;
 /// Magic of a pool message ("OXPL").
 pub const POOL_MAGIC: u32 = u32::from_le_bytes(*b"OXPL");
 
 /// A linear range of texels of one texture (texel `i` is at `(i % POOL_WIDTH, i / POOL_WIDTH)`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Span {
-    /// 0 = node pool, 1 = sample pool.
+    /// 0 = node pool, 1 = sample pool, 2 = grid.
     pub tex: u8,
     /// First texel.
     pub start: u32,
@@ -50,8 +63,10 @@ pub struct GpuPool {
     written: u32,
     nodes: Vec<u32>,
     samples: Vec<f32>,
+    grid: Vec<u32>,
     dirty_nodes: BTreeSet<u32>,
     dirty_samples: BTreeSet<u32>,
+    dirty_grid: BTreeSet<u32>,
     full: bool,
 }
 
@@ -96,8 +111,10 @@ impl GpuPool {
             written: 0,
             nodes: Vec::new(),
             samples: Vec::new(),
+            grid: vec![0; GRID_TEXELS],
             dirty_nodes: BTreeSet::new(),
             dirty_samples: BTreeSet::new(),
+            dirty_grid: BTreeSet::new(),
             full: true,
         };
         pool.update(engine, &Changed::All);
@@ -124,9 +141,14 @@ impl GpuPool {
         (self.capacity as usize * self.sample_texels()).div_ceil(POOL_WIDTH) as u32
     }
 
-    /// GPU memory of both textures, bytes.
+    /// Rows of the grid texture.
+    pub fn grid_rows(&self) -> u32 {
+        GRID_TEXELS.div_ceil(POOL_WIDTH) as u32
+    }
+
+    /// GPU memory of the three textures, bytes.
     pub fn gpu_bytes(&self) -> usize {
-        (self.node_rows() as usize * 4 + self.sample_rows() as usize * 16) * POOL_WIDTH
+        (self.node_rows() as usize * 4 + self.sample_rows() as usize * 16 + self.grid_rows() as usize * 4) * POOL_WIDTH
     }
 
     fn grow(&mut self, slots: u32) {
@@ -188,6 +210,54 @@ impl GpuPool {
             }
         }
         self.written = count;
+        self.update_grid();
+    }
+
+    /// Recomputes the grid from the node pool (a walk over the top [`GRID_DEPTH`] levels and
+    /// the grid's texels) and records the texels that changed.
+    fn update_grid(&mut self) {
+        let mut grid = std::mem::take(&mut self.grid);
+        let before = grid.clone();
+        self.fill_grid(&mut grid, 0, 0, [0; 3]);
+        for (seg, (a, b)) in grid.chunks(SEGMENT).zip(before.chunks(SEGMENT)).enumerate() {
+            if a != b {
+                self.dirty_grid.insert(seg as u32);
+            }
+        }
+        self.grid = grid;
+    }
+
+    /// Fills the grid cells under node `slot` at `depth`, whose cell's first grid cell is
+    /// `at`.
+    fn fill_grid(&self, grid: &mut [u32], slot: u32, depth: u32, at: [usize; 3]) {
+        let side = GRID_SIDE >> depth;
+        let children = &self.nodes[slot as usize * 8..slot as usize * 8 + 8];
+        if depth == GRID_DEPTH || children.iter().all(|&c| c == 0) {
+            let v = (slot + 1) | depth << GRID_DEPTH_SHIFT;
+            for z in at[2]..at[2] + side {
+                for y in at[1]..at[1] + side {
+                    let row = x_row(y, z);
+                    grid[row + at[0]..row + at[0] + side].fill(v);
+                }
+            }
+            return;
+        }
+        let half = side / 2;
+        for (o, &c) in children.iter().enumerate() {
+            let a = [at[0] + (o & 1) * half, at[1] + ((o >> 1) & 1) * half, at[2] + (o >> 2) * half];
+            if c == 0 {
+                // No child here: the node itself holds these cells.
+                let v = (slot + 1) | depth << GRID_DEPTH_SHIFT;
+                for z in a[2]..a[2] + half {
+                    for y in a[1]..a[1] + half {
+                        let row = x_row(y, z);
+                        grid[row + a[0]..row + a[0] + half].fill(v);
+                    }
+                }
+            } else {
+                self.fill_grid(grid, c - 1, depth + 1, a);
+            }
+        }
     }
 
     /// Whether the next message will carry the whole pool.
@@ -202,15 +272,18 @@ impl GpuPool {
         if whole || self.full {
             spans.push(Span { tex: 0, start: 0, len: self.node_rows() * POOL_WIDTH as u32 });
             spans.push(Span { tex: 1, start: 0, len: self.sample_rows() * POOL_WIDTH as u32 });
+            spans.push(Span { tex: 2, start: 0, len: GRID_TEXELS as u32 });
         } else {
             spans.extend(runs(&self.dirty_nodes, 0));
             spans.extend(runs(&self.dirty_samples, 1));
+            spans.extend(runs(&self.dirty_grid, 2));
         }
         let full = whole || self.full;
         if !whole {
             self.full = false;
             self.dirty_nodes.clear();
             self.dirty_samples.clear();
+            self.dirty_grid.clear();
         }
         self.encode(&spans, full, extra)
     }
@@ -222,6 +295,8 @@ impl GpuPool {
             "width": POOL_WIDTH,
             "node_rows": self.node_rows(),
             "sample_rows": self.sample_rows(),
+            "grid_rows": self.grid_rows(),
+            "grid_depth": GRID_DEPTH,
             "sample_stride": self.sample_stride(),
             "samples_per_node": SAMPLES_PER_NODE,
             "spans": spans.iter().map(|s| serde_json::json!([s.tex, s.start, s.len])).collect::<Vec<_>>(),
@@ -233,7 +308,7 @@ impl GpuPool {
         while json.len() % 4 != 0 {
             json.push(b' ');
         }
-        let body: usize = spans.iter().map(|s| s.len as usize * if s.tex == 0 { 4 } else { 16 }).sum();
+        let body: usize = spans.iter().map(|s| s.len as usize * if s.tex == 1 { 16 } else { 4 }).sum();
         let mut out = Vec::with_capacity(8 + json.len() + body);
         out.extend_from_slice(&POOL_MAGIC.to_le_bytes());
         out.extend_from_slice(&(json.len() as u32).to_le_bytes());
@@ -242,6 +317,10 @@ impl GpuPool {
             let (a, b) = (s.start as usize, (s.start + s.len) as usize);
             if s.tex == 0 {
                 for v in &self.nodes[a..b] {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
+            } else if s.tex == 2 {
+                for v in &self.grid[a..b] {
                     out.extend_from_slice(&v.to_le_bytes());
                 }
             } else {
@@ -258,6 +337,11 @@ impl GpuPool {
         self.nodes[i]
     }
 
+    /// The grid texel of grid cell `(x, y, z)` (for tests).
+    pub fn grid_texel(&self, x: usize, y: usize, z: usize) -> u32 {
+        self.grid[x_row(y, z) + x]
+    }
+
     /// The sample texel `i` (for tests).
     pub fn sample_texel(&self, i: usize) -> [f32; 4] {
         let s = &self.samples[i * 4..i * 4 + 4];
@@ -268,6 +352,12 @@ impl GpuPool {
     pub fn sample_index(&self, slot: u32, k: usize) -> usize {
         slot as usize * self.sample_texels() + k * self.sample_stride()
     }
+}
+
+/// Index of grid cell `(0, y, z)`.
+#[inline]
+fn x_row(y: usize, z: usize) -> usize {
+    (z * GRID_SIDE + y) * GRID_SIDE
 }
 
 fn mark(segments: &mut BTreeSet<u32>, texel: usize, count: usize) {

@@ -7,6 +7,8 @@ export const POOL_WIDTH = 2048;
 export const LATTICE_BITS = 21;
 /// Lattice points per root edge, 2^LATTICE_BITS.
 export const LATTICE_CELLS = 2 ** LATTICE_BITS;
+/// Depth of the cells the grid texture indexes (crates/octex-studio/src/gpu.rs GRID_DEPTH).
+export const GRID_DEPTH = 5;
 
 export const octexVertex = /* glsl */ `
 varying vec3 vRef;
@@ -29,6 +31,7 @@ precision highp int;
 precision highp usampler2D;
 
 uniform usampler2D uNodes;
+uniform usampler2D uGrid;      // (slot + 1) | depth << 27 of the node holding each depth-5 cell
 uniform sampler2D uSamples;
 uniform vec3 uRootMin;
 uniform float uRootSize;
@@ -56,11 +59,18 @@ ivec2 at(int i) { return ivec2(i % W, i / W); }
 int walk(vec3 p, out int depth, out vec3 cmin, out float csize) {
   vec3 f = (p - uRootMin) * uLatticeScale;
   uvec3 q = uvec3(clamp(f, vec3(0.0), vec3(${LATTICE_CELLS - 1}.0)));
+  // Start below the top of the tree: the grid names the node holding p's depth-5 cell.
+  uvec3 g = q >> uint(${LATTICE_BITS - GRID_DEPTH});
+  uint e = texelFetch(uGrid, at(int(g.x + ${2 ** GRID_DEPTH}u * (g.y + ${2 ** GRID_DEPTH}u * g.z))), 0).r;
   int node = 0;
-  cmin = uRootMin;
-  csize = uRootSize;
   depth = 0;
-  for (int d = 0; d < ${LATTICE_BITS} - 1; d++) {
+  if (e != 0u) {
+    node = int(e & 0x7FFFFFFu) - 1;
+    depth = int(e >> 27u);
+  }
+  csize = uRootSize / float(1 << depth);
+  cmin = uRootMin + vec3(q >> uint(${LATTICE_BITS} - depth)) * csize;
+  for (int d = depth; d < ${LATTICE_BITS} - 1; d++) {
     uvec3 o = (q >> uint(${LATTICE_BITS} - 1 - d)) & 1u;
     int oct = int(o.x | (o.y << 1) | (o.z << 2));
     uint child = texelFetch(uNodes, at(node * 8 + oct), 0).r;
