@@ -2,7 +2,7 @@ import * as THREE from "three";
 import type { PoolUpdate } from "./protocol";
 
 /**
- * The three data textures of the octex (node pool R32UI, sample pool RGBA32F, grid R32UI:
+ * The three data textures of the octex (node pool R32UI, sample pool RGBA16F, grid R32UI:
  * crates/octex-studio/src/gpu.rs). A full update replaces the textures; a partial one
  * uploads only the changed row spans with texSubImage2D on three.js's own WebGL texture
  * objects.
@@ -17,7 +17,7 @@ export class PoolTextures {
 
   constructor(private readonly renderer: THREE.WebGLRenderer) {
     this.nodes = PoolTextures.nodeTexture(new Uint32Array(8), 8, 1);
-    this.samples = PoolTextures.sampleTexture(new Float32Array(4), 1, 1);
+    this.samples = PoolTextures.sampleTexture(new Uint16Array(4), 1, 1);
     this.grid = PoolTextures.nodeTexture(new Uint32Array(8), 8, 1);
   }
 
@@ -28,9 +28,9 @@ export class PoolTextures {
     return t;
   }
 
-  private static sampleTexture(data: Float32Array, w: number, h: number): THREE.DataTexture {
-    const t = new THREE.DataTexture(data, w, h, THREE.RGBAFormat, THREE.FloatType);
-    t.internalFormat = "RGBA32F";
+  private static sampleTexture(data: Uint16Array, w: number, h: number): THREE.DataTexture {
+    const t = new THREE.DataTexture(data, w, h, THREE.RGBAFormat, THREE.HalfFloatType);
+    t.internalFormat = "RGBA16F";
     PoolTextures.plain(t);
     return t;
   }
@@ -56,7 +56,7 @@ export class PoolTextures {
     if (resized) {
       if (!h.full) throw new Error("pool resized without a full update");
       const n = new Uint32Array(h.width * h.node_rows);
-      const s = new Float32Array(h.width * h.sample_rows * 4);
+      const s = new Uint16Array(h.width * h.sample_rows * 4);
       const g = new Uint32Array(h.width * h.grid_rows);
       h.spans.forEach(([tex, start], i) => {
         const d = u.data[i]!;
@@ -94,14 +94,14 @@ export class PoolTextures {
       const t = tex === 0 ? this.nodes : tex === 1 ? this.samples : this.grid;
       const c = tex === 1 ? 4 : 1; // array elements per texel
       // Keep the CPU copy current too (a context restore re-uploads it).
-      (t.image.data as Uint32Array | Float32Array).set(d, start * c);
+      (t.image.data as Uint32Array | Uint16Array).set(d, start * c);
       const glTex = (props.get(t) as { __webglTexture?: WebGLTexture }).__webglTexture;
       if (!glTex) {
         t.needsUpdate = true;
         return;
       }
       state.bindTexture(gl.TEXTURE_2D, glTex);
-      const [format, type] = tex === 1 ? [gl.RGBA, gl.FLOAT] : [gl.RED_INTEGER, gl.UNSIGNED_INT];
+      const [format, type] = tex === 1 ? [gl.RGBA, gl.HALF_FLOAT] : [gl.RED_INTEGER, gl.UNSIGNED_INT];
       // A linear texel range is a partial first row, whole rows, a partial last row.
       let at = start;
       let off = 0;

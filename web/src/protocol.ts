@@ -121,8 +121,8 @@ export interface PoolHeader {
 
 export interface PoolUpdate {
   header: PoolHeader;
-  /** One typed array per span, in order: Uint32Array for nodes and grid, Float32Array for samples. */
-  data: (Uint32Array | Float32Array)[];
+  /** One typed array per span, in order: Uint32Array for nodes and grid, Uint16Array (half floats) for samples. */
+  data: (Uint32Array | Uint16Array)[];
   bytes: number;
 }
 
@@ -149,15 +149,16 @@ export function decodeBinary(buf: ArrayBuffer): MeshData | PoolUpdate {
   }
   if (magic === POOL_MAGIC) {
     const h = json as PoolHeader;
-    const data: (Uint32Array | Float32Array)[] = [];
+    const data: (Uint32Array | Uint16Array)[] = [];
     let o = offset;
     for (const [tex, , texels] of h.spans) {
       if (tex !== 1) {
         data.push(new Uint32Array(buf, o, texels));
         o += 4 * texels;
       } else {
-        data.push(new Float32Array(buf, o, texels * 4));
-        o += 16 * texels;
+        // RGBA half floats (IEEE binary16 bits).
+        data.push(new Uint16Array(buf, o, texels * 4));
+        o += 8 * texels;
       }
     }
     return { header: h, data, bytes: buf.byteLength };

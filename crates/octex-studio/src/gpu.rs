@@ -4,7 +4,8 @@
 //! - the **node pool** (`R32UI`, [`POOL_WIDTH`] texels a row) holds 8 texels per node slot,
 //!   texel `8 * slot + octant` = child slot + 1, or 0 when that octant has no child (the point
 //!   then takes the node's own samples);
-//! - the **sample pool** (`RGBA32F`) holds [`SAMPLES_PER_NODE`] samples per slot, each
+//! - the **sample pool** (`RGBA16F`: half floats, finer than 8-bit channels and the merge
+//!   threshold need, half the bytes of `RGBA32F`) holds [`SAMPLES_PER_NODE`] samples per slot, each
 //!   `1 + channels` texels: `(nx, ny, nz, flag)` with flag 0 = unused, 1 = untagged,
 //!   2 = tagged with that normal, then one RGBA texel per channel.
 //!
@@ -148,7 +149,7 @@ impl GpuPool {
 
     /// GPU memory of the three textures, bytes.
     pub fn gpu_bytes(&self) -> usize {
-        (self.node_rows() as usize * 4 + self.sample_rows() as usize * 16 + self.grid_rows() as usize * 4) * POOL_WIDTH
+        (self.node_rows() as usize * 4 + self.sample_rows() as usize * 8 + self.grid_rows() as usize * 4) * POOL_WIDTH
     }
 
     fn grow(&mut self, slots: u32) {
@@ -308,7 +309,7 @@ impl GpuPool {
         while json.len() % 4 != 0 {
             json.push(b' ');
         }
-        let body: usize = spans.iter().map(|s| s.len as usize * if s.tex == 1 { 16 } else { 4 }).sum();
+        let body: usize = spans.iter().map(|s| s.len as usize * if s.tex == 1 { 8 } else { 4 }).sum();
         let mut out = Vec::with_capacity(8 + json.len() + body);
         out.extend_from_slice(&POOL_MAGIC.to_le_bytes());
         out.extend_from_slice(&(json.len() as u32).to_le_bytes());
@@ -324,8 +325,8 @@ impl GpuPool {
                     out.extend_from_slice(&v.to_le_bytes());
                 }
             } else {
-                for v in &self.samples[a * 4..b * 4] {
-                    out.extend_from_slice(&v.to_le_bytes());
+                for &v in &self.samples[a * 4..b * 4] {
+                    out.extend_from_slice(&half::f16::from_f32(v).to_bits().to_le_bytes());
                 }
             }
         }
