@@ -233,14 +233,9 @@ impl GpuPool {
     fn fill_grid(&self, grid: &mut [u32], slot: u32, depth: u32, at: [usize; 3]) {
         let side = GRID_SIDE >> depth;
         let children = &self.nodes[slot as usize * 8..slot as usize * 8 + 8];
+        let own = (slot + 1) | depth << GRID_DEPTH_SHIFT;
         if depth == GRID_DEPTH || children.iter().all(|&c| c == 0) {
-            let v = (slot + 1) | depth << GRID_DEPTH_SHIFT;
-            for z in at[2]..at[2] + side {
-                for y in at[1]..at[1] + side {
-                    let row = x_row(y, z);
-                    grid[row + at[0]..row + at[0] + side].fill(v);
-                }
-            }
+            fill_block(grid, at, side, own);
             return;
         }
         let half = side / 2;
@@ -248,13 +243,7 @@ impl GpuPool {
             let a = [at[0] + (o & 1) * half, at[1] + ((o >> 1) & 1) * half, at[2] + (o >> 2) * half];
             if c == 0 {
                 // No child here: the node itself holds these cells.
-                let v = (slot + 1) | depth << GRID_DEPTH_SHIFT;
-                for z in a[2]..a[2] + half {
-                    for y in a[1]..a[1] + half {
-                        let row = x_row(y, z);
-                        grid[row + a[0]..row + a[0] + half].fill(v);
-                    }
-                }
+                fill_block(grid, a, half, own);
             } else {
                 self.fill_grid(grid, c - 1, depth + 1, a);
             }
@@ -352,6 +341,16 @@ impl GpuPool {
     /// Texel index of sample `k` of `slot` in the sample pool.
     pub fn sample_index(&self, slot: u32, k: usize) -> usize {
         slot as usize * self.sample_texels() + k * self.sample_stride()
+    }
+}
+
+/// Sets the `side`^3 grid cells from `at` to `v`.
+fn fill_block(grid: &mut [u32], at: [usize; 3], side: usize, v: u32) {
+    for z in at[2]..at[2] + side {
+        for y in at[1]..at[1] + side {
+            let row = x_row(y, z);
+            grid[row + at[0]..row + at[0] + side].fill(v);
+        }
     }
 }
 

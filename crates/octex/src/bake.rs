@@ -260,7 +260,8 @@ impl Baker<'_> {
         if depth >= max_depth {
             return Plan { geometry: None, kids: Vec::new(), depth_limited: true };
         }
-        let mut g = child_geometry(self.surface, &w.cell, &w.tris, cos_half, true);
+        let mut tris: [Vec<u32>; 8] = Default::default();
+        let g = child_geometry(self.surface, &w.cell, &w.tris, cos_half, Some(&mut tris));
         let own_q = ty.quantize(w.own);
         let eps = self.opts.epsilon;
         let mut kids = Vec::new();
@@ -269,7 +270,7 @@ impl Baker<'_> {
                 continue;
             }
             let cc = w.cell.octant(o);
-            let ct = std::mem::take(&mut g.tris[o]);
+            let ct = std::mem::take(&mut tris[o]);
             let uniform = self.uniform_value(&cc, &ct);
             let action = match uniform {
                 // Equal to what the parent stands for: not created.

@@ -321,14 +321,6 @@ struct ChildRun {
 /// The `id` of a table made by the plan that refers to it (given its real id on apply).
 const NEW_TABLE: u32 = u32::MAX;
 
-/// A node's split as a plan holds it ([`ChildGeometry`] without triangle lists).
-#[derive(Debug, Clone, Copy)]
-struct Split {
-    potential: u8,
-    mixed: u8,
-    area: [f32; 8],
-}
-
 /// What to do to one cell, worked out without changing the tree.
 #[derive(Debug, Default)]
 struct Plan {
@@ -338,7 +330,7 @@ struct Plan {
     changed: bool,
     /// Children to create and, when the node is not split yet, its split.
     create: u8,
-    split: Option<Split>,
+    split: Option<ChildGeometry>,
     /// Whether the cell wanted finer cells (and so whether paint where none could be made
     /// goes to its own sample).
     refine: bool,
@@ -657,15 +649,7 @@ impl Walk<'_> {
             false
         } else if p.create == 0 {
             !(p.frozen_blocked || p.depth_limited)
-        } else if tex.touch_children_planned(
-            node,
-            &it.cell,
-            self.surface,
-            p.split
-                .map(|g| ChildGeometry { potential: g.potential, area: g.area, mixed: g.mixed, ..Default::default() })
-                .as_ref(),
-            p.create,
-        )? {
+        } else if tex.touch_children_planned(node, &it.cell, self.surface, p.split.as_ref(), p.create)? {
             // New children inherit the node's samples: nothing looks different yet, so the
             // dirty region grows only where paint is composited.
             true
@@ -737,7 +721,7 @@ impl Walk<'_> {
     /// The split of the item's node when it is not split yet, from the candidate triangles
     /// it inherits (those whose bounds meet the cell) or else from the BVH; the candidates
     /// are left in `scratch`.
-    fn plan_split(&self, tex: &Octex, it: &Item, inherited: &[u32], scratch: &mut Vec<u32>) -> Option<Split> {
+    fn plan_split(&self, tex: &Octex, it: &Item, inherited: &[u32], scratch: &mut Vec<u32>) -> Option<ChildGeometry> {
         if tex.is_split(it.node) {
             return None;
         }
@@ -752,8 +736,7 @@ impl Walk<'_> {
                 cell.overlaps(&Aabb::new(a.min(b).min(c), a.max(b).max(c)))
             }));
         }
-        let g = tex.split_geometry(&it.cell, self.surface, scratch);
-        Some(Split { potential: g.potential, mixed: g.mixed, area: g.area })
+        Some(tex.split_geometry(&it.cell, self.surface, scratch))
     }
 
     /// Whether the potential children of `node` that will not exist after plan `p` (no

@@ -8,7 +8,7 @@ use crate::geom::{octant_areas, Aabb};
 use crate::surface::Surface;
 
 /// What the surface does inside each octant of a cell.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct ChildGeometry {
     /// Octants the surface really crosses (positive clipped area).
     pub potential: u8,
@@ -16,17 +16,16 @@ pub(crate) struct ChildGeometry {
     pub area: [f32; 8],
     /// Octants whose normals spread further than the merge threshold.
     pub mixed: u8,
-    /// Triangles crossing each octant (only filled when asked for).
-    pub tris: [Vec<u32>; 8],
 }
 
-/// Splits the triangles `candidates` among the octants of `cell`.
+/// Splits the triangles `candidates` among the octants of `cell`; with `tris`, also lists
+/// the triangles crossing each octant there.
 pub(crate) fn child_geometry(
     surface: &Surface,
     cell: &Aabb,
     candidates: &[u32],
     cos_half_threshold: f32,
-    keep_tris: bool,
+    mut tris: Option<&mut [Vec<u32>; 8]>,
 ) -> ChildGeometry {
     let mut g = ChildGeometry::default();
     let mut nsum = [Vec3::ZERO; 8];
@@ -62,8 +61,8 @@ pub(crate) fn child_geometry(
                 g.potential |= 1 << o;
                 g.area[o] += area;
                 nsum[o] += n * area;
-                if keep_tris {
-                    g.tris[o].push(t);
+                if let Some(tris) = tris.as_deref_mut() {
+                    tris[o].push(t);
                 }
             }
             continue;
@@ -83,8 +82,8 @@ pub(crate) fn child_geometry(
             g.potential |= 1 << o;
             g.area[o] += piece_area;
             nsum[o] += n * piece_area;
-            if keep_tris {
-                g.tris[o].push(t);
+            if let Some(tris) = tris.as_deref_mut() {
+                tris[o].push(t);
             }
         }
     }
@@ -167,7 +166,7 @@ impl Octex {
                 &buf
             }
         };
-        let g = child_geometry(surface, cell, cands, self.cos_half_threshold(), false);
+        let g = child_geometry(surface, cell, cands, self.cos_half_threshold(), None);
         self.apply_split(node, &g);
     }
 
@@ -224,7 +223,7 @@ impl Octex {
     /// [`Octex::touch_children_planned`], so that splits of many cells can be computed in
     /// parallel.
     pub(crate) fn split_geometry(&self, cell: &Aabb, surface: &Surface, cands: &[u32]) -> ChildGeometry {
-        child_geometry(surface, cell, cands, self.cos_half_threshold(), false)
+        child_geometry(surface, cell, cands, self.cos_half_threshold(), None)
     }
 
     /// [`Octex::touch_children_masked`] with the node's split from [`Octex::split_geometry`]

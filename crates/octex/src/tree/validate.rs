@@ -234,7 +234,7 @@ impl Octex {
             }
             buf.clear();
             surface.query_box(&cell, &mut buf);
-            let g = child_geometry(surface, &cell, &buf, self.cos_half_threshold(), false);
+            let g = child_geometry(surface, &cell, &buf, self.cos_half_threshold(), None);
             if g.potential != node.potential {
                 errs.push(format!(
                     "node {n}: potential mask {:08b} but the surface crosses {:08b}",
