@@ -440,15 +440,30 @@ async fn ws_handler(State(shared): State<Arc<Shared>>, _headers: HeaderMap, ws: 
     ws.max_message_size(limit).max_frame_size(limit).on_upgrade(move |s| client(shared, s))
 }
 
-#[derive(Deserialize)]
-struct Request_ {
+/// One request a page sends over the WebSocket (text frames; see web/README.md).
+#[derive(Debug, Clone, Deserialize)]
+pub struct PageRequest {
+    /// `stroke`, `undo`, `redo`, `save`, `status` or `view`.
     #[serde(rename = "type")]
-    kind: String,
+    pub kind: String,
+    /// The page's sequence number, echoed in the ack.
     #[serde(default)]
-    seq: u64,
-    camera: Option<Camera>,
-    stroke: Option<Stroke>,
-    settings: Option<Settings>,
+    pub seq: u64,
+    /// The camera of a `stroke` or `view`.
+    pub camera: Option<Camera>,
+    /// The stroke of a `stroke`.
+    pub stroke: Option<Stroke>,
+    /// Settings of a `stroke` (the document's when absent).
+    pub settings: Option<Settings>,
+}
+
+/// Parses one WebSocket text message into a [`PageRequest`] (the server's only parser of page
+/// input; public so that fuzzing and tests reach it without a server).
+///
+/// # Errors
+/// `bad request: ...` with serde's message for malformed JSON or fields.
+pub fn parse_request(text: &str) -> Result<PageRequest, String> {
+    serde_json::from_str(text).map_err(|e| format!("bad request: {e}"))
 }
 
 async fn client(shared: Arc<Shared>, mut socket: WebSocket) {
@@ -545,9 +560,9 @@ fn broadcast_change(shared: &Shared, d: &mut Doc, client: u64, seq: u64) {
 }
 
 fn handle(shared: &Shared, client: u64, text: &str) -> serde_json::Value {
-    let req: Request_ = match serde_json::from_str(text) {
+    let req = match parse_request(text) {
         Ok(r) => r,
-        Err(e) => return json!({"type":"ack","ok":false,"error":format!("bad request: {e}")}),
+        Err(e) => return json!({"type":"ack","ok":false,"error":e}),
     };
     let seq = req.seq;
     let ack = |ok: bool, error: Option<String>, extra: serde_json::Value| {
