@@ -39,4 +39,4 @@ pub use mesh::{Material, Mesh};
 pub use packed::{Accessor, PackedOctex};
 pub use surface::Surface;
 pub use texture::Texture2D;
-pub use tree::{ChannelDesc, ChannelType, Limits, NodeId, Octex, RootCube, Stats, Value};
+pub use tree::{ChannelDesc, ChannelSpecError, ChannelType, Limits, NodeId, Octex, RootCube, Stats, Value};

@@ -16,6 +16,8 @@
 
 pub(crate) mod build;
 mod channel;
+mod channel_spec;
+mod channels_edit;
 mod edit;
 mod filter;
 pub mod normal;
@@ -27,6 +29,7 @@ use std::collections::HashMap;
 use glam::Vec3;
 
 pub use channel::{ChannelDesc, ChannelType, Value};
+pub use channel_spec::{check_channel_name, ChannelSpecError, MAX_CHANNEL_NAME_BYTES};
 pub use validate::{MemoryBreakdown, Stats};
 
 use crate::error::{Error, Result};
