@@ -58,6 +58,18 @@ impl Frame {
         out
     }
 
+    /// The image as 8-bit RGBA, row-major: RGB exactly as [`Frame::to_srgb8`] (and so the
+    /// PNG `octex render` writes: sRGB over the background), A the coverage.
+    pub fn to_srgba8(&self) -> Vec<u8> {
+        let rgb = self.to_srgb8();
+        let mut out = Vec::with_capacity(self.coverage.len() * 4);
+        for (c, &a) in rgb.chunks_exact(3).zip(&self.coverage) {
+            out.extend_from_slice(c);
+            out.push((a.clamp(0.0, 1.0) * 255.0 + 0.5) as u8);
+        }
+        out
+    }
+
     /// Writes the image by extension: `.png` (8-bit sRGB over the background) or `.exr`
     /// (linear float RGBA, premultiplied, alpha = coverage).
     ///
@@ -168,5 +180,8 @@ mod tests {
         let img = image::open(dir.path().join("a.png")).unwrap().to_rgb8();
         assert_eq!(img.dimensions(), (4, 3));
         assert!(img.get_pixel(1, 1)[2] > 200);
+        let rgba = f.to_srgba8();
+        assert_eq!(&rgba[5 * 4..5 * 4 + 3], &f.to_srgb8()[5 * 3..5 * 3 + 3]);
+        assert_eq!((rgba[5 * 4 + 3], rgba[3]), (255, 0), "alpha is the coverage");
     }
 }

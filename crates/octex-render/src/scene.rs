@@ -149,6 +149,12 @@ impl RenderMesh {
         }
         b
     }
+
+    /// The model-space height of a `bump` value of 1 that `octex render` uses unless told
+    /// otherwise: 1% of the reference pose's diagonal.
+    pub fn default_bump_scale(&self) -> f32 {
+        0.01 * self.ref_bounds().extent().length()
+    }
 }
 
 /// Area-weighted vertex normals of a triangle mesh (unit; +z for isolated vertices).

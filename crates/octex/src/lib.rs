@@ -24,19 +24,23 @@
 pub mod bake;
 pub mod error;
 pub mod geom;
+pub mod info;
 pub mod io;
 pub mod mesh;
 pub mod packed;
 pub mod paint;
+pub mod sample;
 pub mod surface;
 pub mod texture;
 pub mod tree;
 
 pub use error::{Error, Result};
 pub use geom::Aabb;
+pub use info::info_json;
 pub use mesh::{Bvh, RayHit};
 pub use mesh::{Material, Mesh};
 pub use packed::{Accessor, PackedOctex};
+pub use sample::Footprints;
 pub use surface::Surface;
 pub use texture::Texture2D;
 pub use tree::{ChannelDesc, ChannelSpecError, ChannelType, Limits, NodeId, Octex, RootCube, Stats, Value};

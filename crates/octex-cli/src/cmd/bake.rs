@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use octex::bake::{bake_with_report, BakeOptions};
-use octex::{Material, Texture2D};
+use octex::Texture2D;
 
 /// Arguments of `octex bake`.
 #[derive(clap::Args)]
@@ -38,12 +38,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut mesh = super::load_model(&args.model)?;
     if let Some(path) = &args.texture {
         let tex = Texture2D::load(path)?;
-        if mesh.uvs.is_none() {
-            anyhow::bail!("{}: the model has no texture coordinates, so a texture cannot be baked onto it", args.model);
-        }
-        mesh.materials =
-            vec![Material { texture: Some(Arc::new(tex)), texture_path: Some(path.clone()), ..Material::default() }];
-        mesh.triangle_materials.clear();
+        mesh.set_texture(Arc::new(tex), Some(path.clone()))?;
     } else if !mesh.materials.iter().any(|m| m.texture.is_some()) {
         eprintln!("note: {} has no texture; baking its material colours (use --texture IMAGE)", args.model);
     }

@@ -3,8 +3,8 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::Context;
-use octex::paint::{Script, Session};
+use octex::paint::script::in_file;
+use octex::paint::Script;
 use octex::{ChannelDesc, Octex, Surface};
 
 /// Arguments of `octex paint`.
@@ -27,28 +27,19 @@ pub struct Args {
 
 /// Runs `octex paint`. Nothing is written unless the whole script applies.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let meta = std::fs::metadata(&args.script).with_context(|| format!("cannot read {}", args.script.display()))?;
-    if meta.len() > octex::paint::script::MAX_SCRIPT_BYTES as u64 {
-        anyhow::bail!("{}: larger than {} bytes", args.script.display(), octex::paint::script::MAX_SCRIPT_BYTES);
-    }
-    let text =
-        std::fs::read_to_string(&args.script).with_context(|| format!("cannot read {}", args.script.display()))?;
-    let script = Script::from_json(&text).with_context(|| args.script.display().to_string())?;
+    let script = Script::load(&args.script)?;
 
     let mesh = super::load_model(&args.model)?;
     let surface = Surface::new(&mesh);
-    let (tex, fresh) = if args.octex.exists() {
+    let (mut tex, fresh) = if args.octex.exists() {
         (octex::io::load_for(&args.octex, &mesh, args.force)?, false)
     } else {
         (Octex::new(&surface, vec![ChannelDesc::color("diffuse", [1.0, 1.0, 1.0])])?, true)
     };
-    script.check_against(&tex).with_context(|| args.script.display().to_string())?;
 
     let start = Instant::now();
-    let mut session = Session::with_undo_budget(tex, surface, 0);
-    let report = script.run(&mut session).with_context(|| args.script.display().to_string())?;
+    let report = script.paint(&mut tex, surface).map_err(|e| in_file(&args.script, e))?;
     let elapsed = start.elapsed();
-    let tex = session.into_octex();
     let out = args.output.as_ref().unwrap_or(&args.octex);
     super::save(&tex, out)?;
 

@@ -246,9 +246,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         (&base_color, "base")
     };
-    let diag = base.ref_bounds().extent().length();
-    let opts =
-        RenderOptions { spp: args.spp, bump_scale: args.bump_scale.unwrap_or(0.01 * diag), ..Default::default() };
+    let opts = RenderOptions {
+        spp: args.spp,
+        bump_scale: args.bump_scale.unwrap_or_else(|| base.default_bump_scale()),
+        ..Default::default()
+    };
 
     let frame_list: Vec<(i64, f32)> = match frames {
         None => vec![(0, 1.0)],

@@ -67,15 +67,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let text =
         std::fs::read_to_string(&args.points).with_context(|| format!("cannot read {}", args.points.display()))?;
     let points = parse_points(&text, &args.points.display().to_string())?;
+    // One batch per channel through the core's lookups (as the bindings do); a point given
+    // without a normal gets a zero normal, which lookups read as none.
+    let pts: Vec<[f32; 3]> = points.iter().map(|(p, _)| p.to_array()).collect();
+    let normals: Vec<[f32; 3]> = points.iter().map(|(_, n)| n.unwrap_or(Vec3::ZERO).to_array()).collect();
+    let any_normal = points.iter().any(|(_, n)| n.is_some());
     let packed = t.pack();
-    let mut acc = packed.accessor();
     let channels = t.channels();
+    let mut values = Vec::with_capacity(channels.len());
+    for (c, desc) in channels.iter().enumerate() {
+        let mut v = vec![0.0; pts.len() * desc.ty.components()];
+        let footprints = octex::Footprints::Uniform(args.footprint);
+        packed.par_sample_into(c, &pts, any_normal.then_some(&normals[..]), footprints, &mut v)?;
+        values.push(v);
+    }
     let mut out = Vec::with_capacity(points.len());
-    for (p, n) in points {
+    for i in 0..points.len() {
         let mut obj = Map::new();
-        for (c, desc) in channels.iter().enumerate() {
-            let v = acc.filtered(p, n, args.footprint, c);
-            let vals: Vec<Value> = v[..desc.ty.components()].iter().map(|&x| Value::from(round6(x))).collect();
+        for (desc, v) in channels.iter().zip(&values) {
+            let k = desc.ty.components();
+            let vals: Vec<Value> = v[i * k..i * k + k].iter().map(|&x| Value::from(round6(x))).collect();
             obj.insert(desc.name.clone(), Value::Array(vals));
         }
         out.push(Value::Object(obj));

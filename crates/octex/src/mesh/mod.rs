@@ -77,6 +77,47 @@ pub struct Mesh {
 }
 
 impl Mesh {
+    /// A mesh from arrays (the bindings' `Mesh(positions, triangles, uvs, normals)`), checked
+    /// as a loaded file is: at least one triangle, finite positions, indices in range; normals
+    /// (one per position) are normalized, or computed from the faces when not given.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] when `uvs` or `normals` do not have one entry per
+    /// position; [`Error::Mesh`] (path `(arrays)`) for what a loader would reject.
+    pub fn from_arrays(
+        positions: Vec<Vec3>,
+        triangles: Vec<[u32; 3]>,
+        uvs: Option<Vec<Vec2>>,
+        normals: Option<Vec<Vec3>>,
+    ) -> Result<Mesh> {
+        let n = positions.len();
+        for (what, len) in [("uvs", uvs.as_ref().map(Vec::len)), ("normals", normals.as_ref().map(Vec::len))] {
+            if let Some(len) = len.filter(|&l| l != n) {
+                return Err(Error::InvalidParameter(format!("{what}: {len} rows for {n} positions")));
+            }
+        }
+        let has_normals = normals.is_some();
+        let mesh = Mesh { positions, triangles, uvs, normals: normals.unwrap_or_default(), ..Mesh::default() };
+        finish(mesh, Path::new("(arrays)"), has_normals)
+    }
+
+    /// Makes `texture` the model's one material texture (for baking a model whose file names
+    /// none: PLY, OFF, STL, the built-ins), as `octex bake --texture` does.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] when the mesh has no texture coordinates.
+    pub fn set_texture(&mut self, texture: Arc<Texture2D>, path: Option<PathBuf>) -> Result<()> {
+        if self.uvs.is_none() {
+            return Err(Error::InvalidParameter(format!(
+                "{}: the model has no texture coordinates, so a texture cannot be baked onto it",
+                self.name
+            )));
+        }
+        self.materials = vec![Material { texture: Some(texture), texture_path: path, ..Material::default() }];
+        self.triangle_materials.clear();
+        Ok(())
+    }
+
     /// The bounding box of all vertices.
     pub fn bounds(&self) -> Aabb {
         let mut b = Aabb::EMPTY;
@@ -332,6 +373,22 @@ pub(crate) fn finish(mut mesh: Mesh, path: &Path, has_normals: bool) -> Result<M
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn meshes_from_arrays_are_checked_as_files_are() {
+        let pos = vec![Vec3::ZERO, Vec3::X, Vec3::Y];
+        let m = Mesh::from_arrays(pos.clone(), vec![[0, 1, 2]], None, None).unwrap();
+        assert_eq!(m.normals, vec![Vec3::Z; 3], "normals computed from the face");
+        assert_eq!(m.materials.len(), 1);
+        let e = Mesh::from_arrays(pos.clone(), vec![[0, 1, 3]], None, None).unwrap_err().to_string();
+        assert!(e.contains("refers to a missing vertex"), "{e}");
+        let e = Mesh::from_arrays(pos.clone(), vec![], None, None).unwrap_err().to_string();
+        assert!(e.contains("no triangles"), "{e}");
+        let e = Mesh::from_arrays(pos.clone(), vec![[0, 1, 2]], Some(vec![Vec2::ZERO]), None).unwrap_err().to_string();
+        assert_eq!(e, "invalid parameter: uvs: 1 rows for 3 positions");
+        let m = Mesh::from_arrays(pos, vec![[0, 1, 2]], None, Some(vec![Vec3::new(0.0, 0.0, 2.0); 3])).unwrap();
+        assert_eq!(m.normals[0], Vec3::Z, "given normals are normalized");
+    }
 
     #[test]
     fn triangulate_convex_quad_is_a_fan() {

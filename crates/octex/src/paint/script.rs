@@ -23,6 +23,8 @@
 //! are errors. Every error names the field, e.g.
 //! `views[0].strokes[2].radius: invalid type: string "big", expected a number at line 7 column 22`.
 
+use std::path::Path;
+
 use serde::{Deserialize, Serialize};
 
 use super::apply::{Settings, StrokeReport};
@@ -31,7 +33,8 @@ use super::camera::Camera;
 use super::session::Session;
 use super::stroke::{Stroke, StrokePoint};
 use crate::error::{Error, Result};
-use crate::tree::Octex;
+use crate::surface::Surface;
+use crate::tree::{ChannelDesc, Octex};
 
 /// Largest script accepted, in bytes.
 pub const MAX_SCRIPT_BYTES: usize = 64 << 20;
@@ -270,6 +273,48 @@ impl Script {
             }
         }
         Ok(total)
+    }
+
+    /// Reads and parses a script file (at most [`MAX_SCRIPT_BYTES`]), as `octex paint
+    /// --script` does.
+    ///
+    /// # Errors
+    /// [`Error::Io`] naming the file; [`Error::InvalidParameter`] as
+    /// [`Script::from_json`], prefixed with the file's name.
+    pub fn load(path: &Path) -> Result<Script> {
+        let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+        if meta.len() > MAX_SCRIPT_BYTES as u64 {
+            return Err(Error::InvalidParameter(format!("{}: larger than {MAX_SCRIPT_BYTES} bytes", path.display())));
+        }
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Script::from_json(&text).map_err(|e| in_file(path, e))
+    }
+
+    /// Paints the whole script onto `tex` over `surface` (the mesh it was made for), with
+    /// the engine and settings `octex paint` uses (no undo history is kept). The script is
+    /// checked against the octex first, so an invalid script changes nothing.
+    ///
+    /// # Errors
+    /// As [`Script::run`]. A stroke that fails after the checks (rare: limits) leaves the
+    /// strokes before it applied and itself undone.
+    pub fn paint(&self, tex: &mut Octex, surface: Surface) -> Result<StrokeReport> {
+        self.validate()?;
+        self.check_against(tex)?;
+        // The session owns the tree while it paints; a one-node stand-in holds its place.
+        let stand_in = Octex::with_root(tex.root_cube(), 0.0, 0, vec![ChannelDesc::scalar("-", 0.0)])?;
+        let mut session = Session::with_undo_budget(std::mem::replace(tex, stand_in), surface, 0);
+        let result = self.run(&mut session);
+        *tex = session.into_octex();
+        result
+    }
+}
+
+/// Prefixes a script error with the file it came from.
+pub fn in_file(path: &Path, e: Error) -> Error {
+    match e {
+        Error::InvalidParameter(m) => Error::InvalidParameter(format!("{}: {m}", path.display())),
+        Error::Limits(m) => Error::Limits(format!("{}: {m}", path.display())),
+        other => other,
     }
 }
 
