@@ -138,7 +138,7 @@ pub fn to_stroke(s: &Stroke) -> paint::Stroke {
     };
     let points =
         s.points.iter().map(|p| StrokePoint { x: p[0], y: p[1], pressure: p.get(2).copied().unwrap_or(1.0) }).collect();
-    paint::Stroke { brush, points }
+    paint::Stroke { brush, points, mirror: None, pieces: Vec::new() }
 }
 
 /// The core's settings for protocol settings.

@@ -248,7 +248,7 @@ pub fn apply_stroke(
 /// stroke touches about 150 MB). Holds on to the memory of the largest stroke so far.
 #[derive(Debug, Default)]
 pub struct Scratch {
-    coverage: Vec<f32>,
+    pub(super) coverage: Vec<f32>,
     depth: (Vec<f32>, Vec<u32>),
     src: Vec<Px>,
     dst: Vec<Px>,
@@ -289,6 +289,30 @@ fn apply_stroke_walking(
     parallel: Parallel,
 ) -> Result<StrokeReport> {
     let cam = *projected.camera();
+    check_camera_and_settings(&cam, settings)?;
+    if stroke.mirror.is_some() || !stroke.pieces.is_empty() {
+        return Err(Error::InvalidParameter(
+            "mirror, pieces: a mirrored or live stroke is applied by paint::Session".into(),
+        ));
+    }
+    let brush = &stroke.brush;
+    paint_target(tex, brush)?;
+    let dabs = stroke.dabs()?;
+    let clock = std::time::Instant::now();
+    let coverage = Coverage::from_dabs_reusing(
+        &dabs,
+        brush.hardness,
+        cam.width,
+        cam.height,
+        std::mem::take(&mut scratch.coverage),
+    );
+    let took = clock.elapsed();
+    let mut report = apply_coverage_walking(tex, surface, projected, brush, coverage, settings, scratch, parallel)?;
+    report.timings.coverage += took;
+    Ok(report)
+}
+
+fn check_camera_and_settings(cam: &super::camera::Camera, settings: &Settings) -> Result<()> {
     cam.validate()?;
     settings.validate()?;
     if cam.width as usize * cam.height as usize > MAX_PAINT_PIXELS {
@@ -296,7 +320,11 @@ fn apply_stroke_walking(
             "camera: at most {MAX_PAINT_PIXELS} pixels may be painted through"
         )));
     }
-    let brush = &stroke.brush;
+    Ok(())
+}
+
+/// The channel `brush` paints and the value it moves samples towards.
+pub(crate) fn paint_target(tex: &Octex, brush: &super::brush::Brush) -> Result<(usize, crate::tree::Value)> {
     let channel = tex.channel_index(&brush.channel).ok_or_else(|| {
         let names: Vec<String> = tex.channels().into_iter().map(|c| c.name).collect();
         Error::InvalidParameter(format!(
@@ -305,12 +333,52 @@ fn apply_stroke_walking(
             names.join(", ")
         ))
     })?;
-    let desc = tex.channel(channel).clone();
+    let desc = tex.channel(channel);
     let target = match brush.mode {
         BrushMode::Paint => brush.color.value_for(desc.ty)?,
         BrushMode::Erase => desc.default,
     };
-    let dabs = stroke.dabs()?;
+    Ok((channel, target))
+}
+
+/// Composites `brush` with a per-pixel strength the caller computed (`coverage`, over a
+/// rectangle of `projected`'s image), as [`apply_stroke_with`] does with the coverage of a
+/// stroke's dabs: the hook of live strokes, which composite only the increase of coverage
+/// that each new piece of a stroke brings. The buffer goes back to `scratch`.
+///
+/// # Errors
+/// As [`apply_stroke`] (camera, settings, channel and colour); the octex is unchanged then.
+pub fn apply_coverage_with(
+    tex: &mut Octex,
+    surface: &Surface,
+    projected: &ProjectedSurface,
+    brush: &super::brush::Brush,
+    coverage: Coverage,
+    settings: &Settings,
+    scratch: &mut Scratch,
+) -> Result<StrokeReport> {
+    apply_coverage_walking(tex, surface, projected, brush, coverage, settings, scratch, Parallel::Auto)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn apply_coverage_walking(
+    tex: &mut Octex,
+    surface: &Surface,
+    projected: &ProjectedSurface,
+    brush: &super::brush::Brush,
+    coverage: Coverage,
+    settings: &Settings,
+    scratch: &mut Scratch,
+    parallel: Parallel,
+) -> Result<StrokeReport> {
+    let cam = *projected.camera();
+    let (channel, target) = match check_camera_and_settings(&cam, settings).and_then(|()| paint_target(tex, brush)) {
+        Ok(t) => t,
+        Err(e) => {
+            scratch.coverage = coverage.into_values();
+            return Err(e);
+        }
+    };
     settings.apply_to(tex);
 
     let mut clock = std::time::Instant::now();
@@ -320,15 +388,7 @@ fn apply_stroke_walking(
         clock = now;
         d
     };
-    let coverage = Coverage::from_dabs_reusing(
-        &dabs,
-        brush.hardness,
-        cam.width,
-        cam.height,
-        std::mem::take(&mut scratch.coverage),
-    );
     let mut report = StrokeReport::default();
-    report.timings.coverage = lap();
     if coverage.is_empty() {
         scratch.coverage = coverage.into_values();
         return Ok(report);

@@ -16,6 +16,10 @@
 //! ```text
 //! Session::new(octex: Octex, surface: Surface) -> Session
 //! session.apply_stroke(&Camera, &Stroke, &Settings) -> Result<StrokeReport>   // undoable
+//! session.begin_stroke(&Camera, &Brush, Option<Mirror>, &Settings)   // a live stroke...
+//! session.extend_stroke(&[StrokePoint]) -> Result<StrokeReport>       // ...painted per piece
+//! session.end_stroke(&[StrokePoint]) -> Result<StrokeReport>          // one undo step
+//! session.cancel_stroke() -> Option<Aabb> // back to the tree before it (also after a panic)
 //! session.undo() -> Option<Aabb>          // the model-space region that changed
 //! session.redo() -> Option<Aabb>
 //! session.can_undo() / can_redo()
@@ -38,6 +42,7 @@
 pub mod apply;
 pub mod brush;
 pub mod camera;
+pub mod live;
 mod morton;
 pub mod raster;
 pub mod script;
@@ -46,11 +51,12 @@ pub mod stroke;
 pub mod undo;
 mod walk;
 
-pub use apply::{apply_stroke, apply_stroke_with, Scratch, Settings, StrokeReport, StrokeTimings};
+pub use apply::{apply_coverage_with, apply_stroke, apply_stroke_with, Scratch, Settings, StrokeReport, StrokeTimings};
 pub use brush::{Brush, BrushColor, BrushMode};
 pub use camera::Camera;
+pub use live::{Axis, Mirror, MirrorPlane};
 pub use raster::{DepthBuffer, ProjectedSurface, ScreenRect};
 pub use script::{Script, View};
 pub use session::Session;
-pub use stroke::{Coverage, Dab, Stroke, StrokePoint};
+pub use stroke::{Coverage, Dab, DabTrail, Stroke, StrokePoint};
 pub use undo::Journal;

@@ -19,7 +19,11 @@
 //!
 //! Every field but `camera` (its `eye`) and `points` has a default: channel `diffuse`, colour
 //! red, radius 12 px, hardness 0.8, opacity 1, spacing 0.25, mode `paint`; settings keep the
-//! octex's own values. A scalar channel takes `"color": 0.5` or `"value": 0.5`. Unknown fields
+//! octex's own values. A stroke may also say `"mirror": "x"` (`"y"`, `"z"`: paint it mirrored
+//! across the plane through the model's bounding box centre, or through the origin with
+//! `"mirror_through": "origin"`) and `"pieces": [n1, n2, ...]` (a live stroke of the studio,
+//! applied after its first n1 points, n2 points, ..., then whole; see
+//! [`Stroke::pieces`]). A scalar channel takes `"color": 0.5` or `"value": 0.5`. Unknown fields
 //! are errors. Every error names the field, e.g.
 //! `views[0].strokes[2].radius: invalid type: string "big", expected a number at line 7 column 22`.
 
@@ -30,6 +34,7 @@ use serde::{Deserialize, Serialize};
 use super::apply::{Settings, StrokeReport};
 use super::brush::{Brush, BrushColor, BrushMode};
 use super::camera::Camera;
+use super::live::{Axis, Mirror, MirrorPlane};
 use super::session::Session;
 use super::stroke::{Stroke, StrokePoint};
 use crate::error::{Error, Result};
@@ -100,6 +105,16 @@ struct StrokeJson {
     #[serde(default)]
     mode: BrushMode,
     points: Vec<StrokePoint>,
+    /// Symmetry: `"x"`, `"y"` or `"z"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    mirror: Option<Axis>,
+    /// Where the mirror plane passes: `"center"` (of the bounding box, the default) or
+    /// `"origin"`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    mirror_through: Option<MirrorPlane>,
+    /// A live stroke's pieces (see [`Stroke::pieces`]).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pieces: Vec<u32>,
 }
 
 impl From<StrokeJson> for Stroke {
@@ -120,6 +135,8 @@ impl From<StrokeJson> for Stroke {
                 mode: j.mode,
             },
             points: j.points,
+            mirror: j.mirror.map(|axis| Mirror { axis, through: j.mirror_through.unwrap_or_default() }),
+            pieces: j.pieces,
         }
     }
 }
@@ -137,6 +154,9 @@ impl From<Stroke> for StrokeJson {
             spacing: b.spacing,
             mode: b.mode,
             points: s.points,
+            mirror: s.mirror.map(|m| m.axis),
+            mirror_through: s.mirror.map(|m| m.through).filter(|t| *t != MirrorPlane::Center),
+            pieces: s.pieces,
         }
     }
 }

@@ -23,18 +23,36 @@
 use std::collections::VecDeque;
 use std::sync::Arc;
 
-use super::apply::{apply_stroke_with, Scratch, Settings, StrokeReport};
+use super::apply::{apply_stroke_with, paint_target, Scratch, Settings, StrokeReport, MAX_PAINT_PIXELS};
+use super::brush::Brush;
 use super::camera::Camera;
+use super::live::{LiveStroke, Mirror};
 use super::raster::ProjectedSurface;
-use super::stroke::Stroke;
+use super::stroke::{Stroke, StrokePoint};
 use super::undo::{Journal, DEFAULT_UNDO_BUDGET_BYTES};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::geom::Aabb;
 use crate::surface::Surface;
 use crate::tree::Octex;
 
 /// How many changes [`Session::changes_since`] remembers.
 const CHANGE_LOG_LEN: usize = 1024;
+
+/// The region every viewer must refresh when a stroke was interrupted part-way (a panic):
+/// what it had changed is not known.
+const EVERYWHERE: Aabb = Aabb { min: glam::Vec3::splat(f32::NEG_INFINITY), max: glam::Vec3::splat(f32::INFINITY) };
+
+/// A stroke being applied: the tree before it (restored if it fails, is cancelled or was
+/// interrupted by a panic) and, for a live stroke, its state between pieces.
+#[derive(Debug)]
+struct Open {
+    before: Arc<Octex>,
+    live: Option<LiveStroke>,
+    report: StrokeReport,
+    generation: u64,
+    /// A piece (or a one-shot stroke) is being painted: set while the tree is being edited.
+    busy: bool,
+}
 
 /// An octex being painted: the tree, its surface, the undo journal, and the caches a
 /// sequence of strokes shares (the surface projected by the last camera).
@@ -54,6 +72,9 @@ pub struct Session {
     spare: Option<(u64, Arc<Octex>)>,
     generation: u64,
     changes: VecDeque<(u64, Aabb)>,
+    open: Option<Open>,
+    /// The surface projected for the last mirrored camera.
+    mirror_projected: Option<ProjectedSurface>,
 }
 
 impl Session {
@@ -73,6 +94,8 @@ impl Session {
             spare: None,
             generation: 0,
             changes: VecDeque::new(),
+            open: None,
+            mirror_projected: None,
         }
     }
 
@@ -96,8 +119,10 @@ impl Session {
         self.octex
     }
 
-    /// Replaces the tree (e.g. a file reloaded); forgets undo history.
+    /// Replaces the tree (e.g. a file reloaded); forgets undo history and any stroke being
+    /// painted.
     pub fn replace_octex(&mut self, octex: Octex) {
+        self.open = None;
         self.octex = octex;
         self.journal.clear();
         self.spare = None;
@@ -124,45 +149,232 @@ impl Session {
     }
 
     /// Applies one stroke seen through `camera`, with `settings`, and
-    /// records it for undo (see [`apply_stroke`](super::apply_stroke)). A stroke that paints no pixel records nothing.
+    /// records it for undo (see [`apply_stroke`](super::apply_stroke)). A stroke that paints
+    /// no pixel records nothing. A stroke with a [`Stroke::mirror`] is painted mirrored too,
+    /// and one with [`Stroke::pieces`] is painted in those pieces, as it was live
+    /// ([`Session::begin_stroke`]); both are one undo step.
     ///
     /// # Errors
-    /// As [`apply_stroke`](super::apply_stroke); the tree is unchanged after an error.
+    /// As [`apply_stroke`](super::apply_stroke), and when a live stroke is being painted; the
+    /// tree is unchanged after an error.
     pub fn apply_stroke(&mut self, camera: &Camera, stroke: &Stroke, settings: &Settings) -> Result<StrokeReport> {
+        self.check_no_open_stroke()?;
+        if stroke.mirror.is_some() || !stroke.pieces.is_empty() {
+            stroke.validate()?;
+            self.begin_stroke(camera, &stroke.brush, stroke.mirror, settings)?;
+            let mut at = 0;
+            for &k in &stroke.pieces {
+                self.extend_stroke(&stroke.points[at..k as usize])?;
+                at = k as usize;
+            }
+            return self.end_stroke(&stroke.points[at..]);
+        }
         self.prepare_view(camera)?;
-        let before = match self.spare.take() {
-            // Copied only if a snapshot of it is still being saved.
-            Some((g, t)) if g == self.generation => Arc::try_unwrap(t).unwrap_or_else(|t| (*t).clone()),
-            _ => self.octex.clone(),
-        };
+        let before = self.take_before();
+        self.open =
+            Some(Open { before, live: None, report: StrokeReport::default(), generation: self.generation, busy: true });
         let projected = self.projected.as_ref().expect("projected surface set above");
-        match apply_stroke_with(&mut self.octex, &self.surface, projected, stroke, settings, &mut self.scratch) {
+        let r = apply_stroke_with(&mut self.octex, &self.surface, projected, stroke, settings, &mut self.scratch);
+        let open = self.open.take().expect("the stroke is open");
+        match r {
             Ok(report) => {
-                if report.pixels_painted == 0 && self.octex == before {
-                    self.spare = Some((self.generation, Arc::new(before)));
+                if report.pixels_painted == 0 && self.octex == *open.before {
+                    self.spare = Some((self.generation, open.before));
                     return Ok(report);
                 }
-                self.journal.record(before, report.dirty);
+                self.journal.record(owned(open.before), report.dirty);
                 self.bump(report.dirty);
                 Ok(report)
             }
             Err(e) => {
-                self.octex = before;
+                self.octex = owned(open.before);
                 Err(e)
             }
         }
     }
 
-    /// Undoes the last stroke; returns the region that changed, `None` when there was none.
+    /// Starts a live stroke of `brush` seen through `camera` (and mirrored by `mirror`):
+    /// its points then arrive in pieces ([`Session::extend_stroke`]), each painted at once,
+    /// until [`Session::end_stroke`] (or [`Session::cancel_stroke`]). Each piece composites
+    /// only the increase of coverage it brings, so the finished stroke is the whole stroke
+    /// up to the rounding of the samples (see [`live`](super::live)), and one undo step;
+    /// [`Stroke::pieces`] records the pieces for an exact replay.
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] for an invalid camera, brush or settings, an unknown
+    /// channel or a colour that does not fit it, or when a stroke is already open.
+    pub fn begin_stroke(
+        &mut self,
+        camera: &Camera,
+        brush: &Brush,
+        mirror: Option<Mirror>,
+        settings: &Settings,
+    ) -> Result<()> {
+        self.check_no_open_stroke()?;
+        brush.validate()?;
+        settings.validate()?;
+        camera.validate()?;
+        if camera.width as usize * camera.height as usize > MAX_PAINT_PIXELS {
+            return Err(Error::InvalidParameter(format!(
+                "camera: at most {MAX_PAINT_PIXELS} pixels may be painted through"
+            )));
+        }
+        paint_target(&self.octex, brush)?;
+        self.prepare_view(camera)?;
+        let projected = self.projected.take().expect("projected surface set above");
+        let mirrored = mirror.map(|m| {
+            let cam = m.camera(camera, m.offset(&self.surface.bounds()));
+            let p = match self.mirror_projected.take() {
+                Some(p) if *p.camera() == cam => p,
+                _ => ProjectedSurface::new(&self.surface, &cam),
+            };
+            (m, p)
+        });
+        let live = LiveStroke::new(projected, mirrored, brush.clone(), *settings);
+        let before = self.take_before();
+        self.open = Some(Open {
+            before,
+            live: Some(live),
+            report: StrokeReport::default(),
+            generation: self.generation,
+            busy: false,
+        });
+        Ok(())
+    }
+
+    /// Paints the next piece of the live stroke: the dabs `points` add to it. Returns what
+    /// this piece did (its [`StrokeReport::dirty`] is the region to refresh).
+    ///
+    /// # Errors
+    /// [`Error::InvalidParameter`] when no live stroke is open or a point is invalid,
+    /// [`Error::Limits`] past the dab limit; the stroke is cancelled then (the tree is as it
+    /// was before the stroke).
+    pub fn extend_stroke(&mut self, points: &[StrokePoint]) -> Result<StrokeReport> {
+        self.piece(points, false)
+    }
+
+    /// Paints the last piece of the live stroke (`points`, possibly none, and the closing dab)
+    /// and records the stroke as one undo step, unless it painted nothing. Returns what the
+    /// whole stroke did.
+    ///
+    /// # Errors
+    /// As [`Session::extend_stroke`].
+    pub fn end_stroke(&mut self, points: &[StrokePoint]) -> Result<StrokeReport> {
+        self.piece(points, true)?;
+        let open = self.open.take().expect("the stroke is open");
+        self.restore_projections(open.live);
+        let report = open.report;
+        if report.pixels_painted == 0 && self.octex == *open.before {
+            self.spare = Some((self.generation, open.before));
+            return Ok(report);
+        }
+        self.journal.record(owned(open.before), report.dirty);
+        if self.generation == open.generation {
+            // Only the settings changed: still a change.
+            self.bump(report.dirty);
+        }
+        Ok(report)
+    }
+
+    /// Abandons the stroke being painted and puts the tree back as it was before it: a live
+    /// stroke the user cancelled, or any stroke interrupted by a panic (call it after
+    /// catching one, so that nothing half-painted is kept or saved). Returns the region that
+    /// changed (everything, after an interruption), or `None` when no stroke was open.
+    pub fn cancel_stroke(&mut self) -> Option<Aabb> {
+        let open = self.open.take()?;
+        let dirty = if open.busy { EVERYWHERE } else { open.report.dirty };
+        self.restore_projections(open.live);
+        self.octex = owned(open.before);
+        if open.busy || self.generation != open.generation {
+            self.bump(dirty);
+        }
+        Some(dirty)
+    }
+
+    /// The live stroke being painted, if any.
+    pub fn live_stroke(&self) -> Option<&LiveStroke> {
+        self.open.as_ref().and_then(|o| o.live.as_ref())
+    }
+
+    fn piece(&mut self, points: &[StrokePoint], finish: bool) -> Result<StrokeReport> {
+        let Some(open) = self.open.as_mut() else {
+            return Err(Error::InvalidParameter("stroke: no live stroke is being painted".into()));
+        };
+        let Some(live) = open.live.as_mut() else {
+            return Err(Error::InvalidParameter("stroke: no live stroke is being painted".into()));
+        };
+        open.busy = true;
+        let r = live.extend(&mut self.octex, &self.surface, points, finish, &mut self.scratch);
+        open.busy = false;
+        match r {
+            Ok(report) => {
+                open.report.absorb(report.clone());
+                if !report.dirty.is_empty() {
+                    self.bump(report.dirty);
+                }
+                Ok(report)
+            }
+            Err(e) => {
+                // A failed piece may have left part of its edit: give the whole stroke back.
+                self.cancel_stroke();
+                Err(e)
+            }
+        }
+    }
+
+    fn check_no_open_stroke(&self) -> Result<()> {
+        match &self.open {
+            Some(_) => {
+                Err(Error::InvalidParameter("stroke: another stroke is being painted (end or cancel it first)".into()))
+            }
+            None => Ok(()),
+        }
+    }
+
+    fn restore_projections(&mut self, live: Option<LiveStroke>) {
+        if let Some(live) = live {
+            let (p, m) = live.into_projected();
+            self.projected = Some(p);
+            if m.is_some() {
+                self.mirror_projected = m;
+            }
+        }
+    }
+
+    /// The copy of the tree an undo step needs: the idle-time one if it is current.
+    fn take_before(&mut self) -> Arc<Octex> {
+        match self.spare.take() {
+            Some((g, t)) if g == self.generation => t,
+            _ => Arc::new(self.octex.clone()),
+        }
+    }
+
+    /// Ends a live stroke left open (undo, redo and replacing the tree act on whole strokes).
+    fn settle(&mut self) {
+        match &self.open {
+            Some(o) if o.live.is_some() && !o.busy => {
+                let _ = self.end_stroke(&[]);
+            }
+            Some(_) => {
+                self.cancel_stroke();
+            }
+            None => {}
+        }
+    }
+
+    /// Undoes the last stroke (ending a live stroke first); returns the region that changed,
+    /// `None` when there was none.
     pub fn undo(&mut self) -> Option<Aabb> {
+        self.settle();
         let d = self.journal.undo(&mut self.octex)?;
         self.bump(d);
         Some(d)
     }
 
-    /// Redoes the last undone stroke; returns the region that changed, `None` when there was
-    /// none.
+    /// Redoes the last undone stroke (ending a live stroke first); returns the region that
+    /// changed, `None` when there was none.
     pub fn redo(&mut self) -> Option<Aabb> {
+        self.settle();
         let d = self.journal.redo(&mut self.octex)?;
         self.bump(d);
         Some(d)
@@ -181,6 +393,9 @@ impl Session {
     /// Takes the copy of the tree that the next stroke's undo step needs now, in idle time
     /// (after the viewer got its update), so the next stroke does not pay for it.
     pub fn prepare(&mut self) {
+        if self.open.is_some() {
+            return;
+        }
         if !matches!(self.spare, Some((g, _)) if g == self.generation) {
             self.spare = Some((self.generation, Arc::new(self.octex.clone())));
         }
@@ -188,8 +403,12 @@ impl Session {
 
     /// The tree as it is now, as a shared immutable copy: the one [`Session::prepare`] takes
     /// (taking it now if it is not current), so that a save can serialize it on another
-    /// thread while painting goes on, without a second copy.
+    /// thread while painting goes on, without a second copy. While a stroke is being painted,
+    /// the tree as it was before it: a save never holds half a stroke.
     pub fn snapshot(&mut self) -> Arc<Octex> {
+        if let Some(o) = &self.open {
+            return Arc::clone(&o.before);
+        }
         self.prepare();
         match &self.spare {
             Some((_, t)) => Arc::clone(t),
@@ -222,4 +441,9 @@ impl Session {
             self.changes.pop_front();
         }
     }
+}
+
+/// The tree out of its shared copy (copied only if a save still holds it).
+fn owned(t: Arc<Octex>) -> Octex {
+    Arc::try_unwrap(t).unwrap_or_else(|t| (*t).clone())
 }

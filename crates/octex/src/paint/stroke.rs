@@ -13,6 +13,7 @@ use serde::de::{self, SeqAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use super::brush::{falloff, Brush};
+use super::live::Mirror;
 use super::raster::ScreenRect;
 use crate::error::{Error, Result};
 
@@ -99,6 +100,14 @@ pub struct Stroke {
     pub brush: Brush,
     /// The polyline, in screen pixels; at least one point.
     pub points: Vec<StrokePoint>,
+    /// Also paint the stroke mirrored across a model-space plane (symmetry painting; see
+    /// [`Mirror`]). Applied by [`Session`](super::Session).
+    pub mirror: Option<Mirror>,
+    /// How a live stroke arrived: it was applied after its first `pieces[0]` points, then
+    /// after `pieces[1]`, ..., then whole (strictly increasing, each below `points.len()`).
+    /// Empty: applied at once. Replaying the same pieces gives the same tree bit for bit
+    /// (see [`Session::begin_stroke`](super::Session::begin_stroke)).
+    pub pieces: Vec<u32>,
 }
 
 /// One stamp of the brush.
@@ -115,7 +124,12 @@ pub struct Dab {
 impl Stroke {
     /// A stroke of `brush` through `points` at full pressure.
     pub fn new(brush: Brush, points: &[[f32; 2]]) -> Stroke {
-        Stroke { brush, points: points.iter().map(|p| StrokePoint::new(p[0], p[1])).collect() }
+        Stroke {
+            brush,
+            points: points.iter().map(|p| StrokePoint::new(p[0], p[1])).collect(),
+            mirror: None,
+            pieces: Vec::new(),
+        }
     }
 
     /// Checks the brush and the points; messages start with the field's name.
@@ -136,27 +150,90 @@ impl Stroke {
                 return Err(Error::InvalidParameter(format!("points[{i}]: pressure must be between 0 and 1")));
             }
         }
+        let mut last = 0;
+        for (i, &k) in self.pieces.iter().enumerate() {
+            if k <= last || k as usize >= self.points.len() {
+                return Err(Error::InvalidParameter(format!(
+                    "pieces[{i}]: must be more than the previous piece and less than the point count ({})",
+                    self.points.len()
+                )));
+            }
+            last = k;
+        }
         Ok(())
     }
 
     /// The dabs along the polyline: one at the first point, then one every `spacing` times
     /// the local (pressure-scaled) radius, and one at the last point unless a dab lies within
-    /// half a step of it. Pressure is interpolated linearly along each segment.
+    /// half a step of it. Pressure is interpolated linearly along each segment. A
+    /// [`DabTrail`] lays the same dabs as the points arrive.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] for an invalid stroke; [`Error::Limits`] past
     /// [`MAX_DABS`] dabs.
     pub fn dabs(&self) -> Result<Vec<Dab>> {
         self.validate()?;
-        let b = &self.brush;
-        let dab =
-            |p: Vec2, pressure: f32| Dab { center: p, radius: b.radius * pressure, opacity: b.opacity * pressure };
-        let step_at = |pressure: f32| (b.spacing * b.radius * pressure).max(MIN_DAB_STEP_PX);
-        let first = self.points[0];
-        let mut out = vec![dab(first.pos(), first.pressure)];
-        let mut since = 0.0f32;
-        for seg in self.points.windows(2) {
-            let (a, c) = (seg[0], seg[1]);
+        let mut trail = DabTrail::new(&self.brush);
+        let mut out = Vec::new();
+        trail.extend(&self.points, &mut out)?;
+        out.extend(trail.finish());
+        Ok(out)
+    }
+}
+
+/// The dabs of a stroke laid as its points arrive (live painting): after any prefix of the
+/// points, [`DabTrail::extend`] has laid exactly the dabs [`Stroke::dabs`] lays along that
+/// prefix, except the closing dab at its last point, which only [`DabTrail::finish`] adds
+/// (a polyline that goes on does not end there). So the dabs of a stroke fed in pieces are
+/// the dabs of the whole stroke, whatever the pieces.
+#[derive(Debug, Clone)]
+pub struct DabTrail {
+    radius: f32,
+    opacity: f32,
+    spacing: f32,
+    last: Option<StrokePoint>,
+    /// Distance along the polyline since the last dab.
+    since: f32,
+    count: usize,
+}
+
+impl DabTrail {
+    /// A trail of `brush` with no points yet.
+    pub fn new(brush: &Brush) -> DabTrail {
+        DabTrail {
+            radius: brush.radius,
+            opacity: brush.opacity,
+            spacing: brush.spacing,
+            last: None,
+            since: 0.0,
+            count: 0,
+        }
+    }
+
+    fn dab(&self, p: Vec2, pressure: f32) -> Dab {
+        Dab { center: p, radius: self.radius * pressure, opacity: self.opacity * pressure }
+    }
+
+    fn step_at(&self, pressure: f32) -> f32 {
+        (self.spacing * self.radius * pressure).max(MIN_DAB_STEP_PX)
+    }
+
+    /// Dabs laid so far.
+    pub fn dab_count(&self) -> usize {
+        self.count
+    }
+
+    /// Extends the polyline by `points` (already validated), appending the new dabs to `out`.
+    ///
+    /// # Errors
+    /// [`Error::Limits`] when the stroke passes [`MAX_DABS`] dabs.
+    pub fn extend(&mut self, points: &[StrokePoint], out: &mut Vec<Dab>) -> Result<()> {
+        for &c in points {
+            let Some(a) = self.last.replace(c) else {
+                out.push(self.dab(c.pos(), c.pressure));
+                self.count = 1;
+                continue;
+            };
             let len = a.pos().distance(c.pos());
             if len <= 0.0 || len.is_nan() {
                 continue;
@@ -164,27 +241,31 @@ impl Stroke {
             let mut s = 0.0f32;
             loop {
                 let pressure = a.pressure + (c.pressure - a.pressure) * (s / len);
-                let need = step_at(pressure) - since;
+                let need = self.step_at(pressure) - self.since;
                 if s + need > len {
-                    since += len - s;
+                    self.since += len - s;
                     break;
                 }
                 s += need;
-                since = 0.0;
+                self.since = 0.0;
                 let t = s / len;
-                out.push(dab(a.pos().lerp(c.pos(), t), a.pressure + (c.pressure - a.pressure) * t));
-                if out.len() > MAX_DABS {
+                out.push(self.dab(a.pos().lerp(c.pos(), t), a.pressure + (c.pressure - a.pressure) * t));
+                self.count += 1;
+                if self.count > MAX_DABS {
                     return Err(Error::Limits(format!(
                         "a stroke may lay at most {MAX_DABS} dabs; use a larger spacing"
                     )));
                 }
             }
         }
-        let last = self.points[self.points.len() - 1];
-        if since >= 0.5 * step_at(last.pressure) {
-            out.push(dab(last.pos(), last.pressure));
-        }
-        Ok(out)
+        Ok(())
+    }
+
+    /// The closing dab at the last point (when the last dab lies half a step or more before
+    /// it), as [`Stroke::dabs`] ends.
+    pub fn finish(&self) -> Option<Dab> {
+        let last = self.last?;
+        (self.count > 0 && self.since >= 0.5 * self.step_at(last.pressure)).then(|| self.dab(last.pos(), last.pressure))
     }
 }
 
@@ -271,6 +352,12 @@ impl Coverage {
         &self.values
     }
 
+    /// Coverage values, to be rewritten in place (a live stroke turns them into the increase
+    /// over what its earlier pieces laid).
+    pub fn values_mut(&mut self) -> &mut [f32] {
+        &mut self.values
+    }
+
     /// The coverage at pixel `(x, y)` (0 outside the rectangle).
     pub fn at(&self, x: u32, y: u32) -> f32 {
         if self.rect.contains(x, y) {
@@ -335,7 +422,7 @@ mod tests {
     #[test]
     fn overlapping_dabs_do_not_stack_beyond_the_opacity() {
         let b = Brush { opacity: 0.5, ..brush(8.0, 0.05) };
-        let s = Stroke { brush: b, points: vec![StrokePoint::new(50.0, 50.0), StrokePoint::new(60.0, 50.0)] };
+        let s = Stroke::new(b, &[[50.0, 50.0], [60.0, 50.0]]);
         let c = Coverage::from_dabs(&s.dabs().unwrap(), 1.0, 200, 100);
         assert!(c.values().iter().all(|&v| v <= 0.5));
         assert_eq!(c.at(55, 50), 0.5);
@@ -354,6 +441,46 @@ mod tests {
         let c = Coverage::from_dabs(&s.dabs().unwrap(), 1.0, 50, 50);
         let painted = c.values().iter().filter(|&&v| v > 0.0).count() as f32;
         assert!((painted - std::f32::consts::PI * 100.0).abs() < 12.0);
+    }
+
+    #[test]
+    fn a_trail_fed_in_pieces_lays_the_dabs_of_the_whole_stroke() {
+        let mut x = 11u64;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for case in 0..40 {
+            let b = Brush { radius: 2.0 + 30.0 * next(), spacing: 0.05 + 0.5 * next(), ..brush(1.0, 1.0) };
+            let n = 2 + (next() * 30.0) as usize;
+            let points: Vec<StrokePoint> = (0..n)
+                .map(|_| StrokePoint { x: 400.0 * next(), y: 300.0 * next(), pressure: 0.2 + 0.8 * next() })
+                .collect();
+            let whole = Stroke { brush: b.clone(), points: points.clone(), mirror: None, pieces: Vec::new() };
+            let want = whole.dabs().unwrap();
+            let mut trail = DabTrail::new(&b);
+            let mut got = Vec::new();
+            let mut at = 0;
+            while at < n {
+                let k = (1 + (next() * 5.0) as usize).min(n - at);
+                trail.extend(&points[at..at + k], &mut got).unwrap();
+                at += k;
+            }
+            got.extend(trail.finish());
+            assert_eq!(got, want, "case {case}");
+            assert_eq!(trail.dab_count() + usize::from(trail.finish().is_some()), want.len());
+        }
+    }
+
+    #[test]
+    fn pieces_must_increase_within_the_points() {
+        let mut s = Stroke::new(brush(5.0, 0.25), &[[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]]);
+        s.pieces = vec![1, 2];
+        s.validate().unwrap();
+        for bad in [vec![0], vec![2, 1], vec![1, 1], vec![3]] {
+            s.pieces = bad.clone();
+            assert!(s.validate().unwrap_err().to_string().contains("pieces["), "{bad:?}");
+        }
     }
 
     #[test]
