@@ -103,6 +103,8 @@ mod tests {
                     StrokePoint { x: 100.0, y: 128.0, pressure: 1.0 },
                     StrokePoint { x: 160.0, y: 128.0, pressure: 1.0 },
                 ],
+                mirror: None,
+                pieces: Vec::new(),
             };
             s.apply_stroke(&cam, &stroke, &Settings::default()).unwrap();
         }
