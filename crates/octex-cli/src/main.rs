@@ -25,6 +25,8 @@ enum Command {
     Bake(cmd::bake::Args),
     /// Describe an .otx file.
     Info(cmd::info::Args),
+    /// List an .otx file's channels, or add, remove or rename one (edits the file in place).
+    Channels(cmd::channels::Args),
     /// Look up an octex at points given in a file.
     Sample(cmd::sample::Args),
     /// Apply a script of paint strokes to an octex.
@@ -53,6 +55,7 @@ fn main() -> ExitCode {
         Command::New(a) => cmd::new::run(a),
         Command::Bake(a) => cmd::bake::run(a),
         Command::Info(a) => cmd::info::run(a),
+        Command::Channels(a) => cmd::channels::run(a),
         Command::Sample(a) => cmd::sample::run(a),
         Command::Paint(a) => cmd::paint::run(a),
         Command::Render(a) => cmd::render::run(a),

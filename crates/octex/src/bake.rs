@@ -21,8 +21,10 @@ use crate::tree::{build::child_geometry, ChannelDesc, ChannelType, Limits, NodeI
 /// Settings of [`bake`].
 #[derive(Debug, Clone)]
 pub struct BakeOptions {
-    /// The channel to bake into (8-bit RGB).
-    pub channel: String,
+    /// The channel to bake into: its name, type and base value (default `diffuse`, 8-bit RGB,
+    /// white). Colour types take the texture's colour (and alpha); a scalar (`f32`) channel
+    /// takes the mean of its red, green and blue (the grey of a greyscale map), as stored.
+    pub channel: ChannelDesc,
     /// Texels that differ by at most this much (per component, 0..1) count as equal; 0 means
     /// exactly.
     pub epsilon: f32,
@@ -34,7 +36,12 @@ pub struct BakeOptions {
 
 impl Default for BakeOptions {
     fn default() -> Self {
-        BakeOptions { channel: "diffuse".into(), epsilon: 0.0, texel_ratio: 1.5, limits: Limits::default() }
+        BakeOptions {
+            channel: ChannelDesc::color("diffuse", [1.0; 3]),
+            epsilon: 0.0,
+            texel_ratio: 1.5,
+            limits: Limits::default(),
+        }
     }
 }
 
@@ -136,7 +143,7 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
             TriTex { uv, texel_edge, material }
         })
         .collect();
-    let mut t = Octex::new(&surface, vec![ChannelDesc::color(&opts.channel, [1.0; 3])])?;
+    let mut t = Octex::new(&surface, vec![opts.channel.clone()])?;
     t.set_limits(opts.limits);
     let mut b = Baker { mesh, surface: &surface, tris, opts, limit_hit: false };
     let all: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
@@ -160,9 +167,18 @@ impl Baker<'_> {
             Some(tex) => {
                 let bc = barycentric(self.surface.triangle(tri as u32), p);
                 let uv = tt.uv[0] * bc.x + tt.uv[1] * bc.y + tt.uv[2] * bc.z;
-                tex.bilinear(uv).to_array()
+                self.to_channel(tex.bilinear(uv).to_array())
             }
-            None => m.map_or([1.0; 4], |m| m.base_color),
+            None => self.to_channel(m.map_or([1.0; 4], |m| m.base_color)),
+        }
+    }
+
+    /// A texture colour as the baked channel holds it: as is for colour channels, the mean
+    /// of red, green and blue for a scalar one.
+    fn to_channel(&self, c: Value) -> Value {
+        match self.opts.channel.ty {
+            ChannelType::F32 => [(c[0] + c[1] + c[2]) / 3.0, 0.0, 0.0, 0.0],
+            _ => c,
         }
     }
 
@@ -248,7 +264,7 @@ impl Baker<'_> {
                 }
             }
         }
-        first.map(|c| c.map(|x| x as f32 / 255.0))
+        first.map(|c| self.to_channel(c.map(|x| x as f32 / 255.0)))
     }
 
     fn min_texel_edge(&self, tris: &[u32]) -> f32 {

@@ -25,6 +25,12 @@ pub struct Args {
     /// Deepest level to create.
     #[arg(long, default_value_t = octex::tree::MAX_DEPTH)]
     pub max_depth: u8,
+    /// The channel baked into, NAME:TYPE[=DEFAULT] (default diffuse:rgb8=1,1,1). Colour types
+    /// take the texture's colour; an f32 channel takes the mean of red, green and blue (the
+    /// grey of a greyscale map, such as a roughness or height map). DEFAULT is the value
+    /// erasing returns to.
+    #[arg(long, value_name = "NAME:TYPE[=DEFAULT]")]
+    pub channel: Option<String>,
     /// Most nodes to create.
     #[arg(long, default_value_t = octex::tree::DEFAULT_MAX_NODES)]
     pub max_nodes: usize,
@@ -35,6 +41,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if !(args.epsilon >= 0.0 && args.epsilon <= 1.0) {
         anyhow::bail!("--epsilon must be between 0 and 1, got {}", args.epsilon);
     }
+    let channel = match &args.channel {
+        Some(spec) => super::parse_channels(std::slice::from_ref(spec))?.remove(0),
+        None => octex::ChannelDesc::color("diffuse", [1.0; 3]),
+    };
     let mut mesh = super::load_model(&args.model)?;
     if let Some(path) = &args.texture {
         let tex = Texture2D::load(path)?;
@@ -44,6 +54,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     let start = Instant::now();
     let opts = BakeOptions {
+        channel,
         epsilon: args.epsilon,
         limits: octex::Limits {
             max_depth: args.max_depth.min(octex::tree::MAX_DEPTH),
@@ -56,9 +67,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     super::save(&t, &args.output)?;
     let s = t.stats();
     println!(
-        "baked {} into {}: {} nodes ({} leaves, {} parents, depth {}, {:.2} children per parent) in {:.2}s{}",
+        "baked {} into {} (channel {}): {} nodes ({} leaves, {} parents, depth {}, {:.2} children per parent) in {:.2}s{}",
         args.model,
         args.output.display(),
+        t.channel(0),
         s.nodes,
         s.leaves,
         s.parents,

@@ -5,6 +5,7 @@ use std::path::Path;
 use anyhow::Context;
 
 pub mod bake;
+pub mod channels;
 pub mod info;
 pub mod new;
 pub mod paint;
@@ -50,6 +51,20 @@ pub fn parse_color(s: &str) -> Result<[f32; 3], String> {
         c = c.map(|x| x / 255.0);
     }
     Ok(c)
+}
+
+/// Parses `--channel NAME:TYPE[=DEFAULT]` values (the core's spec parser) and refuses a name
+/// given twice, so that every spec problem is one line naming the spec.
+pub fn parse_channels(specs: &[String]) -> anyhow::Result<Vec<octex::ChannelDesc>> {
+    let mut out: Vec<octex::ChannelDesc> = Vec::with_capacity(specs.len());
+    for s in specs {
+        let d = octex::ChannelDesc::parse(s).map_err(|e| anyhow::anyhow!("--channel {s}: {e}"))?;
+        if out.iter().any(|o| o.name == d.name) {
+            anyhow::bail!("--channel {s}: duplicate channel name {:?}", d.name);
+        }
+        out.push(d);
+    }
+    Ok(out)
 }
 
 /// Saves atomically, naming the file on error.

@@ -57,9 +57,15 @@ impl BrushColor {
                     [r, g, b, 1.0]
                 }
             }
-            (_, true) => return Err(Error::InvalidParameter("color: a scalar channel takes one number".into())),
+            (_, true) => {
+                return Err(Error::InvalidParameter(format!(
+                    "value: a scalar channel ({ty}) takes \"value\": x (or \"color\": x), not a colour"
+                )))
+            }
             (_, false) => {
-                return Err(Error::InvalidParameter("color: a colour channel takes [r, g, b] or [r, g, b, a]".into()))
+                return Err(Error::InvalidParameter(format!(
+                    "color: a colour channel ({ty}) takes \"color\": [r, g, b] or [r, g, b, a], not one number"
+                )))
             }
         };
         if v.iter().all(|c| c.is_finite()) {

@@ -23,8 +23,11 @@
 //! across the plane through the model's bounding box centre, or through the origin with
 //! `"mirror_through": "origin"`) and `"pieces": [n1, n2, ...]` (a live stroke of the studio,
 //! applied after its first n1 points, n2 points, ..., then whole; see
-//! [`Stroke::pieces`]). A scalar channel takes `"color": 0.5` or `"value": 0.5`. Unknown fields
-//! are errors. Every error names the field, e.g.
+//! [`Stroke::pieces`]). Any channel of the octex may be painted, by name. A scalar (`f32`)
+//! channel takes `"value": 0.5` (or `"color": 0.5`) and needs one to paint; a colour channel
+//! takes `"color"`. A stroke giving both, a colour on a scalar channel or a number on a colour
+//! channel is an error naming the stroke and the channel. Unknown fields are errors. Every
+//! error names the field, e.g.
 //! `views[0].strokes[2].radius: invalid type: string "big", expected a number at line 7 column 22`.
 
 use std::path::Path;
@@ -144,10 +147,15 @@ impl From<StrokeJson> for Stroke {
 impl From<Stroke> for StrokeJson {
     fn from(s: Stroke) -> StrokeJson {
         let b = s.brush;
+        // A scalar is written as `value`, the field scalar channels document.
+        let (color, value) = match b.color {
+            BrushColor::Scalar(v) => (None, Some(v)),
+            c => (Some(c), None),
+        };
         StrokeJson {
             channel: b.channel,
-            color: Some(b.color),
-            value: None,
+            color,
+            value,
             radius: b.radius,
             hardness: b.hardness,
             opacity: b.opacity,
@@ -169,7 +177,13 @@ impl Serialize for Stroke {
 
 impl<'de> Deserialize<'de> for Stroke {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
-        StrokeJson::deserialize(d).map(Stroke::from)
+        let j = StrokeJson::deserialize(d)?;
+        if j.color.is_some() && j.value.is_some() {
+            return Err(serde::de::Error::custom(
+                "give either \"color\" (colour channels) or \"value\" (scalar channels), not both",
+            ));
+        }
+        Ok(Stroke::from(j))
     }
 }
 
@@ -262,7 +276,13 @@ impl Script {
                     )));
                 };
                 if s.brush.mode == BrushMode::Paint {
-                    s.brush.color.value_for(tex.channel(c).ty).map_err(|e| at(&path, e))?;
+                    let desc = tex.channel(c);
+                    s.brush.color.value_for(desc.ty).map_err(|e| match e {
+                        Error::InvalidParameter(m) => {
+                            Error::InvalidParameter(format!("{path}.{m} (channel {:?})", desc.name))
+                        }
+                        other => other,
+                    })?;
                 }
                 s.dabs().map_err(|e| at(&path, e))?;
             }
@@ -413,6 +433,60 @@ mod tests {
         assert!(e.contains("line 1"), "{e}");
         let e = err("[]");
         assert!(e.starts_with("invalid parameter: script:"), "{e}");
+    }
+
+    /// A script of two views over `strokes` (JSON stroke objects without points), each stroke
+    /// given one point.
+    fn two_views(first: &[&str], second: &[&str]) -> String {
+        let view = |ss: &[&str]| {
+            let ss: Vec<String> = ss.iter().map(|x| format!("{{{x}, \"points\": [[1, 2]]}}")).collect();
+            format!("{{\"camera\": {{\"eye\": [0, 0, 3]}}, \"strokes\": [{}]}}", ss.join(", "))
+        };
+        format!("{{\"views\": [{}, {}]}}", view(first), view(second))
+    }
+
+    #[test]
+    fn strokes_must_fit_the_channel_they_paint_and_errors_name_the_stroke() {
+        let m = crate::mesh::builtin("sphere").unwrap();
+        let surface = crate::Surface::new(&m);
+        let chans = vec![
+            crate::ChannelDesc::color("diffuse", [1.0; 3]),
+            crate::ChannelDesc::scalar("height", 0.0),
+            crate::ChannelDesc { name: "decal".into(), ty: crate::ChannelType::Rgba16f, default: [0.0; 4] },
+        ];
+        let tex = Octex::new(&surface, chans).unwrap();
+        let check = |text: &str| Script::from_json(text).and_then(|s| s.check_against(&tex)).map_err(|e| e.to_string());
+        // Every channel by name, each with what it takes.
+        check(&two_views(
+            &[r#""channel": "height", "value": 0.5"#, r#""channel": "height", "color": -2"#],
+            &[r#""channel": "decal", "color": [1, 0, 0, 0.5]"#, r#""channel": "diffuse", "color": [0, 1, 0]"#],
+        ))
+        .unwrap();
+        // Erasing needs no value.
+        check(&two_views(&[r#""channel": "height", "mode": "erase""#], &[])).unwrap();
+        let e =
+            check(&two_views(&[r#""channel": "height", "value": 1"#], &[r#""channel": "height", "color": [1, 0, 0]"#]))
+                .unwrap_err();
+        assert!(e.contains("views[1].strokes[0].value: a scalar channel (f32)") && e.contains("\"height\""), "{e}");
+        let e = check(&two_views(&[r#""channel": "height""#], &[])).unwrap_err();
+        assert!(e.contains("views[0].strokes[0].value"), "a scalar stroke with no value: {e}");
+        let e =
+            check(&two_views(&[r#""channel": "diffuse""#, r#""channel": "diffuse", "value": 0.5"#], &[])).unwrap_err();
+        assert!(e.contains("views[0].strokes[1].color: a colour channel (rgb8)") && e.contains("\"diffuse\""), "{e}");
+        let e = check(&two_views(&[], &[r#""channel": "decal", "color": 0.5"#])).unwrap_err();
+        assert!(e.contains("views[1].strokes[0].color: a colour channel (rgba16f)"), "{e}");
+        let e = check(&two_views(&[], &[r#""channel": "diffuse", "color": [1, 0, 0], "value": 1"#])).unwrap_err();
+        assert!(e.contains("views[1].strokes[0]") && e.contains("not both"), "{e}");
+        let e = check(&two_views(&[r#""channel": "roughness", "value": 1"#], &[])).unwrap_err();
+        assert!(e.contains("views[0].strokes[0].channel") && e.contains("diffuse, height, decal"), "{e}");
+    }
+
+    #[test]
+    fn scalar_strokes_are_written_as_value_and_read_back() {
+        let s = Script::from_json(&two_views(&[r#""channel": "height", "value": 0.25"#], &[])).unwrap();
+        let text = serde_json::to_string(&s).unwrap();
+        assert!(text.contains("\"value\":0.25") && !text.contains("\"color\""), "{text}");
+        assert_eq!(Script::from_json(&text).unwrap(), s);
     }
 
     #[test]
