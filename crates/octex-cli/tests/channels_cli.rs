@@ -268,3 +268,78 @@ fn bake_fills_the_channel_it_is_given() {
     assert!(close(&comps(&v[0]["base_color"]), &[0.6, 0.6, 0.6], 1e-3), "{v:?}");
     assert!(close(&comps(&v[1]["base_color"]), &[1.0, 0.0, 0.0], 1e-3), "{v:?}");
 }
+
+/// The README's four-channel example: its commands (new, paint with docs/four-channels.json,
+/// render through the script's camera) give the committed picture, docs/four-channels.png,
+/// within 35 dB PSNR (renders are deterministic, but not promised bit for bit across
+/// platforms), and the render shades with all four channels.
+#[test]
+fn the_readme_four_channel_example_gives_its_picture() {
+    let dir = tempfile::tempdir().unwrap();
+    let docs = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs");
+    let script = docs.join("four-channels.json");
+    let otx = dir.path().join("teapot.otx");
+    ok(&octex(&[
+        "new",
+        "builtin:teapot",
+        "-o",
+        s(&otx),
+        "--channel",
+        "base_color:rgb8=0.85,0.82,0.75",
+        "--channel",
+        "roughness:f32=0.35",
+        "--channel",
+        "metallic:f32",
+        "--channel",
+        "height:f32",
+    ]));
+    let line = ok(&octex(&["paint", "builtin:teapot", s(&otx), "--script", s(&script)]));
+    assert!(line.starts_with("painted 23 strokes in 1 views"), "{line}");
+    let png = dir.path().join("four.png");
+    let stats = ok(&octex(&[
+        "render",
+        "builtin:teapot",
+        "--octex",
+        s(&otx),
+        "--camera",
+        s(&script),
+        "-o",
+        s(&png),
+        "--size",
+        "640x480",
+        "--stats",
+    ]));
+    let j: serde_json::Value = serde_json::from_str(&stats).unwrap();
+    for role in ["base_color", "roughness", "metallic", "height"] {
+        assert_eq!(j["shading_channels"][role], role, "{j}");
+    }
+    let got = image::open(&png).unwrap().to_rgb8();
+    let want = image::open(docs.join("four-channels.png")).unwrap().to_rgb8();
+    assert_eq!(got.dimensions(), want.dimensions());
+    let mse: f64 = got.as_raw().iter().zip(want.as_raw()).map(|(&a, &b)| (a as f64 - b as f64).powi(2)).sum::<f64>()
+        / got.as_raw().len() as f64;
+    let psnr = if mse == 0.0 { f64::INFINITY } else { 10.0 * (255.0f64 * 255.0 / mse).log10() };
+    assert!(psnr >= 35.0, "docs/four-channels.png is not what the README's commands give: PSNR {psnr:.1} dB");
+    // The four channels matter: the same model with the base colour alone looks different.
+    let plain = dir.path().join("plain.otx");
+    std::fs::copy(&otx, &plain).unwrap();
+    for c in ["roughness", "metallic", "height"] {
+        ok(&octex(&["channels", s(&plain), "remove", c]));
+    }
+    let png2 = dir.path().join("plain.png");
+    ok(&octex(&[
+        "render",
+        "builtin:teapot",
+        "--octex",
+        s(&plain),
+        "--camera",
+        s(&script),
+        "-o",
+        s(&png2),
+        "--size",
+        "640x480",
+    ]));
+    let other = image::open(&png2).unwrap().to_rgb8();
+    let differ = other.as_raw().chunks(3).zip(got.as_raw().chunks(3)).filter(|(a, b)| a != b).count();
+    assert!(differ > 5000, "roughness, metallic and height change {differ} pixels");
+}

@@ -1,12 +1,13 @@
 //! # octex-render: a software renderer for octex textures, and the 2D UV baseline
 //!
 //! A tiled, multi-threaded rasterizer with a perspective [`Camera`], perspective-correct
-//! interpolation, stratified supersampling (4 samples per pixel by default) and a small
-//! shading model (key light, ambient, normalized Blinn-Phong, bump). The only
-//! texture-specific part is the [`Texturing`] a render is given:
+//! interpolation, stratified supersampling (4 samples per pixel by default) and physically
+//! based shading: the glTF metallic-roughness BRDF ([`brdf`]: GGX, Smith, Schlick) under a
+//! key light and a uniform environment, with bump mapping. The only texture-specific part is
+//! the [`Texturing`] a render is given:
 //! - [`OctexTexturing`]: filtered octex lookups at the reference position, with the model-space
-//!   footprint of the sample and the reference normal (channels `diffuse`, `specular`,
-//!   `roughness`, `bump`);
+//!   footprint of the sample and the reference normal (channels `base_color` or `diffuse`,
+//!   `roughness`, `metallic`, `height` or `bump`, `specular`);
 //! - [`UvTextures`]: the classic baseline, trilinear mipmapped 2D textures;
 //! - [`BaseColor`]: the materials' colours; [`CellView`]: octex leaf cells (paper figure 7).
 //!
@@ -22,6 +23,7 @@
 //! assert!(stats.samples > 0 && frame.coverage.iter().any(|&c| c == 1.0));
 //! ```
 
+pub mod brdf;
 pub mod camera;
 pub mod deform;
 pub mod image;
@@ -32,6 +34,7 @@ pub mod shade;
 pub mod subdivide;
 pub mod texturing;
 
+pub use brdf::MetallicRoughness;
 pub use camera::Camera;
 pub use deform::{deform, Axis, DeformKind, Deformer};
 pub use image::Frame;

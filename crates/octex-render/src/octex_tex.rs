@@ -3,32 +3,63 @@
 //! accessor; and the cell view (paper figure 7).
 
 use glam::Vec3;
-use octex::{Octex, PackedOctex};
+use octex::{ChannelType, Octex, PackedOctex};
 
 use crate::shade::{bump_slopes, srgb3_to_linear, ShadeInputs, SurfaceSample, TextureCursor, Texturing};
 
-/// Shading from an octex's channels: `diffuse` (colour; the first channel when there is no
-/// channel of that name), and, when present, `specular` (colour), `roughness` (scalar) and
-/// `bump` (scalar height, scaled by the render's bump scale).
+/// Shading from an octex's channels, by name (the physically based set of glTF's
+/// metallic-roughness model; see [`crate::brdf`]):
+/// - `base_color`, else `diffuse`, else the first colour channel but `specular`: the base colour (stored as
+///   display values, decoded from sRGB); 0.8 grey when the octex has no colour channel;
+/// - `roughness` and `metallic`: scalars read as stored (the first component of a colour
+///   channel of that name), default 0.5 and 0;
+/// - `height`, else `bump`: a scalar height along the reference normal, times the render's
+///   bump scale, turned into a bump-mapped shading normal (Blinn's bump mapping, the paper's
+///   bump maps: the surface displaced by the height along its normal);
+/// - `specular` (colour): a dielectric's reflectance at normal incidence, default 0.04.
 #[derive(Debug, Clone, Copy)]
 pub struct OctexTexturing<'a> {
     tree: &'a PackedOctex,
-    diffuse: usize,
+    base_color: Option<usize>,
     specular: Option<usize>,
     roughness: Option<usize>,
-    bump: Option<usize>,
+    metallic: Option<usize>,
+    height: Option<usize>,
 }
 
 impl<'a> OctexTexturing<'a> {
     /// Over a packed octex.
     pub fn new(tree: &'a PackedOctex) -> OctexTexturing<'a> {
+        let chans = tree.channels();
+        let colour = |i: &usize| chans[*i].ty != ChannelType::F32;
+        let named = |n: &str| tree.channel_index(n);
         OctexTexturing {
             tree,
-            diffuse: tree.channel_index("diffuse").unwrap_or(0),
-            specular: tree.channel_index("specular"),
-            roughness: tree.channel_index("roughness"),
-            bump: tree.channel_index("bump"),
+            base_color: named("base_color")
+                .filter(colour)
+                .or_else(|| named("diffuse").filter(colour))
+                .or_else(|| (0..chans.len()).find(|i| colour(i) && chans[*i].name != "specular")),
+            specular: named("specular").filter(colour),
+            roughness: named("roughness"),
+            metallic: named("metallic"),
+            height: named("height").or_else(|| named("bump")),
         }
+    }
+
+    /// The channels shading reads, as `(role, channel name)`, in the order base colour,
+    /// roughness, metallic, height, specular (those the octex has).
+    pub fn roles(&self) -> Vec<(&'static str, String)> {
+        let chans = self.tree.channels();
+        [
+            ("base_color", self.base_color),
+            ("roughness", self.roughness),
+            ("metallic", self.metallic),
+            ("height", self.height),
+            ("specular", self.specular),
+        ]
+        .into_iter()
+        .filter_map(|(role, c)| c.map(|c| (role, chans[c].name.clone())))
+        .collect()
     }
 }
 
@@ -48,8 +79,11 @@ impl TextureCursor for OctexCursor<'_> {
     fn evaluate(&mut self, s: &SurfaceSample, out: &mut ShadeInputs) -> u32 {
         let n = Some(s.reference_normal);
         let p = s.reference;
-        let mut count = 1;
-        out.diffuse = srgb3_to_linear(self.acc.filtered(p, n, s.width, self.t.diffuse));
+        let mut count = 0;
+        if let Some(c) = self.t.base_color {
+            out.base_color = srgb3_to_linear(self.acc.filtered(p, n, s.width, c));
+            count += 1;
+        }
         if let Some(c) = self.t.specular {
             out.specular = srgb3_to_linear(self.acc.filtered(p, n, s.width, c));
             count += 1;
@@ -58,7 +92,11 @@ impl TextureCursor for OctexCursor<'_> {
             out.roughness = self.acc.filtered(p, n, s.width, c)[0];
             count += 1;
         }
-        if let Some(c) = self.t.bump {
+        if let Some(c) = self.t.metallic {
+            out.metallic = self.acc.filtered(p, n, s.width, c)[0];
+            count += 1;
+        }
+        if let Some(c) = self.t.height {
             let acc = &mut self.acc;
             let (du, dv, k) = bump_slopes(s, |q| acc.filtered(q, n, s.width, c)[0]);
             out.bump_du = du;
@@ -124,7 +162,7 @@ impl TextureCursor for CellView<'_> {
                         depth += 1;
                     }
                     None => {
-                        out.diffuse = Vec3::splat(0.015);
+                        out.base_color = Vec3::splat(0.015);
                         return 1;
                     }
                 }
@@ -134,7 +172,7 @@ impl TextureCursor for CellView<'_> {
         // A pastel palette: hue from the hash, fixed saturation, value varied a little.
         let hue = (h & 0xffff) as f32 / 65536.0;
         let val = 0.7 + 0.25 * ((h >> 16) & 0xff) as f32 / 255.0;
-        out.diffuse = srgb3_to_linear(hsv(hue, 0.5, val));
+        out.base_color = srgb3_to_linear(hsv(hue, 0.5, val));
         let d = (p - cell.min).min(cell.max - p).min_element();
         if d < CELL_EDGE_PIXELS * px {
             out.shade_scale = 0.3;

@@ -1,11 +1,15 @@
 //! Shading: what texturing gives a surface sample, and the lighting model.
 //!
 //! A [`Texturing`] turns a [`SurfaceSample`] (reference position and normal, footprint, UVs)
-//! into [`ShadeInputs`] (linear diffuse and specular colour, roughness, bump slope); the
-//! renderer then lights it: a key light from above-left of the camera, an ambient term and a
-//! normalized Blinn-Phong highlight.
+//! into [`ShadeInputs`] (linear base colour, metallic, roughness, dielectric specular, bump
+//! slope); the renderer then lights it with the glTF metallic-roughness BRDF
+//! ([`crate::brdf`]): a key light from above-left of the camera and a uniform environment.
+
+use std::f32::consts::PI;
 
 use glam::{Vec2, Vec3};
+
+use crate::brdf::MetallicRoughness;
 
 /// Everything a texture lookup may use at one sample.
 #[derive(Debug, Clone, Copy, Default)]
@@ -35,15 +39,19 @@ pub struct SurfaceSample {
     pub triangle: u32,
 }
 
-/// What texturing decides at a sample; colours are linear.
+/// What texturing decides at a sample: the parameters of the glTF metallic-roughness BRDF
+/// ([`crate::brdf`]) and a bump; colours are linear.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ShadeInputs {
-    /// Diffuse albedo, linear.
-    pub diffuse: Vec3,
-    /// Specular colour, linear.
-    pub specular: Vec3,
-    /// Roughness in (0, 1].
+    /// Base colour, linear: the albedo of dielectrics, the reflectance of metals.
+    pub base_color: Vec3,
+    /// 0 (dielectric) to 1 (metal).
+    pub metallic: f32,
+    /// Perceptual roughness in 0..1 (`α = roughness²`).
     pub roughness: f32,
+    /// A dielectric's reflectance at normal incidence, linear ([`DEFAULT_SPECULAR`] unless a
+    /// `specular` channel says otherwise).
+    pub specular: Vec3,
     /// Derivatives of the bump height (model units) per unit barycentric step along the
     /// reference triangle's two edges; zero for no bump.
     pub bump_du: f32,
@@ -53,20 +61,36 @@ pub struct ShadeInputs {
     pub shade_scale: f32,
 }
 
-/// Specular colour used where no `specular` channel exists (a dielectric's 4%).
+/// A dielectric's reflectance at normal incidence where no `specular` channel exists (4%,
+/// glTF's value for an index of refraction of 1.5).
 pub const DEFAULT_SPECULAR: f32 = 0.04;
 /// Roughness used where no `roughness` channel exists.
 pub const DEFAULT_ROUGHNESS: f32 = 0.5;
+/// Metallic used where no `metallic` channel exists.
+pub const DEFAULT_METALLIC: f32 = 0.0;
 
 impl Default for ShadeInputs {
     fn default() -> Self {
         ShadeInputs {
-            diffuse: Vec3::splat(0.8),
-            specular: Vec3::splat(DEFAULT_SPECULAR),
+            base_color: Vec3::splat(0.8),
+            metallic: DEFAULT_METALLIC,
             roughness: DEFAULT_ROUGHNESS,
+            specular: Vec3::splat(DEFAULT_SPECULAR),
             bump_du: 0.0,
             bump_dv: 0.0,
             shade_scale: 1.0,
+        }
+    }
+}
+
+impl ShadeInputs {
+    /// The BRDF these inputs describe.
+    pub fn material(&self) -> MetallicRoughness {
+        MetallicRoughness {
+            base_color: self.base_color,
+            metallic: self.metallic,
+            roughness: self.roughness,
+            specular: self.specular,
         }
     }
 }
@@ -128,14 +152,15 @@ pub fn bump_slopes(s: &SurfaceSample, mut height: impl FnMut(Vec3) -> f32) -> (f
     (out[0], out[1], 4)
 }
 
-/// The lights, in world space.
+/// The lights, in world space: a directional key light and a uniform white environment.
 #[derive(Debug, Clone, Copy)]
 pub struct Lighting {
     /// Unit direction towards the key light.
     pub key_dir: Vec3,
-    /// Key light intensity (linear).
+    /// Key light intensity (linear): the radiance a white Lambertian surface facing the light
+    /// reflects (so the irradiance is `π key`).
     pub key: Vec3,
-    /// Ambient intensity (linear).
+    /// Environment radiance (linear), the same from every direction.
     pub ambient: Vec3,
 }
 
@@ -150,20 +175,21 @@ impl Lighting {
     }
 
     /// Lights a sample: `n` the (bumped, viewer-facing) unit normal, `v` the unit direction
-    /// to the eye. Returns linear RGB.
+    /// to the eye. Returns linear RGB: `π f(l, v) key (n·l)` for the key light plus what the
+    /// environment reflects ([`MetallicRoughness::ambient`]), the environment dimmed a little on the
+    /// side facing away from the key (a soft sky, so shapes read in the shadow).
     #[inline]
     pub fn shade(&self, inp: &ShadeInputs, n: Vec3, v: Vec3) -> Vec3 {
+        let m = inp.material();
+        // Interpolated normals may face slightly away from the eye; lift the view direction
+        // to just above the surface so the BRDF stays defined there.
+        let nv = n.dot(v);
+        let v = if nv < 1e-3 { (v + n * (1e-3 - nv)).normalize_or_zero() } else { v };
         let l = self.key_dir;
-        let ndl = n.dot(l).max(0.0);
-        // A softened ambient: surfaces facing away from the key get a little less.
-        let amb = self.ambient * (0.75 + 0.25 * n.dot(l));
-        let mut c = inp.diffuse * (amb + self.key * ndl);
-        if ndl > 0.0 && inp.specular != Vec3::ZERO {
-            let r = inp.roughness.clamp(0.02, 1.0);
-            let shin = (2.0 / (r * r) - 2.0).clamp(1.0, 4096.0);
-            let hv = (l + v).normalize_or_zero();
-            let ndh = n.dot(hv).max(0.0);
-            c += inp.specular * self.key * ((shin + 8.0) / 8.0 * ndh.powf(shin) * ndl);
+        let nl = n.dot(l);
+        let mut c = self.ambient * (0.75 + 0.25 * nl) * m.ambient(n.dot(v).max(1e-3));
+        if nl > 0.0 {
+            c += PI * m.eval(n, l, v) * self.key * nl;
         }
         c * inp.shade_scale
     }

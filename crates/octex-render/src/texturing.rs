@@ -31,7 +31,7 @@ impl Texturing for BaseColor {
 
 impl TextureCursor for &BaseColor {
     fn evaluate(&mut self, s: &SurfaceSample, out: &mut ShadeInputs) -> u32 {
-        out.diffuse = self.colors[(s.material as usize).min(self.colors.len() - 1)];
+        out.base_color = self.colors[(s.material as usize).min(self.colors.len() - 1)];
         0
     }
 }
@@ -73,11 +73,11 @@ impl TextureCursor for &UvTextures<'_> {
                 let fy = (s.duv_dy.x * w).hypot(s.duv_dy.y * h);
                 let lod = fx.max(fy).max(1e-8).log2();
                 let c = t.trilinear(s.uv, lod);
-                out.diffuse = srgb3_to_linear(c.to_array());
+                out.base_color = srgb3_to_linear(c.to_array());
                 1
             }
             None => {
-                out.diffuse = self.fallback.colors[m.min(self.fallback.colors.len() - 1)];
+                out.base_color = self.fallback.colors[m.min(self.fallback.colors.len() - 1)];
                 0
             }
         }

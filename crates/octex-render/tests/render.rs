@@ -99,7 +99,7 @@ struct ProceduralCursor<'a, F>(&'a F);
 
 impl<F: Fn(&SurfaceSample) -> Vec3> TextureCursor for ProceduralCursor<'_, F> {
     fn evaluate(&mut self, s: &SurfaceSample, out: &mut ShadeInputs) -> u32 {
-        out.diffuse = (self.0)(s);
+        out.base_color = (self.0)(s);
         out.specular = Vec3::ZERO;
         1
     }
@@ -211,7 +211,7 @@ fn flat_square_matches_the_analytic_image() {
     let (f, stats) = render(&rm, &cam, &tex, &opts).unwrap();
     let (r, u, b) = octex_render::camera::basis(&cam);
     let light = octex_render::shade::Lighting::for_camera(r, u, b);
-    let inp = ShadeInputs { diffuse: albedo, specular: Vec3::ZERO, ..Default::default() };
+    let inp = ShadeInputs { base_color: albedo, specular: Vec3::ZERO, ..Default::default() };
     let inside = light.shade(&inp, Vec3::Z, Vec3::Z);
     // The square's screen rectangle.
     let lo = cam.project(Vec3::new(-1.0, 1.0, 0.0)).unwrap();
@@ -311,7 +311,7 @@ fn bump_slope_tilts_the_shading_normal_by_the_height_gradient() {
     struct RampCursor;
     impl TextureCursor for RampCursor {
         fn evaluate(&mut self, s: &SurfaceSample, out: &mut ShadeInputs) -> u32 {
-            out.diffuse = Vec3::splat(0.5);
+            out.base_color = Vec3::splat(0.5);
             out.specular = Vec3::ZERO;
             let (du, dv, n) = octex_render::shade::bump_slopes(s, |p| 0.2 * p.x);
             out.bump_du = du;
@@ -327,7 +327,7 @@ fn bump_slope_tilts_the_shading_normal_by_the_height_gradient() {
     assert_eq!(stats.texture_lookups, stats.samples * 4);
     let (r, u, b) = octex_render::camera::basis(&cam);
     let light = octex_render::shade::Lighting::for_camera(r, u, b);
-    let inp = ShadeInputs { diffuse: Vec3::splat(0.5), specular: Vec3::ZERO, ..Default::default() };
+    let inp = ShadeInputs { base_color: Vec3::splat(0.5), specular: Vec3::ZERO, ..Default::default() };
     let n = Vec3::new(-0.4, 0.0, 1.0).normalize();
     let want = light.shade(&inp, n, Vec3::Z);
     let flat = light.shade(&inp, Vec3::Z, Vec3::Z);

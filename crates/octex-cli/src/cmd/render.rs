@@ -35,7 +35,8 @@ pub struct Args {
     /// Texture the model with its own UV textures (mipmapped, trilinear: the 2D baseline).
     #[arg(long)]
     pub uv: bool,
-    /// Camera JSON (the camera object of paint scripts); default: one that frames the model.
+    /// Camera JSON (the camera object of paint scripts, or a paint script: its first view's
+    /// camera); default: one that frames the model.
     #[arg(long)]
     pub camera: Option<PathBuf>,
     /// Image size WIDTHxHEIGHT (overrides the camera's); default 1024x768.
@@ -73,7 +74,9 @@ pub struct Args {
     /// With --cells: draw no cell deeper than this (the tree as it stood coarser).
     #[arg(long, requires = "cells")]
     pub cell_depth: Option<u8>,
-    /// Model-space height of a `bump` value of 1; default 1% of the model's diagonal.
+    /// Model-space height of a `height` (or `bump`) value of 1: the octex's height channel
+    /// displaces the surface along its reference normal by value x this, for bump mapping.
+    /// Default 1% of the model's diagonal.
     #[arg(long)]
     pub bump_scale: Option<f32>,
     /// Apply the octex even if it was made for another mesh.
@@ -132,8 +135,10 @@ fn frame_path(pattern: &Path, frame: i64) -> PathBuf {
 fn read_camera(path: &Path) -> anyhow::Result<Camera> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
-    // A bare camera object, or an object holding one under "camera" (a paint script view).
-    let obj = v.get("camera").cloned().unwrap_or(v);
+    // A bare camera object, an object holding one under "camera" (a paint script view), or a
+    // paint script (its first view's camera: render what was painted, as it was seen).
+    let first_view = v.get("views").and_then(|views| views.get(0)).and_then(|view| view.get("camera")).cloned();
+    let obj = v.get("camera").cloned().or(first_view).unwrap_or(v);
     let cam: Camera = serde_json::from_value(obj).with_context(|| format!("{}: camera", path.display()))?;
     Ok(cam)
 }
@@ -246,6 +251,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         (&base_color, "base")
     };
+    if let Some(bs) = args.bump_scale {
+        if !bs.is_finite() {
+            bail!("--bump-scale {bs}: must be a finite number");
+        }
+    }
     let opts = RenderOptions {
         spp: args.spp,
         bump_scale: args.bump_scale.unwrap_or_else(|| base.default_bump_scale()),
@@ -309,6 +319,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         });
         if let Some(t) = &tree {
             j["nodes"] = serde_json::json!(t.node_count());
+        }
+        if let Some(o) = &octex_tex {
+            // Which channel gave each shading input (base_color, roughness, metallic, height,
+            // specular); inputs missing here took their defaults.
+            let roles: serde_json::Map<String, serde_json::Value> =
+                o.roles().into_iter().map(|(role, name)| (role.to_string(), name.into())).collect();
+            j["shading_channels"] = roles.into();
         }
         println!("{j}");
     }
