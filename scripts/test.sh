@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Runs every test of the project: formatting, lints, the Rust workspace's unit, integration
-# and doc tests, and the studio's end-to-end tests in headless Chromium.
-# Needs: Rust (with clippy and rustfmt), Node.js with npm, and Debian's chromium
+# and doc tests, the Python package's tests, and the studio's end-to-end tests in headless
+# Chromium.
+# Needs: Rust (with clippy and rustfmt), Python 3.9+ with venv (maturin, numpy and pytest come
+# from PyPI), Node.js with npm, and Debian's chromium
 # (`.ci/run` installs what a fresh machine lacks).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -17,6 +19,9 @@ echo "== cargo test"
 # PROPTEST_RNG_SEED=random (or another number) to explore new cases.
 if [ "${PROPTEST_RNG_SEED:-}" = random ]; then unset PROPTEST_RNG_SEED; else export PROPTEST_RNG_SEED="${PROPTEST_RNG_SEED:-20021}"; fi
 cargo test --workspace --quiet
+
+echo "== Python package: maturin wheel in a fresh virtual environment, pytest"
+OCTEX_BIN="$(pwd)/target/debug/octex" bash crates/octex-py/tests/run.sh
 
 echo "== studio end-to-end tests (headless Chromium)"
 bash web/e2e/run.sh

@@ -53,11 +53,12 @@ impl PackedOctex {
     /// The index of the channel called `name`.
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`] naming the channels the octex has.
+    /// [`Error::InvalidParameter`] naming the channels the octex has (the wording of
+    /// [`Octex::require_channel`](crate::Octex::require_channel)).
     pub fn find_channel(&self, name: &str) -> Result<usize> {
         self.channel_index(name).ok_or_else(|| {
             let names: Vec<String> = self.channels().into_iter().map(|c| c.name).collect();
-            bad(format!("the octex has no channel {name:?} (it has {})", names.join(", ")))
+            bad(format!("no channel {name:?} (the octex has {})", names.join(", ")))
         })
     }
 
@@ -265,7 +266,7 @@ mod tests {
         let e = err(t.sample_into(5, &ok, None, Footprints::Uniform(0.0), &mut out));
         assert!(e.contains("channel 5: the octex has 2 channels"), "{e}");
         let e = t.find_channel("specular").unwrap_err().to_string();
-        assert!(e.contains("no channel \"specular\" (it has diffuse, bump)"), "{e}");
+        assert!(e.contains("no channel \"specular\" (the octex has diffuse, bump)"), "{e}");
         assert_eq!(t.find_channel("bump").unwrap(), 1);
     }
 }

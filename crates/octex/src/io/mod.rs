@@ -12,7 +12,7 @@ mod write;
 use std::io::Write;
 use std::path::Path;
 
-pub use read::{from_bytes, load, load_for};
+pub use read::{check_mesh, from_bytes, load, load_for};
 pub use write::to_bytes;
 
 use crate::error::{Error, Result};

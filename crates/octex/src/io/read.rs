@@ -29,14 +29,23 @@ pub fn load(path: &Path) -> Result<Octex> {
 /// `force` is set (then the octex is rebound to this mesh).
 pub fn load_for(path: &Path, mesh: &Mesh, force: bool) -> Result<Octex> {
     let mut t = load(path)?;
-    let found = mesh.fingerprint();
-    if t.mesh_fingerprint() != found {
-        if !force {
-            return Err(Error::MeshMismatch { expected: t.mesh_fingerprint(), found });
-        }
-        t.set_mesh_fingerprint(found);
+    if force {
+        t.set_mesh_fingerprint(mesh.fingerprint());
     }
+    check_mesh(&t, mesh)?;
     Ok(t)
+}
+
+/// Checks that `octex` was made for `mesh` (their fingerprints agree).
+///
+/// # Errors
+/// [`Error::MeshMismatch`] otherwise.
+pub fn check_mesh(octex: &Octex, mesh: &Mesh) -> Result<()> {
+    let found = mesh.fingerprint();
+    if octex.mesh_fingerprint() != found {
+        return Err(Error::MeshMismatch { expected: octex.mesh_fingerprint(), found });
+    }
+    Ok(())
 }
 
 struct Cursor<'a> {

@@ -1,0 +1,118 @@
+//! The Python module `octex` (its native part, `octex._octex`): thin wrappers over the
+//! `octex` core and `octex-render`. No logic lives here: every check, default and message is
+//! the core's, reached through the same functions the `octex` command calls, so a script and
+//! the CLI give the same numbers, files and errors. Heavy calls release the GIL.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use numpy::{PyArray1, PyArrayMethods};
+use octex::bake::{bake_with_report, BakeOptions};
+use octex::Texture2D;
+use octex_render::{render as render_frame, OctexTexturing, RenderMesh, RenderOptions};
+use pyo3::prelude::*;
+
+mod arrays;
+mod errors;
+mod mesh;
+mod paint;
+mod texture;
+
+use errors::IntoPy;
+use mesh::Mesh;
+use paint::{Camera, PaintReport, Stroke};
+use texture::Octex;
+
+/// Renders ``mesh`` textured with ``octex`` through ``camera`` with the software renderer of
+/// ``octex render --octex`` (filtered lookups at the reference pose, ``spp`` stratified
+/// samples per pixel, the same lighting and default bump scale). ``camera=None`` takes the
+/// camera ``octex render`` frames the model with (1024 x 768).
+///
+/// Returns uint8 (H, W, 4): RGB exactly the pixels of the PNG ``octex render`` writes (sRGB,
+/// over its background), A the pixel's coverage by the model.
+///
+/// Raises ``ParameterError`` for a bad camera or ``spp`` (1..=256), ``MeshMismatchError``
+/// when the octex was made for another mesh.
+#[pyfunction]
+#[pyo3(signature = (mesh, octex, camera=None, spp=4))]
+fn render<'py>(
+    py: Python<'py>,
+    mesh: &Mesh,
+    octex: &Octex,
+    camera: Option<&Camera>,
+    spp: u32,
+) -> PyResult<Bound<'py, PyAny>> {
+    let camera = camera.map(|c| c.camera);
+    let (w, h, rgba) = py
+        .detach(|| {
+            let packed = {
+                let st = octex.read();
+                octex::io::check_mesh(&st.tex, &mesh.mesh)?;
+                st.packed()
+            };
+            let rm = RenderMesh::from_mesh(&mesh.mesh)?;
+            let camera = camera.unwrap_or_else(|| octex_render::camera::frame_bounds(&rm.bounds(), 1024, 768));
+            let opts = RenderOptions { spp, bump_scale: rm.default_bump_scale(), ..Default::default() };
+            let (frame, _) = render_frame(&rm, &camera, &OctexTexturing::new(&packed), &opts)?;
+            Ok((frame.width as usize, frame.height as usize, frame.to_srgba8()))
+        })
+        .py_err()?;
+    Ok(PyArray1::from_vec(py, rgba).reshape([h, w, 4])?.into_any())
+}
+
+/// Bakes a UV-textured mesh into an octex of matching detail, as ``octex bake`` does: one
+/// 8-bit ``diffuse`` channel, cells refined until they match the texels or the texels they
+/// cover agree within ``epsilon`` (0..1 per component; 0 = exactly).
+///
+/// ``texture`` is an image file for a mesh whose file names none (PLY, OFF, STL, built-ins);
+/// the mesh needs texture coordinates then. A mesh with no texture bakes its material colours.
+///
+/// Raises ``ImageError`` for an unreadable image, ``ParameterError`` for a mesh without
+/// texture coordinates or a bad ``epsilon``.
+#[pyfunction]
+#[pyo3(signature = (mesh, texture=None, epsilon=0.0, max_depth=None, max_nodes=None))]
+fn bake(
+    py: Python<'_>,
+    mesh: &Mesh,
+    texture: Option<PathBuf>,
+    epsilon: f32,
+    max_depth: Option<u8>,
+    max_nodes: Option<usize>,
+) -> PyResult<Octex> {
+    let tex = py
+        .detach(|| {
+            let mut opts = BakeOptions { epsilon, ..BakeOptions::default() };
+            if let Some(d) = max_depth {
+                opts.limits.max_depth = d.min(octex::tree::MAX_DEPTH);
+            }
+            if let Some(n) = max_nodes {
+                opts.limits.max_nodes = n;
+            }
+            match texture {
+                Some(path) => {
+                    let image = Texture2D::load(&path)?;
+                    let mut m = (*mesh.mesh).clone();
+                    m.set_texture(Arc::new(image), Some(path))?;
+                    bake_with_report(&m, &opts)
+                }
+                None => bake_with_report(&mesh.mesh, &opts),
+            }
+        })
+        .py_err()?;
+    Ok(Octex::wrap(tex.0, None))
+}
+
+/// The native module; `octex/__init__.py` re-exports it.
+#[pymodule]
+fn _octex(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
+    m.add_class::<Mesh>()?;
+    m.add_class::<Octex>()?;
+    m.add_class::<Camera>()?;
+    m.add_class::<Stroke>()?;
+    m.add_class::<PaintReport>()?;
+    m.add_function(wrap_pyfunction!(render, m)?)?;
+    m.add_function(wrap_pyfunction!(bake, m)?)?;
+    Ok(())
+}
