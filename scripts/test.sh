@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Runs every test of the project: formatting, lints, the Rust workspace's unit, integration
-# and doc tests, the Python package's tests, and the studio's end-to-end tests in headless
+# and doc tests, the Python package's tests, the C example, and the studio's end-to-end tests in headless
 # Chromium.
 # Needs: Rust (with clippy and rustfmt), Python 3.9+ with venv (maturin, numpy and pytest come
 # from PyPI), Node.js with npm, and Debian's chromium
@@ -22,6 +22,9 @@ cargo test --workspace --quiet
 
 echo "== Python package: maturin wheel in a fresh virtual environment, pytest"
 OCTEX_BIN="$(pwd)/target/debug/octex" bash crates/octex-py/tests/run.sh
+
+echo "== C API: examples/c built with cc (shared and static), checked against octex sample"
+OCTEX_BIN="$(pwd)/target/debug/octex" bash examples/c/run.sh
 
 echo "== studio end-to-end tests (headless Chromium)"
 bash web/e2e/run.sh
