@@ -17,13 +17,14 @@
 //! directional albedo `∫ f (n·l) dω_l`, exactly (up to quadrature): the specular lobe gives
 //! `F0 A + B` (the split-sum factors of Karis 2013), the diffuse lobe
 //! `c_diff (1 - F0) E_d(n·v)` with `E_d = ∫ (1 - (1 - v·h)⁵) (n·l) / π dω_l` (which does not
-//! depend on roughness). Both are integrated once into small tables.
-
-use std::f32::consts::PI;
-use std::sync::OnceLock;
+//! depend on roughness). Both are tables (`brdf_tables.rs`: 32 x 32 over `n·v` and `α`, and
+//! 32 over `n·v`, read bilinearly), integrated by this module's tests, which check that the
+//! file holds what the integrators give and rewrite it when asked.
 
 use glam::Vec3;
-use rayon::prelude::*;
+use std::f32::consts::PI;
+
+use crate::brdf_tables::{ENV_AB, ENV_D};
 
 /// Smallest roughness used: below it, GGX is a near-delta lobe that a point light turns into
 /// a sub-pixel sparkle (and `α² = roughness⁴` underflows the table).
@@ -145,19 +146,12 @@ pub fn fresnel_schlick(f0: Vec3, vh: f32) -> Vec3 {
 }
 
 /// Table size of [`env_brdf`] along `n·v` and along `α`.
-const ENV_N: usize = 32;
+pub(crate) const ENV_N: usize = 32;
 
 /// The split-sum factors `(A, B)` at `n·v = nv` and `α = alpha`, such that the specular
-/// lobe's directional albedo is `F0 A + B` (bilinear in a table integrated once).
+/// lobe's directional albedo is `F0 A + B` (bilinear in the table).
 pub fn env_brdf(nv: f32, alpha: f32) -> (f32, f32) {
-    static TABLE: OnceLock<Vec<(f32, f32)>> = OnceLock::new();
-    // About 17 M BRDF evaluations, once per process (some 30 ms on two cores).
-    let t = TABLE.get_or_init(|| {
-        (0..ENV_N * ENV_N)
-            .into_par_iter()
-            .map(|k| integrate_env_brdf(grid_nv(k % ENV_N), grid_alpha(k / ENV_N)))
-            .collect()
-    });
+    let t = &ENV_AB;
     // Invert the grids: nv = (i + 0.5) / N, alpha = MIN_A + (1 - MIN_A) j / (N - 1).
     let fi = (nv.clamp(0.0, 1.0) * ENV_N as f32 - 0.5).clamp(0.0, (ENV_N - 1) as f32);
     let min_a = MIN_ROUGHNESS * MIN_ROUGHNESS;
@@ -165,17 +159,15 @@ pub fn env_brdf(nv: f32, alpha: f32) -> (f32, f32) {
     let (i0, j0) = (fi as usize, fj as usize);
     let (i1, j1) = ((i0 + 1).min(ENV_N - 1), (j0 + 1).min(ENV_N - 1));
     let (di, dj) = (fi - i0 as f32, fj - j0 as f32);
-    let at = |i: usize, j: usize| t[j * ENV_N + i];
+    let at = |i: usize, j: usize| (t[j * ENV_N + i][0], t[j * ENV_N + i][1]);
     let lerp = |a: (f32, f32), b: (f32, f32), s: f32| (a.0 + (b.0 - a.0) * s, a.1 + (b.1 - a.1) * s);
     lerp(lerp(at(i0, j0), at(i1, j0), di), lerp(at(i0, j1), at(i1, j1), di), dj)
 }
 
 /// `E_d(n·v) = ∫ (1 - (1 - v·h)⁵) (n·l) / π dω_l`: the share of a uniform environment that
-/// glTF's diffuse lobe reflects, per unit `c_diff (1 - F0)` (linear in a table integrated
-/// once).
+/// glTF's diffuse lobe reflects, per unit `c_diff (1 - F0)` (linear in the table).
 pub fn env_diffuse(nv: f32) -> f32 {
-    static TABLE: OnceLock<Vec<f32>> = OnceLock::new();
-    let t = TABLE.get_or_init(|| (0..ENV_N).into_par_iter().map(|i| integrate_env_diffuse(grid_nv(i))).collect());
+    let t = &ENV_D;
     let fi = (nv.clamp(0.0, 1.0) * ENV_N as f32 - 0.5).clamp(0.0, (ENV_N - 1) as f32);
     let i0 = fi as usize;
     let i1 = (i0 + 1).min(ENV_N - 1);
@@ -183,6 +175,7 @@ pub fn env_diffuse(nv: f32) -> f32 {
 }
 
 /// The midpoint rule in (cos θ, φ) over light directions: the integrand is smooth.
+#[cfg(test)]
 fn integrate_env_diffuse(nv: f32) -> f32 {
     const K: usize = 128;
     let v = Vec3::new((1.0 - nv * nv).max(0.0).sqrt(), 0.0, nv);
@@ -200,10 +193,12 @@ fn integrate_env_diffuse(nv: f32) -> f32 {
     (s * 2.0 * std::f64::consts::PI / (4 * K * K) as f64) as f32
 }
 
+#[cfg(test)]
 fn grid_nv(i: usize) -> f32 {
     (i as f32 + 0.5) / ENV_N as f32
 }
 
+#[cfg(test)]
 fn grid_alpha(j: usize) -> f32 {
     let min_a = MIN_ROUGHNESS * MIN_ROUGHNESS;
     min_a + (1.0 - min_a) * j as f32 / (ENV_N - 1) as f32
@@ -212,6 +207,7 @@ fn grid_alpha(j: usize) -> f32 {
 /// `(A, B)` by quadrature over the half vector, distributed as `D(h)(n·h)` (the GGX sample
 /// transform of a regular grid, so narrow lobes are integrated as well as wide ones):
 /// `∫ F(v·h) D V (n·l) dω_l = F0 A + B`.
+#[cfg(test)]
 fn integrate_env_brdf(nv: f32, alpha: f32) -> (f32, f32) {
     // Grid points per dimension. The horizon cuts the lobe at grazing views, where the error
     // falls slowly with K: 48 leaves 0.03 at n·v = 0.05, 128 about 0.01.
@@ -275,6 +271,55 @@ mod tests {
     fn albedo(m: &MetallicRoughness, nv: f32, k: usize) -> f64 {
         let v = Vec3::new((1.0 - nv * nv).sqrt(), 0.0, nv);
         hemisphere(|l| (m.eval(Vec3::Z, l, v).x * l.z) as f64, k)
+    }
+
+    /// The tables as the integrators give them (in parallel: some 18 M BRDF evaluations).
+    fn integrated_tables() -> (Vec<[f32; 2]>, Vec<f32>) {
+        use rayon::prelude::*;
+        let ab = (0..ENV_N * ENV_N)
+            .into_par_iter()
+            .map(|k| {
+                let (a, b) = integrate_env_brdf(grid_nv(k % ENV_N), grid_alpha(k / ENV_N));
+                [a, b]
+            })
+            .collect();
+        let d = (0..ENV_N).into_par_iter().map(|i| integrate_env_diffuse(grid_nv(i))).collect();
+        (ab, d)
+    }
+
+    /// `brdf_tables.rs` holds what the integrators give. With OCTEX_REGENERATE_BRDF_TABLES=1
+    /// the test rewrites the file instead (after a change to the BRDF or the grids).
+    #[test]
+    fn brdf_tables_are_what_the_integrators_give() {
+        let (ab, d) = integrated_tables();
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/src/brdf_tables.rs");
+        if std::env::var_os("OCTEX_REGENERATE_BRDF_TABLES").is_some() {
+            let mut out = String::from(
+                "//! Tables of the ambient term (see brdf.rs), generated by\n\
+                 //! `OCTEX_REGENERATE_BRDF_TABLES=1 cargo test -p octex-render --lib brdf_tables`: do not edit.\n\n",
+            );
+            out += "/// Split-sum factors `[A, B]`, row `j` (α) by column `i` (n·v).\n";
+            out += &format!("pub(crate) const ENV_AB: [[f32; 2]; {}] = [\n", ab.len());
+            for e in &ab {
+                out += &format!("    [{:?}, {:?}],\n", e[0], e[1]);
+            }
+            out += "];\n\n/// The diffuse lobe's share `E_d` by n·v.\n";
+            out += &format!("pub(crate) const ENV_D: [f32; {}] = [\n", d.len());
+            for e in &d {
+                out += &format!("    {e:?},\n");
+            }
+            out += "];\n";
+            std::fs::write(path, out).unwrap();
+            return;
+        }
+        let stale = "src/brdf_tables.rs is stale: rerun with OCTEX_REGENERATE_BRDF_TABLES=1";
+        assert_eq!(ab.len(), ENV_AB.len(), "{stale}");
+        for (got, want) in ab.iter().zip(ENV_AB.iter()) {
+            assert!((got[0] - want[0]).abs() < 1e-6 && (got[1] - want[1]).abs() < 1e-6, "{stale}");
+        }
+        for (got, want) in d.iter().zip(ENV_D.iter()) {
+            assert!((got - want).abs() < 1e-6, "{stale}");
+        }
     }
 
     #[test]

@@ -24,6 +24,7 @@
 //! ```
 
 pub mod brdf;
+mod brdf_tables;
 pub mod camera;
 pub mod deform;
 pub mod image;

@@ -290,7 +290,7 @@ fn clip_plane<const A: usize>(src: &[Vec3A], dst: &mut [Vec3A; 12], lim: f32, ke
     m
 }
 
-/// Clips the polygon in `src` (`n` vertices) by the two faces of the box `-h..h` across axis
+/// Clips the polygon in `src` (`n` vertices) by the two faces of the box `lo..hi` across axis
 /// `A` that the triangle's bounds `tmin..tmax` cross; the result ends in `src`. Returns the
 /// vertex count (below 3: nothing left).
 #[inline]
@@ -300,10 +300,10 @@ fn clip_axis<'a, const A: usize>(
     mut n: usize,
     tmin: Vec3A,
     tmax: Vec3A,
-    h: Vec3A,
+    (lo, hi): (Vec3A, Vec3A),
 ) -> usize {
     for keep_below in [false, true] {
-        let lim = if keep_below { lane::<A>(h) } else { -lane::<A>(h) };
+        let lim = if keep_below { lane::<A>(hi) } else { lane::<A>(lo) };
         // Planes the triangle lies wholly inside of cut nothing (the clipped polygon stays
         // inside the triangle): most triangles cross one or two of the six.
         if (keep_below && lane::<A>(tmax) <= lim) || (!keep_below && lane::<A>(tmin) >= lim) {
@@ -319,28 +319,39 @@ fn clip_axis<'a, const A: usize>(
 }
 
 /// The area of a triangle inside each octant of a box centred on the origin (`half` is the
-/// box's half extent): the triangle is clipped to the box once, then split by the three
-/// centre planes, instead of being clipped eight times. `tri` must be in box-centred
-/// coordinates. Octant bits: 1 = +x, 2 = +y, 4 = +z. (In SIMD vectors: the tree computes
-/// this for every triangle of every cell it splits.)
+/// box's half extent): [`octant_areas_in`] of the box `-half..half`.
 pub fn octant_areas(tri: &[Vec3; 3], half: Vec3) -> [f32; 8] {
+    octant_areas_in(tri, -half, half)
+}
+
+/// The area of a triangle inside each octant of the box `lo..hi`, which contains the origin,
+/// split at the origin: the triangle is clipped to the box once, then split by the three
+/// planes through the origin, instead of being clipped eight times. `tri` must be in the
+/// coordinates of the box's (rounded) centre, and `lo`, `hi` the box's own corners in them
+/// (`cell.min - c`, `cell.max - c`), not a symmetric half extent: in f32 the two differ by
+/// a rounding of the centre, and for a surface nearly parallel to a face that moves where it
+/// leaves the cell by many times the rounding (3% of an octant's area at depth 14), so that
+/// children's areas would not add up to their parent's. Octant bits: 1 = +x, 2 = +y,
+/// 4 = +z. (In SIMD vectors: the tree computes this for every triangle of every cell it
+/// splits.)
+pub fn octant_areas_in(tri: &[Vec3; 3], lo: Vec3, hi: Vec3) -> [f32; 8] {
     let mut out = [0.0f32; 8];
     let t = [Vec3A::from(tri[0]), Vec3A::from(tri[1]), Vec3A::from(tri[2])];
     let tmin = t[0].min(t[1]).min(t[2]);
     let tmax = t[0].max(t[1]).max(t[2]);
-    let h = Vec3A::from(half);
-    if tmin.cmpgt(h).any() || tmax.cmplt(-h).any() {
+    let bx = (Vec3A::from(lo), Vec3A::from(hi));
+    if tmin.cmpgt(bx.1).any() || tmax.cmplt(bx.0).any() {
         return out;
     }
     let (mut a, mut b) = ([Vec3A::ZERO; 12], [Vec3A::ZERO; 12]);
     a[..3].copy_from_slice(&t);
     let (mut src, mut dst) = (&mut a, &mut b);
-    let mut n = clip_axis::<0>(&mut src, &mut dst, 3, tmin, tmax, h);
+    let mut n = clip_axis::<0>(&mut src, &mut dst, 3, tmin, tmax, bx);
     if n >= 3 {
-        n = clip_axis::<1>(&mut src, &mut dst, n, tmin, tmax, h);
+        n = clip_axis::<1>(&mut src, &mut dst, n, tmin, tmax, bx);
     }
     if n >= 3 {
-        n = clip_axis::<2>(&mut src, &mut dst, n, tmin, tmax, h);
+        n = clip_axis::<2>(&mut src, &mut dst, n, tmin, tmax, bx);
     }
     if n < 3 {
         return out;
@@ -376,6 +387,44 @@ fn split_into_octants<const A: usize>(poly: &[Vec3A], octant: usize, out: &mut [
         next(&below[..nb], octant, out);
         next(&above[..na], up, out);
     }
+}
+
+/// The point of triangle `tri` closest to `p` (Ericson, *Real-Time Collision Detection*,
+/// 5.1.5: by the Voronoi regions of its corners, edges and face).
+pub fn closest_point_on_triangle(tri: &[Vec3; 3], p: Vec3) -> Vec3 {
+    let [a, b, c] = *tri;
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return a;
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return b;
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        return a + ab * (d1 / (d1 - d3));
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return c;
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        return a + ac * (d2 / (d2 - d6));
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6)));
+    }
+    let denom = va + vb + vc;
+    if denom.abs() < f32::MIN_POSITIVE {
+        return a;
+    }
+    a + ab * (vb / denom) + ac * (vc / denom)
 }
 
 /// Barycentric coordinates of `p` (assumed in the triangle's plane) with respect to `tri`.
@@ -424,12 +473,102 @@ mod tests {
     }
 
     #[test]
+    fn closest_points_on_a_triangle_are_closest() {
+        let t = [Vec3::new(0.0, 0.0, 0.0), Vec3::new(2.0, 0.0, 0.0), Vec3::new(0.0, 2.0, 0.0)];
+        assert_eq!(closest_point_on_triangle(&t, Vec3::new(0.5, 0.5, 3.0)), Vec3::new(0.5, 0.5, 0.0));
+        assert_eq!(closest_point_on_triangle(&t, Vec3::new(-1.0, -1.0, 0.0)), t[0]);
+        assert_eq!(closest_point_on_triangle(&t, Vec3::new(3.0, -1.0, 1.0)), t[1]);
+        assert!((closest_point_on_triangle(&t, Vec3::new(2.0, 2.0, 0.0)) - Vec3::new(1.0, 1.0, 0.0)).length() < 1e-6);
+        // Against a brute-force search over a fine grid of the triangle.
+        let mut x = 99u64;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 40) as f32 / (1u64 << 24) as f32 * 6.0 - 2.0
+        };
+        for _ in 0..200 {
+            let p = Vec3::new(next(), next(), next() * 0.5);
+            let q = closest_point_on_triangle(&t, p);
+            let mut best = f32::INFINITY;
+            for i in 0..=100 {
+                for j in 0..=(100 - i) {
+                    let g = t[0] + (t[1] - t[0]) * (i as f32 / 100.0) + (t[2] - t[0]) * (j as f32 / 100.0);
+                    best = best.min(g.distance(p));
+                }
+            }
+            assert!(q.distance(p) <= best + 1e-5 && q.distance(p) >= best - 0.03, "{p}: {q} {best}");
+        }
+    }
+
+    #[test]
     fn sat_rejects_what_bounds_accept() {
         // The triangle's bounding box overlaps the unit box, the triangle does not.
         let t = [Vec3::new(1.5, -0.6, 0.5), Vec3::new(1.5, 1.6, 0.5), Vec3::new(-0.6, 1.5 + 0.6, 0.5)];
         let b = Aabb::new(Vec3::ZERO, Vec3::splat(0.4));
         assert!(!triangle_box_overlap(&t, &b));
         assert!(clip_triangle(&t, &b).is_none());
+    }
+
+    /// The area of `tri` inside `b`, clipped in double precision (the reference).
+    fn area_in_box_f64(tri: &[Vec3; 3], b: &Aabb) -> f64 {
+        let mut poly: Vec<[f64; 3]> = tri.iter().map(|v| [v.x as f64, v.y as f64, v.z as f64]).collect();
+        for a in 0..3 {
+            for (lim, below) in [(b.min[a] as f64, false), (b.max[a] as f64, true)] {
+                let inside = |p: &[f64; 3]| if below { p[a] <= lim } else { p[a] >= lim };
+                let mut out = Vec::new();
+                for i in 0..poly.len() {
+                    let (p, q) = (poly[i], poly[(i + 1) % poly.len()]);
+                    if inside(&p) {
+                        out.push(p);
+                    }
+                    if inside(&p) != inside(&q) {
+                        let t = (lim - p[a]) / (q[a] - p[a]);
+                        out.push(std::array::from_fn(|k| p[k] + (q[k] - p[k]) * t));
+                    }
+                }
+                poly = out;
+                if poly.len() < 3 {
+                    return 0.0;
+                }
+            }
+        }
+        let mut s = [0.0f64; 3];
+        for i in 1..poly.len() - 1 {
+            let (u, v): ([f64; 3], [f64; 3]) = (
+                std::array::from_fn(|k| poly[i][k] - poly[0][k]),
+                std::array::from_fn(|k| poly[i + 1][k] - poly[0][k]),
+            );
+            s[0] += u[1] * v[2] - u[2] * v[1];
+            s[1] += u[2] * v[0] - u[0] * v[2];
+            s[2] += u[0] * v[1] - u[1] * v[0];
+        }
+        0.5 * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt()
+    }
+
+    /// Regression: a triangle 750 cells wide, nearly parallel to the cell's bottom face,
+    /// against a cell of 1.3e-4 at z = 1 (the built-in sphere at depth 14). A symmetric box
+    /// around the rounded centre moved that face by one rounding, and where the surface
+    /// leaves the cell by 2% of its width: 3% of an octant's area lost.
+    #[test]
+    fn octant_areas_of_a_large_triangle_are_exact_against_a_tiny_cell() {
+        let tri = [
+            Vec3::new(1.192_488_1e-8, 4.371_139e-8, 1.0),
+            Vec3::new(0.098_017_43, 4.371_139e-8, 0.995_184_7),
+            Vec3::new(0.097_545_45, 0.098_017_22, 0.990_392_6),
+        ];
+        let cell = Aabb::new(
+            Vec3::new(0.005_014_559_3, 8.636_672e-5, 0.999_742_75),
+            Vec3::new(0.005_143_953_5, 0.000_215_761_25, 0.999_872_15),
+        );
+        let c = cell.center();
+        let local = [tri[0] - c, tri[1] - c, tri[2] - c];
+        let fast = octant_areas_in(&local, cell.min - c, cell.max - c);
+        let exact = |b: &Aabb| area_in_box_f64(&tri, b);
+        let total = exact(&cell);
+        assert!(total > 0.0);
+        for o in 0..8 {
+            let want = exact(&cell.octant(o));
+            assert!((fast[o] as f64 - want).abs() <= 2e-3 * total, "octant {o}: {} vs {want}", fast[o]);
+        }
     }
 
     proptest::proptest! {

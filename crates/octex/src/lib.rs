@@ -11,6 +11,7 @@
 //! - [`Surface`]: a mesh with its bounding-volume hierarchy, for cell/surface queries.
 //! - [`Octex`]: the editable tree, with named, typed channels.
 //! - [`PackedOctex`]: its compact read-only form, for rendering and lookups.
+//! - [`export()`]: an octex baked into UV-textured glTF, OBJ or vertex-coloured files.
 //!
 //! ```
 //! use octex::{mesh, ChannelDesc, Octex, Surface};
@@ -23,6 +24,7 @@
 
 pub mod bake;
 pub mod error;
+pub mod export;
 pub mod geom;
 pub mod info;
 pub mod io;
@@ -35,6 +37,7 @@ pub mod texture;
 pub mod tree;
 
 pub use error::{Error, Result};
+pub use export::{export, ExportOptions, ExportReport, UvSource};
 pub use geom::Aabb;
 pub use info::info_json;
 pub use mesh::{Bvh, RayHit};

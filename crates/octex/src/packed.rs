@@ -84,6 +84,8 @@ struct PackedChannel {
 struct TaggedSamples {
     node: u32,
     samples: Vec<(u8, Vec<Value>)>,
+    /// The sample a lookup without a normal takes (as the editable form picks it).
+    without_normal: u8,
 }
 
 /// The compact read-only octex. Build one with [`Octex::pack`].
@@ -152,7 +154,11 @@ impl Octex {
                         (code, samples.iter().map(|ch| ch[s].1).collect())
                     })
                     .collect();
-                tagged.push(TaggedSamples { node: idx as u32, samples: per_sample });
+                let without_normal = match self.pick_without_normal(n) {
+                    crate::tree::SampleRef::Primary => 0,
+                    crate::tree::SampleRef::Extra(i) => i as u8 + 1,
+                };
+                tagged.push(TaggedSamples { node: idx as u32, samples: per_sample, without_normal });
             }
             let enc = |ch: &mut PackedChannel, v: Value, which: u8| {
                 let b = ch.desc.ty.bytes();
@@ -301,8 +307,7 @@ impl PackedOctex {
             }
         }
         let i = match (dir, best, untagged) {
-            (None, _, Some(u)) => u,
-            (None, _, None) => 0,
+            (None, _, _) => usize::from(t.without_normal),
             (Some(_), Some((i, c)), _) if c >= self.normal_cos => i,
             (Some(_), _, Some(u)) => u,
             (Some(_), Some((i, _)), None) => i,

@@ -77,6 +77,41 @@ impl Surface {
         self.bvh.query_box(b, out);
     }
 
+    /// The triangle nearest to `p` and its distance (ties: the lowest index), `None` for an
+    /// empty surface. Box queries around `p` that double in size until they hold a triangle,
+    /// then one more of the distance found, which no nearer triangle can lie outside.
+    pub fn closest_triangle(&self, p: Vec3) -> Option<(u32, f32)> {
+        if self.tris.is_empty() || !p.is_finite() {
+            return None;
+        }
+        let extent = self.bounds.extent().max_element().max(f32::MIN_POSITIVE);
+        // Start at the distance to the surface's bounds (a point far outside needs that much).
+        let mut r = extent * 1e-3 + p.distance(p.clamp(self.bounds.min, self.bounds.max));
+        let mut cands = Vec::new();
+        let nearest = |cands: &[u32]| {
+            cands
+                .iter()
+                .map(|&t| (t, crate::geom::closest_point_on_triangle(&self.tris[t as usize], p).distance(p)))
+                .min_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)))
+        };
+        loop {
+            cands.clear();
+            self.query_box(&Aabb::new(p - Vec3::splat(r), p + Vec3::splat(r)), &mut cands);
+            if let Some((t, d)) = nearest(&cands) {
+                if d <= r {
+                    return Some((t, d));
+                }
+                cands.clear();
+                self.query_box(&Aabb::new(p - Vec3::splat(d), p + Vec3::splat(d)), &mut cands);
+                return nearest(&cands).or(Some((t, d)));
+            }
+            if !r.is_finite() {
+                return None;
+            }
+            r *= 2.0;
+        }
+    }
+
     /// Bytes held by this structure.
     pub fn memory_bytes(&self) -> usize {
         self.tris.len() * (36 + 12 + 4) + self.bvh.memory_bytes()

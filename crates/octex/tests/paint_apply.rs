@@ -225,3 +225,134 @@ fn a_stroke_leaves_no_pinholes_between_pixel_centres() {
     // Before cells' sub-pixel leftovers were painted with them, 2% of these points were white.
     assert!(holes * 500 <= probes, "{holes} of {probes} points between pixel centres are not red");
 }
+
+/// Issue #9 item 3: after one full-view red stroke on the sphere, a lookup without a normal
+/// at (0, 0, 1) read white (the untagged sample of a cell holding a thin part, standing for
+/// directions nobody painted), with a normal red. Without a normal the painted side wins, in
+/// the editable and the packed form alike.
+#[test]
+fn a_lookup_without_a_normal_takes_the_painted_side() {
+    let (m, s, mut tex) = white("sphere");
+    let cam = Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 320, 240);
+    paint(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], 1000.0), &[[160.0, 120.0]]);
+    let p = Vec3::new(0.0, 0.0, 1.0);
+    let packed = tex.pack();
+    assert!(close(tex.get_value(p, Some(Vec3::Z), 0), RED, 0.01));
+    assert!(close(tex.get_value(p, None, 0), RED, 0.01), "{:?}", tex.get_value(p, None, 0));
+    assert!(close(packed.lookup(p, None, 0), RED, 0.01), "{:?}", packed.lookup(p, None, 0));
+    // Every point the camera saw reads red without a normal too; the far side stays white.
+    let (mut front, mut red) = (0, 0);
+    for (q, n) in centroids(&m) {
+        for normal in [None, Some(n)] {
+            assert_eq!(tex.get_value(q, normal, 0), packed.lookup(q, normal, 0), "{q} {normal:?}");
+        }
+        if q.z > 0.45 {
+            front += 1;
+            red += usize::from(close(tex.get_value(q, None, 0), RED, 0.01));
+        } else if q.z < 0.25 {
+            assert!(close(tex.get_value(q, Some(n), 0), WHITE, 0.01), "{q}");
+        }
+    }
+    assert_eq!(red, front, "{red} of {front} front points read red without a normal");
+}
+
+/// Issue #9 item 3: a leaf holding both sides of a thin part weighs each side's sample by
+/// the surface it stands for (it took the plain mean of its samples): its filtered value is
+/// the mean over its surface of what lookups there return. The oracle clips the wing's
+/// triangles to each such leaf and looks each piece up with its normal.
+#[test]
+fn filtered_samples_of_thin_parts_weigh_each_side_by_its_area() {
+    let (_m, s, mut tex) = white("wing");
+    // From afar: the wing (0.02 thick) is thinner than a pixel (0.045), so leaves of about a
+    // pixel hold both of its sides.
+    let top = Camera::new(Vec3::new(0.0, 8.0, 0.0), Vec3::ZERO, Vec3::Z, 128, 128);
+    paint(&mut tex, &s, &top, hard([1.0, 0.0, 0.0], 100.0), &[[64.0, 64.0]]);
+    let (mut checked, mut uneven) = (0, 0);
+    let mut tris = Vec::new();
+    for (n, cell) in nodes(&tex) {
+        if !tex.is_leaf(n) || tex.sample_count(n) < 2 {
+            continue;
+        }
+        let (mut sum, mut area, mut up) = ([0.0f64; 3], 0.0f64, 0.0f64);
+        tris.clear();
+        s.query_box(&cell, &mut tris);
+        let c = cell.center();
+        let local = octex::Aabb::new(cell.min - c, cell.max - c);
+        for &t in &tris {
+            let [a, b, d] = *s.triangle(t);
+            let Some(piece) = octex::geom::clip_triangle(&[a - c, b - c, d - c], &local) else { continue };
+            let v = tex.get_value(piece.centroid + c, Some(s.normal(t)), 0);
+            for k in 0..3 {
+                sum[k] += f64::from(piece.area) * f64::from(v[k]);
+            }
+            area += f64::from(piece.area);
+            up += if s.normal(t).y > 0.0 { f64::from(piece.area) } else { 0.0 };
+        }
+        let want = [(sum[0] / area) as f32, (sum[1] / area) as f32, (sum[2] / area) as f32, 1.0];
+        let got = tex.filtered_value(n, 0);
+        assert!(close(got, want, 1.0 / 255.0), "leaf {n:?}: filtered {got:?}, surface mean {want:?}");
+        checked += 1;
+        // Where the sides hold uneven shares the plain mean of the samples is off.
+        uneven += usize::from((up / area - 0.5).abs() > 0.1);
+    }
+    assert!(checked >= 50 && uneven >= 10, "{checked} leaves holding both sides, {uneven} unevenly");
+    // A tree read back from a file knows no areas until it meets its surface again (the
+    // file stores the tree's areas as 16-bit shares: filtered samples may differ by a step).
+    let bytes = octex::io::to_bytes(&tex);
+    let mut back = octex::io::from_bytes(&bytes, std::path::Path::new("wing.otx")).unwrap();
+    let unaware = back.pack();
+    back.update_sample_areas(&s);
+    let (a, b) = (tex.pack(), back.pack());
+    let (mut off_before, mut points) = (0, 0);
+    for i in 0..4000 {
+        let p = Vec3::new((i as f32 * 0.618).fract() * 2.0 - 1.0, 0.0, (i as f32 * 0.377).fract() * 4.0 - 2.0);
+        for w in [0.01, 0.05, 0.2] {
+            let want = a.filtered(p, Some(Vec3::Y), w, 0);
+            assert!(close(want, b.filtered(p, Some(Vec3::Y), w, 0), 1.01 / 255.0), "{p} {w}");
+            off_before += usize::from(!close(want, unaware.filtered(p, Some(Vec3::Y), w, 0), 1.01 / 255.0));
+            points += 1;
+        }
+    }
+    assert!(off_before * 20 > points, "areas unknown: {off_before} of {points} filtered lookups differ");
+}
+
+/// Issue #9 item 4: pruning is lossless by default. A painted `f32` value of 1e-4 on a zero
+/// channel was pruned away by the old absolute epsilon (1/512); it survives, and asking for
+/// an epsilon still prunes, in each channel's own unit.
+#[test]
+fn pruning_is_lossless_by_default_and_prunes_when_asked() {
+    let m = octex::mesh::builtin("sphere").unwrap();
+    let s = octex::Surface::new(&m);
+    let start = octex::Octex::new(
+        &s,
+        vec![octex::ChannelDesc::scalar("bump", 0.0), octex::ChannelDesc::color("diffuse", [0.0; 3])],
+    )
+    .unwrap();
+    let cam = front_camera();
+    let p = Vec3::new(0.0, 0.0, 1.0);
+    let bump = |v: f32| octex::paint::Brush {
+        channel: "bump".into(),
+        color: octex::paint::BrushColor::Scalar(v),
+        ..hard([0.0; 3], 30.0)
+    };
+    let mut lossless = start.clone();
+    paint(&mut lossless, &s, &cam, bump(1e-4), &[[256.0, 256.0]]);
+    assert_eq!(lossless.get_value(p, Some(Vec3::Z), 0)[0], 1e-4);
+    assert!(lossless.node_count() > 100);
+    // Asked for, a relative epsilon merges the small value into the zero around it.
+    let mut loose = start.clone();
+    let merge = Settings { prune_epsilon: Some(1.0), ..Settings::default() };
+    paint_with(&mut loose, &s, &cam, bump(1e-4), &[[256.0, 256.0]], &merge);
+    assert_eq!(loose.get_value(p, Some(Vec3::Z), 0)[0], 0.0);
+    assert_eq!(loose.node_count(), 1, "the dab pruned back to the root");
+    // 8-bit: one step survives by default and merges at an epsilon of one step.
+    let step = 1.0 / 255.0;
+    let dim = octex::paint::Brush { channel: "diffuse".into(), ..hard([step, step, step], 30.0) };
+    let mut kept = start.clone();
+    paint(&mut kept, &s, &cam, dim.clone(), &[[256.0, 256.0]]);
+    assert!((kept.get_value(p, Some(Vec3::Z), 1)[0] - step).abs() < 1e-6);
+    let mut merged = start.clone();
+    let one_step = Settings { prune_epsilon: Some(step), ..Settings::default() };
+    paint_with(&mut merged, &s, &cam, dim, &[[256.0, 256.0]], &one_step);
+    assert_eq!(merged.node_count(), 1);
+}

@@ -154,3 +154,149 @@ fn a_prepared_view_is_the_projection_the_next_stroke_uses() {
     assert_eq!(ses.projected_camera(), Some(&b));
     assert!(ses.prepare_view(&Camera { fov_y: 0.0, ..a }).is_err());
 }
+
+/// One step of a random editing session.
+#[derive(Debug, Clone)]
+enum Op {
+    /// A stroke: view, colour, radius, two points, erase.
+    Paint(usize, [f32; 3], f32, [f32; 2], [f32; 2], bool),
+    Undo,
+    Redo,
+}
+
+fn op() -> impl proptest::strategy::Strategy<Value = Op> {
+    use proptest::prelude::*;
+    prop_oneof![
+        4 => (0..3usize, [0.0f32..1.0, 0.0f32..1.0, 0.0f32..1.0], 2.0f32..30.0, [100.0f32..220.0, 80.0f32..160.0],
+            [100.0f32..220.0, 80.0f32..160.0], proptest::bool::weighted(0.15))
+            .prop_map(|(v, c, r, a, b, e)| Op::Paint(v, c, r, a, b, e)),
+        2 => Just(Op::Undo),
+        1 => Just(Op::Redo),
+    ]
+}
+
+fn views() -> [Camera; 3] {
+    [
+        Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 320, 240),
+        Camera::new(Vec3::new(2.5, 0.8, 1.0), Vec3::ZERO, Vec3::Y, 320, 240),
+        // Close up: deep cells.
+        Camera::new(Vec3::new(0.3, 0.2, 1.4), Vec3::new(0.0, 0.0, 0.9), Vec3::Y, 320, 240),
+    ]
+}
+
+fn stroke_of(op: &Op) -> (usize, Stroke) {
+    let Op::Paint(v, c, r, a, b, erase) = op else { unreachable!() };
+    let mut brush = hard(*c, *r);
+    if *erase {
+        brush.mode = BrushMode::Erase;
+    }
+    (*v, Stroke::new(brush, &[*a, *b]))
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 10, ..proptest::prelude::ProptestConfig::default() })]
+
+    /// Undo and redo by journal against an independent reference: after every step, the
+    /// session's tree equals a fresh tree painted, through the engine and without a session,
+    /// with exactly the strokes that are not undone, in order.
+    #[test]
+    fn random_strokes_undos_and_redos_match_a_replay_of_the_surviving_strokes(
+        ops in proptest::collection::vec(op(), 1..14)
+    ) {
+        let (_m, s, white) = white("sphere");
+        let cams = views();
+        let mut ses = Session::new(white.clone(), s.clone());
+        let mut done: Vec<Op> = Vec::new();
+        let mut undone: Vec<Op> = Vec::new();
+        for o in &ops {
+            match o {
+                Op::Paint(..) => {
+                    let (v, st) = stroke_of(o);
+                    let before = ses.journal().undo_len();
+                    ses.apply_stroke(&cams[v], &st, &Settings::default()).unwrap();
+                    if ses.journal().undo_len() > before {
+                        done.push(o.clone());
+                        undone.clear();
+                    }
+                }
+                Op::Undo => {
+                    let r = ses.undo();
+                    proptest::prop_assert_eq!(r.is_some(), !done.is_empty());
+                    if let Some(x) = done.pop() {
+                        undone.push(x);
+                    }
+                }
+                Op::Redo => {
+                    let r = ses.redo();
+                    proptest::prop_assert_eq!(r.is_some(), !undone.is_empty());
+                    if let Some(x) = undone.pop() {
+                        done.push(x);
+                    }
+                }
+            }
+            let mut reference = white.clone();
+            for d in &done {
+                let (v, st) = stroke_of(d);
+                let proj = octex::paint::ProjectedSurface::new(&s, &cams[v]);
+                octex::paint::apply_stroke(&mut reference, &s, &proj, &st, &Settings::default()).unwrap();
+            }
+            proptest::prop_assert!(*ses.octex() == reference, "after {:?} ({} strokes kept)", o, done.len());
+            ses.octex().validate().map_err(|e| proptest::test_runner::TestCaseError::fail(e.join("; ")))?;
+        }
+    }
+}
+
+#[test]
+fn the_journal_holds_what_a_stroke_wrote_not_the_tree() {
+    // A tree of tens of thousands of nodes, then a small dab: its undo step holds the pages
+    // the dab wrote, a small part of the tree.
+    let (_m, s, t) = white("sphere");
+    let mut ses = Session::new(t, s);
+    let cam = Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 960, 720);
+    for i in 0..14 {
+        let y = 150.0 + 30.0 * i as f32;
+        ses.apply_stroke(
+            &cam,
+            &Stroke::new(
+                octex::paint::Brush { hardness: 0.2, ..hard([i as f32 / 14.0, 0.3, 0.9], 24.0) },
+                &[[250.0, y], [710.0, y + 5.0]],
+            ),
+            &Settings::default(),
+        )
+        .unwrap();
+    }
+    let tree = octex::paint::undo::tree_bytes(ses.octex());
+    let nodes = ses.octex().node_count();
+    assert!(nodes > 20_000, "{nodes} nodes");
+    let before = ses.journal().bytes();
+    ses.apply_stroke(&cam, &Stroke::new(hard([0.0, 1.0, 0.0], 4.5), &[[480.0, 360.0]]), &Settings::default()).unwrap();
+    let step = ses.journal().bytes() - before;
+    assert!(step > 0);
+    assert!(step * 5 < tree, "a dab's undo step took {step} bytes of a {tree}-byte tree of {nodes} nodes");
+    // And the step is exact.
+    let after = ses.octex().clone();
+    ses.undo();
+    ses.redo();
+    assert!(*ses.octex() == after);
+}
+
+#[test]
+fn a_zero_budget_keeps_the_last_step_only() {
+    let (_m, s, t) = white("sphere");
+    let mut ses = Session::with_undo_budget(t, s, 0);
+    let cam = views()[0];
+    let mut states = vec![ses.octex().clone()];
+    for i in 0..3 {
+        ses.apply_stroke(
+            &cam,
+            &Stroke::new(hard([0.2 * i as f32, 0.5, 0.5], 10.0), &[[160.0, 120.0]]),
+            &Settings::default(),
+        )
+        .unwrap();
+        states.push(ses.octex().clone());
+    }
+    assert_eq!(ses.journal().undo_len(), 1);
+    assert!(ses.undo().is_some());
+    assert!(*ses.octex() == states[2]);
+    assert!(ses.undo().is_none());
+}

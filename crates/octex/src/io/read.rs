@@ -321,7 +321,7 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
             src[i] = src[i].wrapping_add(src[i - b]);
         }
         for (k, &s) in holders.iter().enumerate() {
-            t.channels[ch].values[s as usize * b..s as usize * b + b].copy_from_slice(&src[k * b..k * b + b]);
+            t.channels[ch].values.get_mut(s as usize).copy_from_slice(&src[k * b..k * b + b]);
         }
     }
     let codes = sm.take(holders.len())?;
@@ -360,7 +360,7 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
         for _ in 0..count {
             let code = tg.u8()?;
             let data = tg.take(rec)?.to_vec();
-            list.push(Extra { normal: code, data });
+            list.push(Extra::new(code, data));
         }
         if t.extras.insert(s, list).is_some() {
             return Err(tg.err(format!("node {idx} is tagged twice")));

@@ -25,8 +25,8 @@ use serde::{Deserialize, Serialize};
 use super::brush::BrushMode;
 use super::morton;
 use super::raster::{DepthBuffer, ProjectedSurface};
-use super::stroke::{Coverage, Stroke};
-use super::walk::{Parallel, Px, Walk};
+use super::stroke::{stroke_work, Coverage, Stroke};
+use super::walk::{Parallel, Px, Slicing, Walk};
 use crate::error::{Error, Result};
 use crate::geom::Aabb;
 use crate::surface::Surface;
@@ -53,7 +53,7 @@ const GATHER_ROWS: usize = 16;
 /// Settings of a painting session. `None` keeps the octex's own value.
 ///
 /// JSON (the `settings` of a paint script): `{"max_depth": 14, "max_nodes": 20000000,
-/// "frozen": false, "normal_threshold_deg": 90, "prune_epsilon": 0.002,
+/// "frozen": false, "normal_threshold_deg": 90, "prune_epsilon": 0,
 /// "prune_epsilon_per_depth": 0}`; every field is optional.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -70,8 +70,11 @@ pub struct Settings {
     /// Samples whose normals differ by more than this (degrees) are kept apart.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub normal_threshold_deg: Option<f32>,
-    /// Prune children within this of their parent (every component); default 1/512, under
-    /// half an 8-bit step, so 8-bit channels prune exactly.
+    /// Prune children within this of their parent, in each channel's own unit
+    /// ([`within_epsilon`](crate::tree::within_epsilon)): absolute on 8-bit channels
+    /// (`1/255` merges neighbouring steps), relative on half and float channels (`0.001`
+    /// merges values a thousandth apart). Default 0: lossless, children go only when their
+    /// stored samples equal their parent's.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub prune_epsilon: Option<f32>,
     /// Added to the epsilon per level of depth (coarse levels keep detail, fine ones merge).
@@ -79,8 +82,8 @@ pub struct Settings {
     pub prune_epsilon_per_depth: Option<f32>,
 }
 
-/// The default prune epsilon (see [`Settings::prune_epsilon`]).
-pub const DEFAULT_PRUNE_EPSILON: f32 = 1.0 / 512.0;
+/// The default prune epsilon (see [`Settings::prune_epsilon`]): lossless.
+pub const DEFAULT_PRUNE_EPSILON: f32 = 0.0;
 
 impl Settings {
     /// Checks ranges; messages start with the field's name.
@@ -231,7 +234,8 @@ impl StrokeReport {
 /// # Errors
 /// [`Error::InvalidParameter`] for an invalid stroke, an unknown channel, a colour that does
 /// not fit the channel or a camera over [`MAX_PAINT_PIXELS`]; [`Error::Limits`] for a stroke
-/// of too many dabs. The octex is unchanged when an error is returned. Reaching the node or
+/// of too many dabs or past the work budget ([`MAX_STROKE_WORK`](super::MAX_STROKE_WORK),
+/// checked before anything is painted). The octex is unchanged when an error is returned. Reaching the node or
 /// depth limit is not an error: refinement stops there and the report says so.
 pub fn apply_stroke(
     tex: &mut Octex,
@@ -275,7 +279,7 @@ pub fn apply_stroke_with(
     settings: &Settings,
     scratch: &mut Scratch,
 ) -> Result<StrokeReport> {
-    apply_stroke_walking(tex, surface, projected, stroke, settings, scratch, Parallel::Auto)
+    apply_stroke_walking(tex, surface, projected, stroke, settings, scratch, Parallel::Auto, Slicing::default())
 }
 
 /// [`apply_stroke_with`], choosing when the walk plans on all cores.
@@ -287,6 +291,7 @@ fn apply_stroke_walking(
     settings: &Settings,
     scratch: &mut Scratch,
     parallel: Parallel,
+    slicing: Slicing,
 ) -> Result<StrokeReport> {
     let cam = *projected.camera();
     check_camera_and_settings(&cam, settings)?;
@@ -298,6 +303,7 @@ fn apply_stroke_walking(
     let brush = &stroke.brush;
     paint_target(tex, brush)?;
     let dabs = stroke.dabs()?;
+    stroke_work(&dabs, stroke.points.len(), cam.width, cam.height, 0)?;
     let clock = std::time::Instant::now();
     let coverage = Coverage::from_dabs_reusing(
         &dabs,
@@ -307,7 +313,8 @@ fn apply_stroke_walking(
         std::mem::take(&mut scratch.coverage),
     );
     let took = clock.elapsed();
-    let mut report = apply_coverage_walking(tex, surface, projected, brush, coverage, settings, scratch, parallel)?;
+    let mut report =
+        apply_coverage_walking(tex, surface, projected, brush, coverage, settings, scratch, parallel, slicing)?;
     report.timings.coverage += took;
     Ok(report)
 }
@@ -357,7 +364,17 @@ pub fn apply_coverage_with(
     settings: &Settings,
     scratch: &mut Scratch,
 ) -> Result<StrokeReport> {
-    apply_coverage_walking(tex, surface, projected, brush, coverage, settings, scratch, Parallel::Auto)
+    apply_coverage_walking(
+        tex,
+        surface,
+        projected,
+        brush,
+        coverage,
+        settings,
+        scratch,
+        Parallel::Auto,
+        Slicing::default(),
+    )
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -370,6 +387,7 @@ fn apply_coverage_walking(
     settings: &Settings,
     scratch: &mut Scratch,
     parallel: Parallel,
+    slicing: Slicing,
 ) -> Result<StrokeReport> {
     let cam = *projected.camera();
     let (channel, target) = match check_camera_and_settings(&cam, settings).and_then(|()| paint_target(tex, brush)) {
@@ -430,6 +448,7 @@ fn apply_coverage_walking(
         erase: brush.mode == BrushMode::Erase,
         cos_threshold: tex.normal_threshold_deg().to_radians().cos(),
         parallel,
+        slicing,
     };
     let walked = walk.run(tex, &mut src[..on], &mut dst[..on], &mut report);
     scratch.src = src;
@@ -439,7 +458,7 @@ fn apply_coverage_walking(
     report.nodes_added = tex.node_count().saturating_sub(before);
     let s = *settings;
     report.nodes_removed = tex.prune_dirty(&|d| s.prune_epsilon_at(d));
-    tex.update_filtered();
+    tex.update_filtered_on(surface);
     report.timings.prune = lap();
     Ok(report)
 }
@@ -459,7 +478,7 @@ fn gather(
     let cam = projected.camera();
     let rect = depth.rect();
     let crect = coverage.rect();
-    let rays = Rays::new(cam, projected.model_from_screen());
+    let rays = Rays::new(cam);
     let (eye, near) = (cam.eye, cam.near);
     let f2 = cam.focal_px() * cam.focal_px();
     let w = rect.width() as usize;
@@ -534,15 +553,22 @@ struct Rays {
 }
 
 impl Rays {
-    /// From the inverse projection: the points at view depth 1 (depth value `near`) of the
-    /// image's corners (differences over the whole image keep the steps precise).
-    fn new(cam: &super::camera::Camera, model_from_screen: &glam::Mat4) -> Rays {
-        let at = |x: f32, y: f32| {
-            super::camera::Camera::unproject_with(model_from_screen, Vec3::new(x, y, cam.near)) - cam.eye
+    /// The points at view depth 1 (depth value `near`) of the image's corners, relative to
+    /// the eye (differences over the whole image keep the steps precise). They come from the
+    /// camera's rotation alone, in double precision: unprojecting through the full
+    /// `model_from_screen` in f32 puts them next to the eye, and an eye 3e5 units from the
+    /// origin has an f32 spacing of 0.03 there, a ray error of a few percent (tens of
+    /// pixels at the model).
+    fn new(cam: &super::camera::Camera) -> Rays {
+        let view = glam::DMat4::look_at_rh(glam::DVec3::ZERO, (cam.target - cam.eye).as_dvec3(), cam.up.as_dvec3());
+        let m = (cam.viewport().as_dmat4() * cam.proj().as_dmat4() * view).inverse();
+        let at = |x: f64, y: f64| {
+            let p = m * glam::DVec4::new(x, y, f64::from(cam.near), 1.0);
+            p.truncate() / p.w
         };
-        let (w, h) = (cam.width as f32, cam.height as f32);
+        let (w, h) = (f64::from(cam.width), f64::from(cam.height));
         let a = at(0.0, 0.0);
-        Rays { a, b: (at(w, 0.0) - a) / w, c: (at(0.0, h) - a) / h }
+        Rays { a: a.as_vec3(), b: ((at(w, 0.0) - a) / w).as_vec3(), c: ((at(0.0, h) - a) / h).as_vec3() }
     }
 }
 
@@ -596,13 +622,37 @@ mod tests {
     fn pixel_rays_agree_with_the_inverse_projection() {
         let cam = super::super::Camera::new(Vec3::new(0.3, 0.4, 2.5), Vec3::new(0.0, 0.1, 0.0), Vec3::Y, 640, 480);
         let m = cam.model_from_screen();
-        let rays = Rays::new(&cam, &m);
+        let rays = Rays::new(&cam);
         for (x, y, z) in [(0.5, 0.5, 0.004), (320.5, 240.5, 0.01), (639.5, 10.5, 0.002), (77.5, 479.5, 0.007)] {
             let want = super::super::Camera::unproject_with(&m, Vec3::new(x, y, z));
             let zv = cam.near / z;
             let got = cam.eye + (rays.a + rays.b * x + rays.c * y) * zv;
             assert!((got - want).length() < 1e-5 * (1.0 + want.length()), "{x} {y}: {got} vs {want}");
             assert!((cam.view_depth(want) - zv).abs() < 1e-4 * zv);
+        }
+    }
+
+    /// Far from the origin (a model 1e5 units across, 3e5 away) the rays still point where
+    /// the pinhole model says: checked against rays built from the camera's basis and focal
+    /// length in f64, not from any matrix.
+    #[test]
+    fn pixel_rays_are_exact_far_from_the_origin() {
+        for (eye, target, near) in [
+            (Vec3::new(3.0e5, -2.0e5, 3.6e5), Vec3::new(3.0e5, -2.0e5, 1.5e5), 209.0),
+            (Vec3::new(-4.1e5, 2.2e5, 1.0e5), Vec3::new(-2.0e5, 2.0e5, 1.1e5), 0.5),
+            (Vec3::new(3.001, -2.0, 1.52), Vec3::new(3.0, -2.0, 1.5), 1e-5),
+        ] {
+            let cam = super::super::Camera { near, ..super::super::Camera::new(eye, target, Vec3::Y, 1000, 700) };
+            let rays = Rays::new(&cam);
+            let f = (target - eye).as_dvec3().normalize();
+            let r = f.cross(glam::DVec3::Y).normalize();
+            let u = r.cross(f);
+            let focal = 0.5 * 700.0 / (0.5 * f64::from(cam.fov_y).to_radians()).tan();
+            for (x, y) in [(0.0, 0.0), (500.5, 350.5), (999.5, 3.5), (17.25, 699.75)] {
+                let want = f + r * ((x - 500.0) / focal) - u * ((y - 350.0) / focal);
+                let got = (rays.a + rays.b * x as f32 + rays.c * y as f32).as_dvec3();
+                assert!((got - want).length() < 1e-5, "eye {eye}, pixel ({x}, {y}): {got} vs {want}");
+            }
         }
     }
 
@@ -632,8 +682,17 @@ mod tests {
             let mut scratch = Scratch::default();
             let mut nodes = Vec::new();
             for st in &strokes {
-                let r =
-                    apply_stroke_walking(&mut t, &s, &proj, st, &Settings::default(), &mut scratch, parallel).unwrap();
+                let r = apply_stroke_walking(
+                    &mut t,
+                    &s,
+                    &proj,
+                    st,
+                    &Settings::default(),
+                    &mut scratch,
+                    parallel,
+                    Slicing::default(),
+                )
+                .unwrap();
                 nodes.push((r.nodes_added, r.nodes_removed, r.pixels_painted));
             }
             t.validate().unwrap();
@@ -641,6 +700,63 @@ mod tests {
         }
         assert!(trees[0].0.node_count() > start.node_count() + 100);
         assert!(trees[0] == trees[1] && trees[1] == trees[2], "{:?} {:?}", trees[0].1, trees[1].1);
+    }
+
+    #[test]
+    fn walking_big_levels_in_slices_gives_the_same_paint() {
+        use super::super::{Brush, BrushColor, Camera};
+        let m = crate::mesh::builtin("sphere").unwrap();
+        let s = Surface::new(&m);
+        let start = Octex::new(&s, vec![crate::ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+        let cam = Camera::new(Vec3::new(0.3, 0.2, 2.6), Vec3::ZERO, Vec3::Y, 320, 240);
+        let proj = ProjectedSurface::new(&s, &cam);
+        let strokes = [
+            Stroke::new(
+                Brush { color: BrushColor::Rgb([1.0, 0.0, 0.0]), radius: 400.0, hardness: 0.2, ..Brush::default() },
+                &[[160.0, 120.0]],
+            ),
+            Stroke::new(
+                Brush { mode: BrushMode::Erase, radius: 20.0, hardness: 0.3, ..Brush::default() },
+                &[[120.0, 120.0], [200.0, 100.0]],
+            ),
+        ];
+        let mut trees = Vec::new();
+        // Unsliced; and slices of 8 cells wherever a level holds more than 64 (every level
+        // below the first few), on one core and on all.
+        let sliced = Slicing { max_level: 64, slice: 8 };
+        for (parallel, slicing) in
+            [(Parallel::Auto, Slicing::default()), (Parallel::Never, sliced), (Parallel::Always, sliced)]
+        {
+            let mut t = start.clone();
+            let mut scratch = Scratch::default();
+            for st in &strokes {
+                apply_stroke_walking(&mut t, &s, &proj, st, &Settings::default(), &mut scratch, parallel, slicing)
+                    .unwrap();
+            }
+            t.validate().unwrap();
+            trees.push(t);
+        }
+        assert!(trees[0].node_count() > start.node_count() + 10_000, "{}", trees[0].node_count());
+        // Node ids differ; what every point reads does not: points of every triangle, on and
+        // between pixel centres.
+        let mut x = 99u64;
+        let mut next = || {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (x >> 40) as f32 / (1u64 << 24) as f32
+        };
+        for t in 0..s.len() as u32 {
+            let [a, b, c] = *s.triangle(t);
+            let (u, v) = (next(), next());
+            let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+            let p = a + (b - a) * u + (c - a) * v;
+            let n = Some(s.normal(t));
+            let want = trees[0].get_value(p, n, 0);
+            for other in &trees[1..] {
+                assert_eq!(other.node_count(), trees[0].node_count());
+                assert_eq!(other.get_value(p, n, 0), want, "triangle {t} at {p}");
+            }
+        }
+        assert_eq!(trees[1], trees[2], "sliced: the same tree on one core and on all");
     }
 
     #[test]

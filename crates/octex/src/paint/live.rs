@@ -37,7 +37,7 @@ use super::apply::{apply_coverage_with, Scratch, Settings, StrokeReport};
 use super::brush::Brush;
 use super::camera::Camera;
 use super::raster::ProjectedSurface;
-use super::stroke::{Coverage, Dab, DabTrail, StrokePoint};
+use super::stroke::{stroke_work, Coverage, Dab, DabTrail, StrokePoint};
 use crate::error::{Error, Result};
 use crate::geom::Aabb;
 use crate::surface::Surface;
@@ -152,6 +152,7 @@ impl Pass {
         settings: &Settings,
         scratch: &mut Scratch,
         dabs: &mut Vec<Dab>,
+        work: &mut u64,
     ) -> Result<StrokeReport> {
         let cam = *self.projected.camera();
         dabs.clear();
@@ -165,6 +166,9 @@ impl Pass {
         if finish {
             dabs.extend(self.trail.finish());
         }
+        // The work budget counts the whole stroke, both images when mirrored: each piece is
+        // checked, with what the pieces before it cost, before it is painted.
+        *work = stroke_work(dabs, points.len(), cam.width, cam.height, *work)?;
         if dabs.is_empty() {
             return Ok(StrokeReport::default());
         }
@@ -213,6 +217,8 @@ pub struct LiveStroke {
     dabs: Vec<Dab>,
     points: usize,
     mirror: Option<Mirror>,
+    /// The work of the pieces laid so far, both passes ([`stroke_work`]).
+    work: u64,
 }
 
 impl LiveStroke {
@@ -233,6 +239,7 @@ impl LiveStroke {
             dabs: Vec::new(),
             points: 0,
             mirror,
+            work: 0,
         }
     }
 
@@ -284,9 +291,10 @@ impl LiveStroke {
         }
         self.points += points.len();
         let (b, s) = (&self.brush, &self.settings);
-        let mut report = self.primary.piece(tex, surface, b, points, finish, s, scratch, &mut self.dabs)?;
+        let (dabs, work) = (&mut self.dabs, &mut self.work);
+        let mut report = self.primary.piece(tex, surface, b, points, finish, s, scratch, dabs, work)?;
         if let Some(m) = &mut self.mirrored {
-            report.absorb(m.piece(tex, surface, b, points, finish, s, scratch, &mut self.dabs)?);
+            report.absorb(m.piece(tex, surface, b, points, finish, s, scratch, dabs, work)?);
         }
         Ok(report)
     }

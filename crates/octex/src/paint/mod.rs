@@ -58,5 +58,5 @@ pub use live::{Axis, Mirror, MirrorPlane};
 pub use raster::{DepthBuffer, ProjectedSurface, ScreenRect};
 pub use script::{Script, View};
 pub use session::Session;
-pub use stroke::{Coverage, Dab, DabTrail, Stroke, StrokePoint};
+pub use stroke::{dab_work, stroke_work, Coverage, Dab, DabTrail, Stroke, StrokePoint, MAX_STROKE_WORK};
 pub use undo::Journal;

@@ -28,6 +28,7 @@ use super::brush::Brush;
 use super::camera::Camera;
 use super::live::{LiveStroke, Mirror};
 use super::raster::ProjectedSurface;
+use super::stroke::stroke_work;
 use super::stroke::{Stroke, StrokePoint};
 use super::undo::{Journal, DEFAULT_UNDO_BUDGET_BYTES};
 use crate::error::{Error, Result};
@@ -84,7 +85,10 @@ impl Session {
     }
 
     /// [`Session::new`] with an undo memory budget in bytes.
-    pub fn with_undo_budget(octex: Octex, surface: Surface, budget_bytes: usize) -> Session {
+    pub fn with_undo_budget(mut octex: Octex, surface: Surface, budget_bytes: usize) -> Session {
+        // A tree read from a file does not store how much surface each normal-tagged sample
+        // stands for: work it out from the surface, so filtered samples weigh them by it.
+        octex.update_sample_areas(&surface);
         Session {
             octex,
             surface,
@@ -121,7 +125,8 @@ impl Session {
 
     /// Replaces the tree (e.g. a file reloaded); forgets undo history and any stroke being
     /// painted.
-    pub fn replace_octex(&mut self, octex: Octex) {
+    pub fn replace_octex(&mut self, mut octex: Octex) {
+        octex.update_sample_areas(&self.surface);
         self.open = None;
         self.octex = octex;
         self.journal.clear();
@@ -161,6 +166,12 @@ impl Session {
         self.check_no_open_stroke()?;
         if stroke.mirror.is_some() || !stroke.pieces.is_empty() {
             stroke.validate()?;
+            // The work budget of the whole stroke (both images when mirrored), before any
+            // piece is painted (the pieces check it again as they go).
+            let work = stroke_work(&stroke.dabs()?, stroke.points.len(), camera.width, camera.height, 0)?;
+            if stroke.mirror.is_some() {
+                stroke_work(&[], 0, 0, 0, work.saturating_mul(2))?;
+            }
             self.begin_stroke(camera, &stroke.brush, stroke.mirror, settings)?;
             let mut at = 0;
             for &k in &stroke.pieces {
@@ -182,7 +193,7 @@ impl Session {
                     self.spare = Some((self.generation, open.before));
                     return Ok(report);
                 }
-                self.journal.record(owned(open.before), report.dirty);
+                self.journal.record(owned(open.before), &self.octex, report.dirty);
                 self.bump(report.dirty);
                 Ok(report)
             }
@@ -268,7 +279,7 @@ impl Session {
             self.spare = Some((self.generation, open.before));
             return Ok(report);
         }
-        self.journal.record(owned(open.before), report.dirty);
+        self.journal.record(owned(open.before), &self.octex, report.dirty);
         if self.generation == open.generation {
             // Only the settings changed: still a change.
             self.bump(report.dirty);
@@ -391,7 +402,9 @@ impl Session {
     }
 
     /// Takes the copy of the tree that the next stroke's undo step needs now, in idle time
-    /// (after the viewer got its update), so the next stroke does not pay for it.
+    /// (after the viewer got its update). The copy is copy-on-write (one pointer per page of
+    /// 2,048 slots), so this saves the next stroke only microseconds; it is the copy a
+    /// [`Session::snapshot`] shares.
     pub fn prepare(&mut self) {
         if self.open.is_some() {
             return;

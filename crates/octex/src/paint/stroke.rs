@@ -93,6 +93,39 @@ impl<'de> Deserialize<'de> for StrokePoint {
     }
 }
 
+/// The most work one stroke may cost, in pixel-dabs: the pixels of every dab's square
+/// (clipped to the image) summed over the dabs, plus one per point (see [`stroke_work`]). About
+/// 4.3 G: a few seconds of coverage on one core; a full-view brush (4096 x 4096 pixels) may
+/// lay 256 dabs, a brush 100 pixels across 400 000. Checked before anything is painted.
+pub const MAX_STROKE_WORK: u64 = 1 << 32;
+
+/// The work of laying `dabs` over a `width` x `height` image: the pixels of each dab's
+/// bounding square clipped to the image (what [`Coverage::from_dabs`] evaluates), summed.
+pub fn dab_work(dabs: &[Dab], width: u32, height: u32) -> u64 {
+    dabs.iter()
+        .filter(|d| d.radius > 0.0 && d.opacity > 0.0)
+        .map(|d| ScreenRect::covering(d.center - d.radius, d.center + d.radius, width, height).area() as u64)
+        .sum()
+}
+
+/// The work of a stroke laying `dabs` through `points` points over a `width` x `height`
+/// image ([`dab_work`] plus one per point), checked against [`MAX_STROKE_WORK`] with
+/// `earlier` (the work of the pieces of the same stroke laid before) added.
+///
+/// # Errors
+/// [`Error::Limits`] past the limit, saying by how much.
+pub fn stroke_work(dabs: &[Dab], points: usize, width: u32, height: u32, earlier: u64) -> Result<u64> {
+    let work = earlier.saturating_add(dab_work(dabs, width, height)).saturating_add(points as u64);
+    if work > MAX_STROKE_WORK {
+        return Err(Error::Limits(format!(
+            "stroke: it would cost {work} pixel-dabs (every dab times the pixels it covers, plus its points), \
+             {:.1}x the limit of {MAX_STROKE_WORK}; use a smaller radius, a larger spacing or a shorter stroke",
+            work as f64 / MAX_STROKE_WORK as f64
+        )));
+    }
+    Ok(work)
+}
+
 /// A brush dragged along a polyline.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stroke {
@@ -104,7 +137,8 @@ pub struct Stroke {
     /// [`Mirror`]). Applied by [`Session`](super::Session).
     pub mirror: Option<Mirror>,
     /// How a live stroke arrived: it was applied after its first `pieces[0]` points, then
-    /// after `pieces[1]`, ..., then whole (strictly increasing, each below `points.len()`).
+    /// after `pieces[1]`, ..., then whole (strictly increasing, each below `points.len()`;
+    /// the last may equal it: the stroke ended with a piece of no new point).
     /// Empty: applied at once. Replaying the same pieces gives the same tree bit for bit
     /// (see [`Session::begin_stroke`](super::Session::begin_stroke)).
     pub pieces: Vec<u32>,
@@ -151,11 +185,12 @@ impl Stroke {
             }
         }
         let mut last = 0;
+        let n = self.points.len();
         for (i, &k) in self.pieces.iter().enumerate() {
-            if k <= last || k as usize >= self.points.len() {
+            // The last piece may be empty (a live stroke ended with no new point).
+            if k <= last || k as usize > n || (k as usize == n && i + 1 != self.pieces.len()) {
                 return Err(Error::InvalidParameter(format!(
-                    "pieces[{i}]: must be more than the previous piece and less than the point count ({})",
-                    self.points.len()
+                    "pieces[{i}]: must be more than the previous piece and at most the point count ({n})"
                 )));
             }
             last = k;
@@ -414,6 +449,40 @@ mod tests {
     }
 
     #[test]
+    fn the_work_of_a_stroke_is_its_dabs_times_their_pixels_and_is_bounded() {
+        // One dab of radius 10 inside a 100 x 100 image: its 20 x 20 square, give or take a
+        // row and a column of rounding; at the corner, clipped to a quarter of that.
+        let d = Dab { center: Vec2::new(50.3, 49.8), radius: 10.0, opacity: 1.0 };
+        let w = dab_work(&[d], 100, 100);
+        assert!((400..=441).contains(&w), "{w}");
+        let corner = Dab { center: Vec2::ZERO, ..d };
+        assert!((100..=121).contains(&dab_work(&[corner], 100, 100)));
+        assert_eq!(dab_work(&[Dab { opacity: 0.0, ..d }], 100, 100), 0);
+        // Never less than the pixels the dabs' coverage actually reaches (counted from the
+        // coverage buffer, dab by dab).
+        let s = Stroke::new(brush(7.5, 0.3), &[[3.0, 4.0], [60.0, 90.0], [95.0, 20.0]]);
+        let dabs = s.dabs().unwrap();
+        let reached: u64 = dabs
+            .iter()
+            .map(|d| Coverage::from_dabs(&[*d], 1.0, 100, 100).values().iter().filter(|&&v| v > 0.0).count() as u64)
+            .sum();
+        let work = stroke_work(&dabs, s.points.len(), 100, 100, 0).unwrap();
+        assert!(work >= reached + 3 && work <= 2 * reached, "{work} vs {reached} pixels reached");
+        // The issue's work bomb: radius 2048 and spacing 1e-30 (a dab every quarter pixel)
+        // along ten segments of a full-HD view: refused before painting, saying by how much.
+        let pts: Vec<[f32; 2]> = (0..11).map(|i| [100.0 + 170.0 * i as f32, 540.0]).collect();
+        let bomb = Stroke::new(brush(2048.0, 1e-30), &pts);
+        let dabs = bomb.dabs().unwrap();
+        let Err(Error::Limits(msg)) = stroke_work(&dabs, pts.len(), 1920, 1080, 0) else { panic!("not refused") };
+        let want = dabs.len() as u64 * 1920 * 1080 + 11;
+        assert!(msg.contains(&want.to_string()) && msg.contains("3.3x the limit"), "{msg}");
+        // Earlier pieces count: a piece within the budget alone is refused after them.
+        let one = [Dab { center: Vec2::new(960.0, 540.0), radius: 4000.0, opacity: 1.0 }];
+        assert_eq!(stroke_work(&one, 1, 1920, 1080, 0).unwrap(), 1920 * 1080 + 1);
+        assert!(stroke_work(&one, 1, 1920, 1080, MAX_STROKE_WORK - 1000).is_err());
+    }
+
+    #[test]
     fn dab_count_is_bounded() {
         let s = Stroke::new(brush(0.001, 0.01), &[[0.0, 0.0], [1e9, 0.0]]);
         assert!(matches!(s.dabs(), Err(Error::Limits(_))));
@@ -477,7 +546,9 @@ mod tests {
         let mut s = Stroke::new(brush(5.0, 0.25), &[[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]]);
         s.pieces = vec![1, 2];
         s.validate().unwrap();
-        for bad in [vec![0], vec![2, 1], vec![1, 1], vec![3]] {
+        s.pieces = vec![1, 3];
+        s.validate().unwrap();
+        for bad in [vec![0], vec![2, 1], vec![1, 1], vec![4], vec![3, 3]] {
             s.pieces = bad.clone();
             assert!(s.validate().unwrap_err().to_string().contains("pieces["), "{bad:?}");
         }

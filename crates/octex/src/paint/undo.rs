@@ -1,29 +1,28 @@
-//! The undo/redo journal: whole-tree snapshots under a memory budget.
+//! The undo/redo journal: copy-on-write snapshots under a budget in bytes of journal.
 //!
-//! Each entry is the complete octex as it was before a stroke (or after it, on the redo
-//! side), so undo and redo restore the tree **exactly** (`==`, every slot, free list and
-//! normal-tagged sample), whatever the paint, prune and filter steps did inside.
+//! Each entry is the octex as it was before a stroke (or after it, on the redo side), so undo
+//! and redo restore the tree **exactly** (`==`, every slot, free list and normal-tagged
+//! sample), whatever the paint, prune and filter steps did inside: they swap whole trees.
 //!
-//! # Trade-off
+//! # Cost
 //!
-//! Snapshots of the subtrees a stroke touched would take memory in proportion to the stroke,
-//! not the tree, but restoring them exactly means capturing every slot the walk, the prune
-//! (which moves samples into parents and frees child blocks) and the filter refresh write,
-//! including the block allocator's state; a miss is a silent corruption. Whole-tree clones are
-//! exact by construction, and an [`Octex`] clones at memory speed (its nodes and samples are
-//! flat arrays: about 25 bytes a node with one colour channel, so 2.5 MB and well under a
-//! millisecond for 100 000 nodes, about 25 MB and a few milliseconds for a million). The cost
-//! is memory: the journal keeps entries while their total stays under `budget_bytes` (the
-//! oldest undo steps go first; the newest is always kept), and the clone of the current state
-//! can be taken in idle time ([`Session::prepare`](super::Session::prepare)) so that it is not
-//! on a stroke's critical path.
+//! An [`Octex`] keeps its per-slot arrays in reference-counted pages of 2,048 slots (see
+//! ARCHITECTURE.md), so the snapshot an entry holds is a clone that shares every page with
+//! the tree until the stroke writes it: taking it costs one pointer per page (about 2,500
+//! pages per array for 5 M nodes), and the stroke then copies the pages it writes, once each
+//! (copy-on-write of the touched node blocks). An entry's size is what it holds that its
+//! neighbour state does not share ([`Octex::unshared_bytes`]): the pages its stroke wrote
+//! plus its page tables, in proportion to the stroke, not to the tree. The journal keeps
+//! entries while their total stays under `budget_bytes` (the oldest undo steps go first; the
+//! newest is always kept).
 
 use std::collections::VecDeque;
 
 use crate::geom::Aabb;
 use crate::tree::Octex;
 
-/// Default memory budget of a journal: 512 MiB of snapshots.
+/// Default budget of a journal: 512 MiB of journal (pages the undo steps do not share with
+/// the tree).
 pub const DEFAULT_UNDO_BUDGET_BYTES: usize = 512 << 20;
 
 /// One journal entry: a complete tree and the region the step changed.
@@ -34,7 +33,7 @@ struct Entry {
     dirty: Aabb,
 }
 
-/// Undo and redo stacks of whole-tree snapshots.
+/// Undo and redo stacks of copy-on-write tree snapshots.
 #[derive(Debug, Clone)]
 pub struct Journal {
     undo: VecDeque<Entry>,
@@ -49,24 +48,32 @@ impl Default for Journal {
     }
 }
 
-/// Approximate heap bytes of a tree (what a snapshot costs).
+/// Approximate heap bytes of a whole tree (what a snapshot that shares nothing costs).
 pub fn tree_bytes(t: &Octex) -> usize {
     t.memory().total() + std::mem::size_of::<Octex>()
 }
 
 impl Journal {
-    /// An empty journal keeping at most about `budget_bytes` of snapshots (at least one undo
+    /// An empty journal keeping at most about `budget_bytes` of journal (at least one undo
     /// step is always kept).
     pub fn new(budget_bytes: usize) -> Journal {
         Journal { undo: VecDeque::new(), redo: Vec::new(), budget_bytes, bytes: 0 }
     }
 
-    /// Records `before`, the state just before a change that touched `dirty`; clears redo.
-    pub fn record(&mut self, before: Octex, dirty: Aabb) {
-        for e in self.redo.drain(..) {
+    /// Records `before`, the state just before a change that touched `dirty` and gave
+    /// `current`; clears redo.
+    pub fn record(&mut self, before: Octex, current: &Octex, dirty: Aabb) {
+        for e in &self.redo {
             self.bytes -= e.bytes;
         }
-        let bytes = tree_bytes(&before);
+        if !self.redo.is_empty() {
+            // Freeing the pages of undone strokes (a whole tree's after a stroke over the
+            // full view: milliseconds) is no work for the stroke the user is waiting on.
+            let gone = std::mem::take(&mut self.redo);
+            // Where no thread can be had, the failed spawn drops the entries here.
+            let _ = std::thread::Builder::new().name("octex-undo-free".into()).spawn(move || drop(gone));
+        }
+        let bytes = before.unshared_bytes(current);
         self.bytes += bytes;
         self.undo.push_back(Entry { tree: before, bytes, dirty });
         while self.bytes > self.budget_bytes && self.undo.len() > 1 {
@@ -83,7 +90,7 @@ impl Journal {
         let mut e = self.undo.pop_back()?;
         std::mem::swap(current, &mut e.tree);
         self.bytes -= e.bytes;
-        e.bytes = tree_bytes(&e.tree);
+        e.bytes = e.tree.unshared_bytes(current);
         self.bytes += e.bytes;
         let dirty = e.dirty;
         self.redo.push(e);
@@ -96,7 +103,7 @@ impl Journal {
         let mut e = self.redo.pop()?;
         std::mem::swap(current, &mut e.tree);
         self.bytes -= e.bytes;
-        e.bytes = tree_bytes(&e.tree);
+        e.bytes = e.tree.unshared_bytes(current);
         self.bytes += e.bytes;
         let dirty = e.dirty;
         self.undo.push_back(e);
@@ -113,7 +120,7 @@ impl Journal {
         self.redo.len()
     }
 
-    /// Bytes held by the snapshots.
+    /// Bytes of journal: what the steps hold that the tree next to each does not share.
     pub fn bytes(&self) -> usize {
         self.bytes
     }

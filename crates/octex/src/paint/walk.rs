@@ -12,7 +12,16 @@
 //! - otherwise, while the cell is larger than about a pixel on screen, its potential children
 //!   that receive paint are created (they inherit its samples) and the walk goes on in them;
 //! - a cell of about a pixel gets the mean coverage of its pixels, composited into the
-//!   sample facing their normal (cells holding a thin part group the pixels by normal).
+//!   sample facing their normal (cells holding a thin part group the pixels by normal), and
+//!   so does every node below it, however fine the detail painted there from closer up: a
+//!   leaf between pixel centres takes what the pixel it lies in takes;
+//! - where a cell's own sample takes its paint for the octants no pixel centre falls in (see
+//!   [`Walk::slivers`]), existing children in those octants take it too, with all their
+//!   descendants.
+//!
+//! Together these make the compositing law hold: after a stroke, every point holds
+//! `mix(before, colour, cov)` with `cov` what the stroke gives there on a fresh tree, whatever
+//! cells earlier strokes from other views and zooms made (tests/paint_law.rs).
 //!
 //! A cell's run is grouped by the next levels of key digits only when the walk first needs
 //! them (a most-significant-digit radix sort that goes only as deep as the walk, between two
@@ -107,6 +116,15 @@ const SMALL: usize = 32;
 
 /// Elements per parallel chunk of a grouping pass (runs of at least two chunks).
 const CHUNK: usize = 64 * 1024;
+
+/// A level of more cells than this is walked in slices of [`SLICE_CELLS`] cells, each to the
+/// bottom (see [`Walk::walk_levels`]): with at most 8 children a cell, a level and the next
+/// hold at most 9 x 65 536 cells (about 60 MB).
+const MAX_LEVEL_CELLS: usize = 1 << 16;
+const SLICE_CELLS: usize = 1 << 13;
+
+/// Cells planned at once on a level planned on all cores (their plans are held until applied).
+const PLAN_BATCH: usize = 1 << 14;
 
 /// A level's plan runs on all cores when it holds at least this many cells or pixels (below,
 /// starting the threads costs more than it saves).
@@ -336,6 +354,12 @@ struct Plan {
     refine: bool,
     /// Whether the node holds a sample of its own that orphaned paint may fall back to.
     orphans: bool,
+    /// Existing children that take the cell's paint as a whole (with all their descendants)
+    /// although no pixel centre falls in them: those of a cell of about a pixel, and those
+    /// standing where a fresh tree would keep the cell's own sample (see [`Walk::plan`]).
+    unseen: u8,
+    /// The samples to composite into every node under `unseen`: the cell's own groups.
+    unseen_groups: Composites,
     frozen_blocked: bool,
     depth_limited: bool,
     /// The children's runs (painted ones, or all for a cell painted whole).
@@ -371,6 +395,21 @@ pub(super) enum Parallel {
     Never,
 }
 
+/// When a walk slices its levels (see [`Walk::walk_levels`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Slicing {
+    /// Levels of more cells than this are sliced.
+    pub max_level: usize,
+    /// Cells per slice.
+    pub slice: usize,
+}
+
+impl Default for Slicing {
+    fn default() -> Self {
+        Slicing { max_level: MAX_LEVEL_CELLS, slice: SLICE_CELLS }
+    }
+}
+
 /// The walk's read-only context.
 pub(super) struct Walk<'a> {
     pub surface: &'a Surface,
@@ -387,6 +426,7 @@ pub(super) struct Walk<'a> {
     /// Cosine of the octex's normal threshold: pixels further apart go to separate samples.
     pub cos_threshold: f32,
     pub parallel: Parallel,
+    pub slicing: Slicing,
 }
 
 #[inline]
@@ -428,12 +468,48 @@ impl Walk<'_> {
         // The level at which each table was made: a table made at level m is read while
         // planning levels m + 1 to m + 3 at most, then freed.
         let mut made_at = vec![0usize; tables.len()];
-        let mut freed = 0;
-        let mut level = vec![root];
-        let mut depth = 0usize;
+        self.walk_levels(tex, px, tmp, vec![root], 0, &mut tables, &mut made_at, &[], 0, report)
+    }
+
+    /// Walks the cells of `level` (at `depth`, inheriting the candidate triangles
+    /// `inherited`) and everything below them, level by level to the bottom; the tables
+    /// from `floor` on are this walk's own (freed as it goes, dropped when it is done).
+    ///
+    /// A level of more than [`MAX_LEVEL_CELLS`] cells is walked in slices of
+    /// [`SLICE_CELLS`] (the [`Slicing`]), each slice to the bottom before the next, and planned in batches of
+    /// [`PLAN_BATCH`]: the walk's own memory stays bounded whatever the view (a 4096 x 4096
+    /// view of a sphere has about 16 M cells on its last level, 1.5 GB of cells and some 10
+    /// GB of plans held at once unsliced). A cell's plan and apply read and change only the
+    /// cell's node, its subtree and its run, so slicing changes nothing but the order in which
+    /// nodes are made (their ids), the same on every machine.
+    #[allow(clippy::too_many_arguments)]
+    fn walk_levels(
+        &self,
+        tex: &mut Octex,
+        px: &mut [Px],
+        tmp: &mut [Px],
+        mut level: Vec<Item>,
+        mut depth: usize,
+        tables: &mut Vec<Vec<Summary>>,
+        made_at: &mut Vec<usize>,
+        inherited: &[u32],
+        floor: usize,
+        report: &mut StrokeReport,
+    ) -> Result<()> {
+        // Tables below `floor` belong to the levels above a slice: kept until they are done.
+        let mut freed = floor;
         let mut scratch = Vec::new();
-        let (mut cands, mut next_cands) = (Vec::new(), Vec::new());
+        let (mut held, mut next_cands) = (Vec::new(), Vec::new());
+        let mut first = true;
         while !level.is_empty() {
+            let cands: &[u32] = if first { inherited } else { &held };
+            if level.len() > self.slicing.max_level {
+                for slice in level.chunks(self.slicing.slice.max(1)) {
+                    let floor = tables.len();
+                    self.walk_levels(tex, px, tmp, slice.to_vec(), depth, tables, made_at, cands, floor, report)?;
+                }
+                break;
+            }
             while freed < tables.len() && made_at[freed] + 4 <= depth {
                 tables[freed] = Vec::new();
                 freed += 1;
@@ -448,11 +524,13 @@ impl Walk<'_> {
                 Parallel::Never => false,
             };
             if parallel {
-                let ctx = LevelCtx { tables: &tables, cands: &cands };
-                let plans = self.plan_level(tex, &level, px, tmp, &ctx);
-                for (it, mut plan) in level.iter().zip(plans) {
-                    let found = plan.cands.take().unwrap_or_default();
-                    self.apply(tex, it, plan, px, tmp, &mut tables, &found, &mut out)?;
+                for batch in level.chunks(PLAN_BATCH) {
+                    let ctx = LevelCtx { tables, cands };
+                    let plans = self.plan_level(tex, batch, px, tmp, &ctx);
+                    for (it, mut plan) in batch.iter().zip(plans) {
+                        let found = plan.cands.take().unwrap_or_default();
+                        self.apply(tex, it, plan, px, tmp, tables, &found, &mut out)?;
+                    }
                 }
             } else {
                 // One cell at a time: a cell's plan reads only the cell's own node and run,
@@ -461,16 +539,19 @@ impl Walk<'_> {
                 for it in &level {
                     let (b0, b1) = (&mut px[it.a..it.b], &mut tmp[it.a..it.b]);
                     let (cur, other) = if it.buf == 0 { (b0, b1) } else { (b1, b0) };
-                    let ctx = LevelCtx { tables: &tables, cands: &cands };
+                    let ctx = LevelCtx { tables, cands };
                     let plan = self.plan(tex, it, cur, other, &ctx, &mut scratch);
-                    self.apply(tex, it, plan, px, tmp, &mut tables, &scratch, &mut out)?;
+                    self.apply(tex, it, plan, px, tmp, tables, &scratch, &mut out)?;
                 }
             }
             made_at.resize(tables.len(), depth);
             depth += 1;
             level = next;
-            std::mem::swap(&mut cands, &mut next_cands);
+            first = false;
+            std::mem::swap(&mut held, &mut next_cands);
         }
+        tables.truncate(floor);
+        made_at.truncate(floor);
         Ok(())
     }
 
@@ -531,9 +612,20 @@ impl Walk<'_> {
         }
         let cell_px = self.cell_px(&it.cell);
         p.refine = cell_px > LEAF_PIXELS;
-        if !p.refine && tex.is_leaf(node) {
-            p.composites = self.groups_of_run(tex, node, cur, &s);
-            p.changed = true;
+        let has_own = tex.holds_sample(node);
+        if !p.refine {
+            // A cell of about a pixel: the paint's resolution. It takes the mean coverage of
+            // its pixels, and so does everything below it, however fine the detail painted
+            // there from closer up: a leaf between pixel centres takes what the pixel it lies
+            // in takes. This is what a fresh tree would hold here (the cell as one leaf), so
+            // the compositing law holds at every point of the subtree.
+            let groups = self.groups_of_run(tex, node, cur, &s);
+            if has_own {
+                p.composites = groups;
+                p.changed = true;
+            }
+            p.unseen = tex.child_mask(node);
+            p.unseen_groups = groups;
             return p;
         }
         let depth = tex.depth(node);
@@ -556,18 +648,26 @@ impl Walk<'_> {
                 }
             }
         }
-        // The node's own sample stands for its missing children.
-        let has_own = tex.is_leaf(node) || tex.potential_mask(node) & !tex.child_mask(node) != 0;
-        if has_own && s.painted == s.count && (cell_px <= 2.0 * LEAF_PIXELS || self.slivers(tex, &p, node, &s)) {
-            // What no pixel centre hit of the cell is sub-pixel: the cell is, or its missing
-            // children hold at most a sliver's worth of surface (a steep strip between two
+        // Octants no pixel centre falls in. A fresh tree would not create them, and the
+        // cell's own sample would stand for them.
+        let seen = children.iter().fold(0u8, |m, c| m | 1 << c.octant);
+        if s.painted == s.count && (cell_px <= 2.0 * LEAF_PIXELS || self.slivers(tex, &p, node, &s, seen)) {
+            // What no pixel centre hit of the cell is sub-pixel: the cell is, or those
+            // octants hold at most a sliver's worth of surface (a steep strip between two
             // pixel centres, a corner the surface just clips). The pixels around them hold
             // their paint, as the paper's "paint in the area the node covers" has it;
             // left alone they would show as pinholes of the old colour once the view moves.
             // Only where every pixel of the node is painted: at the brush's edge this would
-            // spread paint a pixel or two beyond it.
-            p.composites = self.groups_of_run(tex, node, cur, &s);
-            p.changed = true;
+            // spread paint a pixel or two beyond it. The own sample stands for the octants
+            // that do not exist; existing children there (finer detail painted from closer
+            // up) take the same paint, with all their descendants.
+            let groups = self.groups_of_run(tex, node, cur, &s);
+            if has_own {
+                p.composites = groups;
+                p.changed = true;
+            }
+            p.unseen = tex.child_mask(node) & !seen;
+            p.unseen_groups = groups;
         } else if has_own {
             p.orphans = true;
         }
@@ -593,7 +693,7 @@ impl Walk<'_> {
         let node = it.node;
         let cos_threshold = self.cos_threshold;
         let mut p = Plan { buf: it.buf, ..Plan::default() };
-        let has_own = tex.is_leaf(node) || tex.potential_mask(node) & !tex.child_mask(node) != 0;
+        let has_own = tex.holds_sample(node);
         let n = if cur.is_empty() { n_parent } else { Some(self.mean_normal(cur)) };
         if has_own && c > 0.0 {
             p.changed = true;
@@ -675,11 +775,15 @@ impl Walk<'_> {
         }
         if p.changed {
             let (t, ch) = (self.target, self.channel);
-            for &(n, c) in p.composites.iter() {
-                tex.composite(node, n, ch, |v| lerp(v, t, c));
-            }
+            tex.composite_pieces(node, &p.composites, ch, |v, c| lerp(v, t, c));
             report.changed_nodes.push(node);
             report.dirty = report.dirty.union(&it.cell);
+        }
+        for o in (0..8u8).filter(|o| p.unseen & (1 << o) != 0) {
+            if let Some(child) = tex.probe_child(node, usize::from(o)) {
+                let cell = it.cell.octant(usize::from(o));
+                self.paint_subtree(tex, child, &cell, &p.unseen_groups, tex.is_mixed(node), report);
+            }
         }
         let new_id = p.new_table.take().map(|t| {
             tables.push(t);
@@ -718,6 +822,59 @@ impl Walk<'_> {
         Ok(())
     }
 
+    /// Composites `groups` into every node of the subtree at `root` (cell `cell`) that holds
+    /// a sample: the subtree takes its ancestor's paint as a whole (see [`Plan::unseen`]).
+    /// Below a thin part (`mixed_above`), a one-sided cell takes only the group facing its
+    /// own surface, and none when it faces away from all of them (the other side of a wing
+    /// holds no pixel of this view).
+    fn paint_subtree(
+        &self,
+        tex: &mut Octex,
+        root: NodeId,
+        cell: &Aabb,
+        groups: &Composites,
+        mixed_above: bool,
+        report: &mut StrokeReport,
+    ) {
+        if groups.is_empty() {
+            return;
+        }
+        let (t, ch) = (self.target, self.channel);
+        let mut stack = vec![(root, *cell)];
+        let mut tris = Vec::new();
+        while let Some((n, c)) = stack.pop() {
+            stack.extend(tex.children(n).map(|(o, k)| (k, c.octant(o))));
+            if !tex.holds_sample(n) {
+                continue;
+            }
+            if mixed_above && !tex.is_mixed(n) && tex.sample_count(n) == 1 {
+                let normal = match crate::tree::normal::decode(tex.primary_normal_code(n)) {
+                    Some(m) => Some(m),
+                    None => {
+                        tris.clear();
+                        self.surface.query_box(&c, &mut tris);
+                        tris.iter()
+                            .find(|&&k| crate::geom::triangle_box_overlap(self.surface.triangle(k), &c))
+                            .map(|&k| self.surface.normal(k))
+                    }
+                };
+                let Some(m) = normal else { continue };
+                let best = groups
+                    .iter()
+                    .filter_map(|&(g, c)| g.map(|g| (g, c)))
+                    .max_by(|a, b| a.0.dot(m).total_cmp(&b.0.dot(m)));
+                match best {
+                    Some((g, c)) if g.dot(m) >= self.cos_threshold => tex.composite(n, Some(g), ch, |v| lerp(v, t, c)),
+                    _ => continue,
+                }
+            } else {
+                tex.composite_pieces(n, groups, ch, |v, c| lerp(v, t, c));
+            }
+            report.changed_nodes.push(n);
+        }
+        report.dirty = report.dirty.union(cell);
+    }
+
     /// The split of the item's node when it is not split yet, from the candidate triangles
     /// it inherits (those whose bounds meet the cell) or else from the BVH; the candidates
     /// are left in `scratch`.
@@ -739,16 +896,15 @@ impl Walk<'_> {
         Some(tex.split_geometry(&it.cell, self.surface, scratch))
     }
 
-    /// Whether the potential children of `node` that will not exist after plan `p` (no
-    /// pixel of summary `s` falls in them) hold at most [`SLIVER_PIXELS`] pixels' worth of
-    /// surface.
-    fn slivers(&self, tex: &Octex, p: &Plan, node: NodeId, s: &Summary) -> bool {
+    /// Whether the potential children of `node` outside `seen` (the octants pixels of
+    /// summary `s` fall in) hold at most [`SLIVER_PIXELS`] pixels' worth of surface.
+    fn slivers(&self, tex: &Octex, p: &Plan, node: NodeId, s: &Summary, seen: u8) -> bool {
         let (potential, area): (u8, [f32; 8]) = match &p.split {
             Some(g) => (g.potential, g.area),
             None if tex.is_split(node) => (tex.potential_mask(node), std::array::from_fn(|o| tex.octant_area(node, o))),
             None => return false,
         };
-        let missing = potential & !(tex.child_mask(node) | p.create);
+        let missing = potential & !seen;
         let left: f32 = (0..8).filter(|o| missing & (1 << o) != 0).map(|o| area[o]).sum();
         f64::from(left) <= f64::from(SLIVER_PIXELS) * s.area / f64::from(s.count.max(1))
     }

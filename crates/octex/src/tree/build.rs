@@ -4,7 +4,7 @@ use glam::Vec3;
 
 use super::{flag, normal, Extra, Node, NodeId, Octex, NONE};
 use crate::error::Result;
-use crate::geom::{octant_areas, Aabb};
+use crate::geom::{octant_areas_in, Aabb};
 use crate::surface::Surface;
 
 /// What the surface does inside each octant of a cell.
@@ -35,7 +35,6 @@ pub(crate) fn child_geometry(
     // precision (areas of sibling cells then add up to their parent's).
     let c = cell.center();
     let local = Aabb::new(cell.min - c, cell.max - c);
-    let half = local.max;
     for &t in candidates {
         let world = surface.triangle(t);
         let tri = &[world[0] - c, world[1] - c, world[2] - c];
@@ -69,7 +68,7 @@ pub(crate) fn child_geometry(
         }
         // Clip to the cell once and split by the three centre planes: the surface crosses an
         // octant exactly when the piece inside it has positive area.
-        let areas = octant_areas(tri, half);
+        let areas = octant_areas_in(tri, local.min, local.max);
         for (o, &piece_area) in areas.iter().enumerate() {
             if piece_area <= 0.0 {
                 continue;
@@ -124,10 +123,10 @@ impl Octex {
             self.normals.push(normal::UNTAGGED);
             self.areas.push(0.0);
         }
+        let len = self.nodes.len();
         for ch in &mut self.channels {
-            let b = ch.desc.ty.bytes();
-            ch.values.resize(ch.values.len() + n * b, 0);
-            ch.filtered.resize(ch.filtered.len() + n * b, 0);
+            ch.values.resize_zeroed(len);
+            ch.filtered.resize_zeroed(len);
         }
         start
     }
@@ -285,15 +284,14 @@ impl Octex {
     /// Copies primary samples, normal code and extras from slot `from` to slot `to`.
     pub(crate) fn copy_samples(&mut self, from: u32, to: u32, extras: Option<&[Extra]>) {
         for ch in &mut self.channels {
-            let b = ch.desc.ty.bytes();
-            let (f, t) = (from as usize * b, to as usize * b);
-            ch.values.copy_within(f..f + b, t);
-            ch.filtered.copy_within(f..f + b, t);
+            ch.values.copy_slot(from as usize, to as usize);
+            ch.filtered.copy_slot(from as usize, to as usize);
         }
         self.normals[to as usize] = self.normals[from as usize];
         match extras {
             Some(e) if !e.is_empty() => {
-                self.extras.insert(to, e.to_vec());
+                // A child's share of each sample is its own: computed again from the surface.
+                self.extras.insert(to, e.iter().map(|x| Extra::new(x.normal, x.data.clone())).collect());
             }
             _ => {
                 // Only a node flagged EXTRAS has an entry (free slots have none).

@@ -62,7 +62,7 @@ pub enum ChannelSpecError {
         ty: String,
     },
     /// The default has a number of components the type cannot take.
-    #[error("channel {name:?}: a {ty} default takes {}, got {got} in {text:?}", expected_lengths(*ty))]
+    #[error("channel {name:?}: an {ty} default takes {}, got {got} in {text:?}", expected_lengths(*ty))]
     DefaultLength {
         /// The channel's name.
         name: String,

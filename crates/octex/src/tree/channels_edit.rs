@@ -122,13 +122,16 @@ mod tests {
             })
             .collect();
         extras.sort();
-        (t.channels[c].values.clone(), extras.into_iter().map(|x| x.1).collect())
+        (t.channels[c].values.to_vec(), extras.into_iter().map(|x| x.1).collect())
     }
 
     #[test]
     fn removing_a_channel_keeps_the_others_bit_for_bit() {
-        let (t, _) = painted_wing();
-        assert!(!t.extras.is_empty(), "the wing must have normal-tagged samples for this test to mean anything");
+        let (t, surface) = painted_wing();
+        assert!(
+            t.extras.values().next().is_some(),
+            "the wing must have normal-tagged samples for this test to mean anything"
+        );
         let before_d = column(&t, 0);
         let before_s = column(&t, 2);
         let mut r = t.clone();
@@ -142,7 +145,15 @@ mod tests {
         assert_eq!(r.normals, t.normals);
         // Lookups of the kept channels agree with the original tree everywhere, before and
         // after a trip through the file (which renumbers slots breadth first).
-        let back = crate::io::from_bytes(&crate::io::to_bytes(&r), std::path::Path::new("mem.otx")).unwrap();
+        let mut back = crate::io::from_bytes(&crate::io::to_bytes(&r), std::path::Path::new("mem.otx")).unwrap();
+        // A file does not store the surface each normal-tagged sample stands for (lookups
+        // without a normal and filtered samples weigh by it): whoever reads one with its
+        // model computes it, as sessions, render and sample do. Filtered samples are rebuilt
+        // from the file's 16-bit area shares, so they may differ by one 8-bit step where the
+        // weights round differently (the tree's own lookups above are exact).
+        back.update_sample_areas(&surface);
+        let near =
+            |a: crate::Value, b: crate::Value| a.iter().zip(&b).all(|(x, y)| (x - y).abs() <= 1.0 / 255.0 + 1e-6);
         let (pr, pb, pt) = (r.pack(), back.pack(), t.pack());
         let b = t.root_cell();
         let mut differ = 0;
@@ -152,7 +163,8 @@ mod tests {
             for n in [Some(Vec3::Y), Some(-Vec3::Y), None] {
                 for (kept, orig) in [(0, 0), (1, 2)] {
                     assert_eq!(pr.lookup(p, n, kept), pt.lookup(p, n, orig));
-                    assert_eq!(pb.lookup(p, n, kept), pt.lookup(p, n, orig));
+                    let (got, want) = (pb.lookup(p, n, kept), pt.lookup(p, n, orig));
+                    assert!(near(got, want), "{got:?} vs {want:?} at {p} {n:?}");
                     differ += (pt.lookup(p, n, orig) != t.channel(orig).default) as u32;
                 }
             }

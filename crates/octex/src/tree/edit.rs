@@ -3,15 +3,14 @@
 use glam::Vec3;
 
 use super::query::SampleRef;
-use super::{flag, normal, Extra, NodeId, Octex, Value, MAX_SAMPLES_PER_NODE};
+use super::{flag, normal, ChannelType, Extra, NodeId, Octex, Value, MAX_SAMPLES_PER_NODE};
 
 impl Octex {
     fn write_sample(&mut self, n: u32, r: SampleRef, channel: usize, v: Value) {
         let range = self.extra_range(channel);
         let ch = &mut self.channels[channel];
-        let b = ch.desc.ty.bytes();
         match r {
-            SampleRef::Primary => ch.desc.ty.encode(v, &mut ch.values[n as usize * b..n as usize * b + b]),
+            SampleRef::Primary => ch.desc.ty.encode(v, ch.values.get_mut(n as usize)),
             SampleRef::Extra(i) => {
                 let ty = ch.desc.ty;
                 let e = self.extras.get_mut(&n).expect("extra sample exists");
@@ -27,8 +26,7 @@ impl Octex {
             SampleRef::Primary => {
                 let mut rec = Vec::with_capacity(self.record_bytes());
                 for ch in &self.channels {
-                    let b = ch.desc.ty.bytes();
-                    rec.extend_from_slice(&ch.values[n as usize * b..n as usize * b + b]);
+                    rec.extend_from_slice(ch.values.get(n as usize));
                 }
                 rec
             }
@@ -64,8 +62,61 @@ impl Octex {
             }
             return;
         };
+        let target = self.facing_sample(n, dir);
+        let v = self.sample_value(n, target, channel);
+        self.write_sample(n, target, channel, f(v));
+    }
+
+    /// [`Octex::composite`] of several pieces of paint into one node, `f(value, coverage)`
+    /// for each `(normal, coverage)` of `paint`, each sample changed once: pieces that land
+    /// on the same sample (their normals both within the merge threshold of it) composite
+    /// the strongest coverage among them, not one over the other. One stroke never
+    /// stacks beyond its opacity.
+    pub fn composite_pieces(
+        &mut self,
+        node: NodeId,
+        paint: &[(Option<Vec3>, f32)],
+        channel: usize,
+        f: impl Fn(Value, f32) -> Value,
+    ) {
+        if let [(normal, c)] = paint {
+            let c = *c;
+            return self.composite(node, *normal, channel, |v| f(v, c));
+        }
+        let n = node.0;
+        self.mark_dirty(n);
+        // (sample, coverage), each sample once.
+        let mut hits: [(SampleRef, f32); MAX_SAMPLES_PER_NODE] = [(SampleRef::Primary, 0.0); MAX_SAMPLES_PER_NODE];
+        let mut k = 0;
+        let mut add = |r: SampleRef, c: f32| match hits[..k].iter_mut().find(|h| h.0 == r) {
+            Some(h) => h.1 = h.1.max(c),
+            None if k < MAX_SAMPLES_PER_NODE => {
+                hits[k] = (r, c);
+                k += 1;
+            }
+            None => {}
+        };
+        for &(normal, c) in paint {
+            match normal.and_then(|d| d.try_normalize()) {
+                Some(dir) => add(self.facing_sample(n, dir), c),
+                None => {
+                    for i in 0..self.sample_count(node) {
+                        add(if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) }, c);
+                    }
+                }
+            }
+        }
+        for &(r, c) in &hits[..k] {
+            let v = self.sample_value(n, r, channel);
+            self.write_sample(n, r, channel, f(v, c));
+        }
+    }
+
+    /// The sample of node `n` that paint facing `dir` (unit) goes to, made or re-tagged as
+    /// [`Octex::composite`] describes.
+    fn facing_sample(&mut self, n: u32, dir: Vec3) -> SampleRef {
         let cos_t = self.normal_threshold_deg.to_radians().cos();
-        let count = self.sample_count(node);
+        let count = self.sample_count(NodeId(n));
         // Closest tagged sample and the first untagged one.
         let mut best: Option<(SampleRef, f32, Vec3)> = None;
         let mut untagged = None;
@@ -83,11 +134,14 @@ impl Octex {
                 }
             }
         }
-        let target = match best {
+        match best {
             Some((r, d, nd)) if d >= cos_t || count >= MAX_SAMPLES_PER_NODE => {
                 // Merge: average the normals.
-                let avg = (nd + dir).try_normalize().unwrap_or(dir);
-                self.set_sample_normal(n, r, normal::encode(avg));
+                let avg = normal::encode((nd + dir).try_normalize().unwrap_or(dir));
+                if avg != self.sample_normal(n, r) {
+                    self.set_sample_normal(n, r, avg);
+                    self.forget_sample_areas(n);
+                }
                 r
             }
             _ => {
@@ -99,15 +153,24 @@ impl Octex {
                 } else {
                     let base = untagged.or(best.map(|b| b.0)).unwrap_or(SampleRef::Primary);
                     let data = self.sample_record(n, base);
-                    let list = self.extras.entry(n).or_default();
-                    list.push(Extra { normal: normal::encode(dir), data });
+                    self.forget_sample_areas(n);
+                    let list = self.extras.get_or_default(n);
+                    list.push(Extra::new(normal::encode(dir), data));
                     self.nodes[n as usize].flags |= flag::EXTRAS;
                     SampleRef::Extra(list.len() - 1)
                 }
             }
-        };
-        let v = self.sample_value(n, target, channel);
-        self.write_sample(n, target, channel, f(v));
+        }
+    }
+
+    /// Marks the area shares of node `n`'s samples as unknown (its set of tagged samples or
+    /// their normals changed).
+    pub(crate) fn forget_sample_areas(&mut self, n: u32) {
+        if let Some(ex) = self.extras.get_mut(&n) {
+            for e in ex {
+                e.area = super::UNKNOWN_AREA;
+            }
+        }
     }
 
     fn set_sample_normal(&mut self, n: u32, r: SampleRef, code: u8) {
@@ -117,15 +180,17 @@ impl Octex {
         }
     }
 
-    /// True when all channels of two samples agree within `eps` (exactly when `eps == 0`).
+    /// True when all channels of two samples agree within `eps` in each channel's own unit
+    /// (see [`within_epsilon`]), exactly (the stored bytes) when `eps == 0`.
     fn samples_match(&self, a: u32, ra: SampleRef, b: u32, rb: SampleRef, eps: f32) -> bool {
         if eps <= 0.0 {
             return self.sample_record(a, ra) == self.sample_record(b, rb);
         }
         (0..self.channels.len()).all(|c| {
+            let ty = self.channels[c].desc.ty;
             let va = self.sample_value(a, ra, c);
             let vb = self.sample_value(b, rb, c);
-            va.iter().zip(vb.iter()).all(|(x, y)| (x - y).abs() <= eps)
+            (0..ty.components()).all(|k| within_epsilon(ty, va[k], vb[k], eps))
         })
     }
 
@@ -264,14 +329,12 @@ impl Octex {
 
     fn copy_samples_keep_filtered(&mut self, from: u32, to: u32, extras: Option<&[Extra]>) {
         for ch in &mut self.channels {
-            let b = ch.desc.ty.bytes();
-            let (f, t) = (from as usize * b, to as usize * b);
-            ch.values.copy_within(f..f + b, t);
+            ch.values.copy_slot(from as usize, to as usize);
         }
         self.normals[to as usize] = self.normals[from as usize];
         match extras {
             Some(e) if !e.is_empty() => {
-                self.extras.insert(to, e.to_vec());
+                self.extras.insert(to, e.iter().map(|x| Extra::new(x.normal, x.data.clone())).collect());
                 self.nodes[to as usize].flags |= flag::EXTRAS;
             }
             _ => {
@@ -296,5 +359,18 @@ impl Octex {
         node.exists = 0;
         self.normals[c as usize] = normal::UNTAGGED;
         self.live -= 1;
+    }
+}
+
+/// Whether two values of a channel of type `ty` count as equal for a prune epsilon `eps`,
+/// in the channel's own unit: on 8-bit channels values within `eps` of each other (on the
+/// 0..1 scale, so `1/255` merges neighbouring steps and anything smaller merges nothing);
+/// on half and float channels values within `eps` times the larger magnitude (a relative
+/// step: 0.001 merges values a thousandth apart, and nothing merges with 0 but 0).
+pub fn within_epsilon(ty: ChannelType, a: f32, b: f32, eps: f32) -> bool {
+    match ty {
+        // A step decodes as k/255 in f32: allow for its rounding.
+        ChannelType::Rgb8 | ChannelType::Rgba8 => (a - b).abs() <= eps + 1e-6,
+        ChannelType::Rgb16f | ChannelType::Rgba16f | ChannelType::F32 => (a - b).abs() <= eps * a.abs().max(b.abs()),
     }
 }

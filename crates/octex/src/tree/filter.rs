@@ -2,12 +2,16 @@
 
 use super::query::SampleRef;
 use super::{flag, NodeId, Octex, Value};
+use crate::geom::{clip_triangle, Aabb};
+use crate::surface::Surface;
 
 impl Octex {
     /// Recomputes the filtered sample of every node marked dirty since the last call (nodes
     /// created, painted or pruned, and their ancestors). A leaf's filtered sample is the mean
-    /// of its samples; a parent's is the area-weighted mean over its potential children, each
-    /// missing child standing in with the parent's own sample.
+    /// of its samples, each weighed by the surface area it stands for (equally where that is
+    /// not known: see [`Octex::update_filtered_on`]); a parent's is the area-weighted mean
+    /// over its potential children, each missing child standing in with the parent's own
+    /// samples.
     ///
     /// # Complexity
     /// Linear in the number of dirty nodes.
@@ -17,9 +21,93 @@ impl Octex {
         }
     }
 
+    /// [`Octex::update_filtered`], first computing from `surface` the area each
+    /// normal-tagged sample of a dirty node stands for where it is not known (samples made
+    /// or re-tagged since), so that filtered samples weigh them by it. The paint engine
+    /// calls this after every stroke.
+    ///
+    /// # Complexity
+    /// Linear in the number of dirty nodes, plus a box query and a clipping of the triangles
+    /// in the cell of each node whose tagged samples changed.
+    pub fn update_filtered_on(&mut self, surface: &Surface) {
+        if self.nodes[0].flags & flag::DIRTY != 0 {
+            let cell = self.root.cell();
+            self.refresh_on(0, &cell, surface, &mut Vec::new());
+        }
+    }
+
+    /// Computes the area each normal-tagged sample stands for, from `surface`, wherever it
+    /// is not known (a tree read from a file does not store them), and refreshes the
+    /// filtered samples that depend on it. [`Session`](crate::paint::Session) calls this
+    /// when it opens a tree.
+    pub fn update_sample_areas(&mut self, surface: &Surface) {
+        if !self.has_unknown_sample_areas() {
+            return;
+        }
+        let stale: Vec<u32> =
+            self.extras.iter().filter(|(_, e)| e.iter().any(|x| x.area < 0.0)).map(|(&n, _)| n).collect();
+        for n in stale {
+            self.mark_dirty(n);
+        }
+        self.update_filtered_on(surface);
+    }
+
+    /// True when some normal-tagged sample does not know the surface area it stands for
+    /// (see [`Octex::update_sample_areas`]).
+    pub fn has_unknown_sample_areas(&self) -> bool {
+        self.extras.values().any(|e| e.iter().any(|x| x.area < 0.0))
+    }
+
+    fn refresh_on(&mut self, n: u32, cell: &Aabb, surface: &Surface, scratch: &mut Vec<u32>) {
+        let node = self.nodes[n as usize];
+        for o in 0..8 {
+            if node.exists & (1 << o) != 0 {
+                let c = node.slot_of(o);
+                if self.nodes[c as usize].flags & flag::DIRTY != 0 {
+                    self.refresh_on(c, &cell.octant(o), surface, scratch);
+                }
+            }
+        }
+        if self.extras_of(n).is_some_and(|e| e.iter().any(|x| x.area < 0.0)) {
+            self.compute_sample_areas(n, cell, surface, scratch);
+        }
+        for ch in 0..self.channels.len() {
+            let v = self.compute_filtered(n, ch);
+            let c = &mut self.channels[ch];
+            c.desc.ty.encode(v, c.filtered.get_mut(n as usize));
+        }
+        self.nodes[n as usize].flags &= !flag::DIRTY;
+    }
+
+    /// Sets the area each tagged sample of node `n` (cell `cell`) stands for: the area of
+    /// the triangles inside the cell that a lookup with their normal gives that sample.
+    fn compute_sample_areas(&mut self, n: u32, cell: &Aabb, surface: &Surface, tris: &mut Vec<u32>) {
+        let Some(count) = self.extras_of(n).map(Vec::len) else { return };
+        tris.clear();
+        surface.query_box(cell, tris);
+        // Clip in cell-centred coordinates (precision for small cells and large triangles).
+        let c = cell.center();
+        let local = Aabb::new(cell.min - c, cell.max - c);
+        let mut area = [0.0f64; crate::tree::MAX_SAMPLES_PER_NODE];
+        for &t in tris.iter() {
+            let [a, b, d] = *surface.triangle(t);
+            let Some(piece) = clip_triangle(&[a - c, b - c, d - c], &local) else { continue };
+            let i = match self.pick_sample(n, Some(surface.normal(t))) {
+                SampleRef::Primary => 0,
+                SampleRef::Extra(i) => i + 1,
+            };
+            area[i.min(count)] += f64::from(piece.area);
+        }
+        if let Some(ex) = self.extras.get_mut(&n) {
+            for (e, &a) in ex.iter_mut().zip(&area[1..]) {
+                e.area = a as f32;
+            }
+        }
+    }
+
     /// Marks every node dirty and recomputes all filtered samples.
     pub fn rebuild_filtered(&mut self) {
-        for n in &mut self.nodes {
+        for n in self.nodes.iter_mut() {
             if n.flags & flag::FREE == 0 {
                 n.flags |= flag::DIRTY;
             }
@@ -40,24 +128,31 @@ impl Octex {
         for ch in 0..self.channels.len() {
             let v = self.compute_filtered(n, ch);
             let c = &mut self.channels[ch];
-            let b = c.desc.ty.bytes();
-            c.desc.ty.encode(v, &mut c.filtered[n as usize * b..n as usize * b + b]);
+            c.desc.ty.encode(v, c.filtered.get_mut(n as usize));
         }
         self.nodes[n as usize].flags &= !flag::DIRTY;
     }
 
-    /// The mean of a node's own samples in `channel`.
+    /// The mean of a node's own samples in `channel`, each weighed by the surface area it
+    /// stands for (equally while those areas are not known).
     pub(crate) fn own_mean(&self, n: u32, channel: usize) -> Value {
         let count = self.sample_count(NodeId(n));
-        let mut acc = [0.0f32; 4];
+        if count == 1 {
+            return self.sample_value(n, SampleRef::Primary, channel);
+        }
+        let weights = self.sample_areas(n).filter(|w| w.iter().sum::<f32>() > 0.0);
+        let mut acc = [0.0f64; 4];
+        let mut total = 0.0f64;
         for i in 0..count {
             let r = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
+            let w = weights.as_ref().map_or(1.0, |w| f64::from(w[i]));
             let v = self.sample_value(n, r, channel);
             for k in 0..4 {
-                acc[k] += v[k];
+                acc[k] += w * f64::from(v[k]);
             }
+            total += w;
         }
-        acc.map(|x| x / count as f32)
+        acc.map(|x| (x / total) as f32)
     }
 
     /// The filtered value `n` should hold, from its children's stored filtered samples.
@@ -67,7 +162,6 @@ impl Octex {
             return self.own_mean(n, channel);
         }
         let ch = &self.channels[channel];
-        let b = ch.desc.ty.bytes();
         let mut acc = [0.0f64; 4];
         let mut wsum = 0.0f64;
         let mut missing_area = 0.0f64;
@@ -80,7 +174,7 @@ impl Octex {
             let s = node.slot_of(o) as usize;
             let a = self.areas[s] as f64;
             if node.exists & (1 << o) != 0 {
-                let v = ch.desc.ty.decode(&ch.filtered[s * b..s * b + b]);
+                let v = ch.desc.ty.decode(ch.filtered.get(s));
                 for k in 0..4 {
                     acc[k] += a * v[k] as f64;
                 }
@@ -108,7 +202,7 @@ impl Octex {
                 }
                 let s = node.slot_of(o) as usize;
                 let v = if node.exists & (1 << o) != 0 {
-                    ch.desc.ty.decode(&ch.filtered[s * b..s * b + b])
+                    ch.desc.ty.decode(ch.filtered.get(s))
                 } else {
                     self.own_mean(n, channel)
                 };
@@ -124,8 +218,7 @@ impl Octex {
     /// The stored filtered sample of `node` (valid after [`Octex::update_filtered`]).
     pub fn filtered_value(&self, node: NodeId, channel: usize) -> Value {
         let ch = &self.channels[channel];
-        let b = ch.desc.ty.bytes();
-        ch.desc.ty.decode(&ch.filtered[node.0 as usize * b..node.0 as usize * b + b])
+        ch.desc.ty.decode(ch.filtered.get(node.0 as usize))
     }
 
     /// Filtered lookup for a footprint of model-space width `width` at `p`: the filtered

@@ -18,18 +18,21 @@ pub(crate) mod build;
 mod channel;
 mod channel_spec;
 mod channels_edit;
-mod edit;
+pub(crate) mod edit;
 mod filter;
 pub mod normal;
+mod paged;
 mod query;
+pub(crate) use query::SampleRef;
 mod validate;
-
-use std::collections::HashMap;
 
 use glam::Vec3;
 
+pub(crate) use paged::{Paged, PagedBytes, PagedMap};
+
 pub use channel::{ChannelDesc, ChannelType, Value};
 pub use channel_spec::{check_channel_name, ChannelSpecError, MAX_CHANNEL_NAME_BYTES};
+pub use edit::within_epsilon;
 pub use validate::{MemoryBreakdown, Stats};
 
 use crate::error::{Error, Result};
@@ -161,7 +164,7 @@ pub(crate) mod flag {
     pub const EXTRAS: u8 = 16;
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub(crate) struct Node {
     pub first_child: u32,
     pub parent: u32,
@@ -183,9 +186,9 @@ impl Node {
 pub(crate) struct Channel {
     pub desc: ChannelDesc,
     /// `ty.bytes()` per slot: the primary sample.
-    pub values: Vec<u8>,
+    pub values: PagedBytes,
     /// `ty.bytes()` per slot: the filtered (MIP) sample.
-    pub filtered: Vec<u8>,
+    pub filtered: PagedBytes,
 }
 
 /// A normal-tagged sample beyond a node's primary one: its normal code and one record of
@@ -194,6 +197,22 @@ pub(crate) struct Channel {
 pub(crate) struct Extra {
     pub normal: u8,
     pub data: Vec<u8>,
+    /// The surface area of the node's cell this sample stands for: that of the triangles a
+    /// lookup with their normal gives this sample (the primary sample stands for the rest of
+    /// the node's area). [`UNKNOWN_AREA`] until computed from the surface
+    /// ([`Octex::update_filtered_on`], [`Octex::update_sample_areas`]).
+    pub area: f32,
+}
+
+/// [`Extra::area`] before it is computed (a new sample, one inherited by a child, a file
+/// read without its mesh).
+pub(crate) const UNKNOWN_AREA: f32 = -1.0;
+
+impl Extra {
+    /// A sample whose area is not known yet.
+    pub(crate) fn new(normal: u8, data: Vec<u8>) -> Extra {
+        Extra { normal, data, area: UNKNOWN_AREA }
+    }
 }
 
 /// An editable octree texture. See the [module docs](self).
@@ -201,12 +220,12 @@ pub(crate) struct Extra {
 pub struct Octex {
     pub(crate) root: RootCube,
     pub(crate) channels: Vec<Channel>,
-    pub(crate) nodes: Vec<Node>,
+    pub(crate) nodes: Paged<Node>,
     /// Normal code of each slot's primary sample ([`normal::UNTAGGED`] when none).
-    pub(crate) normals: Vec<u8>,
+    pub(crate) normals: Paged<u8>,
     /// Surface area inside each slot's cell.
-    pub(crate) areas: Vec<f32>,
-    pub(crate) extras: HashMap<u32, Vec<Extra>>,
+    pub(crate) areas: Paged<f32>,
+    pub(crate) extras: PagedMap<Vec<Extra>>,
     /// Free blocks by size (1..=8).
     pub(crate) free_blocks: [Vec<u32>; 9],
     pub(crate) live: usize,
@@ -252,20 +271,19 @@ impl Octex {
                 return Err(Error::InvalidParameter(format!("duplicate channel name {:?}", c.name)));
             }
         }
+        let mut nodes = Paged::new();
+        nodes.push(Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::MIXED });
+        let mut normals = Paged::new();
+        normals.push(normal::UNTAGGED);
+        let mut areas = Paged::new();
+        areas.push(root_area);
         let mut t = Octex {
             root,
             channels: Vec::new(),
-            nodes: vec![Node {
-                first_child: NONE,
-                parent: NONE,
-                potential: 0,
-                exists: 0,
-                depth: 0,
-                flags: flag::MIXED,
-            }],
-            normals: vec![normal::UNTAGGED],
-            areas: vec![root_area],
-            extras: HashMap::new(),
+            nodes,
+            normals,
+            areas,
+            extras: PagedMap::new(),
             free_blocks: Default::default(),
             live: 1,
             limits: Limits::default(),
@@ -282,7 +300,7 @@ impl Octex {
         let n = desc.ty.bytes();
         let mut one = vec![0u8; n];
         desc.ty.encode(desc.default, &mut one);
-        let values: Vec<u8> = one.iter().copied().cycle().take(n * self.nodes.len()).collect();
+        let values = PagedBytes::filled(&one, self.nodes.len());
         let filtered = values.clone();
         // Extra samples get the default too.
         for extras in self.extras.values_mut() {
@@ -492,7 +510,8 @@ impl Octex {
     pub(crate) fn raw_primary(&self, node: NodeId, channel: usize, out: &mut [u8]) {
         let ch = &self.channels[channel];
         let b = ch.desc.ty.bytes();
-        out.copy_from_slice(&ch.values[node.0 as usize * b..node.0 as usize * b + b]);
+        debug_assert_eq!(out.len(), b);
+        out.copy_from_slice(ch.values.get(node.0 as usize));
     }
 
     /// The normal code of the node's primary sample.
@@ -510,18 +529,17 @@ impl Octex {
         self.nodes.push(node);
         self.normals.push(normal::UNTAGGED);
         self.areas.push(area);
+        let n = self.nodes.len();
         for ch in &mut self.channels {
-            let b = ch.desc.ty.bytes();
-            ch.values.resize(ch.values.len() + b, 0);
-            ch.filtered.resize(ch.filtered.len() + b, 0);
+            ch.values.resize_zeroed(n);
+            ch.filtered.resize_zeroed(n);
         }
     }
 
     /// Copies the primary sample (all channels and its normal) from slot `from` to `to`.
     pub(crate) fn copy_primary(&mut self, from: u32, to: u32) {
         for ch in &mut self.channels {
-            let b = ch.desc.ty.bytes();
-            ch.values.copy_within(from as usize * b..from as usize * b + b, to as usize * b);
+            ch.values.copy_slot(from as usize, to as usize);
         }
         self.normals[to as usize] = self.normals[from as usize];
     }

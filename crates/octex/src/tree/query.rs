@@ -39,7 +39,7 @@ impl Octex {
     }
 
     /// Point lookup: the value the octex holds at `p` for `channel`, picking the sample that
-    /// faces `normal` when the node has several.
+    /// faces `normal` when the node has several (see [`Octex::node_value`]).
     pub fn get_value(&self, p: Vec3, normal: Option<Vec3>, channel: usize) -> Value {
         let (n, _, _) = self.probe_leaf(p);
         if !self.holds_sample(n) {
@@ -52,7 +52,14 @@ impl Octex {
     }
 
     /// What `node` stands for in `channel` (a leaf's colour, or a parent's colour for its
-    /// missing children), picking by normal.
+    /// missing children), picking by normal where the node holds normal-tagged samples (a
+    /// thin part, paper section 5): the closest tagged sample within the merge threshold,
+    /// else the untagged one.
+    ///
+    /// Without a normal a lookup cannot tell the sides of a thin part apart. It takes the
+    /// painted side: the tagged sample that stands for the most surface of the node (the
+    /// untagged sample holds what was there before paint came from any direction, so it is
+    /// never preferred to a tagged one). Pass the surface normal wherever it is known.
     pub fn node_value(&self, node: NodeId, normal: Option<Vec3>, channel: usize) -> Value {
         let r = self.pick_sample(node.0, normal);
         self.sample_value(node.0, r, channel)
@@ -93,9 +100,8 @@ impl Octex {
 
     pub(crate) fn sample_value(&self, n: u32, r: SampleRef, channel: usize) -> Value {
         let ch = &self.channels[channel];
-        let b = ch.desc.ty.bytes();
         match r {
-            SampleRef::Primary => ch.desc.ty.decode(&ch.values[n as usize * b..n as usize * b + b]),
+            SampleRef::Primary => ch.desc.ty.decode(ch.values.get(n as usize)),
             SampleRef::Extra(i) => {
                 let e = &self.extras[&n][i];
                 ch.desc.ty.decode(&e.data[self.extra_range(channel)])
@@ -112,7 +118,7 @@ impl Octex {
 
     /// Picks a node's sample for a lookup facing `normal`: the closest tagged sample within
     /// the threshold; else an untagged sample; else the closest tagged one. Without a normal:
-    /// an untagged sample if any, else the primary.
+    /// see [`Octex::pick_without_normal`].
     pub(crate) fn pick_sample(&self, n: u32, normal_dir: Option<Vec3>) -> SampleRef {
         if self.nodes[n as usize].flags & flag::EXTRAS == 0 {
             return SampleRef::Primary;
@@ -121,7 +127,7 @@ impl Octex {
         let cands = std::iter::once((SampleRef::Primary, self.normals[n as usize]))
             .chain(ex.iter().enumerate().map(|(i, e)| (SampleRef::Extra(i), e.normal)));
         let Some(dir) = normal_dir.and_then(|d| d.try_normalize()) else {
-            return cands.clone().find(|(_, c)| *c == normal::UNTAGGED).map_or(SampleRef::Primary, |(r, _)| r);
+            return self.pick_without_normal(n);
         };
         let cos_t = self.normal_threshold_deg.to_radians().cos();
         let mut best: Option<(SampleRef, f32)> = None;
@@ -145,5 +151,38 @@ impl Octex {
             (Some((r, _)), None) => r,
             (None, None) => SampleRef::Primary,
         }
+    }
+
+    /// The sample a lookup without a normal takes (see [`Octex::node_value`]): of the tagged
+    /// samples, the one standing for the most surface (the first one while areas are not
+    /// known); the untagged primary only when no sample is tagged.
+    pub(crate) fn pick_without_normal(&self, n: u32) -> SampleRef {
+        let Some(ex) = self.extras_of(n) else { return SampleRef::Primary };
+        let areas = self.sample_areas(n);
+        let mut best: Option<(SampleRef, f32)> = None;
+        let primary_tagged = self.normals[n as usize] != normal::UNTAGGED;
+        let cands = std::iter::once((SampleRef::Primary, primary_tagged))
+            .chain(ex.iter().enumerate().map(|(i, e)| (SampleRef::Extra(i), e.normal != normal::UNTAGGED)));
+        for (k, (r, tagged)) in cands.enumerate() {
+            if !tagged {
+                continue;
+            }
+            let a = areas.as_ref().map_or(0.0, |a| a[k]);
+            if best.is_none_or(|(_, ba)| a > ba) {
+                best = Some((r, a));
+            }
+        }
+        best.map_or(SampleRef::Primary, |(r, _)| r)
+    }
+
+    /// The surface area each sample of node `n` stands for, primary first, when known (every
+    /// extra's area computed since its node last changed).
+    pub(crate) fn sample_areas(&self, n: u32) -> Option<Vec<f32>> {
+        let ex = self.extras_of(n)?;
+        if ex.iter().any(|e| e.area < 0.0) {
+            return None;
+        }
+        let tagged: f32 = ex.iter().map(|e| e.area).sum();
+        Some(std::iter::once((self.areas[n as usize] - tagged).max(0.0)).chain(ex.iter().map(|e| e.area)).collect())
     }
 }

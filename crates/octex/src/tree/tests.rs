@@ -171,14 +171,18 @@ fn prune_removes_children_equal_to_their_parent() {
 fn prune_within_epsilon_depends_on_depth() {
     let m = square();
     let s = Surface::new(&m);
-    let mut t = Octex::new(&s, vec![ChannelDesc::scalar("v", 0.0)]).unwrap();
+    let mut t = Octex::new(&s, vec![ChannelDesc::scalar("v", 1.0)]).unwrap();
     let p = Vec3::new(0.3, 0.6, 0.0);
     let leaf = refine_at(&mut t, &s, p, 4);
-    t.set_node_value(leaf, 0, [0.01, 0.0, 0.0, 0.0]);
+    t.set_node_value(leaf, 0, [1.04, 0.0, 0.0, 0.0]);
     let mut exact = t.clone();
     let before = exact.node_count();
     exact.prune(&|_| 0.0);
-    assert_eq!(exact.node_count(), 5, "exact prune keeps the branch to the 0.01 leaf (was {before})");
+    assert_eq!(exact.node_count(), 5, "exact prune keeps the branch to the 1.04 leaf (was {before})");
+    // Relative on float channels: 4% apart merges at 5%, not at 3%.
+    let mut tight = t.clone();
+    tight.prune(&|_| 0.03);
+    assert_eq!(tight.node_count(), 5);
     let removed = t.prune(&|d| if d >= 4 { 0.05 } else { 0.0 });
     assert!(removed > 0);
     t.update_filtered();
@@ -299,4 +303,23 @@ fn set_value_at_creates_the_path_and_only_the_path() {
     assert!(t.depth(off) < 7);
     t.update_filtered();
     t.validate_geometry(&s).unwrap();
+}
+
+/// Issue #9 item 4: prune epsilons are in each channel's own unit. 8-bit: absolute, one
+/// step is 1/255. Half and float: relative to the larger magnitude, so no epsilon short of
+/// 100% merges a small value into zero.
+#[test]
+fn prune_epsilons_are_in_each_channels_own_unit() {
+    use crate::tree::within_epsilon;
+    let step = 1.0 / 255.0;
+    assert!(within_epsilon(ChannelType::Rgb8, 0.0, step, step));
+    assert!(!within_epsilon(ChannelType::Rgb8, 0.0, 2.0 * step, step));
+    assert!(!within_epsilon(ChannelType::Rgba8, 0.0, step, step * 0.99));
+    assert!(within_epsilon(ChannelType::F32, 1000.0, 1000.5, 1e-3));
+    assert!(!within_epsilon(ChannelType::F32, 1.0, 1.002, 1e-3));
+    assert!(!within_epsilon(ChannelType::F32, 0.0, 1e-4, 0.5));
+    assert!(within_epsilon(ChannelType::Rgb16f, 0.0, 0.0, 0.0));
+    let one_ulp = half::f16::from_f32(1.0).to_f32() + half::f16::EPSILON.to_f32();
+    assert!(within_epsilon(ChannelType::Rgb16f, 1.0, one_ulp, 1e-3));
+    assert!(!within_epsilon(ChannelType::Rgb16f, 1.0, one_ulp, 1e-4));
 }

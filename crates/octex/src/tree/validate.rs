@@ -67,7 +67,7 @@ impl Octex {
         };
         let mut kids = 0usize;
         let mut pot = 0usize;
-        for n in &self.nodes {
+        for n in self.nodes.iter() {
             if n.flags & flag::FREE != 0 {
                 continue;
             }
@@ -96,15 +96,37 @@ impl Octex {
     pub fn memory(&self) -> MemoryBreakdown {
         let rec = self.record_bytes();
         MemoryBreakdown {
-            nodes: self.nodes.capacity() * std::mem::size_of::<super::Node>()
-                + self.free_blocks.iter().map(|f| f.capacity() * 4).sum::<usize>(),
-            samples: self.channels.iter().map(|c| c.values.capacity()).sum(),
-            filtered: self.channels.iter().map(|c| c.filtered.capacity()).sum(),
-            areas: self.areas.capacity() * 4,
-            normals: self.normals.capacity(),
-            extras: self.extras.values().map(|e| 16 + e.len() * (rec + 32)).sum::<usize>()
-                + self.extras.capacity() * 48,
+            nodes: self.nodes.bytes() + self.free_blocks.iter().map(|f| f.capacity() * 4).sum::<usize>(),
+            samples: self.channels.iter().map(|c| c.values.bytes()).sum(),
+            filtered: self.channels.iter().map(|c| c.filtered.bytes()).sum(),
+            areas: self.areas.bytes(),
+            normals: self.normals.bytes(),
+            extras: self.extras.bytes(|e| extras_bytes(e, rec)),
         }
+    }
+
+    /// Heap bytes that keeping `self` costs beside `other`, a later or earlier state of the
+    /// same tree (an undo step beside the current tree): the storage pages `other` does not
+    /// share with it (the tree's arrays are copy-on-write pages: see ARCHITECTURE.md), its
+    /// page tables and its free lists.
+    ///
+    /// # Complexity
+    /// Linear in the number of pages (one per 2,048 slots), not in the nodes.
+    pub fn unshared_bytes(&self, other: &Octex) -> usize {
+        let rec = self.record_bytes();
+        let mut b = std::mem::size_of::<Octex>()
+            + self.nodes.unshared_bytes(&other.nodes)
+            + self.normals.unshared_bytes(&other.normals)
+            + self.areas.unshared_bytes(&other.areas)
+            + self.extras.unshared_bytes(&other.extras, |e| extras_bytes(e, rec))
+            + self.free_blocks.iter().map(|f| f.capacity() * 4).sum::<usize>();
+        for (i, c) in self.channels.iter().enumerate() {
+            b += match other.channels.get(i) {
+                Some(o) => c.values.unshared_bytes(&o.values) + c.filtered.unshared_bytes(&o.filtered),
+                None => c.values.bytes() + c.filtered.bytes(),
+            };
+        }
+        b
     }
 
     /// Checks every structural invariant and the filtered samples of nodes that are not
@@ -114,7 +136,7 @@ impl Octex {
         let mut live = 0usize;
         let rec = self.record_bytes();
         for ch in &self.channels {
-            let want = self.nodes.len() * ch.desc.ty.bytes();
+            let want = self.nodes.len();
             if ch.values.len() != want || ch.filtered.len() != want {
                 errs.push(format!("channel {:?}: sample arrays do not match the node count", ch.desc.name));
             }
@@ -265,4 +287,9 @@ impl Octex {
             Err(errs)
         }
     }
+}
+
+/// Heap bytes of one node's list of normal-tagged samples with `rec`-byte records.
+pub(crate) fn extras_bytes(e: &[super::Extra], rec: usize) -> usize {
+    24 + e.len() * (std::mem::size_of::<super::Extra>() + rec)
 }

@@ -1,0 +1,341 @@
+//! Painting at production scale (issue #13): grows a painted tree reproducibly by random
+//! strokes through the engine API on a scanned model, and times the issue's table on it at
+//! each size reached: a 64 px^2 dab, a dab 64 px across and a hard stroke over the whole view,
+//! through the engine (on a clone of the tree, the clone not timed) and through
+//! [`Session::apply_stroke`] (the path of `octex paint` and the studio, undo included: each
+//! timed stroke is undone, untimed, so every round paints the same tree).
+//!
+//! ```text
+//! cargo bench -p octex --bench scale                      # 12 k, 1 M and 5 M nodes
+//! OCTEX_SCALE_SIZES=12000,1000000 cargo bench -p octex --bench scale
+//! OCTEX_SCALE_ROUNDS=5 OCTEX_SCALE_SEED=1 OCTEX_SCALE_MODEL=path/to/mesh.off ...
+//! OCTEX_SCALE_SOAK=20000 cargo bench -p octex --bench scale   # the soak run instead
+//! ```
+//!
+//! The growth is a pure function of the seed and the model (a splitmix64 stream, no
+//! threads deciding anything): the same seed gives the same tree, stroke for stroke. Each
+//! figure is the minimum over `OCTEX_SCALE_ROUNDS` interleaved rounds (the machine is
+//! shared). The soak run paints scripted strokes with undos and redos in between on one
+//! model and prints dab time and memory every 1,000 strokes.
+
+#![allow(missing_docs)]
+
+use std::time::{Duration, Instant};
+
+use glam::Vec3;
+use octex::paint::{
+    apply_stroke_with, Brush, BrushColor, Camera, ProjectedSurface, Scratch, Session, Settings, Stroke,
+};
+use octex::{mesh, ChannelDesc, Octex, Surface};
+
+/// splitmix64: a small, fixed generator, so that the grown tree does not depend on the
+/// version of any random-number crate.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    fn f(&mut self) -> f32 {
+        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+    }
+    fn range(&mut self, a: f32, b: f32) -> f32 {
+        a + (b - a) * self.f()
+    }
+}
+
+fn env_or(name: &str, default: &str) -> String {
+    std::env::var(name).unwrap_or_else(|_| default.to_string())
+}
+
+const GROW_W: u32 = 1280;
+const GROW_H: u32 = 720;
+
+/// One view of the growth: a random direction and zoom around a random point of the surface.
+fn growth_camera(rng: &mut Rng, s: &Surface, extent: f32) -> Camera {
+    let t = (rng.next() % s.len() as u64) as u32;
+    let [a, b, c] = *s.triangle(t);
+    let target = (a + b + c) / 3.0;
+    // A direction uniform on the sphere.
+    let z = rng.range(-1.0, 1.0);
+    let phi = rng.range(0.0, std::f32::consts::TAU);
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    let dir = Vec3::new(r * phi.cos(), r * phi.sin(), z);
+    // Zoom 1x to 16x (log-uniform): close views make the deep cells of detail painting.
+    let zoom = 2f32.powf(rng.range(0.0, 4.0));
+    Camera::framing(target, extent * 0.5 / zoom, dir, GROW_W, GROW_H)
+}
+
+fn growth_stroke(rng: &mut Rng) -> Stroke {
+    let color = [rng.f(), rng.f(), rng.f()];
+    let brush = Brush {
+        color: BrushColor::Rgb(color),
+        radius: 2f32.powf(rng.range(1.5, 5.5)),
+        hardness: rng.range(0.3, 1.0),
+        opacity: rng.range(0.3, 1.0),
+        ..Brush::default()
+    };
+    let n = 1 + (rng.next() % 5) as usize;
+    let mut pts = Vec::with_capacity(n);
+    let (mut x, mut y) = (rng.range(0.25, 0.75) * GROW_W as f32, rng.range(0.25, 0.75) * GROW_H as f32);
+    for _ in 0..n {
+        pts.push([x, y]);
+        x = (x + rng.range(-150.0, 150.0)).clamp(0.0, GROW_W as f32 - 1.0);
+        y = (y + rng.range(-150.0, 150.0)).clamp(0.0, GROW_H as f32 - 1.0);
+    }
+    Stroke::new(brush, &pts)
+}
+
+/// Grows `tex` by random strokes until it holds at least `target` nodes.
+fn grow(tex: &mut Octex, s: &Surface, rng: &mut Rng, target: usize, scratch: &mut Scratch, strokes: &mut usize) {
+    let extent = s.bounds().extent().max_element();
+    let settings = Settings::default();
+    while tex.node_count() < target {
+        let cam = growth_camera(rng, s, extent);
+        let proj = ProjectedSurface::new(s, &cam);
+        for _ in 0..8 {
+            let st = growth_stroke(rng);
+            apply_stroke_with(tex, s, &proj, &st, &settings, scratch).expect("growth stroke");
+            *strokes += 1;
+            if tex.node_count() >= target {
+                break;
+            }
+        }
+    }
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+struct Case {
+    name: &'static str,
+    stroke: Stroke,
+}
+
+fn cases() -> Vec<Case> {
+    let brush = |radius: f32, hardness: f32| Brush {
+        color: BrushColor::Rgb([1.0, 0.0, 0.0]),
+        radius,
+        hardness,
+        ..Brush::default()
+    };
+    vec![
+        // 4.5 px radius: 64 pixels' area.
+        Case { name: "dab 64 px^2", stroke: Stroke::new(brush(4.5, 0.8), &[[960.0, 540.0]]) },
+        Case { name: "dab 64 px across", stroke: Stroke::new(brush(32.0, 0.8), &[[960.0, 540.0]]) },
+        Case { name: "hard full view", stroke: Stroke::new(brush(2400.0, 1.0), &[[960.0, 540.0]]) },
+    ]
+}
+
+/// Times every case on `tex` through the engine and through a session, interleaved, and
+/// prints the minima.
+fn measure(tex: &Octex, s: &Surface, rounds: usize) {
+    let b = s.bounds();
+    let cam = Camera::framing(b.center(), b.extent().length() * 0.5, Vec3::Z, 1920, 1080);
+    let proj = ProjectedSurface::new(s, &cam);
+    let settings = Settings::default();
+    let mut scratch = Scratch::default();
+    let cases = cases();
+    let mut session = Session::new(tex.clone(), s.clone());
+    session.prepare_view(&cam).unwrap();
+    let n = cases.len();
+    let mut engine = vec![Duration::MAX; n];
+    let mut engine_prune = vec![Duration::MAX; n];
+    let mut sess = vec![Duration::MAX; n];
+    let mut undo = vec![Duration::MAX; n];
+    for _ in 0..rounds {
+        for (i, c) in cases.iter().enumerate() {
+            let mut t = tex.clone();
+            let t0 = Instant::now();
+            let r = apply_stroke_with(&mut t, s, &proj, &c.stroke, &settings, &mut scratch).unwrap();
+            let e = t0.elapsed();
+            if e < engine[i] {
+                engine[i] = e;
+                engine_prune[i] = r.timings.prune;
+            }
+            drop(t);
+            let t0 = Instant::now();
+            session.apply_stroke(&cam, &c.stroke, &settings).unwrap();
+            sess[i] = sess[i].min(t0.elapsed());
+            let t0 = Instant::now();
+            assert!(session.undo().is_some(), "the stroke was recorded");
+            undo[i] = undo[i].min(t0.elapsed());
+        }
+    }
+    assert!(session.octex() == tex, "undo gave the tree back");
+    for i in 0..n {
+        println!(
+            "  {:<18} engine {:>9.2} ms (prune+filter {:>8.2})   Session {:>9.2} ms   undo {:>8.2} ms",
+            cases[i].name,
+            ms(engine[i]),
+            ms(engine_prune[i]),
+            ms(sess[i]),
+            ms(undo[i])
+        );
+    }
+    println!("  session journal after the rounds: {} bytes", session.journal().bytes());
+}
+
+fn memory(tex: &Octex) {
+    let st = tex.stats();
+    let m = tex.memory();
+    println!(
+        "  memory: editable {:.1} bytes/node ({:.1} /leaf; nodes {} samples {} filtered {} areas {} normals {} extras {}), {} tagged samples",
+        m.total() as f64 / tex.node_count() as f64,
+        m.total() as f64 / st.leaves.max(1) as f64,
+        m.nodes,
+        m.samples,
+        m.filtered,
+        m.areas,
+        m.normals,
+        m.extras,
+        st.extra_samples
+    );
+    let t0 = Instant::now();
+    let packed = tex.pack();
+    let tp = t0.elapsed();
+    println!(
+        "  packed: {:.2} bytes/leaf ({} bytes, {} leaves), pack {:.1} ms",
+        packed.memory_bytes() as f64 / packed.leaf_count().max(1) as f64,
+        packed.memory_bytes(),
+        packed.leaf_count(),
+        ms(tp)
+    );
+    let dir = std::env::temp_dir().join(format!("octex-scale-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("grown.otx");
+    let t0 = Instant::now();
+    octex::io::save(tex, &path).unwrap();
+    let ts = t0.elapsed();
+    let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);
+    let t0 = Instant::now();
+    let back = octex::io::load(&path).unwrap();
+    let tl = t0.elapsed();
+    println!(
+        "  save {:.0} ms, load {:.0} ms, file {} bytes ({:.1} MB/s of editable memory saved)",
+        ms(ts),
+        ms(tl),
+        size,
+        m.total() as f64 / 1e6 / ts.as_secs_f64()
+    );
+    drop(back);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn load_model() -> (Surface, String) {
+    let path = env_or("OCTEX_SCALE_MODEL", concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models/bunny.off"));
+    let m = mesh::load(std::path::Path::new(&path)).unwrap_or_else(|e| panic!("{path}: {e}"));
+    (Surface::new(&m), path)
+}
+
+fn rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/statm").ok()?;
+    let pages: u64 = s.split_whitespace().nth(1)?.parse().ok()?;
+    Some(pages * 4096)
+}
+
+/// Paints `strokes` scripted strokes with undos and redos between on one model; prints the
+/// dab time, the tree and the journal every 1,000 strokes.
+fn soak(s: &Surface, strokes: usize, seed: u64) {
+    let tex = Octex::new(s, vec![ChannelDesc::color("diffuse", [1.0, 1.0, 1.0])]).unwrap();
+    let mut session = Session::new(tex, s.clone());
+    let mut rng = Rng(seed);
+    let extent = s.bounds().extent().max_element();
+    let settings = Settings::default();
+    // A handful of views the artist comes back to, as in a real session.
+    let views: Vec<Camera> = (0..16).map(|_| growth_camera(&mut rng, s, extent)).collect();
+    let b = s.bounds();
+    let probe_cam = Camera::framing(b.center(), b.extent().length() * 0.5, Vec3::Z, 1920, 1080);
+    let probe = &cases()[1].stroke;
+    let mut window = Duration::ZERO;
+    let mut count = 0u32;
+    let t_all = Instant::now();
+    println!("soak: {strokes} strokes; every 1000: strokes, nodes, mean stroke ms, probe dab ms (min of 3), editable MB, journal MB, RSS MB");
+    for i in 1..=strokes {
+        let cam = &views[(rng.next() % views.len() as u64) as usize];
+        let st = growth_stroke(&mut rng);
+        let t0 = Instant::now();
+        session.apply_stroke(cam, &st, &settings).unwrap();
+        window += t0.elapsed();
+        count += 1;
+        match rng.next() % 10 {
+            0 => {
+                session.undo();
+            }
+            1 => {
+                session.undo();
+                session.undo();
+                session.redo();
+            }
+            _ => {}
+        }
+        if i % 1000 == 0 {
+            let mut probe_t = Duration::MAX;
+            for _ in 0..3 {
+                let t0 = Instant::now();
+                session.apply_stroke(&probe_cam, probe, &settings).unwrap();
+                probe_t = probe_t.min(t0.elapsed());
+                session.undo();
+            }
+            println!(
+                "  {:>6} {:>9} {:>8.2} {:>8.2} {:>8.1} {:>8.1} {:>8.1}",
+                i,
+                session.octex().node_count(),
+                ms(window) / count as f64,
+                ms(probe_t),
+                session.octex().memory().total() as f64 / 1e6,
+                session.journal().bytes() as f64 / 1e6,
+                rss_bytes().unwrap_or(0) as f64 / 1e6
+            );
+            window = Duration::ZERO;
+            count = 0;
+        }
+    }
+    println!("soak: {:.1} s in all", t_all.elapsed().as_secs_f64());
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; `cargo test --benches` passes nothing: run only under
+    // `cargo bench` (or with OCTEX_SCALE_SIZES set), the growth takes minutes.
+    let args: Vec<String> = std::env::args().collect();
+    if !args.iter().any(|a| a == "--bench") && std::env::var("OCTEX_SCALE_SIZES").is_err() {
+        println!("scale: run with `cargo bench -p octex --bench scale` (see the file's docs)");
+        return;
+    }
+    let seed: u64 = env_or("OCTEX_SCALE_SEED", "1").parse().expect("OCTEX_SCALE_SEED: an integer");
+    let rounds: usize = env_or("OCTEX_SCALE_ROUNDS", "5").parse().expect("OCTEX_SCALE_ROUNDS: an integer");
+    let (s, path) = load_model();
+    if let Ok(n) = std::env::var("OCTEX_SCALE_SOAK") {
+        soak(&s, n.parse().expect("OCTEX_SCALE_SOAK: an integer"), seed);
+        return;
+    }
+    let sizes: Vec<usize> = env_or("OCTEX_SCALE_SIZES", "12000,1000000,5000000")
+        .split(',')
+        .map(|x| x.trim().parse().expect("OCTEX_SCALE_SIZES: integers"))
+        .collect();
+    println!("scale: {path} ({} triangles), seed {seed}, min of {rounds} rounds", s.len());
+    let mut tex = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0, 1.0, 1.0])]).unwrap();
+    let mut rng = Rng(seed);
+    let mut scratch = Scratch::default();
+    let mut strokes = 0;
+    let t_grow = Instant::now();
+    for &size in &sizes {
+        grow(&mut tex, &s, &mut rng, size, &mut scratch, &mut strokes);
+        let st = tex.stats();
+        println!(
+            "{} nodes ({} leaves, depth {}), grown by {strokes} strokes in {:.1} s",
+            tex.node_count(),
+            st.leaves,
+            st.max_depth,
+            t_grow.elapsed().as_secs_f64()
+        );
+        measure(&tex, &s, rounds);
+        memory(&tex);
+    }
+}

@@ -1,0 +1,533 @@
+//! Copy-on-write paged arrays: the editable tree's storage.
+//!
+//! Every per-slot array of an [`Octex`](super::Octex) (node records, normal codes, areas, each
+//! channel's samples and filtered samples, the normal-tagged samples) is cut into pages of
+//! [`PAGE`] slots held by reference count, and the pages into chunks of [`CHUNK`] pages, also
+//! held by reference count. Cloning a tree copies one pointer per chunk; the first write to a
+//! page that another clone still holds copies that page (and its chunk's table of page
+//! pointers) alone. An undo step is such a clone, so it costs the pages its stroke wrote
+//! (copy-on-write of touched node blocks), not the tree, and undo and redo are exact by
+//! construction: they swap whole trees, whatever paint, prune and filter refresh wrote inside.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+/// log2 of the slots in a page. Trades the cost of the first write to a shared page (the
+/// page copied: 2^11 slots are about 50 KB over all arrays with one RGB8 channel) against the
+/// length of the page tables.
+pub(crate) const PAGE_BITS: u32 = 11;
+/// Slots in a page.
+pub(crate) const PAGE: usize = 1 << PAGE_BITS;
+const MASK: usize = PAGE - 1;
+/// log2 of the pages in a chunk. A clone touches one reference count per chunk (a 5 M-node
+/// tree has about 80 chunks per array), where one per page (about 5,000) cost a cache miss
+/// each; the first write into a shared chunk copies its 64 page pointers.
+const CHUNK_BITS: u32 = 6;
+/// Pages in a chunk.
+pub(crate) const CHUNK: usize = 1 << CHUNK_BITS;
+const CHUNK_MASK: usize = CHUNK - 1;
+
+#[inline(always)]
+fn split(i: usize) -> (usize, usize) {
+    (i >> PAGE_BITS, i & MASK)
+}
+
+/// `page` made unique (copied if another tree shares it).
+#[inline]
+fn unique<T: Clone>(page: &mut Arc<[T]>) -> &mut [T] {
+    if Arc::get_mut(page).is_none() {
+        *page = Arc::from(&page[..]);
+    }
+    Arc::get_mut(page).expect("a page just copied is unique")
+}
+
+/// A table of pages `P` in shared chunks.
+#[derive(Clone)]
+struct Table<P> {
+    chunks: Vec<Arc<Vec<P>>>,
+    pages: usize,
+}
+
+impl<P: Clone> Table<P> {
+    fn new() -> Table<P> {
+        Table { chunks: Vec::new(), pages: 0 }
+    }
+
+    #[inline(always)]
+    fn get(&self, p: usize) -> &P {
+        &self.chunks[p >> CHUNK_BITS][p & CHUNK_MASK]
+    }
+
+    /// Page `p`, its chunk made unique.
+    #[inline(always)]
+    fn get_mut(&mut self, p: usize) -> &mut P {
+        &mut Arc::make_mut(&mut self.chunks[p >> CHUNK_BITS])[p & CHUNK_MASK]
+    }
+
+    fn push(&mut self, page: P) {
+        if self.pages & CHUNK_MASK == 0 {
+            self.chunks.push(Arc::new(Vec::with_capacity(CHUNK)));
+        }
+        Arc::make_mut(self.chunks.last_mut().expect("a chunk was just pushed")).push(page);
+        self.pages += 1;
+    }
+
+    fn iter(&self) -> impl Iterator<Item = &P> + '_ {
+        self.chunks.iter().flat_map(|c| c.iter())
+    }
+
+    fn iter_mut(&mut self) -> impl Iterator<Item = &mut P> + '_ {
+        self.chunks.iter_mut().flat_map(|c| Arc::make_mut(c).iter_mut())
+    }
+
+    /// Bytes of the chunk tables.
+    fn table_bytes(&self) -> usize {
+        self.chunks.len() * (std::mem::size_of::<Arc<Vec<P>>>() + 16 + CHUNK * std::mem::size_of::<P>())
+    }
+
+    /// The pages of `self` (index, page) in chunks that `other` does not share, and the bytes
+    /// of the chunk tables of those chunks and of `self`'s list of chunks.
+    fn unshared<'a>(&'a self, other: &'a Table<P>) -> (impl Iterator<Item = (usize, &'a P)> + 'a, usize) {
+        let mut table = self.chunks.len() * std::mem::size_of::<Arc<Vec<P>>>();
+        let differing: Vec<usize> = (0..self.chunks.len())
+            .filter(|&c| other.chunks.get(c).is_none_or(|o| !Arc::ptr_eq(o, &self.chunks[c])))
+            .collect();
+        table += differing.len() * (16 + CHUNK * std::mem::size_of::<P>());
+        let it = differing
+            .into_iter()
+            .flat_map(move |c| self.chunks[c].iter().enumerate().map(move |(k, p)| ((c << CHUNK_BITS) + k, p)));
+        (it, table)
+    }
+
+    /// True when the chunk holding page `p` is the same in both tables.
+    fn same_chunk(&self, other: &Table<P>, p: usize) -> bool {
+        let c = p >> CHUNK_BITS;
+        matches!((self.chunks.get(c), other.chunks.get(c)), (Some(a), Some(b)) if Arc::ptr_eq(a, b))
+    }
+}
+
+/// A paged array of `T`, one element per slot. Pages are always full size; the elements past
+/// `len` in the last page hold `T::default()` and are never seen.
+#[derive(Clone)]
+pub(crate) struct Paged<T> {
+    pages: Table<Arc<[T]>>,
+    len: usize,
+}
+
+impl<T: Copy + Default + PartialEq> Paged<T> {
+    /// An empty array.
+    pub fn new() -> Paged<T> {
+        Paged { pages: Table::new(), len: 0 }
+    }
+
+    /// Elements.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Appends `v`.
+    pub fn push(&mut self, v: T) {
+        let (p, o) = split(self.len);
+        if p == self.pages.pages {
+            self.pages.push(Arc::from(vec![T::default(); PAGE]));
+        }
+        unique(self.pages.get_mut(p))[o] = v;
+        self.len += 1;
+    }
+
+    /// The elements in order.
+    pub fn iter(&self) -> impl Iterator<Item = &T> + '_ {
+        self.pages.iter().flat_map(|p| p.iter()).take(self.len)
+    }
+
+    /// The elements in order, mutably (every page is made unique).
+    pub fn iter_mut(&mut self) -> impl Iterator<Item = &mut T> + '_ {
+        let len = self.len;
+        self.pages.iter_mut().flat_map(|p| unique(p).iter_mut()).take(len)
+    }
+
+    /// Heap bytes of the pages and the page tables.
+    pub fn bytes(&self) -> usize {
+        self.pages.pages * PAGE * std::mem::size_of::<T>() + self.pages.table_bytes()
+    }
+
+    /// Heap bytes of the pages of `self` that `other` does not share, plus the tables that
+    /// hold them: what keeping `self` costs beside `other`.
+    pub fn unshared_bytes(&self, other: &Paged<T>) -> usize {
+        let page = PAGE * std::mem::size_of::<T>();
+        let (it, table) = self.pages.unshared(&other.pages);
+        let pages = it.filter(|&(i, a)| i >= other.pages.pages || !Arc::ptr_eq(a, other.pages.get(i))).count();
+        pages * page + table
+    }
+}
+
+impl<T: Copy + Default + PartialEq> Default for Paged<T> {
+    fn default() -> Self {
+        Paged::new()
+    }
+}
+
+impl<T: Clone> std::ops::Index<usize> for Paged<T> {
+    type Output = T;
+    #[inline(always)]
+    fn index(&self, i: usize) -> &T {
+        assert!(i < self.len, "slot {i} out of {}", self.len);
+        let (p, o) = split(i);
+        &self.pages.get(p)[o]
+    }
+}
+
+impl<T: Clone> std::ops::IndexMut<usize> for Paged<T> {
+    #[inline(always)]
+    fn index_mut(&mut self, i: usize) -> &mut T {
+        assert!(i < self.len, "slot {i} out of {}", self.len);
+        let (p, o) = split(i);
+        &mut unique(self.pages.get_mut(p))[o]
+    }
+}
+
+impl<T: Clone + PartialEq> PartialEq for Paged<T> {
+    fn eq(&self, other: &Self) -> bool {
+        self.len == other.len
+            && (0..self.pages.pages).all(|p| {
+                self.pages.same_chunk(&other.pages, p) || {
+                    let (a, b) = (self.pages.get(p), other.pages.get(p));
+                    Arc::ptr_eq(a, b) || a[..] == b[..]
+                }
+            })
+    }
+}
+
+impl<T> std::fmt::Debug for Paged<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Paged({} slots in {} pages)", self.len, self.pages.pages)
+    }
+}
+
+/// A paged array of fixed-size byte records, `stride` bytes per slot (one channel's samples).
+#[derive(Clone)]
+pub(crate) struct PagedBytes {
+    pages: Table<Arc<[u8]>>,
+    len: usize,
+    stride: usize,
+}
+
+impl PagedBytes {
+    /// `n` records, each a copy of `fill` (whose length is the stride).
+    pub fn filled(fill: &[u8], n: usize) -> PagedBytes {
+        let mut b = PagedBytes { pages: Table::new(), len: 0, stride: fill.len() };
+        b.resize_with(n, fill);
+        b
+    }
+
+    /// Records.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Grows to `n` records, the new ones copies of `fill`.
+    pub fn resize_with(&mut self, n: usize, fill: &[u8]) {
+        debug_assert_eq!(fill.len(), self.stride);
+        while self.len < n {
+            let (p, o) = split(self.len);
+            if p == self.pages.pages {
+                self.pages.push(Arc::from(vec![0u8; PAGE * self.stride]));
+            }
+            let s = self.stride;
+            unique(self.pages.get_mut(p))[o * s..o * s + s].copy_from_slice(fill);
+            self.len += 1;
+        }
+    }
+
+    /// Grows to `n` records of zeros.
+    pub fn resize_zeroed(&mut self, n: usize) {
+        let zero = [0u8; 16];
+        if self.stride <= zero.len() {
+            self.resize_with(n, &zero[..self.stride]);
+        } else {
+            self.resize_with(n, &vec![0u8; self.stride]);
+        }
+    }
+
+    /// The record of slot `i`.
+    #[inline(always)]
+    pub fn get(&self, i: usize) -> &[u8] {
+        assert!(i < self.len, "slot {i} out of {}", self.len);
+        let (p, o) = split(i);
+        &self.pages.get(p)[o * self.stride..(o + 1) * self.stride]
+    }
+
+    /// The record of slot `i`, to write.
+    #[inline(always)]
+    pub fn get_mut(&mut self, i: usize) -> &mut [u8] {
+        assert!(i < self.len, "slot {i} out of {}", self.len);
+        let (p, o) = split(i);
+        let s = self.stride;
+        &mut unique(self.pages.get_mut(p))[o * s..(o + 1) * s]
+    }
+
+    /// Copies the record of slot `from` to slot `to`.
+    pub fn copy_slot(&mut self, from: usize, to: usize) {
+        let mut buf = [0u8; 32];
+        let s = self.stride;
+        if s <= buf.len() {
+            buf[..s].copy_from_slice(self.get(from));
+            self.get_mut(to).copy_from_slice(&buf[..s]);
+        } else {
+            let v = self.get(from).to_vec();
+            self.get_mut(to).copy_from_slice(&v);
+        }
+    }
+
+    /// Every record, in slot order, as one flat byte vector (`len * stride` bytes).
+    #[cfg(test)]
+    pub fn to_vec(&self) -> Vec<u8> {
+        let mut out = Vec::with_capacity(self.len * self.stride);
+        for (p, page) in self.pages.iter().enumerate() {
+            let n = (self.len - p * PAGE).min(PAGE);
+            out.extend_from_slice(&page[..n * self.stride]);
+        }
+        out
+    }
+
+    /// Heap bytes of the pages and the page tables.
+    pub fn bytes(&self) -> usize {
+        self.pages.pages * PAGE * self.stride + self.pages.table_bytes()
+    }
+
+    /// See [`Paged::unshared_bytes`].
+    pub fn unshared_bytes(&self, other: &PagedBytes) -> usize {
+        let (it, table) = self.pages.unshared(&other.pages);
+        let pages = it.filter(|&(i, a)| i >= other.pages.pages || !Arc::ptr_eq(a, other.pages.get(i))).count();
+        pages * PAGE * self.stride + table
+    }
+}
+
+impl PartialEq for PagedBytes {
+    fn eq(&self, other: &Self) -> bool {
+        self.len == other.len
+            && self.stride == other.stride
+            && (0..self.pages.pages).all(|p| {
+                self.pages.same_chunk(&other.pages, p) || {
+                    let (a, b) = (self.pages.get(p), other.pages.get(p));
+                    Arc::ptr_eq(a, b) || a[..] == b[..]
+                }
+            })
+    }
+}
+
+impl std::fmt::Debug for PagedBytes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "PagedBytes({} slots of {} bytes in {} pages)", self.len, self.stride, self.pages.pages)
+    }
+}
+
+type MapPage<V> = Option<Arc<HashMap<u32, V>>>;
+
+/// A map from slot to a value, paged like the arrays (the normal-tagged samples of the
+/// nodes that have any): a page's map is shared between clones until written.
+#[derive(Clone)]
+pub(crate) struct PagedMap<V> {
+    pages: Table<MapPage<V>>,
+    len: usize,
+}
+
+impl<V: Clone> PagedMap<V> {
+    /// An empty map.
+    pub fn new() -> PagedMap<V> {
+        PagedMap { pages: Table::new(), len: 0 }
+    }
+
+    /// The value of slot `k`.
+    #[inline]
+    pub fn get(&self, k: &u32) -> Option<&V> {
+        let p = split(*k as usize).0;
+        if p >= self.pages.pages {
+            return None;
+        }
+        self.pages.get(p).as_ref()?.get(k)
+    }
+
+    fn page_mut(&mut self, k: u32) -> &mut HashMap<u32, V> {
+        let p = split(k as usize).0;
+        while self.pages.pages <= p {
+            self.pages.push(None);
+        }
+        Arc::make_mut(self.pages.get_mut(p).get_or_insert_with(Default::default))
+    }
+
+    /// The value of slot `k`, to write (its page copied if shared).
+    pub fn get_mut(&mut self, k: &u32) -> Option<&mut V> {
+        self.get(k)?;
+        self.page_mut(*k).get_mut(k)
+    }
+
+    /// Sets the value of slot `k`; returns the old one.
+    pub fn insert(&mut self, k: u32, v: V) -> Option<V> {
+        let old = self.page_mut(k).insert(k, v);
+        if old.is_none() {
+            self.len += 1;
+        }
+        old
+    }
+
+    /// Removes the value of slot `k`.
+    pub fn remove(&mut self, k: &u32) -> Option<V> {
+        self.get(k)?;
+        let p = split(*k as usize).0;
+        let page = self.page_mut(*k);
+        let old = page.remove(k);
+        if page.is_empty() {
+            *self.pages.get_mut(p) = None;
+        }
+        if old.is_some() {
+            self.len -= 1;
+        }
+        old
+    }
+
+    /// The value of slot `k`, inserted as `V::default()` when missing.
+    pub fn get_or_default(&mut self, k: u32) -> &mut V
+    where
+        V: Default,
+    {
+        if self.get(&k).is_none() {
+            self.len += 1;
+        }
+        self.page_mut(k).entry(k).or_default()
+    }
+
+    /// Every `(slot, value)`, in no particular order.
+    pub fn iter(&self) -> impl Iterator<Item = (&u32, &V)> + '_ {
+        self.pages.iter().flatten().flat_map(|m| m.iter())
+    }
+
+    /// Every value.
+    pub fn values(&self) -> impl Iterator<Item = &V> + '_ {
+        self.iter().map(|(_, v)| v)
+    }
+
+    /// Every value, to write (every page made unique).
+    pub fn values_mut(&mut self) -> impl Iterator<Item = &mut V> + '_ {
+        self.pages.iter_mut().flatten().flat_map(|m| Arc::make_mut(m).values_mut())
+    }
+
+    fn page_bytes(m: &HashMap<u32, V>, entry_bytes: &impl Fn(&V) -> usize) -> usize {
+        48 + m.capacity() * 16 + m.values().map(entry_bytes).sum::<usize>()
+    }
+
+    /// Heap bytes of the page tables and, per entry, `entry_bytes(value)`.
+    pub fn bytes(&self, entry_bytes: impl Fn(&V) -> usize) -> usize {
+        self.pages.table_bytes() + self.pages.iter().flatten().map(|m| Self::page_bytes(m, &entry_bytes)).sum::<usize>()
+    }
+
+    /// See [`Paged::unshared_bytes`].
+    pub fn unshared_bytes(&self, other: &PagedMap<V>, entry_bytes: impl Fn(&V) -> usize) -> usize {
+        let (it, mut b) = self.pages.unshared(&other.pages);
+        for (i, m) in it {
+            let Some(m) = m else { continue };
+            let shared = i < other.pages.pages && other.pages.get(i).as_ref().is_some_and(|o| Arc::ptr_eq(m, o));
+            if !shared {
+                b += Self::page_bytes(m, &entry_bytes);
+            }
+        }
+        b
+    }
+}
+
+impl<V: Clone> Default for PagedMap<V> {
+    fn default() -> Self {
+        PagedMap::new()
+    }
+}
+
+impl<V: Clone> std::ops::Index<&u32> for PagedMap<V> {
+    type Output = V;
+    fn index(&self, k: &u32) -> &V {
+        self.get(k).expect("slot has an entry")
+    }
+}
+
+impl<V: Clone + PartialEq> PartialEq for PagedMap<V> {
+    fn eq(&self, other: &Self) -> bool {
+        if self.len != other.len {
+            return false;
+        }
+        let n = self.pages.pages.max(other.pages.pages);
+        let page = |t: &Table<MapPage<V>>, i: usize| if i < t.pages { t.get(i).clone() } else { None };
+        (0..n).all(|i| {
+            (i < self.pages.pages && self.pages.same_chunk(&other.pages, i))
+                || match (page(&self.pages, i), page(&other.pages, i)) {
+                    (None, None) => true,
+                    (Some(a), Some(b)) => Arc::ptr_eq(&a, &b) || a == b,
+                    _ => false,
+                }
+        })
+    }
+}
+
+impl<V> std::fmt::Debug for PagedMap<V> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "PagedMap({} entries)", self.len)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_clone_shares_pages_until_written_and_writes_stay_apart() {
+        let mut a: Paged<u32> = Paged::new();
+        for i in 0..(3 * PAGE as u32 + 7) {
+            a.push(i);
+        }
+        let b = a.clone();
+        let table = a.unshared_bytes(&b);
+        assert_eq!(
+            table,
+            a.pages.chunks.len() * std::mem::size_of::<Arc<Vec<Arc<[u32]>>>>(),
+            "a fresh clone shares everything"
+        );
+        a[PAGE + 5] = 99;
+        assert_eq!(b[PAGE + 5], PAGE as u32 + 5, "the clone keeps the old value");
+        assert_eq!(a[PAGE + 5], 99);
+        assert_eq!(a.unshared_bytes(&b) - table, PAGE * 4 + 16 + CHUNK * std::mem::size_of::<Arc<[u32]>>());
+        assert!(a != b);
+        a[PAGE + 5] = PAGE as u32 + 5;
+        assert!(a == b, "equal contents compare equal across unshared pages");
+        let v: Vec<u32> = a.iter().copied().collect();
+        assert_eq!(v, (0..(3 * PAGE as u32 + 7)).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn byte_records_round_trip_and_copy() {
+        let mut r = PagedBytes::filled(&[1, 2, 3], PAGE + 2);
+        let snap = r.clone();
+        r.get_mut(PAGE + 1).copy_from_slice(&[7, 8, 9]);
+        r.copy_slot(PAGE + 1, 0);
+        assert_eq!(r.get(0), &[7, 8, 9]);
+        assert_eq!(snap.get(0), &[1, 2, 3]);
+        assert_eq!(r.to_vec().len(), (PAGE + 2) * 3);
+        assert_eq!(&r.to_vec()[..3], &[7, 8, 9]);
+    }
+
+    #[test]
+    fn a_map_clone_keeps_its_entries() {
+        let mut m: PagedMap<Vec<u8>> = PagedMap::new();
+        m.insert(3, vec![1]);
+        m.insert(PAGE as u32 * 2, vec![2]);
+        let snap = m.clone();
+        m.get_mut(&3).unwrap().push(9);
+        m.remove(&(PAGE as u32 * 2));
+        m.get_or_default(5).push(4);
+        assert_eq!(snap.get(&3), Some(&vec![1]));
+        assert_eq!(snap.len, 2);
+        assert_eq!(m.len, 2);
+        assert_eq!(m.get(&3), Some(&vec![1, 9]));
+        assert!(m.get(&(PAGE as u32 * 2)).is_none());
+        assert!(m != snap);
+    }
+}
