@@ -35,6 +35,11 @@ enum Command {
     Render(cmd::render::Args),
     /// Open the browser painter.
     Studio(cmd::studio::Args),
+    /// Reproduce the paper's figures and comparisons on this machine: an HTML page, Markdown
+    /// and JSON with every figure.
+    Demo(cmd::demo::Args),
+    /// Export to UV-textured files other tools read (glTF, OBJ + images, UDIM, vertex colours).
+    Export(cmd::export::Args),
 }
 
 fn main() -> ExitCode {
@@ -60,6 +65,8 @@ fn main() -> ExitCode {
         Command::Paint(a) => cmd::paint::run(a),
         Command::Render(a) => cmd::render::run(a),
         Command::Studio(a) => cmd::studio::run(a),
+        Command::Demo(a) => cmd::demo::run(a),
+        Command::Export(a) => cmd::export::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -83,3 +83,53 @@ fn a_malformed_script_writes_nothing_and_names_the_field() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing.json"));
 }
+
+/// Issue #9 item 3: after one full-view red stroke on the sphere, `octex sample` at `0 0 1`
+/// (no normal) read the stale white; with the normal of the nearest triangle it reads the
+/// painted red. On the thin wing painted from above, a point on the underside reads the
+/// underside's white: the nearest triangle picks the side.
+#[test]
+fn sample_without_a_normal_takes_the_nearest_triangles_side() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = r#"{"views": [{"camera": {"eye": [0, 0, 3], "width": 320, "height": 240},
+        "strokes": [{"color": [1, 0, 0], "radius": 1000, "hardness": 1, "points": [[160, 120]]}]}]}"#;
+    let script = dir.path().join("full.json");
+    std::fs::write(&script, full).unwrap();
+    let sphere = dir.path().join("sphere.otx");
+    let o = octex(&["paint", "builtin:sphere", s(&sphere), "--script", s(&script)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let pts = dir.path().join("p.txt");
+    std::fs::write(&pts, "0 0 1\n0 0 1 0 0 1\n0 0 -1\n").unwrap();
+    let o = octex(&["sample", s(&sphere), "builtin:sphere", "--points", s(&pts)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v[0]["diffuse"], serde_json::json!([1.0, 0.0, 0.0]), "{v}");
+    assert_eq!(v[1]["diffuse"], serde_json::json!([1.0, 0.0, 0.0]), "{v}");
+    assert_eq!(v[2]["diffuse"], serde_json::json!([1.0, 1.0, 1.0]), "{v}");
+
+    // The wing from above, from so far that both of its sides share cells.
+    let top = r#"{"views": [{"camera": {"eye": [0, 8, 0], "up": [0, 0, 1], "width": 128, "height": 128},
+        "strokes": [{"color": [1, 0, 0], "radius": 100, "hardness": 1, "points": [[64, 64]]}]}]}"#;
+    std::fs::write(&script, top).unwrap();
+    let wing = dir.path().join("wing.otx");
+    let o = octex(&["paint", "builtin:wing", s(&wing), "--script", s(&script)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m = octex::mesh::builtin("wing").unwrap();
+    let mut lines = String::new();
+    let mut sides = Vec::new();
+    for (p, n) in m.positions.iter().zip(&m.normals) {
+        if p.x.abs() < 0.3 && p.z.abs() < 1.0 && n.y.abs() > 0.99 && sides.len() < 40 {
+            lines += &format!("{} {} {}\n", p.x, p.y, p.z);
+            sides.push(n.y > 0.0);
+        }
+    }
+    std::fs::write(&pts, lines).unwrap();
+    let o = octex(&["sample", s(&wing), "builtin:wing", "--points", s(&pts)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(sides.iter().any(|&t| t) && sides.iter().any(|&t| !t));
+    for (i, &up) in sides.iter().enumerate() {
+        let want = if up { [1.0, 0.0, 0.0] } else { [1.0, 1.0, 1.0] };
+        assert_eq!(v[i]["diffuse"], serde_json::json!(want), "point {i} (top: {up}): {v}");
+    }
+}

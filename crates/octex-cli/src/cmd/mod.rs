@@ -6,6 +6,8 @@ use anyhow::Context;
 
 pub mod bake;
 pub mod channels;
+pub mod demo;
+pub mod export;
 pub mod info;
 pub mod new;
 pub mod paint;

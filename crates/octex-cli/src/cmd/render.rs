@@ -224,10 +224,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => "camera".to_string(),
     })?;
 
-    let tree = match &args.octex {
+    let mut tree = match &args.octex {
         Some(p) => Some(octex::io::load_for(p, &mesh, args.force).with_context(|| p.display().to_string())?),
         None => None,
     };
+    // Filtered samples weigh normal-tagged samples by the surface each stands for, which a
+    // file does not store.
+    if let Some(t) = tree.as_mut().filter(|t| t.has_unknown_sample_areas()) {
+        t.update_sample_areas(&octex::Surface::new(&mesh));
+    }
     let packed = tree.as_ref().filter(|_| !args.cells).map(|t| t.pack());
     let uv_tex = UvTextures::new(&mesh.materials);
     if args.uv && (mesh.uvs.is_none() || !uv_tex.has_textures()) {

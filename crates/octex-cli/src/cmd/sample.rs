@@ -14,6 +14,8 @@ pub struct Args {
     /// The model it was made for (mesh file or builtin:NAME).
     pub model: String,
     /// A text file with one point per line, `x y z` or `x y z nx ny nz`, in model space.
+    /// Without a normal the point takes that of the model's nearest triangle, which picks
+    /// the side of a thin part (paper section 5) the point lies on.
     #[arg(long)]
     pub points: PathBuf,
     /// Footprint width in model units for filtered lookups (0 = the finest detail).
@@ -67,11 +69,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let text =
         std::fs::read_to_string(&args.points).with_context(|| format!("cannot read {}", args.points.display()))?;
     let points = parse_points(&text, &args.points.display().to_string())?;
-    // One batch per channel through the core's lookups (as the bindings do); a point given
-    // without a normal gets a zero normal, which lookups read as none.
+    // The surface: the nearest triangle's normal for points given without one (which picks
+    // the side of a thin part), and the area each normal-tagged sample stands for (a file
+    // does not store it).
+    let surface = octex::Surface::new(&mesh);
+    let mut t = t;
+    if t.has_unknown_sample_areas() {
+        t.update_sample_areas(&surface);
+    }
+    // One batch per channel through the core's lookups (as the bindings do); a point with no
+    // normal and no nearest triangle gets a zero normal, which lookups read as none.
     let pts: Vec<[f32; 3]> = points.iter().map(|(p, _)| p.to_array()).collect();
-    let normals: Vec<[f32; 3]> = points.iter().map(|(_, n)| n.unwrap_or(Vec3::ZERO).to_array()).collect();
-    let any_normal = points.iter().any(|(_, n)| n.is_some());
+    let normals: Vec<[f32; 3]> = points
+        .iter()
+        .map(|&(p, n)| {
+            n.or_else(|| surface.closest_triangle(p).map(|(k, _)| surface.normal(k))).unwrap_or(Vec3::ZERO).to_array()
+        })
+        .collect();
+    let any_normal = normals.iter().any(|n| *n != [0.0; 3]);
     let packed = t.pack();
     let channels = t.channels();
     let mut values = Vec::with_capacity(channels.len());

@@ -23,6 +23,14 @@ pub struct Args {
     /// Use the octex even if it was made for another mesh.
     #[arg(long)]
     pub force: bool,
+    /// When the octex does not exist yet, start from the model's own UV texture (glTF base
+    /// colour, OBJ map_Kd), baked with the `octex bake` engine, instead of white.
+    #[arg(long)]
+    pub bake: bool,
+    /// Most rows of a GPU texture (2048 texels each); a larger tree is shown as a coarser
+    /// level-of-detail cut (the status bar says so).
+    #[arg(long, value_name = "N", default_value_t = octex_studio::gpu::DEFAULT_MAX_ROWS)]
+    pub max_texture_rows: u32,
 }
 
 /// The default octex path for `model`.
@@ -41,6 +49,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut config = octex_studio::Config::new(&args.model, octex.clone());
     config.port = args.port;
     config.force = args.force;
+    config.bake = args.bake;
+    if !(16..=65536).contains(&args.max_texture_rows) {
+        anyhow::bail!("--max-texture-rows must be between 16 and 65536, got {}", args.max_texture_rows);
+    }
+    config.limits.max_texture_rows = args.max_texture_rows;
     let no_open = args.no_open;
     octex_studio::run_blocking(config, |url| {
         println!("octex studio: {url}  (painting {} into {})", args.model, octex.display());
