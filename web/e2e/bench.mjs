@@ -1,19 +1,28 @@
 // Studio benchmarks (prints figures, asserts nothing):
-//  1. pointer-to-pixel latency of one 64-pixel dab (radius 32), split into server paint
+//  1. live strokes (#14 item 2): a pointer moving at 2000 px/s, streamed as the page does it;
+//     the lag from each pointer event to its texels uploaded (distribution and backlog), with
+//     frames not drawn (the paint path alone) and drawn (what a user of this machine sees),
+//     the server's paint and pack time per piece, and the frame time apart;
+//  2. pointer-to-pixel latency of one 64-pixel dab (radius 32), split into server paint
 //     (octex::paint), server pack (finding the changed slots, rewriting and diffing the GPU
 //     pool, encoding), transfer (round trip minus server work), GPU upload (texSubImage2D)
 //     and update-to-finished-frame (the next animation frame, drawn and read back);
-//  2. frame rate while orbiting, on the fresh octex and on one grown past a million nodes.
+//  3. frame rate while orbiting, on the fresh octex and on one grown past a million nodes,
+//     and live strokes again on the grown octex.
 // In headless Chromium here WebGL runs in software (SwiftShader): frame rates are those of a
 // CPU rasterizer on this machine, not of a GPU.
-// Usage: node e2e/bench.mjs [MODEL] [--nodes N] (default bunny.off, 1000000 nodes).
+// Usage: node e2e/bench.mjs [MODEL] [--nodes N] [--seconds S] [--speed PX_PER_S]
+//        (default bunny.off, 1000000 nodes (0: do not grow), 4 s strokes at 2000 px/s).
 import path from "node:path";
 import { launchBrowser, modelsDir, openPage, startStudio, stopStudio, tmpDir } from "./lib.mjs";
 
 const args = process.argv.slice(2);
-const model = args.find((a) => !a.startsWith("--") && !/^\d+$/.test(a)) ?? path.join(modelsDir, "bunny.off");
+const model = args.find((a, i) => !a.startsWith("--") && !args[i - 1]?.startsWith("--")) ?? path.join(modelsDir, "bunny.off");
 const ni = args.indexOf("--nodes");
 const target = ni >= 0 ? Number(args[ni + 1]) : 1_000_000;
+const opt = (flag, d) => (args.indexOf(flag) >= 0 ? Number(args[args.indexOf(flag) + 1]) : d);
+const seconds = opt("--seconds", 4);
+const speed = opt("--speed", 2000);
 const dir = tmpDir("bench");
 const st = await startStudio(model, path.join(dir, "bench.otx"));
 process.on("exit", () => st.proc.kill("SIGKILL"));
@@ -58,6 +67,176 @@ function report(title, ts) {
   console.log(cols.map((c) => fmt(med(ts.map((t) => t[c]))).padStart(11)).join(""));
 }
 
+// ---- live strokes (#14 item 2) ----
+// A live stroke driven like a real pointer: mouse events go through the browser's input
+// pipeline (CDP Input.dispatchMouseEvent, not awaited one by one) every 8 ms (a 125 Hz
+// mouse), each at the position a pointer moving at `speed` px/s has reached by then, along
+// an ellipse over the middle of the model. The page streams them (`begin`, `points`, `end`)
+// and records, per message, the time from its oldest pointer event (the event's timeStamp)
+// to the pool texels it changed uploaded (texSubImage2D done: ready for the next frame).
+// `drawing: false` makes three.js draw nothing during the stroke, so the figure is the
+// paint path alone; with drawing on, pointer events also wait for the frames (software GL
+// here: about 150 ms each). The frame time is reported apart.
+const pct = (xs, q) => {
+  const s = [...xs].sort((a, b) => a - b);
+  return s.length ? s[Math.min(s.length - 1, Math.floor(q * s.length))] : NaN;
+};
+
+async function onModel(points) {
+  return page.evaluate((pts) => pts.every(([x, y]) => window.octexStudio.viewer.pick(x, y) !== null), points);
+}
+
+async function livePath() {
+  // The largest ellipse around the canvas centre (down to 30x20 px) whose points all hit.
+  for (let k = 0; k < 8; k++) {
+    const ax = width * 0.14 * 0.8 ** k;
+    const ay = height * 0.1 * 0.8 ** k;
+    const ring = Array.from({ length: 64 }, (_, i) => {
+      const a = (i / 64) * 2 * Math.PI;
+      return [width / 2 + ax * Math.cos(a), height / 2 + ay * Math.sin(a)];
+    });
+    if (await onModel(ring)) return ring;
+  }
+  throw new Error("no ellipse around the canvas centre lies on the model");
+}
+
+async function liveStroke({ seconds, speed, radius, drawing }) {
+  const box = await page.locator("#gl").boundingBox();
+  const ring = await livePath();
+  // Arc length along the closed polyline.
+  const seg = ring.map((p, i) => Math.hypot(ring[(i + 1) % ring.length][0] - p[0], ring[(i + 1) % ring.length][1] - p[1]));
+  const perimeter = seg.reduce((a, b) => a + b, 0);
+  const at = (s) => {
+    s %= perimeter;
+    let i = 0;
+    while (s > seg[i]) s -= seg[i++];
+    const p = ring[i];
+    const q = ring[(i + 1) % ring.length];
+    const t = s / seg[i];
+    return [box.x + p[0] + (q[0] - p[0]) * t, box.y + p[1] + (q[1] - p[1]) * t];
+  };
+  await page.evaluate(({ radius, drawing }) => {
+    document.getElementById("radius").value = String(radius);
+    document.getElementById("radius").dispatchEvent(new Event("input"));
+    const app = window.octexStudio;
+    // Frames off: three.js draws nothing (the page's frame loop and callbacks still run).
+    const r = app.viewer.renderer;
+    r.benchRender ??= r.render;
+    r.render = drawing ? r.benchRender : () => {};
+    // The server's paint and pack time of each piece, from its ack (the ack comes after the
+    // piece's update, so the piece is recorded by then).
+    if (!app.benchOnText) {
+      app.benchOnText = app.onText;
+      app.onText = (m) => {
+        app.benchOnText(m);
+        if (m.type === "ack" && m.ok && m.paint_ms !== undefined) {
+          const pc = app.pieces.findLast((p) => p.seq === m.seq);
+          if (pc) Object.assign(pc, { serverPaint: m.paint_ms, serverPack: (m.pack_ms ?? 0) + (m.encode_ms ?? 0) });
+        }
+      };
+    }
+    // Frame intervals while the stroke runs (requestAnimationFrame to the next one that drew).
+    app.benchFrames = [];
+    let last = performance.now();
+    let f0 = app.viewer.frames;
+    const tick = () => {
+      if (!app.benchFrames) return;
+      const now = performance.now();
+      if (app.viewer.frames !== f0) {
+        app.benchFrames.push(now - last);
+        f0 = app.viewer.frames;
+        last = now;
+      }
+      requestAnimationFrame(tick);
+    };
+    requestAnimationFrame(tick);
+  }, { radius, drawing });
+  const p0 = await page.evaluate(() => window.octexStudio.pieces.length);
+  const cdp = await page.context().newCDPSession(page);
+  const mouse = (type, [x, y]) =>
+    cdp.send("Input.dispatchMouseEvent", { type, x, y, button: "left", buttons: type === "mouseReleased" ? 0 : 1, clickCount: 1 });
+  const sent = [];
+  let [x, y] = at(0);
+  await mouse("mousePressed", [x, y]);
+  const t0 = performance.now();
+  let events = 0;
+  await new Promise((resolve) => {
+    const timer = setInterval(() => {
+      const t = (performance.now() - t0) / 1000;
+      [x, y] = at(t * speed);
+      sent.push(mouse("mouseMoved", [x, y]));
+      events++;
+      if (t >= seconds) {
+        clearInterval(timer);
+        resolve();
+      }
+    }, 8);
+  });
+  const dispatched = (performance.now() - t0) / 1000;
+  await Promise.all(sent);
+  await mouse("mouseReleased", [x, y]);
+  await page.waitForFunction(() => window.octexStudio.inflight.size === 0, null, { timeout: 120000 });
+  const r = await page.evaluate((p0) => {
+    const app = window.octexStudio;
+    const frames = app.benchFrames;
+    app.benchFrames = null;
+    app.viewer.renderer.render = app.viewer.renderer.benchRender;
+    app.viewer.invalidate();
+    return { pieces: app.pieces.slice(p0), frames };
+  }, p0);
+  await cdp.detach();
+  return { ...r, events, dispatched, path: perimeter };
+}
+
+function reportLive(title, { pieces, frames, events, dispatched }, speed, drawing) {
+  const lag = pieces.map((p) => p.toUpload);
+  const third = Math.max(1, Math.floor(pieces.length / 3));
+  const server = pieces.filter((p) => p.serverPaint !== undefined);
+  console.log(`\n${title}`);
+  console.log(
+    `  ${events} pointer moves in ${dispatched.toFixed(2)} s at ${speed} px/s (${(events / dispatched).toFixed(0)}/s); ` +
+      `${pieces.length} messages sent, ${server.length} pieces painted (the rest merged into the next: the painter's backlog)`,
+  );
+  console.log(
+    `  pointer event -> texels uploaded, ms: p50 ${pct(lag, 0.5).toFixed(1)}, p90 ${pct(lag, 0.9).toFixed(1)}, ` +
+      `p99 ${pct(lag, 0.99).toFixed(1)}, max ${Math.max(...lag).toFixed(1)}; within 30 ms: ${((lag.filter((l) => l <= 30).length / lag.length) * 100).toFixed(0)}%`,
+  );
+  console.log(
+    `  backlog: median lag of the first third ${pct(lag.slice(0, third), 0.5).toFixed(1)} ms, of the last third ${pct(lag.slice(-third), 0.5).toFixed(1)} ms`,
+  );
+  console.log(
+    `  per piece, medians: server paint ${pct(server.map((p) => p.serverPaint), 0.5).toFixed(1)} ms, server pack ${pct(server.map((p) => p.serverPack), 0.5).toFixed(1)} ms, ` +
+      `event -> sent ${pct(pieces.map((p) => p.toSend), 0.5).toFixed(1)} ms, bytes ${pct(server.map((p) => p.bytes), 0.5)}`,
+  );
+  if (frames?.length) {
+    console.log(
+      `  frame period during the stroke (${drawing ? "frames drawn, software GL" : "frames not drawn: the page's frame loop alone"}): ` +
+        `median ${pct(frames, 0.5).toFixed(1)} ms, p90 ${pct(frames, 0.9).toFixed(1)} ms, ${frames.length} frames`,
+    );
+  }
+  const hist = [8, 16, 30, 60, 120, 250, 500, 1000, Infinity];
+  let lo = 0;
+  console.log(
+    "  lag histogram: " +
+      hist
+        .map((hi) => {
+          const n = lag.filter((l) => l > lo && l <= hi).length;
+          const s = `${lo}-${hi === Infinity ? "" : hi} ms: ${n}`;
+          lo = hi;
+          return s;
+        })
+        .join(", "),
+  );
+}
+
+async function lives(title) {
+  // Interleaved: frames off, on, off, on (the machine is shared: compare within one run).
+  for (const drawing of [false, true, false, true]) {
+    const r = await liveStroke({ seconds, speed, radius: 16, drawing });
+    reportLive(`${title}, frames ${drawing ? "drawn" : "not drawn"} (radius 16, ${seconds} s)`, r, speed, drawing);
+  }
+}
+
 async function orbitFps(seconds) {
   return page.evaluate(async (seconds) => {
     const v = window.octexStudio.viewer;
@@ -80,6 +259,7 @@ async function orbitFps(seconds) {
 
 // Warm up (first stroke compiles, allocates the pool).
 await dabs(2, 32);
+await lives(`live stroke at ${speed} px/s on the fresh octex`);
 report("64-pixel dab (radius 32) on a fresh octex", await dabs(20, 32));
 console.log(`orbit frame rate, ${(await page.evaluate(() => window.octexStudio.status.nodes)).toLocaleString()} nodes: ${(await orbitFps(5)).toFixed(1)} fps`);
 
@@ -88,7 +268,7 @@ console.log(`orbit frame rate, ${(await page.evaluate(() => window.octexStudio.s
 let nodes = await page.evaluate(() => window.octexStudio.status.nodes);
 let pass = 0;
 const tg = Date.now();
-while (nodes < target && pass < 60) {
+while (target > 0 && nodes < target && pass < 60) {
   const off = (pass * 1.37) % 5;
   nodes = await page.evaluate(
     async ({ width, height, off }) => {
@@ -117,6 +297,7 @@ while (nodes < target && pass < 60) {
 const s = await page.evaluate(() => window.octexStudio.status);
 console.log(`\ntree: ${s.nodes.toLocaleString()} nodes, ${(s.memory_bytes / 2 ** 20).toFixed(0)} MiB in the server, GPU pool ${(s.gpu_bytes / 2 ** 20).toFixed(0)} MiB`);
 console.log(`orbit frame rate, ${s.nodes.toLocaleString()} nodes: ${(await orbitFps(8)).toFixed(1)} fps (software GL)`);
+if (target > 0) await lives(`live stroke at ${speed} px/s on the ${s.nodes.toLocaleString()}-node octex`);
 report(`64-pixel dab on the ${s.nodes.toLocaleString()}-node octex`, await dabs(10, 32));
 await browser.close();
 await stopStudio(st);

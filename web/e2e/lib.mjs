@@ -19,9 +19,9 @@ export function tmpDir(tag) {
 }
 
 /** Starts `octex studio`; resolves once it printed its URL. */
-export function startStudio(model, otx, port = 0) {
+export function startStudio(model, otx, port = 0, extra = []) {
   return new Promise((resolve, reject) => {
-    const proc = spawn(octexBin, ["studio", model, "--octex", otx, "--port", String(port), "--no-open"], {
+    const proc = spawn(octexBin, ["studio", model, "--octex", otx, "--port", String(port), "--no-open", ...extra], {
       stdio: ["ignore", "pipe", "pipe"],
     });
     let out = "";

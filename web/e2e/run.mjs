@@ -263,7 +263,7 @@ await rep.run("a message over the limit is refused (connection closed, no change
       }),
     `ws://127.0.0.1:${stA.port}/ws`,
   );
-  assert(code === 1009 || code === 1006, `close code ${code}`);
+  assert(code === 1009, `close code ${code} (1009: message too big)`);
   const s1 = await status(page);
   assert(s1.revision === s0.revision, "no change");
   const tooBig = await page.evaluate(async () => {
@@ -290,7 +290,8 @@ await rep.run("pen pressure reaches the stroke; dropping a file opens it", async
   const script = await page.evaluate(async () => (await fetch("/api/script")).json());
   const last = script.views.at(-1).strokes.at(-1);
   assert(script.views.length >= before, "stroke logged");
-  const p = last.points.map((q) => q[2]);
+  // A pressure of 1 is written as [x, y].
+  const p = last.points.map((q) => q[2] ?? 1);
   assert(p[0] > 0.15 && p[0] < 0.25 && p.at(-1) > 0.9, `pressures ${JSON.stringify(p)}`);
   // Drop a model file on the view.
   const text = fs.readFileSync(path.join(modelsDir, "camel.off"), "latin1");

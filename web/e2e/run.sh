@@ -13,3 +13,7 @@ if [ -n "$(git status --porcelain -- dist)" ]; then
 fi
 (cd .. && cargo build -p octex-cli)
 node e2e/run.mjs
+node e2e/demo.mjs
+node e2e/studio.mjs
+# octex export's real client: the exported GLB in three.js against octex render --uv.
+node e2e/export.mjs

@@ -12,6 +12,7 @@ export class Connection {
   private seq = 0;
   private waiting = new Map<number, (a: AckMsg) => void>();
   private delay = 250;
+  private binary: Promise<void> = Promise.resolve();
   connected = false;
 
   constructor(private readonly url: string, private readonly h: ConnectionHandlers) {
@@ -38,7 +39,12 @@ export class Connection {
         }
         this.h.onText(m);
       } else {
-        this.h.onBinary(decodeBinary(ev.data as ArrayBuffer), t);
+        // Decoding may be asynchronous (inflate): keep the messages in order.
+        const buf = ev.data as ArrayBuffer;
+        this.binary = this.binary
+          .then(() => decodeBinary(buf))
+          .then((m) => this.h.onBinary(m, t))
+          .catch((e: unknown) => console.error("bad binary message", e));
       }
     };
     ws.onclose = () => {
@@ -54,6 +60,14 @@ export class Connection {
   /** Closes the socket now (it reopens by itself): used after a model switch. */
   reconnect(): void {
     this.ws?.close();
+  }
+
+  /** Sends a request that needs no answer to wait for (its ack still arrives); false when not connected. */
+  post(body: Record<string, unknown>): number | null {
+    if (!this.ws || this.ws.readyState !== WebSocket.OPEN) return null;
+    const seq = ++this.seq;
+    this.ws.send(JSON.stringify({ ...body, seq }));
+    return seq;
   }
 
   /** Sends a request; resolves with its ack. Returns the seq used. */

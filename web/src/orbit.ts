@@ -6,15 +6,20 @@ export class Orbit {
   distance = 3;
   yaw = 0.6;
   pitch = 0.3;
+  /** Radius of the framed model (bounds the far plane). */
+  radius = 1;
 
   constructor(readonly camera: THREE.PerspectiveCamera) {}
 
+  /** Frames a sphere of `radius` around `center` so that it fills the view (any scale). */
   frame(center: THREE.Vector3, radius: number): void {
     this.target.copy(center);
+    this.radius = Math.max(radius, 1e-30);
     const half = THREE.MathUtils.degToRad(this.camera.fov) / 2;
-    this.distance = (radius / Math.sin(half)) * 1.05;
-    this.camera.near = this.distance / 100;
-    this.camera.far = this.distance * 10;
+    const aspect = Math.min(this.camera.aspect || 1, 1);
+    // Fit the smaller of the two half-angles.
+    const fit = Math.min(half, Math.atan(Math.tan(half) * aspect));
+    this.distance = (this.radius / Math.sin(fit)) * 1.05;
     this.apply();
   }
 
@@ -34,7 +39,7 @@ export class Orbit {
   }
 
   zoom(factor: number): void {
-    this.distance = THREE.MathUtils.clamp(this.distance * factor, 1e-4, 1e6);
+    this.distance = THREE.MathUtils.clamp(this.distance * factor, this.radius * 1e-4, this.radius * 1e4);
     this.apply();
   }
 
@@ -44,6 +49,11 @@ export class Orbit {
     this.camera.position.copy(this.target).addScaledVector(dir, this.distance);
     this.camera.up.set(0, 1, 0);
     this.camera.lookAt(this.target);
+    // Clip planes follow the camera and the model's size, and the projection is rebuilt
+    // (without it the GPU keeps clipping at the previous planes: an empty first frame).
+    this.camera.near = Math.max(this.distance - 2 * this.radius, this.distance * 1e-3);
+    this.camera.far = this.distance + 4 * this.radius;
+    this.camera.updateProjectionMatrix();
     this.camera.updateMatrixWorld();
   }
 }

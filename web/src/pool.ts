@@ -1,81 +1,76 @@
 import * as THREE from "three";
-import type { PoolUpdate } from "./protocol";
+import { TEXTURES, type PoolUpdate } from "./protocol";
 
 /**
- * The three data textures of the octex (node pool R32UI, sample pool RGBA16F, grid R32UI:
- * crates/octex-studio/src/gpu.rs). A full update replaces the textures; a partial one
- * uploads only the changed row spans with texSubImage2D on three.js's own WebGL texture
- * objects.
+ * The data textures of the octex (crates/octex-studio/src/gpu.rs): nodes, info (R32UI),
+ * samples, extras (RGBA16F) and grid (R32UI). A full update reallocates them; a partial one
+ * uploads the changed texel spans with texSubImage2D on three.js's own WebGL textures, after
+ * growing a texture (keeping its content) when the pool grew.
  */
 export class PoolTextures {
-  nodes: THREE.DataTexture;
-  samples: THREE.DataTexture;
-  grid: THREE.DataTexture;
+  readonly tex: THREE.DataTexture[];
   width = 0;
-  stride = 2;
-  samplesPerNode = 2;
+  channels = 1;
+  cutDepth: number | null = null;
+  /** Rows the pages' GPU can take (MAX_TEXTURE_SIZE). */
+  readonly maxRows: number;
 
   constructor(private readonly renderer: THREE.WebGLRenderer) {
-    this.nodes = PoolTextures.nodeTexture(new Uint32Array(8), 8, 1);
-    this.samples = PoolTextures.sampleTexture(new Uint16Array(4), 1, 1);
-    this.grid = PoolTextures.nodeTexture(new Uint32Array(8), 8, 1);
+    this.tex = TEXTURES.map((_, i) => PoolTextures.texture(i, i === 2 || i === 3 ? new Uint16Array(4) : new Uint32Array(1), 1, 1));
+    const gl = renderer.getContext() as WebGL2RenderingContext;
+    this.maxRows = gl.getParameter(gl.MAX_TEXTURE_SIZE) as number;
   }
 
-  private static nodeTexture(data: Uint32Array, w: number, h: number): THREE.DataTexture {
-    const t = new THREE.DataTexture(data, w, h, THREE.RedIntegerFormat, THREE.UnsignedIntType);
-    t.internalFormat = "R32UI";
-    PoolTextures.plain(t);
-    return t;
-  }
-
-  private static sampleTexture(data: Uint16Array, w: number, h: number): THREE.DataTexture {
-    const t = new THREE.DataTexture(data, w, h, THREE.RGBAFormat, THREE.HalfFloatType);
-    t.internalFormat = "RGBA16F";
-    PoolTextures.plain(t);
-    return t;
-  }
-
-  private static plain(t: THREE.DataTexture): void {
+  private static texture(i: number, data: Uint32Array | Uint16Array, w: number, h: number): THREE.DataTexture {
+    const half = i === 2 || i === 3;
+    const t = half
+      ? new THREE.DataTexture(data, w, h, THREE.RGBAFormat, THREE.HalfFloatType)
+      : new THREE.DataTexture(data, w, h, THREE.RedIntegerFormat, THREE.UnsignedIntType);
+    t.internalFormat = half ? "RGBA16F" : "R32UI";
     t.minFilter = THREE.NearestFilter;
     t.magFilter = THREE.NearestFilter;
     t.generateMipmaps = false;
     t.flipY = false;
     t.unpackAlignment = 4;
     t.needsUpdate = true;
+    return t;
   }
 
-  /** Applies an update; returns true when the textures were replaced (rebind uniforms). */
+  /** Applies an update; returns true when textures were replaced (rebind uniforms). */
   apply(u: PoolUpdate): boolean {
     const h = u.header;
-    const resized =
-      h.full ||
-      h.width !== this.width ||
-      h.node_rows !== this.nodes.image.height ||
-      h.sample_rows !== this.samples.image.height ||
-      h.grid_rows !== this.grid.image.height;
-    if (resized) {
-      if (!h.full) throw new Error("pool resized without a full update");
-      const n = new Uint32Array(h.width * h.node_rows);
-      const s = new Uint16Array(h.width * h.sample_rows * 4);
-      const g = new Uint32Array(h.width * h.grid_rows);
-      h.spans.forEach(([tex, start], i) => {
-        const d = u.data[i]!;
-        if (tex === 0) n.set(d, start);
-        else if (tex === 1) s.set(d, start * 4);
-        else g.set(d, start);
+    if (h.rows.some((r) => r > this.maxRows)) {
+      throw new Error(`the octex needs ${Math.max(...h.rows)} texture rows; this GPU allows ${this.maxRows}`);
+    }
+    let replaced = false;
+    this.channels = h.channels;
+    this.cutDepth = h.cut_depth;
+    for (let i = 0; i < TEXTURES.length; i++) {
+      const t = this.tex[i]!;
+      const rows = h.rows[i]!;
+      if (h.full || h.width !== this.width || rows !== t.image.height) {
+        // (Re)allocate, keeping what the texture held unless this is a whole new pool.
+        const per = i === 2 || i === 3 ? 4 : 1;
+        const data = per === 4 ? new Uint16Array(h.width * rows * 4) : new Uint32Array(h.width * rows);
+        const old = t.image.data as Uint32Array | Uint16Array;
+        if (!h.full && h.width === this.width) data.set(old.subarray(0, Math.min(old.length, data.length)));
+        t.dispose();
+        const n = PoolTextures.texture(i, data, h.width, rows);
+        this.tex[i] = n;
+        replaced = true;
+      }
+    }
+    this.width = h.width;
+    if (replaced) {
+      // Fill the CPU copies first; the textures upload them whole.
+      u.spans.forEach(([tex, start], k) => {
+        const c = tex === 2 || tex === 3 ? 4 : 1;
+        (this.tex[tex]!.image.data as Uint32Array | Uint16Array).set(u.data[k]!, start * c);
       });
-      this.nodes.dispose();
-      this.samples.dispose();
-      this.grid.dispose();
-      this.nodes = PoolTextures.nodeTexture(n, h.width, h.node_rows);
-      this.samples = PoolTextures.sampleTexture(s, h.width, h.sample_rows);
-      this.grid = PoolTextures.nodeTexture(g, h.width, h.grid_rows);
-      this.width = h.width;
-      this.stride = h.sample_stride;
-      this.samplesPerNode = h.samples_per_node;
-      this.renderer.initTexture(this.nodes);
-      this.renderer.initTexture(this.samples);
-      this.renderer.initTexture(this.grid);
+      this.tex.forEach((t) => {
+        t.needsUpdate = true;
+        this.renderer.initTexture(t);
+      });
       return true;
     }
     const gl = this.renderer.getContext() as WebGL2RenderingContext;
@@ -89,11 +84,12 @@ export class PoolTextures {
     gl.pixelStorei(gl.UNPACK_SKIP_ROWS, 0);
     gl.pixelStorei(gl.UNPACK_SKIP_PIXELS, 0);
     const W = h.width;
-    h.spans.forEach(([tex, start, len], i) => {
-      const d = u.data[i]!;
-      const t = tex === 0 ? this.nodes : tex === 1 ? this.samples : this.grid;
-      const c = tex === 1 ? 4 : 1; // array elements per texel
-      // Keep the CPU copy current too (a context restore re-uploads it).
+    u.spans.forEach(([tex, start, len], k) => {
+      const d = u.data[k]!;
+      const t = this.tex[tex]!;
+      const half = tex === 2 || tex === 3;
+      const c = half ? 4 : 1; // array elements per texel
+      // Keep the CPU copy current too (a context restore or a growth re-uploads it).
       (t.image.data as Uint32Array | Uint16Array).set(d, start * c);
       const glTex = (props.get(t) as { __webglTexture?: WebGLTexture }).__webglTexture;
       if (!glTex) {
@@ -101,7 +97,7 @@ export class PoolTextures {
         return;
       }
       state.bindTexture(gl.TEXTURE_2D, glTex);
-      const [format, type] = tex === 1 ? [gl.RGBA, gl.HALF_FLOAT] : [gl.RED_INTEGER, gl.UNSIGNED_INT];
+      const [format, type] = half ? [gl.RGBA, gl.HALF_FLOAT] : [gl.RED_INTEGER, gl.UNSIGNED_INT];
       // A linear texel range is a partial first row, whole rows, a partial last row.
       let at = start;
       let off = 0;

@@ -15,18 +15,23 @@ export interface CameraJson {
   fov_y: number;
   width: number;
   height: number;
+  /** Near plane (model units): must be closer than the surface painted. */
+  near: number;
 }
 
 export interface StrokeJson {
   channel: string;
   /** RGB for colour channels, one number for scalar channels. */
-  color: [number, number, number] | number;
+  color?: [number, number, number];
+  value?: number;
   radius: number;
   hardness: number;
   opacity: number;
   spacing: number;
   mode: "paint" | "erase";
   points: number[][];
+  mirror?: "x" | "y" | "z";
+  mirror_through?: "center" | "origin";
 }
 
 /** A field left out keeps the octex's own value (the octex stores its limits). */
@@ -40,6 +45,7 @@ export interface SettingsJson {
 export interface ChannelInfo {
   name: string;
   kind: "color" | "scalar";
+  type: string;
   default: [number, number, number, number];
 }
 
@@ -54,6 +60,10 @@ export interface StatusMsg {
   gpu_bytes: number;
   can_undo: boolean;
   can_redo: boolean;
+  can_bake: boolean;
+  cut_depth: number | null;
+  max_depth: number;
+  stroke_open: number | null;
   model: string;
   octex: string;
 }
@@ -66,9 +76,17 @@ export interface AckMsg {
   paint_ms?: number;
   pack_ms?: number;
   encode_ms?: number;
+  bytes?: number;
   revision?: number;
   added?: number;
   removed?: number;
+  logged?: boolean;
+  merged?: boolean;
+  warning?: string | null;
+  status?: StatusMsg;
+  value?: [number, number, number, number];
+  kind?: "color" | "scalar";
+  channels?: ChannelInfo[];
 }
 
 export interface HelloMsg {
@@ -85,6 +103,8 @@ export interface MeshHeader {
   triangles: number;
   root_min: [number, number, number];
   root_size: number;
+  bounds_min: [number, number, number];
+  bounds_max: [number, number, number];
   channels: ChannelInfo[];
   /** The octex's own limits and normal threshold. */
   settings: Required<SettingsJson>;
@@ -98,22 +118,28 @@ export interface MeshData {
   indices: Uint32Array;
 }
 
-/** [texture (0 nodes, 1 samples), first texel, texel count]; texel i is at (i % width, i / width) */
+/** Textures of the pool, in span order: nodes, info (R32UI), samples, extras (RGBA16F), grid (R32UI). */
+export const TEXTURES = ["nodes", "info", "samples", "extras", "grid"] as const;
+
+/** [texture index, first texel, texel count]; texel i is at (i % width, i / width). */
 export type Span = [number, number, number];
 
 export interface PoolHeader {
   kind: "pool";
+  /** The first part of a whole pool: the page (re)allocates every texture. */
   full: boolean;
+  part: number;
+  parts: number;
   width: number;
-  node_rows: number;
-  sample_rows: number;
-  /** Rows of the grid texture (R32UI, `width` texels a row). */
-  grid_rows: number;
-  /** Depth of the cells the grid indexes (its side is 2^grid_depth). */
+  /** Rows of each texture, in TEXTURES order. */
+  rows: number[];
+  channels: number;
   grid_depth: number;
-  sample_stride: number;
-  samples_per_node: number;
-  spans: Span[];
+  /** Depth of the level-of-detail cut shown when the tree is larger than the textures. */
+  cut_depth: number | null;
+  spans: number;
+  raw_bytes: number;
+  deflate: boolean;
   revision: number;
   client?: number;
   seq?: number;
@@ -121,7 +147,8 @@ export interface PoolHeader {
 
 export interface PoolUpdate {
   header: PoolHeader;
-  /** One typed array per span, in order: Uint32Array for nodes and grid, Uint16Array (half floats) for samples. */
+  spans: Span[];
+  /** One typed array per span: Uint32Array for nodes, info and grid, Uint16Array (half floats) for samples. */
   data: (Uint32Array | Uint16Array)[];
   bytes: number;
 }
@@ -137,7 +164,14 @@ function header(buf: ArrayBuffer): { magic: number; json: unknown; offset: numbe
   return { magic, json: JSON.parse(text) as unknown, offset: 8 + len };
 }
 
-export function decodeBinary(buf: ArrayBuffer): MeshData | PoolUpdate {
+async function inflate(bytes: Uint8Array): Promise<ArrayBuffer> {
+  const ds = new DecompressionStream("deflate");
+  const out = new Blob([bytes as BlobPart]).stream().pipeThrough(ds);
+  return new Response(out).arrayBuffer();
+}
+
+/** Decodes a binary message (pool blocks may be deflate-compressed, hence async). */
+export async function decodeBinary(buf: ArrayBuffer): Promise<MeshData | PoolUpdate> {
   const { magic, json, offset } = header(buf);
   if (magic === MESH_MAGIC) {
     const h = json as MeshHeader;
@@ -149,19 +183,26 @@ export function decodeBinary(buf: ArrayBuffer): MeshData | PoolUpdate {
   }
   if (magic === POOL_MAGIC) {
     const h = json as PoolHeader;
+    const raw = new Uint8Array(buf, offset);
+    const block = h.deflate ? await inflate(raw) : raw.slice().buffer;
+    const dv = new DataView(block);
+    const spans: Span[] = [];
+    for (let k = 0; k < h.spans; k++) {
+      spans.push([dv.getUint32(12 * k, true), dv.getUint32(12 * k + 4, true), dv.getUint32(12 * k + 8, true)]);
+    }
     const data: (Uint32Array | Uint16Array)[] = [];
-    let o = offset;
-    for (const [tex, , texels] of h.spans) {
-      if (tex !== 1) {
-        data.push(new Uint32Array(buf, o, texels));
-        o += 4 * texels;
-      } else {
+    let o = 12 * h.spans;
+    for (const [tex, , texels] of spans) {
+      if (tex === 2 || tex === 3) {
         // RGBA half floats (IEEE binary16 bits).
-        data.push(new Uint16Array(buf, o, texels * 4));
+        data.push(new Uint16Array(block, o, texels * 4));
         o += 8 * texels;
+      } else {
+        data.push(new Uint32Array(block, o, texels));
+        o += 4 * texels;
       }
     }
-    return { header: h, data, bytes: buf.byteLength };
+    return { header: h, spans, data, bytes: buf.byteLength };
   }
   throw new Error(`unknown binary message 0x${magic.toString(16)}`);
 }

@@ -1,4 +1,5 @@
 import * as THREE from "three";
+import { acceleratedRaycast, computeBoundsTree } from "three-mesh-bvh";
 import { Orbit } from "./orbit";
 import { PoolTextures } from "./pool";
 import type { CameraJson, ChannelInfo, MeshData, PoolUpdate } from "./protocol";
@@ -34,18 +35,28 @@ export class Viewer {
       fragmentShader: octexFragment,
       side: THREE.DoubleSide,
       uniforms: {
-        uNodes: { value: this.pool.nodes },
-        uSamples: { value: this.pool.samples },
-        uGrid: { value: this.pool.grid },
+        uNodes: { value: this.pool.tex[0] },
+        uInfo: { value: this.pool.tex[1] },
+        uSamples: { value: this.pool.tex[2] },
+        uExtras: { value: this.pool.tex[3] },
+        uGrid: { value: this.pool.tex[4] },
         uRootMin: { value: new THREE.Vector3() },
         uRootSize: { value: 1 },
         uLatticeScale: { value: LATTICE_CELLS },
-        uStride: { value: 2 },
-        uSamplesPerNode: { value: 2 },
+        uChannels: { value: 1 },
         uChannel: { value: 0 },
         uScalar: { value: 0 },
         uMode: { value: 0 },
         uCosThreshold: { value: 0 },
+        uFilter: { value: 1 },
+        uFootprint: { value: 0 },
+        uBase: { value: 0 },
+        uRough: { value: -1 },
+        uMetal: { value: -1 },
+        uHeight: { value: -1 },
+        uCursor: { value: new THREE.Vector3() },
+        uCursorRadius: { value: 0 },
+        uCursorHardness: { value: 1 },
       },
     });
     new ResizeObserver(() => this.resize()).observe(canvas);
@@ -66,7 +77,7 @@ export class Viewer {
     const { width, height } = this.size();
     this.renderer.setSize(width, height, false);
     this.camera.aspect = width / height;
-    this.camera.updateProjectionMatrix();
+    this.orbit.apply();
     this.invalidate();
   }
 
@@ -90,7 +101,11 @@ export class Viewer {
     g.setAttribute("normal", new THREE.BufferAttribute(new Float32Array(m.normals), 3));
     g.setIndex(new THREE.BufferAttribute(new Uint32Array(m.indices), 1));
     g.computeBoundingSphere();
+    // A BVH for picking: the brush cursor and the eyedropper raycast on every move.
+    (g as unknown as { computeBoundsTree: typeof computeBoundsTree }).computeBoundsTree = computeBoundsTree;
+    (g as unknown as { computeBoundsTree: () => void }).computeBoundsTree();
     this.mesh = new THREE.Mesh(g, this.material);
+    this.mesh.raycast = acceleratedRaycast;
     this.mesh.frustumCulled = false;
     this.scene.add(this.mesh);
     const u = this.material.uniforms;
@@ -99,20 +114,59 @@ export class Viewer {
     // As the core computes it: 2^21 / size, rounded to f32.
     u.uLatticeScale!.value = Math.fround(LATTICE_CELLS / m.header.root_size);
     this.channels = m.header.channels;
-    const s = g.boundingSphere!;
+    const find = (names: string[], kind: "color" | "scalar") =>
+      this.channels.findIndex((c) => c.kind === kind && names.includes(c.name));
+    const base = find(["base_color", "diffuse", "albedo", "color"], "color");
+    u.uBase!.value = base >= 0 ? base : this.channels.findIndex((c) => c.kind === "color");
+    u.uRough!.value = find(["roughness"], "scalar");
+    u.uMetal!.value = find(["metallic", "metalness"], "scalar");
+    u.uHeight!.value = find(["height", "bump"], "scalar");
+    this.frame();
+  }
+
+  /** Frames the model (its bounding sphere fills the view), from the current direction. */
+  frame(): void {
+    const s = this.mesh?.geometry.boundingSphere;
+    if (!s) return;
     this.orbit.frame(s.center, s.radius);
     this.invalidate();
   }
 
+  /** Shows the brush on the surface at `point` (model space), or hides it. */
+  setCursor(point: [number, number, number] | null, radiusModel: number, hardness: number): void {
+    const u = this.material.uniforms;
+    if (point) (u.uCursor!.value as THREE.Vector3).set(...point);
+    u.uCursorRadius!.value = point ? radiusModel : 0;
+    u.uCursorHardness!.value = hardness;
+    this.invalidate();
+  }
+
+  /** Model units per CSS pixel at the model-space point `p`. */
+  pixelSizeAt(p: [number, number, number]): number {
+    const d = new THREE.Vector3(...p).applyMatrix4(this.camera.matrixWorldInverse).z;
+    const h = this.size().height;
+    return (2 * Math.abs(d) * Math.tan(THREE.MathUtils.degToRad(this.camera.fov) / 2)) / h;
+  }
+
+  /** Display filtering: the level by footprint (MIP) or the finest cells; `footprint` > 0
+   * forces one model-space footprint (tests compare it with `octex sample --footprint`). */
+  setFilter(mip: boolean, footprint = 0): void {
+    const u = this.material.uniforms;
+    u.uFilter!.value = mip ? 1 : 0;
+    u.uFootprint!.value = footprint;
+    this.invalidate();
+  }
+
   applyPool(u: PoolUpdate): void {
+    const un = this.material.uniforms;
     if (this.pool.apply(u)) {
-      const un = this.material.uniforms;
-      un.uNodes!.value = this.pool.nodes;
-      un.uSamples!.value = this.pool.samples;
-      un.uGrid!.value = this.pool.grid;
-      un.uStride!.value = this.pool.stride;
-      un.uSamplesPerNode!.value = this.pool.samplesPerNode;
+      un.uNodes!.value = this.pool.tex[0];
+      un.uInfo!.value = this.pool.tex[1];
+      un.uSamples!.value = this.pool.tex[2];
+      un.uExtras!.value = this.pool.tex[3];
+      un.uGrid!.value = this.pool.tex[4];
     }
+    un.uChannels!.value = this.pool.channels;
     this.invalidate();
   }
 
@@ -130,6 +184,7 @@ export class Viewer {
     if (!this.mesh) return null;
     const { width, height } = this.size();
     const ray = new THREE.Raycaster();
+    (ray as unknown as { firstHitOnly: boolean }).firstHitOnly = true;
     ray.setFromCamera(new THREE.Vector2((2 * x) / width - 1, 1 - (2 * y) / height), this.camera);
     const hit = ray.intersectObject(this.mesh, false)[0];
     if (!hit || !hit.face) return null;
@@ -148,6 +203,7 @@ export class Viewer {
       fov_y: this.camera.fov,
       width,
       height,
+      near: this.camera.near,
     };
   }
 

@@ -2,21 +2,26 @@
 //! code `octex paint` runs.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use glam::Vec3;
-use octex::paint::{self, BrushColor, BrushMode, Session, StrokePoint};
+use octex::paint::{Session, StrokeReport};
 use octex::{Aabb, ChannelDesc, ChannelType, Mesh, NodeId, Octex, Surface};
 
 use crate::engine::{
-    Applied, Camera, Changed, ChannelInfo, Color, Engine, EngineStats, MeshBuffers, NodeSink, Settings, Snapshot,
-    Stroke,
+    strip, Applied, Brush, Camera, Changed, ChannelInfo, Engine, EngineStats, MeshBuffers, Mirror, NodeSink, Settings,
+    Snapshot, StrokePoint,
 };
 
 /// A model and its octex, painted with `octex::paint::Session` (which keeps the undo
-/// journal and the projected surface of the last camera).
+/// journal, the projected surface of the last camera and the live stroke).
 pub struct CoreEngine {
+    mesh: Mesh,
     buffers: MeshBuffers,
+    bounds: Aabb,
     session: Session,
+    /// The session's generation when the open stroke began.
+    begin_generation: u64,
     slots: u32,
     stats: EngineStats,
 }
@@ -33,21 +38,41 @@ impl CoreEngine {
     /// # Errors
     /// The core's error, as a message naming the file.
     pub fn open(model: &str, otx: &Path, force: bool) -> Result<CoreEngine, String> {
+        CoreEngine::open_with_undo_budget(model, otx, force, octex::paint::undo::DEFAULT_UNDO_BUDGET_BYTES)
+    }
+
+    /// [`CoreEngine::open`] keeping at most about `budget` bytes of undo snapshots.
+    ///
+    /// # Errors
+    /// As [`CoreEngine::open`].
+    pub fn open_with_undo_budget(model: &str, otx: &Path, force: bool, budget: usize) -> Result<CoreEngine, String> {
         let mesh = octex::mesh::load_model(model).map_err(|e| e.to_string())?;
-        let surface = Surface::new(&mesh);
         let tex = if otx.exists() {
             octex::io::load_for(otx, &mesh, force).map_err(|e| format!("{}: {e}", otx.display()))?
         } else {
-            Octex::new(&surface, new_channels()).map_err(|e| e.to_string())?
+            Octex::new(&Surface::new(&mesh), new_channels()).map_err(|e| e.to_string())?
         };
+        Ok(CoreEngine::with_octex_and_budget(&mesh, tex, budget))
+    }
+
+    /// An engine for `mesh` painting `tex` (made for that mesh).
+    pub fn with_octex(mesh: &Mesh, tex: Octex) -> CoreEngine {
+        CoreEngine::with_octex_and_budget(mesh, tex, octex::paint::undo::DEFAULT_UNDO_BUDGET_BYTES)
+    }
+
+    fn with_octex_and_budget(mesh: &Mesh, tex: Octex, budget: usize) -> CoreEngine {
+        let surface = Surface::new(mesh);
         let mut e = CoreEngine {
-            buffers: buffers(&mesh),
-            session: Session::new(tex, surface),
+            mesh: mesh.clone(),
+            buffers: buffers(mesh),
+            bounds: mesh.bounds(),
+            session: Session::with_undo_budget(tex, surface, budget),
+            begin_generation: 0,
             slots: 1,
             stats: EngineStats::default(),
         };
         e.refresh_stats();
-        Ok(e)
+        e
     }
 
     /// The tree.
@@ -66,7 +91,7 @@ impl CoreEngine {
     /// count to cover them (slots only ever grow, so no full scan is needed).
     fn slots_in(&mut self, region: &Aabb) -> Vec<u32> {
         let mut out = Vec::new();
-        if region.min.x > region.max.x {
+        if region.is_empty() {
             return out;
         }
         let tex = self.session.octex();
@@ -85,10 +110,22 @@ impl CoreEngine {
         self.stats.nodes = tex.node_count();
         out
     }
+
+    /// What changed since generation `g`, as slots to rewrite.
+    fn changed_since(&mut self, g: u64) -> Changed {
+        match self.session.changes_since(g) {
+            Some(region) if region.min.is_finite() && region.max.is_finite() => Changed::Nodes(self.slots_in(&region)),
+            Some(region) if region.is_empty() => Changed::Nodes(Vec::new()),
+            _ => {
+                self.refresh_stats();
+                Changed::All
+            }
+        }
+    }
 }
 
 /// [`Snapshot`] of the core: the session's shared copy of the tree.
-struct TreeSnapshot(std::sync::Arc<Octex>);
+struct TreeSnapshot(Arc<Octex>);
 
 impl Snapshot for TreeSnapshot {
     fn save(&self, path: &Path) -> Result<(), String> {
@@ -113,42 +150,13 @@ fn buffers(mesh: &Mesh) -> MeshBuffers {
     }
 }
 
-/// The core's camera for a protocol camera.
-pub fn to_camera(c: &Camera) -> paint::Camera {
-    let mut cam = paint::Camera::new(c.eye.into(), c.target.into(), c.up.into(), c.width, c.height);
-    cam.fov_y = c.fov_y;
-    cam
-}
-
-/// The core's stroke for a protocol stroke.
-pub fn to_stroke(s: &Stroke) -> paint::Stroke {
-    let color = match s.color {
-        Color::Scalar(v) => BrushColor::Scalar(v),
-        Color::Rgb(c) => BrushColor::Rgb(c),
-        Color::Rgba(c) => BrushColor::Rgba(c),
-    };
-    let brush = paint::Brush {
-        channel: s.channel.clone(),
-        color,
-        radius: s.radius,
-        hardness: s.hardness,
-        opacity: s.opacity,
-        spacing: s.spacing,
-        mode: if s.mode == "erase" { BrushMode::Erase } else { BrushMode::Paint },
-    };
-    let points =
-        s.points.iter().map(|p| StrokePoint { x: p[0], y: p[1], pressure: p.get(2).copied().unwrap_or(1.0) }).collect();
-    paint::Stroke { brush, points, mirror: None, pieces: Vec::new() }
-}
-
-/// The core's settings for protocol settings.
-pub fn to_settings(s: &Settings) -> paint::Settings {
-    paint::Settings {
-        max_depth: s.max_depth,
-        max_nodes: s.max_nodes,
-        frozen: s.frozen,
-        normal_threshold_deg: s.normal_threshold_deg,
-        ..paint::Settings::default()
+fn warning(r: &StrokeReport) -> Option<String> {
+    if r.limit_hit {
+        Some("the node limit was reached: detail stopped growing".to_string())
+    } else if r.frozen_blocked {
+        Some("frozen: paint recoloured existing cells only".to_string())
+    } else {
+        None
     }
 }
 
@@ -163,6 +171,7 @@ impl Engine for CoreEngine {
             .into_iter()
             .map(|c| ChannelInfo {
                 kind: if matches!(c.ty, ChannelType::F32) { "scalar" } else { "color" },
+                ty: c.ty.name().to_string(),
                 name: c.name,
                 default: c.default,
             })
@@ -174,8 +183,16 @@ impl Engine for CoreEngine {
         (c.min.to_array(), (c.max - c.min).max_element())
     }
 
+    fn bounds(&self) -> ([f32; 3], [f32; 3]) {
+        (self.bounds.min.to_array(), self.bounds.max.to_array())
+    }
+
     fn slot_count(&self) -> u32 {
         self.slots
+    }
+
+    fn depth(&self, slot: u32) -> u8 {
+        self.octex().depth(NodeId(slot))
     }
 
     fn write_node(&self, slot: u32, sink: &mut dyn NodeSink) -> bool {
@@ -187,56 +204,107 @@ impl Engine for CoreEngine {
         for (o, c) in tex.children(n) {
             sink.child(o, c.0);
         }
+        let channels = tex.channel_count();
         let per_channel: Vec<Vec<(Option<Vec3>, octex::Value)>> =
-            (0..tex.channel_count()).map(|c| tex.node_samples(n, c)).collect();
+            (0..channels).map(|c| tex.node_samples(n, c)).collect();
         let count = per_channel.first().map_or(0, |s| s.len());
-        let mut values = Vec::with_capacity(per_channel.len());
+        let mut values = Vec::with_capacity(channels);
         for k in 0..count {
             values.clear();
             values.extend(per_channel.iter().map(|s| s.get(k).map_or([0.0; 4], |v| v.1)));
             let normal = per_channel[0][k].0.map(|v| v.to_array());
             sink.sample(normal, &values);
         }
+        values.clear();
+        values.extend((0..channels).map(|c| tex.filtered_value(n, c)));
+        let all = tex.child_mask(n) != 0 && tex.child_mask(n) == tex.potential_mask(n);
+        sink.filtered(&values, all);
         true
     }
 
-    fn apply_stroke(&mut self, camera: &Camera, stroke: &Stroke, settings: &Settings) -> Result<Applied, String> {
-        stroke.validate(camera)?;
-        let cam = to_camera(camera);
-        let st = to_stroke(stroke);
-        let set = to_settings(settings);
+    fn begin_stroke(
+        &mut self,
+        camera: &Camera,
+        brush: &Brush,
+        mirror: Option<Mirror>,
+        settings: &Settings,
+    ) -> Result<(), String> {
+        self.begin_generation = self.session.generation();
+        self.session.begin_stroke(camera, brush, mirror, settings).map_err(|e| strip(&e.to_string()).to_string())
+    }
+
+    fn extend_stroke(&mut self, points: &[StrokePoint], finish: bool) -> Result<Applied, String> {
+        let g = self.session.generation();
         let t = std::time::Instant::now();
-        let report = self.session.apply_stroke(&cam, &st, &set).map_err(|e| e.to_string())?;
+        let r = if finish { self.session.end_stroke(points) } else { self.session.extend_stroke(points) };
         let paint_ms = t.elapsed().as_secs_f64() * 1e3;
-        let changed = self.slots_in(&report.dirty);
-        let warning = if report.limit_hit {
-            Some("the node limit was reached: detail stopped growing".to_string())
-        } else if report.frozen_blocked {
-            Some("frozen: paint recoloured existing cells only".to_string())
-        } else {
-            None
+        let r = match r {
+            Ok(r) => r,
+            Err(e) => {
+                // The session gave the stroke back: refresh what it had painted.
+                let _ = self.changed_since(g);
+                return Err(strip(&e.to_string()).to_string());
+            }
         };
+        let changed = self.changed_since(g);
         Ok(Applied {
-            changed: Changed::Nodes(changed),
-            added: report.nodes_added,
-            removed: report.nodes_removed,
-            warning,
+            changed,
+            added: r.nodes_added,
+            removed: r.nodes_removed,
+            pixels: r.pixels_painted,
+            recorded: finish && self.session.generation() != self.begin_generation,
+            warning: warning(&r),
             paint_ms,
         })
     }
 
+    fn cancel_stroke(&mut self) -> Option<Changed> {
+        let g = self.session.generation();
+        self.session.cancel_stroke()?;
+        Some(self.changed_since(g))
+    }
+
+    fn stroke_open(&self) -> bool {
+        self.session.live_stroke().is_some()
+    }
+
     fn prepare_view(&mut self, camera: &Camera) -> Result<(), String> {
-        self.session.prepare_view(&to_camera(camera)).map_err(|e| e.to_string())
+        self.session.prepare_view(camera).map_err(|e| strip(&e.to_string()).to_string())
     }
 
     fn undo(&mut self) -> Option<Changed> {
-        let region = self.session.undo()?;
-        Some(Changed::Nodes(self.slots_in(&region)))
+        let g = self.session.generation();
+        self.session.undo()?;
+        Some(self.changed_since(g))
     }
 
     fn redo(&mut self) -> Option<Changed> {
-        let region = self.session.redo()?;
-        Some(Changed::Nodes(self.slots_in(&region)))
+        let g = self.session.generation();
+        self.session.redo()?;
+        Some(self.changed_since(g))
+    }
+
+    fn add_channel(&mut self, spec: &str) -> Result<(), String> {
+        let desc = ChannelDesc::parse(spec).map_err(|e| e.to_string())?;
+        let mut tex = self.session.octex().clone();
+        tex.add_channel(desc).map_err(|e| strip(&e.to_string()).to_string())?;
+        self.session.replace_octex(tex);
+        self.refresh_stats();
+        Ok(())
+    }
+
+    fn can_bake(&self) -> bool {
+        self.mesh.uvs.is_some() && self.mesh.materials.iter().any(|m| m.texture.is_some())
+    }
+
+    fn bake(&mut self) -> Result<(), String> {
+        if !self.can_bake() {
+            return Err("this model has no UV texture to bake".into());
+        }
+        let tex = octex::bake::bake(&self.mesh, &octex::bake::BakeOptions::default()).map_err(|e| e.to_string())?;
+        self.session.replace_octex(tex);
+        self.refresh_stats();
+        Ok(())
     }
 
     fn settings(&self) -> Settings {
@@ -246,14 +314,17 @@ impl Engine for CoreEngine {
             max_nodes: Some(l.max_nodes),
             frozen: Some(l.frozen),
             normal_threshold_deg: Some(self.octex().normal_threshold_deg()),
+            ..Settings::default()
         }
     }
 
     fn idle(&mut self) {
         // Off the pointer-to-pixel path: the copy the next stroke's undo step needs, and the
         // full statistics for the status bar.
-        self.session.prepare();
-        self.refresh_stats();
+        if self.session.live_stroke().is_none() {
+            self.session.prepare();
+            self.refresh_stats();
+        }
     }
 
     fn history(&self) -> (bool, bool) {
@@ -264,8 +335,8 @@ impl Engine for CoreEngine {
         octex::io::save(self.octex(), path).map_err(|e| e.to_string())
     }
 
-    fn snapshot(&mut self) -> Box<dyn Snapshot> {
-        Box::new(TreeSnapshot(self.session.snapshot()))
+    fn snapshot(&mut self) -> Arc<dyn Snapshot> {
+        Arc::new(TreeSnapshot(self.session.snapshot()))
     }
 
     fn stats(&self) -> EngineStats {
@@ -283,19 +354,10 @@ mod tests {
     use crate::gpu::GpuPool;
 
     fn dab(e: &mut CoreEngine, x: f32, y: f32, color: [f32; 3]) -> Applied {
-        let cam = Camera {
-            eye: [0.0, 0.0, 3.0],
-            target: [0.0; 3],
-            up: [0.0, 1.0, 0.0],
-            fov_y: 40.0,
-            width: 400,
-            height: 400,
-        };
-        let stroke: Stroke = serde_json::from_value(serde_json::json!({
-            "color": color, "radius": 16, "points": [[x, y]]
-        }))
-        .unwrap();
-        e.apply_stroke(&cam, &stroke, &Settings::default()).unwrap()
+        let cam = Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 400, 400);
+        let brush = Brush { color: octex::paint::BrushColor::Rgb(color), radius: 16.0, ..Brush::default() };
+        e.begin_stroke(&cam, &brush, None, &Settings::default()).unwrap();
+        e.extend_stroke(&[StrokePoint::new(x, y)], true).unwrap()
     }
 
     #[test]
@@ -347,5 +409,245 @@ mod tests {
         let Changed::Nodes(n) = &a.changed else { panic!() };
         eprintln!("nodes {} changed {} full {full} dab {}", e.stats().nodes, n.len(), msg.len());
         assert!(msg.len() * 4 < full, "a dab sent {} of {full} bytes", msg.len());
+    }
+
+    /// The GPU textures rebuilt from the pool's messages, as the page holds them.
+    #[derive(Default)]
+    struct PageTextures {
+        width: usize,
+        tex: [Vec<u32>; 5],
+        channels: usize,
+        cut: Option<u64>,
+    }
+
+    impl PageTextures {
+        fn apply(&mut self, msg: &[u8]) {
+            let (h, spans) = crate::gpu::decode_message(msg).unwrap();
+            assert!(msg.len() <= crate::gpu::MAX_MESSAGE_BYTES, "a message of {} bytes", msg.len());
+            self.width = h["width"].as_u64().unwrap() as usize;
+            self.channels = h["channels"].as_u64().unwrap() as usize;
+            self.cut = h["cut_depth"].as_u64();
+            for (t, rows) in h["rows"].as_array().unwrap().iter().enumerate() {
+                let per = if t == 2 || t == 3 { 4 } else { 1 };
+                let n = rows.as_u64().unwrap() as usize * self.width * per;
+                if h["full"] == true && h["part"] == 0 {
+                    self.tex[t] = vec![0; n];
+                } else {
+                    self.tex[t].resize(n.max(self.tex[t].len()), 0);
+                }
+            }
+            for (s, v) in spans {
+                let per = if s.tex as usize == 2 || s.tex as usize == 3 { 4 } else { 1 };
+                let a = s.start as usize * per;
+                self.tex[s.tex as usize][a..a + v.len()].copy_from_slice(&v);
+            }
+        }
+
+        fn half(&self, t: usize, texel: usize) -> [f32; 4] {
+            let b = &self.tex[t][texel * 4..texel * 4 + 4];
+            std::array::from_fn(|k| half::f16::from_bits(b[k] as u16).to_f32())
+        }
+
+        /// The shader's lookup (web/src/shaders/octex.glsl.ts), on the CPU.
+        fn lookup(&self, tex: &Octex, p: Vec3, n: Vec3, width: f32, ch: usize) -> [f32; 4] {
+            use crate::gpu::{INFO_ALL_CHILDREN, INFO_CUT};
+            let c = self.channels;
+            let st = 1 + 2 * c;
+            let cos_t = tex.normal_threshold_deg().to_radians().cos();
+            let q = tex.root_cube().lattice(p).unwrap();
+            let size = tex.root_cube().size;
+            let lod = if width > 0.0 { (size / width).log2().max(0.0) } else { f32::INFINITY };
+            let (d0, t) = if lod.is_finite() { (lod.floor() as u32, lod - lod.floor()) } else { (u32::MAX - 1, 0.0) };
+            let filtered = |g: usize| self.half(2, g * st + 1 + c + ch);
+            let pick = |g: usize| {
+                let info = self.tex[1][g];
+                let (start, count) = (((info >> 8) & 0x3f_ffff) as usize, (info & 0xff) as usize);
+                let mut cands = vec![(self.half(2, g * st), self.half(2, g * st + 1 + ch))];
+                for k in 0..count {
+                    let r = (start + k) * (1 + c);
+                    cands.push((self.half(3, r), self.half(3, r + 1 + ch)));
+                }
+                let (mut best, mut bi, mut untagged) = (f32::NEG_INFINITY, None, None);
+                for (i, (tag, _)) in cands.iter().enumerate() {
+                    if tag[3] < 1.5 {
+                        untagged.get_or_insert(i);
+                    } else {
+                        let d = Vec3::new(tag[0], tag[1], tag[2]).dot(n);
+                        if d > best {
+                            best = d;
+                            bi = Some(i);
+                        }
+                    }
+                }
+                let i = match (bi, untagged) {
+                    (Some(i), _) if best >= cos_t => i,
+                    (_, Some(u)) => u,
+                    (Some(i), None) => i,
+                    _ => 0,
+                };
+                cands[i].1
+            };
+            let lerp = |a: [f32; 4], b: [f32; 4]| std::array::from_fn(|k| a[k] + (b[k] - a[k]) * t);
+            let (mut g, mut depth) = (0usize, 0u32);
+            let mut v0 = None;
+            loop {
+                let kids = &self.tex[0][g * 8..g * 8 + 8];
+                let info = self.tex[1][g];
+                let leaf = kids.iter().all(|&k| k == 0);
+                let value = |g: usize| if leaf && info & INFO_CUT == 0 { pick(g) } else { filtered(g) };
+                if depth == d0 {
+                    v0 = Some(value(g));
+                }
+                if depth == d0 + 1 || leaf {
+                    let v1 = value(g);
+                    return lerp(v0.unwrap_or(v1), v1);
+                }
+                let b = 20 - depth;
+                let o = ((q[0] >> b) & 1 | ((q[1] >> b) & 1) << 1 | ((q[2] >> b) & 1) << 2) as usize;
+                if kids[o] == 0 {
+                    let v1 = if info & (INFO_ALL_CHILDREN | INFO_CUT) != 0 { filtered(g) } else { pick(g) };
+                    return lerp(v0.unwrap_or(v1), v1);
+                }
+                g = kids[o] as usize - 1;
+                depth += 1;
+            }
+        }
+    }
+
+    /// Surface points (inside triangles) with their normals, facing +z.
+    fn front_points(mesh: &Mesh) -> Vec<(Vec3, Vec3)> {
+        let mut out = Vec::new();
+        for t in 0..mesh.triangles.len() {
+            let [a, b, c] = mesh.triangle(t);
+            let Some(n) = (b - a).cross(c - a).try_normalize() else { continue };
+            if n.z > 0.3 {
+                for (u, v) in [(0.2, 0.3), (0.6, 0.1)] {
+                    out.push((a + (b - a) * u + (c - a) * v, n));
+                }
+            }
+        }
+        out
+    }
+
+    fn painted_sphere() -> (CoreEngine, Mesh) {
+        let mesh = octex::mesh::builtin("sphere").unwrap();
+        let surface = Surface::new(&mesh);
+        let tex = Octex::new(
+            &surface,
+            vec![ChannelDesc::color("diffuse", [1.0, 1.0, 1.0]), ChannelDesc::scalar("height", 0.25)],
+        )
+        .unwrap();
+        let mut e = CoreEngine::with_octex(&mesh, tex);
+        let cam = Camera::new(Vec3::new(0.2, 0.1, 3.0), Vec3::ZERO, Vec3::Y, 400, 400);
+        for (i, (color, ch, r)) in [
+            (octex::paint::BrushColor::Rgb([1.0, 0.1, 0.0]), "diffuse", 40.0),
+            (octex::paint::BrushColor::Rgb([0.0, 0.3, 1.0]), "diffuse", 6.0),
+            (octex::paint::BrushColor::Scalar(0.9), "height", 25.0),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let brush = Brush { channel: ch.into(), color, radius: r, hardness: 0.4, ..Brush::default() };
+            e.begin_stroke(&cam, &brush, None, &Settings::default()).unwrap();
+            let pts: Vec<StrokePoint> =
+                (0..12).map(|k| StrokePoint::new(120.0 + 14.0 * k as f32, 170.0 + 20.0 * i as f32)).collect();
+            e.extend_stroke(&pts, true).unwrap();
+        }
+        e.refresh_stats();
+        (e, mesh)
+    }
+
+    #[test]
+    fn the_page_textures_answer_filtered_lookups_as_the_tree_does() {
+        let (e, mesh) = painted_sphere();
+        let mut page = PageTextures::default();
+        let mut pool = GpuPool::new(&e);
+        for m in pool.take_messages(serde_json::json!({}), false) {
+            page.apply(&m);
+        }
+        let tex = e.octex();
+        let pts = front_points(&mesh);
+        let (mut n, mut worst) = (0, 0f32);
+        for (i, &(p, nrm)) in pts.iter().enumerate() {
+            let width = [0.0, 1e-3, 0.004, 0.013, 0.05, 0.3][i % 6];
+            for ch in 0..2 {
+                let want = tex.get_filtered(p, Some(nrm), width, ch);
+                let got = page.lookup(tex, p, nrm, width, ch);
+                let d = (0..4).map(|k| (want[k] - got[k]).abs()).fold(0.0, f32::max);
+                worst = worst.max(d);
+                n += 1;
+                assert!(d < 2e-3, "{p} width {width} channel {ch}: tree {want:?}, page {got:?}");
+            }
+        }
+        eprintln!("{n} lookups, worst difference {worst}");
+        assert!(n > 1000 && e.stats().nodes > 1000);
+    }
+
+    #[test]
+    fn a_tree_too_large_for_the_textures_is_shown_as_a_cut() {
+        let (e, mesh) = painted_sphere();
+        // Room for about 700 of the tree's nodes.
+        let mut pool = GpuPool::with_max_rows(&e, 3);
+        let mut page = PageTextures::default();
+        for m in pool.take_messages(serde_json::json!({}), false) {
+            page.apply(&m);
+        }
+        let cut = page.cut.expect("a cut") as u8;
+        assert!(cut >= 3 && e.stats().max_depth > cut, "cut at {cut}");
+        let tex = e.octex();
+        let size = tex.root_cube().size;
+        let cell = size / (1u32 << cut) as f32;
+        for (p, nrm) in front_points(&mesh) {
+            for ch in 0..2 {
+                // Coarser than the cut: what the whole tree shows; finer: the cut's level.
+                let want = tex.get_filtered(p, Some(nrm), cell * 2.0, ch);
+                let got = page.lookup(tex, p, nrm, cell * 2.0, ch);
+                assert!((0..4).all(|k| (want[k] - got[k]).abs() < 2e-3), "{p}: {want:?} vs {got:?}");
+                let want = tex.get_filtered(p, Some(nrm), cell, ch);
+                let got = page.lookup(tex, p, nrm, 0.0, ch);
+                assert!((0..4).all(|k| (want[k] - got[k]).abs() < 2e-3), "{p} fine: {want:?} vs {got:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn updates_rebuild_the_pool_exactly_and_small_strokes_send_little() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut e = CoreEngine::open("builtin:sphere", &dir.path().join("s.otx"), false).unwrap();
+        let mut pool = GpuPool::new(&e);
+        let mut page = PageTextures::default();
+        for m in pool.take_messages(serde_json::json!({}), false) {
+            page.apply(&m);
+        }
+        let mut sizes = Vec::new();
+        for i in 0..12 {
+            let a = dab(&mut e, 120.0 + 15.0 * i as f32, 200.0 + 5.0 * (i % 3) as f32, [i as f32 / 12.0, 0.0, 1.0]);
+            pool.update(&e, &a.changed);
+            let msgs = pool.take_messages(serde_json::json!({}), false);
+            sizes.push(msgs.iter().map(Vec::len).sum::<usize>());
+            for m in msgs {
+                page.apply(&m);
+            }
+            if i == 6 {
+                if let Some(c) = e.undo() {
+                    pool.update(&e, &c);
+                }
+                for m in pool.take_messages(serde_json::json!({}), false) {
+                    page.apply(&m);
+                }
+            }
+        }
+        // What the page holds is the server's mirror, texel for texel.
+        let mut again = PageTextures::default();
+        for m in pool.take_messages(serde_json::json!({}), true) {
+            again.apply(&m);
+        }
+        for t in 0..5 {
+            let n = again.tex[t].len();
+            assert_eq!(page.tex[t][..n], again.tex[t][..], "texture {t}");
+            assert!(page.tex[t][n..].iter().all(|&v| v == 0));
+        }
+        eprintln!("bytes per dab: {sizes:?}");
+        assert!(sizes.iter().skip(1).all(|&b| b < 64 << 10), "{sizes:?}");
     }
 }

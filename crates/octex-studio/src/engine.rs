@@ -2,169 +2,49 @@
 //!
 //! The server, the GPU pool and the protocol talk to an [`Engine`]; the implementation that
 //! wraps the core (`octex::Octex` + the paint engine) lives in `core_engine.rs`. Keeping the
-//! seam narrow lets the server be tested on its own and keeps the protocol independent of the
-//! tree's internals.
+//! seam narrow lets the server be tested on its own (tests wrap an engine to slow its saves or
+//! make it panic) and keeps the protocol independent of the tree's internals.
+//!
+//! Cameras, strokes and settings are the core's types, so the page sends exactly the JSON of
+//! `octex paint` scripts: `width`/`height` are the canvas size in CSS pixels, stroke points
+//! CSS pixels from the canvas's top-left corner.
 
 use std::path::Path;
+use std::sync::Arc;
 
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
-/// A perspective camera, exactly the JSON of `octex paint` scripts (`views[].camera`).
-///
-/// `width` and `height` are the canvas size in CSS pixels; stroke points are CSS pixels from
-/// the canvas's top-left corner.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Camera {
-    /// Eye position in model space.
-    pub eye: [f32; 3],
-    /// The point looked at.
-    pub target: [f32; 3],
-    /// The up direction.
-    pub up: [f32; 3],
-    /// Vertical field of view, degrees.
-    pub fov_y: f32,
-    /// Image width in pixels.
-    pub width: u32,
-    /// Image height in pixels.
-    pub height: u32,
-}
+pub use octex::paint::{Brush, Camera, Mirror, Settings, Stroke, StrokePoint};
 
-fn default_channel() -> String {
-    "diffuse".into()
-}
-fn default_color() -> Color {
-    // As in `octex paint` scripts.
-    Color::Rgb([1.0, 0.0, 0.0])
-}
-
-/// A brush colour as scripts write it: one number (scalar channels), RGB or RGBA.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(untagged)]
-pub enum Color {
-    /// For scalar channels.
-    Scalar(f32),
-    /// For colour channels.
-    Rgb([f32; 3]),
-    /// For RGBA channels.
-    Rgba([f32; 4]),
-}
-fn default_radius() -> f32 {
-    12.0
-}
-fn default_hardness() -> f32 {
-    0.8
-}
-fn default_one() -> f32 {
-    1.0
-}
-fn default_spacing() -> f32 {
-    0.25
-}
-fn default_mode() -> String {
-    "paint".into()
-}
-
-/// One stroke, exactly the JSON of `octex paint` scripts (`views[].strokes[]`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Stroke {
-    /// The channel painted.
-    #[serde(default = "default_channel")]
-    pub channel: String,
-    /// Brush colour (display values 0..1), or the value for scalar channels.
-    #[serde(default = "default_color")]
-    pub color: Color,
-    /// Radius in pixels.
-    #[serde(default = "default_radius")]
-    pub radius: f32,
-    /// Falloff hardness, 0 (soft) to 1 (hard edge).
-    #[serde(default = "default_hardness")]
-    pub hardness: f32,
-    /// Opacity 0..1.
-    #[serde(default = "default_one")]
-    pub opacity: f32,
-    /// Dab spacing as a fraction of the radius.
-    #[serde(default = "default_spacing")]
-    pub spacing: f32,
-    /// `paint` or `erase`.
-    #[serde(default = "default_mode")]
-    pub mode: String,
-    /// `[x, y]` or `[x, y, pressure]` in pixels from the top-left corner.
-    pub points: Vec<Vec<f32>>,
-}
-
-/// Paint settings, exactly the JSON of `octex paint` scripts (`settings`); a field left out
-/// keeps the octex's own value.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Settings {
-    /// Deepest level paint may create.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub max_depth: Option<u8>,
-    /// Node budget.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub max_nodes: Option<usize>,
-    /// Recolour existing nodes only.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub frozen: Option<bool>,
-    /// Samples whose normals differ by more than this are kept apart.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub normal_threshold_deg: Option<f32>,
-}
-
-/// The most points one stroke may have (a bound on the work one message can ask for).
+/// The most points one message may carry (a bound on the work one message can ask for).
 pub const MAX_STROKE_POINTS: usize = 100_000;
 
-impl Stroke {
-    /// Checks the ranges the engine relies on; the message names the field.
-    pub fn validate(&self, cam: &Camera) -> Result<(), String> {
-        if self.points.is_empty() {
-            return Err("stroke.points: empty".into());
-        }
-        if self.points.len() > MAX_STROKE_POINTS {
-            return Err(format!("stroke.points: more than {MAX_STROKE_POINTS} points"));
-        }
-        for (i, p) in self.points.iter().enumerate() {
-            if !(p.len() == 2 || p.len() == 3) || p.iter().any(|v| !v.is_finite()) {
-                return Err(format!("stroke.points[{i}]: expected [x, y] or [x, y, pressure]"));
-            }
-        }
-        let ok = |v: f32, lo: f32, hi: f32| v.is_finite() && v >= lo && v <= hi;
-        if !ok(self.radius, 0.01, 4096.0) {
-            return Err("stroke.radius: must be in 0.01..4096".into());
-        }
-        if !ok(self.hardness, 0.0, 1.0) {
-            return Err("stroke.hardness: must be in 0..1".into());
-        }
-        if !ok(self.opacity, 0.0, 1.0) {
-            return Err("stroke.opacity: must be in 0..1".into());
-        }
-        if !ok(self.spacing, 0.01, 10.0) {
-            return Err("stroke.spacing: must be in 0.01..10".into());
-        }
-        if self.mode != "paint" && self.mode != "erase" {
-            return Err("stroke.mode: must be \"paint\" or \"erase\"".into());
-        }
-        let finite = match self.color {
-            Color::Scalar(v) => v.is_finite(),
-            Color::Rgb(c) => c.iter().all(|v| v.is_finite()),
-            Color::Rgba(c) => c.iter().all(|v| v.is_finite()),
-        };
-        if !finite {
-            return Err("stroke.color: not finite".into());
-        }
-        if cam.width == 0 || cam.height == 0 || cam.width > 16384 || cam.height > 16384 {
-            return Err("camera.width/height: must be in 1..16384".into());
-        }
-        if !ok(cam.fov_y, 0.1, 179.0) {
-            return Err("camera.fov_y: must be in 0.1..179 degrees".into());
-        }
-        let all = cam.eye.iter().chain(&cam.target).chain(&cam.up);
-        if all.into_iter().any(|v| !v.is_finite()) {
-            return Err("camera: eye/target/up not finite".into());
-        }
-        Ok(())
+/// The largest brush radius the studio accepts, in CSS pixels.
+pub const MAX_RADIUS_PX: f32 = 4096.0;
+
+/// Checks the bounds the studio adds to the core's own checks; the message names the field.
+///
+/// # Errors
+/// A message naming the field: too many points, a radius over [`MAX_RADIUS_PX`], a camera of
+/// an unreasonable field of view.
+pub fn check_stroke(brush: &Brush, points: usize, camera: &Camera) -> Result<(), String> {
+    if points > MAX_STROKE_POINTS {
+        return Err(format!("stroke.points: more than {MAX_STROKE_POINTS} points"));
     }
+    if !(brush.radius > 0.0 && brush.radius <= MAX_RADIUS_PX) {
+        return Err(format!("stroke.radius: must be in 0..{MAX_RADIUS_PX} pixels"));
+    }
+    if !(camera.fov_y >= 0.1 && camera.fov_y <= 179.0) {
+        return Err("camera.fov_y: must be in 0.1..179 degrees".into());
+    }
+    camera.validate().map_err(|e| e.to_string())?;
+    brush.validate().map_err(|e| format!("stroke.{}", strip(&e.to_string())))?;
+    Ok(())
+}
+
+/// The core's "invalid parameter: " prefix off a message.
+pub(crate) fn strip(m: &str) -> &str {
+    m.strip_prefix("invalid parameter: ").unwrap_or(m)
 }
 
 /// A channel as the page sees it.
@@ -174,6 +54,9 @@ pub struct ChannelInfo {
     pub name: String,
     /// `color` (RGB/RGBA) or `scalar`.
     pub kind: &'static str,
+    /// The storage type (`rgb8`, `rgba8`, `rgb16f`, `rgba16f`, `f32`).
+    #[serde(rename = "type")]
+    pub ty: String,
     /// The base value.
     pub default: [f32; 4],
 }
@@ -193,9 +76,12 @@ pub struct MeshBuffers {
 pub trait NodeSink {
     /// Sets the child slot of `octant` (bit 0: x ≥ centre, bit 1: y, bit 2: z).
     fn child(&mut self, octant: usize, child_slot: u32);
-    /// Adds one sample: its normal tag and one value per channel.
-    /// Samples past the pool's per-node capacity are dropped (the first ones are kept).
+    /// Adds one sample: its normal tag and one value per channel (the primary sample first).
     fn sample(&mut self, normal: Option<[f32; 3]>, values: &[[f32; 4]]);
+    /// The node's filtered sample (the 3D MIP level), one value per channel, and whether all
+    /// its potential children exist (then a point in a missing octant is off the surface
+    /// and takes the filtered value, as the core's lookups do).
+    fn filtered(&mut self, values: &[[f32; 4]], all_children: bool);
 }
 
 /// Which nodes a change touched.
@@ -207,7 +93,7 @@ pub enum Changed {
     All,
 }
 
-/// What one stroke did.
+/// What one piece of a stroke did.
 #[derive(Debug, Clone)]
 pub struct Applied {
     /// Slots to rewrite.
@@ -216,10 +102,15 @@ pub struct Applied {
     pub added: usize,
     /// Nodes removed by pruning.
     pub removed: usize,
+    /// Pixels that took paint.
+    pub pixels: usize,
+    /// The stroke ended as an undo step (only for the last piece: a stroke that painted
+    /// nothing is none).
+    pub recorded: bool,
     /// A warning for the user (node limit reached ...).
     pub warning: Option<String>,
-    /// Time spent in the paint engine itself, milliseconds (the rest of `apply_stroke` is
-    /// finding the changed slots).
+    /// Time spent in the paint engine itself, milliseconds (the rest is finding the changed
+    /// slots).
     pub paint_ms: f64,
 }
 
@@ -237,7 +128,7 @@ pub struct EngineStats {
 }
 
 /// A copy of a document's octex taken at one moment, to be written while painting goes on.
-pub trait Snapshot: Send {
+pub trait Snapshot: Send + Sync {
     /// Writes the copy to `path` atomically.
     ///
     /// # Errors
@@ -253,15 +144,36 @@ pub trait Engine: Send {
     fn channels(&self) -> Vec<ChannelInfo>;
     /// The root cell as (min corner, edge length); the cell is a cube.
     fn root_cell(&self) -> ([f32; 3], f32);
+    /// The model's bounding box (min, max).
+    fn bounds(&self) -> ([f32; 3], [f32; 3]);
     /// One more than the largest node slot in use (slot 0 is the root).
     fn slot_count(&self) -> u32;
+    /// Depth of the node in `slot` (meaningful for live slots).
+    fn depth(&self, slot: u32) -> u8;
     /// Writes node `slot` into `sink`; returns false if the slot holds no node.
     fn write_node(&self, slot: u32, sink: &mut dyn NodeSink) -> bool;
-    /// Applies one stroke seen from `camera`.
+    /// Starts a live stroke of `brush` seen from `camera` (mirrored by `mirror`).
     ///
     /// # Errors
-    /// A message for the user when the stroke or settings are invalid.
-    fn apply_stroke(&mut self, camera: &Camera, stroke: &Stroke, settings: &Settings) -> Result<Applied, String>;
+    /// A message for the user when the stroke, camera or settings are invalid.
+    fn begin_stroke(
+        &mut self,
+        camera: &Camera,
+        brush: &Brush,
+        mirror: Option<Mirror>,
+        settings: &Settings,
+    ) -> Result<(), String>;
+    /// Paints the next piece of the live stroke (the last one with `finish`, which ends it
+    /// as one undo step unless it painted nothing).
+    ///
+    /// # Errors
+    /// A message for the user; the stroke is cancelled then.
+    fn extend_stroke(&mut self, points: &[StrokePoint], finish: bool) -> Result<Applied, String>;
+    /// Abandons the live stroke (or a stroke a panic interrupted), restoring the tree before
+    /// it; `None` when none was open.
+    fn cancel_stroke(&mut self) -> Option<Changed>;
+    /// Whether a stroke is open.
+    fn stroke_open(&self) -> bool;
     /// Gets ready for strokes seen from `camera` (the view the user stopped at), in idle
     /// time.
     ///
@@ -272,6 +184,24 @@ pub trait Engine: Send {
     fn undo(&mut self) -> Option<Changed>;
     /// Redoes the last undone stroke; `None` when there is nothing to redo.
     fn redo(&mut self) -> Option<Changed>;
+    /// Adds a channel (`NAME:TYPE[=DEFAULT]`). Clears the undo history (the journal's trees
+    /// have the old channels).
+    ///
+    /// # Errors
+    /// A message naming the spec's problem.
+    fn add_channel(&mut self, spec: &str) -> Result<(), String>;
+    /// Whether the model has a UV texture to start from ([`Engine::bake`]).
+    fn can_bake(&self) -> bool {
+        false
+    }
+    /// Replaces the octex by one baked from the model's UV texture (the `octex bake` engine).
+    /// Clears the undo history.
+    ///
+    /// # Errors
+    /// A message when the model has no texture or the bake fails.
+    fn bake(&mut self) -> Result<(), String> {
+        Err("this model has no texture to bake".into())
+    }
     /// The octex's own limits and normal threshold (what a stroke without settings uses).
     fn settings(&self) -> Settings;
     /// Work that can wait until the change has been sent (caches for the next stroke,
@@ -284,9 +214,10 @@ pub trait Engine: Send {
     /// # Errors
     /// A message naming the file.
     fn save(&self, path: &Path) -> Result<(), String>;
-    /// The octex as it is now, cheaply (shared with the undo journal's next copy), to be
-    /// saved on another thread without holding the document.
-    fn snapshot(&mut self) -> Box<dyn Snapshot>;
+    /// The octex as of the last complete change, cheaply (shared with the undo journal's next
+    /// copy), to be saved on another thread without holding the document; while a stroke is
+    /// open, the tree before it.
+    fn snapshot(&mut self) -> Arc<dyn Snapshot>;
     /// Size figures.
     fn stats(&self) -> EngineStats;
     /// Looks up `channel` at `p` (with `normal` for tagged samples).

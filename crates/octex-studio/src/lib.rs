@@ -24,6 +24,7 @@
 pub mod core_engine;
 pub mod engine;
 pub mod gpu;
+mod painter;
 mod security;
 pub mod server;
 
@@ -48,6 +49,10 @@ pub struct Limits {
     pub autosave_idle: Duration,
     /// ...but never longer than this after the first unsaved change.
     pub autosave_max_delay: Duration,
+    /// Most rows of any GPU texture; a larger tree is shown as a level-of-detail cut.
+    pub max_texture_rows: u32,
+    /// Memory the undo history may keep, bytes (the oldest steps go first).
+    pub undo_bytes: usize,
 }
 
 impl Default for Limits {
@@ -57,6 +62,8 @@ impl Default for Limits {
             max_upload: 64 << 20,
             autosave_idle: Duration::from_millis(1500),
             autosave_max_delay: Duration::from_secs(5),
+            max_texture_rows: gpu::DEFAULT_MAX_ROWS,
+            undo_bytes: octex::paint::undo::DEFAULT_UNDO_BUDGET_BYTES,
         }
     }
 }
@@ -74,12 +81,15 @@ pub struct Config {
     pub limits: Limits,
     /// Open the octex even if it was made for another mesh.
     pub force: bool,
+    /// When the octex does not exist and the model has a UV texture, start from that
+    /// texture (baked with the `octex bake` engine) instead of white.
+    pub bake: bool,
 }
 
 impl Config {
     /// A config with port 0 and default limits.
     pub fn new(model: &str, octex: PathBuf) -> Self {
-        Config { model: model.into(), octex, port: 0, limits: Limits::default(), force: false }
+        Config { model: model.into(), octex, port: 0, limits: Limits::default(), force: false, bake: false }
     }
 }
 
@@ -100,8 +110,61 @@ pub enum Error {
 /// # Errors
 /// [`Error::Open`] naming the file.
 pub fn open_engine(model: &str, octex: &std::path::Path, force: bool) -> Result<Box<dyn Engine>, Error> {
-    let doc = core_engine::CoreEngine::open(model, octex, force).map_err(Error::Open)?;
+    open_engine_with(model, octex, force, &Limits::default())
+}
+
+/// [`open_engine`] within `limits` (the undo history's memory).
+///
+/// # Errors
+/// [`Error::Open`] naming the file.
+pub fn open_engine_with(
+    model: &str,
+    octex: &std::path::Path,
+    force: bool,
+    limits: &Limits,
+) -> Result<Box<dyn Engine>, Error> {
+    let doc =
+        core_engine::CoreEngine::open_with_undo_budget(model, octex, force, limits.undo_bytes).map_err(Error::Open)?;
     Ok(Box::new(doc))
+}
+
+/// Removes the temporary files that saves of `otx` left behind when their process died
+/// mid-write (`.NAME.tmpPID.N` beside it, see `octex::io::write_atomic`); files of a process
+/// that is still running are left alone (it may be saving now). Returns how many went.
+pub fn remove_stale_temporaries(otx: &std::path::Path) -> usize {
+    let Some(name) = otx.file_name().map(|n| n.to_string_lossy().into_owned()) else { return 0 };
+    let dir = match otx.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let Ok(entries) = std::fs::read_dir(&dir) else { return 0 };
+    let prefix = format!(".{name}.tmp");
+    let mut removed = 0;
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let Some(rest) = file.strip_prefix(&prefix) else { continue };
+        let Some((pid, n)) = rest.split_once('.') else { continue };
+        let (Ok(pid), true) = (pid.parse::<u32>(), !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit())) else {
+            continue;
+        };
+        if pid == std::process::id() || process_alive(pid) {
+            continue;
+        }
+        if e.file_type().is_ok_and(|t| t.is_file()) && std::fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// Whether process `pid` runs (on Linux, from /proc; elsewhere every process is assumed to
+/// run, so nothing is removed).
+fn process_alive(pid: u32) -> bool {
+    if cfg!(target_os = "linux") {
+        std::path::Path::new(&format!("/proc/{pid}")).exists()
+    } else {
+        true
+    }
 }
 
 /// Binds, calls `on_ready` with the page's URL, and serves until Ctrl+C (which saves).

@@ -4,22 +4,31 @@
 //! `GET /api/script` (the strokes applied since start, as an `octex paint` script);
 //! `POST /api/open?name=FILE.ext` (a model's bytes, at most [`Limits::max_upload`]).
 //!
-//! WebSocket, page → server (text, JSON): `{"type":"stroke","seq":N,"camera":{..},
-//! "stroke":{..},"settings":{..}}`, `{"type":"undo"|"redo"|"save"|"status","seq":N}`.
-//! Server → page: text `hello`, `ack` (`seq`, `ok`, `error`, server timings), `status`,
-//! `reload` (another model was opened); binary `OXMS` (the mesh) and `OXPL` (GPU pool rows,
-//! see [`crate::gpu`]). On connecting a page gets hello, the mesh and the whole pool, taken
-//! under the same lock as its subscription to updates, so it never misses or reorders one.
+//! WebSocket, page → server (text, JSON), each with a `seq` echoed in its `ack`:
+//! `stroke` (camera, stroke, settings: a whole stroke), `begin` (camera, stroke with its first
+//! points, settings) / `points` (points) / `end` (points) for a live stroke, `cancel`, `undo`,
+//! `redo`, `save`, `status`, `view` (camera: where the camera stopped), `lookup` (point,
+//! normal, channel: the eyedropper), `add_channel` (spec), `bake`.
+//! Server → page: text `hello`, `ack` (`seq`, `ok`, `error`, and the request's results),
+//! `status`, `reload` (the document changed wholesale); binary `OXMS` (the mesh) and `OXPL`
+//! (GPU pool texels, see [`crate::gpu`]). On connecting a page gets hello, the mesh and the
+//! whole pool, taken by the painter in order with every update, so it never misses or
+//! reorders one.
+//!
+//! Strokes, undo and the rest run on one painter thread ([`crate::painter`]); status, script
+//! and save requests are answered here from what the painter published, so they answer at
+//! once while a long stroke is painted.
 
 use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
 use axum::body::Bytes;
-use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{DefaultBodyLimit, Query, Request, State};
-use axum::http::{header, HeaderMap, HeaderValue, StatusCode};
+use axum::http::{header, HeaderValue, StatusCode};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -27,172 +36,95 @@ use axum::serve::ListenerExt;
 use axum::Router;
 use serde::Deserialize;
 use serde_json::json;
-use tokio::sync::broadcast;
+use tokio::sync::{broadcast, mpsc, oneshot};
 
-use crate::engine::{Camera, Engine, Settings, Stroke};
-use crate::gpu::GpuPool;
+use crate::engine::{Camera, Engine, Settings, Stroke, StrokePoint};
+use crate::painter::{Doc, Job, Meta, Painter};
 use crate::{security, Config, Error, Limits};
 
 /// Magic of a mesh message ("OXMS").
 pub const MESH_MAGIC: u32 = u32::from_le_bytes(*b"OXMS");
 
+/// WebSocket close code for a message over the limit (RFC 6455: "message too big").
+pub const CLOSE_TOO_BIG: u16 = 1009;
+
+/// A message to a page.
 #[derive(Clone, Debug)]
-enum Out {
+pub(crate) enum Out {
     Text(Arc<str>),
     Binary(Bytes),
 }
 
-struct Entry {
-    camera: Camera,
-    stroke: Stroke,
-    settings: Settings,
-}
+/// Wraps the engine a document opens (tests slow it down or make it panic).
+pub type EngineWrap = Box<dyn Fn(Box<dyn Engine>) -> Box<dyn Engine> + Send + Sync>;
 
-struct Doc {
-    engine: Box<dyn Engine>,
-    pool: GpuPool,
-    model: String,
-    otx: PathBuf,
-    revision: u64,
-    saved_revision: u64,
-    first_unsaved: Option<Instant>,
-    last_change: Instant,
-    save_error: Option<String>,
-    log: Vec<Entry>,
-    undone: Vec<Entry>,
-    generation: u64,
-}
-
-struct Shared {
-    port: u16,
-    limits: Limits,
-    upload_dir: PathBuf,
-    doc: Mutex<Doc>,
-    /// Held while a file is written outside the document lock ([`save_unlocked`]): one save
-    /// at a time, so an older copy never lands after a newer one.
+pub(crate) struct Shared {
+    pub port: u16,
+    pub limits: Limits,
+    pub upload_dir: PathBuf,
+    jobs: Mutex<std::sync::mpsc::Sender<Job>>,
+    meta: Mutex<Meta>,
+    /// Held while a file is written ([`save_now`]): one save at a time, so an older copy
+    /// never lands after a newer one.
     saving: Mutex<()>,
-    tx: broadcast::Sender<Out>,
-    next_client: std::sync::atomic::AtomicU64,
+    pub tx: broadcast::Sender<Out>,
+    next_client: AtomicU64,
+    /// The client whose running stroke should stop at the next piece (0: none).
+    pub cancel: AtomicU64,
+    pub wrap: EngineWrap,
 }
 
 impl Shared {
-    fn lock(&self) -> MutexGuard<'_, Doc> {
-        // A panic while painting is a bug; the document is still the last consistent one.
-        self.doc.lock().unwrap_or_else(|p| p.into_inner())
+    pub(crate) fn meta(&self) -> MutexGuard<'_, Meta> {
+        // Meta is plain data, consistent after every statement: a panic elsewhere leaves it
+        // usable.
+        self.meta.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn send(&self, job: Job) -> bool {
+        self.jobs.lock().unwrap_or_else(|p| p.into_inner()).send(job).is_ok()
     }
 }
 
-impl Doc {
-    fn open(model: &str, otx: &Path, force: bool) -> Result<Doc, Error> {
-        let engine = crate::open_engine(model, otx, force)?;
-        if !otx.exists() {
-            engine.save(otx).map_err(Error::Open)?;
-        }
-        let pool = GpuPool::new(engine.as_ref());
-        Ok(Doc {
-            engine,
-            pool,
-            model: model.into(),
-            otx: otx.into(),
-            revision: 0,
-            saved_revision: 0,
-            first_unsaved: None,
-            last_change: Instant::now(),
-            save_error: None,
-            log: Vec::new(),
-            undone: Vec::new(),
-            generation: 0,
-        })
-    }
+/// One request a page sends over the WebSocket (text frames; see web/README.md).
+#[derive(Debug, Clone, Deserialize)]
+pub struct PageRequest {
+    /// `stroke`, `begin`, `points`, `end`, `cancel`, `undo`, `redo`, `save`, `status`,
+    /// `view`, `lookup`, `add_channel` or `bake`.
+    #[serde(rename = "type")]
+    pub kind: String,
+    /// The page's sequence number, echoed in the ack.
+    #[serde(default)]
+    pub seq: u64,
+    /// The camera of a `stroke`, `begin` or `view`.
+    pub camera: Option<Camera>,
+    /// The stroke of a `stroke` or `begin` (an `octex paint` script's stroke).
+    pub stroke: Option<Stroke>,
+    /// Settings of a `stroke` or `begin` (the document's when absent).
+    pub settings: Option<Settings>,
+    /// The points of `points` and `end`.
+    pub points: Option<Vec<StrokePoint>>,
+    /// The model-space point of a `lookup`.
+    pub point: Option<[f32; 3]>,
+    /// The surface normal there (picks among normal-tagged samples).
+    pub normal: Option<[f32; 3]>,
+    /// The channel of a `lookup` (default: the first).
+    pub channel: Option<String>,
+    /// The channel spec of an `add_channel` (`NAME:TYPE[=DEFAULT]`).
+    pub spec: Option<String>,
+}
 
-    fn status(&self) -> serde_json::Value {
-        let s = self.engine.stats();
-        let (can_undo, can_redo) = self.engine.history();
-        json!({
-            "type": "status",
-            "revision": self.revision,
-            "saved": self.revision == self.saved_revision,
-            "save_error": self.save_error,
-            "nodes": s.nodes,
-            "leaves": s.leaves,
-            "memory_bytes": s.memory_bytes,
-            "gpu_bytes": self.pool.gpu_bytes(),
-            "can_undo": can_undo,
-            "can_redo": can_redo,
-            "model": self.model,
-            "octex": self.otx.display().to_string(),
-        })
+/// Parses one WebSocket text message into a [`PageRequest`] (the server's only parser of page
+/// input; public so that fuzzing and tests reach it without a server).
+///
+/// # Errors
+/// `bad request: ...` with serde's message for malformed JSON or fields.
+pub fn parse_request(text: &str) -> Result<PageRequest, String> {
+    let r: PageRequest = serde_json::from_str(text).map_err(|e| format!("bad request: {e}"))?;
+    if let Some(p) = &r.points {
+        crate::painter::check_points(p)?;
     }
-
-    fn changed(&mut self) {
-        self.revision += 1;
-        self.last_change = Instant::now();
-        self.first_unsaved.get_or_insert(self.last_change);
-    }
-
-    fn save(&mut self) -> Result<(), String> {
-        let r = self.engine.save(&self.otx);
-        match &r {
-            Ok(()) => {
-                self.saved_revision = self.revision;
-                self.first_unsaved = None;
-                self.save_error = None;
-            }
-            Err(e) => self.save_error = Some(e.clone()),
-        }
-        r
-    }
-
-    fn mesh_message(&self) -> Vec<u8> {
-        let m = self.engine.mesh();
-        let (root_min, root_size) = self.engine.root_cell();
-        let header = json!({
-            "kind": "mesh",
-            "vertices": m.positions.len() / 3,
-            "triangles": m.indices.len() / 3,
-            "root_min": root_min,
-            "root_size": root_size,
-            "channels": self.engine.channels(),
-            "settings": self.engine.settings(),
-            "model": self.model,
-        });
-        let mut j = serde_json::to_vec(&header).unwrap_or_default();
-        while j.len() % 4 != 0 {
-            j.push(b' ');
-        }
-        let mut out = Vec::with_capacity(8 + j.len() + 4 * (2 * m.positions.len() + m.indices.len()));
-        out.extend_from_slice(&MESH_MAGIC.to_le_bytes());
-        out.extend_from_slice(&(j.len() as u32).to_le_bytes());
-        out.extend_from_slice(&j);
-        for v in m.positions.iter().chain(&m.normals) {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-        for i in &m.indices {
-            out.extend_from_slice(&i.to_le_bytes());
-        }
-        out
-    }
-
-    /// The strokes applied since start (and not undone) as one `octex paint` script, or why
-    /// they cannot be one (a script has one `settings` for all its strokes).
-    fn script(&self) -> Result<serde_json::Value, String> {
-        if self.log.windows(2).any(|w| w[0].settings != w[1].settings) {
-            return Err("the settings changed between strokes: one script cannot hold them".into());
-        }
-        let mut views: Vec<serde_json::Value> = Vec::new();
-        let mut last_cam: Option<&Camera> = None;
-        for e in &self.log {
-            if last_cam != Some(&e.camera) {
-                views.push(json!({"camera": e.camera, "strokes": []}));
-                last_cam = Some(&e.camera);
-            }
-            if let Some(s) = views.last_mut().and_then(|v| v["strokes"].as_array_mut()) {
-                s.push(serde_json::to_value(&e.stroke).unwrap_or_default());
-            }
-        }
-        let settings = self.log.last().map(|e| e.settings.clone()).unwrap_or_default();
-        Ok(json!({"views": views, "settings": settings}))
-    }
+    Ok(r)
 }
 
 /// A bound, not yet serving, studio.
@@ -207,28 +139,44 @@ pub struct Bound {
 /// # Errors
 /// When the model or octex cannot be opened or the port bound.
 pub async fn bind(config: Config) -> Result<Bound, Error> {
+    bind_with(config, Box::new(|e| e)).await
+}
+
+/// [`bind`] with the document's engine wrapped by `wrap` (for tests).
+///
+/// # Errors
+/// As [`bind`].
+pub async fn bind_with(config: Config, wrap: EngineWrap) -> Result<Bound, Error> {
     let listener = tokio::net::TcpListener::bind(("127.0.0.1", config.port)).await?;
     let addr = listener.local_addr()?;
-    let otx = config.octex.clone();
-    let model = config.model.clone();
-    let force = config.force;
-    let doc = tokio::task::spawn_blocking(move || Doc::open(&model, &otx, force))
-        .await
-        .map_err(|e| Error::Open(e.to_string()))??;
     let upload_dir = match config.octex.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let (tx, _) = broadcast::channel(256);
+    let (tx, _) = broadcast::channel(4096);
+    let (jobs, rx) = std::sync::mpsc::channel();
     let shared = Arc::new(Shared {
         port: addr.port(),
-        limits: config.limits,
+        limits: config.limits.clone(),
         upload_dir,
-        doc: Mutex::new(doc),
+        jobs: Mutex::new(jobs),
+        meta: Mutex::new(Meta::new(&config.model, &config.octex)),
         saving: Mutex::new(()),
         tx,
         next_client: 1.into(),
+        cancel: 0.into(),
+        wrap,
     });
+    let sh = shared.clone();
+    let doc =
+        tokio::task::spawn_blocking(move || Doc::open(&sh, &config.model, &config.octex, config.force, config.bake))
+            .await
+            .map_err(|e| Error::Open(e.to_string()))??;
+    let sh = shared.clone();
+    std::thread::Builder::new()
+        .name("octex-painter".into())
+        .spawn(move || Painter::new(sh, doc).run(rx))
+        .map_err(Error::Io)?;
     Ok(Bound { listener, addr, shared })
 }
 
@@ -251,7 +199,7 @@ impl Bound {
         self.serve_with_shutdown(std::future::pending()).await
     }
 
-    /// Serves until Ctrl+C, then saves unsaved changes.
+    /// Serves until Ctrl+C, then ends any open stroke and saves unsaved changes.
     ///
     /// # Errors
     /// When accepting fails or the final save fails.
@@ -261,17 +209,13 @@ impl Bound {
             let _ = tokio::signal::ctrl_c().await;
         })
         .await?;
-        tokio::task::spawn_blocking(move || {
-            // After any save in progress (lock order: saving, then the document).
-            let _one_at_a_time = shared.saving.lock().unwrap_or_else(|p| p.into_inner());
-            let mut d = shared.lock();
-            if d.revision != d.saved_revision {
-                d.save().map_err(Error::Open)?;
-            }
-            Ok(())
-        })
-        .await
-        .map_err(|e| Error::Open(e.to_string()))?
+        let (reply, done) = oneshot::channel();
+        if shared.send(Job::Stop { reply }) {
+            let _ = done.await;
+        }
+        tokio::task::spawn_blocking(move || save_now(&shared).map_err(Error::Open))
+            .await
+            .map_err(|e| Error::Open(e.to_string()))?
     }
 
     async fn serve_with_shutdown(
@@ -348,12 +292,13 @@ async fn asset_handler(uri: axum::http::Uri) -> Response {
 }
 
 async fn status_handler(State(shared): State<Arc<Shared>>) -> Response {
-    let s = shared.lock().status();
+    let s = shared.meta().status();
     axum::Json(s).into_response()
 }
 
 async fn script_handler(State(shared): State<Arc<Shared>>) -> Response {
-    match shared.lock().script() {
+    let r = shared.meta().log.script();
+    match r {
         Ok(s) => axum::Json(s).into_response(),
         Err(e) => refuse(StatusCode::CONFLICT, e),
     }
@@ -395,7 +340,7 @@ async fn open_handler(State(shared): State<Arc<Shared>>, Query(q): Query<OpenQue
         );
     };
     let sh = shared.clone();
-    let r = tokio::task::spawn_blocking(move || -> Result<serde_json::Value, String> {
+    let written = tokio::task::spawn_blocking(move || -> Result<(PathBuf, PathBuf), String> {
         // The model is written beside the starting .otx, never over a different file.
         let mut model = sh.upload_dir.join(format!("{stem}.{ext}"));
         let mut n = 1;
@@ -413,136 +358,140 @@ async fn open_handler(State(shared): State<Arc<Shared>>, Query(q): Query<OpenQue
                 .and_then(|_| std::fs::rename(&tmp, &model))
                 .map_err(|e| format!("{}: {e}", model.display()))?;
         }
-        let spec = model.to_string_lossy().into_owned();
-        let new = Doc::open(&spec, &otx, false).map_err(|e| e.to_string())?;
-        // After any save in progress (lock order: saving, then the document).
-        let _one_at_a_time = sh.saving.lock().unwrap_or_else(|p| p.into_inner());
-        let mut d = sh.lock();
-        if d.revision != d.saved_revision {
-            let _ = d.save();
-        }
-        let generation = d.generation + 1;
-        *d = new;
-        d.generation = generation;
-        let _ = sh.tx.send(Out::Text(json!({"type": "reload"}).to_string().into()));
-        Ok(d.status())
+        Ok((model, otx))
     })
     .await;
-    match r {
+    let (model, otx) = match written {
+        Ok(Ok(p)) => p,
+        Ok(Err(e)) => return refuse(StatusCode::UNPROCESSABLE_ENTITY, e),
+        Err(e) => return refuse(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()),
+    };
+    let (reply, answer) = oneshot::channel();
+    let spec = model.to_string_lossy().into_owned();
+    if !shared.send(Job::Open { model: spec, otx, reply }) {
+        return refuse(StatusCode::INTERNAL_SERVER_ERROR, "the painter stopped".into());
+    }
+    match answer.await {
         Ok(Ok(s)) => axum::Json(s).into_response(),
         Ok(Err(e)) => refuse(StatusCode::UNPROCESSABLE_ENTITY, e),
         Err(e) => refuse(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()),
     }
 }
 
-async fn ws_handler(State(shared): State<Arc<Shared>>, _headers: HeaderMap, ws: WebSocketUpgrade) -> Response {
-    let limit = shared.limits.max_message;
-    ws.max_message_size(limit).max_frame_size(limit).on_upgrade(move |s| client(shared, s))
-}
-
-/// One request a page sends over the WebSocket (text frames; see web/README.md).
-#[derive(Debug, Clone, Deserialize)]
-pub struct PageRequest {
-    /// `stroke`, `undo`, `redo`, `save`, `status` or `view`.
-    #[serde(rename = "type")]
-    pub kind: String,
-    /// The page's sequence number, echoed in the ack.
-    #[serde(default)]
-    pub seq: u64,
-    /// The camera of a `stroke` or `view`.
-    pub camera: Option<Camera>,
-    /// The stroke of a `stroke`.
-    pub stroke: Option<Stroke>,
-    /// Settings of a `stroke` (the document's when absent).
-    pub settings: Option<Settings>,
-}
-
-/// Parses one WebSocket text message into a [`PageRequest`] (the server's only parser of page
-/// input; public so that fuzzing and tests reach it without a server).
-///
-/// # Errors
-/// `bad request: ...` with serde's message for malformed JSON or fields.
-pub fn parse_request(text: &str) -> Result<PageRequest, String> {
-    serde_json::from_str(text).map_err(|e| format!("bad request: {e}"))
+async fn ws_handler(State(shared): State<Arc<Shared>>, ws: WebSocketUpgrade) -> Response {
+    // Frames up to four times the limit are read whole, so that a message over the limit
+    // gets a clean close (1009) instead of a reset; past that, tungstenite drops the
+    // connection.
+    let read = shared.limits.max_message.saturating_mul(4);
+    ws.max_message_size(read).max_frame_size(read).on_upgrade(move |s| client(shared, s))
 }
 
 async fn client(shared: Arc<Shared>, mut socket: WebSocket) {
-    let id = shared.next_client.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    // Subscribe and snapshot under one lock: nothing is missed or seen twice.
-    let (mut rx, first) = {
-        let sh = shared.clone();
-        let r = tokio::task::spawn_blocking(move || {
-            let mut d = sh.lock();
-            let rx = sh.tx.subscribe();
-            let hello = json!({"type": "hello", "client": id, "revision": d.revision}).to_string();
-            let status = d.status().to_string();
-            let mesh = d.mesh_message();
-            let rev = d.revision;
-            let pool = d.pool.take_message(json!({"revision": rev}), true);
-            (
-                rx,
-                vec![
-                    Out::Text(hello.into()),
-                    Out::Binary(mesh.into()),
-                    Out::Binary(pool.into()),
-                    Out::Text(status.into()),
-                ],
-            )
-        })
-        .await;
-        match r {
-            Ok(v) => v,
-            Err(_) => return,
-        }
-    };
+    let id = shared.next_client.fetch_add(1, Ordering::Relaxed);
+    let (reply, ready) = oneshot::channel();
+    if !shared.send(Job::Join { client: id, reply }) {
+        return;
+    }
+    let Ok((mut rx, first)) = ready.await else { return };
     for m in first {
         if send(&mut socket, m).await.is_err() {
+            shared.send(Job::Leave { client: id });
             return;
         }
     }
+    let (out_tx, mut out_rx) = mpsc::unbounded_channel::<Out>();
     loop {
         tokio::select! {
             incoming = socket.recv() => {
-                let msg = match incoming {
-                    Some(Ok(m)) => m,
-                    // Over-limit messages end here: tungstenite refuses them and closes.
-                    _ => return,
-                };
-                let text = match msg {
-                    Message::Text(t) => t.to_string(),
-                    Message::Close(_) => return,
-                    Message::Binary(_) => {
-                        let _ = send(&mut socket, Out::Text(json!({"type":"ack","ok":false,"error":"binary messages are not accepted"}).to_string().into())).await;
+                let text = match incoming {
+                    Some(Ok(Message::Text(t))) => t,
+                    Some(Ok(Message::Binary(_))) => {
+                        let e = json!({"type": "ack", "ok": false, "error": "binary messages are not accepted"});
+                        if send(&mut socket, Out::Text(e.to_string().into())).await.is_err() { break }
                         continue;
                     }
-                    _ => continue,
+                    Some(Ok(Message::Close(_))) | None => break,
+                    Some(Ok(_)) => continue,
+                    Some(Err(_)) => {
+                        // Past what tungstenite reads (or a broken frame): say why if we can.
+                        close_too_big(&mut socket).await;
+                        break;
+                    }
                 };
-                let sh = shared.clone();
-                let reply = tokio::task::spawn_blocking(move || handle(&sh, id, &text)).await;
-                let reply = reply.unwrap_or_else(|e| json!({"type":"ack","ok":false,"error":e.to_string()}));
-                let changed = reply["revision"].is_u64() && reply["ok"] == true;
-                if send(&mut socket, Out::Text(reply.to_string().into())).await.is_err() {
-                    return;
+                if text.len() > shared.limits.max_message {
+                    close_too_big(&mut socket).await;
+                    break;
                 }
-                if changed {
-                    // After the update went out: caches for the next stroke, full statistics.
-                    let sh = shared.clone();
-                    tokio::task::spawn_blocking(move || {
-                        let mut d = sh.lock();
-                        d.engine.idle();
-                        let _ = sh.tx.send(Out::Text(d.status().to_string().into()));
-                    });
+                let req = match parse_request(&text) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        let seq = serde_json::from_str::<serde_json::Value>(&text).ok().and_then(|v| v["seq"].as_u64());
+                        let a = json!({"type": "ack", "seq": seq, "ok": false, "error": e});
+                        if send(&mut socket, Out::Text(a.to_string().into())).await.is_err() { break }
+                        continue;
+                    }
+                };
+                match req.kind.as_str() {
+                    "status" => {
+                        let s = shared.meta().status();
+                        let a = json!({"type": "ack", "seq": req.seq, "ok": true, "error": null, "status": s});
+                        if send(&mut socket, Out::Text(a.to_string().into())).await.is_err() { break }
+                    }
+                    "save" => {
+                        let sh = shared.clone();
+                        let to = out_tx.clone();
+                        let seq = req.seq;
+                        tokio::spawn(async move {
+                            let (a, status) = save_request(sh, seq).await;
+                            // The ack, then the status it leads to, in order on this page's
+                            // channel (the broadcast copy may arrive either side of them).
+                            let _ = to.send(Out::Text(a.to_string().into()));
+                            let _ = to.send(Out::Text(status.to_string().into()));
+                        });
+                    }
+                    kind => {
+                        if kind == "cancel" {
+                            // Stops a one-shot stroke between its pieces, even while the
+                            // painter is busy with it.
+                            shared.cancel.store(id, Ordering::Release);
+                        }
+                        if !shared.send(Job::Page { client: id, req: Box::new(req), reply: out_tx.clone() }) { break }
+                    }
+                }
+            }
+            out = out_rx.recv() => {
+                match out {
+                    Some(m) => if send(&mut socket, m).await.is_err() { break },
+                    None => break,
                 }
             }
             out = rx.recv() => {
                 match out {
-                    Ok(m) => if send(&mut socket, m).await.is_err() { return },
+                    Ok(m) => if send(&mut socket, m).await.is_err() { break },
                     // Fell behind: close, the page reconnects and resynchronises.
-                    Err(_) => return,
+                    Err(_) => break,
                 }
             }
         }
     }
+    shared.send(Job::Leave { client: id });
+}
+
+/// Closes with 1009 ("message too big") and waits briefly for the page's close reply, so
+/// that the page sees the code rather than a reset.
+async fn close_too_big(socket: &mut WebSocket) {
+    let frame = CloseFrame { code: CLOSE_TOO_BIG, reason: "message too big".into() };
+    if socket.send(Message::Close(Some(frame))).await.is_err() {
+        return;
+    }
+    let _ = tokio::time::timeout(Duration::from_secs(5), async {
+        while let Some(Ok(m)) = socket.recv().await {
+            if matches!(m, Message::Close(_)) {
+                break;
+            }
+        }
+    })
+    .await;
 }
 
 async fn send(socket: &mut WebSocket, m: Out) -> Result<(), axum::Error> {
@@ -552,130 +501,65 @@ async fn send(socket: &mut WebSocket, m: Out) -> Result<(), axum::Error> {
     }
 }
 
-fn broadcast_change(shared: &Shared, d: &mut Doc, client: u64, seq: u64) {
-    let rev = d.revision;
-    let msg = d.pool.take_message(json!({"revision": rev, "client": client, "seq": seq}), false);
-    let _ = shared.tx.send(Out::Binary(msg.into()));
-    let _ = shared.tx.send(Out::Text(d.status().to_string().into()));
-}
-
-fn handle(shared: &Shared, client: u64, text: &str) -> serde_json::Value {
-    let req = match parse_request(text) {
-        Ok(r) => r,
-        Err(e) => return json!({"type":"ack","ok":false,"error":e}),
+/// A page's save: the tree of the last complete change (asking the painter for a fresh
+/// snapshot when it has changed since and no stroke is open).
+async fn save_request(shared: Arc<Shared>, seq: u64) -> (serde_json::Value, serde_json::Value) {
+    let stale = {
+        let m = shared.meta();
+        m.snapshot.as_ref().is_none_or(|(r, _)| *r != m.revision) && m.status["stroke_open"].is_null()
     };
-    let seq = req.seq;
-    let ack = |ok: bool, error: Option<String>, extra: serde_json::Value| {
-        let mut v = json!({"type":"ack","seq":seq,"ok":ok,"error":error});
-        if let (Some(o), serde_json::Value::Object(e)) = (v.as_object_mut(), extra) {
-            o.extend(e);
+    if stale {
+        let (reply, done) = oneshot::channel();
+        if shared.send(Job::Snapshot { reply }) {
+            // A long job ahead of it: save what there is after a moment.
+            let _ = tokio::time::timeout(Duration::from_secs(2), done).await;
         }
-        v
-    };
-    let mut d = shared.lock();
-    match req.kind.as_str() {
-        "stroke" => {
-            let (Some(camera), Some(stroke)) = (req.camera, req.stroke) else {
-                return ack(false, Some("stroke: needs camera and stroke".into()), json!({}));
-            };
-            let settings = req.settings.unwrap_or_default();
-            let t0 = Instant::now();
-            let applied = match d.engine.apply_stroke(&camera, &stroke, &settings) {
-                Ok(a) => a,
-                Err(e) => return ack(false, Some(e), json!({})),
-            };
-            let paint_ms = applied.paint_ms;
-            let find_ms = t0.elapsed().as_secs_f64() * 1e3 - paint_ms;
-            let t1 = Instant::now();
-            let Doc { engine, pool, .. } = &mut *d;
-            pool.update(engine.as_ref(), &applied.changed);
-            let pack_ms = find_ms + t1.elapsed().as_secs_f64() * 1e3;
-            d.log.push(Entry { camera, stroke, settings });
-            d.undone.clear();
-            d.changed();
-            let t2 = Instant::now();
-            broadcast_change(shared, &mut d, client, seq);
-            let encode_ms = t2.elapsed().as_secs_f64() * 1e3;
-            ack(
-                true,
-                applied.warning,
-                json!({"added": applied.added, "removed": applied.removed, "revision": d.revision,
-                       "paint_ms": paint_ms, "pack_ms": pack_ms, "encode_ms": encode_ms}),
-            )
-        }
-        "undo" | "redo" => {
-            let undo = req.kind == "undo";
-            let changed = if undo { d.engine.undo() } else { d.engine.redo() };
-            let Some(changed) = changed else {
-                return ack(false, Some(format!("nothing to {}", req.kind)), json!({}));
-            };
-            if undo {
-                if let Some(e) = d.log.pop() {
-                    d.undone.push(e);
-                }
-            } else if let Some(e) = d.undone.pop() {
-                d.log.push(e);
-            }
-            let Doc { engine, pool, .. } = &mut *d;
-            pool.update(engine.as_ref(), &changed);
-            d.changed();
-            broadcast_change(shared, &mut d, client, seq);
-            ack(true, None, json!({"revision": d.revision}))
-        }
-        "save" => {
-            drop(d);
-            let r = save_unlocked(shared);
-            let d = shared.lock();
-            let _ = shared.tx.send(Out::Text(d.status().to_string().into()));
-            match r {
-                Ok(()) => ack(true, None, json!({"path": d.otx.display().to_string()})),
-                Err(e) => ack(false, Some(e), json!({})),
-            }
-        }
-        "status" => ack(true, None, d.status()),
-        "view" => {
-            let Some(camera) = req.camera else {
-                return ack(false, Some("view: needs a camera".into()), json!({}));
-            };
-            match d.engine.prepare_view(&camera) {
-                Ok(()) => ack(true, None, json!({})),
-                Err(e) => ack(false, Some(e), json!({})),
-            }
-        }
-        other => ack(false, Some(format!("unknown request type {other:?}")), json!({})),
     }
+    let sh = shared.clone();
+    let r = tokio::task::spawn_blocking(move || save_now(&sh)).await.unwrap_or_else(|e| Err(e.to_string()));
+    let (path, status) = {
+        let m = shared.meta();
+        (m.otx.display().to_string(), m.status())
+    };
+    let _ = shared.tx.send(Out::Text(status.to_string().into()));
+    let ack = match r {
+        Ok(()) => json!({"type": "ack", "seq": seq, "ok": true, "error": null, "path": path}),
+        Err(e) => json!({"type": "ack", "seq": seq, "ok": false, "error": e}),
+    };
+    (ack, status)
 }
 
-/// Saves the document without holding it while the file is written: the octex is
-/// snapshotted under the lock (the copy the next undo step takes anyway, so nearly free), then
-/// serialized, compressed and written atomically with the lock released, so strokes go on
-/// meanwhile (a million-node tree takes about a second to write). The saved revision is the
-/// snapshot's; changes made during the write stay unsaved (and due for the next autosave).
-fn save_unlocked(shared: &Shared) -> Result<(), String> {
+/// Saves the tree of the last complete change (never half a stroke) if it is newer than
+/// the file, without holding anything while the file is written: the snapshot is the copy
+/// the next undo step takes anyway, compressed and written on the save thread while strokes
+/// go on (a million-node tree takes about a second). Changes since the snapshot stay unsaved
+/// (and due for the next autosave).
+pub(crate) fn save_now(shared: &Shared) -> Result<(), String> {
     let _one_at_a_time = shared.saving.lock().unwrap_or_else(|p| p.into_inner());
     let (snapshot, revision, generation, path, started) = {
-        let mut d = shared.lock();
-        if d.revision == d.saved_revision {
+        let m = shared.meta();
+        let Some((rev, snap)) = &m.snapshot else { return Ok(()) };
+        if *rev == m.saved_revision {
             return Ok(());
         }
-        (d.engine.snapshot(), d.revision, d.generation, d.otx.clone(), Instant::now())
+        (snap.clone(), *rev, m.generation, m.otx.clone(), Instant::now())
     };
     let target = path.clone();
     let r = on_save_thread(move || snapshot.save(&target));
-    let mut d = shared.lock();
-    if d.generation != generation {
+    let mut m = shared.meta();
+    if m.generation != generation {
         // Another model was opened meanwhile; its document has its own bookkeeping.
         return r;
     }
     match &r {
         Ok(()) => {
-            d.saved_revision = d.saved_revision.max(revision);
-            d.save_error = None;
+            m.saved_revision = m.saved_revision.max(revision);
+            m.save_error = None;
             // Changes since the snapshot are still unsaved: they began at the latest when
             // the snapshot was taken.
-            d.first_unsaved = (d.revision != d.saved_revision).then_some(started);
+            m.first_unsaved = (m.revision != m.saved_revision).then_some(started);
         }
-        Err(e) => d.save_error = Some(e.clone()),
+        Err(e) => m.save_error = Some(e.clone()),
     }
     r
 }
@@ -699,189 +583,32 @@ async fn autosave_loop(shared: Arc<Shared>) {
     let mut tick = tokio::time::interval(Duration::from_millis(250));
     loop {
         tick.tick().await;
-        let sh = shared.clone();
-        let _ = tokio::task::spawn_blocking(move || {
-            let due = {
-                let d = sh.lock();
-                let Some(first) = d.first_unsaved else { return };
-                (d.last_change.elapsed() >= sh.limits.autosave_idle || first.elapsed() >= sh.limits.autosave_max_delay)
-                    && d.revision != d.saved_revision
-            };
-            if due {
-                let _ = save_unlocked(&sh);
-                let d = sh.lock();
-                let _ = sh.tx.send(Out::Text(d.status().to_string().into()));
+        let due = {
+            let m = shared.meta();
+            match m.first_unsaved {
+                Some(first) => {
+                    (m.last_change.elapsed() >= shared.limits.autosave_idle
+                        || first.elapsed() >= shared.limits.autosave_max_delay)
+                        && m.snapshot.as_ref().is_some_and(|(r, _)| *r != m.saved_revision)
+                }
+                None => false,
             }
-        })
-        .await;
+        };
+        if due {
+            let sh = shared.clone();
+            let _ = tokio::task::spawn_blocking(move || {
+                let _ = save_now(&sh);
+                let s = sh.meta().status();
+                let _ = sh.tx.send(Out::Text(s.to_string().into()));
+            })
+            .await;
+        }
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::engine::{Applied, Changed, ChannelInfo, EngineStats, MeshBuffers, NodeSink, Snapshot};
-    use std::sync::mpsc;
-
-    /// The core engine, with snapshots whose save waits for a signal.
-    struct SlowSaves {
-        inner: Box<dyn Engine>,
-        started: mpsc::Sender<()>,
-        release: Arc<Mutex<mpsc::Receiver<()>>>,
-    }
-
-    struct SlowSnapshot {
-        inner: Box<dyn Snapshot>,
-        started: mpsc::Sender<()>,
-        release: Arc<Mutex<mpsc::Receiver<()>>>,
-    }
-
-    impl Snapshot for SlowSnapshot {
-        fn save(&self, path: &Path) -> Result<(), String> {
-            let _ = self.started.send(());
-            let _ = self.release.lock().unwrap().recv();
-            self.inner.save(path)
-        }
-    }
-
-    impl Engine for SlowSaves {
-        fn mesh(&self) -> &MeshBuffers {
-            self.inner.mesh()
-        }
-        fn channels(&self) -> Vec<ChannelInfo> {
-            self.inner.channels()
-        }
-        fn root_cell(&self) -> ([f32; 3], f32) {
-            self.inner.root_cell()
-        }
-        fn slot_count(&self) -> u32 {
-            self.inner.slot_count()
-        }
-        fn write_node(&self, slot: u32, sink: &mut dyn NodeSink) -> bool {
-            self.inner.write_node(slot, sink)
-        }
-        fn apply_stroke(&mut self, c: &Camera, s: &Stroke, t: &Settings) -> Result<Applied, String> {
-            self.inner.apply_stroke(c, s, t)
-        }
-        fn prepare_view(&mut self, c: &Camera) -> Result<(), String> {
-            self.inner.prepare_view(c)
-        }
-        fn undo(&mut self) -> Option<Changed> {
-            self.inner.undo()
-        }
-        fn redo(&mut self) -> Option<Changed> {
-            self.inner.redo()
-        }
-        fn settings(&self) -> Settings {
-            self.inner.settings()
-        }
-        fn history(&self) -> (bool, bool) {
-            self.inner.history()
-        }
-        fn save(&self, path: &Path) -> Result<(), String> {
-            self.inner.save(path)
-        }
-        fn snapshot(&mut self) -> Box<dyn Snapshot> {
-            Box::new(SlowSnapshot {
-                inner: self.inner.snapshot(),
-                started: self.started.clone(),
-                release: self.release.clone(),
-            })
-        }
-        fn stats(&self) -> EngineStats {
-            self.inner.stats()
-        }
-        fn sample(&self, p: [f32; 3], n: Option<[f32; 3]>, ch: usize) -> [f32; 4] {
-            self.inner.sample(p, n, ch)
-        }
-    }
-
-    fn stroke_request(seq: u64, x: f32) -> String {
-        json!({"type": "stroke", "seq": seq,
-               "camera": {"eye": [0, 0, 3], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40, "width": 400, "height": 400},
-               "stroke": {"color": [1, 0, 0], "radius": 20, "points": [[x, 200]]}})
-        .to_string()
-    }
-
-    fn shared_on(dir: &Path) -> Arc<Shared> {
-        let doc = Doc::open("builtin:sphere", &dir.join("s.otx"), false).unwrap();
-        Arc::new(Shared {
-            port: 1,
-            limits: Limits::default(),
-            upload_dir: dir.into(),
-            doc: Mutex::new(doc),
-            saving: Mutex::new(()),
-            tx: broadcast::channel(64).0,
-            next_client: 1.into(),
-        })
-    }
-
-    #[test]
-    fn a_view_request_prepares_without_changing_the_document() {
-        let dir = tempfile::tempdir().unwrap();
-        let shared = shared_on(dir.path());
-        let cam =
-            json!({"eye": [0, 0, 3], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40, "width": 400, "height": 400});
-        let ok = handle(&shared, 1, &json!({"type": "view", "seq": 1, "camera": cam}).to_string());
-        assert_eq!(ok["ok"], true, "{ok}");
-        assert_eq!(shared.lock().revision, 0);
-        let none = handle(&shared, 1, &json!({"type": "view", "seq": 2}).to_string());
-        assert_eq!(none["ok"], false);
-        let mut bad = cam.clone();
-        bad["fov_y"] = json!(0);
-        let bad = handle(&shared, 1, &json!({"type": "view", "seq": 3, "camera": bad}).to_string());
-        assert_eq!(bad["ok"], false);
-        assert!(bad["error"].as_str().unwrap().contains("fov_y"), "{bad}");
-    }
-
-    #[test]
-    fn strokes_go_on_while_a_save_writes_and_stay_unsaved_after_it() {
-        let dir = tempfile::tempdir().unwrap();
-        let otx = dir.path().join("s.otx");
-        let mut doc = Doc::open("builtin:sphere", &otx, false).unwrap();
-        let (started_tx, started) = mpsc::channel();
-        let (release, release_rx) = mpsc::channel();
-        let inner = std::mem::replace(&mut doc.engine, crate::open_engine("builtin:sphere", &otx, false).unwrap());
-        doc.engine = Box::new(SlowSaves { inner, started: started_tx, release: Arc::new(Mutex::new(release_rx)) });
-        let shared = Arc::new(Shared {
-            port: 1,
-            limits: Limits::default(),
-            upload_dir: dir.path().into(),
-            doc: Mutex::new(doc),
-            saving: Mutex::new(()),
-            tx: broadcast::channel(64).0,
-            next_client: 1.into(),
-        });
-        assert_eq!(handle(&shared, 1, &stroke_request(1, 180.0))["ok"], true);
-        let sh = shared.clone();
-        let saver = std::thread::spawn(move || save_unlocked(&sh));
-        // The save has its snapshot and is writing: the document is free for strokes.
-        started.recv().unwrap();
-        let (done_tx, done) = mpsc::channel();
-        let sh = shared.clone();
-        std::thread::spawn(move || done_tx.send(handle(&sh, 1, &stroke_request(2, 220.0))));
-        // (Were the document held during the write, the stroke would wait for the save,
-        // which waits for this test: fail instead of hanging.)
-        let during = done.recv_timeout(Duration::from_secs(60));
-        release.send(()).unwrap();
-        let during = during.expect("a stroke waited for the save to finish");
-        assert_eq!(during["ok"], true, "{during}");
-        saver.join().unwrap().unwrap();
-        let d = shared.lock();
-        assert_eq!(d.revision, 2);
-        assert_eq!(d.saved_revision, 1, "the save holds the state of its snapshot");
-        assert!(d.first_unsaved.is_some(), "the stroke made during the save is due for the next autosave");
-        drop(d);
-        // The file holds the first stroke only.
-        let mesh = octex::mesh::builtin("sphere").unwrap();
-        let saved = octex::io::load_for(&otx, &mesh, false).unwrap();
-        assert!(saved.node_count() > 1);
-        release.send(()).unwrap();
-        save_unlocked(&shared).unwrap();
-        let again = octex::io::load_for(&otx, &mesh, false).unwrap();
-        assert!(again.node_count() != saved.node_count() || again != saved);
-        assert_eq!(shared.lock().saved_revision, 2);
-    }
 
     #[test]
     fn upload_names_cannot_escape_the_directory() {
@@ -890,5 +617,19 @@ mod tests {
         assert_eq!(safe_name("a b.OBJ"), Some(("a_b".into(), "obj".into())));
         assert_eq!(safe_name("x.exe"), None);
         assert_eq!(safe_name(".obj"), None);
+    }
+
+    #[test]
+    fn requests_parse_and_bad_points_are_refused() {
+        let r = parse_request(r#"{"type": "points", "seq": 4, "points": [[1, 2], [3, 4, 0.5]]}"#).unwrap();
+        assert_eq!(r.points.unwrap().len(), 2);
+        assert!(parse_request(r#"{"type": "points", "points": [[1, 2, 7]]}"#).unwrap_err().contains("points"));
+        assert!(parse_request(r#"{"type": "points", "points": [[1]]}"#).is_err());
+        assert!(parse_request("[]").is_err());
+        let b = parse_request(
+            r#"{"type": "begin", "camera": {"eye": [0, 0, 3]}, "stroke": {"points": [], "mirror": "x"}}"#,
+        )
+        .unwrap();
+        assert!(b.stroke.unwrap().mirror.is_some());
     }
 }

@@ -1,0 +1,239 @@
+//! Soak (issue #10): 8 WebSocket clients paint (live and whole strokes), undo, redo and ask
+//! for status, with hostile messages between, for `OCTEX_SOAK_SECS` seconds (default 6; the
+//! issue's figure is a 60 s run). The server stays up, memory stays flat, every stroke lands
+//! exactly once (checked against a model of the log built from the acks, in revision order),
+//! and the saved file equals the replayed script byte for byte.
+
+mod common;
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use common::*;
+use serde_json::json;
+
+const CLIENTS: u64 = 8;
+
+#[derive(Debug, Clone, Copy)]
+enum Event {
+    Logged(u64, u64),
+    Undo(u64, u64),
+    Redo(u64, u64),
+}
+
+fn rss_mib() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    s.lines()
+        .find(|l| l.starts_with("VmRSS:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|k| k.parse::<f64>().ok())
+        .map_or(0.0, |k| k / 1024.0)
+}
+
+/// A small deterministic generator per client.
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f32 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.0 >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+fn color(client: u64, seq: u64) -> [f32; 3] {
+    [client as f32 / 255.0, (seq % 256) as f32 / 255.0, (seq / 256 % 256) as f32 / 255.0]
+}
+
+/// Connection ids (the server names strokes by them) to the clients that opened them.
+type Names = Arc<Mutex<std::collections::HashMap<u64, u64>>>;
+
+fn connect(addr: std::net::SocketAddr, client: u64, names: &Names) -> (Ws, u64) {
+    let (ws, id) = Ws::page_id(addr);
+    names.lock().unwrap().insert(id, client);
+    (ws, id)
+}
+
+fn run_client(
+    addr: std::net::SocketAddr,
+    client: u64,
+    until: Instant,
+    events: Arc<Mutex<Vec<(u64, Event)>>>,
+    names: Names,
+) -> (usize, usize) {
+    let mut rng = Rng(client * 7919 + 1);
+    let (mut ws, mut conn) = connect(addr, client, &names);
+    // Seqs are unique per client across reconnections (they name strokes in the log).
+    let mut seq = 0u64;
+    let (mut ops, mut hostile) = (0, 0);
+    let cam = json!({"eye": [0, 0, 3], "target": [0, 0, 0], "up": [0, 1, 0], "fov_y": 40, "width": 320, "height": 240});
+    let record = |rev: &serde_json::Value, e: Event| {
+        events.lock().unwrap().push((rev.as_u64().expect("a revision"), e));
+    };
+    while Instant::now() < until {
+        ops += 1;
+        let r = rng.next();
+        let (x, y) = (110.0 + 100.0 * rng.next(), 70.0 + 100.0 * rng.next());
+        if r < 0.4 {
+            seq += 1;
+            let s0 = seq;
+            let brush = json!({"color": color(client, s0), "radius": 4.0 + 6.0 * rng.next(), "hardness": rng.next(),
+                               "points": [[x, y]]});
+            ws.send_json(json!({"type": "begin", "seq": s0, "camera": cam, "stroke": brush}));
+            let n = 1 + (rng.next() * 5.0) as usize;
+            for k in 0..n {
+                seq += 1;
+                let p = [x + 6.0 * (k + 1) as f32, y + 3.0 * (k as f32).sin()];
+                ws.send_json(json!({"type": "points", "seq": seq, "points": [p, [p[0] + 2.0, p[1] + 1.0, 0.8]]}));
+            }
+            seq += 1;
+            ws.send_json(json!({"type": "end", "seq": seq, "points": []}));
+            let a = ws.ack(seq);
+            assert_eq!(a["ok"], true, "client {client}: {a}");
+            if a["logged"] == true {
+                record(&a["revision"], Event::Logged(conn, s0));
+            }
+        } else if r < 0.55 {
+            seq += 1;
+            let stroke = json!({"color": color(client, seq), "radius": 3.0 + 8.0 * rng.next(),
+                                "points": [[x, y], [x + 20.0 * rng.next(), y + 10.0]]});
+            ws.send_json(json!({"type": "stroke", "seq": seq, "camera": cam, "stroke": stroke}));
+            let a = ws.ack(seq);
+            assert_eq!(a["ok"], true, "client {client}: {a}");
+            if a["logged"] == true {
+                record(&a["revision"], Event::Logged(conn, seq));
+            }
+        } else if r < 0.65 || r < 0.7 {
+            seq += 1;
+            let undo = r < 0.65;
+            ws.send_json(json!({"type": if undo { "undo" } else { "redo" }, "seq": seq}));
+            let a = ws.ack(seq);
+            if a["ok"] == true {
+                let id = (a["stroke"]["client"].as_u64().unwrap(), a["stroke"]["seq"].as_u64().unwrap());
+                record(&a["revision"], if undo { Event::Undo(id.0, id.1) } else { Event::Redo(id.0, id.1) });
+            }
+        } else if r < 0.9 {
+            seq += 1;
+            ws.send_json(json!({"type": "status", "seq": seq}));
+            assert_eq!(ws.ack(seq)["ok"], true);
+        } else {
+            hostile += 1;
+            let h = rng.next();
+            if h < 0.05 {
+                // Over the message limit: the server closes (1009); reconnect.
+                let big = vec![b' '; (1 << 20) + 10];
+                let _ = ws.send_frame(1, &big);
+                while let Some((op, _)) = ws.recv() {
+                    if op == 8 {
+                        break;
+                    }
+                }
+                (ws, conn) = connect(addr, client, &names);
+                continue;
+            }
+            let junk: &[&str] = &[
+                "{not json",
+                "[]",
+                r#"{"type": "points", "points": [[1, 2]]}"#,
+                r#"{"type": "end"}"#,
+                r#"{"type": "begin", "camera": {"eye": [0, 0, 0]}, "stroke": {"points": []}}"#,
+                r#"{"type": "stroke", "camera": {"eye": [0, 0, 3]}, "stroke": {"radius": "big", "points": [[1, 1]]}}"#,
+                r#"{"type": "stroke", "camera": {"eye": [0, 0, 3]}, "stroke": {"radius": 1e30, "points": [[1, 1]]}}"#,
+                r#"{"type": "points", "points": [[1e39, 2]]}"#,
+                r#"{"type": "lookup", "point": [1, 2]}"#,
+                r#"{"type": "add_channel", "spec": "a:b:c"}"#,
+                r#"{"type": "cancel"}"#,
+                r#"{"type": "view", "camera": {"eye": [1, 2, 3], "fov_y": -4}}"#,
+                r#"{"type": 7}"#,
+            ];
+            let m = junk[(h * junk.len() as f32) as usize % junk.len()];
+            let _ = ws.send_frame(if h > 0.97 { 2 } else { 1 }, m.as_bytes());
+            seq += 1;
+            ws.send_json(json!({"type": "status", "seq": seq}));
+            assert_eq!(ws.ack(seq)["ok"], true, "the server answers after hostile input");
+        }
+    }
+    (ops, hostile)
+}
+
+#[test]
+fn eight_clients_paint_undo_and_misbehave_and_every_stroke_lands_once() {
+    let secs: u64 = std::env::var("OCTEX_SOAK_SECS").ok().and_then(|s| s.parse().ok()).unwrap_or(6);
+    let (d, otx) = tmp();
+    let limits = octex_studio::Limits { undo_bytes: 64 << 20, ..octex_studio::Limits::default() };
+    let st = start(&otx, limits);
+    let start_at = Instant::now();
+    let until = start_at + Duration::from_secs(secs);
+    let events = Arc::new(Mutex::new(Vec::new()));
+    let names: Names = Arc::default();
+    let threads: Vec<_> = (1..=CLIENTS)
+        .map(|c| {
+            let (ev, nm) = (events.clone(), names.clone());
+            let addr = st.addr;
+            std::thread::spawn(move || run_client(addr, c, until, ev, nm))
+        })
+        .collect();
+    let mut rss = Vec::new();
+    while Instant::now() < until {
+        rss.push((start_at.elapsed().as_secs_f64(), rss_mib()));
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    let mut ops = 0;
+    let mut hostile = 0;
+    for t in threads {
+        let (o, h) = t.join().expect("a client failed");
+        ops += o;
+        hostile += h;
+    }
+    rss.push((start_at.elapsed().as_secs_f64(), rss_mib()));
+
+    // The log the acks describe, in the order the painter applied them.
+    let mut ev = events.lock().unwrap().clone();
+    ev.sort_by_key(|e| e.0);
+    let revs: Vec<u64> = ev.iter().map(|e| e.0).collect();
+    assert!(revs.windows(2).all(|w| w[0] < w[1]), "two events share a revision");
+    let mut model: Vec<(u64, u64)> = Vec::new();
+    let mut logged = 0;
+    for (_, e) in &ev {
+        match *e {
+            Event::Logged(c, s) => {
+                logged += 1;
+                model.push((c, s));
+            }
+            Event::Undo(c, s) => assert_eq!(model.pop(), Some((c, s)), "undo took back another stroke"),
+            Event::Redo(c, s) => model.push((c, s)),
+        }
+    }
+    // Strokes as (client, seq): the colour says which client painted it.
+    let names = names.lock().unwrap().clone();
+    let model: Vec<(u64, u64)> = model.iter().map(|&(conn, s)| (names[&conn], s)).collect();
+    let mut page = Ws::page(st.addr);
+    page.send_json(json!({"type": "save", "seq": 1}));
+    assert_eq!(page.ack(1)["ok"], true);
+    let (code, script) = get_body(st.addr, "/api/script");
+    assert_eq!(code, 200, "{script}");
+    let v: serde_json::Value = serde_json::from_str(&script).unwrap();
+    let mut got = Vec::new();
+    for view in v["views"].as_array().unwrap() {
+        for s in view["strokes"].as_array().unwrap() {
+            let c: Vec<f64> = s["color"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+            let k = |x: f64| (x * 255.0).round() as u64;
+            got.push((k(c[0]), k(c[1]) + 256 * k(c[2])));
+        }
+    }
+    assert_eq!(got, model, "the script's strokes are not those the acks reported, once each, in order");
+    let file = std::fs::read(&otx).unwrap();
+    assert!(replay(&script, d.path()) == file, "the saved file differs from the replayed script");
+
+    let half = rss.iter().filter(|r| r.0 >= secs as f64 / 3.0).map(|r| r.1).fold(f64::INFINITY, f64::min);
+    let end = rss.last().map_or(0.0, |r| r.1);
+    let peak = rss.iter().map(|r| r.1).fold(0.0, f64::max);
+    eprintln!(
+        "soak {secs} s: {ops} requests ({hostile} hostile), {logged} strokes logged, {} in the file, \
+         RSS after a third {half:.0} MiB, end {end:.0} MiB, peak {peak:.0} MiB; file {} bytes",
+        model.len(),
+        file.len()
+    );
+    eprintln!("RSS (s, MiB): {:?}", rss.iter().map(|r| (r.0.round(), r.1.round())).collect::<Vec<_>>());
+    assert!(logged > 20, "only {logged} strokes in {secs} s");
+    // Flat: bounded by the undo budget (64 MiB here), not growing with the run.
+    assert!(end < half + 96.0, "memory grew from {half:.0} to {end:.0} MiB");
+}
