@@ -102,6 +102,67 @@ fn bake(
     Ok(Octex::wrap(tex.0, None))
 }
 
+/// Exports ``mesh`` textured by ``octex`` to the UV-textured files other tools read, as
+/// ``octex export`` does (the same library call, defaults and files): ``path`` ending in
+/// ``.glb`` or ``.gltf`` writes glTF 2.0 (base colour, metallicRoughness, a normal map from
+/// ``height``, emission; other channels as extra images), ``.ply`` vertex colours, and any
+/// other path an OBJ folder (OBJ + MTL + one image per channel).
+///
+/// ``size`` is the side of every image (16..=16384), ``padding`` the texels of dilation
+/// beyond every chart, ``uv`` ``"auto"`` (a new atlas) or ``"model"`` (the mesh's own UVs,
+/// UDIM tiles past the unit square; ``None``: the mesh's own when it has them),
+/// ``channels`` the channel names to export (``None``: all), ``format`` ``"png"`` or
+/// ``"exr"`` for non-8-bit channels of an OBJ folder, ``vertex_colors`` vertex colours
+/// instead of images, ``subdivide_to`` a longest edge (model units) to split to first,
+/// ``height_scale`` the model-space height of a height of 1 (default 1% of the diagonal).
+///
+/// Returns the dict ``octex export --json`` prints: files and sizes, kind, uv source and
+/// layout, channels and roles, charts, texture sets, image size, texels, texels per unit,
+/// triangles, vertices, texels per second, seconds per stage, warnings. Nothing is left
+/// behind on error.
+///
+/// Raises ``ParameterError`` for a bad option (an unknown channel, a size out of range,
+/// ``uv="model"`` on a mesh without UVs, EXR for glTF), ``MeshMismatchError`` when the
+/// octex was made for another mesh (unless ``force``), ``LimitError`` when subdivision
+/// would make too many triangles, ``IoError`` when a file cannot be written.
+#[pyfunction]
+#[pyo3(signature = (mesh, octex, path, size=2048, padding=8, uv=None, channels=None, format="png",
+    vertex_colors=false, subdivide_to=None, height_scale=None, force=false))]
+#[allow(clippy::too_many_arguments)]
+fn export<'py>(
+    py: Python<'py>,
+    mesh: &Mesh,
+    octex: &Octex,
+    path: PathBuf,
+    size: u32,
+    padding: u32,
+    uv: Option<&str>,
+    channels: Option<Vec<String>>,
+    format: &str,
+    vertex_colors: bool,
+    subdivide_to: Option<f32>,
+    height_scale: Option<f32>,
+    force: bool,
+) -> PyResult<Bound<'py, PyAny>> {
+    use octex::export::{ExportOptions, FloatFormat, UvSource};
+    let uv = match uv {
+        None => None,
+        Some("auto") => Some(UvSource::Auto),
+        Some("model") => Some(UvSource::Model),
+        Some(other) => return Err(errors::param(format!("uv {other:?}: must be \"auto\" or \"model\""))),
+    };
+    let float_format = match format {
+        "png" => FloatFormat::Png,
+        "exr" => FloatFormat::Exr,
+        other => return Err(errors::param(format!("format {other:?}: must be \"png\" or \"exr\""))),
+    };
+    let opts =
+        ExportOptions { size, padding, uv, channels, float_format, vertex_colors, subdivide_to, height_scale, force };
+    let report = py.detach(|| octex::export::export(&mesh.mesh, &octex.read().tex, &path, &opts)).py_err()?;
+    let text = serde_json::to_string(&report).map_err(|e| errors::Error::new_err(e.to_string()))?;
+    py.import("json")?.call_method1("loads", (text,))
+}
+
 /// The native module; `octex/__init__.py` re-exports it.
 #[pymodule]
 fn _octex(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -114,5 +175,6 @@ fn _octex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PaintReport>()?;
     m.add_function(wrap_pyfunction!(render, m)?)?;
     m.add_function(wrap_pyfunction!(bake, m)?)?;
+    m.add_function(wrap_pyfunction!(export, m)?)?;
     Ok(())
 }

@@ -36,6 +36,7 @@ from ._octex import (
     UnsupportedError,
     __version__,
     bake,
+    export,
     render,
 )
 
@@ -56,5 +57,6 @@ __all__ = [
     "UnsupportedError",
     "__version__",
     "bake",
+    "export",
     "render",
 ]

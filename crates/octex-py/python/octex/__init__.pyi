@@ -234,3 +234,19 @@ def bake(
     max_nodes: Optional[int] = None,
 ) -> Octex:
     """Bake a UV-textured mesh into an octex."""
+
+def export(
+    mesh: Mesh,
+    octex: Octex,
+    path: _Path,
+    size: int = 2048,
+    padding: int = 8,
+    uv: Optional[str] = None,
+    channels: Optional[Sequence[str]] = None,
+    format: str = "png",
+    vertex_colors: bool = False,
+    subdivide_to: Optional[float] = None,
+    height_scale: Optional[float] = None,
+    force: bool = False,
+) -> Dict[str, Any]:
+    """Export to glTF/GLB, an OBJ folder or a PLY as ``octex export``; returns its ``--json`` report."""
