@@ -3,7 +3,7 @@
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 mod cmd;
 
@@ -54,7 +54,10 @@ fn main() -> ExitCode {
         eprintln!("error: internal error (please report): {msg}");
         std::process::exit(2);
     }));
-    let cli = Cli::parse();
+    let cli = match parse_args() {
+        Ok(cli) => cli,
+        Err(code) => return code,
+    };
     let result = match cli.command {
         Command::Models => cmd::models(),
         Command::New(a) => cmd::new::run(a),
@@ -71,8 +74,93 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_line(&e));
             ExitCode::from(2)
         }
+    }
+}
+
+/// Parses the command line. Help and version go to stdout with exit code 0; every argument
+/// error is one `error:` line (clap's message without its tip and usage block), exit code 2.
+fn parse_args() -> Result<Cli, ExitCode> {
+    let mut command = Cli::command();
+    // A value may be negative (`--bump-scale -0.5`, `--time -1`): read `-N` as a value, not
+    // as a flag, in every subcommand.
+    let names: Vec<String> = command.get_subcommands().map(|s| s.get_name().to_string()).collect();
+    for name in names {
+        command = command.mut_subcommand(name, |s| s.allow_negative_numbers(true));
+    }
+    let parsed = command.try_get_matches().and_then(|m| Cli::from_arg_matches(&m));
+    parsed.map_err(|e| {
+        use clap::error::ErrorKind;
+        match e.kind() {
+            ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+                print!("{e}");
+                ExitCode::SUCCESS
+            }
+            _ => {
+                eprintln!("error: {}", clap_error_line(&e));
+                ExitCode::from(2)
+            }
+        }
+    })
+}
+
+/// The first line of a clap error, without its `error: ` prefix (the tip and usage block that
+/// follow are dropped); for a missing subcommand, a pointer to `--help`.
+fn clap_error_line(e: &clap::Error) -> String {
+    use clap::error::ErrorKind;
+    if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand || e.kind() == ErrorKind::MissingSubcommand {
+        return "a subcommand is required (see octex --help)".to_string();
+    }
+    let text = e.render().to_string();
+    let first = text.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("invalid arguments");
+    let line = first.strip_prefix("error:").unwrap_or(first).trim();
+    format!("{line} (see --help)")
+}
+
+/// An error and its causes on one line, each message once: a cause already contained in what
+/// has been printed (a core error that repeats its `io::Error`, a context that repeats the
+/// path the core already names) is left out.
+fn error_line(e: &anyhow::Error) -> String {
+    let mut kept: Vec<String> = Vec::new();
+    for cause in e.chain() {
+        let msg = cause.to_string();
+        let msg = msg.trim();
+        if msg.is_empty() || kept.iter().any(|k| k.contains(msg)) {
+            continue;
+        }
+        // A context that the cause repeats in full (the path alone) says nothing more.
+        kept.retain(|k| !msg.contains(k.as_str()));
+        kept.push(msg.to_string());
+    }
+    kept.join(": ").replace('\n', " ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::error_line;
+
+    #[derive(Debug)]
+    struct Repeating(std::io::Error);
+    impl std::fmt::Display for Repeating {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            write!(f, "a.otx: {}", self.0)
+        }
+    }
+    impl std::error::Error for Repeating {
+        fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+            Some(&self.0)
+        }
+    }
+
+    #[test]
+    fn causes_are_printed_once() {
+        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "not found");
+        let e = anyhow::Error::new(Repeating(io)).context("a.otx").context("cannot sample");
+        let line = error_line(&e);
+        assert_eq!(line.matches("not found").count(), 1, "{line}");
+        assert_eq!(line.matches("a.otx").count(), 1, "{line}");
+        assert!(line.starts_with("cannot sample: "), "{line}");
     }
 }

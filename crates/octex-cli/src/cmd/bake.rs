@@ -22,7 +22,7 @@ pub struct Args {
     /// Texels within this much (0..1 per component) count as equal; 0 = exactly.
     #[arg(long, default_value_t = 0.0)]
     pub epsilon: f32,
-    /// Deepest level to create.
+    /// Deepest level to create (at most the tree's limit, 20, which painting also stops at).
     #[arg(long, default_value_t = octex::tree::MAX_DEPTH)]
     pub max_depth: u8,
     /// The channel baked into, NAME:TYPE[=DEFAULT] (default diffuse:rgb8=1,1,1). Colour types
@@ -45,8 +45,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(spec) => super::parse_channels(std::slice::from_ref(spec))?.remove(0),
         None => octex::ChannelDesc::color("diffuse", [1.0; 3]),
     };
+    if args.max_depth > octex::tree::MAX_DEPTH {
+        anyhow::bail!(
+            "--max-depth {}: must be at most {} (the deepest level paint reaches)",
+            args.max_depth,
+            octex::tree::MAX_DEPTH
+        );
+    }
     let mut mesh = super::load_model(&args.model)?;
+    // A texture the model names but that did not load would bake as its plain material
+    // colour: an error, not a warning and a wrong result.
+    if args.texture.is_none() {
+        if let Some(m) = mesh.materials.iter().find(|m| m.texture.is_none() && m.texture_path.is_some()) {
+            let path = m.texture_path.as_ref().map(|p| p.display().to_string()).unwrap_or_default();
+            anyhow::bail!("{}: texture {path} could not be loaded (see the warning above)", args.model);
+        }
+    }
     if let Some(path) = &args.texture {
+        super::files::check_input(path)?;
         let tex = Texture2D::load(path)?;
         mesh.set_texture(Arc::new(tex), Some(path.clone()))?;
     } else if !mesh.materials.iter().any(|m| m.texture.is_some()) {
@@ -56,11 +72,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let opts = BakeOptions {
         channel,
         epsilon: args.epsilon,
-        limits: octex::Limits {
-            max_depth: args.max_depth.min(octex::tree::MAX_DEPTH),
-            max_nodes: args.max_nodes,
-            frozen: false,
-        },
+        limits: octex::Limits { max_depth: args.max_depth, max_nodes: args.max_nodes, frozen: false },
         ..BakeOptions::default()
     };
     let (t, report) = bake_with_report(&mesh, &opts).with_context(|| format!("cannot bake {}", args.model))?;

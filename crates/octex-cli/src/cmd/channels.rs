@@ -47,7 +47,7 @@ pub enum Action {
 
 /// Runs `octex channels`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let mut t = octex::io::load(&args.file)?;
+    let mut t = super::load_otx(&args.file)?;
     let file = args.file.display();
     let Some(action) = args.action else {
         if args.json {

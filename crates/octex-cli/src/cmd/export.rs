@@ -79,8 +79,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             octex::export::MAX_EXPORT_SIZE
         );
     }
+    // A folder (an OBJ export) or a file; never a device or FIFO, and a symlink is written
+    // through to its target.
+    let output = if args.output.is_dir() { args.output.clone() } else { super::files::resolve_output(&args.output)? };
+    for (name, v) in [("--subdivide-to", args.subdivide_to), ("--height-scale", args.height_scale)] {
+        if let Some(x) = v.filter(|x| !x.is_finite()) {
+            anyhow::bail!("{name} {x}: must be a finite number");
+        }
+    }
     let mesh = super::load_model(&args.model)?;
-    let tex = octex::io::load_for(&args.octex, &mesh, args.force).with_context(|| args.octex.display().to_string())?;
+    let tex = super::load_otx_for(&args.octex, &mesh, args.force)?;
     let opts = ExportOptions {
         size: args.size,
         padding: args.padding,
@@ -120,7 +128,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             bar.set_position(done.min(total));
         }
     };
-    let report = export_with_progress(&mesh, &tex, &args.output, &opts, &progress)
+    let report = export_with_progress(&mesh, &tex, &output, &opts, &progress)
         .with_context(|| format!("cannot export to {}", args.output.display()))?;
     bar.finish_and_clear();
     for w in &report.warnings {

@@ -14,7 +14,7 @@ pub struct Args {
 
 /// Runs `octex info`.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let t = octex::io::load(&args.file)?;
+    let t = super::load_otx(&args.file)?;
     if args.json {
         println!("{}", octex::info_json(&t, Some(&args.file)));
         return Ok(());

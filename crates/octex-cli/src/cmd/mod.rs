@@ -8,6 +8,7 @@ pub mod bake;
 pub mod channels;
 pub mod demo;
 pub mod export;
+pub mod files;
 pub mod info;
 pub mod new;
 pub mod paint;
@@ -25,6 +26,9 @@ pub fn models() -> anyhow::Result<()> {
 
 /// Loads a MODEL argument: `builtin:NAME` or a mesh file.
 pub fn load_model(spec: &str) -> anyhow::Result<octex::Mesh> {
+    if !spec.starts_with("builtin:") {
+        files::check_input(std::path::Path::new(spec))?;
+    }
     // The core's errors already name the file and the problem.
     let mesh = octex::mesh::load_model(spec)?;
     for w in &mesh.warnings {
@@ -69,9 +73,24 @@ pub fn parse_channels(specs: &[String]) -> anyhow::Result<Vec<octex::ChannelDesc
     Ok(out)
 }
 
-/// Saves atomically, naming the file on error.
+/// Saves atomically, naming the file on error. A symlink is written through to its target;
+/// anything but a regular file at the path (a device, FIFO, folder) is refused.
 pub fn save(t: &octex::Octex, path: &Path) -> anyhow::Result<()> {
-    octex::io::save(t, path).with_context(|| format!("cannot save {}", path.display()))
+    let target = files::resolve_output(path)?;
+    octex::io::save(t, &target).with_context(|| format!("cannot save {}", path.display()))
+}
+
+/// Loads an .otx file (a regular file). Errors name the file once (the line printer drops a
+/// context that the core's message already holds).
+pub fn load_otx(path: &Path) -> anyhow::Result<octex::Octex> {
+    files::check_input(path)?;
+    octex::io::load(path).with_context(|| path.display().to_string())
+}
+
+/// Loads an .otx file made for `mesh` (see [`octex::io::load_for`]).
+pub fn load_otx_for(path: &Path, mesh: &octex::Mesh, force: bool) -> anyhow::Result<octex::Octex> {
+    files::check_input(path)?;
+    octex::io::load_for(path, mesh, force).with_context(|| path.display().to_string())
 }
 
 #[cfg(test)]

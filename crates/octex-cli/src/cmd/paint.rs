@@ -27,12 +27,13 @@ pub struct Args {
 
 /// Runs `octex paint`. Nothing is written unless the whole script applies.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    super::files::check_input(&args.script)?;
     let script = Script::load(&args.script)?;
 
     let mesh = super::load_model(&args.model)?;
     let surface = Surface::new(&mesh);
     let (mut tex, fresh) = if args.octex.exists() {
-        (octex::io::load_for(&args.octex, &mesh, args.force)?, false)
+        (super::load_otx_for(&args.octex, &mesh, args.force)?, false)
     } else {
         (Octex::new(&surface, vec![ChannelDesc::color("diffuse", [1.0, 1.0, 1.0])])?, true)
     };

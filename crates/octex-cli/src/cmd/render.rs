@@ -39,7 +39,8 @@ pub struct Args {
     /// camera); default: one that frames the model.
     #[arg(long)]
     pub camera: Option<PathBuf>,
-    /// Image size WIDTHxHEIGHT (overrides the camera's); default 1024x768.
+    /// Image size WIDTHxHEIGHT (overrides the camera's); default 1024x768. Each side at most
+    /// 16384, and at most 8192x8192 pixels in all.
     #[arg(long, value_parser = parse_size)]
     pub size: Option<(u32, u32)>,
     /// Samples per pixel (stratified).
@@ -63,7 +64,7 @@ pub struct Args {
     pub scheme: Option<SchemeArg>,
     /// Render frames START..END (both included); deformers ramp from 0 at START to their
     /// full angle at END.
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub frames: Option<String>,
     /// Print one JSON object of statistics (time, samples, lookups) on stdout.
     #[arg(long)]
@@ -84,12 +85,27 @@ pub struct Args {
     pub force: bool,
 }
 
+/// Most frames one `--frames` range renders.
+pub const MAX_FRAMES: i64 = 100_000;
+
+/// Most pixels in one image (width x height): 8192 x 8192. The renderer keeps about 20 bytes
+/// per pixel, so this bounds a frame's buffers to about 1.3 GB; larger images are refused
+/// before anything is allocated.
+pub const MAX_RENDER_PIXELS: u64 = 8192 * 8192;
+
+/// Farthest an eye or target may lie from the origin (model units): beyond it the squared
+/// distances the camera computes overflow f32.
+const MAX_CAMERA_COORD: f32 = 1e15;
+
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("size `{s}`: expected WIDTHxHEIGHT"))?;
     let w: u32 = w.trim().parse().map_err(|_| format!("size `{s}`: bad width"))?;
     let h: u32 = h.trim().parse().map_err(|_| format!("size `{s}`: bad height"))?;
     if w == 0 || h == 0 || w > octex_render::camera::MAX_IMAGE_SIDE || h > octex_render::camera::MAX_IMAGE_SIDE {
         return Err(format!("size `{s}`: each side must be 1..={}", octex_render::camera::MAX_IMAGE_SIDE));
+    }
+    if w as u64 * h as u64 > MAX_RENDER_PIXELS {
+        return Err(format!("size `{s}`: at most {MAX_RENDER_PIXELS} pixels (8192x8192) in one image"));
     }
     Ok((w, h))
 }
@@ -103,8 +119,9 @@ fn parse_frames(s: &str) -> anyhow::Result<(i64, i64)> {
     if b < a {
         bail!("--frames `{s}`: end before start");
     }
-    if b - a >= 100_000 {
-        bail!("--frames `{s}`: at most 100000 frames");
+    // In i128: the extremes of i64 would overflow the difference.
+    if (b as i128) - (a as i128) >= MAX_FRAMES as i128 {
+        bail!("--frames `{s}`: at most {MAX_FRAMES} frames");
     }
     Ok((a, b))
 }
@@ -133,13 +150,22 @@ fn frame_path(pattern: &Path, frame: i64) -> PathBuf {
 }
 
 fn read_camera(path: &Path) -> anyhow::Result<Camera> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let text = super::files::read_text_bounded(path, super::files::MAX_JSON_BYTES)?;
     let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))?;
     // A bare camera object, an object holding one under "camera" (a paint script view), or a
     // paint script (its first view's camera: render what was painted, as it was seen).
     let first_view = v.get("views").and_then(|views| views.get(0)).and_then(|view| view.get("camera")).cloned();
     let obj = v.get("camera").cloned().or(first_view).unwrap_or(v);
     let cam: Camera = serde_json::from_value(obj).with_context(|| format!("{}: camera", path.display()))?;
+    for (name, p) in [("eye", cam.eye), ("target", cam.target)] {
+        let far = p.abs().max_element();
+        if far.is_finite() && far > MAX_CAMERA_COORD {
+            bail!(
+                "{}: camera.{name}: {far:e} from the origin, too far (at most {MAX_CAMERA_COORD:e} model units)",
+                path.display()
+            );
+        }
+    }
     Ok(cam)
 }
 
@@ -152,7 +178,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.spp == 0 || args.spp > octex_render::raster::MAX_SPP {
         bail!("--spp {}: must be 1..={}", args.spp, octex_render::raster::MAX_SPP);
     }
-    let mesh = octex::mesh::load_model(&args.model).with_context(|| format!("loading model {}", args.model))?;
+    let mesh = super::load_model(&args.model)?;
     if mesh.triangles.is_empty() {
         bail!("{}: the model has no triangles", args.model);
     }
@@ -172,6 +198,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let anim = mesh.animation.as_ref();
     if args.time.is_some() && anim.is_none() {
         bail!("--time: {} has no animation (glTF morph targets or skins)", args.model);
+    }
+    if let Some(t) = args.time.filter(|t| !t.is_finite()) {
+        bail!("--time {t}: must be a finite number");
     }
     if !(args.fps > 0.0 && args.fps.is_finite()) {
         bail!("--fps {}: must be a positive number", args.fps);
@@ -219,13 +248,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         camera.width = w;
         camera.height = h;
     }
+    if camera.width as u64 * camera.height as u64 > MAX_RENDER_PIXELS {
+        bail!(
+            "camera: {}x{} is more than {MAX_RENDER_PIXELS} pixels (8192x8192) in one image",
+            camera.width,
+            camera.height
+        );
+    }
     camera.validate().map_err(anyhow::Error::from).context(match &args.camera {
         Some(p) => p.display().to_string(),
         None => "camera".to_string(),
     })?;
 
     let mut tree = match &args.octex {
-        Some(p) => Some(octex::io::load_for(p, &mesh, args.force).with_context(|| p.display().to_string())?),
+        Some(p) => Some(super::load_otx_for(p, &mesh, args.force)?),
         None => None,
     };
     // Filtered samples weigh normal-tagged samples by the surface each stands for, which a
@@ -287,7 +323,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let m = pose(t, anim_time(frames.map(|_| f)))?;
         let (img, st) = render(&m, &camera, texturing, &opts)?;
         let out = if frames.is_some() { frame_path(&args.output, f) } else { args.output.clone() };
-        img.save(&out)?;
+        img.save(&super::files::resolve_output(&out)?)?;
         total.samples += st.samples;
         total.texture_lookups += st.texture_lookups;
         total.seconds_in_lookups += st.seconds_in_lookups;
