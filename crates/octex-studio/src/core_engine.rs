@@ -241,8 +241,11 @@ impl Engine for CoreEngine {
         let r = match r {
             Ok(r) => r,
             Err(e) => {
-                // The session gave the stroke back: refresh what it had painted.
+                // The session gave the stroke back: refresh what it had painted. The restored
+                // tree may hold fewer slots than the stroke had made, so the slot count is
+                // recounted (a stale one made the pool read past the tree and panic).
                 let _ = self.changed_since(g);
+                self.refresh_stats();
                 return Err(strip(&e.to_string()).to_string());
             }
         };
@@ -261,7 +264,10 @@ impl Engine for CoreEngine {
     fn cancel_stroke(&mut self) -> Option<Changed> {
         let g = self.session.generation();
         self.session.cancel_stroke()?;
-        Some(self.changed_since(g))
+        let changed = self.changed_since(g);
+        // As after a failed stroke: the restored tree may be smaller.
+        self.refresh_stats();
+        Some(changed)
     }
 
     fn stroke_open(&self) -> bool {

@@ -314,11 +314,18 @@ impl Painter {
         };
         let r = catch_unwind(AssertUnwindSafe(|| self.job(job, jobs)));
         if r.is_err() {
-            let restored = self.doc.engine.cancel_stroke();
             self.open = None;
-            let changed = restored.unwrap_or(Changed::All);
-            self.doc.pool.update(self.doc.engine.as_ref(), &changed);
-            self.changed(0, 0, false);
+            let recovered = catch_unwind(AssertUnwindSafe(|| {
+                let restored = self.doc.engine.cancel_stroke();
+                let changed = restored.unwrap_or(Changed::All);
+                self.doc.pool.update(self.doc.engine.as_ref(), &changed);
+                self.changed(0, 0, false);
+            }));
+            if recovered.is_err() {
+                // The recovery itself failed: rebuild the pages' copy from the tree, so the
+                // painter (and the server) stay up.
+                self.reset_document("an internal error while painting reset the document");
+            }
             if let Some((to, seq)) = reply_to {
                 let _ = to.send(text(ack(
                     seq,
@@ -846,4 +853,57 @@ pub(crate) fn check_points(points: &[StrokePoint]) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(k: u64, points: usize) -> Entry {
+        Entry {
+            id: (1, k),
+            camera: Camera::new(glam::Vec3::Z * 3.0, glam::Vec3::ZERO, glam::Vec3::Y, 64, 64),
+            stroke: Stroke {
+                brush: octex::paint::Brush::default(),
+                points: vec![StrokePoint { x: k as f32, y: 1.0, pressure: 1.0 }; points],
+                mirror: None,
+                pieces: Vec::new(),
+            },
+            settings: Settings::default(),
+        }
+    }
+
+    /// Issue 10 item 3: the stroke log grew without bound. It keeps at most MAX_LOG_POINTS
+    /// points (dropping the oldest strokes, and saying so instead of giving a script that
+    /// would not replay to the file).
+    #[test]
+    fn the_stroke_log_is_bounded_and_says_when_it_dropped_strokes() {
+        let mut log = Log::default();
+        let per = MAX_LOG_POINTS / 4 + 1;
+        let pushed = 12u64;
+        for k in 0..pushed {
+            log.push(entry(k, per));
+            let held: usize = log.entries.iter().map(|e| e.stroke.points.len()).sum();
+            assert!(held <= MAX_LOG_POINTS, "{held} points held after {k} strokes");
+            assert_eq!(held, log.points, "the running count agrees with the entries");
+        }
+        assert_eq!(log.dropped + log.entries.len(), pushed as usize, "every stroke is held or counted as dropped");
+        assert!(log.dropped > 0);
+        // The newest strokes are the ones kept, in order.
+        let ids: Vec<u64> = log.entries.iter().map(|e| e.id.1).collect();
+        let want: Vec<u64> = (pushed - ids.len() as u64..pushed).collect();
+        assert_eq!(ids, want);
+        let e = log.script().unwrap_err();
+        assert!(e.contains("dropped"), "{e}");
+    }
+
+    #[test]
+    fn a_short_log_gives_a_script_of_every_stroke() {
+        let mut log = Log::default();
+        for k in 0..3 {
+            log.push(entry(k, 2));
+        }
+        let v = log.script().unwrap();
+        assert_eq!(v["views"][0]["strokes"].as_array().map(Vec::len), Some(3), "{v}");
+    }
 }

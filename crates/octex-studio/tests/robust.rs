@@ -59,9 +59,16 @@ fn status_script_and_save_answer_while_a_long_stroke_paints() {
     assert_eq!(ack["ok"], true);
     eprintln!("during a {stroke_time:?} stroke: {times:?}");
     for (what, t) in &times {
-        // The figure that matters is printed above (the target is 100 ms); on this shared
-        // machine the bound only proves that nothing waited for the stroke.
-        assert!(*t < Duration::from_millis(1000), "{what} took {t:?} during the stroke");
+        // A request queued behind the painter would wait for a 300 ms piece at least; on
+        // this shared machine one slow answer may be scheduling, so every answer is bounded
+        // by a piece and the typical one by the 100 ms target.
+        assert!(*t < Duration::from_millis(300), "{what} took {t:?} during the stroke");
+    }
+    for what in ["status", "script", "save"] {
+        let mut ts: Vec<Duration> = times.iter().filter(|(w, _)| *w == what).map(|(_, t)| *t).collect();
+        ts.sort();
+        let median = ts[ts.len() / 2];
+        assert!(median < Duration::from_millis(100), "{what}: median {median:?} during the stroke (target 100 ms)");
     }
     assert!(stroke_time > Duration::from_millis(2000));
     // The saves during the stroke wrote the tree before it: the first stroke only.
@@ -147,4 +154,76 @@ fn a_panic_while_painting_gives_the_tree_back_and_nothing_half_painted_is_saved(
     assert_eq!(a.ack(9)["ok"], true);
     let (_, script) = get_body(st.addr, "/api/script");
     assert!(replay(&script, d.path()) == std::fs::read(&otx).unwrap());
+}
+
+/// Issue 10 item 3: a stroke whose every limit holds alone (radius, spacing, points) but
+/// whose cost (dabs x dab area) is far past the work budget, and a camera 1e30 away, are
+/// refused with an error ack before painting; the server answers on and nothing is logged.
+#[test]
+fn work_bombs_are_refused_and_the_server_answers_on() {
+    let (_d, otx) = tmp();
+    let st = start(&otx, small_limits());
+    let mut a = Ws::page(st.addr);
+    let zigzag: Vec<serde_json::Value> =
+        (0..1000).map(|i| if i % 2 == 0 { json!([1, 1]) } else { json!([1000, 700]) }).collect();
+    let bombs = [
+        json!({"type": "stroke", "seq": 1, "camera": {"eye": [0, 0, 3]},
+               "stroke": {"radius": 2048, "spacing": 1e-6, "points": zigzag}}),
+        json!({"type": "stroke", "seq": 2, "camera": {"eye": [1e30, 0, 0]}, "stroke": {"points": [[1, 1]]}}),
+    ];
+    for (k, b) in bombs.into_iter().enumerate() {
+        let seq = k as u64 + 1;
+        a.send_json(b);
+        let v = a.ack(seq);
+        assert_eq!(v["ok"], false, "bomb {seq} was painted: {v}");
+        assert!(v["error"].is_string(), "{v}");
+        a.send_json(json!({"type": "status", "seq": 100 + seq}));
+        assert_eq!(a.ack(100 + seq)["ok"], true);
+    }
+    let (_, script) = get_body(st.addr, "/api/script");
+    let v: serde_json::Value = serde_json::from_str(&script).unwrap();
+    assert_eq!(v["views"].as_array().map_or(0, Vec::len), 0, "nothing logged: {v}");
+}
+
+/// Regression (found by the soak's work bombs): a live stroke whose first piece painted (the
+/// tree grew) and whose next piece was refused (past the work budget) was given back, but the
+/// engine kept the grown slot count; the full update of the pages' copy that follows read
+/// past the restored tree and panicked, and again in the recovery, which ended the painter:
+/// every page was disconnected. Now the stroke is refused, and the server paints on.
+#[test]
+fn a_live_stroke_refused_after_a_piece_does_not_end_the_painter() {
+    let (d, otx) = tmp();
+    let st = start(&otx, small_limits());
+    let mut a = Ws::page(st.addr);
+    let zigzag: Vec<serde_json::Value> =
+        (0..200).map(|i| if i % 2 == 0 { json!([1, 1]) } else { json!([1000, 700]) }).collect();
+    let mut seq = 0;
+    seq += 1;
+    a.send_json(stroke_request(seq));
+    assert_eq!(a.ack(seq)["ok"], true);
+    for round in 0..3 {
+        seq += 1;
+        let brush = json!({"color": [0, 1, 0], "radius": 2048, "spacing": 1e-6, "hardness": 0, "points": [[160, 120]]});
+        a.send_json(json!({"type": "begin", "seq": seq, "camera": camera(), "stroke": brush}));
+        assert_eq!(a.ack(seq)["ok"], true);
+        seq += 1;
+        a.send_json(json!({"type": "points", "seq": seq, "points": [[161, 120]]}));
+        assert_eq!(a.ack(seq)["ok"], true);
+        seq += 1;
+        a.send_json(json!({"type": "points", "seq": seq, "points": zigzag}));
+        let v = a.ack(seq);
+        assert_eq!(v["ok"], false, "round {round}: the bomb was painted: {v}");
+        assert!(!v["error"].as_str().unwrap_or("").contains("internal error"), "round {round}: {v}");
+        seq += 1;
+        a.send_json(json!({"type": "status", "seq": seq}));
+        assert_eq!(a.ack(seq)["status"]["stroke_open"], serde_json::Value::Null);
+    }
+    seq += 1;
+    a.send_json(stroke_request(seq));
+    assert_eq!(a.ack(seq)["ok"], true, "the painter paints on");
+    seq += 1;
+    a.send_json(json!({"type": "save", "seq": seq}));
+    assert_eq!(a.ack(seq)["ok"], true);
+    let (_, script) = get_body(st.addr, "/api/script");
+    assert!(replay(&script, d.path()) == std::fs::read(&otx).unwrap(), "the file is the replayed script");
 }

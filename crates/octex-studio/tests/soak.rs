@@ -14,6 +14,14 @@ use serde_json::json;
 
 const CLIENTS: u64 = 8;
 
+/// A 1000-point zigzag across the image with a 2048-pixel brush at the least spacing.
+const WORK_BOMB: &str = concat!(
+    r#"{"type": "stroke", "camera": {"eye": [0, 0, 3]}, "stroke": {"radius": 2048, "spacing": 1e-6, "points": ["#,
+    "[1, 1], [1000, 700], [1, 1], [1000, 700], [1, 1], [1000, 700], [1, 1], [1000, 700], [1, 1], [1000, 700],",
+    "[1, 1], [1000, 700], [1, 1], [1000, 700], [1, 1], [1000, 700], [1, 1], [1000, 700], [1, 1], [1000, 700]",
+    "]}}"
+);
+
 #[derive(Debug, Clone, Copy)]
 enum Event {
     Logged(u64, u64),
@@ -143,6 +151,11 @@ fn run_client(
                 r#"{"type": "cancel"}"#,
                 r#"{"type": "view", "camera": {"eye": [1, 2, 3], "fov_y": -4}}"#,
                 r#"{"type": 7}"#,
+                // Work bombs (issue 10 item 3): each limit alone is met, but dabs x dab area is
+                // far past the work budget; refused before painting, never logged. And an eye
+                // so far that squared distances overflow.
+                WORK_BOMB,
+                r#"{"type": "stroke", "camera": {"eye": [1e30, 0, 0]}, "stroke": {"points": [[1, 1]]}}"#,
             ];
             let m = junk[(h * junk.len() as f32) as usize % junk.len()];
             let _ = ws.send_frame(if h > 0.97 { 2 } else { 1 }, m.as_bytes());
