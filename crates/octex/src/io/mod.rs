@@ -45,6 +45,87 @@ pub(crate) const ZSTD_SMALL: usize = 4 << 20;
 /// Largest uncompressed section accepted (a tree of about a billion nodes).
 pub(crate) const MAX_SECTION_BYTES: u64 = 8 << 30;
 
+/// Reads the whole file at `path`, which must be a regular file (a symlink to one is fine),
+/// refusing to read more than `max` bytes.
+///
+/// Devices, FIFOs, sockets and folders are refused before anything is read (a FIFO is opened
+/// without blocking), so `/dev/zero` or a named pipe can neither exhaust memory nor hang the
+/// caller. The size is checked from the open file's metadata, and the read itself stops at
+/// `max + 1` bytes, so a file that grows while it is read is refused too.
+///
+/// # Errors
+/// [`Error::Io`] naming `path`: when it cannot be opened or read, when it is not a regular
+/// file (kind [`std::io::ErrorKind::InvalidInput`], "not a regular file (a character
+/// device)"), or when it holds more than `max` bytes (kind
+/// [`std::io::ErrorKind::InvalidData`], "larger than the limit of N bytes").
+pub fn read_file_bounded(path: &Path, max: u64) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let io = |e| Error::io(path, e);
+    // Refuse special files before opening: opening a FIFO for reading would wait for a writer.
+    let meta = std::fs::metadata(path).map_err(io)?;
+    check_regular(&meta).map_err(io)?;
+    let file = open_nonblocking(path).map_err(io)?;
+    // Check again on the open file: the path may have been replaced in between.
+    let meta = file.metadata().map_err(io)?;
+    check_regular(&meta).map_err(io)?;
+    if meta.len() > max {
+        return Err(io(too_large(max)));
+    }
+    let mut out = Vec::with_capacity(meta.len() as usize);
+    file.take(max.saturating_add(1)).read_to_end(&mut out).map_err(io)?;
+    if out.len() as u64 > max {
+        return Err(io(too_large(max)));
+    }
+    Ok(out)
+}
+
+/// Largest `.otx` file [`load`] reads: a tree of the default node limit fits in a small part.
+pub const MAX_OTX_FILE_BYTES: u64 = 4 << 30;
+
+fn too_large(max: u64) -> std::io::Error {
+    std::io::Error::new(std::io::ErrorKind::InvalidData, format!("larger than the limit of {max} bytes"))
+}
+
+/// `Ok` for a regular file, an [`std::io::ErrorKind::InvalidInput`] error naming the kind of
+/// file otherwise.
+pub(crate) fn check_regular(meta: &std::fs::Metadata) -> std::io::Result<()> {
+    if meta.is_file() {
+        return Ok(());
+    }
+    let ft = meta.file_type();
+    #[cfg(unix)]
+    let kind = {
+        use std::os::unix::fs::FileTypeExt;
+        if ft.is_char_device() {
+            "a character device"
+        } else if ft.is_block_device() {
+            "a block device"
+        } else if ft.is_fifo() {
+            "a named pipe"
+        } else if ft.is_socket() {
+            "a socket"
+        } else if ft.is_dir() {
+            "a folder"
+        } else {
+            "a special file"
+        }
+    };
+    #[cfg(not(unix))]
+    let kind = if ft.is_dir() { "a folder" } else { "a special file" };
+    Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("not a regular file ({kind})")))
+}
+
+fn open_nonblocking(path: &Path) -> std::io::Result<std::fs::File> {
+    let mut o = std::fs::OpenOptions::new();
+    o.read(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        o.custom_flags(libc::O_NONBLOCK);
+    }
+    o.open(path)
+}
+
 /// Saves `octex` to `path` atomically (temporary file, fsync, rename).
 ///
 /// # Errors

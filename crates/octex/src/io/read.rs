@@ -11,14 +11,14 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::tree::{flag_bits as flag, normal, ChannelDesc, ChannelType, Extra, Limits, Node, Octex, RootCube, NONE};
 
-/// Loads an `.otx` file.
+/// Loads an `.otx` file (a regular file of at most [`super::MAX_OTX_FILE_BYTES`]).
 ///
 /// # Errors
-/// [`Error::Io`] if it cannot be read, [`Error::Format`] (with the byte offset) if it is not
+/// [`Error::Io`] if it cannot be read or is not a regular file, [`Error::Format`] (with the byte offset) if it is not
 /// a valid `.otx`: wrong magic, newer version, checksum mismatch, truncation, inconsistent
 /// counts.
 pub fn load(path: &Path) -> Result<Octex> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = super::read_file_bounded(path, super::MAX_OTX_FILE_BYTES)?;
     from_bytes(&bytes, path)
 }
 

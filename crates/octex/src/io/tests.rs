@@ -173,3 +173,63 @@ fn mesh_fingerprint_guards_against_the_wrong_model() {
     assert_eq!(forced.mesh_fingerprint(), other.fingerprint());
     let _ = NodeId(0);
 }
+
+#[test]
+fn read_file_bounded_reads_regular_files_and_symlinks_to_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("a.bin");
+    let data: Vec<u8> = (0..1000u32).map(|i| (i * 7) as u8).collect();
+    std::fs::write(&p, &data).unwrap();
+    assert_eq!(read_file_bounded(&p, 1000).unwrap(), data, "exactly the limit is allowed");
+    #[cfg(unix)]
+    {
+        let l = dir.path().join("link.bin");
+        std::os::unix::fs::symlink(&p, &l).unwrap();
+        assert_eq!(read_file_bounded(&l, 4096).unwrap(), data);
+    }
+}
+
+#[test]
+fn read_file_bounded_refuses_files_over_the_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("a.bin");
+    std::fs::write(&p, [0u8; 1001]).unwrap();
+    let e = read_file_bounded(&p, 1000).unwrap_err();
+    let Error::Io { path, source } = &e else { panic!("{e:?}") };
+    assert_eq!(path, &p);
+    assert_eq!(source.kind(), std::io::ErrorKind::InvalidData);
+    assert!(e.to_string().contains("larger than the limit of 1000 bytes"), "{e}");
+}
+
+#[cfg(unix)]
+#[test]
+fn read_file_bounded_refuses_dev_zero_and_symlinks_to_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let l = dir.path().join("zero.obj");
+    std::os::unix::fs::symlink("/dev/zero", &l).unwrap();
+    for p in [Path::new("/dev/zero"), l.as_path()] {
+        let e = read_file_bounded(p, u64::MAX).unwrap_err();
+        let Error::Io { source, .. } = &e else { panic!("{e:?}") };
+        assert_eq!(source.kind(), std::io::ErrorKind::InvalidInput, "{e}");
+        assert!(e.to_string().contains("not a regular file (a character device)"), "{e}");
+    }
+    let e = read_file_bounded(dir.path(), u64::MAX).unwrap_err();
+    assert!(e.to_string().contains("not a regular file (a folder)"), "{e}");
+}
+
+#[cfg(unix)]
+#[test]
+fn read_file_bounded_refuses_a_fifo_without_waiting_for_a_writer() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("pipe");
+    assert_eq!(std::process::Command::new("mkfifo").arg(&p).status().map(|s| s.success()).ok(), Some(true));
+    let e = read_file_bounded(&p, 1 << 20).unwrap_err();
+    assert!(e.to_string().contains("not a regular file (a named pipe)"), "{e}");
+}
+
+#[cfg(unix)]
+#[test]
+fn load_refuses_dev_zero() {
+    let e = load(Path::new("/dev/zero")).unwrap_err();
+    assert!(e.to_string().contains("not a regular file"), "{e}");
+}
