@@ -12,7 +12,10 @@ mod write;
 use std::io::Write;
 use std::path::Path;
 
-pub use read::{check_mesh, from_bytes, load, load_for};
+pub use read::{
+    check_mesh, from_bytes, from_bytes_with_budget, load, load_for, load_with_budget, MAX_LOAD_TREE_BYTES,
+    ZSTD_MAX_RATIO,
+};
 pub use write::to_bytes;
 
 use crate::error::{Error, Result};

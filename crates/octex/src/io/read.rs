@@ -99,11 +99,134 @@ impl<'a> Cursor<'a> {
     }
 }
 
-/// Parses `.otx` bytes; `path` is only used in messages.
+/// Parses `.otx` bytes; `path` is only used in messages. The tree may use at most
+/// [`MAX_LOAD_TREE_BYTES`] of memory (see [`from_bytes_with_budget`]).
 ///
 /// # Errors
 /// See [`load`].
 pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
+    from_bytes_with_budget(bytes, path, MAX_LOAD_TREE_BYTES)
+}
+
+/// Default memory budget of a loaded tree: 2 GiB, enough for a tree at the default node
+/// limit ([`crate::tree::DEFAULT_MAX_NODES`]) with several colour channels.
+pub const MAX_LOAD_TREE_BYTES: u64 = 2 << 30;
+
+/// zstd's largest possible expansion: an RLE block regenerates at most 128 KiB
+/// (`ZSTD_BLOCKSIZE_MAX`) from 4 bytes (3 of block header, 1 of value). A section that
+/// claims more than this times its stored size cannot be genuine, and is refused before any
+/// decompression.
+pub const ZSTD_MAX_RATIO: u64 = (128 << 10) / 4;
+
+/// Loads an `.otx` file whose tree may use at most `budget` bytes of memory.
+///
+/// # Errors
+/// As [`load`], and [`Error::Limits`] when the tree the file describes would need more than
+/// `budget` bytes.
+pub fn load_with_budget(path: &Path, budget: u64) -> Result<Octex> {
+    let bytes = super::read_file_bounded(path, super::MAX_OTX_FILE_BYTES)?;
+    from_bytes_with_budget(&bytes, path, budget)
+}
+
+/// One section as its header describes it; nothing decompressed yet.
+struct Section<'a> {
+    tag: [u8; 4],
+    /// Offset of the section header.
+    header: usize,
+    /// Offset of the stored bytes.
+    body: usize,
+    codec: u8,
+    raw_len: u64,
+    stored: &'a [u8],
+}
+
+/// What the counts read so far imply about a section's uncompressed size.
+#[derive(Clone, Copy)]
+enum Expect {
+    Exactly(u64),
+    AtMost(u64),
+}
+
+/// Checks `s`'s declared size against `expect` and the most zstd can expand its stored
+/// bytes, then decompresses it into a buffer that grows only with what really comes out and
+/// never past the declared size.
+fn decompress(s: &Section<'_>, expect: Expect, path: &Path) -> Result<Vec<u8>> {
+    let name = tag_name(&s.tag);
+    let fe = |off: usize, r: String| Error::format(path, off as u64, r);
+    match expect {
+        Expect::Exactly(n) if s.raw_len != n => {
+            return Err(fe(
+                s.header + 8,
+                format!("section {name} claims {} bytes uncompressed, the counts imply {n}", s.raw_len),
+            ))
+        }
+        Expect::AtMost(n) if s.raw_len > n => {
+            return Err(fe(
+                s.header + 8,
+                format!("section {name} claims {} bytes uncompressed, the counts allow at most {n}", s.raw_len),
+            ))
+        }
+        _ => {}
+    }
+    match s.codec {
+        0 => {
+            if s.raw_len != s.stored.len() as u64 {
+                return Err(fe(
+                    s.header + 8,
+                    format!(
+                        "section {name}: stored uncompressed, but {} bytes claimed for {}",
+                        s.raw_len,
+                        s.stored.len()
+                    ),
+                ));
+            }
+            Ok(s.stored.to_vec())
+        }
+        1 => {
+            let most = (s.stored.len() as u64).saturating_mul(ZSTD_MAX_RATIO);
+            if s.raw_len > most {
+                return Err(fe(
+                    s.header + 8,
+                    format!(
+                        "section {name} claims {} bytes from {} compressed, more than zstd can expand to",
+                        s.raw_len,
+                        s.stored.len()
+                    ),
+                ));
+            }
+            let mut out = Vec::new();
+            let dec = zstd::stream::read::Decoder::with_buffer(s.stored)
+                .map_err(|e| fe(s.body, format!("section {name}: {e}")))?;
+            dec.take(s.raw_len + 1)
+                .read_to_end(&mut out)
+                .map_err(|e| fe(s.body, format!("section {name}: bad compressed data: {e}")))?;
+            if out.len() as u64 != s.raw_len {
+                return Err(fe(
+                    s.body,
+                    format!("section {name}: {} bytes after decompression, header says {}", out.len(), s.raw_len),
+                ));
+            }
+            Ok(out)
+        }
+        c => Err(fe(s.header + 4, format!("section {name}: unknown codec {c}"))),
+    }
+}
+
+/// Bytes of the META section.
+const META_BYTES: u64 = 4 * 4 + 8 + 4 + 8 + 1 + 1 + 8 + 4;
+/// Largest CHAN section: a count, then up to 65535 channels of a name length, a name of up to
+/// 255 bytes, a type code and four defaults.
+const CHAN_MAX_BYTES: u64 = 2 + 65535 * (1 + 255 + 1 + 16);
+
+/// Parses `.otx` bytes into a tree that may use at most `budget` bytes of memory (`path` is
+/// only used in messages). Every section's declared size is checked against what the counts
+/// before it imply, and against what zstd can expand its stored bytes to, before it is
+/// decompressed, so no input makes the reader allocate more than a small multiple of
+/// `budget` plus the file.
+///
+/// # Errors
+/// As [`load`], and [`Error::Limits`] when the tree would need more than `budget` bytes.
+pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<Octex> {
     let fe = |off: usize, r: String| Error::format(path, off as u64, r);
     if bytes.len() < 24 {
         return Err(fe(0, format!("too short to be an .otx file ({} bytes)", bytes.len())));
@@ -124,7 +247,7 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
         return Err(fe(16, format!("{count} sections is implausible")));
     }
     let mut pos = 24usize;
-    let mut sections: HashMap<[u8; 4], (usize, Vec<u8>)> = HashMap::new();
+    let mut sections: HashMap<[u8; 4], Section<'_>> = HashMap::new();
     for _ in 0..count {
         if bytes.len() - pos < 32 {
             return Err(fe(pos, "truncated section header".into()));
@@ -156,27 +279,8 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
         if crc32fast::hash(stored) != dc {
             return Err(fe(body, format!("section {} checksum mismatch (the file is corrupt)", tag_name(&t))));
         }
-        let raw = match codec {
-            0 => stored.to_vec(),
-            1 => {
-                // Stream so memory grows only with what really decompresses.
-                let mut out = Vec::new();
-                let dec = zstd::stream::read::Decoder::with_buffer(stored)
-                    .map_err(|e| fe(body, format!("section {}: {e}", tag_name(&t))))?;
-                dec.take(raw_len + 1)
-                    .read_to_end(&mut out)
-                    .map_err(|e| fe(body, format!("section {}: bad compressed data: {e}", tag_name(&t))))?;
-                out
-            }
-            c => return Err(fe(pos + 4, format!("section {}: unknown codec {c}", tag_name(&t)))),
-        };
-        if raw.len() as u64 != raw_len {
-            return Err(fe(
-                body,
-                format!("section {}: {} bytes after decompression, header says {raw_len}", tag_name(&t), raw.len()),
-            ));
-        }
-        if sections.insert(t, (body, raw)).is_some() {
+        let sec = Section { tag: t, header: pos, body, codec, raw_len, stored };
+        if sections.insert(t, sec).is_some() {
             return Err(fe(pos, format!("section {} appears twice", tag_name(&t))));
         }
         pos = body + stored_len as usize;
@@ -184,9 +288,88 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
     if pos != bytes.len() {
         return Err(fe(pos, format!("{} unexpected bytes after the last section", bytes.len() - pos)));
     }
+    let end = pos;
+    let unpack = |t: [u8; 4], expect: Expect| -> Result<(usize, Vec<u8>)> {
+        let s = sections.get(&t).ok_or_else(|| fe(end, format!("missing section {}", tag_name(&t))))?;
+        Ok((s.body, decompress(s, expect, path)?))
+    };
+    let meta_raw = unpack(tag::META, Expect::Exactly(META_BYTES))?;
+    let chan_raw = unpack(tag::CHAN, Expect::AtMost(CHAN_MAX_BYTES))?;
+    // The sizes of TREE, AREA, SMPL and TAGS follow from META and CHAN (and TREE's masks):
+    // read those first, so that nothing large is decompressed on a claim alone.
+    let (node_count, rec) = {
+        let mut m = cursor(&meta_raw, path, "META");
+        m.take(16 + 8 + 4)?;
+        let node_count = m.u64()?;
+        let mut c = cursor(&chan_raw, path, "CHAN");
+        let nch = c.u16()? as usize;
+        let mut rec = 0u64;
+        for _ in 0..nch {
+            let len = c.u8()? as usize;
+            c.take(len)?;
+            let code = c.u8()?;
+            let ty = ChannelType::from_code(code).ok_or_else(|| c.err(format!("unknown channel type code {code}")))?;
+            rec += ty.bytes() as u64;
+            c.take(16)?;
+        }
+        (node_count, rec)
+    };
+    // Every live node is a slot: its node, area, normal code, and a value and a filtered
+    // value per channel.
+    let per_slot = (std::mem::size_of::<Node>() + 4 + 1) as u64 + 2 * rec;
+    let over_budget = |slots: u64| {
+        Error::Limits(format!(
+            "{}: the tree needs about {} MiB of memory ({slots} nodes of {per_slot} bytes), over the budget of {} MiB",
+            path.display(),
+            slots.saturating_mul(per_slot) >> 20,
+            budget >> 20
+        ))
+    };
+    if node_count.saturating_mul(per_slot) > budget {
+        return Err(over_budget(node_count));
+    }
+    let tree_raw = unpack(tag::TREE, Expect::Exactly(node_count.saturating_mul(3)))?;
+    // Slots (live nodes and the free slots of absent potential children) and sample holders.
+    let (slots, holders_count) = {
+        let mut slots = 1u64;
+        let mut holders = 0u64;
+        for (i, n) in tree_raw.1.chunks_exact(3).enumerate() {
+            let (pot, exists, fl) = (n[0], n[1], n[2]);
+            // The masks decide the sizes of AREA and SMPL: check them here, so that a bad
+            // mask is reported as such and not as a size mismatch further on.
+            let at = |r: String| Error::format(path, (tree_raw.0 + 3 * i) as u64, format!("TREE: node {i}: {r}"));
+            if exists & !pot != 0 {
+                return Err(at("children outside its potential mask".into()));
+            }
+            if fl & !3 != 0 || (fl & 1 == 0 && pot != 0) {
+                return Err(at(format!("bad flags {fl:#x}")));
+            }
+            if fl & 1 != 0 {
+                slots += pot.count_ones() as u64;
+            }
+            if exists == 0 || exists != pot {
+                holders += 1;
+            }
+        }
+        (slots, holders)
+    };
+    if slots.saturating_mul(per_slot) > budget {
+        return Err(over_budget(slots));
+    }
+    let area_raw = unpack(tag::AREA, Expect::Exactly(2 * (slots - 1)))?;
+    let smpl_raw = unpack(tag::SMPL, Expect::Exactly(holders_count * (rec + 1)))?;
+    let most_extras = (crate::tree::MAX_SAMPLES_PER_NODE as u64 - 1) * (1 + rec);
+    let tags_raw = unpack(tag::TAGS, Expect::AtMost(4 + node_count.min(holders_count) * (4 + 1 + most_extras)))?;
     let get = |t: [u8; 4], what: &'static str| -> Result<Cursor<'_>> {
-        let (off, raw) = sections.get(&t).ok_or_else(|| fe(pos, format!("missing section {}", tag_name(&t))))?;
-        Ok(Cursor { data: raw, pos: 0, base: *off as u64, path, what })
+        let raw = match t {
+            tag::META => &meta_raw,
+            tag::CHAN => &chan_raw,
+            tag::TREE => &tree_raw,
+            tag::AREA => &area_raw,
+            tag::SMPL => &smpl_raw,
+            _ => &tags_raw,
+        };
+        Ok(cursor(raw, path, what))
     };
 
     // META
@@ -371,6 +554,10 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
     let _ = normal::UNTAGGED;
     t.rebuild_filtered();
     Ok(t)
+}
+
+fn cursor<'a>((off, raw): &'a (usize, Vec<u8>), path: &'a Path, what: &'static str) -> Cursor<'a> {
+    Cursor { data: raw, pos: 0, base: *off as u64, path, what }
 }
 
 fn tag_name(t: &[u8; 4]) -> String {

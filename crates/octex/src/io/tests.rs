@@ -233,3 +233,164 @@ fn load_refuses_dev_zero() {
     let e = load(Path::new("/dev/zero")).unwrap_err();
     assert!(e.to_string().contains("not a regular file"), "{e}");
 }
+
+/// A zstd frame of `total` zero bytes made of RLE blocks (4 bytes per 128 KiB), built by hand
+/// from RFC 8878 so that a test can hold a multi-GiB "bomb" in a few KiB.
+fn rle_frame(total: u64) -> Vec<u8> {
+    const BLOCK: u64 = 128 << 10;
+    let mut out = vec![0x28, 0xB5, 0x2F, 0xFD, 0x00, 7 << 3]; // magic; no content size; 128 KiB window
+    let mut left = total;
+    loop {
+        let n = left.min(BLOCK);
+        left -= n;
+        let last = (left == 0) as u32;
+        let h = last | (1 << 1) | ((n as u32) << 3);
+        out.extend_from_slice(&h.to_le_bytes()[..3]);
+        out.push(0);
+        if left == 0 {
+            return out;
+        }
+    }
+}
+
+/// Rewrites the sections of `.otx` bytes: `f(tag, codec, raw_len, stored)` may change any of
+/// them; checksums are recomputed so that only what `f` did is wrong.
+fn rebuild(bytes: &[u8], mut f: impl FnMut([u8; 4], &mut u8, &mut u64, &mut Vec<u8>)) -> Vec<u8> {
+    let count = u32::from_le_bytes(bytes[16..20].try_into().unwrap());
+    let mut out = bytes[..24].to_vec();
+    let mut pos = 24;
+    for _ in 0..count {
+        let h = &bytes[pos..pos + 32];
+        let t: [u8; 4] = h[..4].try_into().unwrap();
+        let mut codec = h[4];
+        let mut raw_len = u64::from_le_bytes(h[8..16].try_into().unwrap());
+        let stored_len = u64::from_le_bytes(h[16..24].try_into().unwrap()) as usize;
+        let mut stored = bytes[pos + 32..pos + 32 + stored_len].to_vec();
+        pos += 32 + stored_len;
+        f(t, &mut codec, &mut raw_len, &mut stored);
+        let mut nh = Vec::new();
+        nh.extend_from_slice(&t);
+        nh.push(codec);
+        nh.extend_from_slice(&h[5..8]);
+        nh.extend_from_slice(&raw_len.to_le_bytes());
+        nh.extend_from_slice(&(stored.len() as u64).to_le_bytes());
+        nh.extend_from_slice(&crc32fast::hash(&stored).to_le_bytes());
+        let hc = crc32fast::hash(&nh);
+        nh.extend_from_slice(&hc.to_le_bytes());
+        out.extend_from_slice(&nh);
+        out.extend_from_slice(&stored);
+    }
+    out
+}
+
+/// Replaces the META section's node count (and keeps it valid zstd).
+fn with_node_count(bytes: &[u8], n: u64) -> Vec<u8> {
+    rebuild(bytes, |t, _, raw_len, stored| {
+        if t == *b"META" {
+            let mut m = zstd::decode_all(&stored[..]).unwrap();
+            m[28..36].copy_from_slice(&n.to_le_bytes());
+            *stored = zstd::bulk::compress(&m, 3).unwrap();
+            *raw_len = m.len() as u64;
+        }
+    })
+}
+
+#[test]
+fn rle_frame_decompresses_to_the_zeros_it_claims() {
+    // The oracle for the bombs below: the real zstd decoder agrees with the hand-built frame.
+    for n in [1u64, 1000, 128 << 10, (128 << 10) + 1, 3 << 20] {
+        let d = zstd::decode_all(&rle_frame(n)[..]).unwrap();
+        assert_eq!(d.len() as u64, n);
+        assert!(d.iter().all(|&b| b == 0));
+    }
+}
+
+#[test]
+fn rebuild_without_changes_still_loads() {
+    let b = to_bytes(&painted());
+    let r = rebuild(&b, |_, _, _, _| {});
+    assert_eq!(r, b);
+    from_bytes(&r, Path::new("x.otx")).unwrap();
+}
+
+#[test]
+fn smpl_bomb_of_2_gib_is_refused_before_decompressing() {
+    // Regression (issue 10, item 1): a 65 KB file whose SMPL claims 2 GiB took 2 GB to refuse.
+    let b = to_bytes(&painted());
+    let bomb = rebuild(&b, |t, _, raw_len, stored| {
+        if t == *b"SMPL" {
+            *stored = rle_frame(2 << 30);
+            *raw_len = 2 << 30;
+        }
+    });
+    assert!(bomb.len() < 100_000, "{} bytes", bomb.len());
+    let e = from_bytes(&bomb, Path::new("bomb.otx")).unwrap_err().to_string();
+    assert!(e.contains("SMPL claims 2147483648 bytes uncompressed, the counts imply"), "{e}");
+}
+
+#[test]
+fn tree_bomb_matching_its_node_count_is_refused_by_the_budget() {
+    // 4 GiB of TREE for 1.4 G nodes: consistent claims, but no tree that size fits.
+    let b = with_node_count(&to_bytes(&painted()), (4u64 << 30) / 3);
+    let bomb = rebuild(&b, |t, _, raw_len, stored| {
+        if t == *b"TREE" {
+            *stored = rle_frame(*raw_len);
+            *raw_len = ((4u64 << 30) / 3) * 3;
+        }
+    });
+    let e = from_bytes(&bomb, Path::new("bomb.otx")).unwrap_err();
+    assert!(matches!(e, Error::Limits(_)), "{e}");
+    assert!(e.to_string().contains("over the budget of 2048 MiB"), "{e}");
+}
+
+#[test]
+fn claims_beyond_zstds_largest_ratio_are_refused() {
+    // 8 GiB claimed from a few bytes: even with no memory budget this is refused unread.
+    let n = (8u64 << 30) / 3;
+    let b = with_node_count(&to_bytes(&painted()), n);
+    let bomb = rebuild(&b, |t, _, raw_len, _| {
+        if t == *b"TREE" {
+            *raw_len = n * 3;
+        }
+    });
+    let e = from_bytes_with_budget(&bomb, Path::new("bomb.otx"), u64::MAX).unwrap_err().to_string();
+    assert!(e.contains("more than zstd can expand to"), "{e}");
+}
+
+#[test]
+fn every_section_size_claim_is_checked_against_the_counts() {
+    let b = to_bytes(&painted());
+    for sec in [*b"META", *b"CHAN", *b"TREE", *b"AREA", *b"SMPL", *b"TAGS"] {
+        let bad = rebuild(&b, |t, _, raw_len, stored| {
+            if t == sec {
+                // One RLE frame far larger than the section can be.
+                *raw_len = 1 << 30;
+                *stored = rle_frame(1 << 30);
+            }
+        });
+        let e = from_bytes(&bad, Path::new("x.otx")).unwrap_err().to_string();
+        let name = String::from_utf8_lossy(&sec).into_owned();
+        assert!(e.contains(&format!("section {name} claims 1073741824 bytes uncompressed, the counts")), "{e}");
+    }
+}
+
+#[test]
+fn a_stored_section_must_claim_its_own_length() {
+    let b = to_bytes(&painted());
+    let bad = rebuild(&b, |t, codec, raw_len, stored| {
+        if t == *b"TAGS" {
+            *stored = zstd::decode_all(&stored[..]).unwrap();
+            *codec = 0;
+            *raw_len = stored.len() as u64 + 1;
+        }
+    });
+    assert!(from_bytes(&bad, Path::new("x.otx")).is_err());
+    let good = rebuild(&b, |t, codec, raw_len, stored| {
+        if t == *b"TAGS" {
+            *stored = zstd::decode_all(&stored[..]).unwrap();
+            *codec = 0;
+            *raw_len = stored.len() as u64;
+        }
+    });
+    from_bytes(&good, Path::new("x.otx")).unwrap();
+}
