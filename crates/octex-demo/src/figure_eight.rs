@@ -59,7 +59,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<Section, DemoError> {
     let t0 = Instant::now();
     script.paint(&mut tex, surface)?;
     let paint_s = t0.elapsed().as_secs_f64();
-    let bytes = octex::io::to_bytes(&tex);
+    let bytes = octex::io::to_bytes(&tex)?;
     write_atomic(&ctx.out.join("figure-eight.otx"), &bytes)?;
     let stats = tex.stats();
     let packed = tex.pack();

@@ -86,7 +86,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<(Section, Square), DemoError> {
     let bake_s = t0.elapsed().as_secs_f64();
     let st = tree.stats();
     let packed = tree.pack();
-    let file = octex::io::to_bytes(&tree);
+    let file = octex::io::to_bytes(&tree)?;
     let png = png_bytes(&texture)?;
     let mem2d = rgb8_with_mips(&texture);
 
@@ -141,7 +141,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<(Section, Square), DemoError> {
         .row("parents", &[os.parents as f64, depth])
         .row("deepest level", &[os.max_depth as f64, depth])
         .row("bytes, packed", &[one_packed.memory_bytes() as f64, 50.0])
-        .row("bytes, .otx file", &[octex::io::to_bytes(&one_tree).len() as f64, 50.0]);
+        .row("bytes, .otx file", &[octex::io::to_bytes(&one_tree)?.len() as f64, 50.0]);
     s.tables.push(t);
     s.text.push(format!(
         "The single texel: the paper counts one leaf and {depth:.0} parents, the chain down to the texel, with the \

@@ -32,7 +32,7 @@ pub(crate) fn run(ctx: &Ctx<'_>, square: &Square) -> Result<Section, DemoError> 
     let bake_s = t0.elapsed().as_secs_f64();
     let stats = tree.stats();
     let packed = tree.pack();
-    let file = octex::io::to_bytes(&tree);
+    let file = octex::io::to_bytes(&tree)?;
     drop(tree);
 
     let rm = RenderMesh::from_mesh(&mesh)?;

@@ -56,7 +56,7 @@ fn scene() -> Scene {
             (w * h * 3) as usize
         })
         .sum();
-    let bytes = octex::io::to_bytes(&t);
+    let bytes = octex::io::to_bytes(&t).unwrap();
     let mut png = Vec::new();
     let rgb: Vec<u8> = (0..N * N)
         .flat_map(|i| {

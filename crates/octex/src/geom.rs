@@ -263,7 +263,22 @@ fn polygon_area(poly: &[Vec3A]) -> f32 {
     for i in 1..poly.len() - 1 {
         cross += (poly[i] - poly[0]).cross(poly[i + 1] - poly[0]);
     }
-    0.5 * cross.length()
+    // The length in f64: its square overflows f32 once coordinates pass about 1e9.
+    (0.5 * glam::Vec3::from(cross).as_dvec3().length()) as f32
+}
+
+/// The unit normal of a triangle (from its winding), computed in f64 so that large
+/// coordinates do not overflow; `None` for a degenerate triangle.
+pub fn triangle_normal_f64(tri: &[glam::Vec3; 3]) -> Option<glam::Vec3> {
+    let [a, b, c] = tri.map(|v| v.as_dvec3());
+    (b - a).cross(c - a).try_normalize().map(|n| n.as_vec3())
+}
+
+/// The area of a triangle, computed in f64 throughout (in f32 the cross product's squared
+/// length overflows for coordinates past about 1e9, and its components past about 1e19).
+pub fn triangle_area_f64(tri: &[glam::Vec3; 3]) -> f64 {
+    let [a, b, c] = tri.map(|v| v.as_dvec3());
+    0.5 * (b - a).cross(c - a).length()
 }
 
 /// One Sutherland-Hodgman step: the part of the convex polygon `src` on the kept side of

@@ -21,9 +21,8 @@ impl Surface {
     /// Prepares `mesh` (its reference pose).
     pub fn new(mesh: &Mesh) -> Surface {
         let tris: Vec<[Vec3; 3]> = (0..mesh.triangles.len()).map(|t| mesh.triangle(t)).collect();
-        let normals =
-            tris.iter().map(|t| (t[1] - t[0]).cross(t[2] - t[0]).try_normalize().unwrap_or(Vec3::Z)).collect();
-        let areas = tris.iter().map(|t| 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length()).collect();
+        let normals = tris.iter().map(|t| crate::geom::triangle_normal_f64(t).unwrap_or(Vec3::Z)).collect();
+        let areas = tris.iter().map(|t| crate::geom::triangle_area_f64(t) as f32).collect();
         let bvh = Bvh::from_triangles(tris.clone());
         Surface { bounds: mesh.bounds(), fingerprint: mesh.fingerprint(), tris, normals, areas, bvh }
     }

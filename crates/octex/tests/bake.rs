@@ -64,7 +64,7 @@ fn random_1024_square_bakes_to_a_million_leaves_with_four_children_per_parent() 
     assert!(ratio <= 1.5, "packed octex {} bytes vs 2D with MIPs {mip_bytes}: {ratio:.3}x", packed.memory_bytes());
 
     // File: the .otx no larger than the PNG of the texture.
-    let otx = octex::io::to_bytes(&t);
+    let otx = octex::io::to_bytes(&t).unwrap();
     let rgb: Vec<u8> = (0..1024u32 * 1024)
         .flat_map(|i| {
             let c = tex.texel(0, i % 1024, i / 1024);

@@ -298,7 +298,7 @@ fn filtered_samples_of_thin_parts_weigh_each_side_by_its_area() {
     assert!(checked >= 50 && uneven >= 10, "{checked} leaves holding both sides, {uneven} unevenly");
     // A tree read back from a file knows no areas until it meets its surface again (the
     // file stores the tree's areas as 16-bit shares: filtered samples may differ by a step).
-    let bytes = octex::io::to_bytes(&tex);
+    let bytes = octex::io::to_bytes(&tex).unwrap();
     let mut back = octex::io::from_bytes(&bytes, std::path::Path::new("wing.otx")).unwrap();
     let unaware = back.pack();
     back.update_sample_areas(&s);

@@ -132,9 +132,10 @@ fn open_nonblocking(path: &Path) -> std::io::Result<std::fs::File> {
 /// Saves `octex` to `path` atomically (temporary file, fsync, rename).
 ///
 /// # Errors
-/// [`Error::Io`] naming the file.
+/// [`Error::Io`] naming the file; [`Error::InvalidParameter`] when the tree cannot be saved
+/// (see [`to_bytes`]), before anything is written.
 pub fn save(octex: &Octex, path: &Path) -> Result<()> {
-    let bytes = to_bytes(octex);
+    let bytes = to_bytes(octex)?;
     write_atomic(path, &bytes)
 }
 

@@ -47,7 +47,7 @@ fn save_load_round_trip_gives_identical_lookups() {
     u.validate().unwrap();
     assert_eq!(u.node_count(), t.node_count());
     assert_eq!(u.stats().leaves, t.stats().leaves);
-    assert_eq!(to_bytes(&u), to_bytes(&t), "canonical bytes survive a round trip");
+    assert_eq!(to_bytes(&u).unwrap(), to_bytes(&t).unwrap(), "canonical bytes survive a round trip");
     for i in 0..3000 {
         let p =
             Vec3::new((i as f32 * 0.618).fract(), (i as f32 * 0.377).fract(), if i % 2 == 0 { 0.001 } else { -0.001 });
@@ -71,7 +71,7 @@ fn save_load_round_trip_gives_identical_lookups() {
 #[test]
 fn every_corrupted_byte_is_detected() {
     let t = painted();
-    let bytes = to_bytes(&t);
+    let bytes = to_bytes(&t).unwrap();
     let p = Path::new("x.otx");
     for i in 0..bytes.len() {
         let mut b = bytes.clone();
@@ -84,7 +84,7 @@ fn every_corrupted_byte_is_detected() {
 #[test]
 fn every_truncation_is_detected() {
     let t = painted();
-    let bytes = to_bytes(&t);
+    let bytes = to_bytes(&t).unwrap();
     for len in 0..bytes.len() {
         assert!(from_bytes(&bytes[..len], Path::new("t.otx")).is_err(), "truncated to {len}");
     }
@@ -123,7 +123,7 @@ fn reseal(bytes: &[u8], which: [u8; 4], edit: impl Fn(&mut Vec<u8>)) -> Vec<u8> 
 #[test]
 fn hostile_counts_are_rejected_without_allocating() {
     let t = painted();
-    let bytes = to_bytes(&t);
+    let bytes = to_bytes(&t).unwrap();
     assert!(from_bytes(&reseal(&bytes, tag::META, |_| {}), Path::new("h.otx")).is_ok(), "reseal itself is faithful");
     // A node count of 2^60.
     let e = from_bytes(
@@ -307,7 +307,7 @@ fn rle_frame_decompresses_to_the_zeros_it_claims() {
 
 #[test]
 fn rebuild_without_changes_still_loads() {
-    let b = to_bytes(&painted());
+    let b = to_bytes(&painted()).unwrap();
     let r = rebuild(&b, |_, _, _, _| {});
     assert_eq!(r, b);
     from_bytes(&r, Path::new("x.otx")).unwrap();
@@ -316,7 +316,7 @@ fn rebuild_without_changes_still_loads() {
 #[test]
 fn smpl_bomb_of_2_gib_is_refused_before_decompressing() {
     // Regression (issue 10, item 1): a 65 KB file whose SMPL claims 2 GiB took 2 GB to refuse.
-    let b = to_bytes(&painted());
+    let b = to_bytes(&painted()).unwrap();
     let bomb = rebuild(&b, |t, _, raw_len, stored| {
         if t == *b"SMPL" {
             *stored = rle_frame(2 << 30);
@@ -331,7 +331,7 @@ fn smpl_bomb_of_2_gib_is_refused_before_decompressing() {
 #[test]
 fn tree_bomb_matching_its_node_count_is_refused_by_the_budget() {
     // 4 GiB of TREE for 1.4 G nodes: consistent claims, but no tree that size fits.
-    let b = with_node_count(&to_bytes(&painted()), (4u64 << 30) / 3);
+    let b = with_node_count(&to_bytes(&painted()).unwrap(), (4u64 << 30) / 3);
     let bomb = rebuild(&b, |t, _, raw_len, stored| {
         if t == *b"TREE" {
             *stored = rle_frame(*raw_len);
@@ -347,7 +347,7 @@ fn tree_bomb_matching_its_node_count_is_refused_by_the_budget() {
 fn claims_beyond_zstds_largest_ratio_are_refused() {
     // 8 GiB claimed from a few bytes: even with no memory budget this is refused unread.
     let n = (8u64 << 30) / 3;
-    let b = with_node_count(&to_bytes(&painted()), n);
+    let b = with_node_count(&to_bytes(&painted()).unwrap(), n);
     let bomb = rebuild(&b, |t, _, raw_len, _| {
         if t == *b"TREE" {
             *raw_len = n * 3;
@@ -359,7 +359,7 @@ fn claims_beyond_zstds_largest_ratio_are_refused() {
 
 #[test]
 fn every_section_size_claim_is_checked_against_the_counts() {
-    let b = to_bytes(&painted());
+    let b = to_bytes(&painted()).unwrap();
     for sec in [*b"META", *b"CHAN", *b"TREE", *b"AREA", *b"SMPL", *b"TAGS"] {
         let bad = rebuild(&b, |t, _, raw_len, stored| {
             if t == sec {
@@ -376,7 +376,7 @@ fn every_section_size_claim_is_checked_against_the_counts() {
 
 #[test]
 fn a_stored_section_must_claim_its_own_length() {
-    let b = to_bytes(&painted());
+    let b = to_bytes(&painted()).unwrap();
     let bad = rebuild(&b, |t, codec, raw_len, stored| {
         if t == *b"TAGS" {
             *stored = zstd::decode_all(&stored[..]).unwrap();
@@ -393,4 +393,114 @@ fn a_stored_section_must_claim_its_own_length() {
         }
     });
     from_bytes(&good, Path::new("x.otx")).unwrap();
+}
+
+fn one_triangle(s: f32) -> crate::mesh::Mesh {
+    let mut m = crate::mesh::Mesh {
+        name: "big".into(),
+        positions: vec![Vec3::new(s, 0.0, 0.0), Vec3::new(0.0, s, 0.0), Vec3::new(0.0, 0.0, s)],
+        triangles: vec![[0, 1, 2]],
+        ..Default::default()
+    };
+    m.compute_normals();
+    m
+}
+
+#[test]
+fn a_triangle_with_coordinates_of_5e9_saves_and_loads() {
+    // Regression (issue 10, item 6): `octex new` wrote a root area of +inf, which `info` refused.
+    let m = one_triangle(5e9);
+    let s = Surface::new(&m);
+    let t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    // Oracle: an equilateral triangle of side 5e9 * sqrt(2) has area sqrt(3) / 4 * side^2.
+    let expect = 3f64.sqrt() / 4.0 * 2.0 * 5e9f64 * 5e9;
+    let got = t.node_area(Octex::ROOT) as f64;
+    assert!((got - expect).abs() / expect < 1e-6, "{got} vs {expect}");
+    assert!((s.normal(0) - Vec3::splat(1.0 / 3f32.sqrt())).length() < 1e-6, "{}", s.normal(0));
+    let u = from_bytes(&to_bytes(&t).unwrap(), Path::new("big.otx")).unwrap();
+    assert_eq!(u.node_area(Octex::ROOT), t.node_area(Octex::ROOT));
+}
+
+#[test]
+fn a_model_too_large_for_single_precision_is_refused_at_new() {
+    let m = one_triangle(3e38);
+    let s = Surface::new(&m);
+    let e = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap_err();
+    assert!(matches!(e, Error::InvalidParameter(_)), "{e}");
+    assert!(e.to_string().contains("too large"), "{e}");
+}
+
+#[test]
+fn the_writer_refuses_a_non_finite_sample_and_writes_nothing() {
+    let mut t = painted();
+    let leaf = leaves_of(&t)[3];
+    t.set_node_value(leaf, 1, [f32::NAN, 0.0, 0.0, 0.0]);
+    let e = to_bytes(&t).unwrap_err();
+    assert!(e.to_string().contains("channel bump") && e.to_string().contains("not a finite number"), "{e}");
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("nan.otx");
+    assert!(save(&t, &p).is_err());
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing written");
+}
+
+#[test]
+fn half_float_samples_saturate_instead_of_becoming_infinite() {
+    let mut t = painted();
+    let leaf = leaves_of(&t)[0];
+    t.set_node_value(leaf, 2, [1e6, -1e6, 0.5, 1.0]);
+    let v = t.node_value(leaf, None, 2);
+    assert_eq!((v[0], v[1]), (65504.0, -65504.0), "the largest finite halves");
+    from_bytes(&to_bytes(&t).unwrap(), Path::new("h.otx")).unwrap();
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 48, .. Default::default() })]
+
+    /// Every tree built by splitting, painting and pruning round-trips: the writer never
+    /// writes what the reader refuses, and reading then writing gives the same bytes.
+    #[test]
+    fn built_trees_round_trip(
+        rounds in 0usize..4,
+        picks in proptest::collection::vec((0usize..1000, 0usize..3, -2.0e5f32..2.0e5, proptest::bool::ANY), 1..40),
+        scale in proptest::sample::select(vec![1e-6f32, 1.0, 1e4, 5e9]),
+    ) {
+        let mut m = thin_plate();
+        for p in &mut m.positions {
+            *p *= scale;
+        }
+        let s = Surface::new(&m);
+        let mut t = Octex::new(
+            &s,
+            vec![
+                ChannelDesc::color("diffuse", [1.0; 3]),
+                ChannelDesc::scalar("bump", 0.0),
+                ChannelDesc { name: "spec".into(), ty: ChannelType::Rgba16f, default: [0.5; 4] },
+            ],
+        )
+        .unwrap();
+        for r in 0..rounds {
+            for (k, n) in leaves_of(&t).into_iter().enumerate() {
+                if (k + r) % 2 == 0 {
+                    let cell = t.cell_of(n);
+                    t.touch_children(n, &cell, &s).unwrap();
+                }
+            }
+        }
+        let leaves = leaves_of(&t);
+        for &(i, c, v, tagged) in &picks {
+            let n = leaves[i % leaves.len()];
+            if tagged {
+                t.composite(n, Some(-Vec3::Z), c, |_| [v, 0.5, v, 1.0]);
+            } else {
+                t.set_node_value(n, c, [v, v * 0.5, 0.25, 1.0]);
+            }
+        }
+        t.prune(&|_| 0.0);
+        t.update_filtered();
+        let bytes = to_bytes(&t).unwrap();
+        let u = from_bytes(&bytes, Path::new("p.otx")).unwrap();
+        u.validate().unwrap();
+        proptest::prop_assert_eq!(u.node_count(), t.node_count());
+        proptest::prop_assert_eq!(to_bytes(&u).unwrap(), bytes);
+    }
 }

@@ -3,13 +3,22 @@
 use rayon::prelude::*;
 
 use super::{tag, MAGIC, VERSION, ZSTD_LEVEL, ZSTD_LEVEL_SMALL, ZSTD_SMALL};
-use crate::tree::{NodeId, Octex};
+use crate::error::{Error, Result};
+use crate::tree::{NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE};
 
 /// Section codec byte: 0 stored, 1 zstd.
 const ZSTD: u8 = 1;
 
 /// Serializes `octex` (its filtered samples are recomputed by readers, not stored).
-pub fn to_bytes(octex: &Octex) -> Vec<u8> {
+///
+/// Everything the reader checks is checked first, so no tree is written that
+/// [`super::from_bytes`] would refuse.
+///
+/// # Errors
+/// [`Error::InvalidParameter`] naming what the reader would refuse: a root cube or area
+/// that is not a finite number, a threshold or limit out of range, a channel name of the
+/// wrong length, a non-finite default or sample, too many channels or extra samples.
+pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
     // Breadth-first order, the order every per-node section uses.
     let mut order: Vec<NodeId> = vec![Octex::ROOT];
     let mut i = 0;
@@ -20,6 +29,23 @@ pub fn to_bytes(octex: &Octex) -> Vec<u8> {
     }
     let root = octex.root_cube();
     let limits = octex.limits();
+    let bad = |r: String| Err(Error::InvalidParameter(format!("the octex cannot be saved: {r}")));
+    if !(root.origin.is_finite() && root.size.is_finite() && root.size > 0.0) {
+        return bad(format!("its root cube ({}, size {}) is not finite", root.origin, root.size));
+    }
+    if !octex.node_area(Octex::ROOT).is_finite() {
+        return bad("the model's surface area is not a finite number in single precision".into());
+    }
+    let threshold = octex.normal_threshold_deg();
+    if !(0.0..=180.0).contains(&threshold) {
+        return bad(format!("normal threshold {threshold} is outside 0..=180 degrees"));
+    }
+    if limits.max_depth > MAX_DEPTH {
+        return bad(format!("max depth {} is over {MAX_DEPTH}", limits.max_depth));
+    }
+    if order.len() > u32::MAX as usize {
+        return bad(format!("{} nodes is more than the format indexes", order.len()));
+    }
 
     let mut meta = Vec::with_capacity(64);
     for v in [root.origin.x, root.origin.y, root.origin.z, root.size] {
@@ -35,6 +61,17 @@ pub fn to_bytes(octex: &Octex) -> Vec<u8> {
 
     let mut chan = Vec::new();
     let channels = octex.channels();
+    if channels.is_empty() || channels.len() > u16::MAX as usize {
+        return bad(format!("{} channels (1 to {} can be saved)", channels.len(), u16::MAX));
+    }
+    for c in &channels {
+        if c.name.is_empty() || c.name.len() > 255 {
+            return bad(format!("channel name {:?} must be 1 to 255 bytes", c.name));
+        }
+        if !c.default.iter().all(|v| v.is_finite()) {
+            return bad(format!("channel {}: its default {:?} is not finite", c.name, c.default));
+        }
+    }
     chan.extend_from_slice(&(channels.len() as u16).to_le_bytes());
     for c in &channels {
         chan.push(c.name.len() as u8);
@@ -72,7 +109,11 @@ pub fn to_bytes(octex: &Octex) -> Vec<u8> {
         let start = smpl.len();
         smpl.resize(start + holders.len() * b, 0);
         for (k, &n) in holders.iter().enumerate() {
-            octex.raw_primary(n, c, &mut smpl[start + k * b..start + k * b + b]);
+            let out = &mut smpl[start + k * b..start + k * b + b];
+            octex.raw_primary(n, c, out);
+            if !ch.ty.stored_is_finite(out) {
+                return bad(format!("channel {}: node {} holds a sample that is not a finite number", ch.name, n.0));
+            }
         }
         // Delta-code each byte against the same byte of the previous sample: breadth-first
         // order is Morton order within a level, so neighbours are usually similar and the
@@ -92,6 +133,22 @@ pub fn to_bytes(octex: &Octex) -> Vec<u8> {
         let extras = octex.raw_extras(n);
         if extras.is_empty() {
             continue;
+        }
+        if extras.len() >= MAX_SAMPLES_PER_NODE {
+            return bad(format!("node {}: {} extra samples (at most {})", n.0, extras.len(), MAX_SAMPLES_PER_NODE - 1));
+        }
+        for (_, rec) in &extras {
+            let mut at = 0;
+            for ch in &channels {
+                let b = ch.ty.bytes();
+                if !ch.ty.stored_is_finite(&rec[at..at + b]) {
+                    return bad(format!(
+                        "channel {}: node {} holds a sample that is not a finite number",
+                        ch.name, n.0
+                    ));
+                }
+                at += b;
+            }
         }
         tagged += 1;
         tags.extend_from_slice(&(idx as u32).to_le_bytes());
@@ -141,5 +198,5 @@ pub fn to_bytes(octex: &Octex) -> Vec<u8> {
         out.extend_from_slice(&h);
         out.extend_from_slice(&stored);
     }
-    out
+    Ok(out)
 }

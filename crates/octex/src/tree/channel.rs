@@ -107,10 +107,24 @@ impl ChannelType {
             }
             ChannelType::Rgb16f | ChannelType::Rgba16f => {
                 for i in 0..self.components() {
-                    out[2 * i..2 * i + 2].copy_from_slice(&f16::from_f32(v[i]).to_le_bytes());
+                    // Saturate: a finite value past the half range must not become infinite.
+                    let x = v[i].clamp(-f16::MAX.to_f32(), f16::MAX.to_f32());
+                    out[2 * i..2 * i + 2].copy_from_slice(&f16::from_f32(x).to_le_bytes());
                 }
             }
             ChannelType::F32 => out[..4].copy_from_slice(&v[0].to_le_bytes()),
+        }
+    }
+
+    /// True when every component of the stored sample `b` is a finite number (8-bit types
+    /// always are; half and single floats may hold infinities and NaNs).
+    pub fn stored_is_finite(self, b: &[u8]) -> bool {
+        match self {
+            ChannelType::Rgb8 | ChannelType::Rgba8 => true,
+            ChannelType::Rgb16f | ChannelType::Rgba16f => {
+                b.chunks_exact(2).all(|h| u16::from_le_bytes([h[0], h[1]]) & 0x7C00 != 0x7C00)
+            }
+            ChannelType::F32 => b.chunks_exact(4).all(|f| f32::from_le_bytes([f[0], f[1], f[2], f[3]]).is_finite()),
         }
     }
 

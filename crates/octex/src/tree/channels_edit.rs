@@ -145,7 +145,8 @@ mod tests {
         assert_eq!(r.normals, t.normals);
         // Lookups of the kept channels agree with the original tree everywhere, before and
         // after a trip through the file (which renumbers slots breadth first).
-        let mut back = crate::io::from_bytes(&crate::io::to_bytes(&r), std::path::Path::new("mem.otx")).unwrap();
+        let mut back =
+            crate::io::from_bytes(&crate::io::to_bytes(&r).unwrap(), std::path::Path::new("mem.otx")).unwrap();
         // A file does not store the surface each normal-tagged sample stands for (lookups
         // without a normal and filtered samples weigh by it): whoever reads one with its
         // model computes it, as sessions, render and sample do. Filtered samples are rebuilt
