@@ -244,7 +244,8 @@ impl Octex {
     /// [`Error::InvalidParameter`] for no channels, duplicate or empty names.
     pub fn new(surface: &Surface, channels: Vec<ChannelDesc>) -> Result<Octex> {
         let b = surface.bounds();
-        if !b.is_empty() && !(b.min.is_finite() && b.max.is_finite() && b.extent().max_element().is_finite()) {
+        let finite = b.min.is_finite() && b.max.is_finite() && b.extent().max_element().is_finite();
+        if !b.is_empty() && !finite {
             return Err(Error::InvalidParameter(format!(
                 "the model's coordinates ({} to {}) are too large for single precision",
                 b.min, b.max
@@ -253,7 +254,7 @@ impl Octex {
         let root = RootCube::for_bounds(&b);
         // In f64: the area of a triangle with coordinates of 5e9 overflows f32 on the way.
         let area: f64 = (0..surface.len() as u32).map(|t| crate::geom::triangle_area_f64(surface.triangle(t))).sum();
-        if !(root.origin.is_finite() && root.size.is_finite()) || !((area as f32).is_finite()) {
+        if !(root.origin.is_finite() && root.size.is_finite() && (area as f32).is_finite()) {
             return Err(Error::InvalidParameter(format!(
                 "the model is too large for an octex (surface area {area:e}, bounds {} to {}): scale it down",
                 b.min, b.max
