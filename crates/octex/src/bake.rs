@@ -82,6 +82,9 @@ struct Baker<'a> {
     tris: Vec<TriTex>,
     opts: &'a BakeOptions,
     limit_hit: bool,
+    /// Per material: the one texel its whole texture holds (within epsilon), if it does.
+    /// A triangle whose UVs wrap the texture many times is uniform exactly when this is.
+    uniform_texture: Vec<Option<[u8; 4]>>,
 }
 
 /// Bakes `mesh`'s material textures (or base colours) into a new octex with one colour
@@ -109,6 +112,10 @@ pub struct BakeReport {
 pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeReport)> {
     if opts.epsilon.is_nan() || opts.epsilon < 0.0 || opts.texel_ratio.is_nan() || opts.texel_ratio <= 0.0 {
         return Err(Error::InvalidParameter("bake: epsilon must be >= 0 and texel ratio > 0".into()));
+    }
+    if opts.limits.max_depth > crate::tree::MAX_DEPTH {
+        // The same limit paint and the reader apply.
+        return Err(Error::InvalidParameter(format!("max_depth: must be at most {}", crate::tree::MAX_DEPTH)));
     }
     let textured = mesh.materials.iter().any(|m| m.texture.is_some());
     let uvs = mesh.uvs.as_ref();
@@ -145,7 +152,18 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
         .collect();
     let mut t = Octex::new(&surface, vec![opts.channel.clone()])?;
     t.set_limits(opts.limits);
-    let mut b = Baker { mesh, surface: &surface, tris, opts, limit_hit: false };
+    let uniform_texture = mesh
+        .materials
+        .iter()
+        .map(|m| {
+            let tex = m.texture.as_deref()?;
+            let first = tex.texel(0, 0, 0);
+            let (w, h) = tex.level_size(0);
+            let all = (0..h).all(|y| (0..w).all(|x| same_texel(opts.epsilon, first, tex.texel(0, x, y))));
+            all.then_some(first)
+        })
+        .collect();
+    let mut b = Baker { mesh, surface: &surface, tris, opts, limit_hit: false, uniform_texture };
     let all: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
     let root_cell = t.root_cell();
     // The root stands for whatever covers most of the surface.
@@ -157,6 +175,18 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
     b.refine(&mut t, Work { node: 0, cell: root_cell, tris: all, own: root_value });
     t.update_filtered();
     Ok((t, BakeReport { limit_hit: b.limit_hit }))
+}
+
+/// Nodes of one level planned at once (bounds the plans' memory, not the result).
+const PLAN_CHUNK: usize = 1 << 16;
+
+/// Texels equal within `eps` (per component, 0..1); exactly equal when `eps` is 0.
+fn same_texel(eps: f32, a: [u8; 4], b: [u8; 4]) -> bool {
+    if eps <= 0.0 {
+        a == b
+    } else {
+        (0..4).all(|k| (a[k] as f32 - b[k] as f32).abs() <= eps * 255.0)
+    }
 }
 
 impl Baker<'_> {
@@ -209,13 +239,7 @@ impl Baker<'_> {
         let eps = self.opts.epsilon;
         let mut first: Option<[u8; 4]> = None;
         let mut poly = [Vec3::ZERO; 12];
-        let same = |a: [u8; 4], b: [u8; 4]| -> bool {
-            if eps <= 0.0 {
-                a == b
-            } else {
-                (0..4).all(|k| (a[k] as f32 - b[k] as f32).abs() <= eps * 255.0)
-            }
-        };
+        let same = |a: [u8; 4], b: [u8; 4]| same_texel(eps, a, b);
         for &t in tris {
             let tt = &self.tris[t as usize];
             let material = self.mesh.materials.get(tt.material);
@@ -247,9 +271,15 @@ impl Baker<'_> {
             let x1 = (hi.x * w - 0.5).floor() as i64 + 1;
             let y0 = ((1.0 - hi.y) * h - 0.5).floor() as i64;
             let y1 = ((1.0 - lo.y) * h - 0.5).floor() as i64 + 1;
-            if (x1 - x0 + 1) * (y1 - y0 + 1) > 4 * (tex.width as i64) * (tex.height as i64) {
-                // Wraps the texture several times: compare the whole image.
-                return None;
+            if (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) > 4 * (tex.width as i64) * (tex.height as i64) {
+                // Wraps the texture several times: the whole image decides.
+                match (self.uniform_texture.get(tt.material).copied().flatten(), first) {
+                    (None, _) => return None,
+                    (Some(c), None) => first = Some(c),
+                    (Some(c), Some(f)) if !same(f, c) => return None,
+                    _ => {}
+                }
+                continue;
             }
             for y in y0..=y1 {
                 let yy = y.rem_euclid(tex.height as i64) as u32;
@@ -313,11 +343,40 @@ impl Baker<'_> {
         while !frontier.is_empty() {
             let depth = t.nodes[frontier[0].node as usize].depth;
             let child_edge = t.root.cell_size(depth + 1);
+            let mut next = Vec::new();
+            let mut level = std::mem::take(&mut frontier).into_iter().peekable();
+            while level.peek().is_some() {
+                // Plan a bounded chunk at a time: a level's plans (each with its children's
+                // triangle lists) for millions of nodes at once took gigabytes.
+                let chunk: Vec<Work> = level.by_ref().take(PLAN_CHUNK).collect();
+                if t.live.saturating_add(chunk.len()) > t.limits.max_nodes {
+                    // No room for even one child each: stop here, before planning.
+                    self.limit_hit = true;
+                    break;
+                }
+                self.apply_chunk(t, chunk, depth, max_depth, child_edge, cos_half, ty, &mut next);
+            }
+            frontier = next;
+        }
+    }
+
+    /// Plans one chunk of a level in parallel, then applies it in order.
+    fn apply_chunk(
+        &mut self,
+        t: &mut Octex,
+        chunk: Vec<Work>,
+        depth: u8,
+        max_depth: u8,
+        child_edge: f32,
+        cos_half: f32,
+        ty: ChannelType,
+        next: &mut Vec<Work>,
+    ) {
+        {
             let this = &*self;
             let plans: Vec<Plan> =
-                frontier.par_iter().map(|w| this.plan(w, depth, max_depth, child_edge, cos_half, ty)).collect();
-            let mut next = Vec::new();
-            for (w, plan) in frontier.into_iter().zip(plans) {
+                chunk.par_iter().map(|w| this.plan(w, depth, max_depth, child_edge, cos_half, ty)).collect();
+            for (w, plan) in chunk.into_iter().zip(plans) {
                 if plan.depth_limited {
                     self.limit_hit = true;
                     continue;
@@ -345,7 +404,6 @@ impl Baker<'_> {
                     }
                 }
             }
-            frontier = next;
         }
     }
 

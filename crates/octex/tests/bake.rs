@@ -158,3 +158,54 @@ fn spider_bakes_every_material() {
     }
     assert!(close * 10 >= total * 7, "{close} of {total} centroids match their texture");
 }
+
+/// One triangle whose UVs span `span` texture widths.
+fn wrapped_triangle(tex: Texture2D, span: f32) -> octex::Mesh {
+    let mut m = octex::Mesh {
+        name: "wrapped".into(),
+        positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y],
+        uvs: Some(vec![Vec2::ZERO, Vec2::new(span, 0.0), Vec2::new(0.0, span)]),
+        triangles: vec![[0, 1, 2]],
+        materials: vec![Material { texture: Some(Arc::new(tex)), ..Material::default() }],
+        triangle_materials: vec![0],
+        ..Default::default()
+    };
+    m.compute_normals();
+    m
+}
+
+#[test]
+fn uvs_wrapping_a_uniform_texture_1e5_times_bake_to_one_value() {
+    // Regression (issue 10, item 2): this took 49 s and 2.1 GB, then aborted (39.8 M nodes of
+    // one colour for a span of 1e4).
+    let m = wrapped_triangle(Texture2D::from_rgba8(1, 1, vec![200, 100, 50, 255]).unwrap(), 1e5);
+    let t = bake(&m, &BakeOptions::default()).unwrap();
+    assert_eq!(t.node_count(), 1, "a uniform texture needs no refinement");
+    let v = t.get_value(Vec3::new(0.25, 0.25, 0.0), None, 0);
+    for (k, want) in [200u8, 100, 50].into_iter().enumerate() {
+        assert!((v[k] - want as f32 / 255.0).abs() < 1e-6, "{v:?}");
+    }
+}
+
+#[test]
+fn uvs_wrapping_a_varied_texture_stop_at_the_node_limit() {
+    let tex = Texture2D::from_rgba8(2, 2, noise(16)).unwrap();
+    let m = wrapped_triangle(tex, 1e5);
+    let mut opts = BakeOptions::default();
+    opts.limits.max_nodes = 20_000;
+    let (t, report) = octex::bake::bake_with_report(&m, &opts).unwrap();
+    assert!(report.limit_hit);
+    assert!(t.node_count() <= 20_000, "{}", t.node_count());
+    t.validate().unwrap();
+}
+
+#[test]
+fn bake_max_depth_agrees_with_paints_limit() {
+    let m = wrapped_triangle(Texture2D::from_rgba8(1, 1, vec![1, 2, 3, 255]).unwrap(), 1.0);
+    let mut opts = BakeOptions::default();
+    opts.limits.max_depth = octex::tree::MAX_DEPTH;
+    bake(&m, &opts).unwrap();
+    opts.limits.max_depth = octex::tree::MAX_DEPTH + 1;
+    let e = bake(&m, &opts).unwrap_err();
+    assert!(e.to_string().contains(&format!("max_depth: must be at most {}", octex::tree::MAX_DEPTH)), "{e}");
+}

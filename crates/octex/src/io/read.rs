@@ -242,6 +242,10 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     if version == 0 || version > VERSION {
         return Err(fe(8, format!("format version {version} is not supported (this build reads up to {VERSION})")));
     }
+    let flags = u32::from_le_bytes(bytes[12..16].try_into().expect("4 bytes"));
+    if flags != 0 {
+        return Err(fe(12, format!("header flags {flags:#x} are not defined in version {version}")));
+    }
     let count = u32::from_le_bytes(bytes[16..20].try_into().expect("4 bytes"));
     if count > 64 {
         return Err(fe(16, format!("{count} sections is implausible")));
@@ -259,6 +263,9 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
         }
         let t: [u8; 4] = h[..4].try_into().expect("4 bytes");
         let codec = h[4];
+        if h[5..8] != [0, 0, 0] {
+            return Err(fe(pos + 5, format!("section {}: reserved bytes are not zero", tag_name(&t))));
+        }
         let raw_len = u64::from_le_bytes(h[8..16].try_into().expect("8 bytes"));
         let stored_len = u64::from_le_bytes(h[16..24].try_into().expect("8 bytes"));
         let dc = u32::from_le_bytes(h[24..28].try_into().expect("4 bytes"));
@@ -381,11 +388,24 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     }
     let fingerprint = m.u64()?;
     let threshold = m.finite("normal threshold")?;
+    if !(0.0..=180.0).contains(&threshold) {
+        return Err(m.err(format!("normal threshold {threshold} is outside 0..=180 degrees")));
+    }
     let node_count = m.u64()?;
     let max_depth = m.u8()?;
-    let frozen = m.u8()? != 0;
+    if max_depth > crate::tree::MAX_DEPTH {
+        return Err(m.err(format!("max depth {max_depth} is over {}", crate::tree::MAX_DEPTH)));
+    }
+    let frozen = match m.u8()? {
+        0 => false,
+        1 => true,
+        f => return Err(m.err(format!("frozen flag {f} is neither 0 nor 1"))),
+    };
     let max_nodes = m.u64()?;
     let root_area = m.finite("root area")?;
+    if root_area < 0.0 {
+        return Err(m.err("root area is negative"));
+    }
     m.done()?;
     if node_count == 0 {
         return Err(m.err("the tree has no nodes"));
@@ -503,8 +523,13 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
         for i in b..src.len() {
             src[i] = src[i].wrapping_add(src[i - b]);
         }
+        let ty = t.channels[ch].desc.ty;
         for (k, &s) in holders.iter().enumerate() {
-            t.channels[ch].values.get_mut(s as usize).copy_from_slice(&src[k * b..k * b + b]);
+            let v = &src[k * b..k * b + b];
+            if !ty.stored_is_finite(v) {
+                return Err(sm.err(format!("channel {}: sample {k} is not a finite number", t.channels[ch].desc.name)));
+            }
+            t.channels[ch].values.get_mut(s as usize).copy_from_slice(v);
         }
     }
     let codes = sm.take(holders.len())?;
@@ -543,6 +568,16 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
         for _ in 0..count {
             let code = tg.u8()?;
             let data = tg.take(rec)?.to_vec();
+            let mut at = 0;
+            for c in &t.channels {
+                let b = c.desc.ty.bytes();
+                if !c.desc.ty.stored_is_finite(&data[at..at + b]) {
+                    return Err(
+                        tg.err(format!("node {idx}: channel {}: an extra sample is not a finite number", c.desc.name))
+                    );
+                }
+                at += b;
+            }
             list.push(Extra::new(code, data));
         }
         if t.extras.insert(s, list).is_some() {

@@ -504,3 +504,90 @@ proptest::proptest! {
         proptest::prop_assert_eq!(to_bytes(&u).unwrap(), bytes);
     }
 }
+
+/// Rewrites sample `k` of channel `ch` in SMPL's raw (delta-coded) bytes.
+fn set_stored_sample(smpl: &mut [u8], widths: &[usize], ch: usize, k: usize, value: &[u8]) {
+    let holders = smpl.len() / (widths.iter().sum::<usize>() + 1);
+    let start: usize = widths[..ch].iter().map(|w| w * holders).sum();
+    let b = widths[ch];
+    let region = &mut smpl[start..start + b * holders];
+    for i in b..region.len() {
+        region[i] = region[i].wrapping_add(region[i - b]);
+    }
+    region[k * b..k * b + b].copy_from_slice(value);
+    for i in (b..region.len()).rev() {
+        region[i] = region[i].wrapping_sub(region[i - b]);
+    }
+}
+
+#[test]
+fn non_finite_samples_are_refused_by_the_reader() {
+    // Regression (issue 10, item 7): NaN and infinite samples were accepted (the render turned black).
+    let bytes = to_bytes(&painted()).unwrap();
+    let widths = [3, 4, 8];
+    assert!(
+        from_bytes(
+            &reseal(&bytes, tag::SMPL, |m| set_stored_sample(m, &widths, 1, 2, &0.5f32.to_le_bytes())),
+            Path::new("s.otx")
+        )
+        .is_ok(),
+        "the edit itself is harmless"
+    );
+    for (ch, v) in [
+        (1, f32::NAN.to_le_bytes().to_vec()),
+        (1, f32::INFINITY.to_le_bytes().to_vec()),
+        (2, [0, 0x7C, 0, 0, 0, 0, 0, 0].to_vec()),
+    ] {
+        let bad = reseal(&bytes, tag::SMPL, |m| set_stored_sample(m, &widths, ch, 2, &v));
+        let e = from_bytes(&bad, Path::new("s.otx")).unwrap_err().to_string();
+        assert!(e.contains("sample 2 is not a finite number"), "{e}");
+    }
+    // An extra (normal-tagged) sample: the first record of TAGS, after count, index, n, code.
+    let bad =
+        reseal(&bytes, tag::TAGS, |m| m[4 + 4 + 1 + 1 + 3..4 + 4 + 1 + 1 + 7].copy_from_slice(&f32::NAN.to_le_bytes()));
+    let e = from_bytes(&bad, Path::new("s.otx")).unwrap_err().to_string();
+    assert!(e.contains("an extra sample is not a finite number"), "{e}");
+}
+
+#[test]
+fn meta_fields_out_of_range_are_refused() {
+    let bytes = to_bytes(&painted()).unwrap();
+    let cases: [(&str, Box<dyn Fn(&mut Vec<u8>)>); 6] = [
+        ("frozen flag 2", Box::new(|m| m[37] = 2)),
+        ("frozen flag 255", Box::new(|m| m[37] = 255)),
+        ("normal threshold -5", Box::new(|m| m[24..28].copy_from_slice(&(-5f32).to_le_bytes()))),
+        ("normal threshold 720", Box::new(|m| m[24..28].copy_from_slice(&720f32.to_le_bytes()))),
+        ("max depth 30", Box::new(|m| m[36] = 30)),
+        ("root area is negative", Box::new(|m| m[46..50].copy_from_slice(&(-1f32).to_le_bytes()))),
+    ];
+    for (want, edit) in cases {
+        let e = from_bytes(&reseal(&bytes, tag::META, |m| edit(m)), Path::new("m.otx")).unwrap_err().to_string();
+        assert!(e.contains(want), "{want}: {e}");
+    }
+    // The same fields at their extremes are fine.
+    let ok = reseal(&bytes, tag::META, |m| {
+        m[37] = 1;
+        m[24..28].copy_from_slice(&180f32.to_le_bytes());
+        m[36] = crate::tree::MAX_DEPTH;
+    });
+    from_bytes(&ok, Path::new("m.otx")).unwrap();
+}
+
+#[test]
+fn non_zero_flags_and_reserved_bytes_are_refused() {
+    let bytes = to_bytes(&painted()).unwrap();
+    let mut b = bytes.clone();
+    b[12] = 1;
+    let c = crc32fast::hash(&b[..20]);
+    b[20..24].copy_from_slice(&c.to_le_bytes());
+    let e = from_bytes(&b, Path::new("f.otx")).unwrap_err().to_string();
+    assert!(e.contains("header flags 0x1"), "{e}");
+    for r in 5..8 {
+        let mut b = bytes.clone();
+        b[24 + r] = 7;
+        let c = crc32fast::hash(&b[24..24 + 28]);
+        b[24 + 28..24 + 32].copy_from_slice(&c.to_le_bytes());
+        let e = from_bytes(&b, Path::new("f.otx")).unwrap_err().to_string();
+        assert!(e.contains("reserved bytes are not zero"), "{e}");
+    }
+}
