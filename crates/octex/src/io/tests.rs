@@ -552,7 +552,8 @@ fn non_finite_samples_are_refused_by_the_reader() {
 #[test]
 fn meta_fields_out_of_range_are_refused() {
     let bytes = to_bytes(&painted()).unwrap();
-    let cases: [(&str, Box<dyn Fn(&mut Vec<u8>)>); 6] = [
+    type Edit = Box<dyn Fn(&mut Vec<u8>)>;
+    let cases: [(&str, Edit); 6] = [
         ("frozen flag 2", Box::new(|m| m[37] = 2)),
         ("frozen flag 255", Box::new(|m| m[37] = 255)),
         ("normal threshold -5", Box::new(|m| m[24..28].copy_from_slice(&(-5f32).to_le_bytes()))),
