@@ -25,6 +25,9 @@ pub const MAX_TEXTURE_DIM: u32 = 32_768;
 /// The largest number of level-0 texels accepted (1 GiB of RGBA8 before the MIP chain).
 pub const MAX_TEXTURE_TEXELS: u64 = 1 << 28;
 
+/// The largest image file [`Texture2D::load`] reads.
+pub const MAX_TEXTURE_FILE_BYTES: u64 = 1 << 30;
+
 /// One MIP level: its size and where its texels start in the shared texel array.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Level {
@@ -102,10 +105,11 @@ impl Texture2D {
     /// Loads a PNG or JPEG file (any colour type; converted to RGBA8).
     ///
     /// # Errors
-    /// [`Error::Io`] when the file cannot be opened, [`Error::Image`] naming the file when it
-    /// cannot be decoded or is larger than the limits.
+    /// [`Error::Io`] when the file cannot be opened, is not a regular file or is over
+    /// [`MAX_TEXTURE_FILE_BYTES`]; [`Error::Image`] naming the file when it cannot be decoded
+    /// or its header gives a size over the limits (checked before decoding).
     pub fn load(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        let bytes = crate::io::read_file_bounded(path, MAX_TEXTURE_FILE_BYTES)?;
         Self::decode(&bytes, path)
     }
 
@@ -127,7 +131,18 @@ impl Texture2D {
         limits.max_image_height = Some(MAX_TEXTURE_DIM);
         limits.max_alloc = Some(MAX_TEXTURE_TEXELS * 8);
         reader.limits(limits);
-        let img = reader.decode().map_err(|e| img_err(e.to_string()))?;
+        // The size comes from the header: check it before a single texel is decoded (the
+        // limits above bound one allocation, but 20000x20000 fits under them and would cost
+        // gigabytes before `from_rgba8` refused it).
+        let decoder = reader.into_decoder().map_err(|e| img_err(e.to_string()))?;
+        let (w, h) = image::ImageDecoder::dimensions(&decoder);
+        if w as u64 * h as u64 > MAX_TEXTURE_TEXELS {
+            return Err(img_err(format!(
+                "{w}x{h} is {} texels, over the limit of {MAX_TEXTURE_TEXELS}",
+                w as u64 * h as u64
+            )));
+        }
+        let img = image::DynamicImage::from_decoder(decoder).map_err(|e| img_err(e.to_string()))?;
         let rgba = img.into_rgba8();
         let (w, h) = rgba.dimensions();
         Self::from_rgba8(w, h, rgba.into_raw()).map_err(|e| img_err(e.to_string()))
@@ -359,5 +374,64 @@ mod tests {
         assert!(Texture2D::from_rgba8(0, 4, vec![]).is_err());
         assert!(Texture2D::from_rgba8(2, 2, vec![0; 15]).is_err());
         assert!(Texture2D::from_rgba8(MAX_TEXTURE_DIM + 1, 1, vec![]).is_err());
+    }
+}
+
+#[cfg(test)]
+mod limit_tests {
+    use super::*;
+
+    fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
+        out.extend_from_slice(&(data.len() as u32).to_be_bytes());
+        let start = out.len();
+        out.extend_from_slice(kind);
+        out.extend_from_slice(data);
+        let crc = crc32fast::hash(&out[start..]);
+        out.extend_from_slice(&crc.to_be_bytes());
+    }
+
+    /// A PNG whose header claims `w` x `h` RGBA8 (the pixel data is a stub).
+    fn png_header_only(w: u32, h: u32) -> Vec<u8> {
+        let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
+        let mut ihdr = Vec::new();
+        ihdr.extend_from_slice(&w.to_be_bytes());
+        ihdr.extend_from_slice(&h.to_be_bytes());
+        ihdr.extend_from_slice(&[8, 6, 0, 0, 0]);
+        chunk(&mut out, b"IHDR", &ihdr);
+        chunk(&mut out, b"IDAT", &[0x78, 0x9c, 0x03, 0x00, 0x00, 0x00, 0x00, 0x01]);
+        chunk(&mut out, b"IEND", &[]);
+        out
+    }
+
+    #[test]
+    fn a_20000_square_png_is_refused_from_its_header() {
+        // Regression (issue 10, item 5): it was decoded (2.7 GB) before the size was checked.
+        let e = Texture2D::decode(&png_header_only(20_000, 20_000), Path::new("big.png")).unwrap_err();
+        let Error::Image { path, reason } = &e else { panic!("{e:?}") };
+        assert_eq!(path, Path::new("big.png"));
+        assert!(reason.contains("20000x20000 is 400000000 texels, over the limit"), "{reason}");
+    }
+
+    #[test]
+    fn a_png_within_the_limits_decodes_to_its_texels() {
+        let texels: Vec<u8> = (0..3 * 2 * 4).map(|i| (i * 11) as u8).collect();
+        let mut bytes = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut bytes, 3, 2);
+            enc.set_color(png::ColorType::Rgba);
+            enc.set_depth(png::BitDepth::Eight);
+            enc.write_header().unwrap().write_image_data(&texels).unwrap();
+        }
+        let t = Texture2D::decode(&bytes, Path::new("small.png")).unwrap();
+        assert_eq!(t.level_size(0), (3, 2));
+        let flat: Vec<u8> = t.level_texels(0).iter().flatten().copied().collect();
+        assert_eq!(flat, texels);
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn load_refuses_dev_zero() {
+        let e = Texture2D::load(Path::new("/dev/zero")).unwrap_err();
+        assert!(e.to_string().contains("not a regular file"), "{e}");
     }
 }
