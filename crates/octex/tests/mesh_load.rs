@@ -348,3 +348,30 @@ fn polygons_keep_every_face_when_any_is_not_a_triangle() {
     let c = mesh::builtin("cylinder").unwrap();
     assert_eq!(c.polygons.iter().map(|p| p.len() - 2).sum::<usize>(), c.triangles.len());
 }
+
+#[cfg(unix)]
+#[test]
+fn special_files_are_refused_by_every_loader_and_mtl_textures_too() {
+    // Regression (issue 10, item 4): a model, mtllib or map_Kd at /dev/zero was read until
+    // memory ran out.
+    let dir = tempfile::tempdir().unwrap();
+    for ext in ["obj", "ply", "stl", "off", "gltf", "glb"] {
+        let p = dir.path().join(format!("zero.{ext}"));
+        std::os::unix::fs::symlink("/dev/zero", &p).unwrap();
+        let e = octex::mesh::load(&p).unwrap_err().to_string();
+        assert!(e.contains("not a regular file (a character device)"), "{ext}: {e}");
+    }
+    std::os::unix::fs::symlink("/dev/zero", dir.path().join("lib.mtl")).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", dir.path().join("tex.png")).unwrap();
+    std::fs::write(dir.path().join("tex.mtl"), "newmtl a\nmap_Kd tex.png\n").unwrap();
+    let obj = dir.path().join("m.obj");
+    std::fs::write(
+        &obj,
+        "mtllib lib.mtl\nmtllib tex.mtl\nusemtl a\nv 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/1\n",
+    )
+    .unwrap();
+    let m = octex::mesh::load(&obj).unwrap();
+    let w = m.warnings.join("\n");
+    assert!(w.contains("lib.mtl: not a regular file"), "{w}");
+    assert!(w.contains("tex.png: not a regular file"), "{w}");
+}

@@ -42,6 +42,9 @@ impl Staging {
     /// # Errors
     /// [`Error::Io`] naming `path`.
     pub fn add(&mut self, path: &Path, bytes: &[u8]) -> Result<()> {
+        // As io::write_atomic: replace regular files only, and write through symlinks.
+        let target = crate::io::save_target(path).map_err(|e| Error::io(path, e))?;
+        let path = target.as_path();
         let dir = match path.parent() {
             Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
             _ => PathBuf::from("."),

@@ -118,6 +118,32 @@ pub(crate) fn check_regular(meta: &std::fs::Metadata) -> std::io::Result<()> {
     Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("not a regular file ({kind})")))
 }
 
+/// Where a save to `path` must write: `path` itself when it is missing or a regular file, the
+/// file a chain of symlinks ends at otherwise (even a missing one).
+///
+/// # Errors
+/// [`std::io::ErrorKind::InvalidInput`] when the chain ends at anything but a regular file
+/// (or is longer than 40 links, like the kernel's limit).
+pub fn save_target(path: &Path) -> std::io::Result<std::path::PathBuf> {
+    let mut p = path.to_path_buf();
+    for _ in 0..40 {
+        let meta = match std::fs::symlink_metadata(&p) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(p),
+            Err(e) => return Err(e),
+            Ok(m) => m,
+        };
+        if meta.file_type().is_symlink() {
+            let to = std::fs::read_link(&p)?;
+            p = if to.is_absolute() { to } else { p.parent().unwrap_or(Path::new("")).join(to) };
+            continue;
+        }
+        return check_regular(&meta).map(|()| p).map_err(|e| {
+            std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("{e}; refusing to replace it"))
+        });
+    }
+    Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, "too many levels of symbolic links"))
+}
+
 fn open_nonblocking(path: &Path) -> std::io::Result<std::fs::File> {
     let mut o = std::fs::OpenOptions::new();
     o.read(true);
@@ -142,9 +168,16 @@ pub fn save(octex: &Octex, path: &Path) -> Result<()> {
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, synced, then
 /// renamed over `path`, then the folder synced.
 ///
+/// Only a regular file is replaced: a symlink is followed and its target written (so the
+/// link stays a link), and a device, FIFO, socket or folder at `path` is refused, so that a
+/// save to `/dev/full` or a named pipe never replaces it with a file.
+///
 /// # Errors
-/// [`Error::Io`] naming the file.
+/// [`Error::Io`] naming the file; kind [`std::io::ErrorKind::InvalidInput`] when `path` is
+/// not a regular file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let target = save_target(path).map_err(|e| Error::io(path, e))?;
+    let path = target.as_path();
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => std::path::PathBuf::from("."),

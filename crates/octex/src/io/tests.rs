@@ -592,3 +592,46 @@ fn non_zero_flags_and_reserved_bytes_are_refused() {
         assert!(e.contains("reserved bytes are not zero"), "{e}");
     }
 }
+
+#[cfg(unix)]
+#[test]
+fn save_writes_through_a_symlink_and_keeps_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = dir.path().join("real.otx");
+    let link = dir.path().join("link.otx");
+    std::fs::write(&target, b"old").unwrap();
+    std::os::unix::fs::symlink("real.otx", &link).unwrap();
+    let t = painted();
+    save(&t, &link).unwrap();
+    assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "the link is still a link");
+    assert_eq!(load(&target).unwrap().node_count(), t.node_count());
+    // A dangling link: its target is created.
+    let dangling = dir.path().join("dangling.otx");
+    std::os::unix::fs::symlink("new.otx", &dangling).unwrap();
+    save(&t, &dangling).unwrap();
+    assert!(std::fs::symlink_metadata(&dangling).unwrap().file_type().is_symlink());
+    assert_eq!(load(&dir.path().join("new.otx")).unwrap().node_count(), t.node_count());
+}
+
+#[cfg(unix)]
+#[test]
+fn save_refuses_to_replace_a_fifo_or_a_folder() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("pipe.otx");
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let link = dir.path().join("to-pipe.otx");
+    std::os::unix::fs::symlink(&fifo, &link).unwrap();
+    let t = painted();
+    for p in [&fifo, &link] {
+        let e = save(&t, p).unwrap_err().to_string();
+        assert!(e.contains("not a regular file (a named pipe); refusing to replace it"), "{e}");
+        assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo(), "the FIFO is still there");
+    }
+    let sub = dir.path().join("sub");
+    std::fs::create_dir(&sub).unwrap();
+    let e = save(&t, &sub).unwrap_err().to_string();
+    assert!(e.contains("not a regular file (a folder)"), "{e}");
+    // Nothing but the FIFO, the link and the folder: no temporary file left behind.
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 3);
+}

@@ -597,7 +597,7 @@ fn read_uri(uri: &str, dir: &Path) -> std::result::Result<Vec<u8>, String> {
         return base64_decode(payload).ok_or_else(|| "invalid base64 data".to_string());
     }
     let p = uri_path(uri, dir);
-    std::fs::read(&p).map_err(|e| format!("{}: {e}", p.display()))
+    crate::io::read_file_bounded(&p, super::MAX_MESH_FILE_BYTES).map_err(|e| e.to_string())
 }
 
 fn uri_path(uri: &str, dir: &Path) -> PathBuf {

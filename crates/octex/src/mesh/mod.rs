@@ -226,9 +226,13 @@ pub fn load(path: &Path) -> Result<Mesh> {
     }
 }
 
-/// Reads a whole file, mapping the error to [`Error::Io`].
+/// The largest mesh file (and MTL library or glTF buffer) the loaders read.
+pub const MAX_MESH_FILE_BYTES: u64 = 2 << 30;
+
+/// Reads a whole regular file of at most [`MAX_MESH_FILE_BYTES`] (see
+/// [`crate::io::read_file_bounded`]).
 pub(crate) fn read_file(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(|e| Error::io(path, e))
+    crate::io::read_file_bounded(path, MAX_MESH_FILE_BYTES)
 }
 
 /// The file stem, for [`Mesh::name`].

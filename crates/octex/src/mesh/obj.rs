@@ -118,10 +118,9 @@ pub(crate) fn load_obj(path: &Path) -> Result<Mesh> {
                 for lib in mtl_names(rest, &dir) {
                     match load_mtl(&lib, &mut mesh.materials, &mut mat_index, &mut textures, &mut mesh.warnings) {
                         Ok(()) => libs.push(lib),
-                        Err(Error::Io { .. }) => mesh.warnings.push(format!(
-                            "{}:{lineno}: material library {} not found; using default materials",
+                        Err(e @ Error::Io { .. }) => mesh.warnings.push(format!(
+                            "{}:{lineno}: material library not loaded ({e}); using default materials",
                             path.display(),
-                            lib.display()
                         )),
                         Err(e) => return Err(e),
                     }

@@ -322,11 +322,9 @@ impl Script {
     /// [`Error::Io`] naming the file; [`Error::InvalidParameter`] as
     /// [`Script::from_json`], prefixed with the file's name.
     pub fn load(path: &Path) -> Result<Script> {
-        let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-        if meta.len() > MAX_SCRIPT_BYTES as u64 {
-            return Err(Error::InvalidParameter(format!("{}: larger than {MAX_SCRIPT_BYTES} bytes", path.display())));
-        }
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let bytes = crate::io::read_file_bounded(path, MAX_SCRIPT_BYTES as u64)?;
+        let text = String::from_utf8(bytes)
+            .map_err(|_| Error::io(path, std::io::Error::new(std::io::ErrorKind::InvalidData, "not UTF-8 text")))?;
         Script::from_json(&text).map_err(|e| in_file(path, e))
     }
 
