@@ -375,3 +375,19 @@ fn special_files_are_refused_by_every_loader_and_mtl_textures_too() {
     assert!(w.contains("lib.mtl: not a regular file"), "{w}");
     assert!(w.contains("tex.png: not a regular file"), "{w}");
 }
+
+#[test]
+fn ply_bare_header_line_is_read_as_a_comment_with_a_warning() {
+    // Regression (issue 10, item 9): "Created by ..." without `comment` was refused.
+    let body = "element vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\n\
+                property list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n";
+    let (_d1, bare) = temp("bare.ply", format!("ply\nformat ascii 1.0\nCreated by OldTool 1.2\n{body}").as_bytes());
+    let (_d2, comm) =
+        temp("comm.ply", format!("ply\nformat ascii 1.0\ncomment Created by OldTool 1.2\n{body}").as_bytes());
+    let a = mesh::load(&bare).unwrap();
+    let b = mesh::load(&comm).unwrap();
+    assert_eq!((&a.positions, &a.triangles), (&b.positions, &b.triangles), "the same mesh as with `comment`");
+    assert_eq!(a.warnings.len(), 1, "{:?}", a.warnings);
+    assert!(a.warnings[0].contains(":3: header line \"Created by OldTool 1.2\""), "{}", a.warnings[0]);
+    assert!(b.warnings.is_empty(), "{:?}", b.warnings);
+}

@@ -81,6 +81,7 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
     let mut lineno = 0;
     let mut encoding = None;
     let mut elements: Vec<Element> = Vec::new();
+    let mut header_warnings: Vec<String> = Vec::new();
     loop {
         let end = bytes[pos..]
             .iter()
@@ -134,7 +135,12 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
             }
             "end_header" => break,
             "comment" | "obj_info" | "" => {}
-            other => return Err(err(lineno, format!("unknown header keyword {other:?}"))),
+            // Some old exporters wrote bare lines ("Created by ...") where `comment` belongs.
+            // Nothing in the body depends on them: read them as comments, and say so.
+            _ => header_warnings.push(format!(
+                "{}:{lineno}: header line {line:?} is not a PLY keyword; read as a comment",
+                path.display()
+            )),
         }
     }
     let encoding = encoding.ok_or_else(|| err(lineno, "header has no format line".into()))?;
@@ -162,7 +168,7 @@ pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
         Encoding::Ascii => Box::new(AsciiReader { text: body, pos: 0, line: lineno }),
         e => Box::new(BinaryReader { data: body, pos: 0, big: e == Encoding::Big }),
     };
-    let mut mesh = Mesh::default();
+    let mut mesh = Mesh { warnings: header_warnings, ..Mesh::default() };
     let mut normals = Vec::new();
     let mut uvs = Vec::new();
     let mut has_normals = false;
