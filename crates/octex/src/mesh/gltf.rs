@@ -22,6 +22,11 @@ use crate::texture::Texture2D;
 /// Loads a glTF or GLB file.
 pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
     let bytes = read_file(path)?;
+    parse_gltf(&bytes, path)
+}
+
+/// Parses the bytes of a GLTF file; `path` names it in messages and locates its relative files.
+pub(crate) fn parse_gltf(bytes: &[u8], path: &Path) -> Result<Mesh> {
     let err = |reason: String| Error::mesh(path, 0, reason);
     if bytes.is_empty() {
         return Err(err("empty file".into()));

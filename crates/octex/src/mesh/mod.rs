@@ -226,6 +226,28 @@ pub fn load(path: &Path) -> Result<Mesh> {
     }
 }
 
+/// Parses the bytes of a mesh file of format `ext` (`obj`, `ply`, `stl`, `off`, `gltf` or
+/// `glb`, case-insensitive) as [`load`] would after reading them: `path` names the file in
+/// messages, and OBJ libraries and glTF buffers it refers to are looked up beside it. For
+/// in-memory data and fuzzing.
+///
+/// # Errors
+/// As [`load`].
+pub fn parse(bytes: &[u8], ext: &str, path: &Path) -> Result<Mesh> {
+    match ext.to_ascii_lowercase().as_str() {
+        "obj" => obj::parse_obj(bytes, path),
+        "ply" => ply::parse_ply(bytes, path),
+        "stl" => stl::parse_stl(bytes, path),
+        "off" => off::parse_off(bytes, path),
+        "gltf" | "glb" => gltf::parse_gltf(bytes, path),
+        _ => Err(Error::Unsupported(format!(
+            "{}: unknown mesh file extension {ext:?} (expected one of: {})",
+            path.display(),
+            MESH_EXTENSIONS.join(", ")
+        ))),
+    }
+}
+
 /// The largest mesh file (and MTL library or glTF buffer) the loaders read.
 pub const MAX_MESH_FILE_BYTES: u64 = 2 << 30;
 

@@ -11,6 +11,11 @@ use crate::error::{Error, Result};
 /// skipped; per-vertex colours and per-face colours are ignored.
 pub(crate) fn load_off(path: &Path) -> Result<Mesh> {
     let bytes = read_file(path)?;
+    parse_off(&bytes, path)
+}
+
+/// Parses the bytes of a OFF file; `path` names it in messages.
+pub(crate) fn parse_off(bytes: &[u8], path: &Path) -> Result<Mesh> {
     let text = String::from_utf8_lossy(&bytes);
     let err = |line: usize, reason: String| Error::mesh(path, line, reason);
     // Meaningful lines with their 1-based numbers, comments removed.

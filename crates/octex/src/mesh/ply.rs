@@ -75,6 +75,11 @@ enum Encoding {
 /// Loads a PLY file.
 pub(crate) fn load_ply(path: &Path) -> Result<Mesh> {
     let bytes = read_file(path)?;
+    parse_ply(&bytes, path)
+}
+
+/// Parses the bytes of a PLY file; `path` names it in messages.
+pub(crate) fn parse_ply(bytes: &[u8], path: &Path) -> Result<Mesh> {
     let err = |line: usize, reason: String| Error::mesh(path, line, reason);
     // Header: text lines up to "end_header".
     let mut pos = 0;

@@ -14,6 +14,11 @@ use crate::error::{Error, Result};
 /// file starting with `solid` is ASCII.
 pub(crate) fn load_stl(path: &Path) -> Result<Mesh> {
     let bytes = read_file(path)?;
+    parse_stl(&bytes, path)
+}
+
+/// Parses the bytes of a STL file; `path` names it in messages.
+pub(crate) fn parse_stl(bytes: &[u8], path: &Path) -> Result<Mesh> {
     if bytes.is_empty() {
         return Err(Error::mesh(path, 0, "empty file"));
     }
