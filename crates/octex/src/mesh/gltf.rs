@@ -32,7 +32,7 @@ pub(crate) fn parse_gltf(bytes: &[u8], path: &Path) -> Result<Mesh> {
         return Err(err("empty file".into()));
     }
     let gltf::Gltf { document: doc, blob } =
-        gltf::Gltf::from_slice(&bytes).map_err(|e| err(format!("not a valid glTF file: {e}")))?;
+        gltf::Gltf::from_slice(bytes).map_err(|e| err(format!("not a valid glTF file: {e}")))?;
     let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
     let buffers = load_buffers(&doc, blob, &dir).map_err(err)?;
     // Counts of view-less accessors (zero-filled) are bounded by the data the file holds.

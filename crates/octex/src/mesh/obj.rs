@@ -21,7 +21,7 @@ pub(crate) fn load_obj(path: &Path) -> Result<Mesh> {
 
 /// Parses the bytes of a OBJ file; `path` names it in messages and locates its relative files.
 pub(crate) fn parse_obj(bytes: &[u8], path: &Path) -> Result<Mesh> {
-    let text = String::from_utf8_lossy(&bytes);
+    let text = String::from_utf8_lossy(bytes);
     let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
     let err = |line: usize, reason: String| Error::mesh(path, line, reason);
 

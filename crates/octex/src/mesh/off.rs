@@ -16,7 +16,7 @@ pub(crate) fn load_off(path: &Path) -> Result<Mesh> {
 
 /// Parses the bytes of a OFF file; `path` names it in messages.
 pub(crate) fn parse_off(bytes: &[u8], path: &Path) -> Result<Mesh> {
-    let text = String::from_utf8_lossy(&bytes);
+    let text = String::from_utf8_lossy(bytes);
     let err = |line: usize, reason: String| Error::mesh(path, line, reason);
     // Meaningful lines with their 1-based numbers, comments removed.
     let mut lines = text.lines().enumerate().filter_map(|(i, l)| {

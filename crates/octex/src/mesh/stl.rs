@@ -29,9 +29,9 @@ pub(crate) fn parse_stl(bytes: &[u8], path: &Path) -> Result<Mesh> {
     let looks_ascii = bytes.trim_ascii_start().starts_with(b"solid")
         && head.iter().all(|&b| b.is_ascii_graphic() || b.is_ascii_whitespace());
     if binary_size == Some(bytes.len() as u64) || !looks_ascii {
-        load_binary(path, &bytes)
+        load_binary(path, bytes)
     } else {
-        load_ascii(path, &bytes)
+        load_ascii(path, bytes)
     }
 }
 
