@@ -25,12 +25,60 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
     parse_gltf(&bytes, path)
 }
 
+/// gltf-json 1.4's validation indexes `accessors` with a primitive's POSITION index without a
+/// bounds check (a panic on hostile input, found by fuzzing): check the primitives' accessor
+/// indices first. Anything else malformed is left to `gltf` to report.
+fn check_accessor_indices(bytes: &[u8]) -> std::result::Result<(), String> {
+    let glb;
+    let json: &[u8] = if bytes.starts_with(b"glTF") {
+        match gltf::binary::Glb::from_slice(bytes) {
+            Ok(g) => {
+                glb = g;
+                &glb.json
+            }
+            Err(_) => return Ok(()),
+        }
+    } else {
+        bytes
+    };
+    let v: serde_json::Value =
+        serde_json::from_slice(json).map_err(|e| format!("not a valid glTF file: bad JSON: {e}"))?;
+    let n = v.get("accessors").and_then(|a| a.as_array()).map_or(0, |a| a.len()) as u64;
+    let meshes = v.get("meshes").and_then(|m| m.as_array()).map_or(&[][..], |m| m.as_slice());
+    for (mi, m) in meshes.iter().enumerate() {
+        let prims = m.get("primitives").and_then(|p| p.as_array()).map_or(&[][..], |p| p.as_slice());
+        for (pi, p) in prims.iter().enumerate() {
+            let mut refs: Vec<(String, &serde_json::Value)> = Vec::new();
+            if let Some(a) = p.get("attributes").and_then(|a| a.as_object()) {
+                refs.extend(a.iter().map(|(k, i)| (k.clone(), i)));
+            }
+            if let Some(i) = p.get("indices") {
+                refs.push(("indices".into(), i));
+            }
+            for t in p.get("targets").and_then(|t| t.as_array()).map_or(&[][..], |t| t.as_slice()) {
+                if let Some(a) = t.as_object() {
+                    refs.extend(a.iter().map(|(k, i)| (format!("target {k}"), i)));
+                }
+            }
+            for (k, i) in refs {
+                if let Some(i) = i.as_u64() {
+                    if i >= n {
+                        return Err(format!("mesh {mi} primitive {pi}: {k} refers to accessor {i}, but there are {n}"));
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Parses the bytes of a GLTF file; `path` names it in messages and locates its relative files.
 pub(crate) fn parse_gltf(bytes: &[u8], path: &Path) -> Result<Mesh> {
     let err = |reason: String| Error::mesh(path, 0, reason);
     if bytes.is_empty() {
         return Err(err("empty file".into()));
     }
+    check_accessor_indices(bytes).map_err(err)?;
     let gltf::Gltf { document: doc, blob } =
         gltf::Gltf::from_slice(bytes).map_err(|e| err(format!("not a valid glTF file: {e}")))?;
     let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
