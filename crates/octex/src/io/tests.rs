@@ -47,7 +47,7 @@ fn save_load_round_trip_gives_identical_lookups() {
     u.validate().unwrap();
     assert_eq!(u.node_count(), t.node_count());
     assert_eq!(u.stats().leaves, t.stats().leaves);
-    assert_eq!(to_bytes(&u), to_bytes(&t), "canonical bytes survive a round trip");
+    assert_eq!(to_bytes(&u).unwrap(), to_bytes(&t).unwrap(), "canonical bytes survive a round trip");
     for i in 0..3000 {
         let p =
             Vec3::new((i as f32 * 0.618).fract(), (i as f32 * 0.377).fract(), if i % 2 == 0 { 0.001 } else { -0.001 });
@@ -71,7 +71,7 @@ fn save_load_round_trip_gives_identical_lookups() {
 #[test]
 fn every_corrupted_byte_is_detected() {
     let t = painted();
-    let bytes = to_bytes(&t);
+    let bytes = to_bytes(&t).unwrap();
     let p = Path::new("x.otx");
     for i in 0..bytes.len() {
         let mut b = bytes.clone();
@@ -84,7 +84,7 @@ fn every_corrupted_byte_is_detected() {
 #[test]
 fn every_truncation_is_detected() {
     let t = painted();
-    let bytes = to_bytes(&t);
+    let bytes = to_bytes(&t).unwrap();
     for len in 0..bytes.len() {
         assert!(from_bytes(&bytes[..len], Path::new("t.otx")).is_err(), "truncated to {len}");
     }
@@ -123,7 +123,7 @@ fn reseal(bytes: &[u8], which: [u8; 4], edit: impl Fn(&mut Vec<u8>)) -> Vec<u8> 
 #[test]
 fn hostile_counts_are_rejected_without_allocating() {
     let t = painted();
-    let bytes = to_bytes(&t);
+    let bytes = to_bytes(&t).unwrap();
     assert!(from_bytes(&reseal(&bytes, tag::META, |_| {}), Path::new("h.otx")).is_ok(), "reseal itself is faithful");
     // A node count of 2^60.
     let e = from_bytes(
@@ -172,4 +172,466 @@ fn mesh_fingerprint_guards_against_the_wrong_model() {
     let forced = load_for(&path, &other, true).unwrap();
     assert_eq!(forced.mesh_fingerprint(), other.fingerprint());
     let _ = NodeId(0);
+}
+
+#[test]
+fn read_file_bounded_reads_regular_files_and_symlinks_to_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("a.bin");
+    let data: Vec<u8> = (0..1000u32).map(|i| (i * 7) as u8).collect();
+    std::fs::write(&p, &data).unwrap();
+    assert_eq!(read_file_bounded(&p, 1000).unwrap(), data, "exactly the limit is allowed");
+    #[cfg(unix)]
+    {
+        let l = dir.path().join("link.bin");
+        std::os::unix::fs::symlink(&p, &l).unwrap();
+        assert_eq!(read_file_bounded(&l, 4096).unwrap(), data);
+    }
+}
+
+#[test]
+fn read_file_bounded_refuses_files_over_the_limit() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("a.bin");
+    std::fs::write(&p, [0u8; 1001]).unwrap();
+    let e = read_file_bounded(&p, 1000).unwrap_err();
+    let Error::Io { path, source } = &e else { panic!("{e:?}") };
+    assert_eq!(path, &p);
+    assert_eq!(source.kind(), std::io::ErrorKind::InvalidData);
+    assert!(e.to_string().contains("larger than the limit of 1000 bytes"), "{e}");
+}
+
+#[cfg(unix)]
+#[test]
+fn read_file_bounded_refuses_dev_zero_and_symlinks_to_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let l = dir.path().join("zero.obj");
+    std::os::unix::fs::symlink("/dev/zero", &l).unwrap();
+    for p in [Path::new("/dev/zero"), l.as_path()] {
+        let e = read_file_bounded(p, u64::MAX).unwrap_err();
+        let Error::Io { source, .. } = &e else { panic!("{e:?}") };
+        assert_eq!(source.kind(), std::io::ErrorKind::InvalidInput, "{e}");
+        assert!(e.to_string().contains("not a regular file (a character device)"), "{e}");
+    }
+    let e = read_file_bounded(dir.path(), u64::MAX).unwrap_err();
+    assert!(e.to_string().contains("not a regular file (a folder)"), "{e}");
+}
+
+#[cfg(unix)]
+#[test]
+fn read_file_bounded_refuses_a_fifo_without_waiting_for_a_writer() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("pipe");
+    assert_eq!(std::process::Command::new("mkfifo").arg(&p).status().map(|s| s.success()).ok(), Some(true));
+    let e = read_file_bounded(&p, 1 << 20).unwrap_err();
+    assert!(e.to_string().contains("not a regular file (a named pipe)"), "{e}");
+}
+
+#[cfg(unix)]
+#[test]
+fn load_refuses_dev_zero() {
+    let e = load(Path::new("/dev/zero")).unwrap_err();
+    assert!(e.to_string().contains("not a regular file"), "{e}");
+}
+
+/// A zstd frame of `total` zero bytes made of RLE blocks (4 bytes per 128 KiB), built by hand
+/// from RFC 8878 so that a test can hold a multi-GiB "bomb" in a few KiB.
+fn rle_frame(total: u64) -> Vec<u8> {
+    const BLOCK: u64 = 128 << 10;
+    let mut out = vec![0x28, 0xB5, 0x2F, 0xFD, 0x00, 7 << 3]; // magic; no content size; 128 KiB window
+    let mut left = total;
+    loop {
+        let n = left.min(BLOCK);
+        left -= n;
+        let last = (left == 0) as u32;
+        let h = last | (1 << 1) | ((n as u32) << 3);
+        out.extend_from_slice(&h.to_le_bytes()[..3]);
+        out.push(0);
+        if left == 0 {
+            return out;
+        }
+    }
+}
+
+/// Rewrites the sections of `.otx` bytes: `f(tag, codec, raw_len, stored)` may change any of
+/// them; checksums are recomputed so that only what `f` did is wrong.
+fn rebuild(bytes: &[u8], mut f: impl FnMut([u8; 4], &mut u8, &mut u64, &mut Vec<u8>)) -> Vec<u8> {
+    let count = u32::from_le_bytes(bytes[16..20].try_into().unwrap());
+    let mut out = bytes[..24].to_vec();
+    let mut pos = 24;
+    for _ in 0..count {
+        let h = &bytes[pos..pos + 32];
+        let t: [u8; 4] = h[..4].try_into().unwrap();
+        let mut codec = h[4];
+        let mut raw_len = u64::from_le_bytes(h[8..16].try_into().unwrap());
+        let stored_len = u64::from_le_bytes(h[16..24].try_into().unwrap()) as usize;
+        let mut stored = bytes[pos + 32..pos + 32 + stored_len].to_vec();
+        pos += 32 + stored_len;
+        f(t, &mut codec, &mut raw_len, &mut stored);
+        let mut nh = Vec::new();
+        nh.extend_from_slice(&t);
+        nh.push(codec);
+        nh.extend_from_slice(&h[5..8]);
+        nh.extend_from_slice(&raw_len.to_le_bytes());
+        nh.extend_from_slice(&(stored.len() as u64).to_le_bytes());
+        nh.extend_from_slice(&crc32fast::hash(&stored).to_le_bytes());
+        let hc = crc32fast::hash(&nh);
+        nh.extend_from_slice(&hc.to_le_bytes());
+        out.extend_from_slice(&nh);
+        out.extend_from_slice(&stored);
+    }
+    out
+}
+
+/// Replaces the META section's node count (and keeps it valid zstd).
+fn with_node_count(bytes: &[u8], n: u64) -> Vec<u8> {
+    rebuild(bytes, |t, _, raw_len, stored| {
+        if t == *b"META" {
+            let mut m = zstd::decode_all(&stored[..]).unwrap();
+            m[28..36].copy_from_slice(&n.to_le_bytes());
+            *stored = zstd::bulk::compress(&m, 3).unwrap();
+            *raw_len = m.len() as u64;
+        }
+    })
+}
+
+#[test]
+fn rle_frame_decompresses_to_the_zeros_it_claims() {
+    // The oracle for the bombs below: the real zstd decoder agrees with the hand-built frame.
+    for n in [1u64, 1000, 128 << 10, (128 << 10) + 1, 3 << 20] {
+        let d = zstd::decode_all(&rle_frame(n)[..]).unwrap();
+        assert_eq!(d.len() as u64, n);
+        assert!(d.iter().all(|&b| b == 0));
+    }
+}
+
+#[test]
+fn rebuild_without_changes_still_loads() {
+    let b = to_bytes(&painted()).unwrap();
+    let r = rebuild(&b, |_, _, _, _| {});
+    assert_eq!(r, b);
+    from_bytes(&r, Path::new("x.otx")).unwrap();
+}
+
+#[test]
+fn smpl_bomb_of_2_gib_is_refused_before_decompressing() {
+    // Regression (issue 10, item 1): a 65 KB file whose SMPL claims 2 GiB took 2 GB to refuse.
+    let b = to_bytes(&painted()).unwrap();
+    let bomb = rebuild(&b, |t, _, raw_len, stored| {
+        if t == *b"SMPL" {
+            *stored = rle_frame(2 << 30);
+            *raw_len = 2 << 30;
+        }
+    });
+    assert!(bomb.len() < 100_000, "{} bytes", bomb.len());
+    let e = from_bytes(&bomb, Path::new("bomb.otx")).unwrap_err().to_string();
+    assert!(e.contains("SMPL claims 2147483648 bytes uncompressed, the counts imply"), "{e}");
+}
+
+#[test]
+fn tree_bomb_matching_its_node_count_is_refused_by_the_budget() {
+    // 4 GiB of TREE for 1.4 G nodes: consistent claims, but no tree that size fits.
+    let b = with_node_count(&to_bytes(&painted()).unwrap(), (4u64 << 30) / 3);
+    let bomb = rebuild(&b, |t, _, raw_len, stored| {
+        if t == *b"TREE" {
+            *stored = rle_frame(*raw_len);
+            *raw_len = ((4u64 << 30) / 3) * 3;
+        }
+    });
+    let e = from_bytes(&bomb, Path::new("bomb.otx")).unwrap_err();
+    assert!(matches!(e, Error::Limits(_)), "{e}");
+    assert!(e.to_string().contains("over the budget of 2048 MiB"), "{e}");
+}
+
+#[test]
+fn claims_beyond_zstds_largest_ratio_are_refused() {
+    // 8 GiB claimed from a few bytes: even with no memory budget this is refused unread.
+    let n = (8u64 << 30) / 3;
+    let b = with_node_count(&to_bytes(&painted()).unwrap(), n);
+    let bomb = rebuild(&b, |t, _, raw_len, _| {
+        if t == *b"TREE" {
+            *raw_len = n * 3;
+        }
+    });
+    let e = from_bytes_with_budget(&bomb, Path::new("bomb.otx"), u64::MAX).unwrap_err().to_string();
+    assert!(e.contains("more than zstd can expand to"), "{e}");
+}
+
+#[test]
+fn every_section_size_claim_is_checked_against_the_counts() {
+    let b = to_bytes(&painted()).unwrap();
+    for sec in [*b"META", *b"CHAN", *b"TREE", *b"AREA", *b"SMPL", *b"TAGS"] {
+        let bad = rebuild(&b, |t, _, raw_len, stored| {
+            if t == sec {
+                // One RLE frame far larger than the section can be.
+                *raw_len = 1 << 30;
+                *stored = rle_frame(1 << 30);
+            }
+        });
+        let e = from_bytes(&bad, Path::new("x.otx")).unwrap_err().to_string();
+        let name = String::from_utf8_lossy(&sec).into_owned();
+        assert!(e.contains(&format!("section {name} claims 1073741824 bytes uncompressed, the counts")), "{e}");
+    }
+}
+
+#[test]
+fn a_stored_section_must_claim_its_own_length() {
+    let b = to_bytes(&painted()).unwrap();
+    let bad = rebuild(&b, |t, codec, raw_len, stored| {
+        if t == *b"TAGS" {
+            *stored = zstd::decode_all(&stored[..]).unwrap();
+            *codec = 0;
+            *raw_len = stored.len() as u64 + 1;
+        }
+    });
+    assert!(from_bytes(&bad, Path::new("x.otx")).is_err());
+    let good = rebuild(&b, |t, codec, raw_len, stored| {
+        if t == *b"TAGS" {
+            *stored = zstd::decode_all(&stored[..]).unwrap();
+            *codec = 0;
+            *raw_len = stored.len() as u64;
+        }
+    });
+    from_bytes(&good, Path::new("x.otx")).unwrap();
+}
+
+fn one_triangle(s: f32) -> crate::mesh::Mesh {
+    let mut m = crate::mesh::Mesh {
+        name: "big".into(),
+        positions: vec![Vec3::new(s, 0.0, 0.0), Vec3::new(0.0, s, 0.0), Vec3::new(0.0, 0.0, s)],
+        triangles: vec![[0, 1, 2]],
+        ..Default::default()
+    };
+    m.compute_normals();
+    m
+}
+
+#[test]
+fn a_triangle_with_coordinates_of_5e9_saves_and_loads() {
+    // Regression (issue 10, item 6): `octex new` wrote a root area of +inf, which `info` refused.
+    let m = one_triangle(5e9);
+    let s = Surface::new(&m);
+    let t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    // Oracle: an equilateral triangle of side 5e9 * sqrt(2) has area sqrt(3) / 4 * side^2.
+    let expect = 3f64.sqrt() / 4.0 * 2.0 * 5e9f64 * 5e9;
+    let got = t.node_area(Octex::ROOT) as f64;
+    assert!((got - expect).abs() / expect < 1e-6, "{got} vs {expect}");
+    assert!((s.normal(0) - Vec3::splat(1.0 / 3f32.sqrt())).length() < 1e-6, "{}", s.normal(0));
+    let u = from_bytes(&to_bytes(&t).unwrap(), Path::new("big.otx")).unwrap();
+    assert_eq!(u.node_area(Octex::ROOT), t.node_area(Octex::ROOT));
+}
+
+#[test]
+fn a_model_too_large_for_single_precision_is_refused_at_new() {
+    let m = one_triangle(3e38);
+    let s = Surface::new(&m);
+    let e = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap_err();
+    assert!(matches!(e, Error::InvalidParameter(_)), "{e}");
+    assert!(e.to_string().contains("too large"), "{e}");
+}
+
+#[test]
+fn the_writer_refuses_a_non_finite_sample_and_writes_nothing() {
+    let mut t = painted();
+    let leaf = leaves_of(&t)[3];
+    t.set_node_value(leaf, 1, [f32::NAN, 0.0, 0.0, 0.0]);
+    let e = to_bytes(&t).unwrap_err();
+    assert!(e.to_string().contains("channel bump") && e.to_string().contains("not a finite number"), "{e}");
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("nan.otx");
+    assert!(save(&t, &p).is_err());
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0, "nothing written");
+}
+
+#[test]
+fn half_float_samples_saturate_instead_of_becoming_infinite() {
+    let mut t = painted();
+    let leaf = leaves_of(&t)[0];
+    t.set_node_value(leaf, 2, [1e6, -1e6, 0.5, 1.0]);
+    let v = t.node_value(leaf, None, 2);
+    assert_eq!((v[0], v[1]), (65504.0, -65504.0), "the largest finite halves");
+    from_bytes(&to_bytes(&t).unwrap(), Path::new("h.otx")).unwrap();
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 48, .. Default::default() })]
+
+    /// Every tree built by splitting, painting and pruning round-trips: the writer never
+    /// writes what the reader refuses, and reading then writing gives the same bytes.
+    #[test]
+    fn built_trees_round_trip(
+        rounds in 0usize..4,
+        picks in proptest::collection::vec((0usize..1000, 0usize..3, -2.0e5f32..2.0e5, proptest::bool::ANY), 1..40),
+        scale in proptest::sample::select(vec![1e-6f32, 1.0, 1e4, 5e9]),
+    ) {
+        let mut m = thin_plate();
+        for p in &mut m.positions {
+            *p *= scale;
+        }
+        let s = Surface::new(&m);
+        let mut t = Octex::new(
+            &s,
+            vec![
+                ChannelDesc::color("diffuse", [1.0; 3]),
+                ChannelDesc::scalar("bump", 0.0),
+                ChannelDesc { name: "spec".into(), ty: ChannelType::Rgba16f, default: [0.5; 4] },
+            ],
+        )
+        .unwrap();
+        for r in 0..rounds {
+            for (k, n) in leaves_of(&t).into_iter().enumerate() {
+                if (k + r) % 2 == 0 {
+                    let cell = t.cell_of(n);
+                    t.touch_children(n, &cell, &s).unwrap();
+                }
+            }
+        }
+        let leaves = leaves_of(&t);
+        for &(i, c, v, tagged) in &picks {
+            let n = leaves[i % leaves.len()];
+            if tagged {
+                t.composite(n, Some(-Vec3::Z), c, |_| [v, 0.5, v, 1.0]);
+            } else {
+                t.set_node_value(n, c, [v, v * 0.5, 0.25, 1.0]);
+            }
+        }
+        t.prune(&|_| 0.0);
+        t.update_filtered();
+        let bytes = to_bytes(&t).unwrap();
+        let u = from_bytes(&bytes, Path::new("p.otx")).unwrap();
+        u.validate().unwrap();
+        proptest::prop_assert_eq!(u.node_count(), t.node_count());
+        proptest::prop_assert_eq!(to_bytes(&u).unwrap(), bytes);
+    }
+}
+
+/// Rewrites sample `k` of channel `ch` in SMPL's raw (delta-coded) bytes.
+fn set_stored_sample(smpl: &mut [u8], widths: &[usize], ch: usize, k: usize, value: &[u8]) {
+    let holders = smpl.len() / (widths.iter().sum::<usize>() + 1);
+    let start: usize = widths[..ch].iter().map(|w| w * holders).sum();
+    let b = widths[ch];
+    let region = &mut smpl[start..start + b * holders];
+    for i in b..region.len() {
+        region[i] = region[i].wrapping_add(region[i - b]);
+    }
+    region[k * b..k * b + b].copy_from_slice(value);
+    for i in (b..region.len()).rev() {
+        region[i] = region[i].wrapping_sub(region[i - b]);
+    }
+}
+
+#[test]
+fn non_finite_samples_are_refused_by_the_reader() {
+    // Regression (issue 10, item 7): NaN and infinite samples were accepted (the render turned black).
+    let bytes = to_bytes(&painted()).unwrap();
+    let widths = [3, 4, 8];
+    assert!(
+        from_bytes(
+            &reseal(&bytes, tag::SMPL, |m| set_stored_sample(m, &widths, 1, 2, &0.5f32.to_le_bytes())),
+            Path::new("s.otx")
+        )
+        .is_ok(),
+        "the edit itself is harmless"
+    );
+    for (ch, v) in [
+        (1, f32::NAN.to_le_bytes().to_vec()),
+        (1, f32::INFINITY.to_le_bytes().to_vec()),
+        (2, [0, 0x7C, 0, 0, 0, 0, 0, 0].to_vec()),
+    ] {
+        let bad = reseal(&bytes, tag::SMPL, |m| set_stored_sample(m, &widths, ch, 2, &v));
+        let e = from_bytes(&bad, Path::new("s.otx")).unwrap_err().to_string();
+        assert!(e.contains("sample 2 is not a finite number"), "{e}");
+    }
+    // An extra (normal-tagged) sample: the first record of TAGS, after count, index, n, code.
+    let bad =
+        reseal(&bytes, tag::TAGS, |m| m[4 + 4 + 1 + 1 + 3..4 + 4 + 1 + 1 + 7].copy_from_slice(&f32::NAN.to_le_bytes()));
+    let e = from_bytes(&bad, Path::new("s.otx")).unwrap_err().to_string();
+    assert!(e.contains("an extra sample is not a finite number"), "{e}");
+}
+
+#[test]
+fn meta_fields_out_of_range_are_refused() {
+    let bytes = to_bytes(&painted()).unwrap();
+    type Edit = Box<dyn Fn(&mut Vec<u8>)>;
+    let cases: [(&str, Edit); 6] = [
+        ("frozen flag 2", Box::new(|m| m[37] = 2)),
+        ("frozen flag 255", Box::new(|m| m[37] = 255)),
+        ("normal threshold -5", Box::new(|m| m[24..28].copy_from_slice(&(-5f32).to_le_bytes()))),
+        ("normal threshold 720", Box::new(|m| m[24..28].copy_from_slice(&720f32.to_le_bytes()))),
+        ("max depth 30", Box::new(|m| m[36] = 30)),
+        ("root area is negative", Box::new(|m| m[46..50].copy_from_slice(&(-1f32).to_le_bytes()))),
+    ];
+    for (want, edit) in cases {
+        let e = from_bytes(&reseal(&bytes, tag::META, |m| edit(m)), Path::new("m.otx")).unwrap_err().to_string();
+        assert!(e.contains(want), "{want}: {e}");
+    }
+    // The same fields at their extremes are fine.
+    let ok = reseal(&bytes, tag::META, |m| {
+        m[37] = 1;
+        m[24..28].copy_from_slice(&180f32.to_le_bytes());
+        m[36] = crate::tree::MAX_DEPTH;
+    });
+    from_bytes(&ok, Path::new("m.otx")).unwrap();
+}
+
+#[test]
+fn non_zero_flags_and_reserved_bytes_are_refused() {
+    let bytes = to_bytes(&painted()).unwrap();
+    let mut b = bytes.clone();
+    b[12] = 1;
+    let c = crc32fast::hash(&b[..20]);
+    b[20..24].copy_from_slice(&c.to_le_bytes());
+    let e = from_bytes(&b, Path::new("f.otx")).unwrap_err().to_string();
+    assert!(e.contains("header flags 0x1"), "{e}");
+    for r in 5..8 {
+        let mut b = bytes.clone();
+        b[24 + r] = 7;
+        let c = crc32fast::hash(&b[24..24 + 28]);
+        b[24 + 28..24 + 32].copy_from_slice(&c.to_le_bytes());
+        let e = from_bytes(&b, Path::new("f.otx")).unwrap_err().to_string();
+        assert!(e.contains("reserved bytes are not zero"), "{e}");
+    }
+}
+
+#[cfg(unix)]
+#[test]
+fn save_writes_through_a_symlink_and_keeps_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = dir.path().join("real.otx");
+    let link = dir.path().join("link.otx");
+    std::fs::write(&target, b"old").unwrap();
+    std::os::unix::fs::symlink("real.otx", &link).unwrap();
+    let t = painted();
+    save(&t, &link).unwrap();
+    assert!(std::fs::symlink_metadata(&link).unwrap().file_type().is_symlink(), "the link is still a link");
+    assert_eq!(load(&target).unwrap().node_count(), t.node_count());
+    // A dangling link: its target is created.
+    let dangling = dir.path().join("dangling.otx");
+    std::os::unix::fs::symlink("new.otx", &dangling).unwrap();
+    save(&t, &dangling).unwrap();
+    assert!(std::fs::symlink_metadata(&dangling).unwrap().file_type().is_symlink());
+    assert_eq!(load(&dir.path().join("new.otx")).unwrap().node_count(), t.node_count());
+}
+
+#[cfg(unix)]
+#[test]
+fn save_refuses_to_replace_a_fifo_or_a_folder() {
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("pipe.otx");
+    assert!(std::process::Command::new("mkfifo").arg(&fifo).status().unwrap().success());
+    let link = dir.path().join("to-pipe.otx");
+    std::os::unix::fs::symlink(&fifo, &link).unwrap();
+    let t = painted();
+    for p in [&fifo, &link] {
+        let e = save(&t, p).unwrap_err().to_string();
+        assert!(e.contains("not a regular file (a named pipe); refusing to replace it"), "{e}");
+        assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo(), "the FIFO is still there");
+    }
+    let sub = dir.path().join("sub");
+    std::fs::create_dir(&sub).unwrap();
+    let e = save(&t, &sub).unwrap_err().to_string();
+    assert!(e.contains("not a regular file (a folder)"), "{e}");
+    // Nothing but the FIFO, the link and the folder: no temporary file left behind.
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 3);
 }

@@ -16,7 +16,12 @@ use crate::texture::Texture2D;
 /// Loads an OBJ file and the MTL libraries it names.
 pub(crate) fn load_obj(path: &Path) -> Result<Mesh> {
     let bytes = read_file(path)?;
-    let text = String::from_utf8_lossy(&bytes);
+    parse_obj(&bytes, path)
+}
+
+/// Parses the bytes of a OBJ file; `path` names it in messages and locates its relative files.
+pub(crate) fn parse_obj(bytes: &[u8], path: &Path) -> Result<Mesh> {
+    let text = String::from_utf8_lossy(bytes);
     let dir = path.parent().unwrap_or(Path::new("")).to_path_buf();
     let err = |line: usize, reason: String| Error::mesh(path, line, reason);
 
@@ -118,10 +123,9 @@ pub(crate) fn load_obj(path: &Path) -> Result<Mesh> {
                 for lib in mtl_names(rest, &dir) {
                     match load_mtl(&lib, &mut mesh.materials, &mut mat_index, &mut textures, &mut mesh.warnings) {
                         Ok(()) => libs.push(lib),
-                        Err(Error::Io { .. }) => mesh.warnings.push(format!(
-                            "{}:{lineno}: material library {} not found; using default materials",
+                        Err(e @ Error::Io { .. }) => mesh.warnings.push(format!(
+                            "{}:{lineno}: material library not loaded ({e}); using default materials",
                             path.display(),
-                            lib.display()
                         )),
                         Err(e) => return Err(e),
                     }
