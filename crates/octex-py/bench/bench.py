@@ -37,7 +37,9 @@ def setup():
     sh(VENV / "bin" / "maturin", "build", "--quiet", "--release", "-m", "crates/octex-py/Cargo.toml", "-o", WORK / "wheels")
     wheel = sorted((WORK / "wheels").glob("octex-*.whl"))[-1]
     sh(VENV / "bin" / "pip", "install", "-q", "--force-reinstall", "--no-deps", wheel)
-    sh("cargo", "build", "--quiet", "--release", "-p", "octex-cli", "-p", "octex-capi", "--example", "bench_sample")
+    # Two builds: with --example, cargo builds only the example, not the packages' binaries.
+    sh("cargo", "build", "--quiet", "--release", "-p", "octex-cli")
+    sh("cargo", "build", "--quiet", "--release", "-p", "octex-capi", "--example", "bench_sample")
 
 
 def main():
