@@ -100,10 +100,10 @@ fn plate(size: f32, thickness: f32, rot: Mat3) -> Mesh {
 
 /// Item 5: plates 0.5, 1, 2 and 4 pixels thick, facing the camera and turned away from it by
 /// up to 60 degrees: the side the camera sees takes the stroke whole, the other side none.
-/// Fails today where the plate is turned away: 95.5% to 99.4% of the top points under the
-/// stroke take the paint (2579 of 2700 at 0.5 px, tilt 60), no underside point does.
+/// Regression: where the plate was turned away, 95.5% to 99.4% of the top points under the
+/// stroke took the paint (2579 of 2700 at 0.5 px, tilt 60): octants of a refined cell that no
+/// pixel centre fell in kept the old colour (slivers of the top beside the far side's area).
 #[test]
-#[ignore = "issue #9 item 5 is open: tilted thin plates keep holes of 0.6 to 4.5% on the side seen"]
 fn thin_plates_are_painted_whole_on_the_side_seen_and_not_behind() {
     let cam = Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 256, 256);
     let foot = cam.pixel_footprint(3.0);
@@ -195,8 +195,8 @@ fn a_plate_in_front_of_a_wall_keeps_the_wall_behind_it_clean() {
     }
     assert!(hidden >= 400 && seen >= 400, "{hidden} hidden, {seen} seen wall points");
     assert!(clean as f64 >= 0.995 * hidden as f64, "{clean} of {hidden} hidden wall points clean");
-    // The visible wall is not painted whole yet (4797 of 4911 points, 97.7%: holes next to
-    // the plate's silhouette, item 5's open part); it must at least take the stroke there.
+    // And the visible wall is painted whole, next to the plate's silhouette too (it kept
+    // holes there: 4797 of 4911 points, 97.7%).
     eprintln!("{clean} of {hidden} hidden wall points clean, {painted} of {seen} visible ones painted");
-    assert!(painted as f64 >= 0.95 * seen as f64, "{painted} of {seen} visible wall points painted");
+    assert!(painted as f64 >= 0.995 * seen as f64, "{painted} of {seen} visible wall points painted");
 }

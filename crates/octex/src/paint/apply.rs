@@ -26,7 +26,7 @@ use super::brush::BrushMode;
 use super::morton;
 use super::raster::{DepthBuffer, ProjectedSurface};
 use super::stroke::{stroke_work, Coverage, Stroke};
-use super::walk::{Parallel, Px, Slicing, Walk};
+use super::walk::{Images, Parallel, Px, Slicing, Walk};
 use crate::error::{Error, Result};
 use crate::geom::Aabb;
 use crate::surface::Surface;
@@ -415,14 +415,14 @@ fn apply_coverage_walking(
     report.timings.raster = lap();
     let mut src = std::mem::take(&mut scratch.src);
     gather(projected, surface, &tex.root_cube(), &depth, &coverage, &mut src);
-    scratch.depth = depth.into_parts();
-    scratch.coverage = coverage.into_values();
     report.timings.gather = lap();
     let (painted, off_cube) =
         src.iter().fold((0, false), |(n, off), q| (n + usize::from(q.painted()), off | (q.key == OFF_CUBE)));
     report.pixels_painted = painted;
     if report.pixels_painted == 0 {
         scratch.src = src;
+        scratch.depth = depth.into_parts();
+        scratch.coverage = coverage.into_values();
         return Ok(report);
     }
     let mut dst = std::mem::take(&mut scratch.dst);
@@ -449,10 +449,13 @@ fn apply_coverage_walking(
         cos_threshold: tex.normal_threshold_deg().to_radians().cos(),
         parallel,
         slicing,
+        images: Images { projected, depth: &depth, coverage: &coverage },
     };
     let walked = walk.run(tex, &mut src[..on], &mut dst[..on], &mut report);
     scratch.src = src;
     scratch.dst = dst;
+    scratch.depth = depth.into_parts();
+    scratch.coverage = coverage.into_values();
     walked?;
     report.timings.walk = lap();
     report.nodes_added = tex.node_count().saturating_sub(before);

@@ -15,9 +15,11 @@
 //!   sample facing their normal (cells holding a thin part group the pixels by normal), and
 //!   so does every node below it, however fine the detail painted there from closer up: a
 //!   leaf between pixel centres takes what the pixel it lies in takes;
-//! - where a cell's own sample takes its paint for the octants no pixel centre falls in (see
-//!   [`Walk::slivers`]), existing children in those octants take it too, with all their
-//!   descendants.
+//! - the octants of a refined cell that no pixel centre falls in (surface between pixel
+//!   centres: a steep strip, a clipped corner, the rim of a thin part) take the paint found
+//!   on their own surface, its coverage and its visibility probed there (see
+//!   [`Walk::probe_octant`]), through the cell's own sample; existing children in those
+//!   octants take it too, with all their descendants.
 //!
 //! Together these make the compositing law hold: after a stroke, every point holds
 //! `mix(before, colour, cov)` with `cov` what the stroke gives there on a fresh tree, whatever
@@ -40,8 +42,10 @@ use rayon::prelude::*;
 
 use super::apply::{StrokeReport, LEAF_PIXELS};
 use super::morton;
+use super::raster::{DepthBuffer, ProjectedSurface};
+use super::stroke::Coverage;
 use crate::error::Result;
-use crate::geom::Aabb;
+use crate::geom::{clip_polygon, Aabb};
 use crate::surface::Surface;
 use crate::tree::build::ChildGeometry;
 use crate::tree::{NodeId, Octex, Value, LATTICE_BITS};
@@ -107,9 +111,31 @@ const MIN_WHOLE_PIXELS: u32 = 16;
 const AREA_TOLERANCE_BASE: f32 = 0.02;
 const AREA_TOLERANCE_EDGE: f32 = 1.0;
 
-/// A cell's missing children count as slivers (painted with the cell, see
-/// [`Walk::slivers`]) while they hold at most this many pixels' worth of surface.
-const SLIVER_PIXELS: f32 = 4.0;
+/// The paint of a cell's octants that no pixel centre falls in is probed on their surface
+/// (see [`Walk::probe_octant`]): they take the probes' mean coverage with the cell's own
+/// sample when the coverages of all of them spread by at most this (a soft brush varies
+/// within a sliver). Otherwise (an edge of the paint crosses them) each octant that takes
+/// paint gets a child of its own, with its probes' mean, or their largest coverage where
+/// they spread further. Larger values blend more.
+const UNSEEN_SPREAD: f32 = 0.25;
+
+/// Hidden (and, where no normal tag protects it, back-facing) surface that the octants no
+/// pixel centre falls in may carry paint onto, in pixels' worth of surface (issue #9 item 6:
+/// at most one).
+const UNSEEN_LEAK_PIXELS: f32 = 1.0;
+
+/// Depth tolerance of a probe's visibility test, in pixel footprints at its depth: a
+/// constant part, and a part per unit of the slope of its surface along the view (the probe
+/// lies up to 0.71 pixel from the centre of the pixel whose depth it is compared with).
+const PROBE_DEPTH_BASE: f32 = 0.25;
+const PROBE_DEPTH_SLOPE: f32 = 0.75;
+
+/// The images of the stroke's view that the walk probes where no pixel centre falls.
+pub(super) struct Images<'a> {
+    pub projected: &'a ProjectedSurface,
+    pub depth: &'a DepthBuffer,
+    pub coverage: &'a Coverage,
+}
 
 /// Runs up to this length are sorted outright (insertion sort) instead of grouped.
 const SMALL: usize = 32;
@@ -360,6 +386,9 @@ struct Plan {
     unseen: u8,
     /// The samples to composite into every node under `unseen`: the cell's own groups.
     unseen_groups: Composites,
+    /// Octants no pixel centre falls in that take paint of their own (the own sample cannot
+    /// carry it): the child there (created when missing) and its descendants take it.
+    own_children: Vec<(u8, Composites)>,
     frozen_blocked: bool,
     depth_limited: bool,
     /// The children's runs (painted ones, or all for a cell painted whole).
@@ -427,6 +456,8 @@ pub(super) struct Walk<'a> {
     pub cos_threshold: f32,
     pub parallel: Parallel,
     pub slicing: Slicing,
+    /// Coverage and depth of the view, for the probes of unseen octants.
+    pub images: Images<'a>,
 }
 
 #[inline]
@@ -630,7 +661,6 @@ impl Walk<'_> {
         }
         let depth = tex.depth(node);
         let (children, moved, new_table) = split_run(it, depth, cur, other, tables);
-        let cur: &[Px] = if moved { other } else { cur };
         p.buf = it.buf ^ u8::from(moved);
         p.new_table = new_table;
         let painted_mask = children.iter().filter(|c| c.painted).fold(0u8, |m, c| m | 1 << c.octant);
@@ -649,25 +679,79 @@ impl Walk<'_> {
             }
         }
         // Octants no pixel centre falls in. A fresh tree would not create them, and the
-        // cell's own sample would stand for them.
+        // cell's own sample stands for them: its surface there lies between pixel centres
+        // (a steep strip, a corner the surface just clips, the far side of a thin part).
+        // Left alone such octants show as holes of the old colour once the view moves, so
+        // they take the paint found on their own surface (coverage and visibility probed
+        // there, see [`Walk::probe_octant`]), through the own sample. Only where every octant
+        // a pixel sees takes paint (and so is created or exists): otherwise the own sample
+        // also stands for an octant the stroke leaves alone. Existing children in unseen
+        // octants (finer detail painted from closer up) take the same paint, with all
+        // their descendants, as a fresh tree's own sample would.
         let seen = children.iter().fold(0u8, |m, c| m | 1 << c.octant);
-        if s.painted == s.count && (cell_px <= 2.0 * LEAF_PIXELS || self.slivers(tex, &p, node, &s, seen)) {
-            // What no pixel centre hit of the cell is sub-pixel: the cell is, or those
-            // octants hold at most a sliver's worth of surface (a steep strip between two
-            // pixel centres, a corner the surface just clips). The pixels around them hold
-            // their paint, as the paper's "paint in the area the node covers" has it;
-            // left alone they would show as pinholes of the old colour once the view moves.
-            // Only where every pixel of the node is painted: at the brush's edge this would
-            // spread paint a pixel or two beyond it. The own sample stands for the octants
-            // that do not exist; existing children there (finer detail painted from closer
-            // up) take the same paint, with all their descendants.
-            let groups = self.groups_of_run(tex, node, cur, &s);
-            if has_own {
-                p.composites = groups;
-                p.changed = true;
+        let potential = match &p.split {
+            Some(g) => g.potential,
+            None => tex.potential_mask(node),
+        };
+        let unseen = potential & !seen;
+        if unseen != 0 {
+            let local;
+            let tris: &[u32] = if p.split.is_some() {
+                scratch
+            } else {
+                let mut v = Vec::new();
+                self.cell_candidates(it, ctx.cands, &mut v);
+                local = v;
+                &local
+            };
+            let mixed = tex.is_mixed(node);
+            let allowance = UNSEEN_LEAK_PIXELS * (s.area / f64::from(s.count.max(1))) as f32;
+            let probes: Few<(u8, OctantProbe), 8> = (0..8u8)
+                .filter(|&o| unseen & (1 << o) != 0)
+                .map(|o| (o, self.probe_octant(mixed, &it.cell, usize::from(o), tris)))
+                .collect();
+            let mut all = OctantProbe::default();
+            for (_, pr) in probes.iter() {
+                all.merge(pr, mixed, self.cos_threshold);
             }
-            p.unseen = tex.child_mask(node) & !seen;
-            p.unseen_groups = groups;
+            let whole = if children.iter().all(|c| c.painted) {
+                all.paint(self.erase, self.cos_threshold, allowance, false)
+            } else {
+                None
+            };
+            match whole {
+                Some(groups) => {
+                    if has_own {
+                        p.composites = groups;
+                        p.changed = true;
+                    }
+                    p.unseen = tex.child_mask(node) & unseen;
+                    p.unseen_groups = groups;
+                }
+                None => {
+                    // The own sample cannot carry the paint for all of them (the brush's
+                    // edge crosses them, or it stands for an octant a pixel sees unpainted):
+                    // each unseen octant that takes paint on its own surface gets it in a
+                    // child of its own, created where it is missing (a leaf with no pixel
+                    // centre, in a cell being refined: no split below pixel size).
+                    for (o, pr) in probes.iter() {
+                        if let Some(groups) = pr.paint(self.erase, self.cos_threshold, allowance, true) {
+                            p.own_children.push((*o, groups));
+                        }
+                    }
+                    let want = p.own_children.iter().fold(0u8, |m, c| m | 1 << c.0) & !tex.child_mask(node);
+                    let limits = tex.limits();
+                    if want != 0 && p.refine && !limits.frozen && depth < limits.max_depth {
+                        p.create |= want;
+                        if p.split.is_none() && !tex.is_split(node) {
+                            p.split = self.plan_split(tex, it, ctx.cands, scratch);
+                        }
+                    }
+                    if has_own {
+                        p.orphans = true;
+                    }
+                }
+            }
         } else if has_own {
             p.orphans = true;
         }
@@ -785,6 +869,12 @@ impl Walk<'_> {
                 self.paint_subtree(tex, child, &cell, &p.unseen_groups, tex.is_mixed(node), report);
             }
         }
+        for (o, groups) in &p.own_children {
+            if let Some(child) = tex.probe_child(node, usize::from(*o)) {
+                let cell = it.cell.octant(usize::from(*o));
+                self.paint_subtree(tex, child, &cell, groups, tex.is_mixed(node), report);
+            }
+        }
         let new_id = p.new_table.take().map(|t| {
             tables.push(t);
             (tables.len() - 1) as u32
@@ -882,31 +972,102 @@ impl Walk<'_> {
         if tex.is_split(it.node) {
             return None;
         }
-        scratch.clear();
+        self.cell_candidates(it, inherited, scratch);
+        Some(tex.split_geometry(&it.cell, self.surface, scratch))
+    }
+
+    /// The triangles that may cross the item's cell (a superset), into `out`: those it
+    /// inherits whose bounds meet the cell, or else from the BVH.
+    fn cell_candidates(&self, it: &Item, inherited: &[u32], out: &mut Vec<u32>) {
+        out.clear();
         if it.cands == NO_CANDIDATES {
-            self.surface.query_box(&it.cell, scratch);
+            self.surface.query_box(&it.cell, out);
         } else {
             let (start, len) = (it.cands.0 as usize, it.cands.1 as usize);
             let cell = it.cell;
-            scratch.extend(inherited[start..start + len].iter().copied().filter(|&t| {
+            out.extend(inherited[start..start + len].iter().copied().filter(|&t| {
                 let [a, b, c] = *self.surface.triangle(t);
                 cell.overlaps(&Aabb::new(a.min(b).min(c), a.max(b).max(c)))
             }));
         }
-        Some(tex.split_geometry(&it.cell, self.surface, scratch))
     }
 
-    /// Whether the potential children of `node` outside `seen` (the octants pixels of
-    /// summary `s` fall in) hold at most [`SLIVER_PIXELS`] pixels' worth of surface.
-    fn slivers(&self, tex: &Octex, p: &Plan, node: NodeId, s: &Summary, seen: u8) -> bool {
-        let (potential, area): (u8, [f32; 8]) = match &p.split {
-            Some(g) => (g.potential, g.area),
-            None if tex.is_split(node) => (tex.potential_mask(node), std::array::from_fn(|o| tex.octant_area(node, o))),
-            None => return false,
-        };
-        let missing = potential & !seen;
-        let left: f32 = (0..8).filter(|o| missing & (1 << o) != 0).map(|o| area[o]).sum();
-        f64::from(left) <= f64::from(SLIVER_PIXELS) * s.area / f64::from(s.count.max(1))
+    /// Probes the surface of octant `o` of `cell` (a cell of a thin part when `mixed`), which
+    /// no pixel centre falls in: each front-facing piece of the triangles `tris` (a superset
+    /// of those crossing the cell) inside the octant is probed at its centroid and near its
+    /// corners, each probe taking the coverage of the pixel it falls in when it passes the
+    /// depth test against that pixel (what a pixel centre there would have taken).
+    fn probe_octant(&self, mixed: bool, cell: &Aabb, o: usize, tris: &[u32]) -> OctantProbe {
+        let m = self.images.projected.screen_from_model();
+        let oc = cell.octant(o);
+        let mut out = OctantProbe::default();
+        let mut poly = [Vec3::ZERO; 12];
+        for &t in tris {
+            let n = clip_polygon(self.surface.triangle(t), &oc, &mut poly);
+            if n < 3 {
+                continue;
+            }
+            let (area, centroid) = polygon_area_centroid(&poly[..n]);
+            if area <= 0.0 {
+                continue;
+            }
+            let normal = self.surface.normal(t);
+            if !self.images.projected.front_facing(t) {
+                if !mixed || out.back.len() == out.back.items.len() {
+                    out.leak += area;
+                } else {
+                    out.back.push((normal, area));
+                }
+                continue;
+            }
+            // The centroid and points of the piece near each of its corners (at most 9).
+            let probes = std::iter::once(centroid).chain(poly[..n].iter().map(|&v| centroid + (v - centroid) * 0.8));
+            let (mut total, mut visible, mut csum) = (0u32, 0u32, 0.0f32);
+            for q in probes {
+                total += 1;
+                if let Some(c) = self.probe(m, q, normal) {
+                    visible += 1;
+                    csum += c;
+                    out.lo = out.lo.min(c);
+                    out.hi = out.hi.max(c);
+                }
+            }
+            out.leak += area * (total - visible) as f32 / total as f32;
+            if visible > 0 {
+                let a = area * visible as f32 / total as f32;
+                out.add(mixed, self.cos_threshold, normal * a, csum / visible as f32 * a, a);
+            }
+        }
+        out
+    }
+
+    /// The coverage of the view at model-space point `q` of a front-facing surface with
+    /// normal `normal`, when the point passes the depth test against the pixel it falls in
+    /// (nothing drawn there in front of it, within [`PROBE_DEPTH_BASE`] and
+    /// [`PROBE_DEPTH_SLOPE`]); `None` when it is hidden.
+    fn probe(&self, m: &glam::Mat4, q: Vec3, normal: Vec3) -> Option<f32> {
+        let c = *m * q.extend(1.0);
+        let vd = self.view_dir.dot(q - self.eye);
+        if c.w <= 0.0 || vd < self.near {
+            return Some(0.0);
+        }
+        let (x, y) = (c.x / c.w, c.y / c.w);
+        if !(x >= 0.0 && y >= 0.0 && x.is_finite() && y.is_finite()) {
+            return Some(0.0);
+        }
+        if let Some((z, _)) = self.images.depth.at(x as u32, y as u32) {
+            let seen = self.near / z;
+            let to_eye = (self.eye - q).normalize_or_zero();
+            let cos = normal.dot(to_eye).abs().max(GRAZING_COS);
+            let tan = (1.0 - cos * cos).sqrt() / cos;
+            let foot = vd / self.focal;
+            if seen < vd - foot * (PROBE_DEPTH_BASE + PROBE_DEPTH_SLOPE * tan) {
+                return None;
+            }
+        }
+        // In the steps a pixel sample keeps it in (see [`Px::new`]).
+        let c = self.images.coverage.at(x as u32, y as u32).clamp(0.0, 1.0);
+        Some((c * COVERAGE_ONE).round() / COVERAGE_ONE)
     }
 
     /// The cell's edge in pixels at the depth of its nearest corner (a bound on its size on
@@ -999,6 +1160,135 @@ impl Walk<'_> {
                 (c > 0.0).then(|| (Some(sum_n.try_normalize().unwrap_or(seed)), c))
             })
             .collect()
+    }
+}
+
+/// What the probes of the surface of octants that no pixel centre falls in found (see
+/// [`Walk::probe_octant`]).
+#[derive(Debug, Clone, Copy)]
+struct OctantProbe {
+    /// Visible surface by normal (one group unless a thin part): the sum of its normals and
+    /// of its coverages, weighted by area, and its area.
+    groups: Few<(Vec3, f32, f32), MAX_GROUPS>,
+    /// More directions than [`MAX_GROUPS`] were found (the paint cannot be kept apart).
+    overflow: bool,
+    /// Smallest and largest coverage of a visible probe.
+    lo: f32,
+    hi: f32,
+    /// Hidden surface (and back-facing surface of a cell that is not a thin part).
+    leak: f32,
+    /// Back-facing pieces of a thin part (normal, area): they take paint only where a
+    /// painted group faces them.
+    back: Few<(Vec3, f32), 8>,
+}
+
+impl Default for OctantProbe {
+    fn default() -> Self {
+        OctantProbe {
+            groups: Few::default(),
+            overflow: false,
+            lo: f32::INFINITY,
+            hi: f32::NEG_INFINITY,
+            leak: 0.0,
+            back: Few::default(),
+        }
+    }
+}
+
+impl OctantProbe {
+    /// Adds visible surface of area `a`: `n` and `c` are its normal and coverage times `a`.
+    fn add(&mut self, mixed: bool, cos_threshold: f32, n: Vec3, c: f32, a: f32) {
+        let g = if !mixed {
+            (!self.groups.is_empty()).then_some(0)
+        } else {
+            let dir = n.normalize_or_zero();
+            self.groups.iter().position(|g| g.0.normalize_or_zero().dot(dir) >= cos_threshold)
+        };
+        match g {
+            Some(i) => {
+                let g = &mut self.groups[i];
+                g.0 += n;
+                g.1 += c;
+                g.2 += a;
+            }
+            None if self.groups.len() < MAX_GROUPS => self.groups.push((n, c, a)),
+            None => self.overflow = true,
+        }
+    }
+
+    /// Both probes' findings together.
+    fn merge(&mut self, o: &OctantProbe, mixed: bool, cos_threshold: f32) {
+        for &(n, c, a) in o.groups.iter() {
+            self.add(mixed, cos_threshold, n, c, a);
+        }
+        self.overflow |= o.overflow;
+        self.lo = self.lo.min(o.lo);
+        self.hi = self.hi.max(o.hi);
+        self.leak += o.leak;
+        for &b in o.back.iter() {
+            if self.back.len() < self.back.items.len() {
+                self.back.push(b);
+            } else {
+                self.leak += b.1;
+            }
+        }
+    }
+
+    /// The samples to paint for what was probed (normal groups and their area-weighted mean
+    /// coverage, the largest when erasing), or `None` when nothing visible takes paint, when
+    /// the coverages spread by more than [`UNSEEN_SPREAD`], or when the paint would reach
+    /// more than `allowance` of hidden surface or of back-facing surface that no sample
+    /// facing it keeps apart.
+    ///
+    /// With `strongest`, coverages that spread further take the largest one instead: a
+    /// sliver of one octant that an edge of the paint crosses (the brush's, or that of the
+    /// new part of a live stroke, whose coverage is only what the piece adds) takes it whole
+    /// rather than not at all.
+    fn paint(&self, erase: bool, cos_threshold: f32, allowance: f32, strongest: bool) -> Option<Composites> {
+        if self.overflow || self.groups.is_empty() || self.hi <= 0.0 {
+            return None;
+        }
+        let spread = self.hi - self.lo > UNSEEN_SPREAD;
+        if spread && !strongest {
+            return None;
+        }
+        // As a lookup compares them: the sample's normal as stored (8 bits, within about 20
+        // degrees), the surface's exact.
+        let stored = |g: Vec3| crate::tree::normal::decode(crate::tree::normal::encode(g)).unwrap_or(g);
+        let facing = |n: Vec3| self.groups.iter().any(|g| stored(g.0).dot(n) >= cos_threshold);
+        let leak = self.leak + self.back.iter().filter(|b| facing(b.0)).map(|b| b.1).sum::<f32>();
+        if leak > allowance {
+            return None;
+        }
+        let out: Composites = self
+            .groups
+            .iter()
+            .filter_map(|&(n, csum, a)| {
+                // (The mean, kept within the probes' range against rounding: a stroke never
+                // stacks beyond its opacity.)
+                let c = if erase || spread { self.hi } else { (csum / a).clamp(self.lo, self.hi) };
+                (c > 0.0).then(|| (Some(n.normalize_or_zero()), c))
+            })
+            .collect();
+        (!out.is_empty()).then_some(out)
+    }
+}
+
+/// Cosines below this count as this in a probe's depth tolerance (slopes up to 20).
+const GRAZING_COS: f32 = 0.05;
+
+/// The area and area-weighted centroid of a convex polygon.
+fn polygon_area_centroid(poly: &[Vec3]) -> (f32, Vec3) {
+    let (mut area, mut centroid) = (0.0f32, Vec3::ZERO);
+    for i in 1..poly.len() - 1 {
+        let a = 0.5 * (poly[i] - poly[0]).cross(poly[i + 1] - poly[0]).length();
+        area += a;
+        centroid += (poly[0] + poly[i] + poly[i + 1]) * (a / 3.0);
+    }
+    if area > 0.0 {
+        (area, centroid / area)
+    } else {
+        (0.0, poly[0])
     }
 }
 
