@@ -112,11 +112,12 @@ const AREA_TOLERANCE_BASE: f32 = 0.02;
 const AREA_TOLERANCE_EDGE: f32 = 1.0;
 
 /// The paint of a cell's octants that no pixel centre falls in is probed on their surface
-/// (see [`Walk::probe_octant`]): they take the probes' mean coverage with the cell's own
-/// sample when the coverages of all of them spread by at most this (a soft brush varies
-/// within a sliver). Otherwise (an edge of the paint crosses them) each octant that takes
-/// paint gets a child of its own, with its probes' mean, or their largest coverage where
-/// they spread further. Larger values blend more.
+/// (see [`Walk::probe_octant`]): they take the probes' mean coverage where the coverages
+/// spread by at most this (a soft brush varies within a sliver). Where they spread further
+/// (an edge of the paint crosses the sliver, the brush's or that of the new part of a live
+/// stroke) a sliver of a cell of at most two pixels takes their largest, the paint whole
+/// rather than a blend that matches neither side, and one of a larger cell none. Larger
+/// values blend more.
 const UNSEEN_SPREAD: f32 = 0.25;
 
 /// Hidden (and, where no normal tag protects it, back-facing) surface that the octants no
@@ -661,6 +662,7 @@ impl Walk<'_> {
         }
         let depth = tex.depth(node);
         let (children, moved, new_table) = split_run(it, depth, cur, other, tables);
+        let cur: &[Px] = if moved { other } else { cur };
         p.buf = it.buf ^ u8::from(moved);
         p.new_table = new_table;
         let painted_mask = children.iter().filter(|c| c.painted).fold(0u8, |m, c| m | 1 << c.octant);
@@ -714,10 +716,23 @@ impl Walk<'_> {
             for (_, pr) in probes.iter() {
                 all.merge(pr, mixed, self.cos_threshold);
             }
+            // Slivers an edge of the paint crosses take its largest coverage only in cells of
+            // at most two pixels (the paint then reaches at most about a pixel beyond the
+            // edge); in larger ones a sliver can run far outside it.
+            let strongest = cell_px <= 2.0 * LEAF_PIXELS;
             let whole = if children.iter().all(|c| c.painted) {
-                all.paint(self.erase, self.cos_threshold, allowance, false)
+                all.paint(self.erase, self.cos_threshold, allowance, strongest)
             } else {
                 None
+            };
+            // A cell of at most two pixels painted all over takes the mean of its pixels
+            // there (as one of a pixel does), what its children hold on average: they are
+            // then often pruned back into it.
+            let whole = match whole {
+                Some(_) if cell_px <= 2.0 * LEAF_PIXELS && s.painted == s.count => {
+                    Some(self.groups_of_run(tex, node, cur, &s))
+                }
+                w => w,
             };
             match whole {
                 Some(groups) => {
@@ -729,13 +744,14 @@ impl Walk<'_> {
                     p.unseen_groups = groups;
                 }
                 None => {
-                    // The own sample cannot carry the paint for all of them (the brush's
-                    // edge crosses them, or it stands for an octant a pixel sees unpainted):
+                    // The own sample cannot carry the paint for all of them (it also stands
+                    // for an octant a pixel sees unpainted, at the paint's edge, or the paint
+                    // would reach too much hidden surface):
                     // each unseen octant that takes paint on its own surface gets it in a
                     // child of its own, created where it is missing (a leaf with no pixel
                     // centre, in a cell being refined: no split below pixel size).
                     for (o, pr) in probes.iter() {
-                        if let Some(groups) = pr.paint(self.erase, self.cos_threshold, allowance, true) {
+                        if let Some(groups) = pr.paint(self.erase, self.cos_threshold, allowance, strongest) {
                             p.own_children.push((*o, groups));
                         }
                     }
@@ -1240,10 +1256,8 @@ impl OctantProbe {
     /// more than `allowance` of hidden surface or of back-facing surface that no sample
     /// facing it keeps apart.
     ///
-    /// With `strongest`, coverages that spread further take the largest one instead: a
-    /// sliver of one octant that an edge of the paint crosses (the brush's, or that of the
-    /// new part of a live stroke, whose coverage is only what the piece adds) takes it whole
-    /// rather than not at all.
+    /// With `strongest`, coverages that spread further take the largest one instead (see
+    /// [`UNSEEN_SPREAD`]); without, they refuse.
     fn paint(&self, erase: bool, cos_threshold: f32, allowance: f32, strongest: bool) -> Option<Composites> {
         if self.overflow || self.groups.is_empty() || self.hi <= 0.0 {
             return None;
