@@ -120,6 +120,11 @@ const AREA_TOLERANCE_EDGE: f32 = 1.0;
 /// values blend more.
 const UNSEEN_SPREAD: f32 = 0.25;
 
+/// Octants no pixel centre falls in are probed while they hold at most this many pixels'
+/// worth of surface (both sides of a thin part count): larger ones lie off the stroke's
+/// rectangle or out of sight, and probing costs as much as their triangles.
+const PROBE_MAX_PIXELS: f32 = 16.0;
+
 /// Hidden (and, where no normal tag protects it, back-facing) surface that the octants no
 /// pixel centre falls in may carry paint onto, in pixels' worth of surface (issue #9 item 6:
 /// at most one).
@@ -696,21 +701,28 @@ impl Walk<'_> {
             None => tex.potential_mask(node),
         };
         let unseen = potential & !seen;
+        // Only octants of a sliver's size are probed (an octant of more surface that no pixel
+        // centre falls in lies off the stroke's rectangle or out of sight): probing costs
+        // as much as the triangles crossing the octant.
+        let pixel_area = (s.area / f64::from(s.count.max(1))) as f32;
+        let octant_area = |o: u8| match &p.split {
+            Some(g) => g.area[usize::from(o)],
+            None => tex.octant_area(node, usize::from(o)),
+        };
+        let unseen = (0..8u8)
+            .filter(|&o| unseen & (1 << o) != 0 && octant_area(o) <= PROBE_MAX_PIXELS * pixel_area)
+            .fold(0u8, |m, o| m | 1 << o);
         if unseen != 0 {
-            let local;
-            let tris: &[u32] = if p.split.is_some() {
-                scratch
-            } else {
-                let mut v = Vec::new();
-                self.cell_candidates(it, ctx.cands, &mut v);
-                local = v;
-                &local
-            };
             let mixed = tex.is_mixed(node);
-            let allowance = UNSEEN_LEAK_PIXELS * (s.area / f64::from(s.count.max(1))) as f32;
+            let allowance = UNSEEN_LEAK_PIXELS * pixel_area;
+            let mut tris = Vec::new();
             let probes: Few<(u8, OctantProbe), 8> = (0..8u8)
                 .filter(|&o| unseen & (1 << o) != 0)
-                .map(|o| (o, self.probe_octant(mixed, &it.cell, usize::from(o), tris)))
+                .map(|o| {
+                    tris.clear();
+                    self.surface.query_box(&it.cell.octant(usize::from(o)), &mut tris);
+                    (o, self.probe_octant(mixed, &it.cell, usize::from(o), &tris))
+                })
                 .collect();
             let mut all = OctantProbe::default();
             for (_, pr) in probes.iter() {
