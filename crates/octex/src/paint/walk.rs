@@ -709,9 +709,13 @@ impl Walk<'_> {
             Some(g) => g.area[usize::from(o)],
             None => tex.octant_area(node, usize::from(o)),
         };
+        let all_unseen = unseen;
         let unseen = (0..8u8)
             .filter(|&o| unseen & (1 << o) != 0 && octant_area(o) <= PROBE_MAX_PIXELS * pixel_area)
             .fold(0u8, |m, o| m | 1 << o);
+        // The own sample also stands for the octants too big to probe: it may take the
+        // probes' paint only when there are none.
+        let own_may_take = all_unseen == unseen;
         if unseen != 0 {
             let mixed = tex.is_mixed(node);
             let allowance = UNSEEN_LEAK_PIXELS * pixel_area;
@@ -732,7 +736,7 @@ impl Walk<'_> {
             // at most two pixels (the paint then reaches at most about a pixel beyond the
             // edge); in larger ones a sliver can run far outside it.
             let strongest = cell_px <= 2.0 * LEAF_PIXELS;
-            let whole = if children.iter().all(|c| c.painted) {
+            let whole = if own_may_take && children.iter().all(|c| c.painted) {
                 all.paint(self.erase, self.cos_threshold, allowance, strongest)
             } else {
                 None
