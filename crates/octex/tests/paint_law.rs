@@ -306,6 +306,13 @@ fn check_sequence(model: &Model, seed: u64, strokes: usize) -> Tally {
             tally.between += usize::from(frac > 0.1);
             if err > TOLERANCE {
                 tally.off += 1;
+                if std::env::var_os("OCTEX_LAW_ALL").is_some() {
+                    let (fl, _, fd) = fresh.probe_leaf(p);
+                    let (tl, _, td) = tex.probe_leaf(p);
+                    let (bl, _, bd) = before.probe_leaf(p);
+                    eprintln!("OFF k{k} deep {deep} n {n:?} cov {cov:.3} got {:?} t0 {:?} | fresh d{fd} mixed {} {:?} | tex d{td} mixed {} leaf {} {:?} | before d{bd} leaf {}",
+                        &got[..3], &t0[..3], fresh.is_mixed(fl), fresh.node_samples(fl, 0), tex.is_mixed(tl), tex.is_leaf(tl), tex.node_samples(tl,0), before.is_leaf(bl));
+                }
             }
             if err > tally.worst {
                 tally.worst = err;
@@ -340,7 +347,8 @@ fn check_sequence(model: &Model, seed: u64, strokes: usize) -> Tally {
 /// erasing. At most 0.5% of the visible points may be more than 3/255 off the law.
 #[test]
 fn painting_obeys_the_compositing_law_from_any_view_and_zoom() {
-    // OCTEX_LAW_CASE=MODEL,SEED replays one case (as a failure prints it) with diagnostics.
+    // OCTEX_LAW_CASE=MODEL,SEED replays one case (as a failure prints it) with diagnostics;
+    // OCTEX_LAW_ALL=1 also prints every point off the law (its leaves in both trees).
     if let Ok(case) = std::env::var("OCTEX_LAW_CASE") {
         let (m, seed) = case.split_once(',').expect("OCTEX_LAW_CASE=MODEL,SEED");
         let m = models().iter().position(|x| x.name == m || x.name.trim_end_matches(".off") == m).expect("a model");

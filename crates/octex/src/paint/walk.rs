@@ -716,8 +716,20 @@ impl Walk<'_> {
         // The own sample also stands for the octants too big to probe: it may take the
         // probes' paint only when there are none.
         let own_may_take = all_unseen == unseen;
-        if unseen != 0 {
-            let mixed = tex.is_mixed(node);
+        let mixed = tex.is_mixed(node);
+        let unseen_area: f32 = (0..8u8).filter(|&o| all_unseen & (1 << o) != 0).map(octant_area).sum();
+        if all_unseen != 0 && !mixed && s.painted == s.count && unseen_area <= UNSEEN_LEAK_PIXELS * pixel_area {
+            // All of it together is at most a pixel's worth of surface, and every pixel of
+            // the cell is painted: it takes the cell's paint without probing (it can hide at
+            // most a pixel's worth, item 6's bound), as the pixels around it do.
+            let groups = self.groups_of_run(tex, node, cur, &s);
+            if has_own {
+                p.composites = groups;
+                p.changed = true;
+            }
+            p.unseen = tex.child_mask(node) & all_unseen;
+            p.unseen_groups = groups;
+        } else if unseen != 0 {
             let allowance = UNSEEN_LEAK_PIXELS * pixel_area;
             let mut tris = Vec::new();
             let probes: Few<(u8, OctantProbe), 8> = (0..8u8)
@@ -823,6 +835,15 @@ impl Walk<'_> {
         if tex.is_leaf(node) {
             return p;
         }
+        if tex.is_mixed(node) {
+            // A thin part painted whole stands, on a fresh tree, for everything below it:
+            // every node below takes its groups as a lookup there would read them.
+            if c > 0.0 {
+                p.unseen = tex.child_mask(node);
+                p.unseen_groups = self.groups(tex, node, &[cur], n.map(|n| (n, c)), cos_threshold);
+            }
+            return p;
+        }
         let (children, moved, new_table) = split_run(it, tex.depth(node), cur, other, tables);
         p.buf = it.buf ^ u8::from(moved);
         p.new_table = new_table;
@@ -891,7 +912,11 @@ impl Walk<'_> {
         }
         if p.changed {
             let (t, ch) = (self.target, self.channel);
-            tex.composite_pieces(node, &p.composites, ch, |v, c| lerp(v, t, c));
+            if tex.is_mixed(node) {
+                self.composite_by_lookup(tex, node, &p.composites);
+            } else {
+                tex.composite_pieces(node, &p.composites, ch, |v, c| lerp(v, t, c));
+            }
             report.changed_nodes.push(node);
             report.dirty = report.dirty.union(&it.cell);
         }
@@ -970,31 +995,111 @@ impl Walk<'_> {
                 continue;
             }
             if mixed_above && !tex.is_mixed(n) && tex.sample_count(n) == 1 {
-                let normal = match crate::tree::normal::decode(tex.primary_normal_code(n)) {
-                    Some(m) => Some(m),
-                    None => {
-                        tris.clear();
-                        self.surface.query_box(&c, &mut tris);
-                        tris.iter()
-                            .find(|&&k| crate::geom::triangle_box_overlap(self.surface.triangle(k), &c))
-                            .map(|&k| self.surface.normal(k))
-                    }
-                };
-                let Some(m) = normal else { continue };
-                let best = groups
-                    .iter()
-                    .filter_map(|&(g, c)| g.map(|g| (g, c)))
-                    .max_by(|a, b| a.0.dot(m).total_cmp(&b.0.dot(m)));
-                match best {
-                    Some((g, c)) if g.dot(m) >= self.cos_threshold => tex.composite(n, Some(g), ch, |v| lerp(v, t, c)),
-                    _ => continue,
+                // A one-sided node below a thin part takes what a lookup of its surface
+                // would read where the thin part's cell stands for it (a fresh tree): the
+                // group whose stored (quantized) normal is closest to the surface normal,
+                // if within the threshold, else nothing (the untagged sample). Decided
+                // from the node's own triangles, by area, not from its quantized tag: at a
+                // crease of about the threshold's angle the tag alone picks the other way.
+                let Some(k) = self.lookup_group(&c, groups, tex.primary_normal_code(n), &mut tris) else { continue };
+                let (g, cov) = groups[k];
+                if crate::tree::normal::decode(tex.primary_normal_code(n)).is_some() {
+                    // Its one sample is what every lookup of it reads: paint it, keep its tag.
+                    tex.composite(n, None, ch, |v| lerp(v, t, cov));
+                } else {
+                    tex.composite(n, g, ch, |v| lerp(v, t, cov));
                 }
+            } else if mixed_above {
+                self.composite_by_lookup(tex, n, groups);
             } else {
                 tex.composite_pieces(n, groups, ch, |v, c| lerp(v, t, c));
             }
             report.changed_nodes.push(n);
         }
         report.dirty = report.dirty.union(cell);
+    }
+
+    /// Composites `groups` (a thin part's paint) into the samples of `n`, below that thin
+    /// part, as a lookup where the thin part's cell stands for them would read it: each
+    /// tagged sample takes the group closest to its tag within the threshold (or none),
+    /// and a group no tagged sample is near gets a sample of its own (made from the
+    /// untagged one, as compositing it would).
+    fn composite_by_lookup(&self, tex: &mut Octex, n: NodeId, groups: &Composites) {
+        use crate::tree::normal;
+        let (t, ch) = (self.target, self.channel);
+        if groups.iter().any(|g| g.0.is_none()) {
+            tex.composite_pieces(n, groups, ch, |v, c| lerp(v, t, c));
+            return;
+        }
+        let stored: Few<Option<Vec3>, MAX_GROUPS> =
+            groups.iter().map(|&(g, _)| g.and_then(|g| normal::decode(normal::encode(g)))).collect();
+        let tags: Few<Vec3, 8> = tex.node_samples(n, ch).iter().filter_map(|s| s.0).take(8).collect();
+        let mut paint: Few<(Option<Vec3>, f32), 8> = Few::default();
+        for &m in tags.iter() {
+            let best =
+                (0..stored.len()).filter_map(|i| stored[i].map(|g| (i, g.dot(m)))).max_by(|a, b| a.1.total_cmp(&b.1));
+            if let Some((i, d)) = best {
+                if d >= self.cos_threshold {
+                    paint.push((Some(m), groups[i].1));
+                }
+            }
+        }
+        for &(dir, c) in paint.iter() {
+            tex.composite(n, dir, ch, |v| lerp(v, t, c));
+        }
+        // Groups no tagged sample is near: new samples, each once (groups near each other
+        // land on the same one, which takes the strongest).
+        let fresh: Composites = (0..stored.len())
+            .filter_map(|i| stored[i].map(|g| (i, g)))
+            .filter(|&(_, g)| !tags.iter().any(|m| m.dot(g) >= self.cos_threshold))
+            .map(|(i, g)| (Some(g), groups[i].1))
+            .collect();
+        if !fresh.is_empty() {
+            tex.composite_pieces(n, &fresh, ch, |v, c| lerp(v, t, c));
+        }
+    }
+
+    /// Which of `groups` a lookup reads on the surface in `cell` where a thin part's cell
+    /// holding them stands for it: each triangle crossing `cell` votes, by the area it has
+    /// there, for the group whose quantized normal is closest to its own within the
+    /// threshold (or for none). `None` when "none" wins; the node's tag `code` decides when
+    /// no triangle is found.
+    fn lookup_group(&self, cell: &Aabb, groups: &Composites, code: u8, tris: &mut Vec<u32>) -> Option<usize> {
+        use crate::tree::normal;
+        if let Some(i) = groups.iter().position(|g| g.0.is_none()) {
+            // Paint for every sample: every lookup reads it.
+            return Some(i);
+        }
+        let stored: Few<Option<Vec3>, MAX_GROUPS> =
+            groups.iter().map(|&(g, _)| g.and_then(|g| normal::decode(normal::encode(g)))).collect();
+        let pick = |m: Vec3| -> Option<usize> {
+            let best = (0..stored.len())
+                .filter_map(|i| stored[i].map(|g| (i, g.dot(m))))
+                .max_by(|a, b| a.1.total_cmp(&b.1))?;
+            (best.1 >= self.cos_threshold).then_some(best.0)
+        };
+        tris.clear();
+        self.surface.query_box(cell, tris);
+        let mut votes = [0.0f32; MAX_GROUPS + 1];
+        let mut poly = [Vec3::ZERO; 12];
+        let mut any = false;
+        for &k in tris.iter() {
+            let n = crate::geom::clip_polygon(self.surface.triangle(k), cell, &mut poly);
+            if n < 3 {
+                continue;
+            }
+            let (area, _) = polygon_area_centroid(&poly[..n]);
+            if area <= 0.0 {
+                continue;
+            }
+            any = true;
+            votes[pick(self.surface.normal(k)).unwrap_or(MAX_GROUPS)] += area;
+        }
+        if !any {
+            return normal::decode(code).and_then(pick);
+        }
+        let (i, _) = votes.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
+        (i < MAX_GROUPS).then_some(i)
     }
 
     /// The split of the item's node when it is not split yet, from the candidate triangles
