@@ -6,6 +6,8 @@ use std::hint::black_box;
 
 use glam::{Vec2, Vec3};
 
+use octex::sample::Footprints;
+
 use crate::report::{Section, Table};
 use crate::section7::Square;
 use crate::timing::interleaved_min;
@@ -72,22 +74,63 @@ pub(crate) fn run(ctx: &Ctx<'_>, sq: &Square) -> Result<Section, DemoError> {
         rows.push((format!("point, {order} (2D: bilinear)"), per(t[0]), per(t[2])));
         rows.push((format!("filtered, {order} (2D: trilinear)"), per(t[1]), per(t[3])));
     }
+    // The same random points in one batch: one core's loop in input order beside the
+    // Morton-sorted batch on all cores.
+    let flat: Vec<[f32; 3]> = random.iter().map(|(p, _)| p.to_array()).collect();
+    let mut out = vec![0.0f32; flat.len() * 3];
+    let mut out2 = out.clone();
+    let mut out3 = out.clone();
+    let t = interleaved_min(
+        ctx.rounds(15),
+        &mut [
+            &mut || {
+                packed.sample_into(0, &flat, None, Footprints::Uniform(0.0), &mut out).expect("checked points");
+                black_box(&out);
+            },
+            &mut || {
+                packed.par_sample_into(0, &flat, None, Footprints::Uniform(0.0), &mut out2).expect("checked points");
+                black_box(&out2);
+            },
+            &mut || {
+                packed.sample_many(0, &flat, None, Footprints::Uniform(0.0), &mut out3).expect("checked points");
+                black_box(&out3);
+            },
+        ],
+    );
+    let per = |s: f64| s * 1e9 / flat.len() as f64;
     let mut s = Section::new("lookups", "Lookups: octex against a 2D texture, every kind");
     s.text.push(format!(
         "{} lookups of the {}x{} random-texel square, {spacing:.1} texels apart, in scan order (coherent) and \
          shuffled (random); octex lookups go through the path-caching accessor, one core, fastest of {} \
          interleaved rounds. A 2D lookup is an array access that only cache misses slow down in random \
-         order; an octex lookup in random order also loses the accessor's cached path and descends the tree \
-         from the top (issue 16 is about closing this gap).",
+         order; an octex lookup in random order also loses the accessor's cached path and starts again from \
+         the top-level grid (depth {}), one cache line per level below it. The batched table looks up the \
+         random points in one call: sample_many sorts them by Morton code first.",
         side * side,
         sq.side,
         sq.side,
-        ctx.rounds(15)
+        ctx.rounds(15),
+        packed.grid_depth().map_or("none".to_string(), |d| d.to_string())
     ));
-    let mut t = Table::new("Nanoseconds per lookup", &["", "2D texture", "octex", "octex / 2D"]);
+    let mut table = Table::new("Nanoseconds per lookup", &["", "2D texture", "octex", "octex / 2D"]);
     for (label, a, b) in rows {
-        t.row(&label, &[a, b, b / a]);
+        table.row(&label, &[a, b, b / a]);
     }
-    s.tables.push(t);
+    s.tables.push(table);
+    let mut b = Table::new(
+        &format!(
+            "Batched point lookups of the random points, {} cores",
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        ),
+        &["", "ns per point", "speed-up over one core"],
+    );
+    for (label, k) in [
+        ("one core, input order (sample_into)", 0),
+        ("all cores, input order (par_sample_into)", 1),
+        ("all cores, Morton-sorted (sample_many)", 2),
+    ] {
+        b.row(label, &[per(t[k]), t[0] / t[k]]);
+    }
+    s.tables.push(b);
     Ok(s)
 }

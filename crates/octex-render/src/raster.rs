@@ -31,9 +31,13 @@ const SUBPIXEL: f32 = (1 << SUBPIXEL_BITS) as f32;
 const GUARD: f32 = 4.0;
 /// Tile edge in pixels: big enough to amortize binning, small enough for load balance.
 const TILE: u32 = 32;
-/// One shading evaluation in this many is timed with `Instant` for `seconds_in_lookups`
-/// (timing every lookup would cost as much as a lookup).
-const TIMING_STRIDE: u32 = 16;
+/// One shading evaluation in this many is timed with `Instant` for `seconds_in_lookups`:
+/// a clock pair costs about as much as a lookup (51 ns measured on the 2-core CI machine),
+/// so timing every one would double what it measures. Larger strides cost less and sample
+/// fewer lookups; 16 keeps the clock at about 1/16 of a lookup's cost.
+pub const TIMING_STRIDE: u32 = 16;
+/// Empty clock pairs timed to estimate what a pair adds to the region it measures.
+const CLOCK_CALIBRATION_PAIRS: u32 = 2000;
 /// The most samples per pixel.
 pub const MAX_SPP: u32 = 256;
 
@@ -66,10 +70,18 @@ pub struct RenderStats {
     /// Texture lookups made by shading (bump differences included).
     pub texture_lookups: u64,
     /// Estimated seconds (summed over threads) spent in texture evaluation: one evaluation
-    /// in 16 is timed and the total scaled by 16.
+    /// in [`TIMING_STRIDE`] is timed with a clock pair, the clock's own cost
+    /// ([`RenderStats::clock_pair_ns`] per pair) is taken off, and the total is scaled by
+    /// the stride. The untimed evaluations carry no clock.
     pub seconds_in_lookups: f64,
-    /// Seconds of thread time in shading, all of it (lookups included), same estimate base.
+    /// Seconds of thread time in shading, all of it (lookups included), same estimate base
+    /// (the clock pairs of the timed evaluations taken off).
     pub seconds_shading: f64,
+    /// Evaluations timed for [`RenderStats::seconds_in_lookups`]: one in this many.
+    pub timing_stride: u32,
+    /// The mean cost of one clock pair (`Instant::now` then `elapsed`), nanoseconds,
+    /// measured at the start of the render and taken off each timed region.
+    pub clock_pair_ns: f64,
     /// Triangles after clipping that reached the raster.
     pub triangles: u64,
     /// Worker threads.
@@ -297,6 +309,7 @@ pub fn render(
         return Err(Error::InvalidParameter(format!("spp {} must be in 1..={MAX_SPP}", opts.spp)));
     }
     let t0 = Instant::now();
+    let clock_pair = clock_pair_seconds();
     let (w, h) = (camera.width, camera.height);
     let vp = camera.proj() * camera.view();
     let clip: Vec<Vec4> = mesh.positions.par_iter().map(|p| vp * p.extend(1.0)).collect();
@@ -475,6 +488,11 @@ pub fn render(
                     color[p] = sum / spp as f32;
                     coverage[p] = covered as f32 / spp as f32;
                 }
+                // Each timed lookup region holds one clock pair's cost; each timed shading
+                // region holds its own pair's and the lookup pair's inside it (two reads).
+                let timed = f64::from(counter / TIMING_STRIDE);
+                let lookup_secs = (lookup_secs - timed * clock_pair).max(0.0);
+                let shade_secs = (shade_secs - timed * 3.0 * clock_pair).max(lookup_secs);
                 let scale = TIMING_STRIDE as f64;
                 TileOut {
                     color,
@@ -494,6 +512,8 @@ pub fn render(
         width: w,
         height: h,
         spp,
+        timing_stride: TIMING_STRIDE,
+        clock_pair_ns: clock_pair * 1e9,
         ..Default::default()
     };
     for (ti, t) in tiles.iter().enumerate() {
@@ -517,6 +537,17 @@ pub fn render(
     frame.background = opts.background;
     stats.seconds = t0.elapsed().as_secs_f64();
     Ok((frame, stats))
+}
+
+/// The mean seconds one clock pair adds to the region it times: the cost of `elapsed` after
+/// `now`, over [`CLOCK_CALIBRATION_PAIRS`] empty regions (about 0.1 ms at 51 ns a pair).
+fn clock_pair_seconds() -> f64 {
+    let mut sum = 0.0;
+    for _ in 0..CLOCK_CALIBRATION_PAIRS {
+        let t = Instant::now();
+        sum += std::hint::black_box(t).elapsed().as_secs_f64();
+    }
+    sum / f64::from(CLOCK_CALIBRATION_PAIRS)
 }
 
 #[cfg(test)]

@@ -15,6 +15,7 @@ use std::sync::Arc;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use glam::{Vec2, Vec3};
 use octex::bake::{bake, BakeOptions};
+use octex::sample::Footprints;
 use octex::{mesh, Material, PackedOctex, Texture2D};
 
 const N: usize = 1024;
@@ -39,6 +40,8 @@ fn noise(n: usize) -> Vec<u8> {
 struct Scene {
     tex: Texture2D,
     packed: PackedOctex,
+    /// The same tree without its top-level grid (lookups descend from the root).
+    no_grid: PackedOctex,
     coherent: Vec<(Vec3, Vec2)>,
     random: Vec<(Vec3, Vec2)>,
 }
@@ -96,7 +99,14 @@ fn scene() -> Scene {
         x ^= x << 17;
         random.swap(i, (x % (i as u64 + 1)) as usize);
     }
-    Scene { tex, packed, coherent, random }
+    eprintln!(
+        "top-level grid: depth {:?}, {} bytes ({:.2} per leaf)",
+        packed.grid_depth(),
+        packed.grid_bytes(),
+        packed.grid_bytes() as f64 / packed.leaf_count() as f64
+    );
+    let no_grid = packed.clone().without_grid();
+    Scene { tex, packed, no_grid, coherent, random }
 }
 
 use image::ImageEncoder;
@@ -109,7 +119,7 @@ fn interleaved(s: &Scene, rounds: usize) {
     let width = 1.0 / SIDE as f32;
     let lod = (N as f32 / SIDE as f32).log2();
     for (order, pts) in [("coherent", &s.coherent), ("random", &s.random)] {
-        let mut best = [f64::INFINITY; 4];
+        let mut best = [f64::INFINITY; 6];
         for _ in 0..rounds {
             let t0 = Instant::now();
             let mut acc = 0.0f32;
@@ -131,28 +141,210 @@ fn interleaved(s: &Scene, rounds: usize) {
                 acc += a.filtered(p, None, width, 0)[0];
             }
             let t4 = Instant::now();
+            let mut a = s.no_grid.accessor();
+            for &(p, _) in pts.iter() {
+                acc += a.lookup(p, None, 0)[0];
+            }
+            let t5 = Instant::now();
+            let mut a = s.no_grid.accessor();
+            for &(p, _) in pts.iter() {
+                acc += a.filtered(p, None, width, 0)[0];
+            }
+            let t6 = Instant::now();
             black_box(acc);
-            for (k, d) in [t1 - t0, t2 - t1, t3 - t2, t4 - t3].into_iter().enumerate() {
+            for (k, d) in [t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5].into_iter().enumerate() {
                 best[k] = best[k].min(d.as_secs_f64() * 1e9 / pts.len() as f64);
             }
         }
         eprintln!(
             "{order}: 2d bilinear {:.1} ns, 2d trilinear {:.1} ns, octex point {:.1} ns, octex filtered {:.1} ns; \
-             filtered/trilinear = {:.2}, point/bilinear = {:.2}",
+             filtered/trilinear = {:.2}, point/bilinear = {:.2}; without the grid: point {:.1} ns ({:.2}x \
+             bilinear), filtered {:.1} ns ({:.2}x trilinear)",
             best[0],
             best[1],
             best[2],
             best[3],
             best[3] / best[1],
-            best[2] / best[0]
+            best[2] / best[0],
+            best[4],
+            best[4] / best[0],
+            best[5],
+            best[5] / best[1]
         );
     }
+}
+
+/// The batched lookups beside one core's loop over the same points ([`PackedOctex::sample_into`],
+/// one accessor, input order), interleaved; prints the best of `rounds` in ns per point.
+fn batched(s: &Scene, rounds: usize) {
+    use std::time::Instant;
+    for (order, pts) in [("random", &s.random), ("coherent", &s.coherent)] {
+        let pts: Vec<[f32; 3]> = pts.iter().map(|(p, _)| p.to_array()).collect();
+        let mut out = vec![0.0f32; pts.len() * 3];
+        let mut best = [f64::INFINITY; 3];
+        for _ in 0..rounds {
+            let t0 = Instant::now();
+            s.packed.sample_into(0, &pts, None, Footprints::Uniform(0.0), &mut out).unwrap();
+            let t1 = Instant::now();
+            s.packed.par_sample_into(0, &pts, None, Footprints::Uniform(0.0), &mut out).unwrap();
+            let t2 = Instant::now();
+            s.packed.sample_many(0, &pts, None, Footprints::Uniform(0.0), &mut out).unwrap();
+            let t3 = Instant::now();
+            black_box(&out);
+            for (k, d) in [t1 - t0, t2 - t1, t3 - t2].into_iter().enumerate() {
+                best[k] = best[k].min(d.as_secs_f64() * 1e9 / pts.len() as f64);
+            }
+        }
+        eprintln!(
+            "batched point lookups, {order}, {} threads: one-core loop {:.1} ns, par_sample_into {:.1} ns, \
+             sample_many {:.1} ns; throughput sample_many/one-core = {:.2}x, par_sample_into/one-core = {:.2}x",
+            rayon::current_num_threads(),
+            best[0],
+            best[1],
+            best[2],
+            best[0] / best[2],
+            best[0] / best[1]
+        );
+    }
+}
+
+/// splitmix64, as in benches/scale.rs: the painted tree is a pure function of the seed.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    fn f(&mut self) -> f32 {
+        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+    }
+    fn range(&mut self, a: f32, b: f32) -> f32 {
+        a + (b - a) * self.f()
+    }
+}
+
+/// Shuffled point lookups on a painted tree of `OCTEX_LOOKUP_PAINTED` nodes (the bunny, grown
+/// by benches/scale.rs's random strokes, seed 1) beside 2D bilinear lookups at random texels,
+/// interleaved; best of `rounds`. The growth takes minutes, so it runs only when asked.
+fn painted(s: &Scene, rounds: usize) {
+    use octex::paint::{apply_stroke_with, Brush, BrushColor, Camera, ProjectedSurface, Scratch, Settings, Stroke};
+    use octex::{ChannelDesc, Octex, Surface};
+    use std::time::Instant;
+    let Some(target) = std::env::var("OCTEX_LOOKUP_PAINTED").ok().and_then(|v| v.parse::<usize>().ok()) else {
+        return;
+    };
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models/bunny.off");
+    let surface = Surface::new(&mesh::load(std::path::Path::new(path)).unwrap());
+    let mut tex = Octex::new(&surface, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    let (mut rng, mut scratch, settings) = (Rng(1), Scratch::default(), Settings::default());
+    let extent = surface.bounds().extent().max_element();
+    let t0 = Instant::now();
+    while tex.node_count() < target {
+        let t = (rng.next() % surface.len() as u64) as u32;
+        let [a, b, c] = *surface.triangle(t);
+        let z = rng.range(-1.0, 1.0);
+        let phi = rng.range(0.0, std::f32::consts::TAU);
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        let dir = Vec3::new(r * phi.cos(), r * phi.sin(), z);
+        let zoom = 2f32.powf(rng.range(0.0, 4.0));
+        let cam = Camera::framing((a + b + c) / 3.0, extent * 0.5 / zoom, dir, 1280, 720);
+        let proj = ProjectedSurface::new(&surface, &cam);
+        for _ in 0..8 {
+            let brush = Brush {
+                color: BrushColor::Rgb([rng.f(), rng.f(), rng.f()]),
+                radius: 2f32.powf(rng.range(1.5, 5.5)),
+                hardness: rng.range(0.3, 1.0),
+                opacity: rng.range(0.3, 1.0),
+                ..Brush::default()
+            };
+            let mut pts = Vec::new();
+            let (mut x, mut y) = (rng.range(320.0, 960.0), rng.range(180.0, 540.0));
+            for _ in 0..1 + rng.next() % 5 {
+                pts.push([x, y]);
+                x = (x + rng.range(-150.0, 150.0)).clamp(0.0, 1279.0);
+                y = (y + rng.range(-150.0, 150.0)).clamp(0.0, 719.0);
+            }
+            apply_stroke_with(&mut tex, &surface, &proj, &Stroke::new(brush, &pts), &settings, &mut scratch).unwrap();
+            if tex.node_count() >= target {
+                break;
+            }
+        }
+    }
+    let grow_secs = t0.elapsed().as_secs_f64();
+    let packed = tex.pack();
+    drop(tex);
+    let no_grid = packed.clone().without_grid();
+    // Random surface points (area-weighted triangles, uniform barycentrics), shuffled by
+    // construction; the 2D side looks up as many random texels.
+    let areas: Vec<f32> = (0..surface.len() as u32).map(|t| surface.area(t)).collect();
+    let total: f32 = areas.iter().sum();
+    let mut cdf = Vec::with_capacity(areas.len());
+    let mut acc = 0.0;
+    for a in &areas {
+        acc += a / total;
+        cdf.push(acc);
+    }
+    let pts: Vec<(Vec3, Vec2)> = (0..SIDE * SIDE)
+        .map(|_| {
+            let t = cdf.partition_point(|&c| c < rng.f()).min(areas.len() - 1) as u32;
+            let [a, b, c] = *surface.triangle(t);
+            let (mut u, mut v) = (rng.f(), rng.f());
+            if u + v > 1.0 {
+                (u, v) = (1.0 - u, 1.0 - v);
+            }
+            (a + (b - a) * u + (c - a) * v, Vec2::new(rng.f(), rng.f()))
+        })
+        .collect();
+    let mut best = [f64::INFINITY; 3];
+    for _ in 0..rounds {
+        let t0 = Instant::now();
+        let mut acc = 0.0f32;
+        for &(_, uv) in &pts {
+            acc += s.tex.bilinear(uv).x;
+        }
+        let t1 = Instant::now();
+        let mut a = packed.accessor();
+        for &(p, _) in &pts {
+            acc += a.lookup(p, None, 0)[0];
+        }
+        let t2 = Instant::now();
+        let mut a = no_grid.accessor();
+        for &(p, _) in &pts {
+            acc += a.lookup(p, None, 0)[0];
+        }
+        let t3 = Instant::now();
+        black_box(acc);
+        for (k, d) in [t1 - t0, t2 - t1, t3 - t2].into_iter().enumerate() {
+            best[k] = best[k].min(d.as_secs_f64() * 1e9 / pts.len() as f64);
+        }
+    }
+    eprintln!(
+        "painted bunny, {} nodes ({} leaves, depth {}, grown in {:.0} s), grid depth {:?} ({} bytes): random \
+         2d bilinear {:.1} ns, octex point {:.1} ns ({:.2}x), without the grid {:.1} ns ({:.2}x)",
+        packed.node_count(),
+        packed.leaf_count(),
+        packed.max_depth(),
+        grow_secs,
+        packed.grid_depth(),
+        packed.grid_bytes(),
+        best[0],
+        best[1],
+        best[1] / best[0],
+        best[2],
+        best[2] / best[0]
+    );
 }
 
 /// The criterion benchmarks.
 fn lookups(c: &mut Criterion) {
     let s = scene();
     interleaved(&s, 15);
+    batched(&s, 15);
+    painted(&s, 15);
     let width = 1.0 / SIDE as f32;
     let lod = (N as f32 / SIDE as f32).log2();
     let mut g = c.benchmark_group("lookup");
@@ -197,6 +389,16 @@ fn lookups(c: &mut Criterion) {
                 black_box(acc)
             })
         });
+        g.bench_function(format!("octex_point_no_grid/{order}"), |b| {
+            let mut a = s.no_grid.accessor();
+            b.iter(|| {
+                let mut acc = 0.0f32;
+                for &(p, _) in pts.iter() {
+                    acc += a.lookup(p, None, 0)[0];
+                }
+                black_box(acc)
+            })
+        });
         g.bench_function(format!("octex_filtered_no_accessor/{order}"), |b| {
             b.iter(|| {
                 let mut acc = 0.0f32;
@@ -205,6 +407,14 @@ fn lookups(c: &mut Criterion) {
                 }
                 black_box(acc)
             })
+        });
+        let flat: Vec<[f32; 3]> = pts.iter().map(|(p, _)| p.to_array()).collect();
+        let mut out = vec![0.0f32; flat.len() * 3];
+        g.bench_function(format!("sample_into_one_core/{order}"), |b| {
+            b.iter(|| s.packed.sample_into(0, &flat, None, Footprints::Uniform(0.0), &mut out).unwrap())
+        });
+        g.bench_function(format!("sample_many/{order}"), |b| {
+            b.iter(|| s.packed.sample_many(0, &flat, None, Footprints::Uniform(0.0), &mut out).unwrap())
         });
     }
     g.finish();

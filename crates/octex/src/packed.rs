@@ -93,14 +93,64 @@ struct TaggedSamples {
 pub struct PackedOctex {
     root: RootCube,
     is_parent: RankBits,
-    /// Per parent (by parent rank): the index of its first child (u32 LE) and its child mask.
-    parents: Vec<[u8; 5]>,
+    /// Per parent (by parent rank), [`PARENT_RECORD`] bytes: the index of its first child
+    /// (u32 LE) and its child mask.
+    parents: Vec<[u8; PARENT_RECORD]>,
     has_missing: RankBits,
     has_tagged: RankBits,
     tagged: Vec<TaggedSamples>,
     channels: Vec<PackedChannel>,
     max_depth: u8,
     normal_cos: f32,
+    /// The path entries at a fixed depth, one per cell, so that a lookup starts there
+    /// instead of at the root (`None` for trees too small to gain from it).
+    grid: Option<TopGrid>,
+}
+
+/// Bytes of a parent's record: the child index and mask. Storing the first child's parent
+/// rank and a parent mask too (10 bytes) would save each descent step its read of the
+/// child's rank from the parent bits, but costs 1.7 bytes per leaf on the random-texel
+/// square, past the 1.5x-of-2D memory target; that read mostly hits L2 (the bits take 0.25
+/// bytes per node).
+const PARENT_RECORD: usize = 5;
+
+/// The most entries of a [`TopGrid`]: 2^15 (depth 5, 256 KiB of 8-byte entries) keeps it in
+/// L2 beside the nodes it saves visits to; depth 6 (2^18, 2 MiB) would crowd them out.
+const GRID_MAX_DEPTH: u32 = 5;
+/// A grid of depth `k` is built only when the tree has at least this many nodes per grid
+/// cell: below that its memory outweighs the few levels it skips.
+const GRID_NODES_PER_CELL: usize = 4;
+/// The shallowest grid worth building (it skips `depth` levels of the descent).
+const GRID_MIN_DEPTH: u32 = 3;
+
+/// A dense grid over the cells at one depth (NanoVDB's upper nodes, flattened): for each
+/// cell, the deepest node of its path at that depth or above (a leaf or a parent missing the
+/// cell's child ends the path early), packed with its parent rank, parent flag and depth.
+#[derive(Debug, Clone, PartialEq)]
+struct TopGrid {
+    depth: u32,
+    /// `node | rank << 32 | depth << 60 | parent << 63`, by cell `x | y << k | z << 2k`.
+    cells: Vec<u64>,
+}
+
+/// Parent ranks below this fit a [`TopGrid`] entry (28 bits).
+const GRID_RANK_LIMIT: u32 = 1 << 28;
+
+impl TopGrid {
+    #[inline(always)]
+    fn cell(&self, q: [u32; 3]) -> usize {
+        let b = LATTICE_BITS - self.depth;
+        let (x, y, z) = ((q[0] >> b) as usize, (q[1] >> b) as usize, (q[2] >> b) as usize);
+        x | y << self.depth | z << (2 * self.depth)
+    }
+
+    /// The path entry a lookup at `q` starts from, and its depth.
+    #[inline(always)]
+    fn entry(&self, q: [u32; 3]) -> (PathEntry, usize) {
+        let c = self.cells[self.cell(q)];
+        let e = PathEntry { node: c as u32, rank: (c >> 32) as u32 & (GRID_RANK_LIMIT - 1), parent: c >> 63 != 0 };
+        (e, (c >> 60) as usize & 7)
+    }
 }
 
 impl Octex {
@@ -128,7 +178,7 @@ impl Octex {
             i += 1;
         }
         let mut is_parent = Vec::with_capacity(order.len());
-        let mut parents: Vec<[u8; 5]> = Vec::new();
+        let mut parents: Vec<[u8; PARENT_RECORD]> = Vec::new();
         let mut has_missing = Vec::new();
         let mut has_tagged = Vec::with_capacity(order.len());
         let mut tagged = Vec::new();
@@ -195,7 +245,7 @@ impl Octex {
             ch.filtered.shrink_to_fit();
             ch.missing.shrink_to_fit();
         }
-        PackedOctex {
+        let mut packed = PackedOctex {
             root: self.root_cube(),
             is_parent: RankBits::from_bits(&is_parent),
             parents,
@@ -205,7 +255,10 @@ impl Octex {
             channels,
             max_depth,
             normal_cos: self.normal_threshold_deg().to_radians().cos(),
-        }
+            grid: None,
+        };
+        packed.grid = packed.build_grid();
+        packed
     }
 }
 
@@ -252,21 +305,75 @@ impl PackedOctex {
     /// Bytes of all parts.
     pub fn memory_bytes(&self) -> usize {
         self.is_parent.bytes()
-            + self.parents.len() * 5
+            + self.parents.len() * PARENT_RECORD
             + self.has_missing.bytes()
             + self.has_tagged.bytes()
             + self.tagged.iter().map(|t| 8 + t.samples.len() * (1 + 24 + 16 * self.channels.len())).sum::<usize>()
             + self.channels.iter().map(|c| c.leaves.len() + c.filtered.len() + c.missing.len()).sum::<usize>()
+            + self.grid_bytes()
+    }
+
+    /// Bytes of the top-level grid that lookups start from (0 when the tree has none; it is
+    /// rebuilt from the nodes, not stored in `.otx` files).
+    pub fn grid_bytes(&self) -> usize {
+        self.grid.as_ref().map_or(0, |g| g.cells.len() * 8)
+    }
+
+    /// Depth of the top-level grid lookups start from, if the tree has one.
+    pub fn grid_depth(&self) -> Option<u32> {
+        self.grid.as_ref().map(|g| g.depth)
+    }
+
+    /// This tree without its top-level grid: lookups descend from the root (the same values;
+    /// for measuring what the grid gains).
+    pub fn without_grid(mut self) -> PackedOctex {
+        self.grid = None;
+        self
+    }
+
+    /// The grid for this tree's size: the deepest depth whose cells number at most
+    /// 1/[`GRID_NODES_PER_CELL`] of the nodes, within [`GRID_MIN_DEPTH`]..=[`GRID_MAX_DEPTH`].
+    fn build_grid(&self) -> Option<TopGrid> {
+        let depth = (GRID_MIN_DEPTH..=GRID_MAX_DEPTH)
+            .rev()
+            .find(|&k| (1usize << (3 * k)) * GRID_NODES_PER_CELL <= self.node_count())?;
+        if self.parents.len() >= GRID_RANK_LIMIT as usize {
+            return None;
+        }
+        let side = 1u32 << depth;
+        let shift = LATTICE_BITS - depth;
+        let (rank, parent) = self.is_parent.rank_get(0);
+        let root = PathEntry { node: 0, rank: rank as u32, parent };
+        let mut cells = vec![0u64; 1 << (3 * depth)];
+        for z in 0..side {
+            for y in 0..side {
+                for x in 0..side {
+                    let q = [x << shift, y << shift, z << shift];
+                    let (mut e, mut d) = (root, 0u32);
+                    while d < depth && e.parent {
+                        let Some(c) = self.child_entry(e.rank as usize, lattice_octant(q, d)) else {
+                            break;
+                        };
+                        e = c;
+                        d += 1;
+                    }
+                    let i = (x | y << depth | z << (2 * depth)) as usize;
+                    cells[i] =
+                        u64::from(e.node) | u64::from(e.rank) << 32 | u64::from(d) << 60 | u64::from(e.parent) << 63;
+                }
+            }
+        }
+        Some(TopGrid { depth, cells })
     }
 
     /// Bytes of the structure alone (no samples).
     pub fn structure_bytes(&self) -> usize {
-        self.is_parent.bytes() + self.parents.len() * 5 + self.has_missing.bytes() + self.has_tagged.bytes()
+        self.is_parent.bytes() + self.parents.len() * PARENT_RECORD + self.has_missing.bytes() + self.has_tagged.bytes()
     }
 
     #[inline]
     fn own_value(&self, node: usize, own: Own, normal: Option<Vec3>, channel: usize) -> Value {
-        if self.has_tagged.get(node) {
+        if !self.tagged.is_empty() && self.has_tagged.get(node) {
             if let Ok(i) = self.tagged.binary_search_by_key(&(node as u32), |t| t.node) {
                 return self.pick_tagged(&self.tagged[i], normal, channel);
             }
@@ -348,10 +455,18 @@ impl PackedOctex {
         (u32::MAX - 1, 0.0)
     }
 
+    /// The child in octant `o` of the parent of rank `pr`, if it exists.
     #[inline(always)]
-    fn parent_record(&self, pr: usize) -> (usize, u8) {
-        let r = self.parents[pr];
-        (u32::from_le_bytes([r[0], r[1], r[2], r[3]]) as usize, r[4])
+    fn child_entry(&self, pr: usize, o: usize) -> Option<PathEntry> {
+        let r = &self.parents[pr];
+        let mask = r[4];
+        if mask & (1 << o) == 0 {
+            return None;
+        }
+        let base = u32::from_le_bytes([r[0], r[1], r[2], r[3]]);
+        let node = base + (mask & ((1u8 << o) - 1)).count_ones();
+        let (rank, parent) = self.is_parent.rank_get(node as usize);
+        Some(PathEntry { node, rank: rank as u32, parent })
     }
 
     /// The value of a path entry at its own level.
@@ -371,7 +486,7 @@ impl PackedOctex {
         let (rank, parent) = self.is_parent.rank_get(0);
         let mut path = [PathEntry::default(); LATTICE_BITS as usize + 1];
         path[0] = PathEntry { node: 0, rank: rank as u32, parent };
-        Accessor { tree: self, path, len: 1, last: [0; 3], width: f32::NAN, level: (0, 0.0), cached: None }
+        Accessor { tree: self, path, len: 1, gap: 1, last: [0; 3], width: f32::NAN, level: (0, 0.0), cached: None }
     }
 }
 
@@ -389,8 +504,10 @@ struct PathEntry {
 pub struct Accessor<'a> {
     tree: &'a PackedOctex,
     path: [PathEntry; LATTICE_BITS as usize + 1],
-    /// Valid entries of `path` (the root is always valid).
+    /// Valid entries of `path` are the root and `gap..len`: a lookup that started from the
+    /// top-level grid at depth `gap` left the entries above it stale.
     len: usize,
+    gap: usize,
     /// Lattice point of the last lookup.
     last: [u32; 3],
     /// Footprint of the last lookup and its level: neighbouring lookups mostly share it.
@@ -427,6 +544,19 @@ impl Accessor<'_> {
             }
         }
         let mut depth = shared.min(self.len - 1).min(d0 as usize);
+        if let Some(g) = &t.grid {
+            if depth < g.depth as usize && d0 >= g.depth {
+                // Jump to the cell's entry at the grid's depth (or where its path ends).
+                let (e, d) = g.entry(q);
+                self.path[d] = e;
+                depth = d;
+                self.gap = d;
+            } else if depth < self.gap {
+                // A coarse lookup above the grid's depth where the path above is stale.
+                depth = 0;
+                self.gap = 1;
+            }
+        }
         let mut v0: Option<Value> = None;
         loop {
             let e = self.path[depth];
@@ -437,33 +567,30 @@ impl Accessor<'_> {
                 self.len = depth + 1;
                 let v1 = t.entry_value(e, normal, channel);
                 let v = lerp(v0.unwrap_or(v1), v1, frac);
-                self.remember(depth, channel, v);
+                self.remember(depth, e.node, channel, v);
                 return v;
             }
-            let o = lattice_octant(q, depth as u32);
-            let (base, mask) = t.parent_record(e.rank as usize);
-            if mask & (1 << o) == 0 {
+            let Some(child) = t.child_entry(e.rank as usize, lattice_octant(q, depth as u32)) else {
                 self.len = depth + 1;
                 let v1 = t.own_value(e.node as usize, Own::Missing(e.rank as usize), normal, channel);
                 let v = lerp(v0.unwrap_or(v1), v1, frac);
                 // The answer depends on the missing child's cell too (a sibling point in an
                 // existing child gets another value): cache it one level deeper.
-                self.remember(depth + 1, channel, v);
+                self.remember(depth + 1, e.node, channel, v);
                 return v;
-            }
-            let child = base + (mask & ((1u8 << o) - 1)).count_ones() as usize;
-            let (rank, parent) = t.is_parent.rank_get(child);
+            };
             depth += 1;
-            self.path[depth] = PathEntry { node: child as u32, rank: rank as u32, parent };
+            self.path[depth] = child;
         }
     }
 
-    /// Caches a result unless a node on its path holds normal-tagged samples (then the
-    /// answer depends on the normal, not only on the cell).
+    /// Caches a result unless the node it ended at holds normal-tagged samples (then the
+    /// answer depends on the normal, not only on the cell). Only that node's own samples can
+    /// depend on the normal: the nodes above it give filtered samples.
     #[inline(always)]
-    fn remember(&mut self, end: usize, channel: usize, v: Value) {
+    fn remember(&mut self, end: usize, node: u32, channel: usize, v: Value) {
         let t = self.tree;
-        let tagged = !t.tagged.is_empty() && self.path[..=end].iter().any(|e| t.has_tagged.get(e.node as usize));
+        let tagged = !t.tagged.is_empty() && t.has_tagged.get(node as usize);
         self.cached = if tagged { None } else { Some((end, channel, v)) };
     }
 

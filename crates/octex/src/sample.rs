@@ -163,6 +163,67 @@ impl PackedOctex {
         Ok(())
     }
 
+    /// [`PackedOctex::sample_into`] for points in any order, on all cores: the points are
+    /// sorted by the Morton code of their lattice cell, so that neighbouring lookups share
+    /// most of their path and hit the accessor's cache, looked up in tasks of a few thousand
+    /// (rayon), and the values are written back in input order. Each value is the same, bit
+    /// for bit, as the one [`PackedOctex::filtered`] gives for that point alone.
+    ///
+    /// Use it for scattered points (a point cloud, a shuffled batch, texels of a texture
+    /// atlas); points already coherent (scan lines) gain less from the sort than it costs
+    /// and [`PackedOctex::par_sample_into`] suits them better.
+    ///
+    /// # Errors
+    /// As [`PackedOctex::sample_into`]; nothing is written to `out` then.
+    ///
+    /// # Complexity
+    /// O(n log n) for the sort (parallel), then as [`PackedOctex::sample_into`] on coherent
+    /// points; O(n) extra memory (a key and an index per point, and the values once).
+    pub fn sample_many(
+        &self,
+        channel: usize,
+        points: &[[f32; 3]],
+        normals: Option<&[[f32; 3]]>,
+        footprints: Footprints,
+        out: &mut [f32],
+    ) -> Result<()> {
+        let c = self.check_batch(channel, points, normals, footprints, out)?;
+        if u32::try_from(points.len()).is_err() {
+            // Indices would not fit the sort keys; the values are the same unsorted.
+            self.par_sample_into(channel, points, normals, footprints, out)?;
+            return Ok(());
+        }
+        let root = self.root_cube();
+        // One u64 per point: the top 32 bits of its Morton code (cells about 2^-10.7 of the
+        // root across: finer order gains nothing) above its index, so that a plain integer
+        // sort orders the points and carries the index along.
+        let mut order: Vec<u64> = points
+            .par_iter()
+            .enumerate()
+            // Points outside the root cube all take the root's value: sort them last.
+            .map(|(i, p)| {
+                let code = root.lattice(Vec3::from_array(*p)).map_or(u64::MAX, morton);
+                (code >> 31) << 32 | i as u64
+            })
+            .collect();
+        order.par_sort_unstable();
+        let mut sorted = vec![0.0f32; out.len()];
+        sorted.par_chunks_mut(CHUNK_POINTS * c).zip(order.par_chunks(CHUNK_POINTS)).for_each(|(o, idx)| {
+            let mut acc = self.accessor();
+            for (&k, o) in idx.iter().zip(o.chunks_exact_mut(c)) {
+                let i = (k & 0xffff_ffff) as usize;
+                let n = normals.map(|n| Vec3::from_array(n[i]));
+                let v = acc.filtered(Vec3::from_array(points[i]), n, footprints.at(i), channel);
+                o.copy_from_slice(&v[..c]);
+            }
+        });
+        for (&k, v) in order.iter().zip(sorted.chunks_exact(c)) {
+            let i = (k & 0xffff_ffff) as usize;
+            out[i * c..i * c + c].copy_from_slice(v);
+        }
+        Ok(())
+    }
+
     /// The lookups of a checked batch; `offset` is the index of `points[0]` in the batch
     /// (for per-point footprints).
     fn sample_unchecked(
@@ -184,6 +245,24 @@ impl PackedOctex {
     }
 }
 
+/// The Morton code (Z order) of a lattice point: its bits interleaved, x lowest.
+#[inline]
+fn morton(q: [u32; 3]) -> u64 {
+    spread3(q[0]) | spread3(q[1]) << 1 | spread3(q[2]) << 2
+}
+
+/// The low 21 bits of `x`, two zero bits between each.
+#[inline]
+fn spread3(x: u32) -> u64 {
+    let mut v = u64::from(x) & 0x1f_ffff;
+    v = (v | v << 32) & 0x001f_0000_0000_ffff;
+    v = (v | v << 16) & 0x001f_0000_ff00_00ff;
+    v = (v | v << 8) & 0x100f_00f0_0f00_f00f;
+    v = (v | v << 4) & 0x10c3_0c30_c30c_30c3;
+    v = (v | v << 2) & 0x1249_2492_4924_9249;
+    v
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -192,6 +271,16 @@ mod tests {
 
     /// A sphere with a few strokes on it (so lookups cross many cells), two channels.
     fn painted() -> PackedOctex {
+        painted_editable().pack()
+    }
+
+    fn painted_editable() -> Octex {
+        painted_at(128, 6.0)
+    }
+
+    /// The painted sphere seen at `res` pixels square with brushes of `radius` pixels: a
+    /// finer view makes finer cells.
+    fn painted_at(res: u32, radius: f32) -> Octex {
         let m = mesh::builtin("sphere").unwrap();
         let surface = Surface::new(&m);
         let tex = Octex::new(
@@ -200,13 +289,15 @@ mod tests {
         )
         .unwrap();
         let mut s = Session::with_undo_budget(tex, surface, 0);
-        let cam = Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, 128, 128);
+        let cam = Camera::new(Vec3::new(0.0, 0.0, 3.0), Vec3::ZERO, Vec3::Y, res, res);
+        let f = res as f32 / 128.0;
         for (k, color) in [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]].into_iter().enumerate() {
-            let brush = Brush { color: BrushColor::Rgb(color), radius: 6.0, ..Brush::default() };
-            let y = 50.0 + 20.0 * k as f32;
-            s.apply_stroke(&cam, &Stroke::new(brush, &[[40.0, y], [90.0, y + 5.0]]), &Settings::default()).unwrap();
+            let brush = Brush { color: BrushColor::Rgb(color), radius, ..Brush::default() };
+            let y = (50.0 + 20.0 * k as f32) * f;
+            let stroke = Stroke::new(brush, &[[40.0 * f, y], [90.0 * f, y + 5.0 * f]]);
+            s.apply_stroke(&cam, &stroke, &Settings::default()).unwrap();
         }
-        s.into_octex().pack()
+        s.into_octex()
     }
 
     /// Points spread over the sphere (a golden-angle spiral), not chosen by the tree.
@@ -243,6 +334,92 @@ mod tests {
         let red = rgb.chunks(3).filter(|v| v[0] > 0.9 && v[1] < 0.1).count();
         let white = rgb.chunks(3).filter(|v| v.iter().all(|&x| x > 0.99)).count();
         assert!(red > 0 && white > pts.len() / 2, "{red} red, {white} white");
+    }
+
+    #[test]
+    fn grid_starts_give_the_values_of_root_descents_and_the_editable_tree() {
+        use rand::{Rng, SeedableRng};
+        let tree = painted_at(1024, 12.0);
+        let with = tree.pack();
+        assert!(with.grid_depth().is_some(), "{} nodes: big enough for a grid", with.node_count());
+        assert!(with.grid_bytes() > 0 && with.memory_bytes() > with.grid_bytes());
+        let without = with.clone().without_grid();
+        assert_eq!(without.grid_depth(), None);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(20021);
+        // Runs of neighbouring points, random jumps, and widths from the finest to coarser
+        // than the grid's cells interleaved, so that grid starts, cached paths and root
+        // restarts follow one another in one accessor.
+        let (mut a, mut b) = (with.accessor(), without.accessor());
+        let mut p = Vec3::Z;
+        for i in 0..20_000 {
+            if i % 16 == 0 {
+                let d = Vec3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+                p = d.normalize_or(Vec3::Z) * rng.gen_range(0.98..1.02);
+            } else {
+                p += Vec3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0)) * 0.003;
+            }
+            let w = [0.0, 0.0, 0.001, 0.01, 0.05, 0.3][rng.gen_range(0..6)];
+            let n = if rng.gen_bool(0.5) { Some(p) } else { None };
+            let c = rng.gen_range(0..2);
+            let va = a.filtered(p, n, w, c);
+            assert_eq!(va, b.filtered(p, n, w, c), "p {p} w {w} channel {c}");
+            assert_eq!(va, with.filtered(p, n, w, c), "p {p} w {w} channel {c}, fresh accessor");
+            let e = tree.get_filtered(p, n, w, c);
+            assert!((0..4).all(|k| (va[k] - e[k]).abs() < 1e-6), "p {p} w {w}: {va:?} vs editable {e:?}");
+            if w == 0.0 {
+                assert_eq!(va, tree.get_value(p, n, c), "point lookup at {p}");
+            }
+        }
+    }
+
+    #[test]
+    fn morton_interleaves_the_bits_of_each_axis() {
+        let brute =
+            |q: [u32; 3]| (0..21).fold(0u64, |m, b| (0..3).fold(m, |m, a| m | u64::from(q[a] >> b & 1) << (3 * b + a)));
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..1000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let q = [x as u32 & 0x1f_ffff, (x >> 21) as u32 & 0x1f_ffff, (x >> 42) as u32 & 0x1f_ffff];
+            assert_eq!(morton(q), brute(q), "{q:?}");
+        }
+        assert_eq!(morton([0x1f_ffff; 3]), (1u64 << 63) - 1);
+    }
+
+    #[test]
+    fn sample_many_equals_single_lookups_on_random_points() {
+        use rand::{Rng, SeedableRng};
+        let t = painted();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(20021);
+        let n = 5 * CHUNK_POINTS + 3;
+        // Random directions at radii around the sphere's, some outside the root cube.
+        let pts: Vec<[f32; 3]> = (0..n)
+            .map(|_| {
+                let d = Vec3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+                (d.normalize_or(Vec3::Z) * rng.gen_range(0.9..1.1) * if rng.gen_bool(0.02) { 3.0 } else { 1.0 })
+                    .to_array()
+            })
+            .collect();
+        let normals: Vec<[f32; 3]> = pts.iter().map(|p| if rng.gen_bool(0.5) { *p } else { [0.0; 3] }).collect();
+        let widths: Vec<f32> = (0..n).map(|_| if rng.gen_bool(0.3) { 0.0 } else { rng.gen_range(0.0..0.2) }).collect();
+        for (channel, c) in [(0usize, 3usize), (1, 1)] {
+            let mut a = vec![-1.0; n * c];
+            t.sample_many(channel, &pts, Some(&normals), Footprints::PerPoint(&widths), &mut a).unwrap();
+            for (i, p) in pts.iter().enumerate() {
+                let v = t.filtered(Vec3::from_array(*p), Some(Vec3::from_array(normals[i])), widths[i], channel);
+                assert_eq!(&a[i * c..i * c + c], &v[..c], "point {i}");
+            }
+            let mut b = vec![-1.0; n * c];
+            t.sample_many(channel, &pts, None, Footprints::Uniform(0.0), &mut b).unwrap();
+            for (i, p) in pts.iter().enumerate() {
+                assert_eq!(&b[i * c..i * c + c], &t.lookup(Vec3::from_array(*p), None, channel)[..c], "point {i}");
+            }
+        }
+        let mut out = vec![7.0; 3];
+        let e = t.sample_many(0, &[[0.0, f32::NAN, 0.0]], None, Footprints::Uniform(0.0), &mut out).unwrap_err();
+        assert!(e.to_string().contains("points[0]: not finite"), "{e}");
+        assert_eq!(out, [7.0; 3]);
     }
 
     #[test]

@@ -67,6 +67,8 @@ pub struct Args {
     #[arg(long, allow_hyphen_values = true)]
     pub frames: Option<String>,
     /// Print one JSON object of statistics (time, samples, lookups) on stdout.
+    /// `seconds_in_lookups` is sampled: one shading evaluation in 16 is timed, the clock's own
+    /// cost (`clock_pair_ns`, measured at start) taken off, and the sum scaled by 16.
     #[arg(long)]
     pub stats: bool,
     /// Draw the octex's leaf cells instead of its colours (paper figure 7); needs --octex.
@@ -330,6 +332,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         total.seconds_shading += st.seconds_shading;
         total.seconds += st.seconds;
         total.triangles = st.triangles;
+        total.timing_stride = st.timing_stride;
+        total.clock_pair_ns = st.clock_pair_ns;
         total.threads = st.threads;
         if let Some(pb) = &bar {
             pb.inc(1);
@@ -348,6 +352,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "texture_lookups": total.texture_lookups,
             "seconds_in_lookups": total.seconds_in_lookups,
             "seconds_shading": total.seconds_shading,
+            "lookup_timing": format!(
+                "sampled: 1 shading evaluation in {} timed with a clock pair, less the pair's own \
+                 {:.1} ns (measured at start), scaled by {}; summed over threads",
+                total.timing_stride, total.clock_pair_ns, total.timing_stride
+            ),
+            "timing_stride": total.timing_stride,
+            "clock_pair_ns": total.clock_pair_ns,
             "samples_per_second": sps,
             "samples_per_second_per_core": sps / cores,
             "threads": total.threads,
