@@ -37,13 +37,11 @@ pub(crate) mod tag {
     pub const TAGS: [u8; 4] = *b"TAGS";
 }
 
-/// zstd level for sections under [`ZSTD_SMALL`] bytes: the best ratio, still fast at that size.
-pub(crate) const ZSTD_LEVEL_SMALL: i32 = 19;
-/// zstd level for larger sections: 19 would take seconds per save (the studio autosaves);
-/// 9 stays within about 5% of its size for this data.
-pub(crate) const ZSTD_LEVEL: i32 = 9;
-/// Section size below which [`ZSTD_LEVEL_SMALL`] is used.
-pub(crate) const ZSTD_SMALL: usize = 4 << 20;
+/// zstd level of every section, chosen for throughput (issue 13): on the baked spider (83 MB of
+/// raw sections) level 1 compresses at 390 MB/s on one core against 108 at level 3 and 51 at
+/// level 6, for files 1.6% and 3.8% larger (`cargo bench -p octex --bench otx` with
+/// `OCTEX_OTX_LEVELS=1,3,6`); the former levels (19 under 4 MiB, 9 above) saved at 9-18 MB/s.
+pub(crate) const ZSTD_LEVEL: i32 = 1;
 
 /// Largest uncompressed section accepted (a tree of about a billion nodes).
 pub(crate) const MAX_SECTION_BYTES: u64 = 8 << 30;

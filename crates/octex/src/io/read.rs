@@ -363,10 +363,22 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     if slots.saturating_mul(per_slot) > budget {
         return Err(over_budget(slots));
     }
-    let area_raw = unpack(tag::AREA, Expect::Exactly(2 * (slots - 1)))?;
-    let smpl_raw = unpack(tag::SMPL, Expect::Exactly(holders_count * (rec + 1)))?;
+    if slots > u32::MAX as u64 {
+        return Err(Error::Limits(format!("{}: {slots} slots is more than a tree indexes", path.display())));
+    }
+    // The three remaining sections decompress at once (their sizes are known now); errors are
+    // still reported in file-format order.
     let most_extras = (crate::tree::MAX_SAMPLES_PER_NODE as u64 - 1) * (1 + rec);
-    let tags_raw = unpack(tag::TAGS, Expect::AtMost(4 + node_count.min(holders_count) * (4 + 1 + most_extras)))?;
+    let (area_raw, (smpl_raw, tags_raw)) = rayon::join(
+        || unpack(tag::AREA, Expect::Exactly(2 * (slots - 1))),
+        || {
+            rayon::join(
+                || unpack(tag::SMPL, Expect::Exactly(holders_count * (rec + 1))),
+                || unpack(tag::TAGS, Expect::AtMost(4 + node_count.min(holders_count) * (4 + 1 + most_extras))),
+            )
+        },
+    );
+    let (area_raw, smpl_raw, tags_raw) = (area_raw?, smpl_raw?, tags_raw?);
     let get = |t: [u8; 4], what: &'static str| -> Result<Cursor<'_>> {
         let raw = match t {
             tag::META => &meta_raw,
@@ -437,11 +449,82 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     t.set_normal_threshold_deg(threshold);
 
     let mut area = get(tag::AREA, "AREA")?;
+    let tb = tr.data;
+    // SMPL, undone into one array of samples per channel, in holder order (checked below,
+    // after the tree, so that errors come in file order).
+    let mut sm = get(tag::SMPL, "SMPL")?;
+    let rec: usize = t.record_bytes();
+    let h = holders_count as usize;
+    if sm.data.len() != h * (rec + 1) {
+        return Err(sm.err(format!("{} bytes for {h} samples (expected {})", sm.data.len(), h * (rec + 1))));
+    }
+    let mut samples: Vec<Vec<u8>> = Vec::with_capacity(t.channels.len());
+    for ch in 0..t.channels.len() {
+        let b = t.channels[ch].desc.ty.bytes();
+        let mut src = sm.take(h * b)?.to_vec();
+        for i in b..src.len() {
+            src[i] = src[i].wrapping_add(src[i - b]);
+        }
+        samples.push(src);
+    }
+    let codes = sm.take(h)?;
+    sm.done()?;
+
+    // First slot of the children of each split node: slots are handed out in breadth-first
+    // order, so it is the count of slots before them.
+    let mut first_of: Vec<u32> = Vec::with_capacity(n);
+    let mut next_slot = 1u32;
+    for nb in tb.chunks_exact(3) {
+        first_of.push(next_slot);
+        if nb[2] & 1 != 0 {
+            next_slot += nb[0].count_ones();
+        }
+    }
+    let holds = |pot: u8, exists: u8| exists == 0 || exists != pot;
+    // A node as its TREE bytes describe it, its children's slots included.
+    let node_at = |j: usize, parent: u32, depth: u8| {
+        let (pot, exists, fl) = (tb[3 * j], tb[3 * j + 1], tb[3 * j + 2]);
+        let split = fl & 1 != 0;
+        Node {
+            first_child: if split && pot != 0 { first_of[j] } else { NONE },
+            parent,
+            potential: if split { pot } else { 0 },
+            exists: if split { exists } else { 0 },
+            depth,
+            flags: if fl & 2 != 0 { flag::MIXED } else { 0 } | if split { flag::SPLIT } else { 0 },
+        }
+    };
+    // The slots are built in plain arrays, handed to the tree at the end in one copy: the
+    // root first (its area from META), then every other slot pushed once, whole.
+    let total = next_slot as usize;
+    let mut nodes: Vec<Node> = Vec::with_capacity(total);
+    let mut normals: Vec<u8> = Vec::with_capacity(total);
+    let mut areas: Vec<f32> = Vec::with_capacity(total);
+    let widths: Vec<usize> = t.channels.iter().map(|c| c.desc.ty.bytes()).collect();
+    let mut values: Vec<Vec<u8>> = widths.iter().map(|&b| Vec::with_capacity(total * b)).collect();
+    let mut holder_k = 0usize;
+    let mut put = |nodes: &mut Vec<Node>, node: Node, code: Option<usize>| {
+        nodes.push(node);
+        normals.push(code.map_or(normal::UNTAGGED, |k| codes[k]));
+        for ((v, src), &b) in values.iter_mut().zip(&samples).zip(&widths) {
+            match code {
+                Some(k) => v.extend_from_slice(&src[k * b..k * b + b]),
+                None => v.resize(v.len() + b, 0),
+            }
+        }
+    };
+    let mut holder = |j: usize| {
+        holds(tb[3 * j], tb[3 * j + 1]).then(|| {
+            holder_k += 1;
+            holder_k - 1
+        })
+    };
+    put(&mut nodes, node_at(0, NONE, 0), holder(0));
+    areas.push(t.areas[0]);
     // Slot of each node in file (breadth-first) order.
     let mut slot_of: Vec<u32> = Vec::with_capacity(n);
     slot_of.push(0);
     let mut next_file_index = 1usize;
-    let mut holders: Vec<u32> = Vec::with_capacity(n);
     for i in 0..n {
         let pot = tr.u8()?;
         let exists = tr.u8()?;
@@ -453,47 +536,39 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
             return Err(tr.err(format!("node {i}: bad flags {fl:#x}")));
         }
         let s = slot_of[i];
-        let depth = t.nodes[s as usize].depth;
+        let depth = nodes[s as usize].depth;
         if exists != 0 && depth >= crate::tree::MAX_DEPTH {
             return Err(tr.err(format!("node {i}: children below the deepest level")));
         }
-        if fl & 2 != 0 {
-            t.nodes[s as usize].flags |= flag::MIXED;
-        } else {
-            t.nodes[s as usize].flags &= !flag::MIXED;
-        }
         if fl & 1 != 0 {
-            let size_b = pot.count_ones() as usize;
-            let first = t.nodes.len() as u32;
-            let parent_area = t.areas[s as usize];
+            let parent_area = areas[s as usize];
             for o in 0..8 {
                 if pot & (1 << o) == 0 {
                     continue;
                 }
                 let q = area.u16()? as f32 / 65535.0;
-                t.push_slot(
-                    Node { first_child: NONE, parent: s, potential: 0, exists: 0, depth: depth + 1, flags: flag::FREE },
-                    q * parent_area,
-                );
                 if exists & (1 << o) != 0 {
-                    let cs = first + (pot & ((1u8 << o) - 1)).count_ones();
-                    t.nodes[cs as usize].flags &= !flag::FREE;
-                    slot_of.push(cs);
-                    next_file_index += 1;
-                    if next_file_index > n {
+                    let j = next_file_index;
+                    if j >= n {
                         return Err(tr.err(format!("node {i}: more children than the {n} nodes declared")));
                     }
+                    next_file_index += 1;
+                    slot_of.push(nodes.len() as u32);
+                    let k = holder(j);
+                    put(&mut nodes, node_at(j, s, depth + 1), k);
+                } else {
+                    let free = Node {
+                        first_child: NONE,
+                        parent: s,
+                        potential: 0,
+                        exists: 0,
+                        depth: depth + 1,
+                        flags: flag::FREE,
+                    };
+                    put(&mut nodes, free, None);
                 }
+                areas.push(q * parent_area);
             }
-            let _ = size_b;
-            let node = &mut t.nodes[s as usize];
-            node.first_child = if pot == 0 { NONE } else { first };
-            node.potential = pot;
-            node.exists = exists;
-            node.flags |= flag::SPLIT;
-        }
-        if exists == 0 || exists != pot {
-            holders.push(s);
         }
         if slot_of.len() <= i + 1 && i + 1 < n {
             return Err(tr.err(format!("node {}: not reachable from the root (the tree is disconnected)", i + 1)));
@@ -504,49 +579,34 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     }
     tr.done()?;
     area.done()?;
-    t.live = n;
+    drop(put);
+    drop(holder);
+    debug_assert_eq!(holder_k, h);
+    debug_assert_eq!(nodes.len(), total);
 
-    // SMPL
-    let mut sm = get(tag::SMPL, "SMPL")?;
-    let rec: usize = t.record_bytes();
-    if sm.data.len() != holders.len() * (rec + 1) {
-        return Err(sm.err(format!(
-            "{} bytes for {} samples (expected {})",
-            sm.data.len(),
-            holders.len(),
-            holders.len() * (rec + 1)
-        )));
-    }
-    for ch in 0..t.channels.len() {
-        let b = t.channels[ch].desc.ty.bytes();
-        let mut src = sm.take(holders.len() * b)?.to_vec();
-        for i in b..src.len() {
-            src[i] = src[i].wrapping_add(src[i - b]);
-        }
+    // Every sample must be a finite number.
+    for (ch, src) in samples.iter().enumerate() {
         let ty = t.channels[ch].desc.ty;
-        for (k, &s) in holders.iter().enumerate() {
-            let v = &src[k * b..k * b + b];
-            if !ty.stored_is_finite(v) {
-                return Err(sm.err(format!("channel {}: sample {k} is not a finite number", t.channels[ch].desc.name)));
-            }
-            t.channels[ch].values.get_mut(s as usize).copy_from_slice(v);
+        if let Some(k) = src.chunks_exact(widths[ch]).position(|v| !ty.stored_is_finite(v)) {
+            return Err(sm.err(format!("channel {}: sample {k} is not a finite number", t.channels[ch].desc.name)));
         }
-    }
-    let codes = sm.take(holders.len())?;
-    for (k, &s) in holders.iter().enumerate() {
-        t.normals[s as usize] = codes[k];
     }
     // Parents with all children present hold no sample: give them their first child's, so
     // that the in-memory tree has no uninitialized values.
     // (Breadth-first slots: parents come before children, so walk in reverse.)
     for &s in slot_of.iter().rev() {
-        let node = t.nodes[s as usize];
+        let node = nodes[s as usize];
         if node.exists != 0 && node.exists == node.potential {
-            let c = node.slot_of(node.exists.trailing_zeros() as usize);
-            t.copy_primary(c, s);
+            let (s, c) = (s as usize, node.slot_of(node.exists.trailing_zeros() as usize) as usize);
+            for (v, &b) in values.iter_mut().zip(&widths) {
+                v.copy_within(c * b..c * b + b, s * b);
+            }
+            normals[s] = normals[c];
         }
     }
-    sm.done()?;
+    t.set_slots(&nodes, &normals, &areas, &values);
+    drop((nodes, normals, areas, values));
+    t.live = n;
 
     // TAGS
     let mut tg = get(tag::TAGS, "TAGS")?;
@@ -586,7 +646,6 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
         t.nodes[s as usize].flags |= flag::EXTRAS;
     }
     tg.done()?;
-    let _ = normal::UNTAGGED;
     t.rebuild_filtered();
     Ok(t)
 }

@@ -635,3 +635,83 @@ fn save_refuses_to_replace_a_fifo_or_a_folder() {
     // Nothing but the FIFO, the link and the folder: no temporary file left behind.
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 3);
 }
+
+/// The trees the version-1 fixtures under `tests/data/` were written from (by the version-1
+/// writer, commit of this test): the painted thin plate (rgb8, f32, rgba16f, normal-tagged
+/// extras), the same with rgba8 and rgb16f channels, and a bake of a 16x16 noise texture.
+fn fixture_trees() -> Vec<(&'static str, Octex)> {
+    let mut all = vec![("v1-painted.otx", painted())];
+    let m = thin_plate();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(
+        &s,
+        vec![
+            ChannelDesc { name: "a".into(), ty: ChannelType::Rgba8, default: [0.2, 0.4, 0.6, 0.8] },
+            ChannelDesc { name: "h".into(), ty: ChannelType::Rgb16f, default: [1.5, -2.0, 1e-3, 1.0] },
+        ],
+    )
+    .unwrap();
+    for round in 0..3 {
+        for n in leaves_of(&t) {
+            let cell = t.cell_of(n);
+            t.touch_children(n, &cell, &s).unwrap();
+        }
+        for (i, n) in leaves_of(&t).into_iter().enumerate() {
+            let x = i as f32 * 0.37 + round as f32;
+            if i % 2 == round % 2 {
+                t.composite(n, Some(-Vec3::Z), 0, |_| [x.sin().abs(), 0.5, 0.25, 0.75]);
+            }
+            t.set_node_value(n, 1, [x, -x * 0.5, 65000.0, 1.0]);
+        }
+    }
+    t.prune(&|_| 0.0);
+    t.update_filtered();
+    all.push(("v1-rgba8-rgb16f.otx", t));
+    let mut px = Vec::new();
+    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    for _ in 0..16 * 16 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        px.extend_from_slice(&[(x >> 8) as u8, (x >> 16) as u8, (x >> 24) as u8, 255]);
+    }
+    let tex = crate::Texture2D::from_rgba8(16, 16, px).unwrap();
+    let mut m = crate::mesh::builtin("square").unwrap();
+    m.materials = vec![crate::Material { texture: Some(std::sync::Arc::new(tex)), ..crate::Material::default() }];
+    m.triangle_materials = vec![0; m.triangles.len()];
+    all.push(("v1-baked.otx", crate::bake::bake(&m, &crate::bake::BakeOptions::default()).unwrap()));
+    all
+}
+
+fn fixture_path(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+}
+
+/// Writes the version-1 fixtures (run once, with the version-1 writer:
+/// `cargo test -p octex --lib write_v1_fixtures -- --ignored`).
+#[test]
+#[ignore]
+fn write_v1_fixtures() {
+    for (name, t) in fixture_trees() {
+        let bytes = to_bytes(&t).unwrap();
+        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 1, "the writer writes version 1");
+        std::fs::create_dir_all(fixture_path("")).unwrap();
+        std::fs::write(fixture_path(name), bytes).unwrap();
+    }
+}
+
+/// Files written by the version-1 writer still read, and give the very trees they were
+/// written from: the same canonical bytes from today's writer, node for node the same
+/// samples, normals and extras.
+#[test]
+fn version_1_files_still_read() {
+    for (name, t) in fixture_trees() {
+        let bytes = std::fs::read(fixture_path(name)).unwrap();
+        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 1, "{name} is a version-1 file");
+        let u = from_bytes(&bytes, Path::new(name)).unwrap();
+        u.validate().unwrap();
+        assert_eq!(to_bytes(&u).unwrap(), to_bytes(&t).unwrap(), "{name}");
+        assert_eq!(u.node_count(), t.node_count(), "{name}");
+        assert!(u.stats().extra_samples == t.stats().extra_samples, "{name}");
+    }
+}

@@ -2,7 +2,7 @@
 
 use rayon::prelude::*;
 
-use super::{tag, MAGIC, VERSION, ZSTD_LEVEL, ZSTD_LEVEL_SMALL, ZSTD_SMALL};
+use super::{tag, MAGIC, VERSION, ZSTD_LEVEL};
 use crate::error::{Error, Result};
 use crate::tree::{NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE};
 
@@ -180,8 +180,7 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
     let compressed: Vec<([u8; 4], usize, Vec<u8>)> = sections
         .into_par_iter()
         .map(|(t, raw)| {
-            let level = if raw.len() < ZSTD_SMALL { ZSTD_LEVEL_SMALL } else { ZSTD_LEVEL };
-            let stored = zstd::bulk::compress(&raw, level).expect("zstd compression of an in-memory buffer");
+            let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL).expect("zstd compression of an in-memory buffer");
             (t, raw.len(), stored)
         })
         .collect();

@@ -534,24 +534,21 @@ impl Octex {
         self.extras.get(&node.0).map_or(Vec::new(), |e| e.iter().map(|x| (x.normal, x.data.as_slice())).collect())
     }
 
-    /// Appends one slot (loaders).
-    pub(crate) fn push_slot(&mut self, node: Node, area: f32) {
-        self.nodes.push(node);
-        self.normals.push(normal::UNTAGGED);
-        self.areas.push(area);
-        let n = self.nodes.len();
-        for ch in &mut self.channels {
-            ch.values.resize_zeroed(n);
-            ch.filtered.resize_zeroed(n);
+    /// Replaces every slot (loaders): the nodes, their normal codes and areas, and one array
+    /// of primary samples per channel (`nodes.len()` records each); filtered samples are
+    /// zeroed. One copy per page, no work per slot.
+    pub(crate) fn set_slots(&mut self, nodes: &[Node], normals: &[u8], areas: &[f32], values: &[Vec<u8>]) {
+        debug_assert!(
+            normals.len() == nodes.len() && areas.len() == nodes.len() && values.len() == self.channels.len()
+        );
+        self.nodes = Paged::from_slice(nodes);
+        self.normals = Paged::from_slice(normals);
+        self.areas = Paged::from_slice(areas);
+        for (c, v) in self.channels.iter_mut().zip(values) {
+            let b = c.desc.ty.bytes();
+            c.values = PagedBytes::from_bytes(b, v);
+            c.filtered = PagedBytes::from_bytes(b, &vec![0u8; nodes.len() * b]);
         }
-    }
-
-    /// Copies the primary sample (all channels and its normal) from slot `from` to `to`.
-    pub(crate) fn copy_primary(&mut self, from: u32, to: u32) {
-        for ch in &mut self.channels {
-            ch.values.copy_slot(from as usize, to as usize);
-        }
-        self.normals[to as usize] = self.normals[from as usize];
     }
 
     /// Bytes in one all-channel record.

@@ -136,6 +136,18 @@ impl<T: Copy + Default + PartialEq> Paged<T> {
         self.len += 1;
     }
 
+    /// An array holding `v` (loaders: a copy per page, no work per element).
+    pub fn from_slice(v: &[T]) -> Paged<T> {
+        let mut out = Paged::new();
+        for part in v.chunks(PAGE) {
+            let mut page = vec![T::default(); PAGE];
+            page[..part.len()].copy_from_slice(part);
+            out.pages.push(Arc::from(page));
+        }
+        out.len = v.len();
+        out
+    }
+
     /// The elements in order.
     pub fn iter(&self) -> impl Iterator<Item = &T> + '_ {
         self.pages.iter().flat_map(|p| p.iter()).take(self.len)
@@ -218,6 +230,19 @@ impl PagedBytes {
     pub fn filled(fill: &[u8], n: usize) -> PagedBytes {
         let mut b = PagedBytes { pages: Table::new(), len: 0, stride: fill.len() };
         b.resize_with(n, fill);
+        b
+    }
+
+    /// Records of `stride` bytes holding `bytes` (whose length is a multiple of `stride`;
+    /// loaders: a copy per page, no work per record).
+    pub fn from_bytes(stride: usize, bytes: &[u8]) -> PagedBytes {
+        debug_assert_eq!(bytes.len() % stride.max(1), 0);
+        let mut b = PagedBytes { pages: Table::new(), len: bytes.len() / stride.max(1), stride };
+        for part in bytes.chunks(PAGE * stride.max(1)) {
+            let mut page = vec![0u8; PAGE * stride];
+            page[..part.len()].copy_from_slice(part);
+            b.pages.push(Arc::from(page));
+        }
         b
     }
 
