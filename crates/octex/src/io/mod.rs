@@ -24,8 +24,8 @@ use crate::tree::Octex;
 /// The first eight bytes of every `.otx` file (PNG-style: a high byte, the name, CR LF,
 /// ^Z, LF, so that text-mode transfers and truncation to 7 bits are detected).
 pub const MAGIC: [u8; 8] = *b"\x89OTX\r\n\x1a\n";
-/// The format version this build writes (and the newest it reads).
-pub const VERSION: u32 = 1;
+/// The format version this build writes (and the newest it reads; version 1 is read too).
+pub const VERSION: u32 = 2;
 
 /// Section tags.
 pub(crate) mod tag {
@@ -42,6 +42,37 @@ pub(crate) mod tag {
 /// level 6, for files 1.6% and 3.8% larger (`cargo bench -p octex --bench otx` with
 /// `OCTEX_OTX_LEVELS=1,3,6`); the former levels (19 under 4 MiB, 9 above) saved at 9-18 MB/s.
 pub(crate) const ZSTD_LEVEL: i32 = 1;
+
+/// `data`, records of `width` bytes, rearranged into byte planes: byte 0 of every record,
+/// then byte 1 of every record, and so on (version 2 sections; see FORMAT.md).
+pub(crate) fn to_planes(data: &[u8], width: usize) -> Vec<u8> {
+    let n = data.len() / width;
+    let mut out = vec![0u8; n * width];
+    for (k, rec) in data.chunks_exact(width).enumerate() {
+        for (j, &b) in rec.iter().enumerate() {
+            out[j * n + k] = b;
+        }
+    }
+    out
+}
+
+/// The inverse of [`to_planes`]: records of `width` bytes from byte planes.
+pub(crate) fn from_planes(planes: &[u8], width: usize) -> Vec<u8> {
+    let n = planes.len() / width;
+    let mut out = vec![0u8; n * width];
+    for (j, plane) in planes.chunks_exact(n.max(1)).take(width).enumerate() {
+        for (k, &b) in plane.iter().enumerate() {
+            out[k * width + j] = b;
+        }
+    }
+    out
+}
+
+/// The share predicted for the last potential child of a split node: what the others leave
+/// of the whole (65535), modulo 2^16 (version 2 `AREA`).
+pub(crate) fn predicted_last_share(others: impl Iterator<Item = u16>) -> u16 {
+    others.fold(65535u16, |p, q| p.wrapping_sub(q))
+}
 
 /// Largest uncompressed section accepted (a tree of about a billion nodes).
 pub(crate) const MAX_SECTION_BYTES: u64 = 8 << 30;

@@ -335,7 +335,15 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     if node_count.saturating_mul(per_slot) > budget {
         return Err(over_budget(node_count));
     }
-    let tree_raw = unpack(tag::TREE, Expect::Exactly(node_count.saturating_mul(3)))?;
+    let mut tree_raw = unpack(tag::TREE, Expect::Exactly(node_count.saturating_mul(3)))?;
+    if version >= 2 {
+        // Byte planes of potential, exists XOR potential, flags.
+        let mut nodes = super::from_planes(&tree_raw.1, 3);
+        for nb in nodes.chunks_exact_mut(3) {
+            nb[1] ^= nb[0];
+        }
+        tree_raw.1 = nodes;
+    }
     // Slots (live nodes and the free slots of absent potential children) and sample holders.
     let (slots, holders_count) = {
         let mut slots = 1u64;
@@ -378,7 +386,28 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
             )
         },
     );
-    let (area_raw, smpl_raw, tags_raw) = (area_raw?, smpl_raw?, tags_raw?);
+    let (mut area_raw, smpl_raw, tags_raw) = (area_raw?, smpl_raw?, tags_raw?);
+    if version >= 2 {
+        // Byte planes of u16 shares, each split node's last one coded against what the others
+        // leave. The size check above makes the shares exactly the split nodes' potential
+        // children.
+        let mut shares = super::from_planes(&area_raw.1, 2);
+        let mut at = 0usize;
+        for nb in tree_raw.1.chunks_exact(3) {
+            if nb[2] & 1 == 0 || nb[0] == 0 {
+                continue;
+            }
+            let k = nb[0].count_ones() as usize;
+            let group = &mut shares[2 * at..2 * (at + k)];
+            let pred = super::predicted_last_share(
+                group[..2 * (k - 1)].chunks_exact(2).map(|q| u16::from_le_bytes([q[0], q[1]])),
+            );
+            let last = u16::from_le_bytes([group[2 * k - 2], group[2 * k - 1]]).wrapping_add(pred);
+            group[2 * k - 2..].copy_from_slice(&last.to_le_bytes());
+            at += k;
+        }
+        area_raw.1 = shares;
+    }
     let get = |t: [u8; 4], what: &'static str| -> Result<Cursor<'_>> {
         let raw = match t {
             tag::META => &meta_raw,
@@ -462,6 +491,9 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     for ch in 0..t.channels.len() {
         let b = t.channels[ch].desc.ty.bytes();
         let mut src = sm.take(h * b)?.to_vec();
+        if version >= 2 {
+            src = super::from_planes(&src, b);
+        }
         for i in b..src.len() {
             src[i] = src[i].wrapping_add(src[i - b]);
         }
@@ -579,8 +611,6 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     }
     tr.done()?;
     area.done()?;
-    drop(put);
-    drop(holder);
     debug_assert_eq!(holder_k, h);
     debug_assert_eq!(nodes.len(), total);
 

@@ -133,7 +133,16 @@ fn hostile_counts_are_rejected_without_allocating() {
     .unwrap_err();
     assert!(e.to_string().contains("nodes"), "{e}");
     // A child mask outside the potential mask.
-    let e = from_bytes(&reseal(&bytes, tag::TREE, |m| m[1] = !m[0]), Path::new("h.otx")).unwrap_err();
+    // (Version 2: the second byte plane holds exists XOR potential; 0xFF makes the root's
+    // children the complement of its potential.)
+    let e = from_bytes(
+        &reseal(&bytes, tag::TREE, |m| {
+            let n = m.len() / 3;
+            m[n] = 0xFF
+        }),
+        Path::new("h.otx"),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("potential"), "{e}");
     // Too many tagged nodes.
     let e =
@@ -505,12 +514,13 @@ proptest::proptest! {
     }
 }
 
-/// Rewrites sample `k` of channel `ch` in SMPL's raw (delta-coded) bytes.
+/// Rewrites sample `k` of channel `ch` in SMPL's raw (version 2: delta-coded, byte planes)
+/// bytes.
 fn set_stored_sample(smpl: &mut [u8], widths: &[usize], ch: usize, k: usize, value: &[u8]) {
     let holders = smpl.len() / (widths.iter().sum::<usize>() + 1);
     let start: usize = widths[..ch].iter().map(|w| w * holders).sum();
     let b = widths[ch];
-    let region = &mut smpl[start..start + b * holders];
+    let mut region = from_planes(&smpl[start..start + b * holders], b);
     for i in b..region.len() {
         region[i] = region[i].wrapping_add(region[i - b]);
     }
@@ -518,6 +528,23 @@ fn set_stored_sample(smpl: &mut [u8], widths: &[usize], ch: usize, k: usize, val
     for i in (b..region.len()).rev() {
         region[i] = region[i].wrapping_sub(region[i - b]);
     }
+    smpl[start..start + b * holders].copy_from_slice(&to_planes(&region, b));
+}
+
+#[test]
+fn byte_planes_invert() {
+    for width in 1..9 {
+        let data: Vec<u8> = (0..width * 37).map(|i| (i * 7 + i / 5) as u8).collect();
+        let p = to_planes(&data, width);
+        // Plane j holds byte j of each record, in record order.
+        for (k, rec) in data.chunks_exact(width).enumerate() {
+            for j in 0..width {
+                assert_eq!(p[j * 37 + k], rec[j]);
+            }
+        }
+        assert_eq!(from_planes(&p, width), data);
+    }
+    assert!(from_planes(&[], 3).is_empty());
 }
 
 #[test]

@@ -82,23 +82,33 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
         }
     }
 
-    // TREE: potential, exists, flags per node.
+    // TREE: potential, exists XOR potential, flags per node, as three byte planes.
     let mut tree = Vec::with_capacity(order.len() * 3);
-    // AREA: per split node, each potential child's share of the node's area (u16).
+    // AREA: per split node, each potential child's share of the node's area (u16), the last
+    // one as its difference from what the others leave; two byte planes.
     let mut area = Vec::new();
+    let mut shares = Vec::with_capacity(8);
     for &n in &order {
         let pot = octex.potential_mask(n);
         tree.push(pot);
-        tree.push(octex.child_mask(n));
+        tree.push(octex.child_mask(n) ^ pot);
         tree.push(octex.is_split(n) as u8 | (octex.is_mixed(n) as u8) << 1);
         if octex.is_split(n) {
             let a = octex.node_area(n);
+            shares.clear();
             for (_, share) in octex.child_areas(n) {
-                let q = if a > 0.0 { (share / a * 65535.0).round().clamp(0.0, 65535.0) as u16 } else { 0 };
+                shares.push(if a > 0.0 { (share / a * 65535.0).round().clamp(0.0, 65535.0) as u16 } else { 0 });
+            }
+            if let Some((last, others)) = shares.split_last_mut() {
+                *last = last.wrapping_sub(super::predicted_last_share(others.iter().copied()));
+            }
+            for q in &shares {
                 area.extend_from_slice(&q.to_le_bytes());
             }
         }
     }
+    let tree = super::to_planes(&tree, 3);
+    let area = super::to_planes(&area, 2);
 
     // SMPL: the primary sample of every node that holds one (leaves, and parents with
     // missing children), channel by channel, then their normal codes.
@@ -121,6 +131,10 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
         for i in (start + b..smpl.len()).rev() {
             smpl[i] = smpl[i].wrapping_sub(smpl[i - b]);
         }
+        // Then byte planes: byte j of every difference together (the high bytes of floats
+        // and the low bits of colours have different statistics).
+        let planes = super::to_planes(&smpl[start..], b);
+        smpl[start..].copy_from_slice(&planes);
     }
     for &n in &holders {
         smpl.push(octex.primary_normal_code(n));
