@@ -742,3 +742,56 @@ fn version_1_files_still_read() {
         assert!(u.stats().extra_samples == t.stats().extra_samples, "{name}");
     }
 }
+
+/// Every stored sample of `t`, node by node in breadth-first order: masks, primary samples of
+/// every channel (raw bytes), normal codes, extras.
+fn stored_values(t: &Octex) -> Vec<Vec<u8>> {
+    let mut order = vec![Octex::ROOT];
+    let mut i = 0;
+    while i < order.len() {
+        let n = order[i];
+        order.extend(t.children(n).map(|(_, c)| c));
+        i += 1;
+    }
+    order
+        .iter()
+        .map(|&n| {
+            let mut v = vec![t.potential_mask(n), t.child_mask(n), t.holds_sample(n) as u8];
+            if t.holds_sample(n) {
+                for (c, ch) in t.channels().iter().enumerate() {
+                    let mut out = vec![0u8; ch.ty.bytes()];
+                    t.raw_primary(n, c, &mut out);
+                    v.extend_from_slice(&out);
+                }
+                v.push(t.primary_normal_code(n));
+            }
+            for (code, rec) in t.raw_extras(n) {
+                v.push(code);
+                v.extend_from_slice(rec);
+            }
+            v
+        })
+        .collect()
+}
+
+/// Version 2 is lossless: every sample of every channel type (rgb8, rgba8, rgb16f, rgba16f,
+/// f32), normal codes and extras come back bit for bit, on painted and baked trees, compared
+/// node by node (not through the writer).
+#[test]
+fn version_2_round_trips_every_sample_bit_for_bit() {
+    for (name, t) in fixture_trees() {
+        let bytes = to_bytes(&t).unwrap();
+        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 2);
+        let u = from_bytes(&bytes, Path::new(name)).unwrap();
+        let (a, b) = (stored_values(&t), stored_values(&u));
+        assert_eq!(a.len(), b.len(), "{name}");
+        for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert_eq!(x, y, "{name}: node {k}");
+        }
+    }
+    let types: Vec<ChannelType> =
+        fixture_trees().iter().flat_map(|(_, t)| t.channels().into_iter().map(|c| c.ty)).collect();
+    for ty in ChannelType::ALL {
+        assert!(types.contains(&ty), "{ty:?} is covered");
+    }
+}
