@@ -133,7 +133,16 @@ fn hostile_counts_are_rejected_without_allocating() {
     .unwrap_err();
     assert!(e.to_string().contains("nodes"), "{e}");
     // A child mask outside the potential mask.
-    let e = from_bytes(&reseal(&bytes, tag::TREE, |m| m[1] = !m[0]), Path::new("h.otx")).unwrap_err();
+    // (Version 2: the second byte plane holds exists XOR potential; 0xFF makes the root's
+    // children the complement of its potential.)
+    let e = from_bytes(
+        &reseal(&bytes, tag::TREE, |m| {
+            let n = m.len() / 3;
+            m[n] = 0xFF
+        }),
+        Path::new("h.otx"),
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("potential"), "{e}");
     // Too many tagged nodes.
     let e =
@@ -505,12 +514,13 @@ proptest::proptest! {
     }
 }
 
-/// Rewrites sample `k` of channel `ch` in SMPL's raw (delta-coded) bytes.
+/// Rewrites sample `k` of channel `ch` in SMPL's raw (version 2: delta-coded, byte planes)
+/// bytes.
 fn set_stored_sample(smpl: &mut [u8], widths: &[usize], ch: usize, k: usize, value: &[u8]) {
     let holders = smpl.len() / (widths.iter().sum::<usize>() + 1);
     let start: usize = widths[..ch].iter().map(|w| w * holders).sum();
     let b = widths[ch];
-    let region = &mut smpl[start..start + b * holders];
+    let mut region = from_planes(&smpl[start..start + b * holders], b);
     for i in b..region.len() {
         region[i] = region[i].wrapping_add(region[i - b]);
     }
@@ -518,6 +528,23 @@ fn set_stored_sample(smpl: &mut [u8], widths: &[usize], ch: usize, k: usize, val
     for i in (b..region.len()).rev() {
         region[i] = region[i].wrapping_sub(region[i - b]);
     }
+    smpl[start..start + b * holders].copy_from_slice(&to_planes(&region, b));
+}
+
+#[test]
+fn byte_planes_invert() {
+    for width in 1..9 {
+        let data: Vec<u8> = (0..width * 37).map(|i| (i * 7 + i / 5) as u8).collect();
+        let p = to_planes(&data, width);
+        // Plane j holds byte j of each record, in record order.
+        for (k, rec) in data.chunks_exact(width).enumerate() {
+            for j in 0..width {
+                assert_eq!(p[j * 37 + k], rec[j]);
+            }
+        }
+        assert_eq!(from_planes(&p, width), data);
+    }
+    assert!(from_planes(&[], 3).is_empty());
 }
 
 #[test]
@@ -634,4 +661,137 @@ fn save_refuses_to_replace_a_fifo_or_a_folder() {
     assert!(e.contains("not a regular file (a folder)"), "{e}");
     // Nothing but the FIFO, the link and the folder: no temporary file left behind.
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 3);
+}
+
+/// The trees the version-1 fixtures under `tests/data/` were written from (by the version-1
+/// writer, commit of this test): the painted thin plate (rgb8, f32, rgba16f, normal-tagged
+/// extras), the same with rgba8 and rgb16f channels, and a bake of a 16x16 noise texture.
+fn fixture_trees() -> Vec<(&'static str, Octex)> {
+    let mut all = vec![("v1-painted.otx", painted())];
+    let m = thin_plate();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(
+        &s,
+        vec![
+            ChannelDesc { name: "a".into(), ty: ChannelType::Rgba8, default: [0.2, 0.4, 0.6, 0.8] },
+            ChannelDesc { name: "h".into(), ty: ChannelType::Rgb16f, default: [1.5, -2.0, 1e-3, 1.0] },
+        ],
+    )
+    .unwrap();
+    for round in 0..3 {
+        for n in leaves_of(&t) {
+            let cell = t.cell_of(n);
+            t.touch_children(n, &cell, &s).unwrap();
+        }
+        for (i, n) in leaves_of(&t).into_iter().enumerate() {
+            let x = i as f32 * 0.37 + round as f32;
+            if i % 2 == round % 2 {
+                t.composite(n, Some(-Vec3::Z), 0, |_| [x.sin().abs(), 0.5, 0.25, 0.75]);
+            }
+            t.set_node_value(n, 1, [x, -x * 0.5, 65000.0, 1.0]);
+        }
+    }
+    t.prune(&|_| 0.0);
+    t.update_filtered();
+    all.push(("v1-rgba8-rgb16f.otx", t));
+    let mut px = Vec::new();
+    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    for _ in 0..16 * 16 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        px.extend_from_slice(&[(x >> 8) as u8, (x >> 16) as u8, (x >> 24) as u8, 255]);
+    }
+    let tex = crate::Texture2D::from_rgba8(16, 16, px).unwrap();
+    let mut m = crate::mesh::builtin("square").unwrap();
+    m.materials = vec![crate::Material { texture: Some(std::sync::Arc::new(tex)), ..crate::Material::default() }];
+    m.triangle_materials = vec![0; m.triangles.len()];
+    all.push(("v1-baked.otx", crate::bake::bake(&m, &crate::bake::BakeOptions::default()).unwrap()));
+    all
+}
+
+fn fixture_path(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+}
+
+/// Writes the version-1 fixtures (run once, with the version-1 writer:
+/// `cargo test -p octex --lib write_v1_fixtures -- --ignored`).
+#[test]
+#[ignore]
+fn write_v1_fixtures() {
+    for (name, t) in fixture_trees() {
+        let bytes = to_bytes(&t).unwrap();
+        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 1, "the writer writes version 1");
+        std::fs::create_dir_all(fixture_path("")).unwrap();
+        std::fs::write(fixture_path(name), bytes).unwrap();
+    }
+}
+
+/// Files written by the version-1 writer still read, and give the very trees they were
+/// written from: the same canonical bytes from today's writer, node for node the same
+/// samples, normals and extras.
+#[test]
+fn version_1_files_still_read() {
+    for (name, t) in fixture_trees() {
+        let bytes = std::fs::read(fixture_path(name)).unwrap();
+        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 1, "{name} is a version-1 file");
+        let u = from_bytes(&bytes, Path::new(name)).unwrap();
+        u.validate().unwrap();
+        assert_eq!(to_bytes(&u).unwrap(), to_bytes(&t).unwrap(), "{name}");
+        assert_eq!(u.node_count(), t.node_count(), "{name}");
+        assert!(u.stats().extra_samples == t.stats().extra_samples, "{name}");
+    }
+}
+
+/// Every stored sample of `t`, node by node in breadth-first order: masks, primary samples of
+/// every channel (raw bytes), normal codes, extras.
+fn stored_values(t: &Octex) -> Vec<Vec<u8>> {
+    let mut order = vec![Octex::ROOT];
+    let mut i = 0;
+    while i < order.len() {
+        let n = order[i];
+        order.extend(t.children(n).map(|(_, c)| c));
+        i += 1;
+    }
+    order
+        .iter()
+        .map(|&n| {
+            let mut v = vec![t.potential_mask(n), t.child_mask(n), t.holds_sample(n) as u8];
+            if t.holds_sample(n) {
+                for (c, ch) in t.channels().iter().enumerate() {
+                    let mut out = vec![0u8; ch.ty.bytes()];
+                    t.raw_primary(n, c, &mut out);
+                    v.extend_from_slice(&out);
+                }
+                v.push(t.primary_normal_code(n));
+            }
+            for (code, rec) in t.raw_extras(n) {
+                v.push(code);
+                v.extend_from_slice(rec);
+            }
+            v
+        })
+        .collect()
+}
+
+/// Version 2 is lossless: every sample of every channel type (rgb8, rgba8, rgb16f, rgba16f,
+/// f32), normal codes and extras come back bit for bit, on painted and baked trees, compared
+/// node by node (not through the writer).
+#[test]
+fn version_2_round_trips_every_sample_bit_for_bit() {
+    for (name, t) in fixture_trees() {
+        let bytes = to_bytes(&t).unwrap();
+        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 2);
+        let u = from_bytes(&bytes, Path::new(name)).unwrap();
+        let (a, b) = (stored_values(&t), stored_values(&u));
+        assert_eq!(a.len(), b.len(), "{name}");
+        for (k, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert_eq!(x, y, "{name}: node {k}");
+        }
+    }
+    let types: Vec<ChannelType> =
+        fixture_trees().iter().flat_map(|(_, t)| t.channels().into_iter().map(|c| c.ty)).collect();
+    for ty in ChannelType::ALL {
+        assert!(types.contains(&ty), "{ty:?} is covered");
+    }
 }
