@@ -731,14 +731,18 @@ impl Walk<'_> {
             p.unseen_groups = groups;
         } else if unseen != 0 {
             let allowance = UNSEEN_LEAK_PIXELS * pixel_area;
-            let mut tris = Vec::new();
+            // The cell's candidate triangles, found once for all its octants: those the
+            // split just found, else those it inherits (or the BVH's).
+            let mut own = Vec::new();
+            let tris: &[u32] = if p.split.is_some() {
+                scratch
+            } else {
+                self.cell_candidates(it, ctx.cands, &mut own);
+                &own
+            };
             let probes: Few<(u8, OctantProbe), 8> = (0..8u8)
                 .filter(|&o| unseen & (1 << o) != 0)
-                .map(|o| {
-                    tris.clear();
-                    self.surface.query_box(&it.cell.octant(usize::from(o)), &mut tris);
-                    (o, self.probe_octant(mixed, &it.cell, usize::from(o), &tris))
-                })
+                .map(|o| (o, self.probe_octant(mixed, &it.cell, usize::from(o), tris)))
                 .collect();
             let mut all = OctantProbe::default();
             for (_, pr) in probes.iter() {
