@@ -10,7 +10,16 @@
 //! OCTEX_SCALE_SIZES=12000,1000000 cargo bench -p octex --bench scale
 //! OCTEX_SCALE_ROUNDS=5 OCTEX_SCALE_SEED=1 OCTEX_SCALE_MODEL=path/to/mesh.off ...
 //! OCTEX_SCALE_SOAK=20000 cargo bench -p octex --bench scale   # the soak run instead
+//! OCTEX_SCALE_CACHE=0 ...                                  # grow again, ignore the cache
+//! OCTEX_SCALE_MEMORY=0 ...                                 # times only: no memory, pack, save
 //! ```
+//!
+//! Growing 5 M nodes takes minutes, so the grown trees are cached as `.otx` files under
+//! `target/octex-scale-cache/`, keyed by model, seed and size (and [`GROWTH_VERSION`]); a
+//! later run loads them when every size asked for is there, and grows them again (and
+//! rewrites the cache) when one is missing or does not load (the file format changed). A
+//! loaded tree holds the same cells and samples as the grown one but in the file's
+//! breadth-first slot order, so compare figures measured on the same kind of tree.
 //!
 //! The growth is a pure function of the seed and the model (a splitmix64 stream, no
 //! threads deciding anything): the same seed gives the same tree, stroke for stroke. Each
@@ -109,6 +118,53 @@ fn grow(tex: &mut Octex, s: &Surface, rng: &mut Rng, target: usize, scratch: &mu
     }
 }
 
+/// Bumped whenever the growth changes (strokes, cameras, stop rule), so that an old cache
+/// entry is not mistaken for the tree a run would grow.
+const GROWTH_VERSION: u32 = 1;
+
+/// Where the tree grown to `size` nodes from `model` by `seed` is cached, or `None` when
+/// caching is off (`OCTEX_SCALE_CACHE=0`).
+fn cache_path(model: &str, seed: u64, size: usize) -> Option<std::path::PathBuf> {
+    if env_or("OCTEX_SCALE_CACHE", "1") == "0" {
+        return None;
+    }
+    let target = std::env::var("CARGO_TARGET_DIR")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|_| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../target"));
+    // FNV-1a of the model's path and length: a different model never hits the entry.
+    let len = std::fs::metadata(model).map(|m| m.len()).unwrap_or(0);
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in model.bytes().chain(len.to_le_bytes()) {
+        h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+    }
+    Some(target.join("octex-scale-cache").join(format!("v{GROWTH_VERSION}-{h:016x}-seed{seed}-{size}.otx")))
+}
+
+/// The cached trees for every size, if all are there and load.
+fn load_cached(model: &str, s: &Surface, seed: u64, sizes: &[usize]) -> Option<Vec<Octex>> {
+    let mut out = Vec::new();
+    for &size in sizes {
+        let path = cache_path(model, seed, size)?;
+        if !path.exists() {
+            return None;
+        }
+        let t0 = Instant::now();
+        match octex::io::load(&path) {
+            Ok(mut t) => {
+                // As the grown tree had them: the areas of the normal-tagged samples.
+                t.update_sample_areas(s);
+                println!("  cached tree {} loaded in {:.1} s", path.display(), t0.elapsed().as_secs_f64());
+                out.push(t);
+            }
+            Err(e) => {
+                println!("  cache {} does not load ({e}): growing again", path.display());
+                return None;
+            }
+        }
+    }
+    Some(out)
+}
+
 fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
@@ -149,6 +205,9 @@ fn measure(tex: &Octex, s: &Surface, rounds: usize) {
     let mut engine_prune = vec![Duration::MAX; n];
     let mut sess = vec![Duration::MAX; n];
     let mut undo = vec![Duration::MAX; n];
+    // Bytes of journal each case's undo step holds: the pages its stroke copied (a figure
+    // that, unlike the times, does not vary with the load of the machine).
+    let mut step_bytes = vec![0usize; n];
     for _ in 0..rounds {
         for (i, c) in cases.iter().enumerate() {
             let mut t = tex.clone();
@@ -163,6 +222,9 @@ fn measure(tex: &Octex, s: &Surface, rounds: usize) {
             let t0 = Instant::now();
             session.apply_stroke(&cam, &c.stroke, &settings).unwrap();
             sess[i] = sess[i].min(t0.elapsed());
+            // Every earlier stroke was undone and the redo stack goes with a new stroke:
+            // the journal holds this step alone.
+            step_bytes[i] = session.journal().bytes();
             let t0 = Instant::now();
             assert!(session.undo().is_some(), "the stroke was recorded");
             undo[i] = undo[i].min(t0.elapsed());
@@ -171,12 +233,13 @@ fn measure(tex: &Octex, s: &Surface, rounds: usize) {
     assert!(session.octex() == tex, "undo gave the tree back");
     for i in 0..n {
         println!(
-            "  {:<18} engine {:>9.2} ms (prune+filter {:>8.2})   Session {:>9.2} ms   undo {:>8.2} ms",
+            "  {:<18} engine {:>9.2} ms (prune+filter {:>8.2})   Session {:>9.2} ms   undo {:>8.2} ms   step {:>6.1} MB",
             cases[i].name,
             ms(engine[i]),
             ms(engine_prune[i]),
             ms(sess[i]),
-            ms(undo[i])
+            ms(undo[i]),
+            step_bytes[i] as f64 / 1e6
         );
     }
     println!("  session journal after the rounds: {} bytes", session.journal().bytes());
@@ -310,6 +373,7 @@ fn main() {
     }
     let seed: u64 = env_or("OCTEX_SCALE_SEED", "1").parse().expect("OCTEX_SCALE_SEED: an integer");
     let rounds: usize = env_or("OCTEX_SCALE_ROUNDS", "5").parse().expect("OCTEX_SCALE_ROUNDS: an integer");
+    let memory_too = env_or("OCTEX_SCALE_MEMORY", "1") != "0";
     let (s, path) = load_model();
     if let Ok(n) = std::env::var("OCTEX_SCALE_SOAK") {
         soak(&s, n.parse().expect("OCTEX_SCALE_SOAK: an integer"), seed);
@@ -320,6 +384,17 @@ fn main() {
         .map(|x| x.trim().parse().expect("OCTEX_SCALE_SIZES: integers"))
         .collect();
     println!("scale: {path} ({} triangles), seed {seed}, min of {rounds} rounds", s.len());
+    if let Some(trees) = load_cached(&path, &s, seed, &sizes) {
+        for tex in &trees {
+            let st = tex.stats();
+            println!("{} nodes ({} leaves, depth {}), from the cache", tex.node_count(), st.leaves, st.max_depth);
+            measure(tex, &s, rounds);
+            if memory_too {
+                memory(tex);
+            }
+        }
+        return;
+    }
     let mut tex = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0, 1.0, 1.0])]).unwrap();
     let mut rng = Rng(seed);
     let mut scratch = Scratch::default();
@@ -335,7 +410,17 @@ fn main() {
             st.max_depth,
             t_grow.elapsed().as_secs_f64()
         );
+        if let Some(p) = cache_path(&path, seed, size) {
+            let saved = std::fs::create_dir_all(p.parent().expect("a cache file has a folder"))
+                .map_err(|e| octex::Error::io(p.clone(), e))
+                .and_then(|()| octex::io::save(&tex, &p));
+            if let Err(e) = saved {
+                println!("  (not cached: {e})");
+            }
+        }
         measure(&tex, &s, rounds);
-        memory(&tex);
+        if memory_too {
+            memory(&tex);
+        }
     }
 }

@@ -6,10 +6,11 @@
 //!
 //! # Cost
 //!
-//! An [`Octex`] keeps its per-slot arrays in reference-counted pages of 2,048 slots (see
-//! ARCHITECTURE.md), so the snapshot an entry holds is a clone that shares every page with
-//! the tree until the stroke writes it: taking it costs one pointer per page (about 2,500
-//! pages per array for 5 M nodes), and the stroke then copies the pages it writes, once each
+//! An [`Octex`] keeps its per-slot arrays in reference-counted pages of 256 slots, in
+//! chunks of 64 pages (see ARCHITECTURE.md), so the snapshot an entry holds is a clone that
+//! shares every page with the tree until the stroke writes it: taking it costs one pointer
+//! per chunk (about 300 per array for 5 M nodes), and the stroke then copies the pages it
+//! writes, once each
 //! (copy-on-write of the touched node blocks). An entry's size is what it holds that its
 //! neighbour state does not share ([`Octex::unshared_bytes`]): the pages its stroke wrote
 //! plus its page tables, in proportion to the stroke, not to the tree. The journal keeps

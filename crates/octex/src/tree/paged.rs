@@ -13,15 +13,21 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 /// log2 of the slots in a page. Trades the cost of the first write to a shared page (the
-/// page copied: 2^11 slots are about 50 KB over all arrays with one RGB8 channel) against the
-/// length of the page tables.
-pub(crate) const PAGE_BITS: u32 = 11;
+/// page copied: 2^8 slots are about 12 KB over all arrays with one RGB8 channel) against the
+/// length of the page tables (a pointer, a count and an allocation per page: about 1.5
+/// bytes per slot over all arrays). A tree grown by painting scatters a stroke's nodes over
+/// many pages (blocks are allocated as the strokes come), so a small stroke writes a few
+/// slots in each of many pages: a dab 64 px across on a grown 5 M-node tree copied about
+/// 40 MB of pages at 2^11 slots a page, about 11 MB at 2^8.
+pub(crate) const PAGE_BITS: u32 = 8;
 /// Slots in a page.
 pub(crate) const PAGE: usize = 1 << PAGE_BITS;
 const MASK: usize = PAGE - 1;
 /// log2 of the pages in a chunk. A clone touches one reference count per chunk (a 5 M-node
-/// tree has about 80 chunks per array), where one per page (about 5,000) cost a cache miss
-/// each; the first write into a shared chunk copies its 64 page pointers.
+/// tree has about 300 chunks per array), where one per page (about 20,000) cost a cache miss
+/// each; the first write into a shared chunk copies its 64 page pointers, touching the
+/// reference count of each (with 256 pages a chunk, a small stroke, which writes into many
+/// chunks of a grown tree, paid more for those pointers than for its pages).
 const CHUNK_BITS: u32 = 6;
 /// Pages in a chunk.
 pub(crate) const CHUNK: usize = 1 << CHUNK_BITS;
@@ -33,12 +39,12 @@ fn split(i: usize) -> (usize, usize) {
 }
 
 /// `page` made unique (copied if another tree shares it).
-#[inline]
+///
+/// One atomic compare-exchange when the page is already unique (every write to a slot pays
+/// it): `Arc::make_mut`, where testing with `Arc::get_mut` and then taking it paid two.
+#[inline(always)]
 fn unique<T: Clone>(page: &mut Arc<[T]>) -> &mut [T] {
-    if Arc::get_mut(page).is_none() {
-        *page = Arc::from(&page[..]);
-    }
-    Arc::get_mut(page).expect("a page just copied is unique")
+    Arc::make_mut(page)
 }
 
 /// A table of pages `P` in shared chunks.
@@ -500,6 +506,28 @@ mod tests {
         assert!(a == b, "equal contents compare equal across unshared pages");
         let v: Vec<u32> = a.iter().copied().collect();
         assert_eq!(v, (0..(3 * PAGE as u32 + 7)).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn a_write_to_an_unshared_page_does_not_copy_it() {
+        // Regression guard for the one-check write path (`unique` by `Arc::make_mut`): a page
+        // copied once for a clone is written in place afterwards, and the clone is untouched.
+        let mut a: Paged<u32> = Paged::new();
+        for i in 0..(2 * PAGE as u32) {
+            a.push(i);
+        }
+        let b = a.clone();
+        a[3] = 7;
+        let page = Arc::clone(a.pages.get(0));
+        assert!(!Arc::ptr_eq(&page, b.pages.get(0)), "the first write copied the shared page");
+        drop(page);
+        let at = Arc::as_ptr(a.pages.get(0));
+        a[4] = 8;
+        a[PAGE - 1] = 9;
+        assert!(std::ptr::eq(at, Arc::as_ptr(a.pages.get(0))), "later writes went to the same page");
+        assert!(Arc::ptr_eq(a.pages.get(1), b.pages.get(1)), "the page not written is still shared");
+        assert_eq!((a[3], a[4], a[PAGE - 1]), (7, 8, 9));
+        assert_eq!((b[3], b[4], b[PAGE - 1]), (3, 4, PAGE as u32 - 1));
     }
 
     #[test]
