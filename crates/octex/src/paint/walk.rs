@@ -1023,44 +1023,51 @@ impl Walk<'_> {
         report.dirty = report.dirty.union(cell);
     }
 
-    /// Composites `groups` (a thin part's paint) into the samples of `n`, below that thin
-    /// part, as a lookup where the thin part's cell stands for them would read it: each
-    /// tagged sample takes the group closest to its tag within the threshold (or none),
-    /// and a group no tagged sample is near gets a sample of its own (made from the
-    /// untagged one, as compositing it would).
+    /// Composites `groups` (a thin part's paint) into the samples of `n` as a lookup where
+    /// the thin part's cell (on a fresh tree) stands for them would read it: each group goes
+    /// to the sample facing it, as [`Octex::composite_pieces`] does (merging its normal into
+    /// the closest tag within the threshold, or making a sample of its own); and a tagged
+    /// sample no group lands on takes the group a lookup with its normal would read there
+    /// (its quantized normal closest within the threshold), so that an older tag near a
+    /// group's side but not the closest to it does not keep its old colour.
     fn composite_by_lookup(&self, tex: &mut Octex, n: NodeId, groups: &Composites) {
         use crate::tree::normal;
         let (t, ch) = (self.target, self.channel);
-        if groups.iter().any(|g| g.0.is_none()) {
-            tex.composite_pieces(n, groups, ch, |v, c| lerp(v, t, c));
-            return;
-        }
-        let stored: Few<Option<Vec3>, MAX_GROUPS> =
-            groups.iter().map(|&(g, _)| g.and_then(|g| normal::decode(normal::encode(g)))).collect();
-        let tags: Few<Vec3, 8> = tex.node_samples(n, ch).iter().filter_map(|s| s.0).take(8).collect();
-        let mut paint: Few<(Option<Vec3>, f32), 8> = Few::default();
-        for &m in tags.iter() {
-            let best =
-                (0..stored.len()).filter_map(|i| stored[i].map(|g| (i, g.dot(m)))).max_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some((i, d)) = best {
-                if d >= self.cos_threshold {
-                    paint.push((Some(m), groups[i].1));
+        if groups.iter().all(|g| g.0.is_some()) {
+            let stored: Few<Option<Vec3>, MAX_GROUPS> =
+                groups.iter().map(|&(g, _)| g.and_then(|g| normal::decode(normal::encode(g)))).collect();
+            let tags: Few<Vec3, 8> = tex.node_samples(n, ch).iter().filter_map(|s| s.0).take(8).collect();
+            // The tags the groups land on: the closest to each within the threshold.
+            let mut hit = [false; 8];
+            for &(g, _) in groups.iter() {
+                let Some(g) = g.and_then(|g| g.try_normalize()) else { continue };
+                let best = (0..tags.len()).map(|k| (k, tags[k].dot(g))).max_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((k, d)) = best {
+                    if d >= self.cos_threshold {
+                        hit[k] = true;
+                    }
                 }
             }
+            let mut extra: Few<(Vec3, f32), 8> = Few::default();
+            for (k, &m) in tags.iter().enumerate() {
+                if hit[k] {
+                    continue;
+                }
+                let best = (0..stored.len())
+                    .filter_map(|i| stored[i].map(|g| (i, g.dot(m))))
+                    .max_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((i, d)) = best {
+                    if d >= self.cos_threshold {
+                        extra.push((m, groups[i].1));
+                    }
+                }
+            }
+            for &(m, c) in extra.iter() {
+                // `m` is its own closest tag: this paints that sample and leaves its tag.
+                tex.composite(n, Some(m), ch, |v| lerp(v, t, c));
+            }
         }
-        for &(dir, c) in paint.iter() {
-            tex.composite(n, dir, ch, |v| lerp(v, t, c));
-        }
-        // Groups no tagged sample is near: new samples, each once (groups near each other
-        // land on the same one, which takes the strongest).
-        let fresh: Composites = (0..stored.len())
-            .filter_map(|i| stored[i].map(|g| (i, g)))
-            .filter(|&(_, g)| !tags.iter().any(|m| m.dot(g) >= self.cos_threshold))
-            .map(|(i, g)| (Some(g), groups[i].1))
-            .collect();
-        if !fresh.is_empty() {
-            tex.composite_pieces(n, &fresh, ch, |v, c| lerp(v, t, c));
-        }
+        tex.composite_pieces(n, groups, ch, |v, c| lerp(v, t, c));
     }
 
     /// Which of `groups` a lookup reads on the surface in `cell` where a thin part's cell
