@@ -96,7 +96,13 @@ fn quick_demo_writes_a_complete_report_that_holds_the_paper_laws() {
     let wrong_off = figure(&report, &format!("{k}.top_points_reading_the_bottom_s_blue.normal_tags_off"))
         + figure(&report, &format!("{k}.bottom_points_reading_the_top_s_red.normal_tags_off"));
     assert!(wrong_on <= 40.0, "{wrong_on} of 4000 points read the other side with tags");
-    assert!(wrong_off >= 400.0, "{wrong_off} of 4000 points read the other side without tags");
+    // Without tags the other side's paint shows at many points (about 350 of 4000 since thin
+    // parts are painted whole, octants between pixel centres included; over 400 before, when
+    // such octants kept holes): at least 5% and five times the bound with tags.
+    assert!(
+        wrong_off >= 200.0 && wrong_off >= 5.0 * wrong_on.max(40.0),
+        "{wrong_off} of 4000 points read the other side without tags ({wrong_on} with)"
+    );
 
     // The figure eight's script replays through `octex paint` to the same file.
     let replay = out_dir.join("replay.otx");
