@@ -18,25 +18,6 @@ pub const MAX_JSON_BYTES: u64 = 16 << 20;
 /// Longest line of a points file (bytes): a line holds at most six numbers.
 pub const MAX_POINTS_LINE: usize = 4096;
 
-/// What a non-regular file is, in words.
-fn kind_of(meta: &std::fs::Metadata) -> &'static str {
-    use std::os::unix::fs::FileTypeExt;
-    let t = meta.file_type();
-    if t.is_dir() {
-        "a folder"
-    } else if t.is_char_device() {
-        "a character device"
-    } else if t.is_block_device() {
-        "a block device"
-    } else if t.is_fifo() {
-        "a named pipe"
-    } else if t.is_socket() {
-        "a socket"
-    } else {
-        "not a regular file"
-    }
-}
-
 /// Checks that `path` is a regular file (following symlinks).
 ///
 /// # Errors
@@ -45,7 +26,7 @@ fn kind_of(meta: &std::fs::Metadata) -> &'static str {
 pub fn check_input(path: &Path) -> anyhow::Result<()> {
     let meta = std::fs::metadata(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     if !meta.is_file() {
-        bail!("{}: not a regular file ({})", path.display(), kind_of(&meta));
+        bail!("{}: not a regular file ({})", path.display(), octex::io::file_kind(&meta));
     }
     Ok(())
 }
@@ -60,7 +41,7 @@ pub fn open_input(path: &Path) -> anyhow::Result<File> {
     let f = File::open(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let meta = f.metadata().map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     if !meta.is_file() {
-        bail!("{}: not a regular file ({})", path.display(), kind_of(&meta));
+        bail!("{}: not a regular file ({})", path.display(), octex::io::file_kind(&meta));
     }
     Ok(f)
 }
@@ -103,7 +84,11 @@ pub fn resolve_output(path: &Path) -> anyhow::Result<PathBuf> {
             }
             Ok(meta) if meta.is_file() => return Ok(p),
             Ok(meta) => {
-                bail!("{}: exists and is not a regular file ({}); not replaced", path.display(), kind_of(&meta))
+                bail!(
+                    "{}: exists and is not a regular file ({}); not replaced",
+                    path.display(),
+                    octex::io::file_kind(&meta)
+                )
             }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(p),
             Err(e) => bail!("{}: {e}", path.display()),

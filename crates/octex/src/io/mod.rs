@@ -118,32 +118,39 @@ fn too_large(max: u64) -> std::io::Error {
     std::io::Error::new(std::io::ErrorKind::InvalidData, format!("larger than the limit of {max} bytes"))
 }
 
+/// What a file that is not a regular one is, in words ("a folder", "a named pipe", ...), for
+/// error messages.
+pub fn file_kind(meta: &std::fs::Metadata) -> &'static str {
+    let ft = meta.file_type();
+    if ft.is_file() {
+        return "a regular file";
+    }
+    if ft.is_dir() {
+        return "a folder";
+    }
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        if ft.is_char_device() {
+            return "a character device";
+        } else if ft.is_block_device() {
+            return "a block device";
+        } else if ft.is_fifo() {
+            return "a named pipe";
+        } else if ft.is_socket() {
+            return "a socket";
+        }
+    }
+    "a special file"
+}
+
 /// `Ok` for a regular file, an [`std::io::ErrorKind::InvalidInput`] error naming the kind of
 /// file otherwise.
 pub(crate) fn check_regular(meta: &std::fs::Metadata) -> std::io::Result<()> {
     if meta.is_file() {
         return Ok(());
     }
-    let ft = meta.file_type();
-    #[cfg(unix)]
-    let kind = {
-        use std::os::unix::fs::FileTypeExt;
-        if ft.is_char_device() {
-            "a character device"
-        } else if ft.is_block_device() {
-            "a block device"
-        } else if ft.is_fifo() {
-            "a named pipe"
-        } else if ft.is_socket() {
-            "a socket"
-        } else if ft.is_dir() {
-            "a folder"
-        } else {
-            "a special file"
-        }
-    };
-    #[cfg(not(unix))]
-    let kind = if ft.is_dir() { "a folder" } else { "a special file" };
+    let kind = file_kind(meta);
     Err(std::io::Error::new(std::io::ErrorKind::InvalidInput, format!("not a regular file ({kind})")))
 }
 
