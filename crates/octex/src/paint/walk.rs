@@ -1031,11 +1031,9 @@ impl Walk<'_> {
     /// (its quantized normal closest within the threshold), so that an older tag near a
     /// group's side but not the closest to it does not keep its old colour.
     fn composite_by_lookup(&self, tex: &mut Octex, n: NodeId, groups: &Composites) {
-        use crate::tree::normal;
         let (t, ch) = (self.target, self.channel);
         if groups.iter().all(|g| g.0.is_some()) {
-            let stored: Few<Option<Vec3>, MAX_GROUPS> =
-                groups.iter().map(|&(g, _)| g.and_then(|g| normal::decode(normal::encode(g)))).collect();
+            let stored = StoredGroups::of(groups);
             let tags: Few<Vec3, 8> = tex.node_samples(n, ch).iter().filter_map(|s| s.0).take(8).collect();
             // The tags the groups land on: the closest to each within the threshold.
             let mut hit = [false; 8];
@@ -1053,13 +1051,8 @@ impl Walk<'_> {
                 if hit[k] {
                     continue;
                 }
-                let best = (0..stored.len())
-                    .filter_map(|i| stored[i].map(|g| (i, g.dot(m))))
-                    .max_by(|a, b| a.1.total_cmp(&b.1));
-                if let Some((i, d)) = best {
-                    if d >= self.cos_threshold {
-                        extra.push((m, groups[i].1));
-                    }
+                if let Some(i) = stored.pick(m, self.cos_threshold) {
+                    extra.push((m, groups[i].1));
                 }
             }
             for &(m, c) in extra.iter() {
@@ -1081,14 +1074,8 @@ impl Walk<'_> {
             // Paint for every sample: every lookup reads it.
             return Some(i);
         }
-        let stored: Few<Option<Vec3>, MAX_GROUPS> =
-            groups.iter().map(|&(g, _)| g.and_then(|g| normal::decode(normal::encode(g)))).collect();
-        let pick = |m: Vec3| -> Option<usize> {
-            let best = (0..stored.len())
-                .filter_map(|i| stored[i].map(|g| (i, g.dot(m))))
-                .max_by(|a, b| a.1.total_cmp(&b.1))?;
-            (best.1 >= self.cos_threshold).then_some(best.0)
-        };
+        let stored = StoredGroups::of(groups);
+        let pick = |m: Vec3| stored.pick(m, self.cos_threshold);
         tris.clear();
         self.surface.query_box(cell, tris);
         let mut votes = [0.0f32; MAX_GROUPS + 1];
@@ -1435,6 +1422,25 @@ fn polygon_area_centroid(poly: &[Vec3]) -> (f32, Vec3) {
         (area, centroid / area)
     } else {
         (0.0, poly[0])
+    }
+}
+
+/// The normals of a node's paint groups as the node stores them (8-bit codes), to choose
+/// among them as a lookup does.
+struct StoredGroups(Few<Option<Vec3>, MAX_GROUPS>);
+
+impl StoredGroups {
+    fn of(groups: &Composites) -> StoredGroups {
+        use crate::tree::normal;
+        StoredGroups(groups.iter().map(|&(g, _)| g.and_then(|g| normal::decode(normal::encode(g)))).collect())
+    }
+
+    /// The group a lookup with normal `m` reads: the closest stored normal within the
+    /// threshold (`cos_threshold`), if any.
+    fn pick(&self, m: Vec3, cos_threshold: f32) -> Option<usize> {
+        let best =
+            (0..self.0.len()).filter_map(|i| self.0[i].map(|g| (i, g.dot(m)))).max_by(|a, b| a.1.total_cmp(&b.1))?;
+        (best.1 >= cos_threshold).then_some(best.0)
     }
 }
 
