@@ -351,12 +351,40 @@ pub fn octant_areas(tri: &[Vec3; 3], half: Vec3) -> [f32; 8] {
 /// splits.)
 pub fn octant_areas_in(tri: &[Vec3; 3], lo: Vec3, hi: Vec3) -> [f32; 8] {
     let mut out = [0.0f32; 8];
+    for_octant_pieces(tri, lo, hi, 0xff, |o, piece| out[o] += polygon_area(piece));
+    out
+}
+
+/// Calls `f(octant, piece)` for each piece of a triangle inside an octant of the box
+/// `lo..hi` (in the coordinates [`octant_areas_in`] asks for) that `mask` names (octant
+/// bits as there): the triangle is clipped to the box once and split by the three centre
+/// planes, so probing several octants costs about one clip. A piece is a convex polygon
+/// of at least three vertices, possibly of zero area; one lying in a centre plane is passed
+/// for both sides.
+pub fn for_octant_pieces(tri: &[Vec3; 3], lo: Vec3, hi: Vec3, mask: u8, mut f: impl FnMut(usize, &[Vec3A])) {
     let t = [Vec3A::from(tri[0]), Vec3A::from(tri[1]), Vec3A::from(tri[2])];
     let tmin = t[0].min(t[1]).min(t[2]);
     let tmax = t[0].max(t[1]).max(t[2]);
     let bx = (Vec3A::from(lo), Vec3A::from(hi));
-    if tmin.cmpgt(bx.1).any() || tmax.cmplt(bx.0).any() {
-        return out;
+    if mask == 0 || tmin.cmpgt(bx.1).any() || tmax.cmplt(bx.0).any() {
+        return;
+    }
+    // The octants the triangle's bounds reach (by the signs of its bounds on each axis).
+    let reach = |lo_pos: bool, hi_pos: bool, bit: u8| -> u8 {
+        let mut m = 0u8;
+        for o in 0..8u8 {
+            let up = o & bit != 0;
+            if (up && hi_pos) || (!up && !lo_pos) {
+                m |= 1 << o;
+            }
+        }
+        m
+    };
+    let reached = reach(tmin.x > 0.0, tmax.x >= 0.0, 1)
+        & reach(tmin.y > 0.0, tmax.y >= 0.0, 2)
+        & reach(tmin.z > 0.0, tmax.z >= 0.0, 4);
+    if reached & mask == 0 {
+        return;
     }
     let (mut a, mut b) = ([Vec3A::ZERO; 12], [Vec3A::ZERO; 12]);
     a[..3].copy_from_slice(&t);
@@ -369,38 +397,50 @@ pub fn octant_areas_in(tri: &[Vec3; 3], lo: Vec3, hi: Vec3) -> [f32; 8] {
         n = clip_axis::<2>(&mut src, &mut dst, n, tmin, tmax, bx);
     }
     if n < 3 {
-        return out;
+        return;
     }
-    split_into_octants::<0>(&src[..n], 0, &mut out);
-    out
+    split_into_octants::<0, _>(&src[..n], 0, mask, &mut f);
 }
 
-/// Splits the convex polygon `poly` by the centre planes from axis `A` on, adding each
-/// piece's area to its octant (`octant`: the bits fixed so far). A polygon on one side of a
-/// plane is passed on whole (most are, deep down); one lying in the plane counts on both
-/// sides, as [`split_polygon`] has it.
-fn split_into_octants<const A: usize>(poly: &[Vec3A], octant: usize, out: &mut [f32; 8]) {
-    let next = |poly: &[Vec3A], octant: usize, out: &mut [f32; 8]| match A {
-        0 => split_into_octants::<1>(poly, octant, out),
-        1 => split_into_octants::<2>(poly, octant, out),
-        _ => out[octant] += polygon_area(poly),
+/// Whether an octant of `mask` has the bits `octant` on the axes below `axes` (bits
+/// `0..axes` fixed so far).
+#[inline]
+fn mask_reaches(mask: u8, octant: usize, axes: usize) -> bool {
+    let low = (1usize << axes) - 1;
+    (0..8usize).any(|o| mask & (1 << o) != 0 && o & low == octant)
+}
+
+/// Splits the convex polygon `poly` by the centre planes from axis `A` on, passing each
+/// piece to `f` with its octant (`octant`: the bits fixed so far), for the octants of
+/// `mask`. A polygon on one side of a plane is passed on whole (most are, deep down); one
+/// lying in the plane counts on both sides, as [`split_polygon`] has it.
+fn split_into_octants<const A: usize, F: FnMut(usize, &[Vec3A])>(poly: &[Vec3A], octant: usize, mask: u8, f: &mut F) {
+    let next = |poly: &[Vec3A], octant: usize, f: &mut F| {
+        if !mask_reaches(mask, octant, A + 1) {
+            return;
+        }
+        match A {
+            0 => split_into_octants::<1, F>(poly, octant, mask, f),
+            1 => split_into_octants::<2, F>(poly, octant, mask, f),
+            _ => f(octant, poly),
+        }
     };
     let (lo, hi) =
         poly.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &p| (l.min(lane::<A>(p)), h.max(lane::<A>(p))));
     let up = octant | 1 << A;
     if hi <= 0.0 && lo < 0.0 {
-        next(poly, octant, out);
+        next(poly, octant, f);
     } else if lo >= 0.0 && hi > 0.0 {
-        next(poly, up, out);
+        next(poly, up, f);
     } else if lo == 0.0 && hi == 0.0 {
-        next(poly, octant, out);
-        next(poly, up, out);
+        next(poly, octant, f);
+        next(poly, up, f);
     } else {
         let mut below = [Vec3A::ZERO; 16];
         let mut above = [Vec3A::ZERO; 16];
         let (nb, na) = split_polygon::<A>(poly, &mut below, &mut above);
-        next(&below[..nb], octant, out);
-        next(&above[..na], up, out);
+        next(&below[..nb], octant, f);
+        next(&above[..na], up, f);
     }
 }
 
@@ -600,6 +640,39 @@ mod tests {
             for o in 0..8 {
                 let slow = clip_triangle(&t, &cube.octant(o)).map_or(0.0, |p| p.area);
                 proptest::prop_assert!((fast[o] - slow).abs() <= 1e-4 * whole.max(1e-3), "octant {o}: {} vs {slow}", fast[o]);
+            }
+        }
+
+        #[test]
+        fn octant_pieces_are_the_triangle_clipped_to_each_octant_asked_for(
+            a in proptest::array::uniform3(-1.5f32..1.5),
+            b in proptest::array::uniform3(-1.5f32..1.5),
+            c in proptest::array::uniform3(-1.5f32..1.5),
+            mask in 0u8..=255,
+        ) {
+            // Oracle: the triangle clipped to each octant's box on its own.
+            let t = [Vec3::from(a), Vec3::from(b), Vec3::from(c)];
+            let cube = Aabb::new(Vec3::splat(-1.0), Vec3::ONE);
+            let whole = 0.5 * (t[1] - t[0]).cross(t[2] - t[0]).length();
+            let mut got = [0.0f32; 8];
+            let mut calls = [0u32; 8];
+            for_octant_pieces(&t, Vec3::splat(-1.0), Vec3::ONE, mask, |o, piece| {
+                got[o] += polygon_area(piece);
+                calls[o] += 1;
+                let ob = cube.octant(o);
+                for &v in piece {
+                    let v = Vec3::from(v);
+                    let inside = v.cmpge(ob.min - 1e-5).all() && v.cmple(ob.max + 1e-5).all();
+                    assert!(inside, "octant {o}: vertex {v} outside {ob:?}");
+                }
+            });
+            for o in 0..8 {
+                let slow = clip_triangle(&t, &cube.octant(o)).map_or(0.0, |p| p.area);
+                if mask & (1 << o) == 0 {
+                    proptest::prop_assert_eq!(calls[o], 0, "octant {} was not asked for", o);
+                } else {
+                    proptest::prop_assert!((got[o] - slow).abs() <= 1e-4 * whole.max(1e-3), "octant {o}: {} vs {slow}", got[o]);
+                }
             }
         }
 

@@ -18,7 +18,7 @@
 //! - the octants of a refined cell that no pixel centre falls in (surface between pixel
 //!   centres: a steep strip, a clipped corner, the rim of a thin part) take the paint found
 //!   on their own surface, its coverage and its visibility probed there (see
-//!   [`Walk::probe_octant`]), through the cell's own sample; existing children in those
+//!   [`Walk::probe_octants`]), through the cell's own sample; existing children in those
 //!   octants take it too, with all their descendants.
 //!
 //! Together these make the compositing law hold: after a stroke, every point holds
@@ -45,7 +45,7 @@ use super::morton;
 use super::raster::{DepthBuffer, ProjectedSurface};
 use super::stroke::Coverage;
 use crate::error::Result;
-use crate::geom::{clip_polygon, Aabb};
+use crate::geom::Aabb;
 use crate::surface::Surface;
 use crate::tree::build::ChildGeometry;
 use crate::tree::{NodeId, Octex, Value, LATTICE_BITS};
@@ -112,7 +112,7 @@ const AREA_TOLERANCE_BASE: f32 = 0.02;
 const AREA_TOLERANCE_EDGE: f32 = 1.0;
 
 /// The paint of a cell's octants that no pixel centre falls in is probed on their surface
-/// (see [`Walk::probe_octant`]): they take the probes' mean coverage where the coverages
+/// (see [`Walk::probe_octants`]): they take the probes' mean coverage where the coverages
 /// spread by at most this (a soft brush varies within a sliver). Where they spread further
 /// (an edge of the paint crosses the sliver, the brush's or that of the new part of a live
 /// stroke) a sliver of a cell of at most two pixels takes their largest, the paint whole
@@ -690,7 +690,7 @@ impl Walk<'_> {
         // (a steep strip, a corner the surface just clips, the far side of a thin part).
         // Left alone such octants show as holes of the old colour once the view moves, so
         // they take the paint found on their own surface (coverage and visibility probed
-        // there, see [`Walk::probe_octant`]), through the own sample. Only where every octant
+        // there, see [`Walk::probe_octants`]), through the own sample. Only where every octant
         // a pixel sees takes paint (and so is created or exists): otherwise the own sample
         // also stands for an octant the stroke leaves alone. Existing children in unseen
         // octants (finer detail painted from closer up) take the same paint, with all
@@ -740,31 +740,33 @@ impl Walk<'_> {
                 self.cell_candidates(it, ctx.cands, &mut own);
                 &own
             };
-            let probes: Few<(u8, OctantProbe), 8> = (0..8u8)
-                .filter(|&o| unseen & (1 << o) != 0)
-                .map(|o| (o, self.probe_octant(mixed, &it.cell, usize::from(o), tris)))
-                .collect();
-            let mut all = OctantProbe::default();
-            for (_, pr) in probes.iter() {
-                all.merge(pr, mixed, self.cos_threshold);
-            }
             // Slivers an edge of the paint crosses take its largest coverage only in cells of
             // at most two pixels (the paint then reaches at most about a pixel beyond the
             // edge); in larger ones a sliver can run far outside it.
             let strongest = cell_px <= 2.0 * LEAF_PIXELS;
-            let whole = if own_may_take && children.iter().all(|c| c.painted) {
-                all.paint(self.erase, self.cos_threshold, allowance, strongest)
-            } else {
-                None
-            };
+            let may_take = own_may_take && children.iter().all(|c| c.painted);
             // A cell of at most two pixels painted all over takes the mean of its pixels
             // there (as one of a pixel does), what its children hold on average: they are
-            // then often pruned back into it.
-            let whole = match whole {
-                Some(_) if cell_px <= 2.0 * LEAF_PIXELS && s.painted == s.count => {
-                    Some(self.groups_of_run(tex, node, cur, &s))
+            // then often pruned back into it. Where it may, the probes only decide whether
+            // it does (see [`ProbeStop`]).
+            let takes_mean = strongest && s.painted == s.count;
+            let stop = (may_take && takes_mean && !mixed).then_some(ProbeStop { area: unseen_area, allowance });
+            let (found, complete) = self.probe_octants(mixed, &it.cell, unseen, tris, stop);
+            let probes: Few<(u8, OctantProbe), 8> =
+                (0..8u8).filter(|&o| unseen & (1 << o) != 0).map(|o| (o, found[usize::from(o)])).collect();
+            let whole = if !complete {
+                Some(self.groups_of_run(tex, node, cur, &s))
+            } else if may_take {
+                let mut all = OctantProbe::default();
+                for (_, pr) in probes.iter() {
+                    all.merge(pr, mixed, self.cos_threshold);
                 }
-                w => w,
+                match all.paint(self.erase, self.cos_threshold, allowance, strongest) {
+                    Some(_) if takes_mean => Some(self.groups_of_run(tex, node, cur, &s)),
+                    w => w,
+                }
+            } else {
+                None
             };
             match whole {
                 Some(groups) => {
@@ -1127,53 +1129,86 @@ impl Walk<'_> {
         }
     }
 
-    /// Probes the surface of octant `o` of `cell` (a cell of a thin part when `mixed`), which
-    /// no pixel centre falls in: each front-facing piece of the triangles `tris` (a superset
-    /// of those crossing the cell) inside the octant is probed at its centroid and near its
-    /// corners, each probe taking the coverage of the pixel it falls in when it passes the
-    /// depth test against that pixel (what a pixel centre there would have taken).
-    fn probe_octant(&self, mixed: bool, cell: &Aabb, o: usize, tris: &[u32]) -> OctantProbe {
+    /// Probes the surface of the octants `mask` of `cell` (a cell of a thin part when
+    /// `mixed`), which no pixel centre falls in: each front-facing piece of the triangles
+    /// `tris` (a superset of those crossing the cell) inside such an octant is probed at its
+    /// centroid and near its corners, each probe taking the coverage of the pixel it falls in
+    /// when it passes the depth test against that pixel (what a pixel centre there would have
+    /// taken). Each triangle is clipped to the cell once and split among the octants (in the
+    /// cell's centred coordinates, as the tree splits it), not clipped to each octant.
+    ///
+    /// With `stop`, it may return early, `false` with what it found so far, once the rule
+    /// there shows what all of it would decide; otherwise it returns `true`.
+    fn probe_octants(
+        &self,
+        mixed: bool,
+        cell: &Aabb,
+        mask: u8,
+        tris: &[u32],
+        stop: Option<ProbeStop>,
+    ) -> ([OctantProbe; 8], bool) {
         let m = self.images.projected.screen_from_model();
-        let oc = cell.octant(o);
-        let mut out = OctantProbe::default();
-        let mut poly = [Vec3::ZERO; 12];
+        let mut out = [OctantProbe::default(); 8];
+        // Over all octants (for `stop`): area probed, area hidden or facing away, and
+        // whether a visible probe took paint.
+        let (mut probed, mut leak, mut painted) = (0.0f32, 0.0f32, false);
+        let c = cell.center();
+        let (lo, hi) = (cell.min - c, cell.max - c);
+        let mut poly = [Vec3::ZERO; 16];
         for &t in tris {
-            let n = clip_polygon(self.surface.triangle(t), &oc, &mut poly);
-            if n < 3 {
-                continue;
-            }
-            let (area, centroid) = polygon_area_centroid(&poly[..n]);
-            if area <= 0.0 {
-                continue;
-            }
+            let world = self.surface.triangle(t);
+            let tri = [world[0] - c, world[1] - c, world[2] - c];
             let normal = self.surface.normal(t);
-            if !self.images.projected.front_facing(t) {
-                if !mixed || out.back.len() == out.back.items.len() {
-                    out.leak += area;
-                } else {
-                    out.back.push((normal, area));
+            let front = self.images.projected.front_facing(t);
+            crate::geom::for_octant_pieces(&tri, lo, hi, mask, |o, piece| {
+                let n = piece.len().min(poly.len());
+                for (p, &v) in poly.iter_mut().zip(&piece[..n]) {
+                    *p = c + Vec3::from(v);
                 }
-                continue;
-            }
-            // The centroid and points of the piece near each of its corners (at most 9).
-            let probes = std::iter::once(centroid).chain(poly[..n].iter().map(|&v| centroid + (v - centroid) * 0.8));
-            let (mut total, mut visible, mut csum) = (0u32, 0u32, 0.0f32);
-            for q in probes {
-                total += 1;
-                if let Some(c) = self.probe(m, q, normal) {
-                    visible += 1;
-                    csum += c;
-                    out.lo = out.lo.min(c);
-                    out.hi = out.hi.max(c);
+                let (area, centroid) = polygon_area_centroid(&poly[..n]);
+                if area <= 0.0 {
+                    return;
                 }
-            }
-            out.leak += area * (total - visible) as f32 / total as f32;
-            if visible > 0 {
-                let a = area * visible as f32 / total as f32;
-                out.add(mixed, self.cos_threshold, normal * a, csum / visible as f32 * a, a);
+                let out = &mut out[o];
+                probed += area;
+                if !front {
+                    leak += area;
+                    if !mixed || out.back.len() == out.back.items.len() {
+                        out.leak += area;
+                    } else {
+                        out.back.push((normal, area));
+                    }
+                    return;
+                }
+                // The centroid and points of the piece near each of its corners.
+                let probes =
+                    std::iter::once(centroid).chain(poly[..n].iter().map(|&v| centroid + (v - centroid) * 0.8));
+                let (mut total, mut visible, mut csum) = (0u32, 0u32, 0.0f32);
+                for q in probes {
+                    total += 1;
+                    if let Some(cov) = self.probe(m, q, normal) {
+                        visible += 1;
+                        csum += cov;
+                        out.lo = out.lo.min(cov);
+                        out.hi = out.hi.max(cov);
+                    }
+                }
+                let hidden = area * (total - visible) as f32 / total as f32;
+                out.leak += hidden;
+                leak += hidden;
+                painted |= csum > 0.0;
+                if visible > 0 {
+                    let a = area * visible as f32 / total as f32;
+                    out.add(mixed, self.cos_threshold, normal * a, csum / visible as f32 * a, a);
+                }
+            });
+            if let Some(stop) = stop {
+                if painted && stop.settled(probed, leak) {
+                    return (out, false);
+                }
             }
         }
-        out
+        (out, true)
     }
 
     /// The coverage of the view at model-space point `q` of a front-facing surface with
@@ -1192,12 +1227,16 @@ impl Walk<'_> {
         }
         if let Some((z, _)) = self.images.depth.at(x as u32, y as u32) {
             let seen = self.near / z;
-            let to_eye = (self.eye - q).normalize_or_zero();
-            let cos = normal.dot(to_eye).abs().max(GRAZING_COS);
-            let tan = (1.0 - cos * cos).sqrt() / cos;
             let foot = vd / self.focal;
-            if seen < vd - foot * (PROBE_DEPTH_BASE + PROBE_DEPTH_SLOPE * tan) {
-                return None;
+            // The slope's part of the tolerance only widens it: needed only when the
+            // constant part alone fails (most probes lie on the surface the pixel shows).
+            if seen < vd - foot * PROBE_DEPTH_BASE {
+                let to_eye = (self.eye - q).normalize_or_zero();
+                let cos = normal.dot(to_eye).abs().max(GRAZING_COS);
+                let tan = (1.0 - cos * cos).sqrt() / cos;
+                if seen < vd - foot * (PROBE_DEPTH_BASE + PROBE_DEPTH_SLOPE * tan) {
+                    return None;
+                }
             }
         }
         // In the steps a pixel sample keeps it in (see [`Px::new`]).
@@ -1298,8 +1337,29 @@ impl Walk<'_> {
     }
 }
 
+/// When [`Walk::probe_octants`] may stop early: in a cell that is not a thin part, whose
+/// pixels are all painted, the unseen octants' surface takes the cell's paint when a visible
+/// probe took paint and the hidden (or back-facing) surface found stays within `allowance`.
+/// Once what is left to probe could not take it past, the outcome is settled.
+#[derive(Debug, Clone, Copy)]
+struct ProbeStop {
+    /// The surface area of the octants probed (as the tree has it).
+    area: f32,
+    /// The hidden surface the paint may reach.
+    allowance: f32,
+}
+
+impl ProbeStop {
+    /// True when, after `probed` of the area was probed and `leak` of it found hidden, the
+    /// rest cannot take the hidden surface past the allowance (with a margin of 1% of the
+    /// area for the clipped pieces' rounding against the tree's areas).
+    fn settled(&self, probed: f32, leak: f32) -> bool {
+        leak + (self.area - probed).max(0.0) + 0.01 * self.area <= self.allowance
+    }
+}
+
 /// What the probes of the surface of octants that no pixel centre falls in found (see
-/// [`Walk::probe_octant`]).
+/// [`Walk::probe_octants`]).
 #[derive(Debug, Clone, Copy)]
 struct OctantProbe {
     /// Visible surface by normal (one group unless a thin part): the sum of its normals and

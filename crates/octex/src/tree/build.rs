@@ -18,6 +18,16 @@ pub(crate) struct ChildGeometry {
     pub mixed: u8,
 }
 
+/// The octant of each slot of a node's block of children, in slot order (the block holds
+/// the potential octants in order); unused entries are 0.
+fn block_octants(potential: u8) -> [usize; 8] {
+    let mut out = [0usize; 8];
+    for (k, o) in (0..8).filter(|o| potential & (1 << o) != 0).enumerate() {
+        out[k] = o;
+    }
+    out
+}
+
 /// Splits the triangles `candidates` among the octants of `cell`; with `tris`, also lists
 /// the triangles crossing each octant there.
 pub(crate) fn child_geometry(
@@ -137,12 +147,11 @@ impl Octex {
         debug_assert_eq!(n.exists, 0);
         if n.first_child != NONE {
             let size = n.potential.count_ones() as usize;
-            for s in n.first_child..n.first_child + size as u32 {
-                self.nodes[s as usize] =
-                    Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::FREE };
-                self.areas[s as usize] = 0.0;
-                self.normals[s as usize] = normal::UNTAGGED;
-            }
+            let block = n.first_child as usize..n.first_child as usize + size;
+            let free = Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::FREE };
+            self.nodes.for_run(block.clone(), |_, v| *v = free);
+            self.areas.for_run(block.clone(), |_, v| *v = 0.0);
+            self.normals.for_run(block, |_, v| *v = normal::UNTAGGED);
             self.free_blocks[size].push(n.first_child);
         }
         let nm = &mut self.nodes[node as usize];
@@ -174,13 +183,12 @@ impl Octex {
         let size = g.potential.count_ones() as usize;
         let first = if size > 0 { self.alloc_block(size) } else { NONE };
         let depth = self.nodes[node as usize].depth;
-        let mut slot = first;
-        for o in 0..8 {
-            if g.potential & (1 << o) == 0 {
-                continue;
-            }
-            let s = slot as usize;
-            self.nodes[s] = Node {
+        // The block's slots hold the potential octants in order.
+        let octants = block_octants(g.potential);
+        let block = first as usize..first as usize + size;
+        self.nodes.for_run(block.clone(), |s, v| {
+            let o = octants[s - first as usize];
+            *v = Node {
                 first_child: NONE,
                 parent: node,
                 potential: 0,
@@ -188,9 +196,8 @@ impl Octex {
                 depth: depth + 1,
                 flags: flag::FREE | if g.mixed & (1 << o) != 0 { flag::MIXED } else { 0 },
             };
-            self.areas[s] = g.area[o];
-            slot += 1;
-        }
+        });
+        self.areas.for_run(block, |s, v| *v = g.area[octants[s - first as usize]]);
         let n = &mut self.nodes[node as usize];
         n.first_child = first;
         n.potential = g.potential;
@@ -263,18 +270,60 @@ impl Octex {
             return false;
         }
         let extras = self.extras_of(n).cloned();
-        for o in 0..8 {
-            if new & (1 << o) == 0 {
-                continue;
+        // The block of children written a run at a time (one copy-on-write check per page
+        // and array): each new child inherits the node's samples, as `copy_samples` copies.
+        let first = node.first_child as usize;
+        let octants = block_octants(node.potential);
+        let block = first..first + node.potential.count_ones() as usize;
+        let is_new = |s: usize| new & (1 << octants[s - first]) != 0;
+        if extras.as_deref().is_some_and(|e| !e.is_empty()) {
+            for o in (0..8).filter(|o| new & (1 << o) != 0) {
+                self.copy_samples(n, node.slot_of(o), extras.as_deref());
             }
-            let s = node.slot_of(o);
-            self.copy_samples(n, s, extras.as_deref());
-            let child = &mut self.nodes[s as usize];
-            child.flags = (child.flags & flag::MIXED) | flag::DIRTY | if extras.is_some() { flag::EXTRAS } else { 0 };
-            child.potential = 0;
-            child.exists = 0;
-            child.first_child = NONE;
+        } else {
+            let mut stack = [0u8; 64];
+            let mut heap = Vec::new();
+            for ch in &mut self.channels {
+                for arr in [&mut ch.values, &mut ch.filtered] {
+                    let rec = arr.get(n as usize);
+                    let parent: &[u8] = if rec.len() <= stack.len() {
+                        stack[..rec.len()].copy_from_slice(rec);
+                        &stack[..rec.len()]
+                    } else {
+                        heap.clear();
+                        heap.extend_from_slice(rec);
+                        &heap
+                    };
+                    arr.for_run(block.clone(), |s, r| {
+                        if is_new(s) {
+                            r.copy_from_slice(parent);
+                        }
+                    });
+                }
+            }
+            let code = self.normals[n as usize];
+            self.normals.for_run(block.clone(), |s, v| {
+                if is_new(s) {
+                    *v = code;
+                }
+            });
+            for o in (0..8).filter(|o| new & (1 << o) != 0) {
+                // Only a node flagged EXTRAS has an entry (free slots have none).
+                let s = node.slot_of(o);
+                if self.nodes[s as usize].flags & flag::EXTRAS != 0 {
+                    self.extras.remove(&s);
+                }
+            }
         }
+        let tagged = if extras.is_some() { flag::EXTRAS } else { 0 };
+        self.nodes.for_run(block, |s, child| {
+            if is_new(s) {
+                child.flags = (child.flags & flag::MIXED) | flag::DIRTY | tagged;
+                child.potential = 0;
+                child.exists = 0;
+                child.first_child = NONE;
+            }
+        });
         self.nodes[n as usize].exists |= new;
         self.live += new.count_ones() as usize;
         self.mark_dirty(n);

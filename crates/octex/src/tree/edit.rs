@@ -184,7 +184,17 @@ impl Octex {
     /// (see [`within_epsilon`]), exactly (the stored bytes) when `eps == 0`.
     fn samples_match(&self, a: u32, ra: SampleRef, b: u32, rb: SampleRef, eps: f32) -> bool {
         if eps <= 0.0 {
-            return self.sample_record(a, ra) == self.sample_record(b, rb);
+            // Channel by channel, in place (this runs for every leaf a prune looks at).
+            let mut start = 0;
+            return self.channels.iter().all(|ch| {
+                let range = start..start + ch.desc.ty.bytes();
+                start = range.end;
+                let part = |n: u32, r: SampleRef| match r {
+                    SampleRef::Primary => ch.values.get(n as usize),
+                    SampleRef::Extra(i) => &self.extras[&n][i].data[range.clone()],
+                };
+                part(a, ra) == part(b, rb)
+            });
         }
         (0..self.channels.len()).all(|c| {
             let ty = self.channels[c].desc.ty;

@@ -481,11 +481,10 @@ impl Octex {
 
     /// Marks `node` and its ancestors as needing a filtered-sample refresh.
     pub(crate) fn mark_dirty(&mut self, mut n: u32) {
-        while n != NONE {
+        // Read first: most nodes a stroke marks are dirty already (and a write to a slot
+        // pays the copy-on-write check).
+        while n != NONE && self.nodes[n as usize].flags & flag::DIRTY == 0 {
             let node = &mut self.nodes[n as usize];
-            if node.flags & flag::DIRTY != 0 {
-                return;
-            }
             node.flags |= flag::DIRTY;
             n = node.parent;
         }

@@ -159,6 +159,22 @@ impl<T: Copy + Default + PartialEq> Paged<T> {
         self.pages.iter().flat_map(|p| p.iter()).take(self.len)
     }
 
+    /// Calls `f(i, &mut slot)` for the slots `i` of `range` in order, making each page of
+    /// the run unique once (a node's block of children is written this way: one check per
+    /// page, not per slot and field).
+    pub fn for_run(&mut self, range: std::ops::Range<usize>, mut f: impl FnMut(usize, &mut T)) {
+        assert!(range.end <= self.len, "slots {range:?} out of {}", self.len);
+        let mut i = range.start;
+        while i < range.end {
+            let (p, o) = split(i);
+            let n = (PAGE - o).min(range.end - i);
+            for (k, v) in unique(self.pages.get_mut(p))[o..o + n].iter_mut().enumerate() {
+                f(i + k, v);
+            }
+            i += n;
+        }
+    }
+
     /// The elements in order, mutably (every page is made unique).
     pub fn iter_mut(&mut self) -> impl Iterator<Item = &mut T> + '_ {
         let len = self.len;
@@ -297,6 +313,23 @@ impl PagedBytes {
         let (p, o) = split(i);
         let s = self.stride;
         &mut unique(self.pages.get_mut(p))[o * s..(o + 1) * s]
+    }
+
+    /// Calls `f(i, record)` for the records of slots `i` in `range` in order, making each
+    /// page of the run unique once (see [`Paged::for_run`]).
+    pub fn for_run(&mut self, range: std::ops::Range<usize>, mut f: impl FnMut(usize, &mut [u8])) {
+        assert!(range.end <= self.len, "slots {range:?} out of {}", self.len);
+        let s = self.stride;
+        let mut i = range.start;
+        while i < range.end {
+            let (p, o) = split(i);
+            let n = (PAGE - o).min(range.end - i);
+            let page = unique(self.pages.get_mut(p));
+            for k in 0..n {
+                f(i + k, &mut page[(o + k) * s..(o + k + 1) * s]);
+            }
+            i += n;
+        }
     }
 
     /// Copies the record of slot `from` to slot `to`.
@@ -553,6 +586,34 @@ mod tests {
         assert!(Arc::ptr_eq(a.pages.get(1), b.pages.get(1)), "the page not written is still shared");
         assert_eq!((a[3], a[4], a[PAGE - 1]), (7, 8, 9));
         assert_eq!((b[3], b[4], b[PAGE - 1]), (3, 4, PAGE as u32 - 1));
+    }
+
+    #[test]
+    fn runs_write_what_slot_writes_would_and_leave_clones_alone() {
+        // Oracle: the same writes slot by slot through `IndexMut` / `get_mut`.
+        let mut a: Paged<u32> = Paged::new();
+        for i in 0..(3 * PAGE as u32) {
+            a.push(i);
+        }
+        let snap = a.clone();
+        let mut want = a.clone();
+        // A run across a page boundary, and one inside a page.
+        for range in [PAGE - 3..PAGE + 5, 2 * PAGE + 1..2 * PAGE + 2] {
+            a.for_run(range.clone(), |i, v| *v = 7 * i as u32 + 1);
+            for i in range {
+                want[i] = 7 * i as u32 + 1;
+            }
+        }
+        assert!(a == want);
+        assert_eq!(snap.iter().copied().collect::<Vec<_>>(), (0..(3 * PAGE as u32)).collect::<Vec<_>>());
+        let mut r = PagedBytes::filled(&[1, 2], 2 * PAGE);
+        let rs = r.clone();
+        r.for_run(PAGE - 1..PAGE + 1, |i, rec| rec.copy_from_slice(&[i as u8, 9]));
+        assert_eq!(
+            (r.get(PAGE - 1), r.get(PAGE), r.get(PAGE + 1)),
+            (&[(PAGE - 1) as u8, 9][..], &[PAGE as u8, 9][..], &[1, 2][..])
+        );
+        assert_eq!((rs.get(PAGE - 1), rs.get(PAGE)), (&[1, 2][..], &[1, 2][..]));
     }
 
     #[test]
