@@ -752,13 +752,12 @@ impl Walk<'_> {
             let takes_mean = strongest && s.painted == s.count;
             let stop = (may_take && takes_mean && !mixed).then_some(ProbeStop { area: unseen_area, allowance });
             let (found, complete) = self.probe_octants(mixed, &it.cell, unseen, tris, stop);
-            let probes: Few<(u8, OctantProbe), 8> =
-                (0..8u8).filter(|&o| unseen & (1 << o) != 0).map(|o| (o, found[usize::from(o)])).collect();
+            let probes = || (0..8u8).filter(|&o| unseen & (1 << o) != 0).map(|o| (o, &found[usize::from(o)]));
             let whole = if !complete {
                 Some(self.groups_of_run(tex, node, cur, &s))
             } else if may_take {
                 let mut all = OctantProbe::default();
-                for (_, pr) in probes.iter() {
+                for (_, pr) in probes() {
                     all.merge(pr, mixed, self.cos_threshold);
                 }
                 match all.paint(self.erase, self.cos_threshold, allowance, strongest) {
@@ -784,9 +783,9 @@ impl Walk<'_> {
                     // each unseen octant that takes paint on its own surface gets it in a
                     // child of its own, created where it is missing (a leaf with no pixel
                     // centre, in a cell being refined: no split below pixel size).
-                    for (o, pr) in probes.iter() {
+                    for (o, pr) in probes() {
                         if let Some(groups) = pr.paint(self.erase, self.cos_threshold, allowance, strongest) {
-                            p.own_children.push((*o, groups));
+                            p.own_children.push((o, groups));
                         }
                     }
                     let want = p.own_children.iter().fold(0u8, |m, c| m | 1 << c.0) & !tex.child_mask(node);
@@ -1088,7 +1087,7 @@ impl Walk<'_> {
             if n < 3 {
                 continue;
             }
-            let (area, _) = polygon_area_centroid(&poly[..n]);
+            let (area, _) = polygon_area_centroid(&poly[..n], false);
             if area <= 0.0 {
                 continue;
             }
@@ -1165,13 +1164,14 @@ impl Walk<'_> {
                 for (p, &v) in poly.iter_mut().zip(&piece[..n]) {
                     *p = c + Vec3::from(v);
                 }
-                let (area, centroid) = polygon_area_centroid(&poly[..n]);
-                if area <= 0.0 {
-                    return;
-                }
-                let out = &mut out[o];
-                probed += area;
                 if !front {
+                    // Facing away: only its area counts.
+                    let area = polygon_area_centroid(&poly[..n], false).0;
+                    if area <= 0.0 {
+                        return;
+                    }
+                    let out = &mut out[o];
+                    probed += area;
                     leak += area;
                     if !mixed || out.back.len() == out.back.items.len() {
                         out.leak += area;
@@ -1180,6 +1180,12 @@ impl Walk<'_> {
                     }
                     return;
                 }
+                let (area, centroid) = polygon_area_centroid(&poly[..n], true);
+                if area <= 0.0 {
+                    return;
+                }
+                let out = &mut out[o];
+                probed += area;
                 // The centroid and points of the piece near each of its corners.
                 let probes =
                     std::iter::once(centroid).chain(poly[..n].iter().map(|&v| centroid + (v - centroid) * 0.8));
@@ -1470,13 +1476,16 @@ impl OctantProbe {
 /// Cosines below this count as this in a probe's depth tolerance (slopes up to 20).
 const GRAZING_COS: f32 = 0.05;
 
-/// The area and area-weighted centroid of a convex polygon.
-fn polygon_area_centroid(poly: &[Vec3]) -> (f32, Vec3) {
+/// The area and (`with_centroid`) area-weighted centroid of a convex polygon.
+#[inline]
+fn polygon_area_centroid(poly: &[Vec3], with_centroid: bool) -> (f32, Vec3) {
     let (mut area, mut centroid) = (0.0f32, Vec3::ZERO);
     for i in 1..poly.len() - 1 {
         let a = 0.5 * (poly[i] - poly[0]).cross(poly[i + 1] - poly[0]).length();
         area += a;
-        centroid += (poly[0] + poly[i] + poly[i + 1]) * (a / 3.0);
+        if with_centroid {
+            centroid += (poly[0] + poly[i] + poly[i + 1]) * (a / 3.0);
+        }
     }
     if area > 0.0 {
         (area, centroid / area)
