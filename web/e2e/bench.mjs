@@ -11,8 +11,13 @@
 //     and live strokes again on the grown octex.
 // In headless Chromium here WebGL runs in software (SwiftShader): frame rates are those of a
 // CPU rasterizer on this machine, not of a GPU.
-// Usage: node e2e/bench.mjs [MODEL] [--nodes N] [--seconds S] [--speed PX_PER_S]
-//        (default bunny.off, 1000000 nodes (0: do not grow), 4 s strokes at 2000 px/s).
+//  4. opening: a second page on the running server, then the saved octex in a fresh server
+//     (time to the first frame with the whole pool, bytes received), after growing.
+// Usage: node e2e/bench.mjs [MODEL] [--nodes N] [--seconds S] [--speed PX_PER_S] [--octex FILE]
+//        (default bunny.off, 1000000 nodes (0: do not grow), 4 s strokes at 2000 px/s; the
+//        growth stops after 60 passes, about 0.75 M nodes on the bunny: for a 1 M-node tree
+//        start from the one `e2e/latency.mjs` grows, with --octex and --nodes 0).
+import fs from "node:fs";
 import path from "node:path";
 import { launchBrowser, modelsDir, openPage, startStudio, stopStudio, tmpDir } from "./lib.mjs";
 
@@ -24,9 +29,11 @@ const opt = (flag, d) => (args.indexOf(flag) >= 0 ? Number(args[args.indexOf(fla
 const seconds = opt("--seconds", 4);
 const speed = opt("--speed", 2000);
 const dir = tmpDir("bench");
+// --octex GROWN.otx: start from a copy of it (e.g. the 1 M-node tree latency.mjs leaves).
+if (args.indexOf("--octex") >= 0) fs.copyFileSync(args[args.indexOf("--octex") + 1], path.join(dir, "bench.otx"));
 const st = await startStudio(model, path.join(dir, "bench.otx"));
 process.on("exit", () => st.proc.kill("SIGKILL"));
-const browser = await launchBrowser();
+let browser = await launchBrowser();
 const page = await openPage(browser, st.url, { width: 1280, height: 800 });
 const { width, height } = await page.evaluate(() => window.octexStudio.viewer.size());
 console.log(`model ${model}, canvas ${width}x${height} CSS px, ${await page.evaluate(() => navigator.userAgent)}`);
@@ -299,5 +306,42 @@ console.log(`\ntree: ${s.nodes.toLocaleString()} nodes, ${(s.memory_bytes / 2 **
 console.log(`orbit frame rate, ${s.nodes.toLocaleString()} nodes: ${(await orbitFps(8)).toFixed(1)} fps (software GL)`);
 if (target > 0) await lives(`live stroke at ${speed} px/s on the ${s.nodes.toLocaleString()}-node octex`);
 report(`64-pixel dab on the ${s.nodes.toLocaleString()}-node octex`, await dabs(10, 32));
-await browser.close();
-await stopStudio(st);
+
+// Opening: another page on the running server, then the saved file in a fresh server (what
+// a user waits for): time to the model and the whole octex on screen (the first frame drawn
+// after the pool, finished), and the bytes the page received.
+async function openTimed(url) {
+  const p = await browser.newPage({ viewport: { width: 1280, height: 800 } });
+  let bytes = 0;
+  p.on("websocket", (ws) => ws.on("framereceived", (f) => (bytes += typeof f.payload === "string" ? Buffer.byteLength(f.payload) : f.payload.length)));
+  const t0 = Date.now();
+  await p.goto(url);
+  await p.waitForFunction(() => window.octexStudio?.meshLoaded && window.octexStudio.status, null, { timeout: 300000 });
+  const frame = await p.evaluate(() => new Promise((r) => window.octexStudio.viewer.afterNextFrame(() => r(performance.now()))));
+  const nav = await p.evaluate(() => performance.timeOrigin);
+  const ms = nav + frame - t0;
+  await p.close();
+  return { ms, bytes };
+}
+if (target > 0 || args.includes("--octex")) {
+  const again = await openTimed(st.url);
+  console.log(`\nopen a page on the running server (${s.nodes.toLocaleString()} nodes): ${(again.ms / 1000).toFixed(2)} s to the first frame, ${(again.bytes / 2 ** 20).toFixed(1)} MiB received`);
+  await page.evaluate(() => window.octexStudio.save());
+  await browser.close();
+  await stopStudio(st);
+  const b2 = await launchBrowser();
+  const t0 = Date.now();
+  const st2 = await startStudio(model, path.join(dir, "bench.otx"));
+  const serverMs = Date.now() - t0;
+  browser = b2;
+  const fresh = await openTimed(st2.url);
+  console.log(
+    `open the saved ${s.nodes.toLocaleString()}-node octex: server ready in ${(serverMs / 1000).toFixed(2)} s, ` +
+      `then the page's first frame in ${(fresh.ms / 1000).toFixed(2)} s (${(fresh.bytes / 2 ** 20).toFixed(1)} MiB received)`,
+  );
+  await b2.close();
+  await stopStudio(st2);
+} else {
+  await browser.close();
+  await stopStudio(st);
+}

@@ -745,22 +745,35 @@ export class App {
       }
       e.preventDefault();
     });
+    // A live stroke's points go as each pointer move arrives: `pointerrawupdate` (Chromium)
+    // is dispatched at once, where `pointermove` waits for the next animation frame (half a
+    // frame on average, a whole slow frame at worst); elsewhere `pointermove` carries them.
+    const raw = "onpointerrawupdate" in canvas;
+    const paintMove = (e: PointerEvent) => {
+      const d = this.drag;
+      if (!d || d.kind !== "paint" || d.pointer !== e.pointerId) return;
+      const events = e.getCoalescedEvents ? e.getCoalescedEvents() : [e];
+      const evs = events.length ? events : [e];
+      const pts = evs.map((ev) => {
+        const { x, y } = this.local(ev, canvas);
+        return this.point(ev, x, y);
+      });
+      this.extendLive(pts, evs[0]!.timeStamp, false);
+    };
+    if (raw) canvas.addEventListener("pointerrawupdate", (e) => e.isTrusted && paintMove(e as PointerEvent));
     canvas.addEventListener("pointermove", (e) => {
       const d = this.drag;
       const { x: hx, y: hy } = this.local(e, canvas);
       this.hover = { x: hx, y: hy };
       this.updateCursor();
       if (!d || d.pointer !== e.pointerId) return;
-      const events = e.getCoalescedEvents ? e.getCoalescedEvents() : [e];
-      const evs = events.length ? events : [e];
       if (d.kind === "paint") {
-        const pts = evs.map((ev) => {
-          const { x, y } = this.local(ev, canvas);
-          return this.point(ev, x, y);
-        });
-        this.extendLive(pts, evs[0]!.timeStamp, false);
+        // (A script's synthetic pointermove has no raw update before it.)
+        if (!raw || !e.isTrusted) paintMove(e);
         return;
       }
+      const events = e.getCoalescedEvents ? e.getCoalescedEvents() : [e];
+      const evs = events.length ? events : [e];
       for (const ev of evs) {
         const { x, y } = this.local(ev, canvas);
         d.moved += Math.abs(x - d.x) + Math.abs(y - d.y);

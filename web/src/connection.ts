@@ -1,4 +1,4 @@
-import { decodeBinary, type AckMsg, type MeshData, type PoolUpdate, type TextMsg } from "./protocol";
+import { decodeBinary, decodeBinarySync, type AckMsg, type MeshData, type PoolUpdate, type TextMsg } from "./protocol";
 
 export interface ConnectionHandlers {
   onText(m: TextMsg): void;
@@ -13,6 +13,8 @@ export class Connection {
   private waiting = new Map<number, (a: AckMsg) => void>();
   private delay = 250;
   private binary: Promise<void> = Promise.resolve();
+  /** Binary messages waiting in `binary` (later ones queue behind them, in order). */
+  private queued = 0;
   connected = false;
 
   constructor(private readonly url: string, private readonly h: ConnectionHandlers) {
@@ -39,12 +41,28 @@ export class Connection {
         }
         this.h.onText(m);
       } else {
-        // Decoding may be asynchronous (inflate): keep the messages in order.
+        // An uncompressed message with none queued is applied now; decoding may otherwise be
+        // asynchronous (inflate): keep the messages in order.
         const buf = ev.data as ArrayBuffer;
+        if (this.queued === 0) {
+          let m: MeshData | PoolUpdate | null;
+          try {
+            m = decodeBinarySync(buf);
+          } catch (e) {
+            console.error("bad binary message", e);
+            return;
+          }
+          if (m) {
+            this.h.onBinary(m, t);
+            return;
+          }
+        }
+        this.queued++;
         this.binary = this.binary
           .then(() => decodeBinary(buf))
           .then((m) => this.h.onBinary(m, t))
-          .catch((e: unknown) => console.error("bad binary message", e));
+          .catch((e: unknown) => console.error("bad binary message", e))
+          .finally(() => this.queued--);
       }
     };
     ws.onclose = () => {

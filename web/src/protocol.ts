@@ -173,6 +173,24 @@ async function inflate(bytes: Uint8Array): Promise<ArrayBuffer> {
 /** Decodes a binary message (pool blocks may be deflate-compressed, hence async). */
 export async function decodeBinary(buf: ArrayBuffer): Promise<MeshData | PoolUpdate> {
   const { magic, json, offset } = header(buf);
+  if (magic === POOL_MAGIC && (json as PoolHeader).deflate) {
+    return pool(json as PoolHeader, await inflate(new Uint8Array(buf, offset)), buf.byteLength);
+  }
+  return decode(buf, magic, json, offset);
+}
+
+/**
+ * Decodes a binary message at once, or returns null when its block is compressed (then
+ * {@link decodeBinary}). A live stroke's small updates come uncompressed: decoding them here
+ * spares the DecompressionStream's tasks, each of which waits its turn behind the frames.
+ */
+export function decodeBinarySync(buf: ArrayBuffer): MeshData | PoolUpdate | null {
+  const { magic, json, offset } = header(buf);
+  if (magic === POOL_MAGIC && (json as PoolHeader).deflate) return null;
+  return decode(buf, magic, json, offset);
+}
+
+function decode(buf: ArrayBuffer, magic: number, json: unknown, offset: number): MeshData | PoolUpdate {
   if (magic === MESH_MAGIC) {
     const h = json as MeshHeader;
     const n = h.vertices * 3;
@@ -182,29 +200,31 @@ export async function decodeBinary(buf: ArrayBuffer): Promise<MeshData | PoolUpd
     return { header: h, positions, normals, indices };
   }
   if (magic === POOL_MAGIC) {
-    const h = json as PoolHeader;
-    const raw = new Uint8Array(buf, offset);
-    const block = h.deflate ? await inflate(raw) : raw.slice().buffer;
-    const dv = new DataView(block);
-    const spans: Span[] = [];
-    for (let k = 0; k < h.spans; k++) {
-      spans.push([dv.getUint32(12 * k, true), dv.getUint32(12 * k + 4, true), dv.getUint32(12 * k + 8, true)]);
-    }
-    const data: (Uint32Array | Uint16Array)[] = [];
-    let o = 12 * h.spans;
-    for (const [tex, , texels] of spans) {
-      if (tex === 2 || tex === 3) {
-        // RGBA half floats (IEEE binary16 bits).
-        data.push(new Uint16Array(block, o, texels * 4));
-        o += 8 * texels;
-      } else {
-        data.push(new Uint32Array(block, o, texels));
-        o += 4 * texels;
-      }
-    }
-    return { header: h, spans, data, bytes: buf.byteLength };
+    return pool(json as PoolHeader, new Uint8Array(buf, offset).slice().buffer, buf.byteLength);
   }
   throw new Error(`unknown binary message 0x${magic.toString(16)}`);
+}
+
+/** A pool message's update from its (inflated) block. */
+function pool(h: PoolHeader, block: ArrayBuffer, bytes: number): PoolUpdate {
+  const dv = new DataView(block);
+  const spans: Span[] = [];
+  for (let k = 0; k < h.spans; k++) {
+    spans.push([dv.getUint32(12 * k, true), dv.getUint32(12 * k + 4, true), dv.getUint32(12 * k + 8, true)]);
+  }
+  const data: (Uint32Array | Uint16Array)[] = [];
+  let o = 12 * h.spans;
+  for (const [tex, , texels] of spans) {
+    if (tex === 2 || tex === 3) {
+      // RGBA half floats (IEEE binary16 bits).
+      data.push(new Uint16Array(block, o, texels * 4));
+      o += 8 * texels;
+    } else {
+      data.push(new Uint32Array(block, o, texels));
+      o += 4 * texels;
+    }
+  }
+  return { header: h, spans, data, bytes };
 }
 
 export function isMesh(m: MeshData | PoolUpdate): m is MeshData {

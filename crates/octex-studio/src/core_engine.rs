@@ -83,8 +83,14 @@ impl CoreEngine {
     fn refresh_stats(&mut self) {
         let s = self.octex().stats();
         self.slots = s.slots as u32;
-        self.stats =
-            EngineStats { nodes: s.nodes, leaves: s.leaves, memory_bytes: s.memory.total(), max_depth: s.max_depth };
+        self.stats = EngineStats {
+            nodes: s.nodes,
+            leaves: s.leaves,
+            memory_bytes: s.memory.total(),
+            max_depth: s.max_depth,
+            undo_bytes: self.session.journal().bytes(),
+            undo_steps: self.session.journal().undo_len() + self.session.journal().redo_len(),
+        };
     }
 
     /// Live slots whose cells overlap `region`, with all their ancestors; raises the slot

@@ -125,6 +125,10 @@ pub struct EngineStats {
     pub memory_bytes: usize,
     /// Deepest level present.
     pub max_depth: u8,
+    /// Bytes held by the undo and redo steps (what they do not share with the tree).
+    pub undo_bytes: usize,
+    /// Undo and redo steps held.
+    pub undo_steps: usize,
 }
 
 /// A copy of a document's octex taken at one moment, to be written while painting goes on.

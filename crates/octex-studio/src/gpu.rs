@@ -63,8 +63,11 @@ const MAX_EXTRA_RECORDS: usize = 1 << 22;
 pub const POOL_MAGIC: u32 = u32::from_le_bytes(*b"OXPL");
 /// The largest message the server sends: pool updates are split to stay under it.
 pub const MAX_MESSAGE_BYTES: usize = 8 << 20;
-/// Blocks smaller than this are sent as they are (compressing them gains little).
-const COMPRESS_MIN: usize = 4096;
+/// Blocks smaller than this are sent as they are: a live stroke's pieces (hundreds of bytes to
+/// about 12 KiB) then reach the pool without the page's asynchronous inflate, whose tasks each
+/// wait behind the page's frames (seconds of backlog with slow frames); on the loopback
+/// socket their size costs nothing.
+const COMPRESS_MIN: usize = 16 << 10;
 /// Unchanged texels bridged when merging two changed ranges (a span costs 12 bytes).
 const MERGE_GAP: u32 = 2;
 

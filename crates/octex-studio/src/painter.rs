@@ -38,6 +38,9 @@ const OPEN_STROKE_TIMEOUT: Duration = Duration::from_secs(10);
 /// Most stroke points the log keeps (the strokes of `/api/script`), about 16 bytes of JSON
 /// each: under the 64 MiB a script may hold.
 pub const MAX_LOG_POINTS: usize = 3_000_000;
+/// Most bytes the log holds in memory (its entries with their points), however short the
+/// strokes: a long session of small strokes is bounded by this, not by the points.
+pub const MAX_LOG_BYTES: usize = 64 << 20;
 
 /// What the painter does.
 pub(crate) enum Job {
@@ -70,26 +73,54 @@ pub(crate) struct Entry {
 pub(crate) struct Log {
     pub entries: VecDeque<Entry>,
     pub undone: Vec<Entry>,
-    /// Strokes dropped from the front (the log keeps at most [`MAX_LOG_POINTS`] points).
+    /// Strokes dropped from the front (the log keeps at most [`MAX_LOG_POINTS`] points and
+    /// [`MAX_LOG_BYTES`] bytes).
     pub dropped: usize,
     /// Why no script can be given (a channel was added, the octex was baked...).
     pub broken: Option<String>,
     points: usize,
+    /// What the entries' heap parts hold ([`entry_heap_bytes`]), undone ones included.
+    heap: usize,
+}
+
+/// The heap bytes of one entry beyond its own size: its points, pieces and channel name.
+fn entry_heap_bytes(e: &Entry) -> usize {
+    e.stroke.points.capacity() * std::mem::size_of::<StrokePoint>()
+        + e.stroke.pieces.capacity() * std::mem::size_of::<u32>()
+        + e.stroke.brush.channel.capacity()
 }
 
 impl Log {
-    fn push(&mut self, e: Entry) {
+    fn push(&mut self, mut e: Entry) {
+        // A live stroke's points grew piece by piece: give back the spare capacity.
+        e.stroke.points.shrink_to_fit();
+        e.stroke.pieces.shrink_to_fit();
         self.points += e.stroke.points.len();
+        self.heap += entry_heap_bytes(&e);
         self.entries.push_back(e);
         for u in self.undone.drain(..) {
             self.points -= u.stroke.points.len();
+            self.heap -= entry_heap_bytes(&u);
         }
-        while self.points > MAX_LOG_POINTS && self.entries.len() > 1 {
+        while (self.points > MAX_LOG_POINTS || self.bytes() > MAX_LOG_BYTES) && self.entries.len() > 1 {
             if let Some(old) = self.entries.pop_front() {
                 self.points -= old.stroke.points.len();
+                self.heap -= entry_heap_bytes(&old);
                 self.dropped += 1;
             }
         }
+    }
+
+    /// About the bytes the log holds: its entries (undone ones too) and their points (what
+    /// [`MAX_LOG_BYTES`] bounds).
+    pub fn bytes(&self) -> usize {
+        (self.entries.len() + self.undone.len()) * std::mem::size_of::<Entry>() + self.heap
+    }
+
+    /// [`Log::bytes`] with the queues' spare capacity (up to as much again as they hold: a
+    /// queue doubles when it fills): what the status reports.
+    pub fn allocated_bytes(&self) -> usize {
+        (self.entries.capacity() + self.undone.capacity()) * std::mem::size_of::<Entry>() + self.heap
     }
 
     fn reset(&mut self, why: &str) {
@@ -103,8 +134,10 @@ impl Log {
         }
         if self.dropped > 0 {
             return Err(format!(
-                "no script: the log dropped its first {} strokes (it keeps at most {MAX_LOG_POINTS} points)",
-                self.dropped
+                "no script: the log dropped its first {} strokes (it keeps at most {MAX_LOG_POINTS} points \
+                 and {} MiB)",
+                self.dropped,
+                MAX_LOG_BYTES >> 20
             ));
         }
         let mut it = self.entries.iter();
@@ -812,9 +845,15 @@ impl Painter {
             "can_bake": self.doc.engine.can_bake(),
             "stroke_open": self.open.as_ref().map(|o| o.client),
             "channels": self.doc.engine.channels().len(),
+            "undo_bytes": s.undo_bytes,
+            "undo_steps": s.undo_steps,
         });
         let mut m = self.shared.meta();
+        let log_bytes = m.log.allocated_bytes();
         m.status = status;
+        if let Some(o) = m.status.as_object_mut() {
+            o.insert("log_bytes".into(), json!(log_bytes));
+        }
         let msg = m.status().to_string();
         drop(m);
         let _ = self.shared.tx.send(Out::Text(msg.into()));
@@ -895,6 +934,33 @@ mod tests {
         assert_eq!(ids, want);
         let e = log.script().unwrap_err();
         assert!(e.contains("dropped"), "{e}");
+    }
+
+    /// The soak's RSS crept by about 0.1 MiB/s: the log of a long session of small strokes
+    /// (a few points each, so never near MAX_LOG_POINTS) grew by its entries. It keeps at
+    /// most MAX_LOG_BYTES, counted from the entries themselves.
+    #[test]
+    fn the_stroke_log_of_many_small_strokes_is_bounded_in_bytes() {
+        let mut log = Log::default();
+        let per = std::mem::size_of::<Entry>() + std::mem::size_of::<StrokePoint>();
+        let pushed = (2 * MAX_LOG_BYTES / per) as u64;
+        for k in 0..pushed {
+            log.push(entry(k, 1));
+            if k % 1000 == 999 {
+                // An undo now and then: undone entries count until the next push drops them.
+                if let Some(e) = log.entries.pop_back() {
+                    log.undone.push(e);
+                }
+            }
+        }
+        let recount: usize =
+            log.entries.iter().chain(&log.undone).map(|e| std::mem::size_of::<Entry>() + entry_heap_bytes(e)).sum();
+        assert_eq!(log.bytes(), recount, "the running count agrees with the entries");
+        assert!(log.bytes() <= MAX_LOG_BYTES, "{} bytes held", log.bytes());
+        assert!(log.allocated_bytes() >= log.bytes());
+        assert!(log.bytes() > MAX_LOG_BYTES / 2, "the log keeps what it may: {} bytes", log.bytes());
+        assert!(log.dropped > 0);
+        assert!(log.script().unwrap_err().contains("dropped"));
     }
 
     #[test]

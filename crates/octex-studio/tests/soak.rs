@@ -14,6 +14,15 @@ use serde_json::json;
 
 const CLIENTS: u64 = 8;
 
+/// What RSS may grow over the second half beyond the document's own parts: the allocator's
+/// slack (freed blocks it keeps, per-allocation headers of the log's small vectors, the
+/// clients' own buffers in this process). Measured (240 s, 32,300 strokes): 8.2 MiB over the
+/// second half with the log counted without its queue's spare capacity, of which a doubling
+/// of that queue (16,384 entries) is about 3 MiB. A leak of a kilobyte per request shows as
+/// about 25 MiB over the second half of a 240 s run (the default 6 s run is too short to
+/// catch it: run the soak long, `OCTEX_SOAK_SECS=240`).
+const UNEXPLAINED_MIB: f64 = 16.0;
+
 /// A 1000-point zigzag across the image with a 2048-pixel brush at the least spacing.
 const WORK_BOMB: &str = concat!(
     r#"{"type": "stroke", "camera": {"eye": [0, 0, 3]}, "stroke": {"radius": 2048, "spacing": 1e-6, "points": ["#,
@@ -27,6 +36,16 @@ enum Event {
     Logged(u64, u64),
     Undo(u64, u64),
     Redo(u64, u64),
+}
+
+/// What the document holds, from the status, in MiB.
+#[derive(Debug, Clone, Copy)]
+struct Doc {
+    tree: f64,
+    undo: f64,
+    log: f64,
+    nodes: u64,
+    steps: u64,
 }
 
 fn rss_mib() -> f64 {
@@ -184,9 +203,27 @@ fn eight_clients_paint_undo_and_misbehave_and_every_stroke_lands_once() {
             std::thread::spawn(move || run_client(addr, c, until, ev, nm))
         })
         .collect();
+    // RSS beside what the document holds (tree and GPU pool, from the status), every 500 ms.
+    let mut sampler = Ws::page(st.addr);
+    let mut sample_seq = 1_000_000u64;
+    let mut doc_mib = || {
+        sample_seq += 1;
+        sampler.send_json(json!({"type": "status", "seq": sample_seq}));
+        let s = sampler.ack(sample_seq)["status"].clone();
+        let mib = |k: &str| s[k].as_f64().unwrap_or(0.0) / f64::from(1 << 20);
+        Doc {
+            tree: mib("memory_bytes") + mib("gpu_bytes"),
+            undo: mib("undo_bytes"),
+            log: mib("log_bytes"),
+            nodes: s["nodes"].as_u64().unwrap_or(0),
+            steps: s["undo_steps"].as_u64().unwrap_or(0),
+        }
+    };
     let mut rss = Vec::new();
+    let mut doc = Vec::new();
     while Instant::now() < until {
         rss.push((start_at.elapsed().as_secs_f64(), rss_mib()));
+        doc.push(doc_mib());
         std::thread::sleep(Duration::from_millis(500));
     }
     let mut ops = 0;
@@ -197,6 +234,7 @@ fn eight_clients_paint_undo_and_misbehave_and_every_stroke_lands_once() {
         hostile += h;
     }
     rss.push((start_at.elapsed().as_secs_f64(), rss_mib()));
+    doc.push(doc_mib());
 
     // The log the acks describe, in the order the painter applied them.
     let mut ev = events.lock().unwrap().clone();
@@ -245,8 +283,30 @@ fn eight_clients_paint_undo_and_misbehave_and_every_stroke_lands_once() {
         model.len(),
         file.len()
     );
-    eprintln!("RSS (s, MiB): {:?}", rss.iter().map(|r| (r.0.round(), r.1.round())).collect::<Vec<_>>());
+    eprintln!("RSS (s, MiB; the document's tree + GPU pool, undo steps, stroke log, MiB; nodes, undo steps):");
+    for (r, d) in rss.iter().zip(&doc).step_by(4) {
+        eprintln!("  {:5.0} {:6.1}; {:5.1} {:5.1} {:5.1}; {} {}", r.0, r.1, d.tree, d.undo, d.log, d.nodes, d.steps);
+    }
     assert!(logged > 20, "only {logged} strokes in {secs} s");
     // Flat: bounded by the undo budget (64 MiB here), not growing with the run.
     assert!(end < half + 96.0, "memory grew from {half:.0} to {end:.0} MiB");
+    // And over the second half, RSS grows by no more than the document's own parts (tree and
+    // GPU pool, undo journal, stroke log: each bounded, from the status) plus UNEXPLAINED_MIB.
+    let mid = rss.iter().position(|r| r.0 >= secs as f64 / 2.0).unwrap_or(0);
+    let (d0, d1) = (doc[mid], doc[doc.len() - 1]);
+    let held = |d: Doc| d.tree + d.undo + d.log;
+    let rss_grew = end - rss[mid].1;
+    let doc_grew = held(d1) - held(d0);
+    eprintln!(
+        "second half ({:.0} s to the end): RSS grew {rss_grew:.1} MiB, the document {doc_grew:.1} MiB \
+         (tree + pool {:+.1}, undo {:+.1}, log {:+.1})",
+        rss[mid].0,
+        d1.tree - d0.tree,
+        d1.undo - d0.undo,
+        d1.log - d0.log
+    );
+    assert!(
+        rss_grew - doc_grew.max(0.0) < UNEXPLAINED_MIB,
+        "RSS grew {rss_grew:.1} MiB over the second half, the document's parts {doc_grew:.1} MiB"
+    );
 }
