@@ -266,8 +266,9 @@ async function orbitFps(seconds) {
 
 // Warm up (first stroke compiles, allocates the pool).
 await dabs(2, 32);
-await lives(`live stroke at ${speed} px/s on the fresh octex`);
-report("64-pixel dab (radius 32) on a fresh octex", await dabs(20, 32));
+const first = args.includes("--octex") ? "the given octex" : "the fresh octex";
+await lives(`live stroke at ${speed} px/s on ${first}`);
+report(`64-pixel dab (radius 32) on ${first}`, await dabs(20, 32));
 console.log(`orbit frame rate, ${(await page.evaluate(() => window.octexStudio.status.nodes)).toLocaleString()} nodes: ${(await orbitFps(5)).toFixed(1)} fps`);
 
 // Grow the tree: a zig-zag of a 1-pixel brush over the whole view refines every line down to

@@ -16,11 +16,11 @@ const CLIENTS: u64 = 8;
 
 /// What RSS may grow over the second half beyond the document's own parts: the allocator's
 /// slack (freed blocks it keeps, per-allocation headers of the log's small vectors, the
-/// clients' own buffers in this process). Measured (240 s, 32,300 strokes): 8.2 MiB over the
-/// second half with the log counted without its queue's spare capacity, of which a doubling
-/// of that queue (16,384 entries) is about 3 MiB. A leak of a kilobyte per request shows as
-/// about 25 MiB over the second half of a 240 s run (the default 6 s run is too short to
-/// catch it: run the soak long, `OCTEX_SOAK_SECS=240`).
+/// clients' own buffers in this process). Measured over two 240 s runs: 8.2 MiB (the log
+/// then counted without its queue's spare capacity, whose doubling of 16,384 entries, about
+/// 3 MiB, fell in that half) and 6.3 MiB. A leak of a kilobyte per request shows as about
+/// 30 MiB over the second half of a 240 s run (about 30,000 requests); the default 6 s run is
+/// too short to catch it: run the soak long, `OCTEX_SOAK_SECS=240`.
 const UNEXPLAINED_MIB: f64 = 16.0;
 
 /// A 1000-point zigzag across the image with a 2048-pixel brush at the least spacing.
