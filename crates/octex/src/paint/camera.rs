@@ -16,6 +16,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
+/// Farthest an eye or target may lie from the origin (largest coordinate, model units):
+/// beyond it the squared distances the camera computes overflow f32, and a target near the
+/// origin is lost in the eye's rounding.
+pub const MAX_CAMERA_COORD: f32 = 1e15;
+
 /// The largest image side accepted (pixels); bounds every per-pixel buffer.
 pub const MAX_IMAGE_SIDE: u32 = 16384;
 
@@ -82,8 +87,9 @@ impl Camera {
         Camera { eye: target + dir * dist, target, up, fov_y, width, height, near: dist * 1e-3 }
     }
 
-    /// Checks that the camera is usable: finite values, eye away from target, up not parallel
-    /// to the view direction, field of view in (0, 180), image sides in 1..=16384, near > 0.
+    /// Checks that the camera is usable: finite values, eye and target within
+    /// [`MAX_CAMERA_COORD`] of the origin, eye away from target, up not parallel to the view
+    /// direction, field of view in (0, 180), image sides in 1..=16384, near > 0.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] naming the first bad field.
@@ -97,6 +103,16 @@ impl Camera {
         }
         if !self.up.is_finite() {
             return bad("up: not finite");
+        }
+        // Before the direction checks: a far eye makes `target - eye` lose the target (and
+        // its square overflow), which they would misreport.
+        for (name, p) in [("eye", self.eye), ("target", self.target)] {
+            let far = p.abs().max_element();
+            if far > MAX_CAMERA_COORD {
+                return Err(Error::InvalidParameter(format!(
+                    "camera.{name}: {far:e} from the origin, too far (at most {MAX_CAMERA_COORD:e} model units)"
+                )));
+            }
         }
         let dir = self.target - self.eye;
         if dir.length_squared() <= f32::MIN_POSITIVE || !dir.is_finite() {
@@ -226,6 +242,24 @@ mod tests {
 
     fn cam() -> Camera {
         Camera::new(Vec3::new(0.3, 0.2, 3.0), Vec3::ZERO, Vec3::Y, 640, 480)
+    }
+
+    /// Regression (issue 10): an eye 1e30 away was reported as "up: must not be parallel"
+    /// by the core (only the CLI's camera reader said it was too far).
+    #[test]
+    fn a_far_eye_or_target_is_too_far_not_parallel() {
+        let mut c = cam();
+        c.eye = Vec3::new(1e30, 0.0, 0.0);
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("camera.eye: 1e30 from the origin, too far"), "{e}");
+        let mut c = cam();
+        c.target = Vec3::new(0.0, -2e15, 0.0);
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("camera.target: 2e15 from the origin, too far"), "{e}");
+        // At the limit it is still a camera.
+        let mut c = cam();
+        c.eye = Vec3::new(0.0, 0.0, MAX_CAMERA_COORD);
+        c.validate().unwrap();
     }
 
     #[test]
