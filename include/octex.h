@@ -47,7 +47,8 @@
 #define OCTEX_ERR_PARAMETER 5
 
 /*
- A configured limit was reached.
+ A configured limit was reached, or the memory budget (an operation that would need more
+ memory than it allows).
  */
 #define OCTEX_ERR_LIMIT 6
 

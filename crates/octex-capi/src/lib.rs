@@ -39,7 +39,8 @@ pub const OCTEX_ERR_MESH: c_int = 3;
 pub const OCTEX_ERR_IMAGE: c_int = 4;
 /// An argument out of range, inconsistent, or NULL where a pointer is required.
 pub const OCTEX_ERR_PARAMETER: c_int = 5;
-/// A configured limit was reached.
+/// A configured limit was reached, or the memory budget (an operation that would need more
+/// memory than it allows).
 pub const OCTEX_ERR_LIMIT: c_int = 6;
 /// A feature or file variant this build does not support.
 pub const OCTEX_ERR_UNSUPPORTED: c_int = 7;
@@ -78,7 +79,7 @@ fn code(e: &octex::Error) -> c_int {
         E::Mesh { .. } => OCTEX_ERR_MESH,
         E::Image { .. } => OCTEX_ERR_IMAGE,
         E::InvalidParameter(_) => OCTEX_ERR_PARAMETER,
-        E::Limits(_) => OCTEX_ERR_LIMIT,
+        E::Limits(_) | E::OutOfMemory { .. } => OCTEX_ERR_LIMIT,
         E::Unsupported(_) => OCTEX_ERR_UNSUPPORTED,
         E::MeshMismatch { .. } => OCTEX_ERR_MESH_MISMATCH,
         // The core's enum is non-exhaustive; a variant added later still reports its message.

@@ -11,8 +11,39 @@ mod cmd;
 #[derive(Parser)]
 #[command(name = "octex", version, about, long_about = None)]
 struct Cli {
+    /// Memory budget: the large buffers of a command (a loaded tree, a stroke's per-pixel
+    /// buffers and the nodes it creates, a bake's tree and work list, a render's image) stay
+    /// within it, or the command fails before allocating. Bytes, or with a suffix K, M, G
+    /// (powers of 1024): 512M, 4G.
+    #[arg(long, global = true, value_name = "SIZE", default_value = "2G", value_parser = parse_memory)]
+    max_memory: u64,
     #[command(subcommand)]
     command: Command,
+}
+
+/// Parses a `--max-memory` size: bytes, or a number with a suffix K, M, G or T (powers of
+/// 1024, an optional `B` or `iB` after it): `1048576`, `512M`, `1.5G`, `2GiB`.
+fn parse_memory(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let t = t.strip_suffix("iB").or_else(|| t.strip_suffix('B')).unwrap_or(t);
+    let (num, unit) = match t.char_indices().last() {
+        Some((i, c)) if c.is_ascii_alphabetic() => (&t[..i], c.to_ascii_uppercase()),
+        _ => (t, ' '),
+    };
+    let scale: u64 = match unit {
+        ' ' => 1,
+        'K' => 1 << 10,
+        'M' => 1 << 20,
+        'G' => 1 << 30,
+        'T' => 1 << 40,
+        _ => return Err(format!("`{s}`: unknown unit (use K, M, G or T)")),
+    };
+    let v: f64 = num.trim().parse().map_err(|_| format!("`{s}`: expected a size such as 512M or 4G"))?;
+    let bytes = v * scale as f64;
+    if !(bytes >= 1.0 && bytes < u64::MAX as f64) {
+        return Err(format!("`{s}`: must be at least 1 byte"));
+    }
+    Ok(bytes as u64)
 }
 
 #[derive(Subcommand)]
@@ -58,6 +89,7 @@ fn main() -> ExitCode {
         Ok(cli) => cli,
         Err(code) => return code,
     };
+    octex::memory::set_max_memory(cli.max_memory);
     let result = match cli.command {
         Command::Models => cmd::models(),
         Command::New(a) => cmd::new::run(a),
@@ -134,7 +166,16 @@ fn error_line(e: &anyhow::Error) -> String {
         kept.retain(|k| !msg.contains(k.as_str()));
         kept.push(msg.to_string());
     }
-    kept.join(": ").replace('\n', " ")
+    let line = kept.join(": ").replace('\n', " ");
+    // Past the memory budget: say how to raise it.
+    let over_budget = e
+        .chain()
+        .any(|c| matches!(c.downcast_ref::<octex::Error>(), Some(octex::Error::OutOfMemory { budget: Some(_), .. })));
+    if over_budget {
+        format!("{line} (see --max-memory)")
+    } else {
+        line
+    }
 }
 
 #[cfg(test)]
@@ -151,6 +192,21 @@ mod tests {
     impl std::error::Error for Repeating {
         fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
             Some(&self.0)
+        }
+    }
+
+    #[test]
+    fn memory_sizes_parse_in_powers_of_1024() {
+        use super::parse_memory;
+        assert_eq!(parse_memory("1048576").unwrap(), 1 << 20);
+        assert_eq!(parse_memory("512M").unwrap(), 512 << 20);
+        assert_eq!(parse_memory("512m").unwrap(), 512 << 20);
+        assert_eq!(parse_memory("2G").unwrap(), 2 << 30);
+        assert_eq!(parse_memory("2GiB").unwrap(), 2 << 30);
+        assert_eq!(parse_memory("1.5G").unwrap(), 3 << 29);
+        assert_eq!(parse_memory("64KB").unwrap(), 64 << 10);
+        for bad in ["", "G", "-1G", "0", "2X", "nan", "1e30T"] {
+            assert!(parse_memory(bad).is_err(), "{bad}");
         }
     }
 

@@ -271,3 +271,42 @@ fn bake_fails_on_an_unloadable_texture_and_an_excess_depth() {
     let o = octex(&["bake", "builtin:sphere", "-o", s(&out), "--max-depth", &limit.to_string(), "--max-nodes", "1000"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// `--max-memory`: a command past the budget refuses before allocating, in one line that
+/// names the budget and what it needed; within the default budget the same commands work.
+#[test]
+fn max_memory_is_honoured_by_paint_info_and_render() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("s.json");
+    std::fs::write(
+        &script,
+        r#"{"views": [{"camera": {"eye": [0, 0, 3], "width": 1024, "height": 1024},
+        "strokes": [{"color": [1, 0, 0], "radius": 700, "hardness": 0, "points": [[512, 512]]}]}]}"#,
+    )
+    .unwrap();
+    let otx = dir.path().join("a.otx");
+    // 1024 x 1024 pixels of stroke buffers (76 MiB) in 16 MiB: refused, nothing written.
+    let o = octex(&["--max-memory", "16M", "paint", "builtin:sphere", s(&otx), "--script", s(&script)]);
+    let err =
+        assert_one_line(&o, &["per-pixel buffers", "needs 77 MiB", "over the memory budget of 16 MiB", "--max-memory"]);
+    assert!(!otx.exists(), "{err}");
+    // The default budget paints it; the flag goes after the subcommand too.
+    let o = octex(&["paint", "builtin:sphere", s(&otx), "--script", s(&script)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = octex(&["paint", "builtin:sphere", s(&otx), "--script", s(&script), "--max-memory", "4G"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Loading the painted tree in 64 KiB: refused, naming the file and the tree's size.
+    assert_one_line(
+        &octex(&["--max-memory", "64K", "info", s(&otx)]),
+        &[s(&otx), "the tree (", "over the memory budget of 64 KiB"],
+    );
+    assert!(octex(&["info", s(&otx)]).status.success());
+    // A 4096 x 4096 render's buffers in 64 MiB.
+    let png = dir.path().join("a.png");
+    assert_one_line(
+        &octex(&["render", "builtin:sphere", "-o", s(&png), "--size", "4096x4096", "--max-memory", "64M"]),
+        &["render: the image buffers of 4096x4096", "over the memory budget of 64 MiB"],
+    );
+    assert!(!png.exists());
+    assert_one_line(&octex(&["--max-memory", "lots", "models"]), &["--max-memory", "lots"]);
+}

@@ -36,6 +36,31 @@ pyo3::create_exception!(
 );
 
 static IO_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+static OUT_OF_MEMORY_ERROR: PyOnceLock<Py<PyType>> = PyOnceLock::new();
+
+/// `octex.OutOfMemoryError(LimitError, MemoryError)`: an operation past the memory budget
+/// (`needed` and `budget` in bytes) or a large allocation the system refused (`budget` is
+/// None). Defined in Python because it has two bases.
+const OUT_OF_MEMORY_ERROR_SOURCE: &std::ffi::CStr = c"
+class OutOfMemoryError(LimitError, MemoryError):
+    \"\"\"Past the memory budget (see octex.set_max_memory) or out of memory (also a MemoryError).\"\"\"
+";
+
+/// The `octex.OutOfMemoryError` class (made once).
+pub fn out_of_memory_error_type(py: Python<'_>) -> PyResult<&Bound<'_, PyType>> {
+    OUT_OF_MEMORY_ERROR
+        .get_or_try_init(py, || {
+            let globals = PyDict::new(py);
+            globals.set_item("LimitError", py.get_type::<LimitError>())?;
+            globals.set_item("__name__", "octex")?;
+            py.run(OUT_OF_MEMORY_ERROR_SOURCE, Some(&globals), None)?;
+            let ty = globals
+                .get_item("OutOfMemoryError")?
+                .ok_or_else(|| Error::new_err("OutOfMemoryError was not defined"))?;
+            Ok(ty.cast_into::<PyType>()?.unbind())
+        })
+        .map(|t| t.bind(py))
+}
 
 /// `octex.IoError(Error, OSError)`: an operating-system error, with `errno`, `strerror` and
 /// `filename` set. Defined in Python because it has two bases, and because `OSError.__str__`
@@ -76,15 +101,14 @@ fn build(py: Python<'_>, e: &octex::Error) -> PyResult<PyErr> {
     use octex::Error as E;
     let msg = e.to_string();
     let (err, attrs): (PyErr, Vec<(&str, Py<PyAny>)>) = match e {
-        E::Io { path, source } => {
+        E::Io { path, cause } => {
             let err = PyErr::from_value(io_error_type(py)?.call1((msg,))?);
-            let errno =
-                source.raw_os_error().map(|n| n.into_pyobject(py).map(|o| o.into_any().unbind())).transpose()?;
+            let errno = cause.raw_os_error().map(|n| n.into_pyobject(py).map(|o| o.into_any().unbind())).transpose()?;
             (
                 err,
                 vec![
                     ("errno", errno.unwrap_or_else(|| py.None())),
-                    ("strerror", source.to_string().into_pyobject(py)?.into_any().unbind()),
+                    ("strerror", cause.to_string().into_pyobject(py)?.into_any().unbind()),
                     ("filename", path.display().to_string().into_pyobject(py)?.into_any().unbind()),
                 ],
             )
@@ -109,6 +133,13 @@ fn build(py: Python<'_>, e: &octex::Error) -> PyResult<PyErr> {
         ),
         E::InvalidParameter(_) => (ParameterError::new_err(msg), vec![]),
         E::Limits(_) => (LimitError::new_err(msg), vec![]),
+        E::OutOfMemory { needed, budget, .. } => (
+            PyErr::from_value(out_of_memory_error_type(py)?.call1((msg,))?),
+            vec![
+                ("needed", needed.into_pyobject(py)?.into_any().unbind()),
+                ("budget", budget.into_pyobject(py)?.into_any().unbind()),
+            ],
+        ),
         E::Unsupported(_) => (UnsupportedError::new_err(msg), vec![]),
         E::MeshMismatch { expected, found } => (
             MeshMismatchError::new_err(msg),
@@ -156,5 +187,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("UnsupportedError", py.get_type::<UnsupportedError>())?;
     m.add("MeshMismatchError", py.get_type::<MeshMismatchError>())?;
     m.add("IoError", io_error_type(py)?)?;
+    m.add("OutOfMemoryError", out_of_memory_error_type(py)?)?;
     Ok(())
 }

@@ -163,6 +163,25 @@ fn export<'py>(
     py.import("json")?.call_method1("loads", (text,))
 }
 
+/// Sets the memory budget in bytes for the whole process (default 2 GiB, as the CLI's
+/// ``--max-memory``): loading, painting, baking past it raise ``OutOfMemoryError`` (also a
+/// ``MemoryError``) before allocating. ``None``: no budget.
+#[pyfunction]
+#[pyo3(signature = (nbytes))]
+fn set_max_memory(nbytes: Option<u64>) -> PyResult<()> {
+    if nbytes == Some(0) {
+        return Err(errors::param("set_max_memory: the budget must be at least 1 byte"));
+    }
+    octex::memory::set_max_memory(nbytes.unwrap_or(u64::MAX));
+    Ok(())
+}
+
+/// The memory budget in bytes (see ``set_max_memory``).
+#[pyfunction]
+fn max_memory() -> u64 {
+    octex::memory::max_memory()
+}
+
 /// The native module; `octex/__init__.py` re-exports it.
 #[pymodule]
 fn _octex(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -176,5 +195,7 @@ fn _octex(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(render, m)?)?;
     m.add_function(wrap_pyfunction!(bake, m)?)?;
     m.add_function(wrap_pyfunction!(export, m)?)?;
+    m.add_function(wrap_pyfunction!(set_max_memory, m)?)?;
+    m.add_function(wrap_pyfunction!(max_memory, m)?)?;
     Ok(())
 }

@@ -65,9 +65,30 @@ def test_bake_errors(models, tmp_path):
 
 def test_exception_tree():
     for cls in [octex.FormatError, octex.MeshError, octex.ImageError, octex.ParameterError, octex.LimitError,
-                octex.UnsupportedError, octex.MeshMismatchError, octex.IoError]:
+                octex.UnsupportedError, octex.MeshMismatchError, octex.IoError, octex.OutOfMemoryError]:
         assert issubclass(cls, octex.Error) and cls.__module__ == "octex" and cls.__doc__
     assert issubclass(octex.IoError, OSError) and issubclass(octex.Error, Exception)
+    assert issubclass(octex.OutOfMemoryError, octex.LimitError) and issubclass(octex.OutOfMemoryError, MemoryError)
+
+
+def test_memory_budget_errors_are_memory_errors(painted, sphere):
+    """Past the memory budget: a MemoryError (an octex.OutOfMemoryError) with the CLI's message."""
+    t, otx = painted
+    assert octex.max_memory() == 2 << 30
+    try:
+        octex.set_max_memory(4 << 10)
+        with pytest.raises(MemoryError) as e:
+            octex.Octex.load(otx, sphere)
+        assert isinstance(e.value, octex.OutOfMemoryError)
+        assert e.value.budget == 4 << 10 and e.value.needed > e.value.budget
+        assert str(e.value) == cli_error("--max-memory", "4K", "info", otx).removesuffix(" (see --max-memory)")
+        cam = octex.Camera(eye=(0, 0, 3), width=512, height=512)
+        with pytest.raises(MemoryError) as e:
+            t.paint(sphere, cam, [octex.Stroke(points=np.array([[256, 256]]), radius=400, color=(1, 0, 0))])
+        assert "per-pixel buffers" in str(e.value) and "over the memory budget of 4 KiB" in str(e.value)
+    finally:
+        octex.set_max_memory(2 << 30)
+    assert octex.Octex.load(otx, sphere).node_count == t.node_count
 
 
 def test_every_public_name_has_a_docstring_and_a_stub():

@@ -82,6 +82,7 @@ struct Baker<'a> {
     tris: Vec<TriTex>,
     opts: &'a BakeOptions,
     limit_hit: bool,
+    memory_limited: bool,
     /// Per material: the one texel its whole texture holds (within epsilon), if it does.
     /// A triangle whose UVs wrap the texture many times is uniform exactly when this is.
     uniform_texture: Vec<Option<[u8; 4]>>,
@@ -92,8 +93,9 @@ struct Baker<'a> {
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] when the mesh has no UVs but a texture, or bad options;
-/// [`Error::Limits`] is never returned: when a limit stops refinement the bake keeps the
-/// coarser cells (see [`BakeReport`]).
+/// [`Error::Limits`] is never returned: when a limit (nodes, depth, or the memory budget the
+/// tree and the work list share) stops refinement the bake keeps the coarser cells (see
+/// [`BakeReport`]).
 pub fn bake(mesh: &Mesh, opts: &BakeOptions) -> Result<Octex> {
     bake_with_report(mesh, opts).map(|(t, _)| t)
 }
@@ -101,8 +103,12 @@ pub fn bake(mesh: &Mesh, opts: &BakeOptions) -> Result<Octex> {
 /// What a bake did beyond the tree itself.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct BakeReport {
-    /// True when the depth or node limit stopped refinement somewhere.
+    /// True when the depth or node limit stopped refinement somewhere (or the memory budget:
+    /// see `memory_limited`).
     pub limit_hit: bool,
+    /// True when the memory budget ([`crate::memory`]) stopped refinement: the tree and the
+    /// work list of the cells still to refine would have gone past it.
+    pub memory_limited: bool,
 }
 
 /// [`bake`], also saying whether a limit stopped it.
@@ -163,7 +169,7 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
             all.then_some(first)
         })
         .collect();
-    let mut b = Baker { mesh, surface: &surface, tris, opts, limit_hit: false, uniform_texture };
+    let mut b = Baker { mesh, surface: &surface, tris, opts, limit_hit: false, memory_limited: false, uniform_texture };
     let all: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
     let root_cell = t.root_cell();
     // The root stands for whatever covers most of the surface.
@@ -174,7 +180,7 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
     t.set_node_value(Octex::ROOT, 0, root_value);
     b.refine(&mut t, Work { node: 0, cell: root_cell, tris: all, own: root_value });
     t.update_filtered();
-    Ok((t, BakeReport { limit_hit: b.limit_hit }))
+    Ok((t, BakeReport { limit_hit: b.limit_hit || b.memory_limited, memory_limited: b.memory_limited }))
 }
 
 /// Nodes of one level planned at once (bounds the plans' memory, not the result).
@@ -339,11 +345,20 @@ impl Baker<'_> {
         let ty = t.channels[0].desc.ty;
         let cos_half = t.cos_half_threshold();
         let max_depth = t.limits.max_depth;
+        // The work list (this level's cells and the next's, with their triangle lists)
+        // shares the memory budget with the tree: a texture of fine detail wrapped many
+        // times over a model refines to millions of cells, whose lists took gigabytes.
+        let budget = crate::memory::max_memory();
+        let work_bytes = |ws: &[Work]| -> u64 {
+            ws.iter().map(|w| (std::mem::size_of::<Work>() + w.tris.capacity() * 4) as u64).sum()
+        };
+        let mut frontier_bytes = work_bytes(std::slice::from_ref(&root));
         let mut frontier = vec![root];
         while !frontier.is_empty() {
             let depth = t.nodes[frontier[0].node as usize].depth;
             let child_edge = t.root.cell_size(depth + 1);
             let mut next = Vec::new();
+            let mut next_bytes = 0u64;
             let mut level = std::mem::take(&mut frontier).into_iter().peekable();
             while level.peek().is_some() {
                 // Plan a bounded chunk at a time: a level's plans (each with its children's
@@ -354,8 +369,28 @@ impl Baker<'_> {
                     self.limit_hit = true;
                     break;
                 }
+                // The chunk's children and their lists cost about what the chunk does (a
+                // cell's lists are split between its children): room for those too.
+                let chunk_bytes = work_bytes(&chunk);
+                let held = (t.memory().total() as u64)
+                    .saturating_add(frontier_bytes)
+                    .saturating_add(next_bytes)
+                    .saturating_add((next.capacity() * std::mem::size_of::<Work>()) as u64)
+                    .saturating_add(chunk_bytes.saturating_mul(2));
+                if held > budget {
+                    self.memory_limited = true;
+                    break;
+                }
+                let at = next.len();
                 self.apply_chunk(t, chunk, depth, max_depth, child_edge, cos_half, ty, &mut next);
+                next_bytes += work_bytes(&next[at..]);
             }
+            if self.memory_limited {
+                // Stop everywhere: cells left unrefined keep the value they stand for (and
+                // refining the next level now would spend what the dropped cells freed).
+                break;
+            }
+            frontier_bytes = next_bytes + (next.capacity() * std::mem::size_of::<Work>()) as u64;
             frontier = next;
         }
     }

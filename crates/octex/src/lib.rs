@@ -28,6 +28,7 @@ pub mod export;
 pub mod geom;
 pub mod info;
 pub mod io;
+pub mod memory;
 pub mod mesh;
 pub mod packed;
 pub mod paint;

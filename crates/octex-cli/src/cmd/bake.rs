@@ -89,7 +89,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         s.max_depth,
         s.avg_children_per_parent,
         start.elapsed().as_secs_f64(),
-        if report.limit_hit { " (a depth or node limit stopped refinement)" } else { "" }
+        if report.memory_limited {
+            format!(
+                " (the memory budget of {} stopped refinement; see --max-memory)",
+                octex::memory::human_bytes(octex::memory::max_memory())
+            )
+        } else if report.limit_hit {
+            " (a depth or node limit stopped refinement)".to_string()
+        } else {
+            String::new()
+        }
     );
     Ok(())
 }

@@ -95,9 +95,14 @@ pub const MAX_FRAMES: i64 = 100_000;
 /// before anything is allocated.
 pub const MAX_RENDER_PIXELS: u64 = 8192 * 8192;
 
-/// Farthest an eye or target may lie from the origin (model units): beyond it the squared
-/// distances the camera computes overflow f32.
-const MAX_CAMERA_COORD: f32 = 1e15;
+/// Bytes the renderer's buffers take per pixel of an image, at most (colour 12, coverage 4,
+/// the 8-bit image written 4, and the tiles' own colour and coverage while they are merged):
+/// checked against the memory budget before rendering.
+const RENDER_BYTES_PER_PIXEL: u64 = 36;
+
+/// Farthest an eye or target may lie from the origin (the core's limit, checked here too so
+/// that the message names the camera file).
+use octex::paint::camera::MAX_CAMERA_COORD;
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("size `{s}`: expected WIDTHxHEIGHT"))?;
@@ -257,6 +262,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             camera.height
         );
     }
+    octex::memory::check(
+        &format!("render: the image buffers of {}x{}", camera.width, camera.height),
+        camera.width as u64 * camera.height as u64 * RENDER_BYTES_PER_PIXEL,
+    )?;
     camera.validate().map_err(anyhow::Error::from).context(match &args.camera {
         Some(p) => p.display().to_string(),
         None => "camera".to_string(),

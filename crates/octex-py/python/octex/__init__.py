@@ -15,8 +15,9 @@ command uses: the same engine, numbers, files and error messages.
 
 Errors are ``octex.Error`` and its subclasses (``FormatError``, ``MeshError``,
 ``ImageError``, ``ParameterError``, ``LimitError``, ``UnsupportedError``,
-``MeshMismatchError``, ``IoError``, which is also an ``OSError``), each with the message the
-CLI prints.
+``MeshMismatchError``, ``IoError``, which is also an ``OSError``, and ``OutOfMemoryError``, a
+``LimitError`` that is also a ``MemoryError``), each with the message the CLI prints. Large
+allocations stay within a memory budget (``set_max_memory``, 2 GiB by default).
 """
 
 from ._octex import (
@@ -30,6 +31,7 @@ from ._octex import (
     MeshError,
     MeshMismatchError,
     Octex,
+    OutOfMemoryError,
     PaintReport,
     ParameterError,
     Stroke,
@@ -37,7 +39,9 @@ from ._octex import (
     __version__,
     bake,
     export,
+    max_memory,
     render,
+    set_max_memory,
 )
 
 __all__ = [
@@ -51,6 +55,7 @@ __all__ = [
     "MeshError",
     "MeshMismatchError",
     "Octex",
+    "OutOfMemoryError",
     "PaintReport",
     "ParameterError",
     "Stroke",
@@ -58,5 +63,7 @@ __all__ = [
     "__version__",
     "bake",
     "export",
+    "max_memory",
     "render",
+    "set_max_memory",
 ]

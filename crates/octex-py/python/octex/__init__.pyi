@@ -55,6 +55,18 @@ class MeshMismatchError(Error):
 class IoError(Error, OSError):
     """An operating-system I/O error on ``filename``."""
 
+class OutOfMemoryError(LimitError, MemoryError):
+    """Past the memory budget (``needed`` and ``budget`` in bytes), or out of memory (``budget`` None)."""
+
+    needed: int
+    budget: Optional[int]
+
+def set_max_memory(nbytes: Optional[int]) -> None:
+    """Set the memory budget in bytes for the process (default 2 GiB); ``None``: no budget."""
+
+def max_memory() -> int:
+    """The memory budget in bytes."""
+
 class Mesh:
     """A triangle mesh in its reference pose."""
 

@@ -99,18 +99,19 @@ impl<'a> Cursor<'a> {
     }
 }
 
-/// Parses `.otx` bytes; `path` is only used in messages. The tree may use at most
-/// [`MAX_LOAD_TREE_BYTES`] of memory (see [`from_bytes_with_budget`]).
+/// Parses `.otx` bytes; `path` is only used in messages. The tree may use at most the
+/// memory budget ([`crate::memory::max_memory`]; see [`from_bytes_with_budget`]).
 ///
 /// # Errors
 /// See [`load`].
 pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Octex> {
-    from_bytes_with_budget(bytes, path, MAX_LOAD_TREE_BYTES)
+    from_bytes_with_budget(bytes, path, crate::memory::max_memory())
 }
 
-/// Default memory budget of a loaded tree: 2 GiB, enough for a tree at the default node
+/// Default memory budget of a loaded tree: the default memory budget
+/// ([`crate::memory::DEFAULT_MAX_MEMORY`], 2 GiB), enough for a tree at the default node
 /// limit ([`crate::tree::DEFAULT_MAX_NODES`]) with several colour channels.
-pub const MAX_LOAD_TREE_BYTES: u64 = 2 << 30;
+pub const MAX_LOAD_TREE_BYTES: u64 = crate::memory::DEFAULT_MAX_MEMORY;
 
 /// zstd's largest possible expansion: an RLE block regenerates at most 128 KiB
 /// (`ZSTD_BLOCKSIZE_MAX`) from 4 bytes (3 of block header, 1 of value). A section that
@@ -121,8 +122,8 @@ pub const ZSTD_MAX_RATIO: u64 = (128 << 10) / 4;
 /// Loads an `.otx` file whose tree may use at most `budget` bytes of memory.
 ///
 /// # Errors
-/// As [`load`], and [`Error::Limits`] when the tree the file describes would need more than
-/// `budget` bytes.
+/// As [`load`], and [`Error::OutOfMemory`] when the tree the file describes would need more
+/// than `budget` bytes.
 pub fn load_with_budget(path: &Path, budget: u64) -> Result<Octex> {
     let bytes = super::read_file_bounded(path, super::MAX_OTX_FILE_BYTES)?;
     from_bytes_with_budget(&bytes, path, budget)
@@ -225,7 +226,7 @@ const CHAN_MAX_BYTES: u64 = 2 + 65535 * (1 + 255 + 1 + 16);
 /// `budget` plus the file.
 ///
 /// # Errors
-/// As [`load`], and [`Error::Limits`] when the tree would need more than `budget` bytes.
+/// As [`load`], and [`Error::OutOfMemory`] when the tree would need more than `budget` bytes.
 pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<Octex> {
     let fe = |off: usize, r: String| Error::format(path, off as u64, r);
     if bytes.len() < 24 {
@@ -324,13 +325,10 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     // Every live node is a slot: its node, area, normal code, and a value and a filtered
     // value per channel.
     let per_slot = (std::mem::size_of::<Node>() + 4 + 1) as u64 + 2 * rec;
-    let over_budget = |slots: u64| {
-        Error::Limits(format!(
-            "{}: the tree needs about {} MiB of memory ({slots} nodes of {per_slot} bytes), over the budget of {} MiB",
-            path.display(),
-            slots.saturating_mul(per_slot) >> 20,
-            budget >> 20
-        ))
+    let over_budget = |slots: u64| Error::OutOfMemory {
+        what: format!("{}: the tree ({slots} nodes of {per_slot} bytes)", path.display()),
+        needed: slots.saturating_mul(per_slot),
+        budget: Some(budget),
     };
     if node_count.saturating_mul(per_slot) > budget {
         return Err(over_budget(node_count));

@@ -204,7 +204,7 @@ fn read_file_bounded_refuses_files_over_the_limit() {
     let p = dir.path().join("a.bin");
     std::fs::write(&p, [0u8; 1001]).unwrap();
     let e = read_file_bounded(&p, 1000).unwrap_err();
-    let Error::Io { path, source } = &e else { panic!("{e:?}") };
+    let Error::Io { path, cause: source } = &e else { panic!("{e:?}") };
     assert_eq!(path, &p);
     assert_eq!(source.kind(), std::io::ErrorKind::InvalidData);
     assert!(e.to_string().contains("larger than the limit of 1000 bytes"), "{e}");
@@ -218,7 +218,7 @@ fn read_file_bounded_refuses_dev_zero_and_symlinks_to_it() {
     std::os::unix::fs::symlink("/dev/zero", &l).unwrap();
     for p in [Path::new("/dev/zero"), l.as_path()] {
         let e = read_file_bounded(p, u64::MAX).unwrap_err();
-        let Error::Io { source, .. } = &e else { panic!("{e:?}") };
+        let Error::Io { cause: source, .. } = &e else { panic!("{e:?}") };
         assert_eq!(source.kind(), std::io::ErrorKind::InvalidInput, "{e}");
         assert!(e.to_string().contains("not a regular file (a character device)"), "{e}");
     }
@@ -348,8 +348,8 @@ fn tree_bomb_matching_its_node_count_is_refused_by_the_budget() {
         }
     });
     let e = from_bytes(&bomb, Path::new("bomb.otx")).unwrap_err();
-    assert!(matches!(e, Error::Limits(_)), "{e}");
-    assert!(e.to_string().contains("over the budget of 2048 MiB"), "{e}");
+    assert!(matches!(e, Error::OutOfMemory { budget: Some(b), .. } if b == 2 << 30), "{e}");
+    assert!(e.to_string().contains("over the memory budget of 2.0 GiB"), "{e}");
 }
 
 #[test]

@@ -33,10 +33,49 @@ use crate::surface::Surface;
 use crate::tree::{Limits, NodeId, Octex, RootCube, MAX_DEPTH};
 
 /// The most pixels a paint camera may have (4096 x 4096): bounds the per-pixel buffers of one
-/// stroke (coverage 4, depth 8, two pixel-sample buffers 32 and the walk's group sums at most
-/// 32 bytes a pixel) to about 1.2 GiB in the worst case, a brush covering the whole image
-/// (a full-HD view: about 150 MB).
+/// stroke ([`PAINT_BYTES_PER_PIXEL`]) to about 1.2 GiB in the worst case, a brush covering
+/// the whole image (a full-HD view: about 150 MB). Within that, the memory budget
+/// ([`crate::memory`]) decides.
 pub const MAX_PAINT_PIXELS: usize = 4096 * 4096;
+
+/// Bytes of per-pixel buffers a stroke uses, at most, per pixel of the rectangle its paint
+/// covers: coverage 4, depth 8, two pixel-sample buffers of 16 and the walk's group sums at
+/// most 32. Checked against the memory budget before any is allocated.
+pub const PAINT_BYTES_PER_PIXEL: u64 = 4 + 8 + 2 * 16 + 32;
+
+/// Bytes of memory one node that paint creates is counted for: its slot (node, area,
+/// normal code, a value and a filtered value per channel) three times over, for the free
+/// slots of the potential children created beside it, the pages they fill and the dirty
+/// marks. On the safe side: a soft full-view stroke on the sphere (25 M nodes made, one
+/// 8-bit RGB channel: 69 bytes counted) measured about 51 bytes a node.
+fn bytes_per_new_node(tex: &Octex) -> u64 {
+    3 * (std::mem::size_of::<crate::tree::Node>() as u64 + 4 + 1 + 2 * tex.record_bytes() as u64)
+}
+
+/// The memory a stroke whose paint covers `pixels` pixels needs before it creates a node:
+/// the tree and the per-pixel buffers (those `scratch` already holds when larger); checked
+/// against the memory budget. Returns the most nodes the stroke may create within it.
+///
+/// # Errors
+/// [`Error::OutOfMemory`] when the tree and the buffers alone are over the budget.
+fn stroke_memory(tex: &Octex, pixels: usize, scratch: &Scratch) -> Result<usize> {
+    let budget = crate::memory::max_memory();
+    let tree = tex.memory().total() as u64;
+    let buffers = (pixels as u64).saturating_mul(PAINT_BYTES_PER_PIXEL).max(scratch.bytes() as u64);
+    let needed = tree.saturating_add(buffers);
+    if needed > budget {
+        return Err(Error::OutOfMemory {
+            what: format!(
+                "stroke: the tree ({}) and the per-pixel buffers of {pixels} pixels ({})",
+                crate::memory::human_bytes(tree),
+                crate::memory::human_bytes(buffers)
+            ),
+            needed,
+            budget: Some(budget),
+        });
+    }
+    Ok(usize::try_from((budget - needed) / bytes_per_new_node(tex)).unwrap_or(usize::MAX))
+}
 
 /// Cells are refined while larger than this many pixels on screen (edge length at the depth
 /// of their nearest sample): the paper's "approximately the size of a pixel". Smaller values
@@ -235,8 +274,13 @@ impl StrokeReport {
 /// [`Error::InvalidParameter`] for an invalid stroke, an unknown channel, a colour that does
 /// not fit the channel or a camera over [`MAX_PAINT_PIXELS`]; [`Error::Limits`] for a stroke
 /// of too many dabs or past the work budget ([`MAX_STROKE_WORK`](super::MAX_STROKE_WORK),
-/// checked before anything is painted). The octex is unchanged when an error is returned. Reaching the node or
-/// depth limit is not an error: refinement stops there and the report says so.
+/// checked before anything is painted); [`Error::OutOfMemory`] when the tree and the
+/// stroke's per-pixel buffers are over the memory budget ([`crate::memory`], checked before
+/// they are allocated). The octex is unchanged when one of these is returned. Reaching the
+/// node or depth limit is not an error: refinement stops there and the report says so. But
+/// when the nodes the stroke creates would take the tree past the memory budget, refinement
+/// stops there and the stroke fails with [`Error::OutOfMemory`]: the octex then holds part
+/// of the stroke ([`Session`](super::Session) puts the tree back as it was).
 pub fn apply_stroke(
     tex: &mut Octex,
     surface: &Surface,
@@ -304,6 +348,7 @@ fn apply_stroke_walking(
     paint_target(tex, brush)?;
     let dabs = stroke.dabs()?;
     stroke_work(&dabs, stroke.points.len(), cam.width, cam.height, 0)?;
+    stroke_memory(tex, Coverage::rect_of(&dabs, cam.width, cam.height).area(), scratch)?;
     let clock = std::time::Instant::now();
     let coverage = Coverage::from_dabs_reusing(
         &dabs,
@@ -397,6 +442,13 @@ fn apply_coverage_walking(
             return Err(e);
         }
     };
+    let headroom = match stroke_memory(tex, coverage.rect().area(), scratch) {
+        Ok(h) => h,
+        Err(e) => {
+            scratch.coverage = coverage.into_values();
+            return Err(e);
+        }
+    };
     settings.apply_to(tex);
 
     let mut clock = std::time::Instant::now();
@@ -414,7 +466,11 @@ fn apply_coverage_walking(
     let depth = DepthBuffer::rasterize_reusing(projected, coverage.rect(), std::mem::take(&mut scratch.depth));
     report.timings.raster = lap();
     let mut src = std::mem::take(&mut scratch.src);
-    gather(projected, surface, &tex.root_cube(), &depth, &coverage, &mut src);
+    if let Err(e) = gather(projected, surface, &tex.root_cube(), &depth, &coverage, &mut src) {
+        scratch.depth = depth.into_parts();
+        scratch.coverage = coverage.into_values();
+        return Err(e);
+    }
     report.timings.gather = lap();
     let (painted, off_cube) =
         src.iter().fold((0, false), |(n, off), q| (n + usize::from(q.painted()), off | (q.key == OFF_CUBE)));
@@ -428,8 +484,11 @@ fn apply_coverage_walking(
     let mut dst = std::mem::take(&mut scratch.dst);
     // Scratch for the grouping passes, which write every element before reading any: what
     // the last stroke left there need not be cleared.
-    if dst.len() < src.len() {
-        dst.resize(src.len(), Px::default());
+    if let Err(e) = crate::memory::try_grow(&mut dst, src.len(), Px::default(), "stroke: pixel samples") {
+        scratch.src = src;
+        scratch.depth = depth.into_parts();
+        scratch.coverage = coverage.into_values();
+        return Err(e);
     }
     // Samples off the root cube (none in practice) are skipped.
     if off_cube {
@@ -437,6 +496,23 @@ fn apply_coverage_walking(
     }
     let on = src.len();
     let before = tex.node_count();
+    // The nodes the stroke may create within the memory budget: the tree's node limit is
+    // lowered to that for the walk (and put back after it), and reaching it ends the walk.
+    let limits = tex.limits();
+    let memory_cap = before.saturating_add(headroom);
+    let memory_bound = memory_cap < limits.max_nodes;
+    let per_node = bytes_per_new_node(tex);
+    let over_budget = || {
+        let budget = crate::memory::max_memory();
+        Error::OutOfMemory {
+            what: format!(
+                "stroke: the tree, its per-pixel buffers and more than {headroom} new nodes \
+                 ({per_node} bytes each; refine less: a harder brush, a lower max_depth or max_nodes)"
+            ),
+            needed: budget.saturating_add(per_node),
+            budget: Some(budget),
+        }
+    };
     let walk = Walk {
         surface,
         channel,
@@ -450,8 +526,13 @@ fn apply_coverage_walking(
         parallel,
         slicing,
         images: Images { projected, depth: &depth, coverage: &coverage },
+        fail_at_node_limit: if memory_bound { Some(&over_budget) } else { None },
     };
+    if memory_bound {
+        tex.set_limits(Limits { max_nodes: memory_cap, ..limits });
+    }
     let walked = walk.run(tex, &mut src[..on], &mut dst[..on], &mut report);
+    tex.set_limits(limits);
     scratch.src = src;
     scratch.dst = dst;
     scratch.depth = depth.into_parts();
@@ -477,7 +558,7 @@ fn gather(
     depth: &DepthBuffer,
     coverage: &Coverage,
     out: &mut Vec<Px>,
-) {
+) -> Result<()> {
     let cam = projected.camera();
     let rect = depth.rect();
     let crect = coverage.rect();
@@ -528,9 +609,7 @@ fn gather(
     let total: usize = counts.iter().sum();
     // Every sample is written below: only grow the buffer (zeroing 32 MB of a full view
     // each stroke would cost more than the unprojection).
-    if out.len() < total {
-        out.resize(total, Px::default());
-    }
+    crate::memory::try_grow(out, total, Px::default(), "stroke: pixel samples")?;
     out.truncate(total);
     let mut pieces: Vec<&mut [Px]> = Vec::with_capacity(counts.len());
     let mut rest = out.as_mut_slice();
@@ -545,6 +624,7 @@ fn gather(
     } else {
         jobs.for_each(|(ci, ((zs, ts), piece))| fill(ci, zs, ts, piece));
     }
+    Ok(())
 }
 
 /// The rays through the pixels of a camera scaled to unit view depth, `a + x b + y c` at

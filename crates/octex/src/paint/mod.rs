@@ -51,7 +51,10 @@ pub mod stroke;
 pub mod undo;
 mod walk;
 
-pub use apply::{apply_coverage_with, apply_stroke, apply_stroke_with, Scratch, Settings, StrokeReport, StrokeTimings};
+pub use apply::{
+    apply_coverage_with, apply_stroke, apply_stroke_with, Scratch, Settings, StrokeReport, StrokeTimings,
+    PAINT_BYTES_PER_PIXEL,
+};
 pub use brush::{Brush, BrushColor, BrushMode};
 pub use camera::Camera;
 pub use live::{Axis, Mirror, MirrorPlane};

@@ -318,10 +318,9 @@ impl Coverage {
         Coverage::from_dabs_reusing(dabs, hardness, width, height, Vec::new())
     }
 
-    /// [`Coverage::from_dabs`] writing into `buffer`'s memory (see [`Coverage::into_values`]):
-    /// a painting session reuses its buffers so that a large stroke does not pay for fresh
-    /// pages every time.
-    pub fn from_dabs_reusing(dabs: &[Dab], hardness: f32, width: u32, height: u32, buffer: Vec<f32>) -> Coverage {
+    /// The rectangle the coverage of `dabs` over a `width` x `height` image covers (what
+    /// [`Coverage::from_dabs_reusing`] allocates a value for, pixel by pixel).
+    pub(crate) fn rect_of(dabs: &[Dab], width: u32, height: u32) -> ScreenRect {
         let mut min = Vec2::splat(f32::INFINITY);
         let mut max = Vec2::splat(f32::NEG_INFINITY);
         for d in dabs.iter().filter(|d| d.radius > 0.0 && d.opacity > 0.0) {
@@ -332,7 +331,14 @@ impl Coverage {
         // paint is not uniformly painted (without it, a cell straddling the rectangle's edge
         // would look uniform, its outside part having no samples at all).
         let margin = Vec2::splat(COVERAGE_MARGIN_PX);
-        let rect = ScreenRect::covering(min - margin, max + margin, width, height);
+        ScreenRect::covering(min - margin, max + margin, width, height)
+    }
+
+    /// [`Coverage::from_dabs`] writing into `buffer`'s memory (see [`Coverage::into_values`]):
+    /// a painting session reuses its buffers so that a large stroke does not pay for fresh
+    /// pages every time.
+    pub fn from_dabs_reusing(dabs: &[Dab], hardness: f32, width: u32, height: u32, buffer: Vec<f32>) -> Coverage {
+        let rect = Coverage::rect_of(dabs, width, height);
         let mut values = buffer;
         values.clear();
         values.resize(rect.area(), 0.0);

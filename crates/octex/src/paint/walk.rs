@@ -464,6 +464,9 @@ pub(super) struct Walk<'a> {
     pub slicing: Slicing,
     /// Coverage and depth of the view, for the probes of unseen octants.
     pub images: Images<'a>,
+    /// When set, reaching the tree's node limit ends the walk with this error (the limit
+    /// stands for the memory budget then: see `apply::stroke_memory`).
+    pub fail_at_node_limit: Option<&'a (dyn Fn() -> crate::Error + Sync)>,
 }
 
 #[inline]
@@ -896,6 +899,9 @@ impl Walk<'_> {
             true
         } else {
             report.limit_hit = true;
+            if let Some(fail) = self.fail_at_node_limit {
+                return Err(fail());
+            }
             false
         };
         let buf = if p.buf == 0 { b0 } else { b1 };
