@@ -403,7 +403,7 @@ impl Session {
 
     /// Takes the copy of the tree that the next stroke's undo step needs now, in idle time
     /// (after the viewer got its update). The copy is copy-on-write (one pointer per chunk of
-    /// 64 pages of 256 slots), so this saves the next stroke only microseconds; it is the copy a
+    /// 64 pages of 1,024 slots), so this saves the next stroke only microseconds; it is the copy a
     /// [`Session::snapshot`] shares.
     pub fn prepare(&mut self) {
         if self.open.is_some() {

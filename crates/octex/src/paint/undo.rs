@@ -6,7 +6,7 @@
 //!
 //! # Cost
 //!
-//! An [`Octex`] keeps its per-slot arrays in reference-counted pages of 256 slots, in
+//! An [`Octex`] keeps its per-slot arrays in reference-counted pages of 1,024 slots, in
 //! chunks of 64 pages (see ARCHITECTURE.md), so the snapshot an entry holds is a clone that
 //! shares every page with the tree until the stroke writes it: taking it costs one pointer
 //! per chunk (about 300 per array for 5 M nodes), and the stroke then copies the pages it

@@ -13,13 +13,17 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 /// log2 of the slots in a page. Trades the cost of the first write to a shared page (the
-/// page copied: 2^8 slots are about 12 KB over all arrays with one RGB8 channel) against the
-/// length of the page tables (a pointer, a count and an allocation per page: about 1.5
-/// bytes per slot over all arrays). A tree grown by painting scatters a stroke's nodes over
-/// many pages (blocks are allocated as the strokes come), so a small stroke writes a few
-/// slots in each of many pages: a dab 64 px across on a grown 5 M-node tree copied about
-/// 40 MB of pages at 2^11 slots a page, about 11 MB at 2^8.
-pub(crate) const PAGE_BITS: u32 = 8;
+/// page copied: 2^10 slots are about 48 KB over all arrays with one RGB8 channel) against
+/// the cost of many small copies (an allocation, a free and a reference count each, and
+/// the chunk tables they dirty) and the length of the page tables (about 0.4 bytes per slot
+/// over all arrays at 2^10). A tree grown by painting scatters a stroke's nodes over many
+/// pages (blocks are allocated as the strokes come), so a small stroke writes a few slots
+/// in each of many pages: a dab 64 px across on a grown 5 M-node tree copied about 40 MB of
+/// pages at 2^11 slots a page, about 11 MB at 2^8. But at 2^8 the copies' own overhead made
+/// a small dab on the paint benchmark's bunny 1.29x its time at 2^11 (1.13-1.16x at 2^10,
+/// min of interleaved runs), so 2^10 it is; the scale benchmark's figures in the README
+/// were measured at 2^8.
+pub(crate) const PAGE_BITS: u32 = 10;
 /// Slots in a page.
 pub(crate) const PAGE: usize = 1 << PAGE_BITS;
 const MASK: usize = PAGE - 1;

@@ -111,7 +111,7 @@ impl Octex {
     /// page tables and its free lists.
     ///
     /// # Complexity
-    /// Linear in the number of pages (one per 256 slots), not in the nodes.
+    /// Linear in the number of pages (one per 1,024 slots), not in the nodes.
     pub fn unshared_bytes(&self, other: &Octex) -> usize {
         let rec = self.record_bytes();
         let mut b = std::mem::size_of::<Octex>()
