@@ -253,7 +253,15 @@ fn painted_bunny_exports_faithfully_validates_and_bakes_back() {
     let report: serde_json::Value = serde_json::from_str(&json).unwrap();
     assert_eq!(report["kind"], "glb");
     assert_eq!(report["uv"], "auto");
-    assert_eq!(report["image_size"], serde_json::json!([2048, 2048]));
+    // The default size: the least power of two from 2048 whose texels are a third of the
+    // finest painted cell (the octex's deepest level), or more.
+    let side = report["image_size"][0].as_u64().unwrap();
+    let per_cell = report["texels_per_cell"].as_f64().unwrap();
+    let otx_tree = octex::io::load(&otx).unwrap();
+    let finest = otx_tree.root_cell().extent().max_element() as f64 / (1u64 << otx_tree.stats().max_depth) as f64;
+    assert!((report["finest_cell"].as_f64().unwrap() - finest).abs() <= 1e-6 * finest, "{json}");
+    assert!((per_cell - finest * report["texels_per_unit"].as_f64().unwrap()).abs() < 1e-6, "{json}");
+    assert!(per_cell >= 3.0 && (2048..=8192).contains(&side), "{json}");
     assert!(report["charts"].as_u64().unwrap() >= 1);
     assert_eq!(report["files"][0]["bytes"].as_u64().unwrap(), std::fs::metadata(&glb).unwrap().len());
     eprintln!("export: {json}");
@@ -323,8 +331,12 @@ fn painted_bunny_exports_faithfully_validates_and_bakes_back() {
             pts.len()
         );
     }
-    // Where the original varies within two texels of a point, a texture of this resolution
-    // cannot hold it (texels average it); elsewhere the round trip must be exact to 3/255.
+    // Every point counts, paint edges included: texels a third of the finest cell hold the
+    // value of the cell under their centres, and the bake gives each cell the texels centred
+    // in it, so edges cost only leaves without a texel centre.
+    let all = within(0.0);
+    assert!(all >= 0.99, "{:.2}% of all surface points within 3/255", 100.0 * all);
+    // Reported apart: points away from paint edges (no change within two texels).
     let flat = |p: Vec3, n: Vec3| {
         let x = orig.lookup(p, Some(n), 0);
         let (t1, t2) = (n.any_orthonormal_vector(), n.cross(n.any_orthonormal_vector()));
@@ -335,21 +347,18 @@ fn painted_bunny_exports_faithfully_validates_and_bakes_back() {
     };
     let (mut nflat, mut good) = (0usize, 0usize);
     for (p, n) in &pts {
-        if !flat(*p, *n) {
-            continue;
+        if flat(*p, *n) {
+            nflat += 1;
+            let (x, y) = (orig.lookup(*p, Some(*n), 0), back.lookup(*p, Some(*n), 0));
+            good += (0..3).all(|c| (x[c] - y[c]).abs() <= 3.0 / 255.0 + 1e-6) as usize;
         }
-        nflat += 1;
-        let (x, y) = (orig.lookup(*p, Some(*n), 0), back.lookup(*p, Some(*n), 0));
-        good += (0..3).all(|c| (x[c] - y[c]).abs() <= 3.0 / 255.0 + 1e-6) as usize;
     }
-    let frac = good as f64 / nflat as f64;
     eprintln!(
-        "round trip: {:.2}% of {nflat} surface points away from paint edges within 3/255 ({:.1}% of points are)",
-        100.0 * frac,
-        100.0 * nflat as f64 / pts.len() as f64
+        "round trip: {:.2}% of {nflat} points away from paint edges within 3/255, {:.2}% of the {} others",
+        100.0 * good as f64 / nflat.max(1) as f64,
+        100.0 * (all * pts.len() as f64 - good as f64) / (pts.len() - nflat).max(1) as f64,
+        pts.len() - nflat
     );
-    assert!(nflat > pts.len() / 2);
-    assert!(frac >= 0.99, "{:.2}% within 3/255 away from paint edges", 100.0 * frac);
 }
 
 #[test]

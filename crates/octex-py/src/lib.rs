@@ -108,7 +108,9 @@ fn bake(
 /// ``height``, emission; other channels as extra images), ``.ply`` vertex colours, and any
 /// other path an OBJ folder (OBJ + MTL + one image per channel).
 ///
-/// ``size`` is the side of every image (16..=16384), ``padding`` the texels of dilation
+/// ``size`` is the side of every image (16..=16384; ``None``: as ``octex export`` picks it,
+/// the least power of two from 2048 to 8192 whose texels are a third of the octex's finest
+/// cell), ``padding`` the texels of dilation
 /// beyond every chart, ``uv`` ``"auto"`` (a new atlas) or ``"model"`` (the mesh's own UVs,
 /// UDIM tiles past the unit square; ``None``: the mesh's own when it has them),
 /// ``channels`` the channel names to export (``None``: all), ``format`` ``"png"`` or
@@ -126,7 +128,7 @@ fn bake(
 /// octex was made for another mesh (unless ``force``), ``LimitError`` when subdivision
 /// would make too many triangles, ``IoError`` when a file cannot be written.
 #[pyfunction]
-#[pyo3(signature = (mesh, octex, path, size=2048, padding=8, uv=None, channels=None, format="png",
+#[pyo3(signature = (mesh, octex, path, size=None, padding=8, uv=None, channels=None, format="png",
     vertex_colors=false, subdivide_to=None, height_scale=None, force=false))]
 #[allow(clippy::too_many_arguments)]
 fn export<'py>(
@@ -134,7 +136,7 @@ fn export<'py>(
     mesh: &Mesh,
     octex: &Octex,
     path: PathBuf,
-    size: u32,
+    size: Option<u32>,
     padding: u32,
     uv: Option<&str>,
     channels: Option<Vec<String>>,

@@ -6,7 +6,13 @@
 //! parent stands for is never created: its parent's sample covers it (the paper's missing
 //! potential children), so a white texture with one red texel bakes to one thin branch.
 //! Leaves take the texture's bilinear value at the surface inside them: the area-weighted
-//! mean of the values at the centroids of the clipped triangle pieces.
+//! mean of the values at the centroids of the clipped triangle pieces. With
+//! [`BakeOptions::texel_centres`] (files `octex export` wrote) they take the mean of the
+//! texels whose centres lie on the surface inside them instead (each texel stands for the
+//! surface point under its centre, which is how the export writes them: an exported octex
+//! bakes back to its own values wherever a leaf holds a texel centre); a leaf that holds
+//! none (a sliver of surface) takes the texel centred nearest it in the least ancestor that
+//! holds one, and failing that the bilinear mean.
 
 use glam::{Vec2, Vec3};
 
@@ -32,6 +38,13 @@ pub struct BakeOptions {
     pub texel_ratio: f32,
     /// Growth limits.
     pub limits: Limits,
+    /// Read texels as samples of the surface point under their centres, as `octex export`
+    /// writes them: a leaf takes the mean of the texels centred in it (see the module
+    /// docs), so an exported octex bakes back to its own values. Off (the default), a leaf
+    /// takes the bilinear texture's mean over its surface, the smoother reading for painted
+    /// or photographed textures. `octex bake` turns it on for glTF files `octex export`
+    /// wrote.
+    pub texel_centres: bool,
 }
 
 impl Default for BakeOptions {
@@ -41,6 +54,7 @@ impl Default for BakeOptions {
             epsilon: 0.0,
             texel_ratio: 1.5,
             limits: Limits::default(),
+            texel_centres: false,
         }
     }
 }
@@ -85,6 +99,8 @@ struct Baker<'a> {
     /// Per material: the one texel its whole texture holds (within epsilon), if it does.
     /// A triangle whose UVs wrap the texture many times is uniform exactly when this is.
     uniform_texture: Vec<Option<[u8; 4]>>,
+    /// The octex's root cell (ancestor cells are aligned to it).
+    root: Aabb,
 }
 
 /// Bakes `mesh`'s material textures (or base colours) into a new octex with one colour
@@ -163,9 +179,9 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
             all.then_some(first)
         })
         .collect();
-    let mut b = Baker { mesh, surface: &surface, tris, opts, limit_hit: false, uniform_texture };
-    let all: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
     let root_cell = t.root_cell();
+    let mut b = Baker { mesh, surface: &surface, tris, opts, limit_hit: false, uniform_texture, root: root_cell };
+    let all: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
     // The root stands for whatever covers most of the surface.
     let root_value = match b.uniform_value(&root_cell, &all) {
         Some(v) => v,
@@ -176,6 +192,17 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
     t.update_filtered();
     Ok((t, BakeReport { limit_hit: b.limit_hit }))
 }
+
+/// How far inside a leaf's cell (in texel edges on the surface) a texel centre's surface
+/// point must lie to count as the leaf's ([`Baker::leaf_value`]): float noise in the
+/// texel-to-surface map is far below it, and it drops few texels.
+const CENTRE_MARGIN: f32 = 0.01;
+/// Levels above a leaf that [`Baker::ancestor_nearest`] looks for a texel centre in (the
+/// fourth is 8 to 16 texels across).
+const ANCESTOR_LEVELS: u32 = 4;
+/// Texel centres a leaf's triangle piece may span before its value is taken from piece
+/// centroids instead (a texture repeated many times over one leaf).
+const MAX_LEAF_TEXELS: i64 = 4096;
 
 /// Nodes of one level planned at once (bounds the plans' memory, not the result).
 const PLAN_CHUNK: usize = 1 << 16;
@@ -232,6 +259,99 @@ impl Baker<'_> {
             });
         }
         acc.map(|x| (x / w) as f32)
+    }
+
+    /// Calls `f` with the surface point and texel of every texel centre of `tris` whose
+    /// surface point lies inside `cell` (by [`CENTRE_MARGIN`] texels, so that float noise
+    /// does not take in a texel of the cell next door).
+    fn for_centres(&self, cell: &Aabb, tris: &[u32], mut f: impl FnMut(Vec3, [u8; 4])) {
+        let mut poly = [Vec3::ZERO; 12];
+        for &t in tris {
+            let tt = &self.tris[t as usize];
+            let Some(tex) = self.mesh.materials.get(tt.material).and_then(|m| m.texture.as_deref()) else {
+                continue;
+            };
+            let tri = self.surface.triangle(t);
+            let n = clip_polygon(tri, cell, &mut poly);
+            if n < 3 {
+                continue;
+            }
+            let (w, h) = (tex.width as f32, tex.height as f32);
+            // Texel space: x right, y down, centres at half-integers.
+            let q = tt.uv.map(|uv| Vec2::new(uv.x * w, (1.0 - uv.y) * h));
+            let (e1, e2) = (q[1] - q[0], q[2] - q[0]);
+            let det = e1.perp_dot(e2);
+            if det.abs() < 1e-12 || !det.is_finite() {
+                continue;
+            }
+            let (mut lo, mut hi) = (Vec2::splat(f32::INFINITY), Vec2::splat(f32::NEG_INFINITY));
+            for p in &poly[..n] {
+                let bc = barycentric(tri, *p);
+                let x = q[0] * bc.x + q[1] * bc.y + q[2] * bc.z;
+                lo = lo.min(x);
+                hi = hi.max(x);
+            }
+            let (x0, x1) = ((lo.x - 0.5).ceil() as i64, (hi.x - 0.5).floor() as i64);
+            let (y0, y1) = ((lo.y - 0.5).ceil() as i64, (hi.y - 0.5).floor() as i64);
+            if x1 < x0 || y1 < y0 || (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) > MAX_LEAF_TEXELS {
+                continue;
+            }
+            let margin = CENTRE_MARGIN * tt.texel_edge;
+            let inner = Aabb { min: cell.min + margin, max: cell.max - margin };
+            for y in y0..=y1 {
+                for x in x0..=x1 {
+                    let d = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) - q[0];
+                    let (b1, b2) = (d.perp_dot(e2) / det, e1.perp_dot(d) / det);
+                    let b0 = 1.0 - b1 - b2;
+                    if b0.min(b1).min(b2) < -1e-6 {
+                        continue;
+                    }
+                    let p = tri[0] * b0 + tri[1] * b1 + tri[2] * b2;
+                    if p.cmplt(inner.min).any() || p.cmpge(inner.max).any() {
+                        continue;
+                    }
+                    let xx = x.rem_euclid(tex.width as i64) as u32;
+                    let yy = y.rem_euclid(tex.height as i64) as u32;
+                    f(p, tex.texel(0, xx, yy));
+                }
+            }
+        }
+    }
+
+    /// The mean of the texels centred inside `cell` ([`Baker::for_centres`]), if any are.
+    fn centre_mean(&self, cell: &Aabb, tris: &[u32]) -> Option<Value> {
+        let mut acc = [0.0f64; 4];
+        let mut count = 0u32;
+        self.for_centres(cell, tris, |_, c| {
+            for k in 0..4 {
+                acc[k] += c[k] as f64;
+            }
+            count += 1;
+        });
+        (count > 0).then(|| self.to_channel(acc.map(|x| (x / (255.0 * count as f64)) as f32)))
+    }
+
+    /// For a leaf `cell` (child of `parent`, whose triangles are `tris`) holding no texel
+    /// centre: the texel centred nearest the leaf's centre within the least aligned
+    /// ancestor, up to [`ANCESTOR_LEVELS`] above the leaf, that holds one.
+    fn ancestor_nearest(&self, cell: &Aabb, parent: &Aabb, tris: &[u32]) -> Option<Value> {
+        let centre = (cell.min + cell.max) * 0.5;
+        let mut edge = parent.extent().max_element();
+        for _ in 1..=ANCESTOR_LEVELS {
+            let min = self.root.min + ((centre - self.root.min) / edge).floor() * edge;
+            let mut best: Option<(f32, [u8; 4])> = None;
+            self.for_centres(&Aabb { min, max: min + Vec3::splat(edge) }, tris, |p, c| {
+                let d = p.distance_squared(centre);
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, c));
+                }
+            });
+            if let Some((_, c)) = best {
+                return Some(self.to_channel(c.map(|x| x as f32 / 255.0)));
+            }
+            edge *= 2.0;
+        }
+        None
     }
 
     /// The value every texel under `cell` shares (within epsilon), if they do.
@@ -311,6 +431,10 @@ impl Baker<'_> {
         let own_q = ty.quantize(w.own);
         let eps = self.opts.epsilon;
         let mut kids = Vec::new();
+        // A leaf holding no texel centre (a sliver where the surface grazes a cell face)
+        // takes the nearest texel centred in the least ancestor that holds one: where the
+        // texture came from an octex whose cells are 3 texels or more (an export), that
+        // ancestor mostly lies inside the same source cell, so it has that cell's value.
         for o in 0..8 {
             if g.potential & (1 << o) == 0 {
                 continue;
@@ -324,7 +448,12 @@ impl Baker<'_> {
                 Some(u) if eps <= 0.0 && ty.quantize(u) == own_q => continue,
                 Some(u) => KidAction::Leaf(u),
                 None if child_edge <= self.opts.texel_ratio * self.min_texel_edge(&ct) => {
-                    KidAction::Leaf(self.surface_value(&cc, &ct))
+                    let v = if self.opts.texel_centres {
+                        self.centre_mean(&cc, &ct).or_else(|| self.ancestor_nearest(&cc, &w.cell, &w.tris))
+                    } else {
+                        None
+                    };
+                    KidAction::Leaf(v.unwrap_or_else(|| self.surface_value(&cc, &ct)))
                 }
                 None => KidAction::Refine(self.dominant_value(&cc, &ct)),
             };

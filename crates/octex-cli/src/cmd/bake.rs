@@ -73,6 +73,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         channel,
         epsilon: args.epsilon,
         limits: octex::Limits { max_depth: args.max_depth, max_nodes: args.max_nodes, frozen: false },
+        // A glTF `octex export` wrote holds texels sampled at their centres: read them so,
+        // and the bake gives the exported octex back. An explicit --texture is another image.
+        texel_centres: args.texture.is_none() && written_by_octex_export(&args.model),
         ..BakeOptions::default()
     };
     let (t, report) = bake_with_report(&mesh, &opts).with_context(|| format!("cannot bake {}", args.model))?;
@@ -92,4 +95,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         if report.limit_hit { " (a depth or node limit stopped refinement)" } else { "" }
     );
     Ok(())
+}
+
+/// True when `model` is a glTF (`.gltf` or `.glb`) whose materials carry the `extras.octex`
+/// record `octex export` writes. Anything unreadable is simply not one.
+fn written_by_octex_export(model: &str) -> bool {
+    let path = std::path::Path::new(model);
+    let ext = path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase());
+    let json: Option<serde_json::Value> = match ext.as_deref() {
+        Some("gltf") => {
+            std::fs::read(path).ok().filter(|b| b.len() < 64 << 20).and_then(|b| serde_json::from_slice(&b).ok())
+        }
+        Some("glb") => (|| {
+            use std::io::Read;
+            // Header (magic, version, length), then the JSON chunk (length, type, bytes).
+            let mut f = std::fs::File::open(path).ok()?;
+            let mut head = [0u8; 20];
+            f.read_exact(&mut head).ok()?;
+            let len = u32::from_le_bytes(head[12..16].try_into().ok()?) as usize;
+            if &head[..4] != b"glTF" || &head[16..20] != b"JSON" || len > 64 << 20 {
+                return None;
+            }
+            let mut chunk = vec![0u8; len];
+            f.read_exact(&mut chunk).ok()?;
+            serde_json::from_slice(&chunk).ok()
+        })(),
+        _ => None,
+    };
+    json.and_then(|j| j.get("materials").and_then(|m| m.as_array()).cloned())
+        .is_some_and(|m| m.iter().any(|m| m.pointer("/extras/octex").is_some()))
 }

@@ -35,9 +35,11 @@ pub struct Args {
     /// Output: FILE.glb, FILE.gltf, FILE.ply (vertex colours), FILE.obj, or a folder (OBJ).
     #[arg(short, long)]
     pub output: PathBuf,
-    /// Side of every image in texels (at most 16384).
-    #[arg(long, default_value_t = 2048)]
-    pub size: u32,
+    /// Side of every image in texels (16..=16384). Default: the least power of two from
+    /// 2048 to 8192 whose texels are a third of the octex's finest cell (so that a bake of
+    /// the exported file gives the octex back).
+    #[arg(long)]
+    pub size: Option<u32>,
     /// Texels of padding around charts, and the least dilation beyond them.
     #[arg(long, default_value_t = 8)]
     pub padding: u32,
@@ -71,13 +73,10 @@ pub struct Args {
 /// Runs `octex export`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     // Cheap checks first, so that a bad option costs no model load.
-    if args.size > octex::export::MAX_EXPORT_SIZE || args.size < octex::export::MIN_EXPORT_SIZE {
-        anyhow::bail!(
-            "--size {}: must be {}..={}",
-            args.size,
-            octex::export::MIN_EXPORT_SIZE,
-            octex::export::MAX_EXPORT_SIZE
-        );
+    if let Some(size) =
+        args.size.filter(|s| !(octex::export::MIN_EXPORT_SIZE..=octex::export::MAX_EXPORT_SIZE).contains(s))
+    {
+        anyhow::bail!("--size {size}: must be {}..={}", octex::export::MIN_EXPORT_SIZE, octex::export::MAX_EXPORT_SIZE);
     }
     // A folder (an OBJ export) or a file; never a device or FIFO, and a symlink is written
     // through to its target.

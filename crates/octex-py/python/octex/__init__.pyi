@@ -239,7 +239,7 @@ def export(
     mesh: Mesh,
     octex: Octex,
     path: _Path,
-    size: int = 2048,
+    size: Optional[int] = None,
     padding: int = 8,
     uv: Optional[str] = None,
     channels: Optional[Sequence[str]] = None,

@@ -23,7 +23,7 @@
 //! let mesh = mesh::builtin("sphere").unwrap();
 //! let tex = Octex::new(&Surface::new(&mesh), vec![ChannelDesc::color("diffuse", [1.0, 0.5, 0.25])]).unwrap();
 //! let dir = tempfile::tempdir().unwrap();
-//! let opts = export::ExportOptions { size: 64, padding: 2, ..Default::default() };
+//! let opts = export::ExportOptions { size: Some(64), padding: 2, ..Default::default() };
 //! let report = export::export(&mesh, &tex, &dir.path().join("sphere.glb"), &opts).unwrap();
 //! assert_eq!(report.files.len(), 1);
 //! ```
@@ -56,6 +56,22 @@ pub use files::Staging;
 pub const MAX_EXPORT_SIZE: u32 = 16_384;
 /// The smallest image side: below this, padding and MIP levels leave no room for charts.
 pub const MIN_EXPORT_SIZE: u32 = 16;
+/// Texels per edge of the octex's finest cell that the default image size aims for. A bake
+/// of the exported file stops refining at cells of 1.5 texels ([`crate::bake`]), so with
+/// texels a third of the finest cell its cells nest inside the octex's and each takes the
+/// texels centred in it, which hold that cell's value: the round trip is exact wherever a
+/// baked cell holds a texel centre.
+pub const CELL_TEXELS: f32 = 3.0;
+/// The least image side the default size picks (the size of a coarse octex's images).
+pub const AUTO_MIN_SIZE: u32 = 2048;
+/// The largest image side the default size picks (an explicit `size` may go to
+/// [`MAX_EXPORT_SIZE`]): an 8192^2 image costs about 1 GiB of working memory per channel
+/// during the bake.
+pub const AUTO_MAX_SIZE: u32 = 8192;
+/// Share of the image an automatic atlas's charts are assumed to cover when the default
+/// size is estimated (uvunwrap packs the bunny to about 55%); a size that turns out too
+/// coarse is doubled once.
+const ATLAS_FILL_ESTIMATE: f32 = 0.5;
 
 /// Where the texture coordinates of an export come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -95,8 +111,11 @@ pub enum OutputKind {
 /// Settings of [`export`]. `Default` gives the command's defaults.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExportOptions {
-    /// Side of every image, in texels (1..=16384; at least [`MIN_EXPORT_SIZE`]).
-    pub size: u32,
+    /// Side of every image, in texels ([`MIN_EXPORT_SIZE`]..=[`MAX_EXPORT_SIZE`]). `None`
+    /// chooses it (see [`auto_size`]): the least power of two from [`AUTO_MIN_SIZE`] to
+    /// [`AUTO_MAX_SIZE`] whose texels are at most 1/[`CELL_TEXELS`] of the octex's finest
+    /// cell.
+    pub size: Option<u32>,
     /// Texels of empty space around every chart of an automatic atlas (charts are at least
     /// twice this apart), and the least dilation beyond every chart. 8 keeps MIP levels
     /// down to 1/8 size free of other charts.
@@ -122,7 +141,7 @@ pub struct ExportOptions {
 impl Default for ExportOptions {
     fn default() -> Self {
         ExportOptions {
-            size: 2048,
+            size: None,
             padding: 8,
             uv: None,
             channels: None,
@@ -268,6 +287,11 @@ pub struct ExportReport {
     pub texels: u64,
     /// Mean texels per model unit (edge) over the surface.
     pub texels_per_unit: f64,
+    /// Edge of the octex's finest cell (its deepest level), model units.
+    pub finest_cell: f64,
+    /// Texels per edge of the finest cell (`finest_cell * texels_per_unit`); the default
+    /// size aims for at least [`CELL_TEXELS`].
+    pub texels_per_cell: f64,
     /// Triangles and vertices of the exported mesh.
     pub triangles: usize,
     /// See `triangles`.
@@ -336,6 +360,7 @@ pub fn export_with_progress(
     let kind = output_kind(path);
     validate(mesh, tex, path, opts, &kind)?;
     let channels = plan_channels(tex, opts.channels.as_deref())?;
+    let finest_cell = finest_cell(tex);
     let packed = tex.pack();
     let mut stage_time = Timings::default();
     let vertex_colors = opts.vertex_colors || kind == OutputKind::Ply;
@@ -367,7 +392,7 @@ pub fn export_with_progress(
         };
         (files, base)
     } else {
-        export_images(mesh, &packed, path, opts, &kind, &channels, progress, &mut stage_time)?
+        export_images(mesh, &packed, finest_cell, path, opts, &kind, &channels, progress, &mut stage_time)?
     };
     stage_time.total = start.elapsed().as_secs_f64();
     let lookups = report_base.texels as f64;
@@ -382,6 +407,8 @@ pub fn export_with_progress(
         image_size: report_base.image_size,
         texels: report_base.texels,
         texels_per_unit: report_base.texels_per_unit,
+        finest_cell: finest_cell as f64,
+        texels_per_cell: finest_cell as f64 * report_base.texels_per_unit,
         triangles: report_base.triangles,
         vertices: report_base.vertices,
         texels_per_second: lookups / stage_time.texels.max(1e-9),
@@ -404,19 +431,56 @@ struct Partial {
     warnings: Vec<String>,
 }
 
-fn validate(mesh: &Mesh, tex: &Octex, path: &Path, opts: &ExportOptions, kind: &OutputKind) -> Result<()> {
-    if !(MIN_EXPORT_SIZE..=MAX_EXPORT_SIZE).contains(&opts.size) {
-        return Err(Error::InvalidParameter(format!(
-            "image size {} is outside {MIN_EXPORT_SIZE}..={MAX_EXPORT_SIZE}",
-            opts.size
-        )));
+/// Edge of `tex`'s finest cell: the cell size of its deepest level.
+pub fn finest_cell(tex: &Octex) -> f32 {
+    let depth = tex.stats().max_depth.min(31);
+    tex.root_cell().extent().max_element() / (1u64 << depth) as f32
+}
+
+/// The default image side for texels of at most `finest_cell / CELL_TEXELS`, given the
+/// texels per model unit that a `size`-texel image gets, `density(size)`: the least power
+/// of two in [`AUTO_MIN_SIZE`]..=[`AUTO_MAX_SIZE`] that reaches it, else the largest.
+pub fn auto_size(finest_cell: f32, density: impl Fn(u32) -> f32) -> u32 {
+    let want = CELL_TEXELS / finest_cell.max(f32::MIN_POSITIVE);
+    let mut size = AUTO_MIN_SIZE;
+    while size < AUTO_MAX_SIZE && density(size) < want {
+        size *= 2;
     }
-    if opts.padding > opts.size / 4 {
+    size
+}
+
+/// Texels per model unit of an image side of 1 with `mesh`'s own UVs (the density scales
+/// with the side): the square root of UV area over surface area.
+fn model_density(mesh: &Mesh) -> f32 {
+    let Some(uvs) = mesh.uvs.as_deref() else { return 0.0 };
+    let (mut uv_area, mut area) = (0.0f64, 0.0f64);
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        let [a, b, c] = tri.map(|i| uvs[i as usize]);
+        uv_area += 0.5 * (b - a).perp_dot(c - a).abs() as f64;
+        let [p, q, r] = mesh.triangle(t);
+        area += 0.5 * (q - p).cross(r - p).length() as f64;
+    }
+    if area > 0.0 {
+        (uv_area / area).sqrt() as f32
+    } else {
+        0.0
+    }
+}
+
+fn validate(mesh: &Mesh, tex: &Octex, path: &Path, opts: &ExportOptions, kind: &OutputKind) -> Result<()> {
+    if let Some(size) = opts.size {
+        if !(MIN_EXPORT_SIZE..=MAX_EXPORT_SIZE).contains(&size) {
+            return Err(Error::InvalidParameter(format!(
+                "image size {size} is outside {MIN_EXPORT_SIZE}..={MAX_EXPORT_SIZE}"
+            )));
+        }
+    }
+    let least = opts.size.unwrap_or(AUTO_MIN_SIZE);
+    if opts.padding > least / 4 {
         return Err(Error::InvalidParameter(format!(
-            "padding {} leaves no room for charts in a {}-texel image (at most {})",
+            "padding {} leaves no room for charts in a {least}-texel image (at most {})",
             opts.padding,
-            opts.size,
-            opts.size / 4
+            least / 4
         )));
     }
     if let Some(e) = opts.subdivide_to {
@@ -455,6 +519,7 @@ fn validate(mesh: &Mesh, tex: &Octex, path: &Path, opts: &ExportOptions, kind: &
 fn export_images(
     mesh: &Mesh,
     packed: &PackedOctex,
+    finest_cell: f32,
     path: &Path,
     opts: &ExportOptions,
     kind: &OutputKind,
@@ -465,9 +530,24 @@ fn export_images(
     let uv = opts.uv.unwrap_or(if mesh.uvs.is_some() { UvSource::Model } else { UvSource::Auto });
     let t = Instant::now();
     progress(Stage::Charts, 0, 1);
-    let mut atlas = match uv {
-        UvSource::Auto => atlas::auto_atlas(mesh, opts.size, opts.padding)?,
-        UvSource::Model => atlas::model_atlas(mesh, opts.size)?,
+    let mut atlas = match (uv, opts.size) {
+        (UvSource::Auto, Some(size)) => atlas::auto_atlas(mesh, size, opts.padding)?,
+        (UvSource::Auto, None) => {
+            // Estimate the side from the surface area, pack, and double once if the charts
+            // packed less densely than estimated.
+            let per_side = (ATLAS_FILL_ESTIMATE / mesh.area().max(f32::MIN_POSITIVE)).sqrt();
+            let size = auto_size(finest_cell, |s| s as f32 * per_side);
+            let atlas = atlas::auto_atlas(mesh, size, opts.padding)?;
+            if size < AUTO_MAX_SIZE && atlas.texels_per_unit * finest_cell < CELL_TEXELS {
+                atlas::auto_atlas(mesh, size * 2, opts.padding)?
+            } else {
+                atlas
+            }
+        }
+        (UvSource::Model, size) => {
+            let density = model_density(mesh);
+            atlas::model_atlas(mesh, size.unwrap_or_else(|| auto_size(finest_cell, |s| s as f32 * density)))?
+        }
     };
     if let Some(edge) = opts.subdivide_to {
         atlas.mesh = subdivide::split_long_edges(&atlas.mesh, edge)?;
@@ -490,9 +570,17 @@ fn export_images(
     time.tangents = t.elapsed().as_secs_f64();
 
     let height_scale = opts.height_scale.unwrap_or(0.01 * mesh.bounds().extent().length());
-    let ctx = texels::BakeContext { packed, atlas: &atlas, prims: &prims, height_scale };
+    let ctx = texels::BakeContext { packed, atlas: &atlas, prims: &prims, height_scale, finest_cell };
     let target = if gltf_like { texels::Target::Gltf } else { texels::Target::Obj(opts.float_format) };
-    let baked = texels::bake_all(&ctx, channels, target, opts.padding, progress, time)?;
+    let mut baked = texels::bake_all(&ctx, channels, target, opts.padding, progress, time)?;
+    let per_cell = baked.texels_per_unit * finest_cell as f64;
+    if opts.size.is_none() && per_cell < CELL_TEXELS as f64 {
+        baked.warnings.push(format!(
+            "texels are {:.2} to the edge of the octex's finest cell, fewer than {CELL_TEXELS} even at \
+             {AUTO_MAX_SIZE}x{AUTO_MAX_SIZE}: fine paint is blurred (a larger --size holds it)",
+            per_cell
+        ));
+    }
 
     let t = Instant::now();
     let name = output_stem(path, mesh);

@@ -7,11 +7,17 @@
 //! that bilinear lookups at chart edges read surface values, not dilation. Everything else
 //! is filled by [`super::dilate::push_pull`].
 //!
-//! Each texel's value is the octex's filtered value over the texel's footprint: the mean of
-//! a 2x2 grid of lookups inside the texel, each at its surface position with half the
-//! texel's edge on the surface as the filter width. Lookups pick among normal-tagged
-//! samples by the triangle's face normal (the normal paint tags them with), so the two
-//! sides of a thin wing get their own colours.
+//! A texel at most a third of the octex's finest cell (what the default image size aims
+//! for, see [`super::auto_size`]) takes the octex's filtered lookup at its centre's surface
+//! point, with its edge on the surface as the filter width: that is the value of the cell
+//! holding the centre, exactly, so a bake of the exported file that reads texels by their
+//! centres ([`crate::bake`]) gives the octex's values back. (A box filter of sub-texel
+//! lookups there mixed the two sides of every paint edge into the texels across it: 10% of
+//! surface points then missed the round trip.) A coarser texel takes the octex's filtered
+//! value over its footprint: the mean of a 2x2 grid of lookups inside it, each with half
+//! the texel's edge as the width.
+//! Lookups pick among normal-tagged samples by the triangle's face normal (the normal paint
+//! tags them with), so the two sides of a thin wing get their own colours.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
@@ -229,7 +235,8 @@ impl TexelMap {
         self.owner.iter().map(|&o| o != NONE).collect()
     }
 
-    /// The texel's surface point, if any: (triangle, barycentrics, filter width).
+    /// The surface point of the texel's centre, if any: (triangle, barycentrics, filter
+    /// width).
     #[inline]
     fn texel(&self, x: usize, y: usize, offset: Vec2) -> Option<(u32, Vec3, f32)> {
         let o = self.owner[y * self.width as usize + x];
@@ -244,12 +251,6 @@ impl TexelMap {
         Some((it.tri, b, it.texel_edge))
     }
 }
-
-/// Sub-texel sample positions of the texel box filter (a 2x2 grid, texel units).
-const SUBTEXELS: [Vec2; 4] =
-    [Vec2::new(-0.25, -0.25), Vec2::new(0.25, -0.25), Vec2::new(-0.25, 0.25), Vec2::new(0.25, 0.25)];
-/// Filter width of each sub-texel lookup, in texel edges.
-const SUBTEXEL_WIDTH: f32 = 0.5;
 
 /// What one texel evaluation sees.
 #[derive(Debug, Clone, Copy)]
@@ -279,59 +280,77 @@ pub struct BakeContext<'a> {
     pub prims: &'a [Primitive],
     /// Model-space height of a height value of 1.
     pub height_scale: f32,
+    /// Edge of the octex's finest cell: texels finer than a third of it take the lookup at
+    /// their centre, coarser ones the mean of a 2x2 grid of lookups.
+    pub finest_cell: f32,
 }
 
+/// Sub-texel sample positions of the box filter of texels coarser than a third of the
+/// octex's finest cell (a 2x2 grid, texel units), each looked up with half the texel's edge.
+const SUBTEXELS: [Vec2; 4] =
+    [Vec2::new(-0.25, -0.25), Vec2::new(0.25, -0.25), Vec2::new(-0.25, 0.25), Vec2::new(0.25, 0.25)];
+
 /// Evaluates `f` at every known texel of `map` (bands of rows in parallel, one accessor per
-/// band); `comps` floats per texel, zero where unknown. `rows_done` counts finished rows.
+/// band); `comps` floats per texel, zero where unknown. With `box_filter`, texels coarser
+/// than a third of the finest cell take the mean of `f` over [`SUBTEXELS`] with half the
+/// width. `rows_done` counts finished rows. Returns the values and the calls of `f`.
 fn eval_texels<F>(
     ctx: &BakeContext<'_>,
     map: &TexelMap,
     comps: usize,
-    supersample: bool,
+    box_filter: bool,
     f: F,
     rows_done: &(dyn Fn(u64) + Sync),
-) -> Vec<f32>
+) -> (Vec<f32>, u64)
 where
     F: Fn(&mut Accessor<'_>, &TexelPoint, &mut [f32]) + Sync,
 {
-    let (w, h) = (map.width as usize, map.height as usize);
+    let w = map.width as usize;
     let m = &ctx.atlas.mesh;
-    let mut out = vec![0.0f32; w * h * comps];
+    let calls = AtomicU64::new(0);
+    let mut out = vec![0.0f32; w * map.height as usize * comps];
+    let point = |tri: u32, b: Vec3, width: f32| {
+        let idx = m.triangles[tri as usize].map(|i| i as usize);
+        let p = m.positions[idx[0]] * b.x + m.positions[idx[1]] * b.y + m.positions[idx[2]] * b.z;
+        let n = (m.normals[idx[0]] * b.x + m.normals[idx[1]] * b.y + m.normals[idx[2]] * b.z).normalize_or_zero();
+        let [a, bb, c] = m.triangle(tri as usize);
+        let face = (bb - a).cross(c - a).normalize_or_zero();
+        TexelPoint { tri, bary: b, p, n, face, width }
+    };
     out.par_chunks_mut(BAND * w * comps).enumerate().for_each(|(band, chunk)| {
         let mut acc = ctx.packed.accessor();
         let y0 = band * BAND;
         let nrows = chunk.len() / (w * comps);
+        let mut n = 0u64;
         for ly in 0..nrows {
             for x in 0..w {
+                let Some((tri, b, width)) = map.texel(x, y0 + ly, Vec2::ZERO) else { continue };
                 let k = (ly * w + x) * comps;
-                let offsets: &[Vec2] = if supersample { &SUBTEXELS } else { &[Vec2::ZERO] };
+                let px = &mut chunk[k..k + comps];
+                if !box_filter || width * super::CELL_TEXELS <= ctx.finest_cell {
+                    f(&mut acc, &point(tri, b, width), px);
+                    n += 1;
+                    continue;
+                }
                 let mut sum = [0.0f32; 4];
                 let mut one = [0.0f32; 4];
-                for &off in offsets {
-                    let Some((tri, b, width)) = map.texel(x, y0 + ly, off) else { break };
-                    let idx = m.triangles[tri as usize].map(|i| i as usize);
-                    let p = m.positions[idx[0]] * b.x + m.positions[idx[1]] * b.y + m.positions[idx[2]] * b.z;
-                    let n = (m.normals[idx[0]] * b.x + m.normals[idx[1]] * b.y + m.normals[idx[2]] * b.z)
-                        .normalize_or_zero();
-                    let width = if supersample { width * SUBTEXEL_WIDTH } else { width };
-                    let [a, bb, c] = m.triangle(tri as usize);
-                    let face = (bb - a).cross(c - a).normalize_or_zero();
-                    let pt = TexelPoint { tri, bary: b, p, n, face, width };
-                    f(&mut acc, &pt, &mut one[..comps]);
+                for off in SUBTEXELS {
+                    let Some((tri, b, width)) = map.texel(x, y0 + ly, off) else { continue };
+                    f(&mut acc, &point(tri, b, 0.5 * width), &mut one[..comps]);
                     for c in 0..comps {
                         sum[c] += one[c];
                     }
                 }
-                let inv = 1.0 / offsets.len() as f32;
                 for c in 0..comps {
-                    chunk[k + c] = sum[c] * inv;
+                    px[c] = sum[c] / SUBTEXELS.len() as f32;
                 }
+                n += SUBTEXELS.len() as u64;
             }
         }
+        calls.fetch_add(n, Ordering::Relaxed);
         rows_done(nrows as u64);
     });
-    let _ = h;
-    out
+    (out, calls.into_inner())
 }
 
 /// What an image holds.
@@ -443,11 +462,10 @@ pub fn bake_all(
         texel_area += map.texel_area;
         surface_area += map.surface_area;
         skipped += map.skipped;
-        let known_count = known.iter().filter(|&&k| k).count() as u64;
         for &kind in &kinds {
             let t = Instant::now();
-            let (mut data, comps, per_texel) = bake_image(ctx, &map, kind, channels, &tri_prim, &rows_done);
-            baked.lookups += known_count * per_texel;
+            let (mut data, comps, lookups) = bake_image(ctx, &map, kind, channels, &tri_prim, &rows_done);
+            baked.lookups += lookups;
             time.texels += t.elapsed().as_secs_f64();
             let t = Instant::now();
             super::dilate::dilate(&mut data, &known, map.width as usize, map.height as usize, comps, padding);
@@ -478,7 +496,7 @@ pub fn bake_all(
     Ok(baked)
 }
 
-/// Bakes one image: its values, components, and octex lookups per texel.
+/// Bakes one image: its values, components, and octex lookups made.
 fn bake_image(
     ctx: &BakeContext<'_>,
     map: &TexelMap,
@@ -492,7 +510,7 @@ fn bake_image(
             let c = &channels[i];
             let comps = c.ty.components();
             let ch = c.index;
-            let data = eval_texels(
+            let (data, calls) = eval_texels(
                 ctx,
                 map,
                 comps,
@@ -503,12 +521,12 @@ fn bake_image(
                 },
                 rows_done,
             );
-            (data, comps, 4)
+            (data, comps, calls)
         }
         ImageKind::MetallicRoughness => {
             let rough = channels.iter().find(|c| c.role == Role::Roughness).map(|c| c.index);
             let metal = channels.iter().find(|c| c.role == Role::Metallic).map(|c| c.index);
-            let data = eval_texels(
+            let (data, calls) = eval_texels(
                 ctx,
                 map,
                 3,
@@ -520,12 +538,12 @@ fn bake_image(
                 },
                 rows_done,
             );
-            (data, 3, 4 * (rough.is_some() as u64 + metal.is_some() as u64))
+            (data, 3, calls * (rough.is_some() as u64 + metal.is_some() as u64))
         }
         ImageKind::NormalMap => {
             let ch = channels.iter().find(|c| c.role == Role::Height).map_or(0, |c| c.index);
             let scale = ctx.height_scale;
-            let data = eval_texels(
+            let (data, calls) = eval_texels(
                 ctx,
                 map,
                 3,
@@ -546,7 +564,7 @@ fn bake_image(
                 },
                 rows_done,
             );
-            (data, 3, 4)
+            (data, 3, 4 * calls)
         }
     }
 }
