@@ -171,3 +171,227 @@ fn random_cell_colours_bake_back_from_the_export() {
     );
     assert!(frac >= 0.99, "{:.2}%", 100.0 * frac);
 }
+
+/// A GLB's document and binary chunk.
+fn read_glb(path: &Path) -> (::gltf::Document, Vec<u8>) {
+    let g = ::gltf::Gltf::from_slice(&std::fs::read(path).unwrap()).unwrap();
+    (g.document, g.blob.expect("a GLB has a binary chunk"))
+}
+
+/// The bytes of a buffer view of a GLB's binary chunk.
+fn view_bytes<'a>(blob: &'a [u8], view: &::gltf::buffer::View<'_>) -> &'a [u8] {
+    &blob[view.offset()..view.offset() + view.length()]
+}
+
+/// The float components of an accessor (tightly packed, as the export writes them).
+fn accessor_f32(blob: &[u8], a: &::gltf::Accessor<'_>) -> Vec<f32> {
+    let view = a.view().unwrap();
+    assert!(view.stride().is_none_or(|s| s == a.size()), "packed accessor");
+    let bytes = &view_bytes(blob, &view)[a.offset()..a.offset() + a.count() * a.size()];
+    bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+}
+
+/// The image of texture `tex` in a GLB, decoded.
+fn glb_image(doc: &::gltf::Document, blob: &[u8], tex: ::gltf::Texture<'_>) -> image::RgbaImage {
+    let _ = doc;
+    match tex.source().source() {
+        ::gltf::image::Source::View { view, .. } => {
+            image::load_from_memory(view_bytes(blob, &view)).unwrap().to_rgba8()
+        }
+        ::gltf::image::Source::Uri { .. } => panic!("a GLB embeds its images"),
+    }
+}
+
+/// MIP levels down to 1/8 size (box filter, built here) of the exported base colour: every
+/// texel of levels 0-3 whose footprint touches a chart is a mix of chart colours only. The
+/// octex's colours are all >= 0.5 in every channel, so any background (or undilated) texel in
+/// a footprint pulls the mean below that.
+#[test]
+fn mip_levels_to_one_eighth_mix_no_background_into_charts() {
+    let mesh = crate::mesh::builtin("sphere").unwrap();
+    let surface = Surface::new(&mesh);
+    let mut tex = Octex::new(&surface, vec![ChannelDesc::color("diffuse", [0.75; 3])]).unwrap();
+    for (p, _) in random_surface_points(&mesh, 40_000, 8) {
+        let node = tex.touch_leaf(p, 5, &surface).unwrap();
+        let h = (node.0 as u64 + 7).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let c = |k: u32| 0.5 + 0.5 * ((h >> (8 * k)) & 0xff) as f32 / 255.0;
+        tex.set_node_value(node, 0, [c(1), c(2), c(3), 1.0]);
+    }
+    tex.update_filtered();
+    let dir = tempfile::tempdir().unwrap();
+    let glb = dir.path().join("mip.glb");
+    let opts = ExportOptions { size: Some(256), padding: 8, uv: Some(UvSource::Auto), ..Default::default() };
+    export(&mesh, &tex, &glb, &opts).unwrap();
+    let (doc, blob) = read_glb(&glb);
+    let mat = doc.materials().next().unwrap();
+    let img = glb_image(&doc, &blob, mat.pbr_metallic_roughness().base_color_texture().unwrap().texture());
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    // Chart texels, found here: a texel touches a triangle when its square overlaps the
+    // triangle's (glTF, v down) UV image: its centre within half a diagonal of it.
+    let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+    let uv = accessor_f32(&blob, &prim.get(&::gltf::Semantic::TexCoords(0)).unwrap());
+    let idx: Vec<u32> = {
+        let a = prim.indices().unwrap();
+        let v = a.view().unwrap();
+        let b = &view_bytes(&blob, &v)[a.offset()..];
+        match a.data_type() {
+            ::gltf::accessor::DataType::U32 => {
+                b.chunks_exact(4).take(a.count()).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+            }
+            ::gltf::accessor::DataType::U16 => {
+                b.chunks_exact(2).take(a.count()).map(|c| u16::from_le_bytes([c[0], c[1]]) as u32).collect()
+            }
+            t => panic!("index type {t:?}"),
+        }
+    };
+    let mut chart = vec![false; w * h];
+    for t in idx.chunks_exact(3) {
+        let q = [t[0], t[1], t[2]]
+            .map(|i| glam::Vec2::new(uv[2 * i as usize] * w as f32, uv[2 * i as usize + 1] * h as f32));
+        let lo = q[0].min(q[1]).min(q[2]).floor().max(glam::Vec2::ZERO);
+        let hi = q[0].max(q[1]).max(q[2]).ceil().min(glam::Vec2::new(w as f32 - 1.0, h as f32 - 1.0));
+        for y in lo.y as usize..=hi.y as usize {
+            for x in lo.x as usize..=hi.x as usize {
+                let c = glam::Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                if point_triangle_distance(c, q) <= std::f32::consts::FRAC_1_SQRT_2 {
+                    chart[y * w + x] = true;
+                }
+            }
+        }
+    }
+    assert!(chart.iter().filter(|&&c| c).count() > w * h / 4);
+    let mut level: Vec<[f32; 3]> =
+        img.pixels().map(|p| [p.0[0] as f32 / 255.0, p.0[1] as f32 / 255.0, p.0[2] as f32 / 255.0]).collect();
+    let (mut lw, mut lh) = (w, h);
+    let mut touched = chart.clone();
+    for l in 0..=3 {
+        let mut checked = 0;
+        for i in 0..lw * lh {
+            if touched[i] {
+                checked += 1;
+                assert!(level[i].iter().all(|&c| c >= 0.5 - 1.5 / 255.0), "level {l} texel {i}: {:?}", level[i]);
+            }
+        }
+        assert!(checked > 100, "level {l}: {checked} chart texels");
+        // The next level: 2x2 box filter, and the footprint flag of its four texels.
+        let (nw, nh) = (lw / 2, lh / 2);
+        let mut next = vec![[0.0f32; 3]; nw * nh];
+        let mut next_touched = vec![false; nw * nh];
+        for y in 0..nh {
+            for x in 0..nw {
+                let ks = [
+                    2 * y * lw + 2 * x,
+                    2 * y * lw + 2 * x + 1,
+                    (2 * y + 1) * lw + 2 * x,
+                    (2 * y + 1) * lw + 2 * x + 1,
+                ];
+                for c in 0..3 {
+                    next[y * nw + x][c] = ks.iter().map(|&k| level[k][c]).sum::<f32>() / 4.0;
+                }
+                next_touched[y * nw + x] = ks.iter().any(|&k| touched[k]);
+            }
+        }
+        (level, touched, lw, lh) = (next, next_touched, nw, nh);
+    }
+}
+
+/// Distance from `c` to the triangle `q` (0 inside).
+fn point_triangle_distance(c: glam::Vec2, q: [glam::Vec2; 3]) -> f32 {
+    let s = |a: glam::Vec2, b: glam::Vec2| (b - a).perp_dot(c - a);
+    let (d0, d1, d2) = (s(q[0], q[1]), s(q[1], q[2]), s(q[2], q[0]));
+    if (d0 >= 0.0 && d1 >= 0.0 && d2 >= 0.0) || (d0 <= 0.0 && d1 <= 0.0 && d2 <= 0.0) {
+        return 0.0;
+    }
+    (0..3)
+        .map(|k| {
+            let (a, b) = (q[k], q[(k + 1) % 3]);
+            let e = b - a;
+            let t = if e.length_squared() > 0.0 { ((c - a).dot(e) / e.length_squared()).clamp(0.0, 1.0) } else { 0.0 };
+            (a + e * t).distance(c)
+        })
+        .fold(f32::INFINITY, f32::min)
+}
+
+/// The normal map made from `height` agrees with the height's gradient: a ramp
+/// h = 0.3 x + 0.2 y painted on the unit square (cells of 1/256), exported with the
+/// square's own UVs and a height scale of 1. Each texel's normal, decoded with the
+/// tangent frame the file gives (TANGENT, NORMAL, bitangent w * cross(n, t)), must be
+/// near the analytic normalize(n - grad h) (3 degrees on average, 12 at worst), and their
+/// mean gradient within 5% of the ramp's.
+#[test]
+fn the_normal_map_follows_the_height_gradient() {
+    let mesh = crate::mesh::builtin("square").unwrap();
+    let surface = Surface::new(&mesh);
+    let mut tex =
+        Octex::new(&surface, vec![ChannelDesc::color("base_color", [0.8; 3]), ChannelDesc::scalar("height", 0.0)])
+            .unwrap();
+    let ramp = |x: f32, y: f32| 0.3 * x + 0.2 * y;
+    let n = 512;
+    for j in 0..n {
+        for i in 0..n {
+            let p = glam::Vec3::new((i as f32 + 0.5) / n as f32, (j as f32 + 0.5) / n as f32, 0.0);
+            let node = tex.touch_leaf(p, 8, &surface).unwrap();
+            // The value at the cell's centre (the ramp's mean over the cell).
+            let cell = tex.root_cell().extent().max_element() / 256.0;
+            let o = tex.root_cell().min;
+            let cx = o.x + ((p.x - o.x) / cell).floor() * cell + 0.5 * cell;
+            let cy = o.y + ((p.y - o.y) / cell).floor() * cell + 0.5 * cell;
+            tex.set_node_value(node, 1, [ramp(cx, cy), 0.0, 0.0, 0.0]);
+        }
+    }
+    tex.update_filtered();
+    let dir = tempfile::tempdir().unwrap();
+    let glb = dir.path().join("ramp.glb");
+    let size = 64;
+    let opts = ExportOptions {
+        size: Some(size),
+        padding: 4,
+        uv: Some(UvSource::Model),
+        height_scale: Some(1.0),
+        ..Default::default()
+    };
+    export(&mesh, &tex, &glb, &opts).unwrap();
+    let (doc, blob) = read_glb(&glb);
+    let mat = doc.materials().next().unwrap();
+    let img = glb_image(&doc, &blob, mat.normal_texture().unwrap().texture());
+    let prim = doc.meshes().next().unwrap().primitives().next().unwrap();
+    let tangents = accessor_f32(&blob, &prim.get(&::gltf::Semantic::Tangents).unwrap());
+    let normals = accessor_f32(&blob, &prim.get(&::gltf::Semantic::Normals).unwrap());
+    // A flat square: every vertex has the same frame; take the first and check the rest.
+    let t = glam::Vec3::new(tangents[0], tangents[1], tangents[2]);
+    let nv = glam::Vec3::new(normals[0], normals[1], normals[2]);
+    let b = tangents[3] * nv.cross(t);
+    for k in 0..normals.len() / 3 {
+        assert!((glam::Vec3::new(normals[3 * k], normals[3 * k + 1], normals[3 * k + 2]) - nv).length() < 1e-4);
+        assert!((glam::Vec3::new(tangents[4 * k], tangents[4 * k + 1], tangents[4 * k + 2]) - t).length() < 1e-4);
+    }
+    let want = (nv - glam::Vec3::new(0.3, 0.2, 0.0)).normalize();
+    let (mut worst, mut sum_angle, mut sum_g, mut count) = (0.0f32, 0.0f32, glam::Vec2::ZERO, 0);
+    // Interior texels (central differences near the border reach off the square).
+    for y in 2..size - 2 {
+        for x in 2..size - 2 {
+            let px = img.get_pixel(x, y).0;
+            let ts = glam::Vec3::new(px[0] as f32, px[1] as f32, px[2] as f32) / 255.0 * 2.0 - glam::Vec3::ONE;
+            let m = (t * ts.x + b * ts.y + nv * ts.z).normalize();
+            let angle = m.dot(want).clamp(-1.0, 1.0).acos().to_degrees();
+            worst = worst.max(angle);
+            sum_angle += angle;
+            // normalize(n - g): the gradient is -(m.x, m.y) / m.z on this square (n = +z).
+            sum_g += -glam::Vec2::new(m.x, m.y) / m.z;
+            count += 1;
+        }
+    }
+    let mean = sum_g / count as f32;
+    let mean_angle = sum_angle / count as f32;
+    eprintln!(
+        "normal map: angle to the analytic normal {mean_angle:.2} deg mean, {worst:.2} worst over {count} texels; \
+         mean gradient {mean} (want [0.3, 0.2])"
+    );
+    // The mean gradient telescopes: within 5% of the ramp's (a flipped or swapped axis, a
+    // wrong scale or frame fails it). Per texel the octex holds a staircase (filtered
+    // samples of cells about a texel wide, differenced one texel either side), so single
+    // texels stray further (the ramp tilts the normal by 19.8 degrees).
+    assert!((mean - glam::Vec2::new(0.3, 0.2)).length() <= 0.05 * 0.36, "mean gradient {mean}");
+    assert!(mean_angle <= 3.0, "mean angle {mean_angle:.2} deg");
+    assert!(worst <= 12.0, "worst angle {worst:.2} deg");
+}
