@@ -3,25 +3,17 @@
 //! found (fuzz/corpus, fuzz/artifacts), and cheap deterministic mutations of the seeds
 //! (truncations and byte flips): a regression test for every crash fixed, no nightly needed.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+#[path = "../../../fuzz/src/corpus.rs"]
+mod corpus;
+use corpus::{files, mutations};
 
 #[allow(dead_code)]
 #[path = "../../../fuzz/src/targets.rs"]
 mod targets;
 
 const ROOT: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
-
-/// Files of `dir` (not recursive), smallest first; none when it does not exist.
-fn files(dir: &Path) -> Vec<PathBuf> {
-    let Ok(rd) = std::fs::read_dir(dir) else { return Vec::new() };
-    let mut v: Vec<(u64, PathBuf)> = rd
-        .filter_map(|e| e.ok())
-        .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
-        .map(|e| (e.metadata().map_or(0, |m| m.len()), e.path()))
-        .collect();
-    v.sort();
-    v.into_iter().map(|(_, p)| p).collect()
-}
 
 /// Every input of `target`: its seeds, fuzzing's finds, and shared models with one of `exts`.
 fn inputs(target: &str, exts: &[&str]) -> Vec<Vec<u8>> {
@@ -38,28 +30,6 @@ fn inputs(target: &str, exts: &[&str]) -> Vec<Vec<u8>> {
         }));
     }
     all.iter().map(|p| std::fs::read(p).unwrap()).collect()
-}
-
-/// The input, some truncations of it, and some single-byte flips (xorshift positions).
-fn mutations(data: &[u8]) -> Vec<Vec<u8>> {
-    let mut out = vec![data.to_vec()];
-    if data.is_empty() {
-        return out;
-    }
-    for k in 0..16 {
-        out.push(data[..data.len() * k / 16].to_vec());
-    }
-    let mut x = 0x2545_f491_4f6c_dd1du64 ^ data.len() as u64;
-    for _ in 0..48 {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        let mut d = data.to_vec();
-        let i = (x as usize) % d.len();
-        d[i] ^= (x >> 32) as u8 | 1;
-        out.push(d);
-    }
-    out
 }
 
 fn run(target: &str, exts: &[&str], f: impl Fn(&[u8])) {
