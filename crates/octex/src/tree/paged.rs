@@ -167,6 +167,10 @@ impl<T: Copy + Default + PartialEq> Paged<T> {
     /// the run unique once (a node's block of children is written this way: one check per
     /// page, not per slot and field).
     pub fn for_run(&mut self, range: std::ops::Range<usize>, mut f: impl FnMut(usize, &mut T)) {
+        // (An empty run may start anywhere: an empty block's first slot is `NONE`.)
+        if range.is_empty() {
+            return;
+        }
         assert!(range.end <= self.len, "slots {range:?} out of {}", self.len);
         let mut i = range.start;
         while i < range.end {
@@ -322,6 +326,9 @@ impl PagedBytes {
     /// Calls `f(i, record)` for the records of slots `i` in `range` in order, making each
     /// page of the run unique once (see [`Paged::for_run`]).
     pub fn for_run(&mut self, range: std::ops::Range<usize>, mut f: impl FnMut(usize, &mut [u8])) {
+        if range.is_empty() {
+            return;
+        }
         assert!(range.end <= self.len, "slots {range:?} out of {}", self.len);
         let s = self.stride;
         let mut i = range.start;
@@ -618,6 +625,12 @@ mod tests {
             (&[(PAGE - 1) as u8, 9][..], &[PAGE as u8, 9][..], &[1, 2][..])
         );
         assert_eq!((rs.get(PAGE - 1), rs.get(PAGE)), (&[1, 2][..], &[1, 2][..]));
+        // An empty run writes nothing, wherever it starts (a split with no child octants has
+        // no block: its first slot is `NONE`).
+        let none = u32::MAX as usize;
+        a.for_run(none..none, |_, _| panic!("an empty run has no slots"));
+        r.for_run(none..none, |_, _| panic!("an empty run has no slots"));
+        assert!(a == want);
     }
 
     #[test]

@@ -323,3 +323,21 @@ fn prune_epsilons_are_in_each_channels_own_unit() {
     assert!(within_epsilon(ChannelType::Rgb16f, 1.0, one_ulp, 1e-3));
     assert!(!within_epsilon(ChannelType::Rgb16f, 1.0, one_ulp, 1e-4));
 }
+
+#[test]
+fn a_split_with_no_surface_in_any_octant_makes_no_block() {
+    // A cell whose clipped triangles leave no area in any octant (bake meets them: slivers
+    // and degenerate triangles) is split with no potential children: no block, no slot
+    // written. It panicked once ("slots 4294967295..4294967295") when blocks were written a
+    // page run at a time.
+    let m = square();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    let before = t.node_count();
+    t.apply_split(0, &build::ChildGeometry::default());
+    assert!(t.is_split(Octex::ROOT));
+    assert_eq!(t.potential_mask(Octex::ROOT), 0);
+    assert_eq!(t.node_count(), before);
+    assert!(t.create_children(0, 0xff), "nothing to create is not a refusal");
+    assert_eq!(t.child_mask(Octex::ROOT), 0);
+}
