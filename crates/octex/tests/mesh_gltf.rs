@@ -369,3 +369,30 @@ fn gltf_joint_index_out_of_range_is_an_error() {
     let e = mesh::load(&p).unwrap_err().to_string();
     assert!(e.contains("joint index") && e.contains("bad.glb"), "{e}");
 }
+
+/// gltf 1.4's `Image::source` unwraps what an image lacks (found by fuzzing: an image with
+/// neither `uri` nor `bufferView` panicked): such images are mesh errors that say what is
+/// missing.
+#[test]
+fn images_without_a_source_are_errors_not_panics() {
+    let dir = tempfile::tempdir().unwrap();
+    for (k, (image, want)) in [
+        (json!({}), "neither a uri nor a bufferView"),
+        (json!({"uri": 7}), "neither a uri nor a bufferView"),
+        (json!({"bufferView": 0}), "needs a mimeType"),
+        (json!({"bufferView": 99, "mimeType": "image/png"}), "is not one of the"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut b = Builder::default();
+        let doc = quad_document(&mut b, image);
+        let uri = format!("data:application/octet-stream;base64,{}", b64(&b.bin));
+        let doc = finish(doc, &b, json!({"byteLength": b.bin.len(), "uri": uri}));
+        let p = write(dir.path(), &format!("img{k}.gltf"), doc.to_string().as_bytes());
+        match mesh::load(&p) {
+            Err(e @ Error::Mesh { .. }) => assert!(e.to_string().contains(want), "case {k}: {e}"),
+            other => panic!("case {k}: expected a mesh error, got {:?}", other.map(|m| m.triangles.len())),
+        }
+    }
+}

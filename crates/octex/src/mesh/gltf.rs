@@ -25,9 +25,10 @@ pub(crate) fn load_gltf(path: &Path) -> Result<Mesh> {
     parse_gltf(&bytes, path)
 }
 
-/// gltf-json 1.4's validation indexes `accessors` with a primitive's POSITION index without a
-/// bounds check (a panic on hostile input, found by fuzzing): check the primitives' accessor
-/// indices first. Anything else malformed is left to `gltf` to report.
+/// What `gltf` 1.4 panics on instead of reporting (found by fuzzing), checked first: its
+/// validation indexes `accessors` with a primitive's POSITION index without a bounds check,
+/// and `Image::source` unwraps an image's `uri` when it has no `bufferView`, its `mimeType`
+/// when it has one, and the view itself. Anything else malformed is left to `gltf` to report.
 fn check_accessor_indices(bytes: &[u8]) -> std::result::Result<(), String> {
     let glb;
     let json: &[u8] = if bytes.starts_with(b"glTF") {
@@ -43,7 +44,26 @@ fn check_accessor_indices(bytes: &[u8]) -> std::result::Result<(), String> {
     };
     let v: serde_json::Value =
         serde_json::from_slice(json).map_err(|e| format!("not a valid glTF file: bad JSON: {e}"))?;
-    let n = v.get("accessors").and_then(|a| a.as_array()).map_or(0, |a| a.len()) as u64;
+    let count = |key: &str| v.get(key).and_then(|a| a.as_array()).map_or(0, |a| a.len()) as u64;
+    let views = count("bufferViews");
+    let images = v.get("images").and_then(|i| i.as_array()).map_or(&[][..], |i| i.as_slice());
+    for (k, img) in images.iter().enumerate() {
+        match img.get("bufferView") {
+            Some(view) => {
+                if view.as_u64().is_none_or(|i| i >= views) {
+                    return Err(format!("image {k}: bufferView {view} is not one of the {views} buffer views"));
+                }
+                if !img.get("mimeType").is_some_and(|m| m.is_string()) {
+                    return Err(format!("image {k}: an image in a buffer view needs a mimeType"));
+                }
+            }
+            None if !img.get("uri").is_some_and(|u| u.is_string()) => {
+                return Err(format!("image {k}: has neither a uri nor a bufferView"));
+            }
+            None => {}
+        }
+    }
+    let n = count("accessors");
     let meshes = v.get("meshes").and_then(|m| m.as_array()).map_or(&[][..], |m| m.as_slice());
     for (mi, m) in meshes.iter().enumerate() {
         let prims = m.get("primitives").and_then(|p| p.as_array()).map_or(&[][..], |p| p.as_slice());
