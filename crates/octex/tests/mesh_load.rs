@@ -391,3 +391,33 @@ fn ply_bare_header_line_is_read_as_a_comment_with_a_warning() {
     assert!(a.warnings[0].contains(":3: header line \"Created by OldTool 1.2\""), "{}", a.warnings[0]);
     assert!(b.warnings.is_empty(), "{:?}", b.warnings);
 }
+
+#[test]
+fn ply_element_without_properties_is_skipped_however_many_it_claims() {
+    // Found by fuzzing (scripts/fuzz.sh, target ply): a binary PLY claiming 10^18 items of an
+    // element with no properties looped over them for ever (a 541-byte file, past the 1 s
+    // budget). Such an element holds nothing; the mesh after it reads as without it.
+    let mut with = b"ply\nformat binary_little_endian 1.0\nelement junk 1000000000000000000\n".to_vec();
+    let mut without = b"ply\nformat binary_little_endian 1.0\n".to_vec();
+    let rest = b"element vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\n\
+                 property list uchar int vertex_indices\nend_header\n";
+    let mut body = Vec::new();
+    for v in [[0f32, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]] {
+        for c in v {
+            body.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    body.push(3);
+    for i in [0i32, 1, 2] {
+        body.extend_from_slice(&i.to_le_bytes());
+    }
+    for f in [&mut with, &mut without] {
+        f.extend_from_slice(rest);
+        f.extend_from_slice(&body);
+    }
+    let (_d1, a) = temp("junk.ply", &with);
+    let (_d2, b) = temp("plain.ply", &without);
+    let (a, b) = (mesh::load(&a).unwrap(), mesh::load(&b).unwrap());
+    assert_eq!((&a.positions, &a.triangles), (&b.positions, &b.triangles));
+    assert_eq!(a.triangles.len(), 1);
+}

@@ -298,7 +298,10 @@ pub(crate) fn parse_ply(bytes: &[u8], path: &Path) -> Result<Mesh> {
                 triangulate(&poly, &mesh.positions, &mut mesh.triangles);
                 mesh.polygons.push(poly.clone());
             }
-        } else {
+        } else if !el.props.is_empty() {
+            // (An element without properties holds nothing to read, however many items it
+            // claims: a loop over them would run for ever on a claim of 10^18, found by
+            // fuzzing.)
             for k in 0..el.count {
                 for p in &el.props {
                     let r = match p.list {
