@@ -271,47 +271,50 @@ impl Octex {
         }
         let extras = self.extras_of(n).cloned();
         // The block of children written a run at a time (one copy-on-write check per page
-        // and array): each new child inherits the node's samples, as `copy_samples` copies.
+        // and array): each new child inherits the node's primary samples, normal code and
+        // extras.
         let first = node.first_child as usize;
         let octants = block_octants(node.potential);
         let block = first..first + node.potential.count_ones() as usize;
         let is_new = |s: usize| new & (1 << octants[s - first]) != 0;
-        if extras.as_deref().is_some_and(|e| !e.is_empty()) {
-            for o in (0..8).filter(|o| new & (1 << o) != 0) {
-                self.copy_samples(n, node.slot_of(o), extras.as_deref());
+        let mut stack = [0u8; 64];
+        let mut heap = Vec::new();
+        for ch in &mut self.channels {
+            for arr in [&mut ch.values, &mut ch.filtered] {
+                let rec = arr.get(n as usize);
+                let parent: &[u8] = if rec.len() <= stack.len() {
+                    stack[..rec.len()].copy_from_slice(rec);
+                    &stack[..rec.len()]
+                } else {
+                    heap.clear();
+                    heap.extend_from_slice(rec);
+                    &heap
+                };
+                arr.for_run(block.clone(), |s, r| {
+                    if is_new(s) {
+                        r.copy_from_slice(parent);
+                    }
+                });
             }
-        } else {
-            let mut stack = [0u8; 64];
-            let mut heap = Vec::new();
-            for ch in &mut self.channels {
-                for arr in [&mut ch.values, &mut ch.filtered] {
-                    let rec = arr.get(n as usize);
-                    let parent: &[u8] = if rec.len() <= stack.len() {
-                        stack[..rec.len()].copy_from_slice(rec);
-                        &stack[..rec.len()]
-                    } else {
-                        heap.clear();
-                        heap.extend_from_slice(rec);
-                        &heap
-                    };
-                    arr.for_run(block.clone(), |s, r| {
-                        if is_new(s) {
-                            r.copy_from_slice(parent);
-                        }
-                    });
-                }
+        }
+        let code = self.normals[n as usize];
+        self.normals.for_run(block.clone(), |s, v| {
+            if is_new(s) {
+                *v = code;
             }
-            let code = self.normals[n as usize];
-            self.normals.for_run(block.clone(), |s, v| {
-                if is_new(s) {
-                    *v = code;
+        });
+        for o in (0..8).filter(|o| new & (1 << o) != 0) {
+            let s = node.slot_of(o);
+            match extras.as_deref() {
+                Some(e) if !e.is_empty() => {
+                    // A child's share of each sample is its own: computed again from the surface.
+                    self.extras.insert(s, e.iter().map(|x| Extra::new(x.normal, x.data.clone())).collect());
                 }
-            });
-            for o in (0..8).filter(|o| new & (1 << o) != 0) {
-                // Only a node flagged EXTRAS has an entry (free slots have none).
-                let s = node.slot_of(o);
-                if self.nodes[s as usize].flags & flag::EXTRAS != 0 {
-                    self.extras.remove(&s);
+                _ => {
+                    // Only a node flagged EXTRAS has an entry (free slots have none).
+                    if self.nodes[s as usize].flags & flag::EXTRAS != 0 {
+                        self.extras.remove(&s);
+                    }
                 }
             }
         }
@@ -328,27 +331,6 @@ impl Octex {
         self.live += new.count_ones() as usize;
         self.mark_dirty(n);
         true
-    }
-
-    /// Copies primary samples, normal code and extras from slot `from` to slot `to`.
-    pub(crate) fn copy_samples(&mut self, from: u32, to: u32, extras: Option<&[Extra]>) {
-        for ch in &mut self.channels {
-            ch.values.copy_slot(from as usize, to as usize);
-            ch.filtered.copy_slot(from as usize, to as usize);
-        }
-        self.normals[to as usize] = self.normals[from as usize];
-        match extras {
-            Some(e) if !e.is_empty() => {
-                // A child's share of each sample is its own: computed again from the surface.
-                self.extras.insert(to, e.iter().map(|x| Extra::new(x.normal, x.data.clone())).collect());
-            }
-            _ => {
-                // Only a node flagged EXTRAS has an entry (free slots have none).
-                if self.nodes[to as usize].flags & flag::EXTRAS != 0 {
-                    self.extras.remove(&to);
-                }
-            }
-        }
     }
 }
 
