@@ -209,3 +209,112 @@ fn bake_max_depth_agrees_with_paints_limit() {
     let e = bake(&m, &opts).unwrap_err();
     assert!(e.to_string().contains(&format!("max_depth: must be at most {}", octex::tree::MAX_DEPTH)), "{e}");
 }
+
+/// A 2x1 plane made of two unit squares, each mapped to its own UV island (16x16 texels of a
+/// 64x64 atlas, a 3-texel gutter between them, none around), the atlas holding `f(p)` at
+/// each island texel's surface point `p` and black in the gutters: an atlas nobody padded.
+fn unpadded_atlas(f: impl Fn(Vec3) -> [u8; 3]) -> octex::Mesh {
+    let n = 64u32;
+    let s = n as f32;
+    let (a0, a1) = (4.0 / s, 20.0 / s);
+    let (b0, b1) = (23.0 / s, 39.0 / s);
+    let mut px = Vec::with_capacity((n * n * 4) as usize);
+    for y in 0..n {
+        for x in 0..n {
+            let (u, v) = ((x as f32 + 0.5) / s, 1.0 - (y as f32 + 0.5) / s);
+            let inside = |lo: f32, hi: f32, t: f32| t > lo && t < hi;
+            let p = if inside(a0, a1, u) && inside(a0, a1, v) {
+                Some(Vec3::new((u - a0) / (a1 - a0), (v - a0) / (a1 - a0), 0.0))
+            } else if inside(b0, b1, u) && inside(a0, a1, v) {
+                Some(Vec3::new(1.0 + (u - b0) / (b1 - b0), (v - a0) / (a1 - a0), 0.0))
+            } else {
+                None
+            };
+            let [r, g, b] = p.map_or([0, 0, 0], &f);
+            px.extend_from_slice(&[r, g, b, 255]);
+        }
+    }
+    let tex = Texture2D::from_rgba8(n, n, px).unwrap();
+    let v = |x: f32, y: f32| Vec3::new(x, y, 0.0);
+    let positions =
+        vec![v(0.0, 0.0), v(1.0, 0.0), v(1.0, 1.0), v(0.0, 1.0), v(1.0, 0.0), v(2.0, 0.0), v(2.0, 1.0), v(1.0, 1.0)];
+    let uvs = vec![
+        Vec2::new(a0, a0),
+        Vec2::new(a1, a0),
+        Vec2::new(a1, a1),
+        Vec2::new(a0, a1),
+        Vec2::new(b0, a0),
+        Vec2::new(b1, a0),
+        Vec2::new(b1, a1),
+        Vec2::new(b0, a1),
+    ];
+    let tris = vec![[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]];
+    let mut m = octex::Mesh::from_arrays(positions, tris, Some(uvs), None).unwrap();
+    m.materials = vec![Material { texture: Some(Arc::new(tex)), ..Material::default() }];
+    m.triangle_materials = vec![0; 4];
+    m
+}
+
+/// Surface points of the 2x1 plane, most of them within a texel (1/16) of a chart edge.
+fn plane_points(count: usize) -> Vec<Vec3> {
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 40) as f32 / (1u64 << 24) as f32
+    };
+    (0..count)
+        .map(|i| {
+            let (a, b) = (next(), next());
+            match i % 4 {
+                // Near the seam between the charts, near an outer edge, near a corner, anywhere.
+                0 => Vec3::new(1.0 + (a - 0.5) * 0.125, b, 0.0),
+                1 => Vec3::new(a * 2.0, b * 0.0625, 0.0),
+                2 => Vec3::new(a * 0.0625, 1.0 - b * 0.0625, 0.0),
+                _ => Vec3::new(a * 2.0, b, 0.0),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn unpadded_gutters_leave_no_seam() {
+    // One colour over both charts: every surface point must read it, at the seam between
+    // the charts and along the atlas's outer edges too.
+    let c = [200u8, 120, 40];
+    let m = unpadded_atlas(|_| c);
+    let t = bake(&m, &BakeOptions::default()).unwrap();
+    let want = c.map(|x| x as f32 / 255.0);
+    let mut worst = 0.0f32;
+    for p in plane_points(4000) {
+        let v = t.get_value(p, Some(Vec3::Z), 0);
+        let d = (0..3).map(|k| (v[k] - want[k]).abs()).fold(0.0, f32::max);
+        worst = worst.max(d);
+        assert!(d <= 1.0 / 255.0, "{p}: {v:?}, want {want:?}");
+    }
+    eprintln!("one colour: worst difference {:.2}/255, {} nodes", worst * 255.0, t.stats().nodes);
+    // One colour everywhere the surface reads: the bake needs no detail at all.
+    assert!(t.stats().nodes <= 16, "{:?}", t.stats());
+}
+
+#[test]
+fn unpadded_gutters_keep_a_ramp_continuous_across_the_seam() {
+    // Red rises with x over both charts (60 to 220 across the 2x1 plane), green with y.
+    let f = |p: Vec3| [(60.0 + 80.0 * p.x).round() as u8, (40.0 + 160.0 * p.y).round() as u8, 90];
+    let m = unpadded_atlas(f);
+    let t = bake(&m, &BakeOptions::default()).unwrap();
+    // A leaf is at most 1.5 texels (3/32) across and takes the mean over its surface, so it
+    // may differ from the ramp at a point by the ramp's rise over a leaf: 160/16 * 1.5 per
+    // unit of green, 7.5 + rounding. A gutter read drops half the value at an edge.
+    let tol = 9.0;
+    let mut worst = 0.0f32;
+    for p in plane_points(4000) {
+        let v = t.get_value(p, Some(Vec3::Z), 0);
+        let want = f(p).map(|x| x as f32);
+        let d = (0..3).map(|k| (v[k] * 255.0 - want[k]).abs()).fold(0.0, f32::max);
+        worst = worst.max(d);
+        assert!(d <= tol, "{p}: {:?}, want {want:?}", v.map(|x| x * 255.0));
+    }
+    eprintln!("ramp: worst difference {worst:.2}/255 (tolerance {tol}), {} nodes", t.stats().nodes);
+}

@@ -13,6 +13,12 @@
 //! bakes back to its own values wherever a leaf holds a texel centre); a leaf that holds
 //! none (a sliver of surface) takes the texel centred nearest it in the least ancestor that
 //! holds one, and failing that the bilinear mean.
+//!
+//! Every texture read stays inside the triangle's own UV chart ([`charts`]): an atlas's
+//! gutters (black where it was not padded) and neighbouring charts never bleed into the
+//! octex as seams.
+
+mod charts;
 
 use glam::{Vec2, Vec3};
 
@@ -102,6 +108,8 @@ struct Baker<'a> {
     uniform_texture: Vec<Option<[u8; 4]>>,
     /// The octex's root cell (ancestor cells are aligned to it).
     root: Aabb,
+    /// The UV charts, bounding every texture read to the triangle's own.
+    charts: charts::Charts,
 }
 
 /// Bakes `mesh`'s material textures (or base colours) into a new octex with one colour
@@ -195,6 +203,7 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
         memory_limited: false,
         uniform_texture,
         root: root_cell,
+        charts: charts::Charts::new(mesh),
     };
     let all: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
     // The root stands for whatever covers most of the surface.
@@ -239,7 +248,7 @@ impl Baker<'_> {
             Some(tex) => {
                 let bc = barycentric(self.surface.triangle(tri as u32), p);
                 let uv = tt.uv[0] * bc.x + tt.uv[1] * bc.y + tt.uv[2] * bc.z;
-                self.to_channel(tex.bilinear(uv).to_array())
+                self.to_channel(self.charts.bilinear(tex, tt.material, tri, uv).to_array())
             }
             None => self.to_channel(m.map_or([1.0; 4], |m| m.base_color)),
         }
@@ -400,7 +409,9 @@ impl Baker<'_> {
                 lo = lo.min(uv);
                 hi = hi.max(uv);
             }
-            // Texels whose bilinear footprint reaches the covered UV range.
+            // Texels whose bilinear footprint reaches the covered UV range; only the chart's
+            // own count. Where some are not the chart's, also those a read with no tap of
+            // its chart may fall back on (charts::SEARCH texels further).
             let (w, h) = (tex.width as f32, tex.height as f32);
             let x0 = (lo.x * w - 0.5).floor() as i64;
             let x1 = (hi.x * w - 0.5).floor() as i64 + 1;
@@ -416,18 +427,32 @@ impl Baker<'_> {
                 }
                 continue;
             }
-            for y in y0..=y1 {
-                let yy = y.rem_euclid(tex.height as i64) as u32;
-                for x in x0..=x1 {
-                    let xx = x.rem_euclid(tex.width as i64) as u32;
-                    let c = tex.texel(0, xx, yy);
-                    match first {
-                        None => first = Some(c),
-                        Some(f) if !same(f, c) => return None,
-                        _ => {}
+            let mut scan = |x0: i64, x1: i64, y0: i64, y1: i64| -> Option<bool> {
+                let mut skipped = false;
+                for y in y0..=y1 {
+                    let yy = y.rem_euclid(tex.height as i64) as u32;
+                    for x in x0..=x1 {
+                        let xx = x.rem_euclid(tex.width as i64) as u32;
+                        if !self.charts.readable(tt.material, t as usize, xx, yy) {
+                            skipped = true;
+                            continue;
+                        }
+                        let c = tex.texel(0, xx, yy);
+                        match first {
+                            None => first = Some(c),
+                            Some(f) if !same(f, c) => return None,
+                            _ => {}
+                        }
                     }
                 }
-            }
+                Some(skipped)
+            };
+            let r = charts::SEARCH;
+            match scan(x0, x1, y0, y1) {
+                None => return None,
+                Some(true) => scan(x0 - r, x1 + r, y0 - r, y1 + r)?,
+                Some(false) => false,
+            };
         }
         first.map(|c| self.to_channel(c.map(|x| x as f32 / 255.0)))
     }

@@ -1,0 +1,362 @@
+//! UV charts of a textured mesh, and texture reads that stay inside a triangle's own chart.
+//!
+//! An atlas packs the surface's charts into one image with gutters between them. A bilinear
+//! read near a chart's edge takes up to three of its four texels from outside the chart: the
+//! gutter's colour (often black when the atlas was not padded) or a neighbouring chart's.
+//! Baked into an octex that shows as a dark seam, then as cell-sized staircases in renders.
+//! So the bake reads each triangle's texture through its chart's texels only: the texels
+//! whose centres lie inside one of the chart's UV triangles (as a rasterizer fills them).
+//! Taps outside are dropped and the others reweighted (extrapolation from inside the chart);
+//! where no tap is inside (a sliver of chart between texel centres), the nearest chart texel
+//! within [`SEARCH`] texels stands in.
+//!
+//! Charts are the connected components of triangles sharing a vertex with the same texture
+//! coordinates (bit for bit) in one material, so a model whose loader split vertices along
+//! hard edges still has one chart across them. A material whose UVs tile its texture (a
+//! triangle's UV range wider than the image, or charts covering it more than [`MAX_COVER`]
+//! times over) is read as before: tiling has no gutters.
+
+use std::collections::HashMap;
+
+use glam::{Vec2, Vec4};
+
+use crate::mesh::Mesh;
+use crate::texture::Texture2D;
+
+/// No chart's texel centre: a gutter texel.
+const NONE: u32 = u32::MAX;
+/// Centre of texels of two charts or more (overlapping or mirrored UVs): every one of them
+/// may read it.
+const SHARED: u32 = u32::MAX - 1;
+/// Texels around a read searched for the nearest texel of the chart when none of the four
+/// bilinear taps belongs to it.
+pub(crate) const SEARCH: i64 = 2;
+/// Texel centres tested while rasterizing a material's charts, as a multiple of its texels
+/// (past it the UVs tile the texture and masking is off for that material).
+const MAX_COVER: u64 = 8;
+
+/// Which chart each texel centre of one texture belongs to.
+struct Mask {
+    width: u32,
+    height: u32,
+    ids: Vec<u32>,
+}
+
+impl Mask {
+    #[inline]
+    fn id(&self, x: u32, y: u32) -> u32 {
+        self.ids[(y * self.width + x) as usize]
+    }
+}
+
+/// The charts of a mesh's textured materials, and chart-bounded texture reads.
+pub(crate) struct Charts {
+    /// Chart of each triangle (meaningful only where its material has a mask).
+    chart: Vec<u32>,
+    /// Per material: the texel mask, or `None` (no texture, tiling UVs, or no UVs).
+    masks: Vec<Option<Mask>>,
+}
+
+/// Union-find with path halving.
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let p = parent[parent[i as usize] as usize];
+        parent[i as usize] = p;
+        i = p;
+    }
+    i
+}
+
+impl Charts {
+    /// The charts of `mesh` (no masks when it has no UVs).
+    pub(crate) fn new(mesh: &Mesh) -> Charts {
+        let nt = mesh.triangles.len();
+        let Some(uvs) = mesh.uvs.as_ref() else {
+            return Charts { chart: vec![0; nt], masks: mesh.materials.iter().map(|_| None).collect() };
+        };
+        // Vertices keyed by (material, UV bits): triangles sharing one are in one chart.
+        let mut parent: Vec<u32> = (0..nt as u32).collect();
+        let mut first: HashMap<(usize, u64), u32> = HashMap::with_capacity(nt * 2);
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            let material = mesh.material_of(t);
+            for &v in tri {
+                let uv = uvs[v as usize];
+                let key = (material, u64::from(uv.x.to_bits()) << 32 | u64::from(uv.y.to_bits()));
+                match first.get(&key) {
+                    Some(&o) => {
+                        let (a, b) = (find(&mut parent, o), find(&mut parent, t as u32));
+                        if a != b {
+                            parent[a.max(b) as usize] = a.min(b);
+                        }
+                    }
+                    None => {
+                        first.insert(key, t as u32);
+                    }
+                }
+            }
+        }
+        let chart: Vec<u32> = (0..nt as u32).map(|t| find(&mut parent, t)).collect();
+        let masks = (0..mesh.materials.len())
+            .map(|m| {
+                let tex = mesh.materials[m].texture.as_deref()?;
+                rasterize(mesh, uvs, &chart, m, tex)
+            })
+            .collect();
+        Charts { chart, masks }
+    }
+
+    /// The texture of triangle `tri` (material `material`) read at `uv`: bilinear over the
+    /// taps of its own chart (see the module docs); a plain bilinear read where the material
+    /// has no mask.
+    pub(crate) fn bilinear(&self, tex: &Texture2D, material: usize, tri: usize, uv: Vec2) -> Vec4 {
+        let Some(mask) = self.masks.get(material).and_then(Option::as_ref) else {
+            return tex.bilinear(uv);
+        };
+        if mask.width != tex.width || mask.height != tex.height || !uv.is_finite() {
+            return tex.bilinear(uv);
+        }
+        let chart = self.chart[tri];
+        let ok = |x: u32, y: u32| {
+            let id = mask.id(x, y);
+            id == chart || id == SHARED
+        };
+        let (w, h) = (i64::from(tex.width), i64::from(tex.height));
+        let x = uv.x * tex.width as f32 - 0.5;
+        let y = (1.0 - uv.y) * tex.height as f32 - 0.5;
+        let (xf, yf) = (x.floor(), y.floor());
+        let (fx, fy) = (x - xf, y - yf);
+        let (xi, yi) = (xf as i64, yf as i64);
+        let mut acc = Vec4::ZERO;
+        let mut wsum = 0.0f32;
+        let mut any: Option<(f32, [u8; 4])> = None;
+        for (dx, dy, wt) in
+            [(0, 0, (1.0 - fx) * (1.0 - fy)), (1, 0, fx * (1.0 - fy)), (0, 1, (1.0 - fx) * fy), (1, 1, fx * fy)]
+        {
+            let (tx, ty) = ((xi + dx).rem_euclid(w) as u32, (yi + dy).rem_euclid(h) as u32);
+            if !ok(tx, ty) {
+                continue;
+            }
+            let c = tex.texel(0, tx, ty);
+            acc += Vec4::from_array(c.map(f32::from)) * wt;
+            wsum += wt;
+            if any.is_none_or(|(bw, _)| wt > bw) {
+                any = Some((wt, c));
+            }
+        }
+        if wsum > 1e-6 {
+            return acc / (wsum * 255.0);
+        }
+        if let Some((_, c)) = any {
+            return Vec4::from_array(c.map(f32::from)) / 255.0;
+        }
+        // No tap is the chart's: its nearest texel within SEARCH texels.
+        let mut best: Option<(f32, [u8; 4])> = None;
+        for dy in -SEARCH..=SEARCH + 1 {
+            for dx in -SEARCH..=SEARCH + 1 {
+                let (tx, ty) = ((xi + dx).rem_euclid(w) as u32, (yi + dy).rem_euclid(h) as u32);
+                if !ok(tx, ty) {
+                    continue;
+                }
+                let d = (Vec2::new((xi + dx) as f32, (yi + dy) as f32) - Vec2::new(x, y)).length_squared();
+                if best.is_none_or(|(bd, _)| d < bd) {
+                    best = Some((d, tex.texel(0, tx, ty)));
+                }
+            }
+        }
+        match best {
+            Some((_, c)) => Vec4::from_array(c.map(f32::from)) / 255.0,
+            None => tex.bilinear(uv),
+        }
+    }
+
+    /// Whether texel `(x, y)` (wrapped into the texture) may be read for triangle `tri` of
+    /// `material`: it belongs to the triangle's chart, or the material has no mask.
+    pub(crate) fn readable(&self, material: usize, tri: usize, x: u32, y: u32) -> bool {
+        match self.masks.get(material).and_then(Option::as_ref) {
+            Some(mask) if x < mask.width && y < mask.height => {
+                let id = mask.id(x, y);
+                id == self.chart[tri] || id == SHARED
+            }
+            _ => true,
+        }
+    }
+
+    /// Whether `material`'s reads are bounded by charts (then a read may reach [`SEARCH`]
+    /// texels beyond its bilinear taps).
+    #[cfg(test)]
+    pub(crate) fn masked(&self, material: usize) -> bool {
+        matches!(self.masks.get(material), Some(Some(_)))
+    }
+
+    /// How many charts the masked materials hold (for reports and tests).
+    #[cfg(test)]
+    pub(crate) fn chart_count(&self) -> usize {
+        let mut c: Vec<u32> = self.chart.clone();
+        c.sort_unstable();
+        c.dedup();
+        c.len()
+    }
+}
+
+/// The texel mask of material `m`: each texel centre inside a UV triangle takes that
+/// triangle's chart (or [`SHARED`] when two charts cover it). `None` when the UVs tile the
+/// texture or the mask would not fit the memory budget.
+fn rasterize(mesh: &Mesh, uvs: &[Vec2], chart: &[u32], m: usize, tex: &Texture2D) -> Option<Mask> {
+    let (w, h) = (tex.width, tex.height);
+    let texels = u64::from(w) * u64::from(h);
+    let mut ids = Vec::new();
+    ids.try_reserve_exact(texels as usize).ok()?;
+    ids.resize(texels as usize, NONE);
+    let mut tested = 0u64;
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if mesh.material_of(t) != m {
+            continue;
+        }
+        let q = tri.map(|v| {
+            let uv = uvs[v as usize];
+            Vec2::new(uv.x * w as f32, (1.0 - uv.y) * h as f32)
+        });
+        if !q.iter().all(|p| p.is_finite()) {
+            return None;
+        }
+        let lo = q[0].min(q[1]).min(q[2]);
+        let hi = q[0].max(q[1]).max(q[2]);
+        if hi.x - lo.x > w as f32 || hi.y - lo.y > h as f32 {
+            return None; // tiling
+        }
+        let (x0, x1) = ((lo.x - 0.5).ceil() as i64, (hi.x - 0.5).floor() as i64);
+        let (y0, y1) = ((lo.y - 0.5).ceil() as i64, (hi.y - 0.5).floor() as i64);
+        if x1 < x0 || y1 < y0 {
+            continue;
+        }
+        tested += ((x1 - x0 + 1) * (y1 - y0 + 1)) as u64;
+        if tested > MAX_COVER * texels + 1024 {
+            return None; // tiling, or charts piled many times over
+        }
+        let (e1, e2) = (q[1] - q[0], q[2] - q[0]);
+        let det = e1.perp_dot(e2);
+        if det.abs() < 1e-12 {
+            continue;
+        }
+        let c = chart[t];
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                let d = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) - q[0];
+                let (b1, b2) = (d.perp_dot(e2) / det, e1.perp_dot(d) / det);
+                // A centre on a shared edge goes to both triangles (a tolerance of a
+                // millionth of the triangle).
+                if b1 < -1e-6 || b2 < -1e-6 || b1 + b2 > 1.0 + 1e-6 {
+                    continue;
+                }
+                let i = (y.rem_euclid(i64::from(h)) as u64 * u64::from(w) + x.rem_euclid(i64::from(w)) as u64) as usize;
+                ids[i] = match ids[i] {
+                    NONE => c,
+                    id if id == c => c,
+                    _ => SHARED,
+                };
+            }
+        }
+    }
+    Some(Mask { width: w, height: h, ids })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::Material;
+    use glam::Vec3;
+    use std::sync::Arc;
+
+    /// Two unit squares side by side in model space, mapped to two UV islands with a
+    /// gutter of `gap` texels between them in a `n`x`n` texture.
+    fn two_islands(n: u32, gap: u32, tex: Texture2D) -> Mesh {
+        let s = n as f32;
+        let (a0, a1) = (4.0 / s, (4.0 + 16.0) / s);
+        let (b0, b1) = (a1 + gap as f32 / s, a1 + (gap + 16) as f32 / s);
+        let v = |x: f32, y: f32| Vec3::new(x, y, 0.0);
+        let positions = vec![
+            v(0.0, 0.0),
+            v(1.0, 0.0),
+            v(1.0, 1.0),
+            v(0.0, 1.0),
+            v(1.0, 0.0),
+            v(2.0, 0.0),
+            v(2.0, 1.0),
+            v(1.0, 1.0),
+        ];
+        let uvs = vec![
+            Vec2::new(a0, a0),
+            Vec2::new(a1, a0),
+            Vec2::new(a1, a1),
+            Vec2::new(a0, a1),
+            Vec2::new(b0, a0),
+            Vec2::new(b1, a0),
+            Vec2::new(b1, a1),
+            Vec2::new(b0, a1),
+        ];
+        let triangles = vec![[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]];
+        let mut m = Mesh::from_arrays(positions, triangles, Some(uvs), None).unwrap();
+        m.materials = vec![Material { texture: Some(Arc::new(tex)), ..Material::default() }];
+        m.triangle_materials = vec![0; 4];
+        m
+    }
+
+    fn texture(n: u32, f: impl Fn(u32, u32) -> [u8; 4]) -> Texture2D {
+        let px: Vec<u8> = (0..n * n).flat_map(|i| f(i % n, i / n)).collect();
+        Texture2D::from_rgba8(n, n, px).unwrap()
+    }
+
+    #[test]
+    fn islands_are_charts_and_their_texels_are_masked() {
+        let tex = texture(64, |_, _| [255; 4]);
+        let m = two_islands(64, 3, tex);
+        let c = Charts::new(&m);
+        assert_eq!(c.chart_count(), 2);
+        assert!(c.masked(0));
+        let mask = c.masks[0].as_ref().unwrap();
+        // Island A spans texel columns 4..20 (centres 4.5..19.5), rows 44..60 from the top.
+        let own: usize = mask.ids.iter().filter(|&&id| id == c.chart[0]).count();
+        assert_eq!(own, 16 * 16);
+        assert_eq!(mask.id(3, 50), NONE);
+        assert_eq!(mask.id(21, 50), NONE, "the gutter");
+        assert_eq!(mask.id(19, 50), c.chart[0]);
+        assert_eq!(mask.id(23, 50), c.chart[2]);
+    }
+
+    #[test]
+    fn reads_at_a_chart_edge_take_no_gutter() {
+        // Charts of colour (200, 120, 40), black gutters.
+        let n = 64;
+        let m0 = two_islands(n, 3, texture(n, |_, _| [0, 0, 0, 255]));
+        let c = Charts::new(&m0);
+        let mask = c.masks[0].as_ref().unwrap();
+        let ids = mask.ids.clone();
+        let tex =
+            texture(n, |x, y| if ids[(y * n + x) as usize] == NONE { [0, 0, 0, 255] } else { [200, 120, 40, 255] });
+        // On the chart's very edge and corner, and inside.
+        for uv in [
+            Vec2::new(4.0 / 64.0, 0.2),
+            Vec2::new(20.0 / 64.0, 0.25),
+            Vec2::new(4.0 / 64.0, 4.0 / 64.0),
+            Vec2::new(0.2, 0.2),
+        ] {
+            let plain = tex.bilinear(uv);
+            let read = c.bilinear(&tex, 0, 0, uv);
+            let want = Vec4::new(200.0, 120.0, 40.0, 255.0) / 255.0;
+            assert!((read - want).abs().max_element() < 1e-6, "{uv}: {read} (plain bilinear {plain})");
+        }
+        // The plain read at the edge is darkened (the test can fail).
+        assert!(tex.bilinear(Vec2::new(4.0 / 64.0, 0.2)).x < 0.7 * 200.0 / 255.0);
+    }
+
+    #[test]
+    fn tiling_uvs_are_not_masked() {
+        let tex = texture(8, |_, _| [9; 4]);
+        let positions = vec![Vec3::ZERO, Vec3::X, Vec3::Y];
+        let uvs = vec![Vec2::ZERO, Vec2::new(30.0, 0.0), Vec2::new(0.0, 30.0)];
+        let mut m = Mesh::from_arrays(positions, vec![[0, 1, 2]], Some(uvs), None).unwrap();
+        m.materials = vec![Material { texture: Some(Arc::new(tex)), ..Material::default() }];
+        m.triangle_materials = vec![0];
+        assert!(!Charts::new(&m).masked(0));
+    }
+}
