@@ -318,3 +318,71 @@ fn unpadded_gutters_keep_a_ramp_continuous_across_the_seam() {
     }
     eprintln!("ramp: worst difference {worst:.2}/255 (tolerance {tol}), {} nodes", t.stats().nodes);
 }
+
+/// PSNR of `t` against the noise square's texture at its texel centres, computed here
+/// from the square's own map (texel (x, y) lies at ((x + 0.5) / n, 1 - (y + 0.5) / n)),
+/// independently of `texel_fidelity`.
+fn square_psnr(t: &octex::Octex, px: &[u8], n: usize) -> f64 {
+    let mut sq = 0.0f64;
+    for y in 0..n {
+        for x in 0..n {
+            let p = Vec3::new((x as f32 + 0.5) / n as f32, 1.0 - (y as f32 + 0.5) / n as f32, 0.0);
+            let v = t.get_value(p, Some(Vec3::Z), 0);
+            for c in 0..3 {
+                let d = f64::from(v[c]) - f64::from(px[(y * n + x) * 4 + c]) / 255.0;
+                sq += d * d / 3.0;
+            }
+        }
+    }
+    let mse = sq / (n * n) as f64;
+    if mse > 0.0 {
+        10.0 * (1.0 / mse).log10()
+    } else {
+        f64::INFINITY
+    }
+}
+
+#[test]
+fn exact_texels_reproduce_a_noise_texture_at_every_texel_centre() {
+    let n = 256usize;
+    let px = noise(n * n * 4);
+    let m = square_with(Texture2D::from_rgba8(n as u32, n as u32, px.clone()).unwrap());
+    let smooth = bake(&m, &BakeOptions::default()).unwrap();
+    let exact = bake(&m, &BakeOptions { exact_texels: true, ..BakeOptions::default() }).unwrap();
+    let (fs, fe) = (octex::bake::texel_fidelity(&m, &smooth, 0), octex::bake::texel_fidelity(&m, &exact, 0));
+    let (ps, pe) = (square_psnr(&smooth, &px, n), square_psnr(&exact, &px, n));
+    let leaves = |t: &octex::Octex| t.stats().leaves as f64 / (n * n) as f64;
+    eprintln!(
+        "default: {ps:.2} dB ({fs:?}), {:.2} leaves per texel; exact: {pe:.2} dB ({fe:?}), {:.2} leaves per texel",
+        leaves(&smooth),
+        leaves(&exact)
+    );
+    // The measurement agrees with the brute-force one (it counts the centres on the
+    // square's diagonal twice, once per triangle).
+    // (Past 100 dB the error is float rounding.)
+    for (f, p) in [(fs, ps), (fe, pe)] {
+        assert!((f.psnr_db.min(100.0) - p.min(100.0)).abs() < 0.2, "{f:?} against {p}");
+    }
+    assert!(fe.texels >= (n * n) as u64);
+    // Every texel centre reads its own texel; the default bake blurs them.
+    assert!(pe >= 60.0 && fe.exact_share >= 0.999, "{fe:?}");
+    assert!(ps < 20.0, "{fs:?}");
+    assert!(leaves(&exact) < 2.0, "{} leaves per texel", leaves(&exact));
+}
+
+/// The spider at its texel centres. About 3 minutes in release on this project's 2-core
+/// machine and 1.2 GB: `cargo test --release -p octex --test bake -- --ignored`.
+#[test]
+#[ignore]
+fn exact_texels_reproduce_the_spider_at_40_db() {
+    let m = mesh::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/models/spider/spider.obj"
+    )))
+    .unwrap();
+    octex::memory::set_max_memory(8 << 30);
+    let t = bake(&m, &BakeOptions { exact_texels: true, ..BakeOptions::default() }).unwrap();
+    let f = octex::bake::texel_fidelity(&m, &t, 0);
+    eprintln!("{f:?}, {} nodes, {:.2} leaves per texel", t.stats().nodes, t.stats().leaves as f64 / f.texels as f64);
+    assert!(f.psnr_db >= 40.0, "{f:?}");
+}

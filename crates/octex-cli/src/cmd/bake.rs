@@ -34,6 +34,11 @@ pub struct Args {
     /// Most nodes to create.
     #[arg(long, default_value_t = octex::tree::DEFAULT_MAX_NODES)]
     pub max_nodes: usize,
+    /// Refine until every texel centre reads its own texel back: cells whose texels differ
+    /// are split down to a quarter texel and leaves take the texels centred in them (the
+    /// spider: 51.5 dB at its texel centres instead of 28.1, 2.3 times the nodes).
+    #[arg(long)]
+    pub exact_texels: bool,
 }
 
 /// Runs `octex bake`.
@@ -76,6 +81,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         // A glTF `octex export` wrote holds texels sampled at their centres: read them so,
         // and the bake gives the exported octex back. An explicit --texture is another image.
         texel_centres: args.texture.is_none() && written_by_octex_export(&args.model),
+        exact_texels: args.exact_texels,
         ..BakeOptions::default()
     };
     let (t, report) = bake_with_report(&mesh, &opts).with_context(|| format!("cannot bake {}", args.model))?;
@@ -103,6 +109,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             String::new()
         }
     );
+    if mesh.materials.iter().any(|m| m.texture.is_some()) {
+        let f = octex::bake::texel_fidelity(&mesh, &t, 0);
+        println!(
+            "reproduces its textures at {} texel centres: {:.2} dB PSNR, {:.2}% within 1/255, worst {:.0}/255; {:.2} leaves per texel",
+            f.texels,
+            f.psnr_db,
+            100.0 * f.exact_share,
+            f.max_error,
+            s.leaves as f64 / f.texels.max(1) as f64
+        );
+    }
     Ok(())
 }
 

@@ -12,13 +12,18 @@
 //! surface point under its centre, which is how the export writes them: an exported octex
 //! bakes back to its own values wherever a leaf holds a texel centre); a leaf that holds
 //! none (a sliver of surface) takes the texel centred nearest it in the least ancestor that
-//! holds one, and failing that the bilinear mean.
+//! holds one, and failing that the bilinear mean. With [`BakeOptions::exact_texels`] cells
+//! whose texel centres disagree are split further, down to a quarter texel, so that every
+//! texel centre reads its own texel back ([`texel_fidelity`] measures how closely).
 //!
 //! Every texture read stays inside the triangle's own UV chart ([`charts`]): an atlas's
 //! gutters (black where it was not padded) and neighbouring charts never bleed into the
 //! octex as seams.
 
 mod charts;
+mod fidelity;
+
+pub use fidelity::{texel_fidelity, TexelFidelity};
 
 use glam::{Vec2, Vec3};
 
@@ -51,6 +56,13 @@ pub struct BakeOptions {
     /// or photographed textures. `octex bake` turns it on for glTF files `octex export`
     /// wrote.
     pub texel_centres: bool,
+    /// Refine until the octex reproduces the texture at every texel centre: a cell whose
+    /// texels centred inside it differ (by more than 2/255) is split down to a quarter of
+    /// a texel edge, and leaves take the mean of the texels centred in them (as with
+    /// `texel_centres`). [`texel_fidelity`] measures the result (the spider: 51.5 dB at its
+    /// texel centres, against 28.1 dB without; 2.3 times the nodes). Off by default: the
+    /// default bake stops at [`BakeOptions::texel_ratio`] texels, smaller and smoother.
+    pub exact_texels: bool,
 }
 
 impl Default for BakeOptions {
@@ -61,6 +73,7 @@ impl Default for BakeOptions {
             texel_ratio: 1.5,
             limits: Limits::default(),
             texel_centres: false,
+            exact_texels: false,
         }
     }
 }
@@ -217,10 +230,9 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
     Ok((t, BakeReport { limit_hit: b.limit_hit || b.memory_limited, memory_limited: b.memory_limited }))
 }
 
-/// How far inside a leaf's cell (in texel edges on the surface) a texel centre's surface
-/// point must lie to count as the leaf's ([`Baker::leaf_value`]): float noise in the
-/// texel-to-surface map is far below it, and it drops few texels.
-const CENTRE_MARGIN: f32 = 0.01;
+/// The smallest cell edge [`BakeOptions::exact_texels`] splits to, in texel edges: two texel
+/// centres a texel apart on the surface are in different cells well before it.
+const EXACT_MIN_EDGE: f32 = 0.25;
 /// Levels above a leaf that [`Baker::ancestor_nearest`] looks for a texel centre in (the
 /// fourth is 8 to 16 texels across).
 const ANCESTOR_LEVELS: u32 = 4;
@@ -286,8 +298,8 @@ impl Baker<'_> {
     }
 
     /// Calls `f` with the surface point and texel of every texel centre of `tris` whose
-    /// surface point lies inside `cell` (by [`CENTRE_MARGIN`] texels, so that float noise
-    /// does not take in a texel of the cell next door).
+    /// surface point lies inside `cell` (its lower faces included, its upper ones not, as a
+    /// lookup descends: each centre belongs to exactly one cell of a level).
     fn for_centres(&self, cell: &Aabb, tris: &[u32], mut f: impl FnMut(Vec3, [u8; 4])) {
         let mut poly = [Vec3::ZERO; 12];
         for &t in tris {
@@ -320,8 +332,6 @@ impl Baker<'_> {
             if x1 < x0 || y1 < y0 || (x1 - x0 + 1).saturating_mul(y1 - y0 + 1) > MAX_LEAF_TEXELS {
                 continue;
             }
-            let margin = CENTRE_MARGIN * tt.texel_edge;
-            let inner = Aabb { min: cell.min + margin, max: cell.max - margin };
             for y in y0..=y1 {
                 for x in x0..=x1 {
                     let d = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) - q[0];
@@ -331,7 +341,7 @@ impl Baker<'_> {
                         continue;
                     }
                     let p = tri[0] * b0 + tri[1] * b1 + tri[2] * b2;
-                    if p.cmplt(inner.min).any() || p.cmpge(inner.max).any() {
+                    if p.cmplt(cell.min).any() || p.cmpge(cell.max).any() {
                         continue;
                     }
                     let xx = x.rem_euclid(tex.width as i64) as u32;
@@ -353,6 +363,18 @@ impl Baker<'_> {
             count += 1;
         });
         (count > 0).then(|| self.to_channel(acc.map(|x| (x / (255.0 * count as f64)) as f32)))
+    }
+
+    /// Whether the texels centred inside `cell` differ by more than 2/255 in a component.
+    fn centres_disagree(&self, cell: &Aabb, tris: &[u32]) -> bool {
+        let (mut lo, mut hi) = ([255u8; 4], [0u8; 4]);
+        self.for_centres(cell, tris, |_, c| {
+            for k in 0..4 {
+                lo[k] = lo[k].min(c[k]);
+                hi[k] = hi[k].max(c[k]);
+            }
+        });
+        (0..4).any(|k| hi[k] > lo[k] && hi[k] - lo[k] > 2)
     }
 
     /// For a leaf `cell` (child of `parent`, whose triangles are `tris`) holding no texel
@@ -487,8 +509,12 @@ impl Baker<'_> {
                 Some(u) if eps > 0.0 && (0..4).all(|c| (u[c] - w.own[c]).abs() <= eps) => continue,
                 Some(u) if eps <= 0.0 && ty.quantize(u) == own_q => continue,
                 Some(u) => KidAction::Leaf(u),
-                None if child_edge <= self.opts.texel_ratio * self.min_texel_edge(&ct) => {
-                    let v = if self.opts.texel_centres {
+                None if child_edge <= self.opts.texel_ratio * self.min_texel_edge(&ct)
+                    && !(self.opts.exact_texels
+                        && child_edge > EXACT_MIN_EDGE * self.min_texel_edge(&ct)
+                        && self.centres_disagree(&cc, &ct)) =>
+                {
+                    let v = if self.opts.texel_centres || self.opts.exact_texels {
                         self.centre_mean(&cc, &ct).or_else(|| self.ancestor_nearest(&cc, &w.cell, &w.tris))
                     } else {
                         None
