@@ -70,7 +70,7 @@ fn render<'py>(
 /// Raises ``ImageError`` for an unreadable image, ``ParameterError`` for a mesh without
 /// texture coordinates or a bad ``epsilon``.
 #[pyfunction]
-#[pyo3(signature = (mesh, texture=None, epsilon=0.0, max_depth=None, max_nodes=None))]
+#[pyo3(signature = (mesh, texture=None, epsilon=0.0, max_depth=None, max_nodes=None, exact_texels=false))]
 fn bake(
     py: Python<'_>,
     mesh: &Mesh,
@@ -78,10 +78,11 @@ fn bake(
     epsilon: f32,
     max_depth: Option<u8>,
     max_nodes: Option<usize>,
+    exact_texels: bool,
 ) -> PyResult<Octex> {
     let tex = py
         .detach(|| {
-            let mut opts = BakeOptions { epsilon, ..BakeOptions::default() };
+            let mut opts = BakeOptions { epsilon, exact_texels, ..BakeOptions::default() };
             if let Some(d) = max_depth {
                 opts.limits.max_depth = d.min(octex::tree::MAX_DEPTH);
             }

@@ -51,6 +51,11 @@ def test_bake_gives_the_cli_file(models, tmp_path):
     assert t.node_count > 100
     coarse = octex.bake(mesh, texture=image, epsilon=0.2, max_depth=5)
     assert coarse.info()["max_depth"] <= 5 and coarse.node_count < t.node_count
+    cli("bake", cube, "-o", tmp_path / "cli-exact.otx", "--texture", image, "--exact-texels")
+    exact = octex.bake(mesh, texture=image, exact_texels=True)
+    exact.save(tmp_path / "py-exact.otx")
+    assert (tmp_path / "py-exact.otx").read_bytes() == (tmp_path / "cli-exact.otx").read_bytes()
+    assert exact.node_count > t.node_count
 
 
 def test_bake_errors(models, tmp_path):

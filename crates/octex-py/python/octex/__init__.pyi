@@ -244,8 +244,10 @@ def bake(
     epsilon: float = 0.0,
     max_depth: Optional[int] = None,
     max_nodes: Optional[int] = None,
+    exact_texels: bool = False,
 ) -> Octex:
-    """Bake a UV-textured mesh into an octex."""
+    """Bake a UV-textured mesh into an octex (``exact_texels``: refine until every texel
+    centre reads its own texel back)."""
 
 def export(
     mesh: Mesh,
