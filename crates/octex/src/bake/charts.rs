@@ -35,17 +35,61 @@ pub(crate) const SEARCH: i64 = 2;
 /// (past it the UVs tile the texture and masking is off for that material).
 const MAX_COVER: u64 = 8;
 
+/// Chart ids of texels: 16 bits each while the mesh has fewer than 65,534 charts (a 4096^2
+/// atlas then costs 32 MiB beside its 64 MiB of texels), 32 bits past that.
+enum Ids {
+    Narrow(Vec<u16>),
+    Wide(Vec<u32>),
+}
+
+impl Ids {
+    #[inline]
+    fn get(&self, i: usize) -> u32 {
+        match self {
+            Ids::Narrow(v) => match v[i] {
+                u16::MAX => NONE,
+                0xfffe => SHARED,
+                id => u32::from(id),
+            },
+            Ids::Wide(v) => v[i],
+        }
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize, id: u32) {
+        match self {
+            // Ids past 0xfffd never reach a narrow mask (see `Charts::new`).
+            Ids::Narrow(v) => v[i] = if id == SHARED { 0xfffe } else { id as u16 },
+            Ids::Wide(v) => v[i] = id,
+        }
+    }
+
+    fn with_len(n: usize, narrow: bool) -> Option<Ids> {
+        if narrow {
+            let mut v = Vec::new();
+            v.try_reserve_exact(n).ok()?;
+            v.resize(n, u16::MAX);
+            Some(Ids::Narrow(v))
+        } else {
+            let mut v = Vec::new();
+            v.try_reserve_exact(n).ok()?;
+            v.resize(n, NONE);
+            Some(Ids::Wide(v))
+        }
+    }
+}
+
 /// Which chart each texel centre of one texture belongs to.
 struct Mask {
     width: u32,
     height: u32,
-    ids: Vec<u32>,
+    ids: Ids,
 }
 
 impl Mask {
     #[inline]
     fn id(&self, x: u32, y: u32) -> u32 {
-        self.ids[(y * self.width + x) as usize]
+        self.ids.get((y * self.width + x) as usize)
     }
 }
 
@@ -95,11 +139,20 @@ impl Charts {
                 }
             }
         }
-        let chart: Vec<u32> = (0..nt as u32).map(|t| find(&mut parent, t)).collect();
+        // Charts numbered densely, in the order of their first triangles.
+        let mut number: HashMap<u32, u32> = HashMap::new();
+        let chart: Vec<u32> = (0..nt as u32)
+            .map(|t| {
+                let root = find(&mut parent, t);
+                let next = number.len() as u32;
+                *number.entry(root).or_insert(next)
+            })
+            .collect();
+        let narrow = number.len() < 0xfffe;
         let masks = (0..mesh.materials.len())
             .map(|m| {
                 let tex = mesh.materials[m].texture.as_deref()?;
-                rasterize(mesh, uvs, &chart, m, tex)
+                rasterize(mesh, uvs, &chart, m, tex, narrow)
             })
             .collect();
         Charts { chart, masks }
@@ -201,12 +254,10 @@ impl Charts {
 /// The texel mask of material `m`: each texel centre inside a UV triangle takes that
 /// triangle's chart (or [`SHARED`] when two charts cover it). `None` when the UVs tile the
 /// texture or the mask would not fit the memory budget.
-fn rasterize(mesh: &Mesh, uvs: &[Vec2], chart: &[u32], m: usize, tex: &Texture2D) -> Option<Mask> {
+fn rasterize(mesh: &Mesh, uvs: &[Vec2], chart: &[u32], m: usize, tex: &Texture2D, narrow: bool) -> Option<Mask> {
     let (w, h) = (tex.width, tex.height);
     let texels = u64::from(w) * u64::from(h);
-    let mut ids = Vec::new();
-    ids.try_reserve_exact(texels as usize).ok()?;
-    ids.resize(texels as usize, NONE);
+    let mut ids = Ids::with_len(texels as usize, narrow)?;
     let mut tested = 0u64;
     for (t, tri) in mesh.triangles.iter().enumerate() {
         if mesh.material_of(t) != m {
@@ -249,11 +300,12 @@ fn rasterize(mesh: &Mesh, uvs: &[Vec2], chart: &[u32], m: usize, tex: &Texture2D
                     continue;
                 }
                 let i = (y.rem_euclid(i64::from(h)) as u64 * u64::from(w) + x.rem_euclid(i64::from(w)) as u64) as usize;
-                ids[i] = match ids[i] {
+                let id = match ids.get(i) {
                     NONE => c,
                     id if id == c => c,
                     _ => SHARED,
                 };
+                ids.set(i, id);
             }
         }
     }
@@ -315,7 +367,7 @@ mod tests {
         assert!(c.masked(0));
         let mask = c.masks[0].as_ref().unwrap();
         // Island A spans texel columns 4..20 (centres 4.5..19.5), rows 44..60 from the top.
-        let own: usize = mask.ids.iter().filter(|&&id| id == c.chart[0]).count();
+        let own = (0..64 * 64).filter(|&i| mask.ids.get(i) == c.chart[0]).count();
         assert_eq!(own, 16 * 16);
         assert_eq!(mask.id(3, 50), NONE);
         assert_eq!(mask.id(21, 50), NONE, "the gutter");
@@ -330,7 +382,7 @@ mod tests {
         let m0 = two_islands(n, 3, texture(n, |_, _| [0, 0, 0, 255]));
         let c = Charts::new(&m0);
         let mask = c.masks[0].as_ref().unwrap();
-        let ids = mask.ids.clone();
+        let ids: Vec<u32> = (0..(n * n) as usize).map(|i| mask.ids.get(i)).collect();
         let tex =
             texture(n, |x, y| if ids[(y * n + x) as usize] == NONE { [0, 0, 0, 255] } else { [200, 120, 40, 255] });
         // On the chart's very edge and corner, and inside.
@@ -347,6 +399,18 @@ mod tests {
         }
         // The plain read at the edge is darkened (the test can fail).
         assert!(tex.bilinear(Vec2::new(4.0 / 64.0, 0.2)).x < 0.7 * 200.0 / 255.0);
+    }
+
+    #[test]
+    fn narrow_and_wide_ids_hold_the_same() {
+        for narrow in [true, false] {
+            let mut ids = Ids::with_len(4, narrow).unwrap();
+            assert_eq!(ids.get(0), NONE);
+            ids.set(1, 0xfffd);
+            ids.set(2, SHARED);
+            ids.set(3, 7);
+            assert_eq!([ids.get(0), ids.get(1), ids.get(2), ids.get(3)], [NONE, 0xfffd, SHARED, 7]);
+        }
     }
 
     #[test]
