@@ -3,7 +3,7 @@
 //! accessor; and the cell view (paper figure 7).
 
 use glam::Vec3;
-use octex::{ChannelType, Octex, PackedOctex};
+use octex::{ChannelType, Filter, Octex, PackedOctex};
 
 use crate::shade::{bump_slopes, srgb3_to_linear, ShadeInputs, SurfaceSample, TextureCursor, Texturing};
 
@@ -25,10 +25,12 @@ pub struct OctexTexturing<'a> {
     roughness: Option<usize>,
     metallic: Option<usize>,
     height: Option<usize>,
+    filter: Filter,
 }
 
 impl<'a> OctexTexturing<'a> {
-    /// Over a packed octex.
+    /// Over a packed octex, with box-filtered lookups ([`Filter::Box`]; see
+    /// [`OctexTexturing::with_filter`]).
     pub fn new(tree: &'a PackedOctex) -> OctexTexturing<'a> {
         let chans = tree.channels();
         let colour = |i: &usize| chans[*i].ty != ChannelType::F32;
@@ -43,7 +45,19 @@ impl<'a> OctexTexturing<'a> {
             roughness: named("roughness"),
             metallic: named("metallic"),
             height: named("height").or_else(|| named("bump")),
+            filter: Filter::Box,
         }
+    }
+
+    /// The same texturing with lookups filtered by `filter` ([`Filter::Smooth`]: values
+    /// continuous across cell faces, so a magnified view shows no cell edges).
+    pub fn with_filter(self, filter: Filter) -> OctexTexturing<'a> {
+        OctexTexturing { filter, ..self }
+    }
+
+    /// The filter lookups use.
+    pub fn filter(&self) -> Filter {
+        self.filter
     }
 
     /// The channels shading reads, as `(role, channel name)`, in the order base colour,
@@ -79,26 +93,27 @@ impl TextureCursor for OctexCursor<'_> {
     fn evaluate(&mut self, s: &SurfaceSample, out: &mut ShadeInputs) -> u32 {
         let n = Some(s.reference_normal);
         let p = s.reference;
+        let f = self.t.filter;
         let mut count = 0;
         if let Some(c) = self.t.base_color {
-            out.base_color = srgb3_to_linear(self.acc.filtered(p, n, s.width, c));
+            out.base_color = srgb3_to_linear(self.acc.sample(p, n, s.width, c, f));
             count += 1;
         }
         if let Some(c) = self.t.specular {
-            out.specular = srgb3_to_linear(self.acc.filtered(p, n, s.width, c));
+            out.specular = srgb3_to_linear(self.acc.sample(p, n, s.width, c, f));
             count += 1;
         }
         if let Some(c) = self.t.roughness {
-            out.roughness = self.acc.filtered(p, n, s.width, c)[0];
+            out.roughness = self.acc.sample(p, n, s.width, c, f)[0];
             count += 1;
         }
         if let Some(c) = self.t.metallic {
-            out.metallic = self.acc.filtered(p, n, s.width, c)[0];
+            out.metallic = self.acc.sample(p, n, s.width, c, f)[0];
             count += 1;
         }
         if let Some(c) = self.t.height {
             let acc = &mut self.acc;
-            let (du, dv, k) = bump_slopes(s, |q| acc.filtered(q, n, s.width, c)[0]);
+            let (du, dv, k) = bump_slopes(s, |q| acc.sample(q, n, s.width, c, f)[0]);
             out.bump_du = du;
             out.bump_dv = dv;
             count += k;

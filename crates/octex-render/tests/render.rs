@@ -427,3 +427,54 @@ fn cell_view_shows_distinct_cells_with_dark_edges() {
     assert!(colours.len() >= 8, "{} distinct cell colours", colours.len());
     assert!(dark > 50, "{dark} edge pixels");
 }
+
+/// Issue 16, smooth filtering: a 16 x 16 texture of random texels baked onto the quad and
+/// seen magnified (about 8 pixels a texel): box lookups draw each cell flat with hard edges,
+/// smooth ones interpolate between cells as the UV render's bilinear magnification does, so
+/// their PSNR against the UV render is higher.
+#[test]
+fn magnified_smooth_render_is_closer_to_the_uv_render_than_box() {
+    let n = 16u32;
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    let texels: Vec<u8> = (0..n * n * 4)
+        .map(|i| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            if i % 4 == 3 {
+                255
+            } else {
+                (x >> 24) as u8
+            }
+        })
+        .collect();
+    let tex = octex::Texture2D::from_rgba8(n, n, texels).unwrap();
+    let mut mesh = quad();
+    mesh.materials = vec![octex::Material { texture: Some(std::sync::Arc::new(tex)), ..Default::default() }];
+    mesh.triangle_materials = vec![0; mesh.triangles.len()];
+    let baked = octex::bake::bake(&mesh, &octex::bake::BakeOptions::default()).unwrap();
+    let packed = baked.pack();
+    let rm = RenderMesh::from_mesh(&mesh).unwrap();
+    // Looking at the middle half of the quad: 8 x 8 texels across 64 x 64 pixels.
+    let mut cam = Camera::new(Vec3::new(0.0, 0.0, 2.0), Vec3::ZERO, Vec3::Y, 64, 64);
+    cam.fov_y = 2.0 * (0.5f32 / 2.0).atan().to_degrees();
+    cam.near = 0.01;
+    let opts = RenderOptions { spp: 4, jitter: false, ..Default::default() };
+    let (uv, _) = render(&rm, &cam, &UvTextures::new(&mesh.materials), &opts).unwrap();
+    let octex_render = |f: octex::Filter| {
+        let texturing = OctexTexturing::new(&packed).with_filter(f);
+        assert_eq!(texturing.filter(), f);
+        render(&rm, &cam, &texturing, &opts).unwrap().0
+    };
+    let boxed = octex_render(octex::Filter::Box);
+    let smooth = octex_render(octex::Filter::Smooth);
+    let mask = eroded_mask(&uv, 1.0, 1);
+    assert!(mask.iter().filter(|&&m| m).count() > 3000);
+    let want = display_values(&uv);
+    let p_box = psnr(&display_values(&boxed), &want, &mask);
+    let p_smooth = psnr(&display_values(&smooth), &want, &mask);
+    eprintln!("magnified 8x: PSNR against the UV render: box {p_box:.2} dB, smooth {p_smooth:.2} dB");
+    // Measured: box 20.4 dB, smooth 22.5 dB (the baked cells are about 1.035 texels wide and
+    // not aligned with them, which bounds both).
+    assert!(p_smooth > p_box + 1.0, "box {p_box:.2} dB, smooth {p_smooth:.2} dB");
+}

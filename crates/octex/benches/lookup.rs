@@ -119,7 +119,7 @@ fn interleaved(s: &Scene, rounds: usize) {
     let width = 1.0 / SIDE as f32;
     let lod = (N as f32 / SIDE as f32).log2();
     for (order, pts) in [("coherent", &s.coherent), ("random", &s.random)] {
-        let mut best = [f64::INFINITY; 6];
+        let mut best = [f64::INFINITY; 7];
         for _ in 0..rounds {
             let t0 = Instant::now();
             let mut acc = 0.0f32;
@@ -151,15 +151,20 @@ fn interleaved(s: &Scene, rounds: usize) {
                 acc += a.filtered(p, None, width, 0)[0];
             }
             let t6 = Instant::now();
+            let mut a = s.packed.accessor();
+            for &(p, _) in pts.iter() {
+                acc += a.smooth(p, None, width, 0)[0];
+            }
+            let t7 = Instant::now();
             black_box(acc);
-            for (k, d) in [t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5].into_iter().enumerate() {
+            for (k, d) in [t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6].into_iter().enumerate() {
                 best[k] = best[k].min(d.as_secs_f64() * 1e9 / pts.len() as f64);
             }
         }
         eprintln!(
             "{order}: 2d bilinear {:.1} ns, 2d trilinear {:.1} ns, octex point {:.1} ns, octex filtered {:.1} ns; \
              filtered/trilinear = {:.2}, point/bilinear = {:.2}; without the grid: point {:.1} ns ({:.2}x \
-             bilinear), filtered {:.1} ns ({:.2}x trilinear)",
+             bilinear), filtered {:.1} ns ({:.2}x trilinear); smooth {:.1} ns ({:.2}x trilinear, {:.2}x box filtered)",
             best[0],
             best[1],
             best[2],
@@ -169,7 +174,10 @@ fn interleaved(s: &Scene, rounds: usize) {
             best[4],
             best[4] / best[0],
             best[5],
-            best[5] / best[1]
+            best[5] / best[1],
+            best[6],
+            best[6] / best[1],
+            best[6] / best[3]
         );
     }
 }
@@ -385,6 +393,16 @@ fn lookups(c: &mut Criterion) {
                 let mut acc = 0.0f32;
                 for &(p, _) in pts.iter() {
                     acc += a.filtered(p, None, width, 0)[0];
+                }
+                black_box(acc)
+            })
+        });
+        g.bench_function(format!("octex_smooth/{order}"), |b| {
+            let mut a = s.packed.accessor();
+            b.iter(|| {
+                let mut acc = 0.0f32;
+                for &(p, _) in pts.iter() {
+                    acc += a.smooth(p, None, width, 0)[0];
                 }
                 black_box(acc)
             })

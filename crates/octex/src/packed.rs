@@ -11,7 +11,10 @@
 
 use glam::Vec3;
 
-use crate::tree::{lattice_octant, normal, ChannelDesc, NodeId, Octex, RootCube, Value, LATTICE_BITS};
+use crate::tree::{
+    blend_corners, lattice_octant, normal, smooth_corners, smooth_level, ChannelDesc, Filter, NodeId, Octex, RootCube,
+    Value, LATTICE_BITS,
+};
 
 /// A bit vector with a rank directory interleaved with the bits (one cache line holds both).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -423,6 +426,13 @@ impl PackedOctex {
         t.samples[i].1[channel]
     }
 
+    /// The filtered sample of the parent of rank `parent_rank` as a lookup facing `normal`
+    /// reads it.
+    #[inline(always)]
+    fn filtered_for(&self, parent_rank: usize, _normal: Option<Vec3>, channel: usize) -> Value {
+        self.filtered_of(parent_rank, channel)
+    }
+
     #[inline(always)]
     fn filtered_of(&self, parent_rank: usize, channel: usize) -> Value {
         let ch = &self.channels[channel];
@@ -441,6 +451,19 @@ impl PackedOctex {
     /// For many lookups in a row use an [`Accessor`].
     pub fn filtered(&self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize) -> Value {
         self.accessor().filtered(p, normal, width, channel)
+    }
+
+    /// Smooth filtered lookup ([`Filter::Smooth`]): trilinear between cell centres at the
+    /// two levels around the footprint, blended. For many lookups in a row use an
+    /// [`Accessor`].
+    pub fn smooth(&self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize) -> Value {
+        self.accessor().smooth(p, normal, width, channel)
+    }
+
+    /// A filtered lookup with either filter ([`PackedOctex::filtered`] or
+    /// [`PackedOctex::smooth`]).
+    pub fn sample(&self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize, filter: Filter) -> Value {
+        self.accessor().sample(p, normal, width, channel, filter)
     }
 
     #[inline]
@@ -592,6 +615,93 @@ impl Accessor<'_> {
         let t = self.tree;
         let tagged = !t.tagged.is_empty() && t.has_tagged.get(node as usize);
         self.cached = if tagged { None } else { Some((end, channel, v)) };
+    }
+
+    /// A filtered lookup with either filter: [`Accessor::filtered`] or [`Accessor::smooth`].
+    #[inline]
+    pub fn sample(&mut self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize, filter: Filter) -> Value {
+        match filter {
+            Filter::Box => self.filtered(p, normal, width, channel),
+            Filter::Smooth => self.smooth(p, normal, width, channel),
+        }
+    }
+
+    /// Same as [`PackedOctex::smooth`] ([`Filter::Smooth`]): the eight cells around `p` at
+    /// each level are found through the cached path, in an order where each shares most of
+    /// its path with the one before.
+    pub fn smooth(&mut self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize) -> Value {
+        let t = self.tree;
+        let (d0, frac) = smooth_level(t.root.size, width, t.max_depth);
+        let Some(c0) = smooth_corners(&t.root, p, d0) else {
+            return t.entry_value(self.path[0], normal, channel);
+        };
+        // The box lookups' cached answer is keyed on their last point, which this moves.
+        self.cached = None;
+        let a = self.smooth_at(&c0, p, d0, normal, channel);
+        if frac == 0.0 {
+            return a;
+        }
+        let Some(c1) = smooth_corners(&t.root, p, d0 + 1) else { return a };
+        let b = self.smooth_at(&c1, p, d0 + 1, normal, channel);
+        lerp(a, b, frac)
+    }
+
+    /// One level of [`Accessor::smooth`].
+    #[inline]
+    fn smooth_at(&mut self, c: &crate::tree::Corners, p: Vec3, d: u32, normal: Option<Vec3>, channel: usize) -> Value {
+        if let Some(v) = blend_corners(c, |q| self.cell_value(q, d as usize, normal, channel)) {
+            return v;
+        }
+        // No cell with weight on the surface: the box value of the point's own cell.
+        let q = self.tree.root.lattice(p).unwrap_or([0; 3]);
+        self.cell_value(q, d as usize, normal, channel).0
+    }
+
+    /// The value standing for the cell at lattice point `q` at depth `d` (that of a box
+    /// lookup at that level), and whether the cell is on the surface, through the cached
+    /// path.
+    #[inline]
+    fn cell_value(&mut self, q: [u32; 3], d: usize, normal: Option<Vec3>, channel: usize) -> (Value, bool) {
+        let t = self.tree;
+        let diff = (q[0] ^ self.last[0]) | (q[1] ^ self.last[1]) | (q[2] ^ self.last[2]);
+        let shared = if diff == 0 { LATTICE_BITS } else { diff.leading_zeros() - (32 - LATTICE_BITS) } as usize;
+        self.last = q;
+        let mut depth = shared.min(self.len - 1).min(d);
+        if let Some(g) = &t.grid {
+            if depth < g.depth as usize && d >= g.depth as usize {
+                let (e, gd) = g.entry(q);
+                self.path[gd] = e;
+                depth = gd;
+                self.gap = gd;
+            } else if depth < self.gap {
+                depth = 0;
+                self.gap = 1;
+            }
+        }
+        loop {
+            let e = self.path[depth];
+            if !e.parent {
+                self.len = depth + 1;
+                return (t.own_value(e.node as usize, Own::Leaf((e.node - e.rank) as usize), normal, channel), true);
+            }
+            if depth == d {
+                self.len = depth + 1;
+                return (t.filtered_for(e.rank as usize, normal, channel), true);
+            }
+            let Some(child) = t.child_entry(e.rank as usize, lattice_octant(q, depth as u32)) else {
+                self.len = depth + 1;
+                let pr = e.rank as usize;
+                // A missing child stands in with the parent's own sample; a parent without
+                // one has all its potential children, so the octant is off the surface.
+                return if t.has_missing.get(pr) {
+                    (t.own_value(e.node as usize, Own::Missing(pr), normal, channel), true)
+                } else {
+                    (t.filtered_for(pr, normal, channel), false)
+                };
+            };
+            depth += 1;
+            self.path[depth] = child;
+        }
     }
 
     /// Point lookup through the cache.

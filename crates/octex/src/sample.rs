@@ -20,6 +20,7 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::packed::PackedOctex;
+use crate::tree::Filter;
 
 /// Points per parallel task of [`PackedOctex::par_sample_into`]: large enough that the
 /// accessor's path cache pays off within a task and task overhead is noise (about 0.2 ms of
@@ -135,8 +136,25 @@ impl PackedOctex {
         footprints: Footprints,
         out: &mut [f32],
     ) -> Result<()> {
+        self.sample_into_with(channel, points, normals, footprints, Filter::Box, out)
+    }
+
+    /// [`PackedOctex::sample_into`] with either filter ([`Filter::Smooth`]: continuous across
+    /// cell faces).
+    ///
+    /// # Errors
+    /// As [`PackedOctex::sample_into`].
+    pub fn sample_into_with(
+        &self,
+        channel: usize,
+        points: &[[f32; 3]],
+        normals: Option<&[[f32; 3]]>,
+        footprints: Footprints,
+        filter: Filter,
+        out: &mut [f32],
+    ) -> Result<()> {
         let c = self.check_batch(channel, points, normals, footprints, out)?;
-        self.sample_unchecked(channel, c, 0, points, normals, footprints, out);
+        self.sample_unchecked(channel, c, 0, points, normals, footprints, filter, out);
         Ok(())
     }
 
@@ -153,12 +171,28 @@ impl PackedOctex {
         footprints: Footprints,
         out: &mut [f32],
     ) -> Result<()> {
+        self.par_sample_into_with(channel, points, normals, footprints, Filter::Box, out)
+    }
+
+    /// [`PackedOctex::par_sample_into`] with either filter.
+    ///
+    /// # Errors
+    /// As [`PackedOctex::sample_into`].
+    pub fn par_sample_into_with(
+        &self,
+        channel: usize,
+        points: &[[f32; 3]],
+        normals: Option<&[[f32; 3]]>,
+        footprints: Footprints,
+        filter: Filter,
+        out: &mut [f32],
+    ) -> Result<()> {
         let c = self.check_batch(channel, points, normals, footprints, out)?;
         out.par_chunks_mut(CHUNK_POINTS * c).enumerate().for_each(|(k, o)| {
             let start = k * CHUNK_POINTS;
             let end = (start + CHUNK_POINTS).min(points.len());
             let nr = normals.map(|n| &n[start..end]);
-            self.sample_unchecked(channel, c, start, &points[start..end], nr, footprints, o);
+            self.sample_unchecked(channel, c, start, &points[start..end], nr, footprints, filter, o);
         });
         Ok(())
     }
@@ -187,10 +221,26 @@ impl PackedOctex {
         footprints: Footprints,
         out: &mut [f32],
     ) -> Result<()> {
+        self.sample_many_with(channel, points, normals, footprints, Filter::Box, out)
+    }
+
+    /// [`PackedOctex::sample_many`] with either filter.
+    ///
+    /// # Errors
+    /// As [`PackedOctex::sample_into`].
+    pub fn sample_many_with(
+        &self,
+        channel: usize,
+        points: &[[f32; 3]],
+        normals: Option<&[[f32; 3]]>,
+        footprints: Footprints,
+        filter: Filter,
+        out: &mut [f32],
+    ) -> Result<()> {
         let c = self.check_batch(channel, points, normals, footprints, out)?;
         if u32::try_from(points.len()).is_err() {
             // Indices would not fit the sort keys; the values are the same unsorted.
-            self.par_sample_into(channel, points, normals, footprints, out)?;
+            self.par_sample_into_with(channel, points, normals, footprints, filter, out)?;
             return Ok(());
         }
         let root = self.root_cube();
@@ -213,7 +263,7 @@ impl PackedOctex {
             for (&k, o) in idx.iter().zip(o.chunks_exact_mut(c)) {
                 let i = (k & 0xffff_ffff) as usize;
                 let n = normals.map(|n| Vec3::from_array(n[i]));
-                let v = acc.filtered(Vec3::from_array(points[i]), n, footprints.at(i), channel);
+                let v = acc.sample(Vec3::from_array(points[i]), n, footprints.at(i), channel, filter);
                 o.copy_from_slice(&v[..c]);
             }
         });
@@ -226,6 +276,7 @@ impl PackedOctex {
 
     /// The lookups of a checked batch; `offset` is the index of `points[0]` in the batch
     /// (for per-point footprints).
+    #[allow(clippy::too_many_arguments)]
     fn sample_unchecked(
         &self,
         channel: usize,
@@ -234,12 +285,13 @@ impl PackedOctex {
         points: &[[f32; 3]],
         normals: Option<&[[f32; 3]]>,
         footprints: Footprints,
+        filter: Filter,
         out: &mut [f32],
     ) {
         let mut acc = self.accessor();
         for (i, (p, o)) in points.iter().zip(out.chunks_exact_mut(components)).enumerate() {
             let n = normals.map(|n| Vec3::from_array(n[i]));
-            let v = acc.filtered(Vec3::from_array(*p), n, footprints.at(offset + i), channel);
+            let v = acc.sample(Vec3::from_array(*p), n, footprints.at(offset + i), channel, filter);
             o.copy_from_slice(&v[..components]);
         }
     }

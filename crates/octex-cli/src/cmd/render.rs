@@ -19,6 +19,26 @@ pub enum SchemeArg {
     Loop,
 }
 
+/// Filter names on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum FilterArg {
+    /// Trilinear between neighbouring cells' samples, blended between levels: continuous
+    /// across cell faces.
+    Smooth,
+    /// The cell's own filtered sample at two levels, blended (the paper's): cell edges show
+    /// when magnified.
+    Box,
+}
+
+impl From<FilterArg> for octex::Filter {
+    fn from(f: FilterArg) -> octex::Filter {
+        match f {
+            FilterArg::Smooth => octex::Filter::Smooth,
+            FilterArg::Box => octex::Filter::Box,
+        }
+    }
+}
+
 /// Arguments of `octex render`.
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -32,6 +52,10 @@ pub struct Args {
     /// Texture the model with this octex (filtered lookups at the reference pose).
     #[arg(long, conflicts_with = "uv")]
     pub octex: Option<PathBuf>,
+    /// How --octex lookups filter: `smooth` interpolates between neighbouring cells (no cell
+    /// edges when magnified), `box` reads each cell's own sample (the paper's filtering).
+    #[arg(long, value_enum, default_value_t = FilterArg::Smooth)]
+    pub filter: FilterArg,
     /// Texture the model with its own UV textures (mipmapped, trilinear: the 2D baseline).
     #[arg(long)]
     pub uv: bool,
@@ -286,7 +310,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bail!("--uv: {} has no UV-mapped texture", args.model);
     }
     let base_color = BaseColor::new(&mesh.materials);
-    let octex_tex = packed.as_ref().map(OctexTexturing::new);
+    let octex_tex = packed.as_ref().map(|p| OctexTexturing::new(p).with_filter(args.filter.into()));
     let cells = tree.as_ref().filter(|_| args.cells).map(|t| {
         let v = CellView::new(t);
         match args.cell_depth {
@@ -378,6 +402,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "spp": args.spp,
             "mode": mode,
         });
+        if octex_tex.is_some() {
+            j["filter"] = serde_json::json!(match args.filter {
+                FilterArg::Smooth => "smooth",
+                FilterArg::Box => "box",
+            });
+        }
         if let Some(t) = &tree {
             j["nodes"] = serde_json::json!(t.node_count());
         }

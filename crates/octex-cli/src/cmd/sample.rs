@@ -21,6 +21,10 @@ pub struct Args {
     /// Footprint width in model units for filtered lookups (0 = the finest detail).
     #[arg(long, default_value_t = 0.0)]
     pub footprint: f32,
+    /// How lookups filter: `box` (each cell's own sample at the footprint's two levels) or
+    /// `smooth` (trilinear between neighbouring cells at those levels).
+    #[arg(long, value_enum, default_value_t = super::render::FilterArg::Box)]
+    pub filter: super::render::FilterArg,
     /// Use the octex even if it was made for another mesh.
     #[arg(long)]
     pub force: bool,
@@ -131,7 +135,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         for (c, desc) in channels.iter().enumerate() {
             let mut v = vec![0.0; pts.len() * desc.ty.components()];
             let footprints = octex::Footprints::Uniform(args.footprint);
-            packed.par_sample_into(c, &pts, any_normal.then_some(&normals[..]), footprints, &mut v)?;
+            let filter = args.filter.into();
+            packed.par_sample_into_with(c, &pts, any_normal.then_some(&normals[..]), footprints, filter, &mut v)?;
             values.push(v);
         }
         for i in 0..batch.len() {

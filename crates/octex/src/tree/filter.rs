@@ -273,3 +273,224 @@ impl Octex {
         }
     }
 }
+
+/// How a filtered lookup reconstructs values between the samples of one level.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum Filter {
+    /// The value of the cell the point falls in, at the two levels around the footprint,
+    /// blended (the paper's box-filtered 3D MIP map): constant inside a cell, so a magnified
+    /// view shows cell edges.
+    #[default]
+    Box,
+    /// Trilinear interpolation over the eight cell centres nearest the point at each of the
+    /// two levels around the footprint (as a 3D texture would), blended as trilinear MIP
+    /// mapping: continuous across cell faces. A neighbour cell takes the sample that stands
+    /// for it at that level (its own, or where the tree stops above that level the deepest
+    /// node's, picked by the lookup's normal); a cell off the surface (an octant no potential
+    /// child covers) has no value and its weight goes to the others. The level is never
+    /// finer than the tree's deepest node, so a magnified view interpolates between leaves.
+    Smooth,
+}
+
+impl std::str::FromStr for Filter {
+    type Err = crate::Error;
+
+    /// `box` or `smooth`.
+    fn from_str(s: &str) -> crate::Result<Filter> {
+        match s {
+            "box" => Ok(Filter::Box),
+            "smooth" => Ok(Filter::Smooth),
+            _ => Err(crate::Error::InvalidParameter(format!("filter {s:?}: expected box or smooth"))),
+        }
+    }
+}
+
+/// The eight cells around a point at one depth that [`Filter::Smooth`] interpolates between:
+/// the lattice coordinates of each cell's lower corner (`None` outside the root cube) and its
+/// trilinear weight, in Gray-code order (each cell a face neighbour of the one before, so a
+/// path-caching descent shares most of its path with the previous one).
+pub(crate) struct Corners {
+    pub cells: [Option<[u32; 3]>; 8],
+    pub weights: [f32; 8],
+}
+
+/// Gray-code order of the corners of a cube: bit 0 is x, bit 1 y, bit 2 z.
+const GRAY: [usize; 8] = [0, 1, 3, 2, 6, 7, 5, 4];
+
+/// The corners of [`Filter::Smooth`] at `depth` for `p`; `None` when `p` is outside the root
+/// cube (lookups there take the root's value).
+pub(crate) fn smooth_corners(root: &super::RootCube, p: glam::Vec3, depth: u32) -> Option<Corners> {
+    root.lattice(p)?;
+    let depth = depth.min(super::MAX_DEPTH as u32);
+    // Position in units of cells at `depth`, less half a cell: cell centres fall on integers.
+    let cells_across = (1u64 << depth) as f32;
+    let u = (p - root.origin) * (cells_across / root.size) - glam::Vec3::splat(0.5);
+    let base = u.floor();
+    let t = u - base;
+    let shift = super::LATTICE_BITS - depth;
+    let side = 1i64 << depth;
+    let base = [base.x as i64, base.y as i64, base.z as i64];
+    let t = [t.x, t.y, t.z];
+    let mut out = Corners { cells: [None; 8], weights: [0.0; 8] };
+    for (slot, &k) in GRAY.iter().enumerate() {
+        let mut w = 1.0f32;
+        let mut q = [0u32; 3];
+        let mut inside = true;
+        for a in 0..3 {
+            let bit = (k >> a) & 1;
+            let c = base[a] + bit as i64;
+            w *= if bit == 1 { t[a] } else { 1.0 - t[a] };
+            inside &= (0..side).contains(&c);
+            q[a] = (c.clamp(0, side - 1) as u32) << shift;
+        }
+        out.weights[slot] = w;
+        out.cells[slot] = inside.then_some(q);
+    }
+    Some(out)
+}
+
+/// The value of one cell at a level for [`Filter::Smooth`]: `Some` where the cell is on the
+/// surface (or the tree stops above it at a node that stands for it), `None` for a cell off
+/// the surface, which carries the value a box lookup there would read.
+pub(crate) type CellValue = (Value, bool);
+
+/// Blends the cells of [`smooth_corners`]: the weighted mean of those on the surface, written
+/// as the first one's value plus weighted differences so that equal values give that value
+/// exactly (smooth lookups equal box lookups on constant regions). `None` when no cell with
+/// weight is on the surface.
+pub(crate) fn blend_corners(c: &Corners, mut value: impl FnMut([u32; 3]) -> CellValue) -> Option<Value> {
+    let mut base: Option<Value> = None;
+    let mut acc = [0.0f32; 4];
+    let mut total = 0.0f32;
+    for (cell, &w) in c.cells.iter().zip(&c.weights) {
+        let Some(q) = cell else { continue };
+        if w <= 0.0 {
+            continue;
+        }
+        let (v, on_surface) = value(*q);
+        if !on_surface {
+            continue;
+        }
+        let b = *base.get_or_insert(v);
+        for k in 0..4 {
+            acc[k] += w * (v[k] - b[k]);
+        }
+        total += w;
+    }
+    let b = base?;
+    Some(std::array::from_fn(|k| b[k] + acc[k] / total))
+}
+
+impl Octex {
+    /// The deepest level of any live node (the root is 0).
+    ///
+    /// # Complexity
+    /// Linear in the number of slots.
+    pub fn max_depth(&self) -> u8 {
+        self.nodes.iter().filter(|n| n.flags & flag::FREE == 0).map(|n| n.depth).max().unwrap_or(0)
+    }
+
+    /// A lookup with either filter: [`Octex::get_filtered`] for [`Filter::Box`],
+    /// [`Octex::get_smooth`] for [`Filter::Smooth`].
+    pub fn get_sampled(
+        &self,
+        p: glam::Vec3,
+        normal: Option<glam::Vec3>,
+        width: f32,
+        channel: usize,
+        filter: Filter,
+    ) -> Value {
+        match filter {
+            Filter::Box => self.get_filtered(p, normal, width, channel),
+            Filter::Smooth => self.get_smooth(p, normal, width, channel),
+        }
+    }
+
+    /// Smooth filtered lookup ([`Filter::Smooth`]) for a footprint of model-space width
+    /// `width` at `p`: trilinear over the cell centres of each of the two levels nearest that
+    /// width (never finer than the tree's deepest node), blended. The packed form's
+    /// [`Accessor::smooth`](crate::Accessor::smooth) gives the same values and is the one
+    /// to use for many lookups.
+    ///
+    /// # Complexity
+    /// Linear in the number of slots (to find the deepest level, [`Octex::max_depth`]), then
+    /// 16 descents.
+    pub fn get_smooth(&self, p: glam::Vec3, normal: Option<glam::Vec3>, width: f32, channel: usize) -> Value {
+        self.smooth_below(p, normal, width, channel, self.max_depth())
+    }
+
+    /// [`Octex::get_smooth`] with the deepest level given.
+    pub(crate) fn smooth_below(
+        &self,
+        p: glam::Vec3,
+        normal: Option<glam::Vec3>,
+        width: f32,
+        channel: usize,
+        finest: u8,
+    ) -> Value {
+        let (d0, frac) = smooth_level(self.root.size, width, finest);
+        let level = |d: u32| -> Option<Value> {
+            let c = smooth_corners(&self.root, p, d)?;
+            let v = blend_corners(&c, |q| self.cell_value(q, d, normal, channel));
+            // No cell with weight on the surface: the box value of the point's own cell.
+            Some(v.unwrap_or_else(|| self.cell_value(self.root.lattice(p).unwrap_or([0; 3]), d, normal, channel).0))
+        };
+        let Some(a) = level(d0) else {
+            return self.get_filtered(p, normal, width, channel);
+        };
+        if frac == 0.0 {
+            return a;
+        }
+        let b = level(d0 + 1).unwrap_or(a);
+        std::array::from_fn(|k| a[k] + (b[k] - a[k]) * frac)
+    }
+
+    /// What stands for the cell at lattice point `q`, depth `d`, for [`Filter::Smooth`] (see
+    /// [`CellValue`]): the box lookup's value at that level.
+    fn cell_value(&self, q: [u32; 3], d: u32, normal: Option<glam::Vec3>, channel: usize) -> CellValue {
+        let mut n = 0u32;
+        let mut depth = 0u32;
+        loop {
+            let node = self.nodes[n as usize];
+            if node.exists == 0 {
+                return (self.node_value(NodeId(n), normal, channel), true);
+            }
+            if depth == d {
+                return (self.filtered_for(NodeId(n), normal, channel), true);
+            }
+            let o = super::lattice_octant(q, depth);
+            if node.exists & (1 << o) == 0 {
+                // A missing child stands in with the parent's own sample; with all potential
+                // children present, the octant is off the surface.
+                return if node.exists == node.potential {
+                    (self.filtered_for(NodeId(n), normal, channel), false)
+                } else {
+                    (self.node_value(NodeId(n), normal, channel), true)
+                };
+            }
+            n = node.slot_of(o);
+            depth += 1;
+        }
+    }
+
+    /// The filtered sample of a parent as a lookup facing `normal` reads it.
+    pub(crate) fn filtered_for(&self, node: NodeId, _normal: Option<glam::Vec3>, channel: usize) -> Value {
+        self.filtered_value(node, channel)
+    }
+}
+
+/// The two levels [`Filter::Smooth`] blends for a footprint of `width` in a root cube of edge
+/// `root_size`, and the blend fraction: those of the box filter, but never deeper than
+/// `finest` (a footprint finer than the deepest cells interpolates between them).
+#[inline]
+pub(crate) fn smooth_level(root_size: f32, width: f32, finest: u8) -> (u32, f32) {
+    let finest = u32::from(finest);
+    if width > 0.0 {
+        let lod = (root_size / width).log2().max(0.0);
+        if lod.is_finite() && lod < finest as f32 {
+            let lo = lod.floor();
+            return (lo as u32, lod - lo);
+        }
+    }
+    (finest, 0.0)
+}
