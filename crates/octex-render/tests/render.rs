@@ -478,3 +478,54 @@ fn magnified_smooth_render_is_closer_to_the_uv_render_than_box() {
     // not aligned with them, which bounds both).
     assert!(p_smooth > p_box + 1.0, "box {p_box:.2} dB, smooth {p_smooth:.2} dB");
 }
+
+/// Issue 16, thin parts at a distance: the wing painted red from above and blue from below,
+/// rendered small (the whole 2 x 4 wing across 40 pixels: its coarse levels hold both sides),
+/// shows no purple from either side, with either filter (the core's tests/thin_far.rs shows
+/// that the filtered samples alone, read without a normal, are purple there).
+#[test]
+fn a_two_coloured_wing_rendered_small_shows_no_purple() {
+    use octex::paint::{Brush, BrushColor, Session, Settings, Stroke};
+    let m = octex::mesh::builtin("wing").unwrap();
+    let surface = Surface::new(&m);
+    let rm = RenderMesh::from_mesh(&m).unwrap();
+    let b = m.bounds();
+    let (w, h) = (320u32, 240u32);
+    let view = |d: Vec3, w, h| octex::paint::Camera::framing(b.center(), b.extent().length() * 0.5, d, w, h);
+    let cover = |color: [f32; 3]| {
+        let r = h as f32 / 12.0;
+        let mut pts = Vec::new();
+        let mut y = r * 0.5;
+        while y < h as f32 {
+            pts.push([0.0, y]);
+            pts.push([w as f32, y]);
+            y += r;
+        }
+        Stroke::new(Brush { color: BrushColor::Rgb(color), radius: r, hardness: 1.0, ..Brush::default() }, &pts)
+    };
+    let purple = |f: &Frame| {
+        display_values(f)
+            .iter()
+            .zip(&f.coverage)
+            .filter(|(c, &a)| a > 0.99 && c.x - c.y > 0.15 && c.z - c.y > 0.15)
+            .count()
+    };
+    {
+        let settings = Settings::default();
+        let tex = octex::Octex::new(&surface, vec![octex::ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+        let mut s = Session::with_undo_budget(tex, surface.clone(), 0);
+        s.apply_stroke(&view(Vec3::new(0.15, 1.0, 0.1), w, h), &cover([0.9, 0.1, 0.1]), &settings).unwrap();
+        s.apply_stroke(&view(Vec3::new(0.15, -1.0, 0.1), w, h), &cover([0.1, 0.2, 0.9]), &settings).unwrap();
+        let packed = s.into_octex().pack();
+        for dir in [Vec3::new(0.15, 1.0, 0.1), Vec3::new(0.15, -1.0, 0.1)] {
+            for f in [octex::Filter::Box, octex::Filter::Smooth] {
+                let texturing = OctexTexturing::new(&packed).with_filter(f);
+                let (img, _) = render(&rm, &view(dir, 40, 30), &texturing, &RenderOptions::default()).unwrap();
+                let covered = img.coverage.iter().filter(|&&a| a > 0.99).count();
+                assert!(covered > 40, "{covered} pixels");
+                let p = purple(&img);
+                assert_eq!(p, 0, "{f:?} from {dir}: {p} of {covered} pixels purple");
+            }
+        }
+    }
+}

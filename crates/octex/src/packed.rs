@@ -105,6 +105,17 @@ pub struct PackedOctex {
     channels: Vec<PackedChannel>,
     max_depth: u8,
     normal_cos: f32,
+    /// Parents (by parent rank) with normal-tagged filtered samples: thin parts, whose sides
+    /// a lookup with a normal reads apart at that level.
+    has_sides: RankBits,
+    /// Their side records, by rank among those parents: (normal code, one value per channel);
+    /// [`normal::UNTAGGED`] for the untagged samples' record.
+    sides: Vec<Vec<(u8, Vec<Value>)>>,
+    /// For trees with normal-tagged samples (empty otherwise): each node's primary sample's
+    /// normal code, by node number, and each parent's direction (that of the tagged samples
+    /// below it), by parent rank. Smooth lookups skip neighbour cells of another side.
+    codes: Vec<u8>,
+    parent_dirs: Vec<u8>,
     /// The path entries at a fixed depth, one per cell, so that a lookup starts there
     /// instead of at the root (`None` for trees too small to gain from it).
     grid: Option<TopGrid>,
@@ -183,6 +194,10 @@ impl Octex {
         let mut is_parent = Vec::with_capacity(order.len());
         let mut parents: Vec<[u8; PARENT_RECORD]> = Vec::new();
         let mut has_missing = Vec::new();
+        let mut has_sides = Vec::new();
+        let mut sides = Vec::new();
+        let mut codes = Vec::new();
+        let mut parent_dirs = Vec::new();
         let mut has_tagged = Vec::with_capacity(order.len());
         let mut tagged = Vec::new();
         let mut channels: Vec<PackedChannel> = self
@@ -197,6 +212,10 @@ impl Octex {
             let leaf = self.is_leaf(id);
             max_depth = max_depth.max(self.depth(id));
             is_parent.push(!leaf);
+            codes.push(self.primary_normal_code(id));
+            if !leaf {
+                parent_dirs.push(self.subtree_direction(id));
+            }
             let count = self.sample_count(id);
             has_tagged.push(count > 1);
             if count > 1 {
@@ -235,6 +254,9 @@ impl Octex {
                 next += mask.count_ones();
                 let missing = mask != self.potential_mask(id);
                 has_missing.push(missing);
+                let side_list = self.side_records(id);
+                has_sides.push(side_list.is_some());
+                sides.extend(side_list);
                 for (c, ch) in channels.iter_mut().enumerate() {
                     enc(ch, self.filtered_value(id, c), 1);
                     if missing {
@@ -243,6 +265,7 @@ impl Octex {
                 }
             }
         }
+        let any_tag = codes.iter().chain(&parent_dirs).any(|&c| c != normal::UNTAGGED) || !tagged.is_empty();
         for ch in &mut channels {
             ch.leaves.shrink_to_fit();
             ch.filtered.shrink_to_fit();
@@ -258,6 +281,11 @@ impl Octex {
             channels,
             max_depth,
             normal_cos: self.normal_threshold_deg().to_radians().cos(),
+            // Most trees have no thin part with two painted sides: no bits then.
+            has_sides: if sides.is_empty() { RankBits::default() } else { RankBits::from_bits(&has_sides) },
+            sides,
+            codes: if any_tag { codes } else { Vec::new() },
+            parent_dirs: if any_tag { parent_dirs } else { Vec::new() },
             grid: None,
         };
         packed.grid = packed.build_grid();
@@ -311,6 +339,10 @@ impl PackedOctex {
             + self.parents.len() * PARENT_RECORD
             + self.has_missing.bytes()
             + self.has_tagged.bytes()
+            + self.has_sides.bytes()
+            + self.codes.len()
+            + self.parent_dirs.len()
+            + self.sides.iter().map(|s| 24 + s.len() * (1 + 24 + 16 * self.channels.len())).sum::<usize>()
             + self.tagged.iter().map(|t| 8 + t.samples.len() * (1 + 24 + 16 * self.channels.len())).sum::<usize>()
             + self.channels.iter().map(|c| c.leaves.len() + c.filtered.len() + c.missing.len()).sum::<usize>()
             + self.grid_bytes()
@@ -389,7 +421,7 @@ impl PackedOctex {
                 // A point in an octant the surface does not cross (a retessellated or
                 // subdivided surface strays there): the parent's filtered value.
                 if !self.has_missing.get(pr) {
-                    return self.filtered_of(pr, channel);
+                    return self.filtered_for(pr, normal, channel);
                 }
                 let k = self.has_missing.rank(pr);
                 ch.desc.ty.decode(&ch.missing[k * b..k * b + b])
@@ -398,6 +430,10 @@ impl PackedOctex {
     }
 
     fn pick_tagged(&self, t: &TaggedSamples, normal_dir: Option<Vec3>, channel: usize) -> Value {
+        t.samples[self.pick_tagged_index(t, normal_dir)].1[channel]
+    }
+
+    fn pick_tagged_index(&self, t: &TaggedSamples, normal_dir: Option<Vec3>) -> usize {
         let dir = normal_dir.and_then(|d| d.try_normalize());
         let mut best: Option<(usize, f32)> = None;
         let mut untagged = None;
@@ -416,21 +452,74 @@ impl PackedOctex {
                 }
             }
         }
-        let i = match (dir, best, untagged) {
+        match (dir, best, untagged) {
             (None, _, _) => usize::from(t.without_normal),
             (Some(_), Some((i, c)), _) if c >= self.normal_cos => i,
             (Some(_), _, Some(u)) => u,
             (Some(_), Some((i, _)), None) => i,
             _ => 0,
+        }
+    }
+
+    /// True when the sample a lookup facing `normal` reads from node `node`'s own samples
+    /// faces it (tagged within the merge threshold, or untagged): a cell whose sample belongs
+    /// to another side of a thin part does not stand for this lookup's side.
+    #[inline]
+    fn own_faces(&self, node: usize, normal: Option<Vec3>) -> bool {
+        if self.codes.is_empty() {
+            return true;
+        }
+        let Some(dir) = normal.and_then(|d| d.try_normalize()) else { return true };
+        let code = if self.has_tagged.get(node) {
+            match self.tagged.binary_search_by_key(&(node as u32), |t| t.node) {
+                Ok(i) => {
+                    let t = &self.tagged[i];
+                    t.samples[self.pick_tagged_index(t, Some(dir))].0
+                }
+                Err(_) => self.codes[node],
+            }
+        } else {
+            self.codes[node]
         };
-        t.samples[i].1[channel]
+        faces(code, dir, self.normal_cos)
+    }
+
+    /// [`PackedOctex::own_faces`] for a parent's filtered sample (its side record, or the
+    /// direction of the tagged samples below it).
+    #[inline]
+    fn filtered_faces(&self, parent_rank: usize, normal: Option<Vec3>) -> bool {
+        if self.codes.is_empty() {
+            return true;
+        }
+        let Some(dir) = normal.and_then(|d| d.try_normalize()) else { return true };
+        let code = if !self.sides.is_empty() && self.has_sides.get(parent_rank) {
+            let list = &self.sides[self.has_sides.rank(parent_rank)];
+            list[crate::tree::pick_side(list.iter().map(|s| s.0), dir, self.normal_cos)].0
+        } else {
+            self.parent_dirs[parent_rank]
+        };
+        faces(code, dir, self.normal_cos)
     }
 
     /// The filtered sample of the parent of rank `parent_rank` as a lookup facing `normal`
     /// reads it.
     #[inline(always)]
-    fn filtered_for(&self, parent_rank: usize, _normal: Option<Vec3>, channel: usize) -> Value {
+    fn filtered_for(&self, parent_rank: usize, normal: Option<Vec3>, channel: usize) -> Value {
+        if !self.sides.is_empty() && self.has_sides.get(parent_rank) {
+            if let Some(dir) = normal.and_then(|d| d.try_normalize()) {
+                let list = &self.sides[self.has_sides.rank(parent_rank)];
+                let i = crate::tree::pick_side(list.iter().map(|s| s.0), dir, self.normal_cos);
+                return list[i].1[channel];
+            }
+        }
         self.filtered_of(parent_rank, channel)
+    }
+
+    /// True when a lookup facing some normal may read a side record at path entry `e`
+    /// (then its answer depends on the normal).
+    #[inline(always)]
+    fn sided(&self, e: PathEntry) -> bool {
+        e.parent && !self.sides.is_empty() && self.has_sides.get(e.rank as usize)
     }
 
     #[inline(always)]
@@ -496,7 +585,7 @@ impl PackedOctex {
     #[inline(always)]
     fn entry_value(&self, e: PathEntry, normal: Option<Vec3>, channel: usize) -> Value {
         if e.parent {
-            self.filtered_of(e.rank as usize, channel)
+            self.filtered_for(e.rank as usize, normal, channel)
         } else {
             self.own_value(e.node as usize, Own::Leaf((e.node - e.rank) as usize), normal, channel)
         }
@@ -581,16 +670,18 @@ impl Accessor<'_> {
             }
         }
         let mut v0: Option<Value> = None;
+        let mut sided = false;
         loop {
             let e = self.path[depth];
             if depth as u32 == d0 {
                 v0 = Some(t.entry_value(e, normal, channel));
+                sided = t.sided(e);
             }
             if !e.parent || depth as u32 > d0 {
                 self.len = depth + 1;
                 let v1 = t.entry_value(e, normal, channel);
                 let v = lerp(v0.unwrap_or(v1), v1, frac);
-                self.remember(depth, e.node, channel, v);
+                self.remember(depth, e.node, channel, v, sided || t.sided(e));
                 return v;
             }
             let Some(child) = t.child_entry(e.rank as usize, lattice_octant(q, depth as u32)) else {
@@ -599,7 +690,7 @@ impl Accessor<'_> {
                 let v = lerp(v0.unwrap_or(v1), v1, frac);
                 // The answer depends on the missing child's cell too (a sibling point in an
                 // existing child gets another value): cache it one level deeper.
-                self.remember(depth + 1, e.node, channel, v);
+                self.remember(depth + 1, e.node, channel, v, sided || t.sided(e));
                 return v;
             };
             depth += 1;
@@ -607,13 +698,12 @@ impl Accessor<'_> {
         }
     }
 
-    /// Caches a result unless the node it ended at holds normal-tagged samples (then the
-    /// answer depends on the normal, not only on the cell). Only that node's own samples can
-    /// depend on the normal: the nodes above it give filtered samples.
+    /// Caches a result unless it depends on the normal, not only on the cell: the node it
+    /// ended at holds normal-tagged samples, or `sided` (a parent it read has side records).
     #[inline(always)]
-    fn remember(&mut self, end: usize, node: u32, channel: usize, v: Value) {
+    fn remember(&mut self, end: usize, node: u32, channel: usize, v: Value, sided: bool) {
         let t = self.tree;
-        let tagged = !t.tagged.is_empty() && t.has_tagged.get(node as usize);
+        let tagged = sided || (!t.tagged.is_empty() && t.has_tagged.get(node as usize));
         self.cached = if tagged { None } else { Some((end, channel, v)) };
     }
 
@@ -682,11 +772,13 @@ impl Accessor<'_> {
             let e = self.path[depth];
             if !e.parent {
                 self.len = depth + 1;
-                return (t.own_value(e.node as usize, Own::Leaf((e.node - e.rank) as usize), normal, channel), true);
+                let v = t.own_value(e.node as usize, Own::Leaf((e.node - e.rank) as usize), normal, channel);
+                return (v, t.own_faces(e.node as usize, normal));
             }
             if depth == d {
                 self.len = depth + 1;
-                return (t.filtered_for(e.rank as usize, normal, channel), true);
+                let pr = e.rank as usize;
+                return (t.filtered_for(pr, normal, channel), t.filtered_faces(pr, normal));
             }
             let Some(child) = t.child_entry(e.rank as usize, lattice_octant(q, depth as u32)) else {
                 self.len = depth + 1;
@@ -694,7 +786,8 @@ impl Accessor<'_> {
                 // A missing child stands in with the parent's own sample; a parent without
                 // one has all its potential children, so the octant is off the surface.
                 return if t.has_missing.get(pr) {
-                    (t.own_value(e.node as usize, Own::Missing(pr), normal, channel), true)
+                    let v = t.own_value(e.node as usize, Own::Missing(pr), normal, channel);
+                    (v, t.own_faces(e.node as usize, normal))
                 } else {
                     (t.filtered_for(pr, normal, channel), false)
                 };
@@ -709,6 +802,13 @@ impl Accessor<'_> {
     pub fn lookup(&mut self, p: Vec3, normal: Option<Vec3>, channel: usize) -> Value {
         self.filtered(p, normal, 0.0, channel)
     }
+}
+
+/// True when a sample tagged `code` stands for a lookup facing `dir` (unit): untagged, or
+/// tagged within the merge threshold (`cos_t`).
+#[inline]
+pub(crate) fn faces(code: u8, dir: Vec3, cos_t: f32) -> bool {
+    normal::decode(code).is_none_or(|n| n.dot(dir) >= cos_t)
 }
 
 #[inline]

@@ -306,10 +306,12 @@ fn filtered_samples_of_thin_parts_weigh_each_side_by_its_area() {
     let (mut off_before, mut points) = (0, 0);
     for i in 0..4000 {
         let p = Vec3::new((i as f32 * 0.618).fract() * 2.0 - 1.0, 0.0, (i as f32 * 0.377).fract() * 4.0 - 2.0);
+        // Without a normal: a lookup facing one side reads that side's record at coarse
+        // levels (issue 16), which the split of area between the sides does not change.
         for w in [0.01, 0.05, 0.2] {
-            let want = a.filtered(p, Some(Vec3::Y), w, 0);
-            assert!(close(want, b.filtered(p, Some(Vec3::Y), w, 0), 1.01 / 255.0), "{p} {w}");
-            off_before += usize::from(!close(want, unaware.filtered(p, Some(Vec3::Y), w, 0), 1.01 / 255.0));
+            let want = a.filtered(p, None, w, 0);
+            assert!(close(want, b.filtered(p, None, w, 0), 1.01 / 255.0), "{p} {w}");
+            off_before += usize::from(!close(want, unaware.filtered(p, None, w, 0), 1.01 / 255.0));
             points += 1;
         }
     }

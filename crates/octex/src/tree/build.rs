@@ -132,6 +132,7 @@ impl Octex {
             });
             self.normals.push(normal::UNTAGGED);
             self.areas.push(0.0);
+            self.dirs.push(normal::UNTAGGED);
         }
         let len = self.nodes.len();
         for ch in &mut self.channels {

@@ -33,7 +33,7 @@ impl Octex {
             )));
         }
         let range = self.extra_range(c);
-        for extras in self.extras.values_mut() {
+        for extras in self.extras.values_mut().chain(self.dir_filtered.values_mut()) {
             for e in extras {
                 e.data.drain(range.clone());
             }

@@ -1,7 +1,7 @@
 //! Filtered samples: the 3D MIP map (paper sections 3 and 6).
 
 use super::query::SampleRef;
-use super::{flag, NodeId, Octex, Value};
+use super::{flag, Extra, NodeId, Octex, Value};
 use crate::geom::{clip_triangle, Aabb};
 use crate::surface::Surface;
 
@@ -76,6 +76,7 @@ impl Octex {
             let c = &mut self.channels[ch];
             c.desc.ty.encode(v, c.filtered.get_mut(n as usize));
         }
+        self.refresh_directions(n);
         self.nodes[n as usize].flags &= !flag::DIRTY;
     }
 
@@ -130,6 +131,7 @@ impl Octex {
             let c = &mut self.channels[ch];
             c.desc.ty.encode(v, c.filtered.get_mut(n as usize));
         }
+        self.refresh_directions(n);
         self.nodes[n as usize].flags &= !flag::DIRTY;
     }
 
@@ -233,7 +235,7 @@ impl Octex {
         let mut n = 0u32;
         let mut depth = 0u32;
         let Some(q) = self.root.lattice(p) else {
-            return self.filtered_value(NodeId(0), channel);
+            return self.filtered_for(NodeId(0), normal, channel);
         };
         // Value at depth d0 and d0 + 1.
         let mut v0: Option<Value> = None;
@@ -244,14 +246,14 @@ impl Octex {
                 v0 = Some(if here_leaf {
                     self.node_value(NodeId(n), normal, channel)
                 } else {
-                    self.filtered_value(NodeId(n), channel)
+                    self.filtered_for(NodeId(n), normal, channel)
                 });
             }
             if depth == d0.saturating_add(1) || here_leaf {
                 let v1 = if here_leaf {
                     self.node_value(NodeId(n), normal, channel)
                 } else {
-                    self.filtered_value(NodeId(n), channel)
+                    self.filtered_for(NodeId(n), normal, channel)
                 };
                 let a = v0.unwrap_or(v1);
                 return std::array::from_fn(|k| a[k] + (v1[k] - a[k]) * t);
@@ -261,7 +263,7 @@ impl Octex {
                 // Missing child: the parent's own sample stands for it at every depth below
                 // (off the surface, below a parent with all its children, the filtered one).
                 let v1 = if node.exists == node.potential {
-                    self.filtered_value(NodeId(n), channel)
+                    self.filtered_for(NodeId(n), normal, channel)
                 } else {
                     self.node_value(NodeId(n), normal, channel)
                 };
@@ -448,34 +450,343 @@ impl Octex {
     /// What stands for the cell at lattice point `q`, depth `d`, for [`Filter::Smooth`] (see
     /// [`CellValue`]): the box lookup's value at that level.
     fn cell_value(&self, q: [u32; 3], d: u32, normal: Option<glam::Vec3>, channel: usize) -> CellValue {
+        let dir = normal.and_then(|v| v.try_normalize());
+        let cos_t = self.normal_threshold_deg.to_radians().cos();
+        // The sample read faces the lookup (tagged within the threshold, or untagged): a cell
+        // of the other side of a thin part does not stand for this one.
+        let faces = |code: u8| dir.is_none_or(|d| crate::packed::faces(code, d, cos_t));
+        let own = |n: u32| {
+            let r = self.pick_sample(n, normal);
+            (self.sample_value(n, r, channel), faces(self.sample_normal(n, r)))
+        };
+        let filtered = |n: u32| (self.filtered_for(NodeId(n), normal, channel), faces(self.filtered_code(n, dir)));
         let mut n = 0u32;
         let mut depth = 0u32;
         loop {
             let node = self.nodes[n as usize];
             if node.exists == 0 {
-                return (self.node_value(NodeId(n), normal, channel), true);
+                return own(n);
             }
             if depth == d {
-                return (self.filtered_for(NodeId(n), normal, channel), true);
+                return filtered(n);
             }
             let o = super::lattice_octant(q, depth);
             if node.exists & (1 << o) == 0 {
                 // A missing child stands in with the parent's own sample; with all potential
                 // children present, the octant is off the surface.
-                return if node.exists == node.potential {
-                    (self.filtered_for(NodeId(n), normal, channel), false)
-                } else {
-                    (self.node_value(NodeId(n), normal, channel), true)
-                };
+                return if node.exists == node.potential { (filtered(n).0, false) } else { own(n) };
             }
             n = node.slot_of(o);
             depth += 1;
         }
     }
 
-    /// The filtered sample of a parent as a lookup facing `normal` reads it.
-    pub(crate) fn filtered_for(&self, node: NodeId, _normal: Option<glam::Vec3>, channel: usize) -> Value {
+    /// The normal code of what [`Octex::filtered_for`] reads at parent `n` for a lookup
+    /// facing `dir`: its side record's, else the direction of the tagged samples below it.
+    fn filtered_code(&self, n: u32, dir: Option<glam::Vec3>) -> u8 {
+        let Some(d) = dir else { return super::normal::UNTAGGED };
+        if self.nodes[n as usize].flags & flag::MIXED != 0 {
+            if let Some(list) = self.dir_filtered.get(&n) {
+                let cos_t = self.normal_threshold_deg.to_radians().cos();
+                return list[pick_side(list.iter().map(|e| e.normal), d, cos_t)].normal;
+            }
+        }
+        self.dirs[n as usize]
+    }
+
+    /// The filtered sample of a parent as a lookup facing `normal` reads it: at a thin part
+    /// (a parent with normal-tagged filtered samples, see [`Octex::refresh_directions`]) the
+    /// record of the side closest to `normal` within the merge threshold, else that of the
+    /// untagged samples, else the closest side; everywhere else, and without a normal, the
+    /// filtered sample.
+    pub(crate) fn filtered_for(&self, node: NodeId, normal: Option<glam::Vec3>, channel: usize) -> Value {
+        let n = node.0;
+        if let (Some(dir), true) =
+            (normal.and_then(|d| d.try_normalize()), self.nodes[n as usize].flags & flag::MIXED != 0)
+        {
+            if let Some(list) = self.dir_filtered.get(&n) {
+                let i = pick_side(list.iter().map(|e| e.normal), dir, self.normal_threshold_deg.to_radians().cos());
+                let ch = &self.channels[channel];
+                if let Some(bytes) = list[i].data.get(self.extra_range(channel)) {
+                    return ch.desc.ty.decode(bytes);
+                }
+            }
+        }
         self.filtered_value(node, channel)
+    }
+
+    /// The direction of the normal-tagged samples under `node` (their area-weighted mean
+    /// normal's code), [`normal::UNTAGGED`](super::normal::UNTAGGED) when it has none.
+    pub(crate) fn subtree_direction(&self, node: NodeId) -> u8 {
+        self.dirs[node.0 as usize]
+    }
+
+    /// The side records of a parent at a thin part, for the packed form: (normal code, one
+    /// value per channel), `None` where it has none.
+    pub(crate) fn side_records(&self, node: NodeId) -> Option<Vec<(u8, Vec<Value>)>> {
+        if self.nodes[node.0 as usize].flags & flag::MIXED == 0 {
+            return None;
+        }
+        let list = self.dir_filtered.get(&node.0)?;
+        Some(
+            list.iter()
+                .map(|e| {
+                    let vals = (0..self.channels.len())
+                        .map(|c| self.channels[c].desc.ty.decode(&e.data[self.extra_range(c)]))
+                        .collect();
+                    (e.normal, vals)
+                })
+                .collect(),
+        )
+    }
+
+    /// Derives the normal-tagged filtered samples of node `n` (its children's are current):
+    /// its direction (`dirs`: the area-weighted mean normal of the tagged samples below it)
+    /// and, for a parent flagged mixed (a thin part inside), one record per side. The sides
+    /// are clusters of what the children stand for: a child with sides of its own brings
+    /// each of them; a leaf child brings each of its samples (with the area it stands for:
+    /// a tagged sample its normal, the untagged one no direction); any other child (its
+    /// surface within the threshold: one side) brings its filtered sample with its
+    /// direction; missing children bring the parent's own samples. Contributions whose
+    /// directions lie within half the merge angle of a cluster's mean join it (the closest),
+    /// others start one, up to [`MAX_SAMPLES_PER_NODE`](super::MAX_SAMPLES_PER_NODE); the
+    /// untagged ones make one more record. A side's record is the area-weighted mean of its
+    /// contributions: the same-side leaf samples under the cell.
+    fn refresh_directions(&mut self, n: u32) {
+        let node = self.nodes[n as usize];
+        if node.exists == 0 || node.flags & flag::MIXED == 0 {
+            // One side (or a leaf): only the direction, from the children's and the samples'
+            // codes, without values.
+            let mut sum = glam::Vec3::ZERO;
+            let mut any = false;
+            let mut add = |code: u8, a: f64| {
+                if let Some(d) = super::normal::decode(code) {
+                    sum += d * (a as f32).max(f32::MIN_POSITIVE);
+                    any = true;
+                }
+            };
+            let own = |t: &Octex, scale: f64, add: &mut dyn FnMut(u8, f64)| {
+                let count = t.sample_count(NodeId(n));
+                if count == 1 {
+                    add(t.normals[n as usize], f64::from(t.areas[n as usize]) * scale);
+                    return;
+                }
+                let shares = t.sample_areas(n);
+                let total = f64::from(t.areas[n as usize]);
+                for i in 0..count {
+                    let r = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
+                    let a = shares.as_ref().map_or(total / count as f64, |w| f64::from(w[i]));
+                    add(t.sample_normal(n, r), a * scale);
+                }
+            };
+            if node.exists == 0 {
+                own(self, 1.0, &mut add);
+            } else {
+                let mut missing = 0.0f64;
+                for o in 0..8 {
+                    if node.potential & (1 << o) != 0 {
+                        let c = node.slot_of(o) as usize;
+                        if node.exists & (1 << o) != 0 {
+                            add(self.dirs[c], f64::from(self.areas[c]));
+                        } else {
+                            missing += f64::from(self.areas[c]);
+                        }
+                    }
+                }
+                let total = f64::from(self.areas[n as usize]);
+                if missing > 0.0 && total > 0.0 {
+                    own(self, missing / total, &mut add);
+                }
+            }
+            let dir = if any {
+                super::normal::encode(sum.try_normalize().unwrap_or(glam::Vec3::Z))
+            } else {
+                super::normal::UNTAGGED
+            };
+            if self.dirs[n as usize] != dir {
+                self.dirs[n as usize] = dir;
+            }
+            // A mixed parent that became a leaf drops its side records.
+            if node.flags & flag::MIXED != 0 && self.dir_filtered.get(&n).is_some() {
+                self.dir_filtered.remove(&n);
+            }
+            return;
+        }
+        let channels = self.channels.len();
+        // (direction code, area, value per channel)
+        let mut parts: Vec<(u8, f64, Vec<Value>)> = Vec::new();
+        let own = |t: &Octex, scale: f64, parts: &mut Vec<(u8, f64, Vec<Value>)>| {
+            let count = t.sample_count(NodeId(n));
+            let shares = t.sample_areas(n);
+            let total = f64::from(t.areas[n as usize]);
+            for i in 0..count {
+                let r = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
+                let a = shares.as_ref().map_or(total / count as f64, |w| f64::from(w[i]));
+                let vals = (0..channels).map(|c| t.sample_value(n, r, c)).collect();
+                parts.push((t.sample_normal(n, r), a * scale, vals));
+            }
+        };
+        {
+            let mut missing_area = 0.0f64;
+            for o in 0..8 {
+                if node.potential & (1 << o) == 0 {
+                    continue;
+                }
+                let c = node.slot_of(o);
+                if node.exists & (1 << o) == 0 {
+                    missing_area += f64::from(self.areas[c as usize]);
+                    continue;
+                }
+                let cn = self.nodes[c as usize];
+                if let Some(list) = self.dir_filtered.get(&c).filter(|_| cn.flags & flag::MIXED != 0 && cn.exists != 0)
+                {
+                    for e in list {
+                        let vals = (0..channels).map(|k| self.channels[k].desc.ty.decode(&e.data[self.extra_range(k)]));
+                        parts.push((e.normal, f64::from(e.area), vals.collect()));
+                    }
+                } else if cn.exists == 0 {
+                    let mut sub = Vec::new();
+                    let count = self.sample_count(NodeId(c));
+                    let shares = self.sample_areas(c);
+                    let total = f64::from(self.areas[c as usize]);
+                    for i in 0..count {
+                        let r = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
+                        let a = shares.as_ref().map_or(total / count as f64, |w| f64::from(w[i]));
+                        let vals = (0..channels).map(|k| self.sample_value(c, r, k)).collect();
+                        sub.push((self.sample_normal(c, r), a, vals));
+                    }
+                    parts.append(&mut sub);
+                } else {
+                    let vals = (0..channels).map(|k| self.filtered_value(NodeId(c), k)).collect();
+                    parts.push((self.dirs[c as usize], f64::from(self.areas[c as usize]), vals));
+                }
+            }
+            if missing_area > 0.0 && node.exists != node.potential {
+                let total = f64::from(self.areas[n as usize]);
+                own(self, if total > 0.0 { missing_area / total } else { 0.0 }, &mut parts);
+            }
+        }
+        // The mean direction of the tagged contributions.
+        let mut sum = glam::Vec3::ZERO;
+        for (code, a, _) in &parts {
+            if let Some(d) = super::normal::decode(*code) {
+                sum += d * (a.max(1e-30) as f32).max(f32::MIN_POSITIVE);
+            }
+        }
+        let dir = if parts.iter().any(|p| p.0 != super::normal::UNTAGGED) {
+            super::normal::encode(sum.try_normalize().unwrap_or(glam::Vec3::Z))
+        } else {
+            super::normal::UNTAGGED
+        };
+        if self.dirs[n as usize] != dir {
+            self.dirs[n as usize] = dir;
+        }
+        match self.sides(&parts) {
+            Some(list) => {
+                self.dir_filtered.insert(n, list);
+            }
+            None => {
+                if self.dir_filtered.get(&n).is_some() {
+                    self.dir_filtered.remove(&n);
+                }
+            }
+        }
+    }
+
+    /// The side records of [`Octex::refresh_directions`] from its contributions; `None` when
+    /// they make fewer than two records (one side, or no tagged sample: the filtered sample
+    /// says it all).
+    fn sides(&self, parts: &[(u8, f64, Vec<Value>)]) -> Option<Vec<Extra>> {
+        let channels = self.channels.len();
+        let cos_join = (self.normal_threshold_deg * 0.5).to_radians().cos();
+        struct Side {
+            normal: glam::Vec3,
+            area: f64,
+            sums: Vec<[f64; 4]>,
+        }
+        let mut tagged: Vec<Side> = Vec::new();
+        let mut untagged: Option<Side> = None;
+        for (code, a, vals) in parts {
+            // Zero-area contributions (degenerate cells) weigh next to nothing, but something.
+            let w = a.max(1e-30);
+            let side = match super::normal::decode(*code) {
+                None => untagged.get_or_insert_with(|| Side {
+                    normal: glam::Vec3::ZERO,
+                    area: 0.0,
+                    sums: vec![[0.0; 4]; channels],
+                }),
+                Some(d) => {
+                    let best = tagged
+                        .iter()
+                        .enumerate()
+                        .map(|(i, s)| (i, s.normal.normalize_or_zero().dot(d)))
+                        .max_by(|x, y| x.1.total_cmp(&y.1));
+                    let join = match best {
+                        Some((i, c)) if c >= cos_join || tagged.len() >= super::MAX_SAMPLES_PER_NODE - 1 => Some(i),
+                        _ => None,
+                    };
+                    let i = join.unwrap_or_else(|| {
+                        tagged.push(Side { normal: glam::Vec3::ZERO, area: 0.0, sums: vec![[0.0; 4]; channels] });
+                        tagged.len() - 1
+                    });
+                    let s = &mut tagged[i];
+                    s.normal += d * w as f32;
+                    s
+                }
+            };
+            side.area += w;
+            for (acc, v) in side.sums.iter_mut().zip(vals) {
+                for k in 0..4 {
+                    acc[k] += w * f64::from(v[k]);
+                }
+            }
+        }
+        if tagged.is_empty() || tagged.len() + usize::from(untagged.is_some()) < 2 {
+            return None;
+        }
+        let record = |s: &Side, code: u8| {
+            let mut data = vec![0u8; self.record_bytes()];
+            for (c, acc) in s.sums.iter().enumerate() {
+                let v = acc.map(|x| (x / s.area) as f32);
+                self.channels[c].desc.ty.encode(v, &mut data[self.extra_range(c)]);
+            }
+            Extra { normal: code, data, area: s.area as f32 }
+        };
+        let mut out: Vec<Extra> = tagged
+            .iter()
+            .map(|s| record(s, super::normal::encode(s.normal.try_normalize().unwrap_or(glam::Vec3::Z))))
+            .collect();
+        if let Some(u) = &untagged {
+            out.push(record(u, super::normal::UNTAGGED));
+        }
+        Some(out)
+    }
+}
+
+/// Which of a node's side records (normal codes, [`normal::UNTAGGED`](super::normal::UNTAGGED)
+/// for the untagged one) a lookup facing `dir` (unit) reads: the closest tagged one within
+/// `cos_t`, else the untagged one, else the closest tagged one (the rule of leaf samples).
+pub(crate) fn pick_side(codes: impl Iterator<Item = u8>, dir: glam::Vec3, cos_t: f32) -> usize {
+    let mut best: Option<(usize, f32)> = None;
+    let mut untagged = None;
+    for (i, code) in codes.enumerate() {
+        match super::normal::decode(code) {
+            None => {
+                untagged.get_or_insert(i);
+            }
+            Some(nd) => {
+                let d = nd.dot(dir);
+                if best.is_none_or(|(_, bd)| d > bd) {
+                    best = Some((i, d));
+                }
+            }
+        }
+    }
+    match (best, untagged) {
+        (Some((i, d)), _) if d >= cos_t => i,
+        (_, Some(u)) => u,
+        (Some((i, _)), None) => i,
+        (None, None) => 0,
     }
 }
 

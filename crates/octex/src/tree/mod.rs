@@ -34,7 +34,7 @@ pub use channel::{ChannelDesc, ChannelType, Value};
 pub use channel_spec::{check_channel_name, ChannelSpecError, MAX_CHANNEL_NAME_BYTES};
 pub use edit::within_epsilon;
 pub use filter::Filter;
-pub(crate) use filter::{blend_corners, smooth_corners, smooth_level, Corners};
+pub(crate) use filter::{blend_corners, pick_side, smooth_corners, smooth_level, Corners};
 pub use validate::{MemoryBreakdown, Stats};
 
 use crate::error::{Error, Result};
@@ -228,6 +228,16 @@ pub struct Octex {
     /// Surface area inside each slot's cell.
     pub(crate) areas: Paged<f32>,
     pub(crate) extras: PagedMap<Vec<Extra>>,
+    /// Derived by the filter pass (like filtered samples): per slot, the direction of the
+    /// normal-tagged samples in the node's subtree (their area-weighted mean normal), or
+    /// [`normal::UNTAGGED`] where it has none.
+    pub(crate) dirs: Paged<u8>,
+    /// Derived by the filter pass: the normal-tagged filtered samples of parents whose cell
+    /// holds a thin part (flagged mixed): one record per side (a cluster of tagged samples'
+    /// directions, its mean normal and area) and one, untagged, for the untagged samples.
+    /// A lookup facing a side at that level reads that side's record (see
+    /// [`Octex::filtered_for`]).
+    pub(crate) dir_filtered: PagedMap<Vec<Extra>>,
     /// Free blocks by size (1..=8).
     pub(crate) free_blocks: [Vec<u32>; 9],
     pub(crate) live: usize,
@@ -289,6 +299,8 @@ impl Octex {
         normals.push(normal::UNTAGGED);
         let mut areas = Paged::new();
         areas.push(root_area);
+        let mut dirs = Paged::new();
+        dirs.push(normal::UNTAGGED);
         let mut t = Octex {
             root,
             channels: Vec::new(),
@@ -296,6 +308,8 @@ impl Octex {
             normals,
             areas,
             extras: PagedMap::new(),
+            dirs,
+            dir_filtered: PagedMap::new(),
             free_blocks: Default::default(),
             live: 1,
             limits: Limits::default(),
@@ -315,7 +329,7 @@ impl Octex {
         let values = PagedBytes::filled(&one, self.nodes.len());
         let filtered = values.clone();
         // Extra samples get the default too.
-        for extras in self.extras.values_mut() {
+        for extras in self.extras.values_mut().chain(self.dir_filtered.values_mut()) {
             for e in extras {
                 e.data.extend_from_slice(&one);
             }
@@ -545,6 +559,8 @@ impl Octex {
         self.nodes = Paged::from_slice(nodes);
         self.normals = Paged::from_slice(normals);
         self.areas = Paged::from_slice(areas);
+        self.dirs = Paged::from_slice(&vec![normal::UNTAGGED; nodes.len()]);
+        self.dir_filtered = PagedMap::new();
         for (c, v) in self.channels.iter_mut().zip(values) {
             let b = c.desc.ty.bytes();
             c.values = PagedBytes::from_bytes(b, v);

@@ -46,7 +46,7 @@ impl Octex {
             // `p` is off the surface, in an octant no potential child covers, below a parent
             // whose children all exist: its sample stands for nothing, so use the filtered
             // one (as the packed form does).
-            return self.filtered_value(n, channel);
+            return self.filtered_for(n, normal, channel);
         }
         self.node_value(n, normal, channel)
     }
@@ -173,6 +173,14 @@ impl Octex {
             }
         }
         best.map_or(SampleRef::Primary, |(r, _)| r)
+    }
+
+    /// The surface area each sample of `node` stands for, primary first, when the node holds
+    /// normal-tagged samples whose areas are known (computed from the surface after each
+    /// stroke, or by [`Octex::update_sample_areas`]); `None` otherwise (a node with one
+    /// sample: it stands for the node's whole area, [`Octex::node_area`]).
+    pub fn sample_areas_of(&self, node: NodeId) -> Option<Vec<f32>> {
+        self.sample_areas(node.0)
     }
 
     /// The surface area each sample of node `n` stands for, primary first, when known (every
