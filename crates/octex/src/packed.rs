@@ -598,7 +598,17 @@ impl PackedOctex {
         let (rank, parent) = self.is_parent.rank_get(0);
         let mut path = [PathEntry::default(); LATTICE_BITS as usize + 1];
         path[0] = PathEntry { node: 0, rank: rank as u32, parent };
-        Accessor { tree: self, path, len: 1, gap: 1, last: [0; 3], width: f32::NAN, level: (0, 0.0), cached: None }
+        Accessor {
+            tree: self,
+            path,
+            len: 1,
+            gap: 1,
+            last: [0; 3],
+            width: f32::NAN,
+            level: (0, 0.0),
+            cached: None,
+            blocks: [Block::default(); 2],
+        }
     }
 }
 
@@ -629,6 +639,22 @@ pub struct Accessor<'a> {
     /// lattice point shares that node's cell (and width and channel) has the same answer.
     /// Never set when the result came from normal-tagged samples.
     cached: Option<(usize, usize, Value)>,
+    /// The cells of the last smooth lookup at each of two levels (by depth parity: the two
+    /// levels one lookup blends).
+    blocks: [Block; 2],
+}
+
+/// The eight cells of a smooth lookup at one level and what stands for each (by corner
+/// bits: x, y, z), for the next lookup to reuse.
+#[derive(Debug, Clone, Copy, Default)]
+struct Block {
+    depth: u32,
+    base: [i64; 3],
+    channel: usize,
+    normal: Option<Vec3>,
+    /// Which of `values` were computed (corners of no weight are not).
+    have: u8,
+    values: [(Value, bool); 8],
 }
 
 impl Accessor<'_> {
@@ -739,7 +765,35 @@ impl Accessor<'_> {
     /// One level of [`Accessor::smooth`].
     #[inline]
     fn smooth_at(&mut self, c: &crate::tree::Corners, p: Vec3, d: u32, normal: Option<Vec3>, channel: usize) -> Value {
-        if let Some(v) = blend_corners(c, |q| self.cell_value(q, d as usize, normal, channel)) {
+        // The eight cells of the last lookup at this level (coherent lookups share most of
+        // them): reuse those that are still among the eight, fetch the others.
+        let t = self.tree;
+        let b = (d & 1) as usize;
+        let old = self.blocks[b];
+        let normal_free = t.tagged.is_empty() && t.sides.is_empty() && t.codes.is_empty();
+        let reuse = old.have != 0 && old.depth == d && old.channel == channel && (normal_free || old.normal == normal);
+        let mut new = Block { depth: d, base: c.base, channel, normal, have: 0, values: [([0.0; 4], false); 8] };
+        let v = blend_corners(c, |slot, q| {
+            let k = crate::tree::GRAY[slot];
+            let cell = [c.base[0] + (k & 1) as i64, c.base[1] + (k >> 1 & 1) as i64, c.base[2] + (k >> 2 & 1) as i64];
+            let rel = [cell[0] - old.base[0], cell[1] - old.base[1], cell[2] - old.base[2]];
+            let cv = if reuse && rel.iter().all(|&r| r == 0 || r == 1) {
+                let j = (rel[0] | rel[1] << 1 | rel[2] << 2) as usize;
+                if old.have & (1 << j) != 0 {
+                    Some(old.values[j])
+                } else {
+                    None
+                }
+            } else {
+                None
+            };
+            let cv = cv.unwrap_or_else(|| self.cell_value(q, d as usize, normal, channel));
+            new.values[k] = cv;
+            new.have |= 1 << k;
+            cv
+        });
+        self.blocks[b] = new;
+        if let Some(v) = v {
             return v;
         }
         // No cell with weight on the surface: the box value of the point's own cell.

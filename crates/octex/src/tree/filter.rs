@@ -314,10 +314,12 @@ impl std::str::FromStr for Filter {
 pub(crate) struct Corners {
     pub cells: [Option<[u32; 3]>; 8],
     pub weights: [f32; 8],
+    /// The index at `depth` of the lowest cell of the eight (it may lie outside the root).
+    pub base: [i64; 3],
 }
 
 /// Gray-code order of the corners of a cube: bit 0 is x, bit 1 y, bit 2 z.
-const GRAY: [usize; 8] = [0, 1, 3, 2, 6, 7, 5, 4];
+pub(crate) const GRAY: [usize; 8] = [0, 1, 3, 2, 6, 7, 5, 4];
 
 /// The corners of [`Filter::Smooth`] at `depth` for `p`; `None` when `p` is outside the root
 /// cube (lookups there take the root's value).
@@ -333,7 +335,7 @@ pub(crate) fn smooth_corners(root: &super::RootCube, p: glam::Vec3, depth: u32) 
     let side = 1i64 << depth;
     let base = [base.x as i64, base.y as i64, base.z as i64];
     let t = [t.x, t.y, t.z];
-    let mut out = Corners { cells: [None; 8], weights: [0.0; 8] };
+    let mut out = Corners { cells: [None; 8], weights: [0.0; 8], base };
     for (slot, &k) in GRAY.iter().enumerate() {
         let mut w = 1.0f32;
         let mut q = [0u32; 3];
@@ -360,16 +362,18 @@ pub(crate) type CellValue = (Value, bool);
 /// as the first one's value plus weighted differences so that equal values give that value
 /// exactly (smooth lookups equal box lookups on constant regions). `None` when no cell with
 /// weight is on the surface.
-pub(crate) fn blend_corners(c: &Corners, mut value: impl FnMut([u32; 3]) -> CellValue) -> Option<Value> {
+/// `value` gets the corner's index in Gray-code order (see [`GRAY`]) and its lattice point,
+/// and is called only for corners with weight inside the root.
+pub(crate) fn blend_corners(c: &Corners, mut value: impl FnMut(usize, [u32; 3]) -> CellValue) -> Option<Value> {
     let mut base: Option<Value> = None;
     let mut acc = [0.0f32; 4];
     let mut total = 0.0f32;
-    for (cell, &w) in c.cells.iter().zip(&c.weights) {
+    for (slot, (cell, &w)) in c.cells.iter().zip(&c.weights).enumerate() {
         let Some(q) = cell else { continue };
         if w <= 0.0 {
             continue;
         }
-        let (v, on_surface) = value(*q);
+        let (v, on_surface) = value(slot, *q);
         if !on_surface {
             continue;
         }
@@ -433,7 +437,7 @@ impl Octex {
         let (d0, frac) = smooth_level(self.root.size, width, finest);
         let level = |d: u32| -> Option<Value> {
             let c = smooth_corners(&self.root, p, d)?;
-            let v = blend_corners(&c, |q| self.cell_value(q, d, normal, channel));
+            let v = blend_corners(&c, |_, q| self.cell_value(q, d, normal, channel));
             // No cell with weight on the surface: the box value of the point's own cell.
             Some(v.unwrap_or_else(|| self.cell_value(self.root.lattice(p).unwrap_or([0; 3]), d, normal, channel).0))
         };

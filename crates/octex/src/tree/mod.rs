@@ -34,7 +34,7 @@ pub use channel::{ChannelDesc, ChannelType, Value};
 pub use channel_spec::{check_channel_name, ChannelSpecError, MAX_CHANNEL_NAME_BYTES};
 pub use edit::within_epsilon;
 pub use filter::Filter;
-pub(crate) use filter::{blend_corners, pick_side, smooth_corners, smooth_level, Corners};
+pub(crate) use filter::{blend_corners, pick_side, smooth_corners, smooth_level, Corners, GRAY};
 pub use validate::{MemoryBreakdown, Stats};
 
 use crate::error::{Error, Result};
