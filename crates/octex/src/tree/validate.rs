@@ -13,11 +13,11 @@ pub struct MemoryBreakdown {
     pub nodes: usize,
     /// Primary samples of all channels.
     pub samples: usize,
-    /// Filtered (MIP) samples of all channels.
+    /// Filtered (MIP) samples of all channels, with the side records of thin parts.
     pub filtered: usize,
     /// Per-node surface areas (filter weights).
     pub areas: usize,
-    /// Per-node normal codes.
+    /// Per-node normal codes (of the primary sample, and of the tagged samples below).
     pub normals: usize,
     /// Normal-tagged extra samples.
     pub extras: usize,
@@ -98,9 +98,10 @@ impl Octex {
         MemoryBreakdown {
             nodes: self.nodes.bytes() + self.free_blocks.iter().map(|f| f.capacity() * 4).sum::<usize>(),
             samples: self.channels.iter().map(|c| c.values.bytes()).sum(),
-            filtered: self.channels.iter().map(|c| c.filtered.bytes()).sum(),
+            filtered: self.channels.iter().map(|c| c.filtered.bytes()).sum::<usize>()
+                + self.dir_filtered.bytes(|e| extras_bytes(e, rec)),
             areas: self.areas.bytes(),
-            normals: self.normals.bytes(),
+            normals: self.normals.bytes() + self.dirs.bytes(),
             extras: self.extras.bytes(|e| extras_bytes(e, rec)),
         }
     }
@@ -117,6 +118,8 @@ impl Octex {
         let mut b = std::mem::size_of::<Octex>()
             + self.nodes.unshared_bytes(&other.nodes)
             + self.normals.unshared_bytes(&other.normals)
+            + self.dirs.unshared_bytes(&other.dirs)
+            + self.dir_filtered.unshared_bytes(&other.dir_filtered, |e| extras_bytes(e, rec))
             + self.areas.unshared_bytes(&other.areas)
             + self.extras.unshared_bytes(&other.extras, |e| extras_bytes(e, rec))
             + self.free_blocks.iter().map(|f| f.capacity() * 4).sum::<usize>();
