@@ -427,3 +427,105 @@ fn cell_view_shows_distinct_cells_with_dark_edges() {
     assert!(colours.len() >= 8, "{} distinct cell colours", colours.len());
     assert!(dark > 50, "{dark} edge pixels");
 }
+
+/// Issue 16, smooth filtering: a 16 x 16 texture of random texels baked onto the quad and
+/// seen magnified (about 8 pixels a texel): box lookups draw each cell flat with hard edges,
+/// smooth ones interpolate between cells as the UV render's bilinear magnification does, so
+/// their PSNR against the UV render is higher.
+#[test]
+fn magnified_smooth_render_is_closer_to_the_uv_render_than_box() {
+    let n = 16u32;
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    let texels: Vec<u8> = (0..n * n * 4)
+        .map(|i| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            if i % 4 == 3 {
+                255
+            } else {
+                (x >> 24) as u8
+            }
+        })
+        .collect();
+    let tex = octex::Texture2D::from_rgba8(n, n, texels).unwrap();
+    let mut mesh = quad();
+    mesh.materials = vec![octex::Material { texture: Some(std::sync::Arc::new(tex)), ..Default::default() }];
+    mesh.triangle_materials = vec![0; mesh.triangles.len()];
+    let baked = octex::bake::bake(&mesh, &octex::bake::BakeOptions::default()).unwrap();
+    let packed = baked.pack();
+    let rm = RenderMesh::from_mesh(&mesh).unwrap();
+    // Looking at the middle half of the quad: 8 x 8 texels across 64 x 64 pixels.
+    let mut cam = Camera::new(Vec3::new(0.0, 0.0, 2.0), Vec3::ZERO, Vec3::Y, 64, 64);
+    cam.fov_y = 2.0 * (0.5f32 / 2.0).atan().to_degrees();
+    cam.near = 0.01;
+    let opts = RenderOptions { spp: 4, jitter: false, ..Default::default() };
+    let (uv, _) = render(&rm, &cam, &UvTextures::new(&mesh.materials), &opts).unwrap();
+    let octex_render = |f: octex::Filter| {
+        let texturing = OctexTexturing::new(&packed).with_filter(f);
+        assert_eq!(texturing.filter(), f);
+        render(&rm, &cam, &texturing, &opts).unwrap().0
+    };
+    let boxed = octex_render(octex::Filter::Box);
+    let smooth = octex_render(octex::Filter::Smooth);
+    let mask = eroded_mask(&uv, 1.0, 1);
+    assert!(mask.iter().filter(|&&m| m).count() > 3000);
+    let want = display_values(&uv);
+    let p_box = psnr(&display_values(&boxed), &want, &mask);
+    let p_smooth = psnr(&display_values(&smooth), &want, &mask);
+    eprintln!("magnified 8x: PSNR against the UV render: box {p_box:.2} dB, smooth {p_smooth:.2} dB");
+    // Measured: box 20.4 dB, smooth 22.5 dB (the baked cells are about 1.035 texels wide and
+    // not aligned with them, which bounds both).
+    assert!(p_smooth > p_box + 1.0, "box {p_box:.2} dB, smooth {p_smooth:.2} dB");
+}
+
+/// Issue 16, thin parts at a distance: the wing painted red from above and blue from below,
+/// rendered small (the whole 2 x 4 wing across 40 pixels: its coarse levels hold both sides),
+/// shows no purple from either side, with either filter (the core's tests/thin_far.rs shows
+/// that the filtered samples alone, read without a normal, are purple there).
+#[test]
+fn a_two_coloured_wing_rendered_small_shows_no_purple() {
+    use octex::paint::{Brush, BrushColor, Session, Settings, Stroke};
+    let m = octex::mesh::builtin("wing").unwrap();
+    let surface = Surface::new(&m);
+    let rm = RenderMesh::from_mesh(&m).unwrap();
+    let b = m.bounds();
+    let (w, h) = (320u32, 240u32);
+    let view = |d: Vec3, w, h| octex::paint::Camera::framing(b.center(), b.extent().length() * 0.5, d, w, h);
+    let cover = |color: [f32; 3]| {
+        let r = h as f32 / 12.0;
+        let mut pts = Vec::new();
+        let mut y = r * 0.5;
+        while y < h as f32 {
+            pts.push([0.0, y]);
+            pts.push([w as f32, y]);
+            y += r;
+        }
+        Stroke::new(Brush { color: BrushColor::Rgb(color), radius: r, hardness: 1.0, ..Brush::default() }, &pts)
+    };
+    let purple = |f: &Frame| {
+        display_values(f)
+            .iter()
+            .zip(&f.coverage)
+            .filter(|(c, &a)| a > 0.99 && c.x - c.y > 0.15 && c.z - c.y > 0.15)
+            .count()
+    };
+    {
+        let settings = Settings::default();
+        let tex = octex::Octex::new(&surface, vec![octex::ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+        let mut s = Session::with_undo_budget(tex, surface.clone(), 0);
+        s.apply_stroke(&view(Vec3::new(0.15, 1.0, 0.1), w, h), &cover([0.9, 0.1, 0.1]), &settings).unwrap();
+        s.apply_stroke(&view(Vec3::new(0.15, -1.0, 0.1), w, h), &cover([0.1, 0.2, 0.9]), &settings).unwrap();
+        let packed = s.into_octex().pack();
+        for dir in [Vec3::new(0.15, 1.0, 0.1), Vec3::new(0.15, -1.0, 0.1)] {
+            for f in [octex::Filter::Box, octex::Filter::Smooth] {
+                let texturing = OctexTexturing::new(&packed).with_filter(f);
+                let (img, _) = render(&rm, &view(dir, 40, 30), &texturing, &RenderOptions::default()).unwrap();
+                let covered = img.coverage.iter().filter(|&&a| a > 0.99).count();
+                assert!(covered > 40, "{covered} pixels");
+                let p = purple(&img);
+                assert_eq!(p, 0, "{f:?} from {dir}: {p} of {covered} pixels purple");
+            }
+        }
+    }
+}

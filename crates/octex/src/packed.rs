@@ -11,7 +11,10 @@
 
 use glam::Vec3;
 
-use crate::tree::{lattice_octant, normal, ChannelDesc, NodeId, Octex, RootCube, Value, LATTICE_BITS};
+use crate::tree::{
+    blend_corners, lattice_octant, normal, smooth_corners, smooth_level, ChannelDesc, Filter, NodeId, Octex, RootCube,
+    Value, LATTICE_BITS,
+};
 
 /// A bit vector with a rank directory interleaved with the bits (one cache line holds both).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -102,6 +105,17 @@ pub struct PackedOctex {
     channels: Vec<PackedChannel>,
     max_depth: u8,
     normal_cos: f32,
+    /// Parents (by parent rank) with normal-tagged filtered samples: thin parts, whose sides
+    /// a lookup with a normal reads apart at that level.
+    has_sides: RankBits,
+    /// Their side records, by rank among those parents: (normal code, one value per channel);
+    /// [`normal::UNTAGGED`] for the untagged samples' record.
+    sides: Vec<Vec<(u8, Vec<Value>)>>,
+    /// For trees with normal-tagged samples (empty otherwise): each node's primary sample's
+    /// normal code, by node number, and each parent's direction (that of the tagged samples
+    /// below it), by parent rank. Smooth lookups skip neighbour cells of another side.
+    codes: Vec<u8>,
+    parent_dirs: Vec<u8>,
     /// The path entries at a fixed depth, one per cell, so that a lookup starts there
     /// instead of at the root (`None` for trees too small to gain from it).
     grid: Option<TopGrid>,
@@ -180,6 +194,10 @@ impl Octex {
         let mut is_parent = Vec::with_capacity(order.len());
         let mut parents: Vec<[u8; PARENT_RECORD]> = Vec::new();
         let mut has_missing = Vec::new();
+        let mut has_sides = Vec::new();
+        let mut sides = Vec::new();
+        let mut codes = Vec::new();
+        let mut parent_dirs = Vec::new();
         let mut has_tagged = Vec::with_capacity(order.len());
         let mut tagged = Vec::new();
         let mut channels: Vec<PackedChannel> = self
@@ -194,6 +212,10 @@ impl Octex {
             let leaf = self.is_leaf(id);
             max_depth = max_depth.max(self.depth(id));
             is_parent.push(!leaf);
+            codes.push(self.primary_normal_code(id));
+            if !leaf {
+                parent_dirs.push(self.subtree_direction(id));
+            }
             let count = self.sample_count(id);
             has_tagged.push(count > 1);
             if count > 1 {
@@ -232,6 +254,9 @@ impl Octex {
                 next += mask.count_ones();
                 let missing = mask != self.potential_mask(id);
                 has_missing.push(missing);
+                let side_list = self.side_records(id);
+                has_sides.push(side_list.is_some());
+                sides.extend(side_list);
                 for (c, ch) in channels.iter_mut().enumerate() {
                     enc(ch, self.filtered_value(id, c), 1);
                     if missing {
@@ -240,6 +265,7 @@ impl Octex {
                 }
             }
         }
+        let any_tag = codes.iter().chain(&parent_dirs).any(|&c| c != normal::UNTAGGED) || !tagged.is_empty();
         for ch in &mut channels {
             ch.leaves.shrink_to_fit();
             ch.filtered.shrink_to_fit();
@@ -255,6 +281,11 @@ impl Octex {
             channels,
             max_depth,
             normal_cos: self.normal_threshold_deg().to_radians().cos(),
+            // Most trees have no thin part with two painted sides: no bits then.
+            has_sides: if sides.is_empty() { RankBits::default() } else { RankBits::from_bits(&has_sides) },
+            sides,
+            codes: if any_tag { codes } else { Vec::new() },
+            parent_dirs: if any_tag { parent_dirs } else { Vec::new() },
             grid: None,
         };
         packed.grid = packed.build_grid();
@@ -308,6 +339,10 @@ impl PackedOctex {
             + self.parents.len() * PARENT_RECORD
             + self.has_missing.bytes()
             + self.has_tagged.bytes()
+            + self.has_sides.bytes()
+            + self.codes.len()
+            + self.parent_dirs.len()
+            + self.sides.iter().map(|s| 24 + s.len() * (1 + 24 + 16 * self.channels.len())).sum::<usize>()
             + self.tagged.iter().map(|t| 8 + t.samples.len() * (1 + 24 + 16 * self.channels.len())).sum::<usize>()
             + self.channels.iter().map(|c| c.leaves.len() + c.filtered.len() + c.missing.len()).sum::<usize>()
             + self.grid_bytes()
@@ -386,7 +421,7 @@ impl PackedOctex {
                 // A point in an octant the surface does not cross (a retessellated or
                 // subdivided surface strays there): the parent's filtered value.
                 if !self.has_missing.get(pr) {
-                    return self.filtered_of(pr, channel);
+                    return self.filtered_for(pr, normal, channel);
                 }
                 let k = self.has_missing.rank(pr);
                 ch.desc.ty.decode(&ch.missing[k * b..k * b + b])
@@ -395,6 +430,10 @@ impl PackedOctex {
     }
 
     fn pick_tagged(&self, t: &TaggedSamples, normal_dir: Option<Vec3>, channel: usize) -> Value {
+        t.samples[self.pick_tagged_index(t, normal_dir)].1[channel]
+    }
+
+    fn pick_tagged_index(&self, t: &TaggedSamples, normal_dir: Option<Vec3>) -> usize {
         let dir = normal_dir.and_then(|d| d.try_normalize());
         let mut best: Option<(usize, f32)> = None;
         let mut untagged = None;
@@ -413,14 +452,74 @@ impl PackedOctex {
                 }
             }
         }
-        let i = match (dir, best, untagged) {
+        match (dir, best, untagged) {
             (None, _, _) => usize::from(t.without_normal),
             (Some(_), Some((i, c)), _) if c >= self.normal_cos => i,
             (Some(_), _, Some(u)) => u,
             (Some(_), Some((i, _)), None) => i,
             _ => 0,
+        }
+    }
+
+    /// True when the sample a lookup facing `normal` reads from node `node`'s own samples
+    /// faces it (tagged within the merge threshold, or untagged): a cell whose sample belongs
+    /// to another side of a thin part does not stand for this lookup's side.
+    #[inline]
+    fn own_faces(&self, node: usize, normal: Option<Vec3>) -> bool {
+        if self.codes.is_empty() {
+            return true;
+        }
+        let Some(dir) = normal.and_then(|d| d.try_normalize()) else { return true };
+        let code = if self.has_tagged.get(node) {
+            match self.tagged.binary_search_by_key(&(node as u32), |t| t.node) {
+                Ok(i) => {
+                    let t = &self.tagged[i];
+                    t.samples[self.pick_tagged_index(t, Some(dir))].0
+                }
+                Err(_) => self.codes[node],
+            }
+        } else {
+            self.codes[node]
         };
-        t.samples[i].1[channel]
+        faces(code, dir, self.normal_cos)
+    }
+
+    /// [`PackedOctex::own_faces`] for a parent's filtered sample (its side record, or the
+    /// direction of the tagged samples below it).
+    #[inline]
+    fn filtered_faces(&self, parent_rank: usize, normal: Option<Vec3>) -> bool {
+        if self.codes.is_empty() {
+            return true;
+        }
+        let Some(dir) = normal.and_then(|d| d.try_normalize()) else { return true };
+        let code = if !self.sides.is_empty() && self.has_sides.get(parent_rank) {
+            let list = &self.sides[self.has_sides.rank(parent_rank)];
+            list[crate::tree::pick_side(list.iter().map(|s| s.0), dir, self.normal_cos)].0
+        } else {
+            self.parent_dirs[parent_rank]
+        };
+        faces(code, dir, self.normal_cos)
+    }
+
+    /// The filtered sample of the parent of rank `parent_rank` as a lookup facing `normal`
+    /// reads it.
+    #[inline(always)]
+    fn filtered_for(&self, parent_rank: usize, normal: Option<Vec3>, channel: usize) -> Value {
+        if !self.sides.is_empty() && self.has_sides.get(parent_rank) {
+            if let Some(dir) = normal.and_then(|d| d.try_normalize()) {
+                let list = &self.sides[self.has_sides.rank(parent_rank)];
+                let i = crate::tree::pick_side(list.iter().map(|s| s.0), dir, self.normal_cos);
+                return list[i].1[channel];
+            }
+        }
+        self.filtered_of(parent_rank, channel)
+    }
+
+    /// True when a lookup facing some normal may read a side record at path entry `e`
+    /// (then its answer depends on the normal).
+    #[inline(always)]
+    fn sided(&self, e: PathEntry) -> bool {
+        e.parent && !self.sides.is_empty() && self.has_sides.get(e.rank as usize)
     }
 
     #[inline(always)]
@@ -441,6 +540,19 @@ impl PackedOctex {
     /// For many lookups in a row use an [`Accessor`].
     pub fn filtered(&self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize) -> Value {
         self.accessor().filtered(p, normal, width, channel)
+    }
+
+    /// Smooth filtered lookup ([`Filter::Smooth`]): trilinear between cell centres at the
+    /// two levels around the footprint, blended. For many lookups in a row use an
+    /// [`Accessor`].
+    pub fn smooth(&self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize) -> Value {
+        self.accessor().smooth(p, normal, width, channel)
+    }
+
+    /// A filtered lookup with either filter ([`PackedOctex::filtered`] or
+    /// [`PackedOctex::smooth`]).
+    pub fn sample(&self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize, filter: Filter) -> Value {
+        self.accessor().sample(p, normal, width, channel, filter)
     }
 
     #[inline]
@@ -473,7 +585,7 @@ impl PackedOctex {
     #[inline(always)]
     fn entry_value(&self, e: PathEntry, normal: Option<Vec3>, channel: usize) -> Value {
         if e.parent {
-            self.filtered_of(e.rank as usize, channel)
+            self.filtered_for(e.rank as usize, normal, channel)
         } else {
             self.own_value(e.node as usize, Own::Leaf((e.node - e.rank) as usize), normal, channel)
         }
@@ -486,7 +598,17 @@ impl PackedOctex {
         let (rank, parent) = self.is_parent.rank_get(0);
         let mut path = [PathEntry::default(); LATTICE_BITS as usize + 1];
         path[0] = PathEntry { node: 0, rank: rank as u32, parent };
-        Accessor { tree: self, path, len: 1, gap: 1, last: [0; 3], width: f32::NAN, level: (0, 0.0), cached: None }
+        Accessor {
+            tree: self,
+            path,
+            len: 1,
+            gap: 1,
+            last: [0; 3],
+            width: f32::NAN,
+            level: (0, 0.0),
+            cached: None,
+            blocks: [Block::default(); 2],
+        }
     }
 }
 
@@ -517,6 +639,22 @@ pub struct Accessor<'a> {
     /// lattice point shares that node's cell (and width and channel) has the same answer.
     /// Never set when the result came from normal-tagged samples.
     cached: Option<(usize, usize, Value)>,
+    /// The cells of the last smooth lookup at each of two levels (by depth parity: the two
+    /// levels one lookup blends).
+    blocks: [Block; 2],
+}
+
+/// The eight cells of a smooth lookup at one level and what stands for each (by corner
+/// bits: x, y, z), for the next lookup to reuse.
+#[derive(Debug, Clone, Copy, Default)]
+struct Block {
+    depth: u32,
+    base: [i64; 3],
+    channel: usize,
+    normal: Option<Vec3>,
+    /// Which of `values` were computed (corners of no weight are not).
+    have: u8,
+    values: [(Value, bool); 8],
 }
 
 impl Accessor<'_> {
@@ -558,16 +696,18 @@ impl Accessor<'_> {
             }
         }
         let mut v0: Option<Value> = None;
+        let mut sided = false;
         loop {
             let e = self.path[depth];
             if depth as u32 == d0 {
                 v0 = Some(t.entry_value(e, normal, channel));
+                sided = t.sided(e);
             }
             if !e.parent || depth as u32 > d0 {
                 self.len = depth + 1;
                 let v1 = t.entry_value(e, normal, channel);
                 let v = lerp(v0.unwrap_or(v1), v1, frac);
-                self.remember(depth, e.node, channel, v);
+                self.remember(depth, e.node, channel, v, sided || t.sided(e));
                 return v;
             }
             let Some(child) = t.child_entry(e.rank as usize, lattice_octant(q, depth as u32)) else {
@@ -576,7 +716,7 @@ impl Accessor<'_> {
                 let v = lerp(v0.unwrap_or(v1), v1, frac);
                 // The answer depends on the missing child's cell too (a sibling point in an
                 // existing child gets another value): cache it one level deeper.
-                self.remember(depth + 1, e.node, channel, v);
+                self.remember(depth + 1, e.node, channel, v, sided || t.sided(e));
                 return v;
             };
             depth += 1;
@@ -584,14 +724,131 @@ impl Accessor<'_> {
         }
     }
 
-    /// Caches a result unless the node it ended at holds normal-tagged samples (then the
-    /// answer depends on the normal, not only on the cell). Only that node's own samples can
-    /// depend on the normal: the nodes above it give filtered samples.
+    /// Caches a result unless it depends on the normal, not only on the cell: the node it
+    /// ended at holds normal-tagged samples, or `sided` (a parent it read has side records).
     #[inline(always)]
-    fn remember(&mut self, end: usize, node: u32, channel: usize, v: Value) {
+    fn remember(&mut self, end: usize, node: u32, channel: usize, v: Value, sided: bool) {
         let t = self.tree;
-        let tagged = !t.tagged.is_empty() && t.has_tagged.get(node as usize);
+        let tagged = sided || (!t.tagged.is_empty() && t.has_tagged.get(node as usize));
         self.cached = if tagged { None } else { Some((end, channel, v)) };
+    }
+
+    /// A filtered lookup with either filter: [`Accessor::filtered`] or [`Accessor::smooth`].
+    #[inline]
+    pub fn sample(&mut self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize, filter: Filter) -> Value {
+        match filter {
+            Filter::Box => self.filtered(p, normal, width, channel),
+            Filter::Smooth => self.smooth(p, normal, width, channel),
+        }
+    }
+
+    /// Same as [`PackedOctex::smooth`] ([`Filter::Smooth`]): the eight cells around `p` at
+    /// each level are found through the cached path, in an order where each shares most of
+    /// its path with the one before.
+    pub fn smooth(&mut self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize) -> Value {
+        let t = self.tree;
+        let (d0, frac) = smooth_level(t.root.size, width, t.max_depth);
+        let Some(c0) = smooth_corners(&t.root, p, d0) else {
+            return t.entry_value(self.path[0], normal, channel);
+        };
+        // The box lookups' cached answer is keyed on their last point, which this moves.
+        self.cached = None;
+        let a = self.smooth_at(&c0, p, d0, normal, channel);
+        if frac == 0.0 {
+            return a;
+        }
+        let Some(c1) = smooth_corners(&t.root, p, d0 + 1) else { return a };
+        let b = self.smooth_at(&c1, p, d0 + 1, normal, channel);
+        lerp(a, b, frac)
+    }
+
+    /// One level of [`Accessor::smooth`].
+    #[inline]
+    fn smooth_at(&mut self, c: &crate::tree::Corners, p: Vec3, d: u32, normal: Option<Vec3>, channel: usize) -> Value {
+        // The eight cells of the last lookup at this level (coherent lookups share most of
+        // them): reuse those that are still among the eight, fetch the others.
+        let t = self.tree;
+        let b = (d & 1) as usize;
+        let old = self.blocks[b];
+        let normal_free = t.tagged.is_empty() && t.sides.is_empty() && t.codes.is_empty();
+        let reuse = old.have != 0 && old.depth == d && old.channel == channel && (normal_free || old.normal == normal);
+        let mut new = Block { depth: d, base: c.base, channel, normal, have: 0, values: [([0.0; 4], false); 8] };
+        let v = blend_corners(c, |slot, q| {
+            let k = crate::tree::GRAY[slot];
+            let cell = [c.base[0] + (k & 1) as i64, c.base[1] + (k >> 1 & 1) as i64, c.base[2] + (k >> 2 & 1) as i64];
+            let rel = [cell[0] - old.base[0], cell[1] - old.base[1], cell[2] - old.base[2]];
+            let cv = if reuse && rel.iter().all(|&r| r == 0 || r == 1) {
+                let j = (rel[0] | rel[1] << 1 | rel[2] << 2) as usize;
+                if old.have & (1 << j) != 0 {
+                    Some(old.values[j])
+                } else {
+                    None
+                }
+            } else {
+                None
+            };
+            let cv = cv.unwrap_or_else(|| self.cell_value(q, d as usize, normal, channel));
+            new.values[k] = cv;
+            new.have |= 1 << k;
+            cv
+        });
+        self.blocks[b] = new;
+        if let Some(v) = v {
+            return v;
+        }
+        // No cell with weight on the surface: the box value of the point's own cell.
+        let q = self.tree.root.lattice(p).unwrap_or([0; 3]);
+        self.cell_value(q, d as usize, normal, channel).0
+    }
+
+    /// The value standing for the cell at lattice point `q` at depth `d` (that of a box
+    /// lookup at that level), and whether the cell is on the surface, through the cached
+    /// path.
+    #[inline]
+    fn cell_value(&mut self, q: [u32; 3], d: usize, normal: Option<Vec3>, channel: usize) -> (Value, bool) {
+        let t = self.tree;
+        let diff = (q[0] ^ self.last[0]) | (q[1] ^ self.last[1]) | (q[2] ^ self.last[2]);
+        let shared = if diff == 0 { LATTICE_BITS } else { diff.leading_zeros() - (32 - LATTICE_BITS) } as usize;
+        self.last = q;
+        let mut depth = shared.min(self.len - 1).min(d);
+        if let Some(g) = &t.grid {
+            if depth < g.depth as usize && d >= g.depth as usize {
+                let (e, gd) = g.entry(q);
+                self.path[gd] = e;
+                depth = gd;
+                self.gap = gd;
+            } else if depth < self.gap {
+                depth = 0;
+                self.gap = 1;
+            }
+        }
+        loop {
+            let e = self.path[depth];
+            if !e.parent {
+                self.len = depth + 1;
+                let v = t.own_value(e.node as usize, Own::Leaf((e.node - e.rank) as usize), normal, channel);
+                return (v, t.own_faces(e.node as usize, normal));
+            }
+            if depth == d {
+                self.len = depth + 1;
+                let pr = e.rank as usize;
+                return (t.filtered_for(pr, normal, channel), t.filtered_faces(pr, normal));
+            }
+            let Some(child) = t.child_entry(e.rank as usize, lattice_octant(q, depth as u32)) else {
+                self.len = depth + 1;
+                let pr = e.rank as usize;
+                // A missing child stands in with the parent's own sample; a parent without
+                // one has all its potential children, so the octant is off the surface.
+                return if t.has_missing.get(pr) {
+                    let v = t.own_value(e.node as usize, Own::Missing(pr), normal, channel);
+                    (v, t.own_faces(e.node as usize, normal))
+                } else {
+                    (t.filtered_for(pr, normal, channel), false)
+                };
+            };
+            depth += 1;
+            self.path[depth] = child;
+        }
     }
 
     /// Point lookup through the cache.
@@ -599,6 +856,13 @@ impl Accessor<'_> {
     pub fn lookup(&mut self, p: Vec3, normal: Option<Vec3>, channel: usize) -> Value {
         self.filtered(p, normal, 0.0, channel)
     }
+}
+
+/// True when a sample tagged `code` stands for a lookup facing `dir` (unit): untagged, or
+/// tagged within the merge threshold (`cos_t`).
+#[inline]
+pub(crate) fn faces(code: u8, dir: Vec3, cos_t: f32) -> bool {
+    normal::decode(code).is_none_or(|n| n.dot(dir) >= cos_t)
 }
 
 #[inline]
