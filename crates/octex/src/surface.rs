@@ -76,6 +76,16 @@ impl Surface {
         self.bvh.query_box(b, out);
     }
 
+    /// True when triangle `t`'s bounding box overlaps `b`: the test [`Surface::query_box`]
+    /// keeps a triangle by. So the triangles of a query of a box `a` that pass it for a box
+    /// `b` inside `a` are the query of `b`, in the same order (the query's order does not
+    /// depend on the box): a walk down the tree filters its parent's list instead of
+    /// querying again.
+    #[inline]
+    pub fn triangle_overlaps_box(&self, t: u32, b: &Aabb) -> bool {
+        crate::mesh::bvh::triangle_box(&self.tris[t as usize]).overlaps(b)
+    }
+
     /// The triangle nearest to `p` and its distance (ties: the lowest index), `None` for an
     /// empty surface. Box queries around `p` that double in size until they hold a triangle,
     /// then one more of the distance found, which no nearer triangle can lie outside.

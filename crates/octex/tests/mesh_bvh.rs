@@ -173,3 +173,45 @@ fn axis_parallel_rays_in_a_bounding_plane_hit() {
         assert!((hit.t - brute).abs() < 1e-3, "{} vs {brute}", hit.t);
     }
 }
+
+#[test]
+fn a_cells_query_is_its_parents_filtered_in_order() {
+    // The paint walk below a thin part filters a cell's triangle list for each child cell
+    // (Surface::triangle_overlaps_box) instead of querying again, and votes by those lists
+    // in order: the filtered list must be the child's query, element for element (not
+    // sorted: float sums depend on the order). Oracle: the query itself, down eight levels
+    // of octants on the bunny.
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models/bunny.off");
+    let m = mesh::load(std::path::Path::new(path)).unwrap();
+    let s = octex::Surface::new(&m);
+    let b = m.bounds();
+    let root = Aabb::cube(b.min - b.extent() * 0.01, b.extent().max_element() * 1.02);
+    let mut x: u64 = 13;
+    let mut checked = 0;
+    for _ in 0..40 {
+        let mut cell = root;
+        let mut list = Vec::new();
+        s.query_box(&cell, &mut list);
+        for _ in 0..8 {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            // Mostly octants that hold triangles: those of the first triangle's centroid.
+            let o = match list.first() {
+                Some(&t) if x >> 63 == 0 => {
+                    let [p, q, r] = *s.triangle(t);
+                    let c = (p + q + r) / 3.0 - cell.center();
+                    usize::from(c.x >= 0.0) | usize::from(c.y >= 0.0) << 1 | usize::from(c.z >= 0.0) << 2
+                }
+                _ => ((x >> 40) % 8) as usize,
+            };
+            let child = cell.octant(o);
+            let filtered: Vec<u32> = list.iter().copied().filter(|&t| s.triangle_overlaps_box(t, &child)).collect();
+            let mut queried = Vec::new();
+            s.query_box(&child, &mut queried);
+            assert_eq!(filtered, queried);
+            checked += usize::from(!queried.is_empty());
+            cell = child;
+            list = queried;
+        }
+    }
+    assert!(checked > 100, "the walk reached few cells with triangles ({checked})");
+}

@@ -264,6 +264,12 @@ fn tri_box(t: &[Vec3; 3]) -> Aabb {
     Aabb { min: t[0].min(t[1]).min(t[2]), max: t[0].max(t[1]).max(t[2]) }
 }
 
+/// The bounding box [`Bvh::query_box`] tests a triangle by.
+#[inline]
+pub(crate) fn triangle_box(t: &[Vec3; 3]) -> Aabb {
+    tri_box(t)
+}
+
 /// Ray-box slab test; the entry distance when the ray meets the box within `0..=t_max`.
 #[inline]
 fn slab(n: &Node, o: Vec3, inv: Vec3, t_max: f32) -> Option<f32> {

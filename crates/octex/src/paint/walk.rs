@@ -924,7 +924,7 @@ impl Walk<'_> {
         if p.changed {
             let (t, ch) = (self.target, self.channel);
             if tex.is_mixed(node) {
-                self.composite_by_lookup(tex, node, &p.composites);
+                self.composite_by_lookup(tex, node, &p.composites, &StoredGroups::of(&p.composites));
             } else {
                 tex.composite_pieces(node, &p.composites, ch, |v, c| lerp(v, t, c));
             }
@@ -998,10 +998,35 @@ impl Walk<'_> {
             return;
         }
         let (t, ch) = (self.target, self.channel);
-        let mut stack = vec![(root, *cell)];
+        let stored = StoredGroups::of(groups);
+        // Below a thin part, one-sided nodes are decided by the triangles in their cells
+        // ([`Walk::lookup_group`]), unless some group paints every sample. Those triangles
+        // are the box query of each cell; a child's are its parent's filtered by the same
+        // test, in the same order (a subset of the parent's, as the child's cell lies in
+        // the parent's), so one query at the subtree's root serves the whole subtree.
+        let by_triangles = mixed_above && groups.iter().all(|g| g.0.is_some());
         let mut tris = Vec::new();
-        while let Some((n, c)) = stack.pop() {
-            stack.extend(tex.children(n).map(|(o, k)| (k, c.octant(o))));
+        if by_triangles {
+            self.surface.query_box(cell, &mut tris);
+        }
+        // (node, cell, its triangles as a range of `tris`): a stack, so when an entry is
+        // popped the ranges past its own (of entries already done) are free again.
+        let mut stack = vec![(root, *cell, 0u32, tris.len() as u32)];
+        while let Some((n, c, lo, hi)) = stack.pop() {
+            tris.truncate(hi as usize);
+            for (o, k) in tex.children(n) {
+                let cc = c.octant(o);
+                let start = tris.len() as u32;
+                if by_triangles {
+                    for i in lo as usize..hi as usize {
+                        let tri = tris[i];
+                        if self.surface.triangle_overlaps_box(tri, &cc) {
+                            tris.push(tri);
+                        }
+                    }
+                }
+                stack.push((k, cc, start, tris.len() as u32));
+            }
             if !tex.holds_sample(n) {
                 continue;
             }
@@ -1012,16 +1037,19 @@ impl Walk<'_> {
                 // if within the threshold, else nothing (the untagged sample). Decided
                 // from the node's own triangles, by area, not from its quantized tag: at a
                 // crease of about the threshold's angle the tag alone picks the other way.
-                let Some(k) = self.lookup_group(&c, groups, tex.primary_normal_code(n), &mut tris) else { continue };
+                let code = tex.primary_normal_code(n);
+                let Some(k) = self.lookup_group(&c, groups, &stored, code, &tris[lo as usize..hi as usize]) else {
+                    continue;
+                };
                 let (g, cov) = groups[k];
-                if crate::tree::normal::decode(tex.primary_normal_code(n)).is_some() {
+                if crate::tree::normal::decode(code).is_some() {
                     // Its one sample is what every lookup of it reads: paint it, keep its tag.
                     tex.composite(n, None, ch, |v| lerp(v, t, cov));
                 } else {
                     tex.composite(n, g, ch, |v| lerp(v, t, cov));
                 }
             } else if mixed_above {
-                self.composite_by_lookup(tex, n, groups);
+                self.composite_by_lookup(tex, n, groups, &stored);
             } else {
                 tex.composite_pieces(n, groups, ch, |v, c| lerp(v, t, c));
             }
@@ -1037,10 +1065,9 @@ impl Walk<'_> {
     /// sample no group lands on takes the group a lookup with its normal would read there
     /// (its quantized normal closest within the threshold), so that an older tag near a
     /// group's side but not the closest to it does not keep its old colour.
-    fn composite_by_lookup(&self, tex: &mut Octex, n: NodeId, groups: &Composites) {
+    fn composite_by_lookup(&self, tex: &mut Octex, n: NodeId, groups: &Composites, stored: &StoredGroups) {
         let (t, ch) = (self.target, self.channel);
         if groups.iter().all(|g| g.0.is_some()) {
-            let stored = StoredGroups::of(groups);
             let tags: Few<Vec3, 8> = tex.node_samples(n, ch).iter().filter_map(|s| s.0).take(8).collect();
             // The tags the groups land on: the closest to each within the threshold.
             let mut hit = [false; 8];
@@ -1074,29 +1101,47 @@ impl Walk<'_> {
     /// holding them stands for it: each triangle crossing `cell` votes, by the area it has
     /// there, for the group whose quantized normal is closest to its own within the
     /// threshold (or for none). `None` when "none" wins; the node's tag `code` decides when
-    /// no triangle is found.
-    fn lookup_group(&self, cell: &Aabb, groups: &Composites, code: u8, tris: &mut Vec<u32>) -> Option<usize> {
+    /// no triangle is found. `tris` are the cell's box query ([`Surface::query_box`]),
+    /// `stored` the groups' [`StoredGroups`].
+    fn lookup_group(
+        &self,
+        cell: &Aabb,
+        groups: &Composites,
+        stored: &StoredGroups,
+        code: u8,
+        tris: &[u32],
+    ) -> Option<usize> {
         use crate::tree::normal;
         if let Some(i) = groups.iter().position(|g| g.0.is_none()) {
             // Paint for every sample: every lookup reads it.
             return Some(i);
         }
-        let stored = StoredGroups::of(groups);
         let pick = |m: Vec3| stored.pick(m, self.cos_threshold);
-        tris.clear();
-        self.surface.query_box(cell, tris);
-        let mut votes = [0.0f32; MAX_GROUPS + 1];
         let mut poly = [Vec3::ZERO; 12];
-        let mut any = false;
-        for &k in tris.iter() {
-            let n = crate::geom::clip_polygon(self.surface.triangle(k), cell, &mut poly);
+        // The area of triangle `k` in the cell, when it has some.
+        let area_in = |k: u32, poly: &mut [Vec3; 12]| {
+            let n = crate::geom::clip_polygon(self.surface.triangle(k), cell, poly);
             if n < 3 {
-                continue;
+                return None;
             }
             let (area, _) = polygon_area_centroid(&poly[..n], false);
-            if area <= 0.0 {
-                continue;
+            (area > 0.0 || area.is_nan()).then_some(area)
+        };
+        if let Some(&first) = tris.first() {
+            let vote = pick(self.surface.normal(first));
+            if tris[1..].iter().all(|&k| pick(self.surface.normal(k)) == vote) {
+                // Every triangle votes alike (most cells: a smooth patch): that vote wins
+                // as soon as one of them has area in the cell, so clip only until one does.
+                if tris.iter().any(|&k| area_in(k, &mut poly).is_some()) {
+                    return vote;
+                }
+                return normal::decode(code).and_then(pick);
             }
+        }
+        let mut votes = [0.0f32; MAX_GROUPS + 1];
+        let mut any = false;
+        for &k in tris {
+            let Some(area) = area_in(k, &mut poly) else { continue };
             any = true;
             votes[pick(self.surface.normal(k)).unwrap_or(MAX_GROUPS)] += area;
         }
