@@ -321,19 +321,29 @@ impl Octex {
                 self.copy_samples_keep_filtered(best.1, n, ex.as_deref());
             }
         }
+        // Which leaves go (killing one changes neither `n` nor the other leaves).
         let mut removed = 0u8;
         for &(o, c) in leaves {
             if self.nodes_match(c, n, e) {
-                self.kill(c);
                 removed |= 1 << o;
             }
         }
-        if removed != 0 {
-            self.nodes[n as usize].exists &= !removed;
-            self.mark_dirty(n);
-            if self.nodes[n as usize].exists == 0 {
-                self.free_block(n);
+        if removed == 0 {
+            return;
+        }
+        // When every child goes, the block is freed right after: its slots are overwritten
+        // then, so the leaves are not marked dead one by one first (a full-view stroke
+        // removes millions, each write a copy-on-write check on a page of its own).
+        let whole_block = removed == self.nodes[n as usize].exists;
+        for &(o, c) in leaves {
+            if removed & (1 << o) != 0 {
+                self.kill(c, !whole_block);
             }
+        }
+        self.nodes[n as usize].exists &= !removed;
+        self.mark_dirty(n);
+        if whole_block {
+            self.free_block(n);
         }
     }
 
@@ -356,18 +366,22 @@ impl Octex {
         }
     }
 
-    /// Marks a leaf slot dead (its block stays with the parent).
-    fn kill(&mut self, c: u32) {
+    /// Marks a leaf slot dead (its block stays with the parent). With `mark_slot` false the
+    /// slot itself is left as it is, for a caller that frees the whole block holding it
+    /// next ([`Octex::free_block`] rewrites every slot of it).
+    fn kill(&mut self, c: u32, mark_slot: bool) {
         if self.nodes[c as usize].first_child != super::NONE {
             self.free_block(c);
         }
         if self.nodes[c as usize].flags & flag::EXTRAS != 0 {
             self.extras.remove(&c);
         }
-        let node = &mut self.nodes[c as usize];
-        node.flags = (node.flags & flag::MIXED) | flag::FREE;
-        node.exists = 0;
-        self.normals[c as usize] = normal::UNTAGGED;
+        if mark_slot {
+            let node = &mut self.nodes[c as usize];
+            node.flags = (node.flags & flag::MIXED) | flag::FREE;
+            node.exists = 0;
+            self.normals[c as usize] = normal::UNTAGGED;
+        }
         self.live -= 1;
     }
 }

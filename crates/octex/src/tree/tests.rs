@@ -341,3 +341,62 @@ fn a_split_with_no_surface_in_any_octant_makes_no_block() {
     assert!(t.create_children(0, 0xff), "nothing to create is not a refusal");
     assert_eq!(t.child_mask(Octex::ROOT), 0);
 }
+
+/// One random edit of [`prune_dirty_is_the_full_prune_of_a_pruned_tree`]: a point of the
+/// surface (triangle, barycentrics), a depth, a normal or none, a colour of a small palette
+/// (so that edits often repaint a cell with what its parent holds and prune has work).
+type Edit = (usize, f32, f32, u8, bool, usize);
+
+fn apply_edits(t: &mut Octex, s: &Surface, edits: &[Edit]) {
+    const PALETTE: [[f32; 4]; 3] = [[1.0; 4], [1.0, 0.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0]];
+    for &(tri, u, v, depth, with_normal, colour) in edits {
+        let k = (tri % s.len()) as u32;
+        let [a, b, c] = *s.triangle(k);
+        let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+        let p = a + (b - a) * u + (c - a) * v;
+        let normal = with_normal.then(|| s.normal(k));
+        t.set_value_at(p, depth, normal, 0, PALETTE[colour % PALETTE.len()], s).unwrap();
+    }
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 32, .. Default::default() })]
+
+    /// Issue 13: after a stroke the engine prunes only the dirty nodes and their ancestors
+    /// (`prune_dirty`), trusting the rest of the tree to be pruned already. Oracle: the full
+    /// prune of the same tree, on random edits (with and without normal tags, on a sphere
+    /// and on a thin plate whose cells hold both sides) of a tree pruned and refreshed
+    /// before them. It also checks that neither prune writes (copies) a page where there is
+    /// nothing to prune.
+    #[test]
+    fn prune_dirty_is_the_full_prune_of_a_pruned_tree(
+        plate in proptest::bool::ANY,
+        first in proptest::collection::vec((0usize..10_000, 0.0f32..1.0, 0.0f32..1.0, 1u8..7, proptest::bool::ANY, 0usize..3), 1..40),
+        then in proptest::collection::vec((0usize..10_000, 0.0f32..1.0, 0.0f32..1.0, 1u8..7, proptest::bool::ANY, 0usize..3), 0..20),
+        eps_step in proptest::sample::select(vec![0.0f32, 0.5 / 255.0, 1.5 / 255.0]),
+    ) {
+        let m = if plate { thin_plate() } else { crate::mesh::builtin("sphere").unwrap() };
+        let s = Surface::new(&m);
+        let eps = move |d: u8| eps_step * f32::from(d) * 0.25;
+        let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+        apply_edits(&mut t, &s, &first);
+        t.prune(&eps);
+        t.update_filtered();
+        // A pruned, refreshed tree: nothing is dirty, so prune_dirty reads nothing, and
+        // the full prune finds nothing to remove; neither copies a page of a clone.
+        let snap = t.clone();
+        let shared = t.unshared_bytes(&snap);
+        proptest::prop_assert_eq!(t.prune_dirty(&eps), 0);
+        proptest::prop_assert_eq!(t.unshared_bytes(&snap), shared, "prune_dirty wrote with nothing dirty");
+        proptest::prop_assert_eq!(t.prune(&eps), 0, "the full prune of a pruned tree removes nothing");
+        proptest::prop_assert_eq!(t.unshared_bytes(&snap), shared, "the full prune of a pruned tree wrote");
+        proptest::prop_assert!(t == snap);
+        apply_edits(&mut t, &s, &then);
+        let mut full = t.clone();
+        let removed = t.prune_dirty(&eps);
+        proptest::prop_assert_eq!(full.prune(&eps), removed);
+        proptest::prop_assert!(t == full, "prune_dirty and the full prune disagree");
+        t.update_filtered();
+        proptest::prop_assert!(t.validate().is_ok(), "{:?}", t.validate());
+    }
+}
