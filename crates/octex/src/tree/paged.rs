@@ -10,6 +10,7 @@
 //! construction: they swap whole trees, whatever paint, prune and filter refresh wrote inside.
 
 use std::collections::HashMap;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
 /// log2 of the slots in a page. Trades the cost of the first write to a shared page (the
@@ -399,13 +400,37 @@ impl std::fmt::Debug for PagedBytes {
     }
 }
 
-type MapPage<V> = Option<Arc<HashMap<u32, V>>>;
+/// One page of a [`PagedMap`]: its entries and, once [`PagedMap::bytes`] has counted them,
+/// their heap bytes (`UNCOUNTED` until then and after every write), so that counting the
+/// map after a stroke costs the pages the stroke wrote, not every entry of the tree (the
+/// paint engine checks the tree's memory before every stroke).
+struct MapPage<V> {
+    map: HashMap<u32, V>,
+    bytes: AtomicUsize,
+}
+
+const UNCOUNTED: usize = usize::MAX;
+
+impl<V: Clone> Clone for MapPage<V> {
+    fn clone(&self) -> Self {
+        MapPage { map: self.map.clone(), bytes: AtomicUsize::new(self.bytes.load(Ordering::Relaxed)) }
+    }
+}
+
+impl<V> Default for MapPage<V> {
+    fn default() -> Self {
+        MapPage { map: HashMap::new(), bytes: AtomicUsize::new(UNCOUNTED) }
+    }
+}
+
+/// A page slot of a [`PagedMap`]: `None` where no slot of the page has an entry.
+type MapSlot<V> = Option<Arc<MapPage<V>>>;
 
 /// A map from slot to a value, paged like the arrays (the normal-tagged samples of the
 /// nodes that have any): a page's map is shared between clones until written.
 #[derive(Clone)]
 pub(crate) struct PagedMap<V> {
-    pages: Table<MapPage<V>>,
+    pages: Table<MapSlot<V>>,
     len: usize,
 }
 
@@ -422,15 +447,19 @@ impl<V: Clone> PagedMap<V> {
         if p >= self.pages.pages {
             return None;
         }
-        self.pages.get(p).as_ref()?.get(k)
+        self.pages.get(p).as_ref()?.map.get(k)
     }
 
+    /// The map of the page holding slot `k`, to write: made unique, and its count of bytes
+    /// forgotten.
     fn page_mut(&mut self, k: u32) -> &mut HashMap<u32, V> {
         let p = split(k as usize).0;
         while self.pages.pages <= p {
             self.pages.push(None);
         }
-        Arc::make_mut(self.pages.get_mut(p).get_or_insert_with(Default::default))
+        let page = Arc::make_mut(self.pages.get_mut(p).get_or_insert_with(Default::default));
+        *page.bytes.get_mut() = UNCOUNTED;
+        &mut page.map
     }
 
     /// The value of slot `k`, to write (its page copied if shared).
@@ -476,7 +505,7 @@ impl<V: Clone> PagedMap<V> {
 
     /// Every `(slot, value)`, in no particular order.
     pub fn iter(&self) -> impl Iterator<Item = (&u32, &V)> + '_ {
-        self.pages.iter().flatten().flat_map(|m| m.iter())
+        self.pages.iter().flatten().flat_map(|m| m.map.iter())
     }
 
     /// Every value.
@@ -486,16 +515,36 @@ impl<V: Clone> PagedMap<V> {
 
     /// Every value, to write (every page made unique).
     pub fn values_mut(&mut self) -> impl Iterator<Item = &mut V> + '_ {
-        self.pages.iter_mut().flatten().flat_map(|m| Arc::make_mut(m).values_mut())
+        self.pages.iter_mut().flatten().flat_map(|m| {
+            let page = Arc::make_mut(m);
+            *page.bytes.get_mut() = UNCOUNTED;
+            page.map.values_mut()
+        })
     }
 
     fn page_bytes(m: &HashMap<u32, V>, entry_bytes: &impl Fn(&V) -> usize) -> usize {
         48 + m.capacity() * 16 + m.values().map(entry_bytes).sum::<usize>()
     }
 
-    /// Heap bytes of the page tables and, per entry, `entry_bytes(value)`.
+    /// Heap bytes of the page tables and, per entry, `entry_bytes(value)`. A page's count
+    /// is kept until the page is written, so every call must pass the same `entry_bytes`
+    /// (the tree's one: [`Octex::memory`](super::Octex::memory)); the pages written since
+    /// the last call are counted again, the others not.
     pub fn bytes(&self, entry_bytes: impl Fn(&V) -> usize) -> usize {
-        self.pages.table_bytes() + self.pages.iter().flatten().map(|m| Self::page_bytes(m, &entry_bytes)).sum::<usize>()
+        self.pages.table_bytes()
+            + self
+                .pages
+                .iter()
+                .flatten()
+                .map(|m| match m.bytes.load(Ordering::Relaxed) {
+                    UNCOUNTED => {
+                        let b = Self::page_bytes(&m.map, &entry_bytes);
+                        m.bytes.store(b, Ordering::Relaxed);
+                        b
+                    }
+                    b => b,
+                })
+                .sum::<usize>()
     }
 
     /// See [`Paged::unshared_bytes`].
@@ -505,7 +554,7 @@ impl<V: Clone> PagedMap<V> {
             let Some(m) = m else { continue };
             let shared = i < other.pages.pages && other.pages.get(i).as_ref().is_some_and(|o| Arc::ptr_eq(m, o));
             if !shared {
-                b += Self::page_bytes(m, &entry_bytes);
+                b += Self::page_bytes(&m.map, &entry_bytes);
             }
         }
         b
@@ -531,12 +580,12 @@ impl<V: Clone + PartialEq> PartialEq for PagedMap<V> {
             return false;
         }
         let n = self.pages.pages.max(other.pages.pages);
-        let page = |t: &Table<MapPage<V>>, i: usize| if i < t.pages { t.get(i).clone() } else { None };
+        let page = |t: &Table<MapSlot<V>>, i: usize| if i < t.pages { t.get(i).clone() } else { None };
         (0..n).all(|i| {
             (i < self.pages.pages && self.pages.same_chunk(&other.pages, i))
                 || match (page(&self.pages, i), page(&other.pages, i)) {
                     (None, None) => true,
-                    (Some(a), Some(b)) => Arc::ptr_eq(&a, &b) || a == b,
+                    (Some(a), Some(b)) => Arc::ptr_eq(&a, &b) || a.map == b.map,
                     _ => false,
                 }
         })
@@ -643,6 +692,56 @@ mod tests {
         assert_eq!(snap.get(0), &[1, 2, 3]);
         assert_eq!(r.to_vec().len(), (PAGE + 2) * 3);
         assert_eq!(&r.to_vec()[..3], &[7, 8, 9]);
+    }
+
+    #[test]
+    fn a_maps_kept_byte_counts_follow_every_write() {
+        // Oracle: every page counted afresh. Counting between writes fills the kept counts,
+        // which each kind of write (insert, get_mut, get_or_default, remove, values_mut)
+        // must forget, on the written copy only.
+        let entry = |v: &Vec<u8>| v.capacity() + 24;
+        let fresh = |m: &PagedMap<Vec<u8>>| {
+            m.pages.table_bytes()
+                + m.pages.iter().flatten().map(|p| PagedMap::page_bytes(&p.map, &entry)).sum::<usize>()
+        };
+        let mut m: PagedMap<Vec<u8>> = PagedMap::new();
+        let mut x: u64 = 7;
+        let mut snaps = Vec::new();
+        for step in 0..2000u32 {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let k = ((x >> 33) % (4 * PAGE as u64)) as u32;
+            match (x >> 20) % 5 {
+                0 => {
+                    m.insert(k, vec![1; (x % 7) as usize]);
+                }
+                1 => {
+                    if let Some(v) = m.get_mut(&k) {
+                        v.extend_from_slice(&[2; 40]);
+                    }
+                }
+                2 => m.get_or_default(k).push(3),
+                3 => {
+                    m.remove(&k);
+                }
+                _ => {
+                    if step % 100 == 0 {
+                        for v in m.values_mut() {
+                            v.push(4);
+                        }
+                    }
+                }
+            }
+            if step % 3 == 0 {
+                assert_eq!(m.bytes(entry), fresh(&m), "step {step}");
+            }
+            if step % 250 == 0 {
+                snaps.push((m.clone(), fresh(&m)));
+            }
+        }
+        assert_eq!(m.bytes(entry), fresh(&m));
+        for (s, b) in &snaps {
+            assert_eq!(s.bytes(entry), *b, "a clone's count is its own");
+        }
     }
 
     #[test]
