@@ -12,6 +12,8 @@
 //! OCTEX_SCALE_SOAK=20000 cargo bench -p octex --bench scale   # the soak run instead
 //! OCTEX_SCALE_CACHE=0 ...                                  # grow again, ignore the cache
 //! OCTEX_SCALE_MEMORY=0 ...                                 # times only: no memory, pack, save
+//! OCTEX_SCALE_CASES=0,1 ...                                # only these cases (0 dab 64 px^2,
+//!                                                          # 1 dab 64 px across, 2 full view)
 //! ```
 //!
 //! Growing 5 M nodes takes minutes, so the grown trees are cached as `.otx` files under
@@ -197,7 +199,15 @@ fn measure(tex: &Octex, s: &Surface, rounds: usize) {
     let proj = ProjectedSurface::new(s, &cam);
     let settings = Settings::default();
     let mut scratch = Scratch::default();
-    let cases = cases();
+    let pick: Option<Vec<usize>> = std::env::var("OCTEX_SCALE_CASES")
+        .ok()
+        .map(|v| v.split(',').map(|x| x.trim().parse().expect("OCTEX_SCALE_CASES: case numbers")).collect());
+    let cases: Vec<Case> = cases()
+        .into_iter()
+        .enumerate()
+        .filter(|(i, _)| pick.as_ref().is_none_or(|p| p.contains(i)))
+        .map(|(_, c)| c)
+        .collect();
     let mut session = Session::new(tex.clone(), s.clone());
     session.prepare_view(&cam).unwrap();
     let n = cases.len();
