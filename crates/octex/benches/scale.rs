@@ -27,7 +27,9 @@
 //! threads deciding anything): the same seed gives the same tree, stroke for stroke. Each
 //! figure is the minimum over `OCTEX_SCALE_ROUNDS` interleaved rounds (the machine is
 //! shared). The soak run paints scripted strokes with undos and redos in between on one
-//! model and prints dab time and memory every 1,000 strokes.
+//! model and prints dab time and memory every 1,000 strokes. Beside each minimum wall time
+//! the bench prints the minimum CPU time of the process's threads over the same rounds
+//! (Linux; parallel phases count every core's time), which varies less with the load.
 
 #![allow(missing_docs)]
 
@@ -171,6 +173,25 @@ fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
 }
 
+/// CPU time the process's threads have run so far (the scheduler's count,
+/// `/proc/self/task/*/schedstat`), zero where that is not available: beside the wall time,
+/// a figure that moves less with the load of a shared machine (there a stroke waits for a
+/// core as long as it runs). The thread that frees undone steps is left out: it comes and
+/// goes between two readings, and the stroke does not wait for it.
+fn cpu_time() -> Duration {
+    let Ok(dir) = std::fs::read_dir("/proc/self/task") else { return Duration::ZERO };
+    let mut ns = 0u64;
+    for e in dir.flatten() {
+        let comm = std::fs::read_to_string(e.path().join("comm")).unwrap_or_default();
+        if comm.trim() == "octex-undo-free" {
+            continue;
+        }
+        let stat = std::fs::read_to_string(e.path().join("schedstat")).unwrap_or_default();
+        ns += stat.split_whitespace().next().and_then(|x| x.parse::<u64>().ok()).unwrap_or(0);
+    }
+    Duration::from_nanos(ns)
+}
+
 struct Case {
     name: &'static str,
     stroke: Stroke,
@@ -214,6 +235,8 @@ fn measure(tex: &Octex, s: &Surface, rounds: usize) {
     let mut engine = vec![Duration::MAX; n];
     let mut engine_prune = vec![Duration::MAX; n];
     let mut sess = vec![Duration::MAX; n];
+    let mut engine_cpu = vec![Duration::MAX; n];
+    let mut sess_cpu = vec![Duration::MAX; n];
     let mut undo = vec![Duration::MAX; n];
     // Bytes of journal each case's undo step holds: the pages its stroke copied (a figure
     // that, unlike the times, does not vary with the load of the machine).
@@ -221,17 +244,21 @@ fn measure(tex: &Octex, s: &Surface, rounds: usize) {
     for _ in 0..rounds {
         for (i, c) in cases.iter().enumerate() {
             let mut t = tex.clone();
+            let c0 = cpu_time();
             let t0 = Instant::now();
             let r = apply_stroke_with(&mut t, s, &proj, &c.stroke, &settings, &mut scratch).unwrap();
             let e = t0.elapsed();
+            engine_cpu[i] = engine_cpu[i].min(cpu_time().saturating_sub(c0));
             if e < engine[i] {
                 engine[i] = e;
                 engine_prune[i] = r.timings.prune;
             }
             drop(t);
+            let c0 = cpu_time();
             let t0 = Instant::now();
             session.apply_stroke(&cam, &c.stroke, &settings).unwrap();
             sess[i] = sess[i].min(t0.elapsed());
+            sess_cpu[i] = sess_cpu[i].min(cpu_time().saturating_sub(c0));
             // Every earlier stroke was undone and the redo stack goes with a new stroke:
             // the journal holds this step alone.
             step_bytes[i] = session.journal().bytes();
@@ -243,11 +270,13 @@ fn measure(tex: &Octex, s: &Surface, rounds: usize) {
     assert!(session.octex() == tex, "undo gave the tree back");
     for i in 0..n {
         println!(
-            "  {:<18} engine {:>9.2} ms (prune+filter {:>8.2})   Session {:>9.2} ms   undo {:>8.2} ms   step {:>6.1} MB",
+            "  {:<18} engine {:>9.2} ms (prune+filter {:>8.2}; cpu {:>9.2})   Session {:>9.2} ms (cpu {:>9.2})   undo {:>8.2} ms   step {:>6.1} MB",
             cases[i].name,
             ms(engine[i]),
             ms(engine_prune[i]),
+            ms(engine_cpu[i]),
             ms(sess[i]),
+            ms(sess_cpu[i]),
             ms(undo[i]),
             step_bytes[i] as f64 / 1e6
         );
