@@ -29,7 +29,8 @@
 //! shared). The soak run paints scripted strokes with undos and redos in between on one
 //! model and prints dab time and memory every 1,000 strokes. Beside each minimum wall time
 //! the bench prints the minimum CPU time of the process's threads over the same rounds
-//! (Linux; parallel phases count every core's time), which varies less with the load.
+//! (Linux; parallel phases count every core's time; ticks of a few ms), which varies less
+//! with the load.
 
 #![allow(missing_docs)]
 
@@ -176,8 +177,10 @@ fn ms(d: Duration) -> f64 {
 /// CPU time the process's threads have run so far (the scheduler's count,
 /// `/proc/self/task/*/schedstat`), zero where that is not available: beside the wall time,
 /// a figure that moves less with the load of a shared machine (there a stroke waits for a
-/// core as long as it runs). The thread that frees undone steps is left out: it comes and
-/// goes between two readings, and the stroke does not wait for it.
+/// core as long as it runs). The count of a running thread moves at scheduler ticks (a few
+/// ms), so it means something for strokes of tens of ms and more only. The thread that frees
+/// undone steps is left out: it comes and goes between two readings, and the stroke does not
+/// wait for it.
 fn cpu_time() -> Duration {
     let Ok(dir) = std::fs::read_dir("/proc/self/task") else { return Duration::ZERO };
     let mut ns = 0u64;
