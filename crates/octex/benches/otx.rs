@@ -12,7 +12,9 @@
 //! the file's section headers give it) per second of [`octex::io::to_bytes`] and
 //! [`octex::io::from_bytes`], in memory (no disk), the minimum over `OCTEX_OTX_ROUNDS`
 //! interleaved rounds. With `OCTEX_OTX_LEVELS`, each section of the file is also recompressed
-//! at those zstd levels on one core, to compare size and speed on real data.
+//! at those zstd levels on one core, to compare size and speed on real data. It also prints
+//! how far the loaded tree's filtered samples are from the saved tree's (recomputed from its
+//! own areas, and as baked), in steps of 1/255: what the area shares' precision costs.
 
 #![allow(missing_docs)]
 
@@ -107,6 +109,51 @@ fn sections(bytes: &[u8]) -> Vec<(String, u8, u64, &[u8])> {
     out
 }
 
+/// The largest difference between the filtered samples of `a` and `b` (trees of one shape),
+/// over every node, channel and component, in steps of 1/255, and how many nodes differ.
+fn filtered_steps(a: &Octex, b: &Octex) -> (f32, usize) {
+    let (mut qa, mut qb) = (vec![Octex::ROOT], vec![Octex::ROOT]);
+    let (mut i, mut worst, mut off) = (0, 0.0f32, 0);
+    while i < qa.len() {
+        let (x, y) = (qa[i], qb[i]);
+        let mut differs = false;
+        for c in 0..a.channel_count() {
+            let (va, vb) = (a.filtered_value(x, c), b.filtered_value(y, c));
+            for k in 0..4 {
+                let d = (va[k] - vb[k]).abs() * 255.0;
+                worst = worst.max(d);
+                differs |= d > 1e-3;
+            }
+        }
+        off += differs as usize;
+        if differs && std::env::var("OCTEX_TMP_DEBUG").is_ok() {
+            let d = (0..4)
+                .map(|k| (a.filtered_value(x, 0)[k] - b.filtered_value(y, 0)[k]).abs() * 255.0)
+                .fold(0.0, f32::max);
+            if d > 4.0 {
+                println!(
+                    "node depth {} pot {:08b} ex {:08b} area {} / {} d {d}",
+                    a.depth(x),
+                    a.potential_mask(x),
+                    a.child_mask(x),
+                    a.node_area(x),
+                    b.node_area(y)
+                );
+                println!("   a shares {:?}", a.child_areas(x).map(|(_, v)| v / a.node_area(x)).collect::<Vec<_>>());
+                println!("   b shares {:?}", b.child_areas(y).map(|(_, v)| v / b.node_area(y)).collect::<Vec<_>>());
+                println!("   a kids {:?}", a.children(x).map(|(_, c)| a.filtered_value(c, 0)).collect::<Vec<_>>());
+                println!("   b kids {:?}", b.children(y).map(|(_, c)| b.filtered_value(c, 0)).collect::<Vec<_>>());
+                println!("   a {:?} b {:?}", a.filtered_value(x, 0), b.filtered_value(y, 0));
+                std::process::exit(0);
+            }
+        }
+        qa.extend(a.children(x).map(|(_, c)| c));
+        qb.extend(b.children(y).map(|(_, c)| c));
+        i += 1;
+    }
+    (worst, off)
+}
+
 fn mbps(bytes: u64, d: Duration) -> f64 {
     bytes as f64 / 1e6 / d.as_secs_f64()
 }
@@ -156,6 +203,17 @@ fn main() {
             mbps(raw, load),
             bytes.len(),
             bytes.len() as f64 / png as f64
+        );
+        // Version 3 may store area shares in 8 bits where the samples below are close: how
+        // far the loaded tree's filtered samples are from the saved tree's, in 8-bit steps.
+        let u = octex::io::from_bytes(&bytes, Path::new("bench.otx")).unwrap();
+        let (steps, off) = filtered_steps(&t, &u);
+        let mut exact = t.clone();
+        exact.rebuild_filtered();
+        let (steps_r, off_r) = filtered_steps(&exact, &u);
+        let (steps_b, off_b) = filtered_steps(&exact, &t);
+        println!(
+            "  filtered samples after loading, in steps of 1/255: at most {steps_r:.3} from the saved tree's recomputed from its own areas ({off_r} nodes differ); {steps:.3} from the saved tree's as baked ({off} nodes; baked vs recomputed: {steps_b:.3}, {off_b} nodes)"
         );
         for &level in &levels {
             let (mut size, mut ct, mut dt) = (0usize, Duration::ZERO, Duration::ZERO);

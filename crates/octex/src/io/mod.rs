@@ -24,8 +24,9 @@ use crate::tree::Octex;
 /// The first eight bytes of every `.otx` file (PNG-style: a high byte, the name, CR LF,
 /// ^Z, LF, so that text-mode transfers and truncation to 7 bits are detected).
 pub const MAGIC: [u8; 8] = *b"\x89OTX\r\n\x1a\n";
-/// The format version this build writes (and the newest it reads; version 1 is read too).
-pub const VERSION: u32 = 2;
+/// The format version this build writes (and the newest it reads; versions 1 and 2 are read
+/// too).
+pub const VERSION: u32 = 3;
 
 /// Section tags.
 pub(crate) mod tag {
@@ -44,7 +45,9 @@ pub(crate) mod tag {
 pub(crate) const ZSTD_LEVEL: i32 = 1;
 
 /// `data`, records of `width` bytes, rearranged into byte planes: byte 0 of every record,
-/// then byte 1 of every record, and so on (version 2 sections; see FORMAT.md).
+/// then byte 1 of every record, and so on (version 2 sections; see FORMAT.md). The writer
+/// builds its planes in place; tests use this.
+#[cfg(test)]
 pub(crate) fn to_planes(data: &[u8], width: usize) -> Vec<u8> {
     let n = data.len() / width;
     let mut out = vec![0u8; n * width];

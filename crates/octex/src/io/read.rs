@@ -335,17 +335,22 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     }
     let mut tree_raw = unpack(tag::TREE, Expect::Exactly(node_count.saturating_mul(3)))?;
     if version >= 2 {
-        // Byte planes of potential, exists XOR potential, flags.
+        // Byte planes of potential, exists XOR potential, flags (version 3: the split bit
+        // XOR potential != 0).
         let mut nodes = super::from_planes(&tree_raw.1, 3);
         for nb in nodes.chunks_exact_mut(3) {
             nb[1] ^= nb[0];
+            if version >= 3 {
+                nb[2] ^= (nb[0] != 0) as u8;
+            }
         }
         tree_raw.1 = nodes;
     }
     // Slots (live nodes and the free slots of absent potential children) and sample holders.
-    let (slots, holders_count) = {
+    let (slots, holders_count, groups) = {
         let mut slots = 1u64;
         let mut holders = 0u64;
+        let mut groups = 0u64;
         for (i, n) in tree_raw.1.chunks_exact(3).enumerate() {
             let (pot, exists, fl) = (n[0], n[1], n[2]);
             // The masks decide the sizes of AREA and SMPL: check them here, so that a bad
@@ -359,12 +364,13 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
             }
             if fl & 1 != 0 {
                 slots += pot.count_ones() as u64;
+                groups += (pot != 0) as u64;
             }
             if exists == 0 || exists != pot {
                 holders += 1;
             }
         }
-        (slots, holders)
+        (slots, holders, groups)
     };
     if slots.saturating_mul(per_slot) > budget {
         return Err(over_budget(slots));
@@ -376,7 +382,14 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     // still reported in file-format order.
     let most_extras = (crate::tree::MAX_SAMPLES_PER_NODE as u64 - 1) * (1 + rec);
     let (area_raw, (smpl_raw, tags_raw)) = rayon::join(
-        || unpack(tag::AREA, Expect::Exactly(2 * (slots - 1))),
+        || {
+            let shares = 2 * (slots - 1);
+            // Version 3: one mode bit per share group, and 1 or 2 bytes per share.
+            unpack(
+                tag::AREA,
+                if version >= 3 { Expect::AtMost(groups.div_ceil(8) + shares) } else { Expect::Exactly(shares) },
+            )
+        },
         || {
             rayon::join(
                 || unpack(tag::SMPL, Expect::Exactly(holders_count * (rec + 1))),
@@ -385,6 +398,10 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
         },
     );
     let (mut area_raw, smpl_raw, tags_raw) = (area_raw?, smpl_raw?, tags_raw?);
+    if version >= 3 {
+        area_raw.1 = area_v3_to_v2(&area_raw.1, &tree_raw.1, groups as usize)
+            .map_err(|r| Error::format(path, area_raw.0 as u64, format!("AREA: {r}")))?;
+    }
     if version >= 2 {
         // Byte planes of u16 shares, each split node's last one coded against what the others
         // leave. The size check above makes the shares exactly the split nodes' potential
@@ -632,6 +649,14 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
             normals[s] = normals[c];
         }
     }
+    // Slots are breadth-first, so each depth is one run of them: where each starts.
+    let mut level_starts = vec![0usize];
+    for (s, w) in nodes.windows(2).enumerate() {
+        if w[1].depth != w[0].depth {
+            level_starts.push(s + 1);
+        }
+    }
+    level_starts.push(nodes.len());
     t.set_slots(&nodes, &normals, &areas, &values);
     drop((nodes, normals, areas, values));
     t.live = n;
@@ -674,8 +699,77 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
         t.nodes[s as usize].flags |= flag::EXTRAS;
     }
     tg.done()?;
-    t.rebuild_filtered();
+    t.refresh_filtered_by_level(&level_starts);
     Ok(t)
+}
+
+/// Version 3 `AREA` (mode bits, 8-bit shares, 16-bit byte planes) rewritten as version 2's
+/// (16-bit byte planes, each group's last share against what the others leave): an 8-bit
+/// share q is the 16-bit share 257 q exactly, since q / 255 = 257 q / 65535. `tree` is TREE in
+/// node order (potential, exists, flags), checked already; `groups` its split nodes with
+/// potential children.
+fn area_v3_to_v2(raw: &[u8], tree: &[u8], groups: usize) -> std::result::Result<Vec<u8>, String> {
+    let mode_len = groups.div_ceil(8);
+    if raw.len() < mode_len {
+        return Err(format!("{} bytes, too few for the {groups} mode bits", raw.len()));
+    }
+    let (modes, rest) = raw.split_at(mode_len);
+    let (mut coarse_bytes, mut fine_count) = (0usize, 0usize);
+    let mut g = 0usize;
+    for nb in tree.chunks_exact(3) {
+        if nb[2] & 1 == 0 || nb[0] == 0 {
+            continue;
+        }
+        let k = nb[0].count_ones() as usize;
+        if modes[g / 8] >> (g % 8) & 1 != 0 {
+            coarse_bytes += k - 1;
+        } else {
+            fine_count += k;
+        }
+        g += 1;
+    }
+    if g % 8 != 0 && modes[g / 8] >> (g % 8) != 0 {
+        return Err("mode bits set past the last share group".into());
+    }
+    if rest.len() != coarse_bytes + 2 * fine_count {
+        return Err(format!("{} bytes of shares, the mode bits imply {}", rest.len(), coarse_bytes + 2 * fine_count));
+    }
+    let (coarse, fine) = rest.split_at(coarse_bytes);
+    let (fine_lo, fine_hi) = fine.split_at(fine_count);
+    let shares: usize = tree.chunks_exact(3).filter(|nb| nb[2] & 1 != 0).map(|nb| nb[0].count_ones() as usize).sum();
+    let mut out = vec![0u8; 2 * shares];
+    let (lo, hi) = out.split_at_mut(shares);
+    let (mut c, mut f, mut at, mut g) = (0usize, 0usize, 0usize, 0usize);
+    for nb in tree.chunks_exact(3) {
+        if nb[2] & 1 == 0 || nb[0] == 0 {
+            continue;
+        }
+        let k = nb[0].count_ones() as usize;
+        if modes[g / 8] >> (g % 8) & 1 != 0 {
+            let q = &coarse[c..c + k - 1];
+            let sum: u32 = q.iter().map(|&v| u32::from(v)).sum();
+            if sum > 255 {
+                return Err(format!("share group {g}: 8-bit shares add up to {sum}, over 255"));
+            }
+            // As version 2 codes them: the last share against what the others leave, which it
+            // is, so its stored difference is 0.
+            for (j, &v) in q.iter().enumerate() {
+                let v = 257 * u16::from(v);
+                lo[at + j] = v as u8;
+                hi[at + j] = (v >> 8) as u8;
+            }
+            lo[at + k - 1] = 0;
+            hi[at + k - 1] = 0;
+            c += k - 1;
+        } else {
+            lo[at..at + k].copy_from_slice(&fine_lo[f..f + k]);
+            hi[at..at + k].copy_from_slice(&fine_hi[f..f + k]);
+            f += k;
+        }
+        at += k;
+        g += 1;
+    }
+    Ok(out)
 }
 
 fn cursor<'a>((off, raw): &'a (usize, Vec<u8>), path: &'a Path, what: &'static str) -> Cursor<'a> {

@@ -466,7 +466,8 @@ proptest::proptest! {
     #![proptest_config(proptest::prelude::ProptestConfig { cases: 48, .. Default::default() })]
 
     /// Every tree built by splitting, painting and pruning round-trips: the writer never
-    /// writes what the reader refuses, and reading then writing gives the same bytes.
+    /// writes what the reader refuses, every sample comes back bit for bit, and reading then
+    /// writing gives the same bytes.
     #[test]
     fn built_trees_round_trip(
         rounds in 0usize..4,
@@ -510,6 +511,8 @@ proptest::proptest! {
         let u = from_bytes(&bytes, Path::new("p.otx")).unwrap();
         u.validate().unwrap();
         proptest::prop_assert_eq!(u.node_count(), t.node_count());
+        // Samples, normal codes and extras bit for bit, node by node (not through the writer).
+        proptest::prop_assert_eq!(stored_values(&u), stored_values(&t));
         proptest::prop_assert_eq!(to_bytes(&u).unwrap(), bytes);
     }
 }
@@ -716,6 +719,19 @@ fn fixture_path(name: &str) -> std::path::PathBuf {
 
 /// Writes the version-1 fixtures (run once, with the version-1 writer:
 /// `cargo test -p octex --lib write_v1_fixtures -- --ignored`).
+/// Writes the version-2 fixtures (`v2-*.otx`, from the same trees; run once, with the
+/// version-2 writer of commit adc4ea1: `cargo test -p octex --lib write_v2_fixtures --
+/// --ignored`).
+#[test]
+#[ignore]
+fn write_v2_fixtures() {
+    for (name, t) in fixture_trees() {
+        let bytes = to_bytes(&t).unwrap();
+        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 2, "the writer writes version 2");
+        std::fs::write(fixture_path(&name.replace("v1-", "v2-")), bytes).unwrap();
+    }
+}
+
 #[test]
 #[ignore]
 fn write_v1_fixtures() {
@@ -740,6 +756,205 @@ fn version_1_files_still_read() {
         assert_eq!(to_bytes(&u).unwrap(), to_bytes(&t).unwrap(), "{name}");
         assert_eq!(u.node_count(), t.node_count(), "{name}");
         assert!(u.stats().extra_samples == t.stats().extra_samples, "{name}");
+    }
+}
+
+/// Writes the version-3 seeds of the `otx` fuzz target (`fuzz/seeds/otx/*-v3.otx`): the painted
+/// thin plate, and a tree on one triangle, whose single-child share groups are stored in 8
+/// bits (`cargo test -p octex --lib write_v3_fuzz_seeds -- --ignored`).
+#[test]
+#[ignore]
+fn write_v3_fuzz_seeds() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/otx");
+    let triangle = eight_bit_tree_on(&one_triangle(1.0), 4, |i| [(i % 7) as f32 / 7.0, 0.5, 0.25, 1.0]);
+    for (name, t) in [("painted-v3.otx", painted()), ("triangle-v3.otx", triangle)] {
+        let bytes = to_bytes(&t).unwrap();
+        assert!(coarse_groups(&bytes).0 > 0 || name.starts_with("painted"));
+        std::fs::write(dir.join(name), bytes).unwrap();
+    }
+}
+
+/// Files written by the version-2 writer still read, node for node the trees they were
+/// written from (samples, normals, extras bit for bit; filtered samples within a step), and
+/// today's writer gives the same bytes for them as for those trees.
+#[test]
+fn version_2_files_still_read() {
+    for (name, t) in fixture_trees() {
+        let name = name.replace("v1-", "v2-");
+        let bytes = std::fs::read(fixture_path(&name)).unwrap();
+        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 2, "{name} is a version-2 file");
+        let u = from_bytes(&bytes, Path::new(&name)).unwrap();
+        u.validate().unwrap();
+        assert_eq!(stored_values(&u), stored_values(&t), "{name}");
+        assert!(filtered_steps(&t, &u) <= 1.0 + 1e-3, "{name}");
+        assert_eq!(to_bytes(&u).unwrap(), to_bytes(&t).unwrap(), "{name}");
+    }
+}
+
+/// The largest difference between the filtered samples of two trees of one shape, over every
+/// node (breadth-first), channel and component, in steps of 1/255.
+fn filtered_steps(a: &Octex, b: &Octex) -> f32 {
+    let (mut qa, mut qb) = (vec![Octex::ROOT], vec![Octex::ROOT]);
+    let (mut i, mut worst) = (0, 0.0f32);
+    while i < qa.len() {
+        for c in 0..a.channel_count() {
+            let (va, vb) = (a.filtered_value(qa[i], c), b.filtered_value(qb[i], c));
+            for k in 0..4 {
+                worst = worst.max((va[k] - vb[k]).abs() * 255.0);
+            }
+        }
+        qa.extend(a.children(qa[i]).map(|(_, c)| c));
+        qb.extend(b.children(qb[i]).map(|(_, c)| c));
+        i += 1;
+    }
+    worst
+}
+
+/// The mode bits of a version-3 AREA payload: how many share groups are coarse (8-bit), of
+/// how many.
+fn coarse_groups(bytes: &[u8]) -> (usize, usize) {
+    let u = from_bytes(bytes, Path::new("x.otx")).unwrap();
+    let mut order = vec![Octex::ROOT];
+    let mut i = 0;
+    while i < order.len() {
+        order.extend(u.children(order[i]).map(|(_, c)| c));
+        i += 1;
+    }
+    let groups = order.iter().filter(|&&n| u.is_split(n) && u.potential_mask(n) != 0).count();
+    let area = section_raw(bytes, tag::AREA);
+    let coarse = (0..groups).filter(|g| area[g / 8] >> (g % 8) & 1 != 0).count();
+    (coarse, groups)
+}
+
+/// The decompressed payload of section `which`.
+fn section_raw(bytes: &[u8], which: [u8; 4]) -> Vec<u8> {
+    let mut pos = 24;
+    while pos < bytes.len() {
+        let h = &bytes[pos..pos + 32];
+        let stored_len = u64::from_le_bytes(h[16..24].try_into().unwrap()) as usize;
+        if h[..4] == which {
+            return zstd::bulk::decompress(&bytes[pos + 32..pos + 32 + stored_len], 1 << 30).unwrap();
+        }
+        pos += 32 + stored_len;
+    }
+    panic!("no section {which:?}")
+}
+
+/// A tree of 8-bit channels only (rgb8, rgba8) whose leaves hold `value(i)`, split `rounds`
+/// times (every other leaf after the first round) on the thin plate.
+fn eight_bit_tree(rounds: usize, value: impl Fn(usize) -> [f32; 4]) -> Octex {
+    eight_bit_tree_on(&thin_plate(), rounds, value)
+}
+
+/// As [`eight_bit_tree`], on mesh `m`.
+fn eight_bit_tree_on(m: &crate::mesh::Mesh, rounds: usize, value: impl Fn(usize) -> [f32; 4]) -> Octex {
+    let s = Surface::new(m);
+    let mut t = Octex::new(
+        &s,
+        vec![
+            ChannelDesc::color("diffuse", [1.0; 3]),
+            ChannelDesc { name: "mask".into(), ty: ChannelType::Rgba8, default: [0.0, 0.0, 0.0, 1.0] },
+        ],
+    )
+    .unwrap();
+    for r in 0..rounds {
+        for (k, n) in leaves_of(&t).into_iter().enumerate() {
+            if r == 0 || k % 2 == 0 {
+                let cell = t.cell_of(n);
+                t.touch_children(n, &cell, &s).unwrap();
+            }
+        }
+    }
+    for (i, n) in leaves_of(&t).into_iter().enumerate() {
+        t.set_node_value(n, 0, value(i));
+        t.set_node_value(n, 1, value(i + 7));
+    }
+    t.update_filtered();
+    t
+}
+
+/// Version 3 stores a split node's area shares in 8 bits exactly where that loses nothing (a
+/// single potential child, or shares that are multiples of 257), in 16 bits elsewhere: the
+/// loaded tree's samples are the saved tree's bit for bit, its filtered samples within a step
+/// (1/255) of the saved tree's, and writing it again gives the same bytes. The count of coarse
+/// groups is checked against the tree itself (single-child groups, and a share edited to be
+/// exact).
+#[test]
+fn coarse_area_shares_lose_nothing() {
+    let noise = |i: usize| {
+        let y = (i as u32 ^ 0x5bd1_e995).wrapping_mul(0x9e37_79b9).rotate_left(13).wrapping_mul(0x85eb_ca6b);
+        let v = (y >> 16) as f32 / 65535.0;
+        [v, 1.0 - v, (v * 7.0).fract(), 1.0]
+    };
+    let (noisy, triangle) = (eight_bit_tree(4, noise), eight_bit_tree_on(&one_triangle(1.0), 6, noise));
+    let mut coarse_seen = 0;
+    for (name, t) in [("noisy", noisy), ("painted", painted()), ("triangle", triangle)] {
+        let bytes = to_bytes(&t).unwrap();
+        let u = from_bytes(&bytes, Path::new(name)).unwrap();
+        u.validate().unwrap();
+        assert_eq!(stored_values(&u), stored_values(&t), "{name}");
+        let steps = filtered_steps(&t, &u);
+        assert!(steps <= 1.0 + 1e-3, "{name}: filtered samples {steps} steps apart");
+        assert_eq!(to_bytes(&u).unwrap(), bytes, "{name}: canonical bytes");
+        let mut order = vec![Octex::ROOT];
+        let mut i = 0;
+        while i < order.len() {
+            order.extend(u.children(order[i]).map(|(_, c)| c));
+            i += 1;
+        }
+        let single = order.iter().filter(|&&n| u.is_split(n) && u.potential_mask(n).count_ones() == 1).count();
+        let (coarse, groups) = coarse_groups(&bytes);
+        assert!(coarse >= single && coarse < groups, "{name}: {coarse} coarse of {groups}, {single} single");
+        coarse_seen += coarse;
+    }
+    assert!(coarse_seen > 0, "some groups are coarse");
+}
+
+/// Version 3 AREA payloads that lie are refused with a format error naming AREA: 8-bit shares
+/// adding up to more than 255, mode bits past the last group, a size that disagrees with the
+/// mode bits, too few bytes for the mode bits.
+#[test]
+fn corrupt_version_3_area_is_refused() {
+    let t = painted();
+    let bytes = to_bytes(&t).unwrap();
+    // The share groups' sizes (potential children of split nodes, breadth-first).
+    let mut order = vec![Octex::ROOT];
+    let mut i = 0;
+    while i < order.len() {
+        order.extend(t.children(order[i]).map(|(_, c)| c));
+        i += 1;
+    }
+    let ks: Vec<usize> = order
+        .iter()
+        .filter(|&&n| t.is_split(n) && t.potential_mask(n) != 0)
+        .map(|&n| t.potential_mask(n).count_ones() as usize)
+        .collect();
+    let groups = ks.len();
+    assert!(groups % 8 != 0 && ks.iter().any(|&k| k >= 3), "{ks:?}");
+    let modes = groups.div_ceil(8);
+    // Every group coarse, every share 255: the right size, but groups of 3 or more shares go
+    // over the whole.
+    let mut all_coarse = vec![0xffu8; modes];
+    all_coarse[modes - 1] = (1u8 << (groups % 8)) - 1;
+    all_coarse.extend(ks.iter().flat_map(|&k| vec![255u8; k - 1]));
+    let cases: Vec<(&str, Vec<u8>)> = vec![
+        ("add up to", reseal(&bytes, tag::AREA, |r| *r = all_coarse.clone())),
+        ("past the last share group", reseal(&bytes, tag::AREA, |r| r[modes - 1] |= 0x80)),
+        (
+            "the mode bits imply",
+            reseal(&bytes, tag::AREA, |r| {
+                r.pop();
+            }),
+        ),
+        ("too few", reseal(&bytes, tag::AREA, |r| r.truncate(modes - 1))),
+    ];
+    for (want, b) in cases {
+        match from_bytes(&b, Path::new("c.otx")) {
+            Err(crate::Error::Format { reason, .. }) => {
+                assert!(reason.contains("AREA") && reason.contains(want), "{want}: {reason}")
+            }
+            other => panic!("{want}: {other:?}"),
+        }
     }
 }
 
@@ -774,14 +989,15 @@ fn stored_values(t: &Octex) -> Vec<Vec<u8>> {
         .collect()
 }
 
-/// Version 2 is lossless: every sample of every channel type (rgb8, rgba8, rgb16f, rgba16f,
-/// f32), normal codes and extras come back bit for bit, on painted and baked trees, compared
-/// node by node (not through the writer).
+/// Version 3 is lossless for samples: every sample of every channel type (rgb8, rgba8, rgb16f,
+/// rgba16f, f32), normal codes and extras come back bit for bit, on painted and baked trees,
+/// compared node by node (not through the writer).
 #[test]
-fn version_2_round_trips_every_sample_bit_for_bit() {
+fn version_3_round_trips_every_sample_bit_for_bit() {
     for (name, t) in fixture_trees() {
         let bytes = to_bytes(&t).unwrap();
-        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), 2);
+        assert_eq!(u32::from_le_bytes(bytes[8..12].try_into().unwrap()), VERSION);
+        assert_eq!(VERSION, 3);
         let u = from_bytes(&bytes, Path::new(name)).unwrap();
         let (a, b) = (stored_values(&t), stored_values(&u));
         assert_eq!(a.len(), b.len(), "{name}");

@@ -4,7 +4,7 @@ use rayon::prelude::*;
 
 use super::{tag, MAGIC, VERSION, ZSTD_LEVEL};
 use crate::error::{Error, Result};
-use crate::tree::{NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE};
+use crate::tree::{flag_bits as flag, ChannelDesc, NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE};
 
 /// Section codec byte: 0 stored, 1 zstd.
 const ZSTD: u8 = 1;
@@ -20,11 +20,16 @@ const ZSTD: u8 = 1;
 /// wrong length, a non-finite default or sample, too many channels or extra samples.
 pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
     // Breadth-first order, the order every per-node section uses.
-    let mut order: Vec<NodeId> = vec![Octex::ROOT];
+    let mut order: Vec<u32> = Vec::with_capacity(octex.live.max(1));
+    order.push(Octex::ROOT.0);
     let mut i = 0;
     while i < order.len() {
-        let n = order[i];
-        order.extend(octex.children(n).map(|(_, c)| c));
+        let nd = octex.nodes[order[i] as usize];
+        let mut m = nd.exists;
+        while m != 0 {
+            order.push(nd.slot_of(m.trailing_zeros() as usize));
+            m &= m - 1;
+        }
         i += 1;
     }
     let root = octex.root_cube();
@@ -82,68 +87,40 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
         }
     }
 
-    // TREE: potential, exists XOR potential, flags per node, as three byte planes.
-    let mut tree = Vec::with_capacity(order.len() * 3);
-    // AREA: per split node, each potential child's share of the node's area (u16), the last
-    // one as its difference from what the others leave; two byte planes.
-    let mut area = Vec::new();
-    let mut shares = Vec::with_capacity(8);
-    for &n in &order {
-        let pot = octex.potential_mask(n);
-        tree.push(pot);
-        tree.push(octex.child_mask(n) ^ pot);
-        tree.push(octex.is_split(n) as u8 | (octex.is_mixed(n) as u8) << 1);
-        if octex.is_split(n) {
-            let a = octex.node_area(n);
-            shares.clear();
-            for (_, share) in octex.child_areas(n) {
-                shares.push(if a > 0.0 { (share / a * 65535.0).round().clamp(0.0, 65535.0) as u16 } else { 0 });
-            }
-            if let Some((last, others)) = shares.split_last_mut() {
-                *last = last.wrapping_sub(super::predicted_last_share(others.iter().copied()));
-            }
-            for q in &shares {
-                area.extend_from_slice(&q.to_le_bytes());
-            }
+    let n = order.len();
+    // TREE: three byte planes: potential, exists XOR potential, flags with the split bit XOR
+    // (potential != 0) (a node with potential children is always split).
+    let mut tree = vec![0u8; 3 * n];
+    let (pot_plane, rest) = tree.split_at_mut(n);
+    let (ex_plane, fl_plane) = rest.split_at_mut(n);
+    let mut holders: Vec<u32> = Vec::new();
+    for (k, &s) in order.iter().enumerate() {
+        let nd = octex.nodes[s as usize];
+        let split = nd.flags & flag::SPLIT != 0;
+        let pot = if split { nd.potential } else { 0 };
+        pot_plane[k] = pot;
+        ex_plane[k] = nd.exists ^ pot;
+        fl_plane[k] = (split as u8 ^ (pot != 0) as u8) | ((nd.flags & flag::MIXED != 0) as u8) << 1;
+        if nd.exists == 0 || nd.exists != nd.potential {
+            holders.push(s);
         }
     }
-    let tree = super::to_planes(&tree, 3);
-    let area = super::to_planes(&area, 2);
 
-    // SMPL: the primary sample of every node that holds one (leaves, and parents with
-    // missing children), channel by channel, then their normal codes.
-    let holders: Vec<NodeId> = order.iter().copied().filter(|&n| octex.holds_sample(n)).collect();
-    let mut smpl = Vec::new();
-    for (c, ch) in channels.iter().enumerate() {
-        let b = ch.ty.bytes();
-        let start = smpl.len();
-        smpl.resize(start + holders.len() * b, 0);
-        for (k, &n) in holders.iter().enumerate() {
-            let out = &mut smpl[start + k * b..start + k * b + b];
-            octex.raw_primary(n, c, out);
-            if !ch.ty.stored_is_finite(out) {
-                return bad(format!("channel {}: node {} holds a sample that is not a finite number", ch.name, n.0));
-            }
-        }
-        // Delta-code each byte against the same byte of the previous sample: breadth-first
-        // order is Morton order within a level, so neighbours are usually similar and the
-        // differences compress far better (PNG's "sub" filter, across the tree).
-        for i in (start + b..smpl.len()).rev() {
-            smpl[i] = smpl[i].wrapping_sub(smpl[i - b]);
-        }
-        // Then byte planes: byte j of every difference together (the high bytes of floats
-        // and the low bits of colours have different statistics).
-        let planes = super::to_planes(&smpl[start..], b);
-        smpl[start..].copy_from_slice(&planes);
-    }
-    for &n in &holders {
-        smpl.push(octex.primary_normal_code(n));
-    }
+    // SMPL and AREA are built side by side (they only read the tree).
+    let (smpl, area) = rayon::join(
+        || samples_section(octex, &channels, &holders),
+        || area_section(octex, &order, pot_plane, fl_plane),
+    );
+    let smpl = smpl?;
 
     // TAGS: extra normal-tagged samples.
     let mut tags = Vec::new();
     let mut tagged = 0u32;
     for (idx, &n) in order.iter().enumerate() {
+        let n = NodeId(n);
+        if octex.nodes[n.0 as usize].flags & flag::EXTRAS == 0 {
+            continue;
+        }
         let extras = octex.raw_extras(n);
         if extras.is_empty() {
             continue;
@@ -212,4 +189,94 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
         out.extend_from_slice(&stored);
     }
     Ok(out)
+}
+
+/// SMPL: the primary sample of every holder (leaves, and parents with missing children),
+/// channel by channel, each channel delta-coded and split into byte planes, then the
+/// holders' normal codes.
+fn samples_section(octex: &Octex, channels: &[ChannelDesc], holders: &[u32]) -> Result<Vec<u8>> {
+    let h = holders.len();
+    let rec: usize = channels.iter().map(|c| c.ty.bytes()).sum();
+    let mut smpl = vec![0u8; h * (rec + 1)];
+    let mut start = 0;
+    let mut gathered = vec![0u8; 0];
+    for (c, ch) in channels.iter().enumerate() {
+        let b = ch.ty.bytes();
+        gathered.resize(h * b, 0);
+        for (out, &s) in gathered.chunks_exact_mut(b).zip(holders) {
+            octex.raw_primary(NodeId(s), c, out);
+        }
+        if let Some(k) = gathered.chunks_exact(b).position(|v| !ch.ty.stored_is_finite(v)) {
+            return Err(Error::InvalidParameter(format!(
+                "the octex cannot be saved: channel {}: node {} holds a sample that is not a finite number",
+                ch.name, holders[k]
+            )));
+        }
+        // Each byte as its difference from the same byte of the previous sample, written
+        // straight into byte planes (byte j of every sample together): breadth-first order is
+        // Morton order within a level, so neighbours are usually similar (PNG's "sub"
+        // filter, across the tree), and the high bytes of floats and the low bits of colours
+        // have different statistics.
+        let out = &mut smpl[start..start + h * b];
+        for k in (0..h).rev() {
+            for j in 0..b {
+                let v = gathered[k * b + j];
+                let prev = if k > 0 { gathered[(k - 1) * b + j] } else { 0 };
+                out[j * h + k] = v.wrapping_sub(prev);
+            }
+        }
+        start += h * b;
+    }
+    let normals = &octex.normals;
+    for (o, &s) in smpl[start..].iter_mut().zip(holders) {
+        *o = normals[s as usize];
+    }
+    Ok(smpl)
+}
+
+/// AREA (version 3): per split node with potential children, each potential child's share of
+/// the node's area (u16, x 65535), the last one coded against what the others leave; or, where
+/// that loses nothing, 8-bit shares with the last one implied: a single potential child (its
+/// weight never matters: it is the only one), or shares that are exact multiples of 257
+/// (what 8-bit shares read back as, so that reading and writing again gives the same bytes).
+/// See FORMAT.md.
+fn area_section(octex: &Octex, order: &[u32], pot_plane: &[u8], fl_plane: &[u8]) -> Vec<u8> {
+    let groups = pot_plane.iter().zip(fl_plane).filter(|&(&p, _)| p != 0).count();
+    let mut modes = vec![0u8; groups.div_ceil(8)];
+    let mut coarse: Vec<u8> = Vec::new();
+    let mut fine: Vec<u16> = Vec::new();
+    let mut q16 = [0u16; 8];
+    let mut g = 0usize;
+    for (k, &s) in order.iter().enumerate() {
+        let pot = pot_plane[k];
+        if pot == 0 {
+            continue;
+        }
+        let nd = octex.nodes[s as usize];
+        let a = octex.areas[s as usize];
+        let cnt = pot.count_ones() as usize;
+        let mut m = pot;
+        for q in q16.iter_mut().take(cnt) {
+            let share = octex.areas[nd.slot_of(m.trailing_zeros() as usize) as usize];
+            *q = if a > 0.0 { (share / a * 65535.0).round().clamp(0.0, 65535.0) as u16 } else { 0 };
+            m &= m - 1;
+        }
+        let q = &q16[..cnt];
+        // Exact: each share a multiple of 257, together the whole (65535).
+        let exact = q.iter().all(|&v| v % 257 == 0) && q.iter().map(|&v| u32::from(v / 257)).sum::<u32>() == 255;
+        if cnt == 1 || exact {
+            modes[g / 8] |= 1 << (g % 8);
+            coarse.extend(q[..cnt - 1].iter().map(|&v| (v / 257) as u8));
+        } else {
+            let pred = super::predicted_last_share(q[..cnt - 1].iter().copied());
+            fine.extend_from_slice(&q[..cnt - 1]);
+            fine.push(q[cnt - 1].wrapping_sub(pred));
+        }
+        g += 1;
+    }
+    let mut out = modes;
+    out.extend_from_slice(&coarse);
+    out.extend(fine.iter().map(|v| *v as u8));
+    out.extend(fine.iter().map(|v| (v >> 8) as u8));
+    out
 }

@@ -376,3 +376,56 @@ impl Octex {
         Ok(n)
     }
 }
+
+/// Slots per task when [`Octex::refresh_filtered_by_level`] spreads a level over threads:
+/// small enough to balance two cores on a level of a few thousand nodes, large enough that a
+/// task's overhead (a buffer, a join) is noise against its compute_filtered calls.
+const FILTER_TASK_SLOTS: usize = 16 << 10;
+
+impl Octex {
+    /// Computes every live node's filtered samples from scratch, deepest level first, each
+    /// level's nodes on all cores, for a tree whose slots are in breadth-first order and
+    /// `level_starts[d]` is the first slot of depth `d` (the reader's layout; the last entry
+    /// is the slot count). Gives what [`Octex::rebuild_filtered`] gives (the same
+    /// `compute_filtered` per node), without its recursion or dirty marks; free slots get
+    /// zeros.
+    pub(crate) fn refresh_filtered_by_level(&mut self, level_starts: &[usize]) {
+        use rayon::prelude::*;
+        let widths: Vec<usize> = self.channels.iter().map(|c| c.desc.ty.bytes()).collect();
+        let rec: usize = widths.iter().sum();
+        let mut buf: Vec<u8> = Vec::new();
+        for d in (0..level_starts.len().saturating_sub(1)).rev() {
+            let (start, end) = (level_starts[d], level_starts[d + 1]);
+            if start >= end {
+                continue;
+            }
+            buf.clear();
+            buf.resize((end - start) * rec, 0);
+            let this = &*self;
+            buf.par_chunks_mut(FILTER_TASK_SLOTS * rec).enumerate().for_each(|(task, out)| {
+                let first = start + task * FILTER_TASK_SLOTS;
+                for (k, rec_out) in out.chunks_exact_mut(rec).enumerate() {
+                    let s = (first + k) as u32;
+                    if this.nodes[s as usize].flags & flag::FREE != 0 {
+                        continue;
+                    }
+                    let mut at = 0;
+                    for (c, &b) in widths.iter().enumerate() {
+                        let v = this.compute_filtered(s, c);
+                        this.channels[c].desc.ty.encode(v, &mut rec_out[at..at + b]);
+                        at += b;
+                    }
+                }
+            });
+            // (Free slots get zeros.)
+            let mut at = 0;
+            for (c, &b) in widths.iter().enumerate() {
+                self.channels[c].filtered.for_run(start..end, |s, v| {
+                    let k = (s - start) * rec + at;
+                    v.copy_from_slice(&buf[k..k + b]);
+                });
+                at += b;
+            }
+        }
+    }
+}
