@@ -72,7 +72,7 @@ pub(crate) fn from_planes(planes: &[u8], width: usize) -> Vec<u8> {
 }
 
 /// The share predicted for the last potential child of a split node: what the others leave
-/// of the whole (65535), modulo 2^16 (version 2 `AREA`).
+/// of the whole (65535), modulo 2^16 (versions 2 and 3 `AREA`).
 pub(crate) fn predicted_last_share(others: impl Iterator<Item = u16>) -> u16 {
     others.fold(65535u16, |p, q| p.wrapping_sub(q))
 }
