@@ -124,13 +124,32 @@ const LARGE_MESH_CHART_TRIANGLES: f32 = 4_000.0;
 /// Above this many triangles, charts are packed in rows (several times faster, a little
 /// less dense) instead of by shape.
 const FAST_PACKING_TRIANGLES: usize = 250_000;
+/// Above this many triangles the atlas is made by [`super::charts::fast_atlas`] (planar
+/// charts, linear time) instead of [`uvunwrap`], whose segmentation and flattening took 8 s
+/// of a 10.6 s export of two million triangles.
+pub const FAST_ATLAS_TRIANGLES: usize = 500_000;
+
+#[cfg(test)]
+thread_local! {
+    /// Set by tests to have [`auto_atlas`] take [`super::charts::fast_atlas`] at any size, so
+    /// the export's quality tests run on both atlases.
+    pub(crate) static FORCE_FAST_ATLAS: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
 
 /// A new atlas for `mesh`: charts cut, flattened and packed into `size x size` images
-/// with `padding` texels around every chart.
+/// with `padding` texels around every chart; by [`super::charts::fast_atlas`] above
+/// [`FAST_ATLAS_TRIANGLES`].
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] when the unwrapper rejects the mesh or the options.
 pub fn auto_atlas(mesh: &Mesh, size: u32, padding: u32) -> Result<AtlasMesh> {
+    #[cfg(test)]
+    let forced = FORCE_FAST_ATLAS.with(|f| f.get());
+    #[cfg(not(test))]
+    let forced = false;
+    if forced || mesh.triangles.len() > FAST_ATLAS_TRIANGLES {
+        return super::charts::fast_atlas(mesh, size, padding);
+    }
     let positions: Vec<[f32; 3]> = mesh.positions.iter().map(|p| p.to_array()).collect();
     let indices: Vec<u32> = mesh.triangles.iter().flatten().copied().collect();
     let input = uvunwrap::MeshInput::new(&positions, &indices);

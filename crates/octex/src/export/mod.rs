@@ -29,6 +29,7 @@
 //! ```
 
 pub mod atlas;
+pub mod charts;
 pub mod dilate;
 mod files;
 pub mod gltf;

@@ -133,6 +133,19 @@ fn the_default_size_is_the_least_power_of_two_with_three_texels_per_finest_cell(
 /// must match at >= 99% of random surface points (all of them, edges included).
 #[test]
 fn random_cell_colours_bake_back_from_the_export() {
+    random_cell_round_trip(false, 256);
+}
+
+/// The same round trip through the atlas of large meshes ([`super::charts`]). It packs the
+/// sphere less densely (38 texels per unit at 256, where uvunwrap reaches the 45 that three
+/// texels per cell take), so it gets a larger image for the same texels per cell.
+#[test]
+fn random_cell_colours_bake_back_from_a_fast_atlas_export() {
+    random_cell_round_trip(true, 384);
+}
+
+fn random_cell_round_trip(fast: bool, size: u32) {
+    super::atlas::FORCE_FAST_ATLAS.with(|f| f.set(fast));
     let mesh = crate::mesh::builtin("sphere").unwrap();
     let surface = Surface::new(&mesh);
     let mut tex = Octex::new(&surface, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
@@ -145,7 +158,7 @@ fn random_cell_colours_bake_back_from_the_export() {
     tex.update_filtered();
     let dir = tempfile::tempdir().unwrap();
     let glb = dir.path().join("cells.glb");
-    let opts = ExportOptions { size: Some(256), padding: 4, uv: Some(UvSource::Auto), ..Default::default() };
+    let opts = ExportOptions { size: Some(size), padding: 4, uv: Some(UvSource::Auto), ..Default::default() };
     let r = export(&mesh, &tex, &glb, &opts).unwrap();
     assert!(r.texels_per_cell >= CELL_TEXELS as f64, "{r:?}");
     let back = crate::bake::bake(
@@ -164,7 +177,8 @@ fn random_cell_colours_bake_back_from_the_export() {
         .count();
     let frac = close as f64 / pts.len() as f64;
     eprintln!(
-        "random cells: {:.2}% of {} points round trip within 3/255, {:.2} texels per cell",
+        "random cells ({}): {:.2}% of {} points round trip within 3/255, {:.2} texels per cell",
+        if fast { "fast atlas" } else { "uvunwrap" },
         100.0 * frac,
         pts.len(),
         r.texels_per_cell
@@ -208,6 +222,17 @@ fn glb_image(doc: &::gltf::Document, blob: &[u8], tex: ::gltf::Texture<'_>) -> i
 /// a footprint pulls the mean below that.
 #[test]
 fn mip_levels_to_one_eighth_mix_no_background_into_charts() {
+    mip_levels_mix_no_background(false);
+}
+
+/// The same MIP law on the atlas of large meshes ([`super::charts`]).
+#[test]
+fn mip_levels_of_a_fast_atlas_mix_no_background_into_charts() {
+    mip_levels_mix_no_background(true);
+}
+
+fn mip_levels_mix_no_background(fast: bool) {
+    super::atlas::FORCE_FAST_ATLAS.with(|f| f.set(fast));
     let mesh = crate::mesh::builtin("sphere").unwrap();
     let surface = Surface::new(&mesh);
     let mut tex = Octex::new(&surface, vec![ChannelDesc::color("diffuse", [0.75; 3])]).unwrap();
