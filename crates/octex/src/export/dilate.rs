@@ -114,32 +114,12 @@ pub fn push_pull(values: &mut [f32], known: &[bool], width: usize, height: usize
             Some(l) => (&l.values, &l.weights),
             None => (&*values, &level0_weights),
         };
-        let mut cv = vec![0.0f32; cw * ch * comps];
-        let mut cwt = vec![0.0f32; cw * ch];
-        cv.par_chunks_mut(cw * comps).zip(cwt.par_chunks_mut(cw)).enumerate().for_each(|(y, (row_v, row_w))| {
-            for x in 0..cw {
-                let mut acc = [0.0f32; 4];
-                let mut wsum = 0.0f32;
-                for sy in (2 * y)..(2 * y + 2).min(h) {
-                    for sx in (2 * x)..(2 * x + 2).min(w) {
-                        let i = sy * w + sx;
-                        let wi = src_w[i];
-                        if wi > 0.0 {
-                            for c in 0..comps {
-                                acc[c] += wi * src_v[i * comps + c];
-                            }
-                            wsum += wi;
-                        }
-                    }
-                }
-                if wsum > 0.0 {
-                    for c in 0..comps {
-                        row_v[x * comps + c] = acc[c] / wsum;
-                    }
-                }
-                row_w[x] = wsum.min(1.0);
-            }
-        });
+        let (cv, cwt) = match comps {
+            1 => push_level::<1>(src_v, src_w, w, h),
+            2 => push_level::<2>(src_v, src_w, w, h),
+            3 => push_level::<3>(src_v, src_w, w, h),
+            _ => push_level::<4>(src_v, src_w, w, h),
+        };
         levels.push(Level { width: cw, height: ch, values: cv, weights: cwt });
         w = cw;
         h = ch;
@@ -155,8 +135,55 @@ pub fn push_pull(values: &mut [f32], known: &[bool], width: usize, height: usize
     }
 }
 
+/// One push step: the next coarser level of a `w x h` level with `C` components (a
+/// constant, so that the per-texel loops unroll; the sums run in the same order for every
+/// `C`).
+fn push_level<const C: usize>(src_v: &[f32], src_w: &[f32], w: usize, h: usize) -> (Vec<f32>, Vec<f32>) {
+    let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+    let mut cv = vec![0.0f32; cw * ch * C];
+    let mut cwt = vec![0.0f32; cw * ch];
+    cv.par_chunks_mut(cw * C).zip(cwt.par_chunks_mut(cw)).enumerate().for_each(|(y, (row_v, row_w))| {
+        let rows = (2 * y)..(2 * y + 2).min(h);
+        for x in 0..cw {
+            let mut acc = [0.0f32; C];
+            let mut wsum = 0.0f32;
+            for sy in rows.clone() {
+                for sx in (2 * x)..(2 * x + 2).min(w) {
+                    let i = sy * w + sx;
+                    let wi = src_w[i];
+                    if wi > 0.0 {
+                        let v = &src_v[i * C..i * C + C];
+                        for c in 0..C {
+                            acc[c] += wi * v[c];
+                        }
+                        wsum += wi;
+                    }
+                }
+            }
+            if wsum > 0.0 {
+                for c in 0..C {
+                    row_v[x * C + c] = acc[c] / wsum;
+                }
+            }
+            row_w[x] = wsum.min(1.0);
+        }
+    });
+    (cv, cwt)
+}
+
 /// Sets every texel of weight < 1 to `w * own + (1 - w) * bilinear(coarse)`.
 fn fill_from(values: &mut [f32], weights: &[f32], width: usize, coarse: &Level, comps: usize) {
+    match comps {
+        1 => fill_level::<1>(values, weights, width, coarse),
+        2 => fill_level::<2>(values, weights, width, coarse),
+        3 => fill_level::<3>(values, weights, width, coarse),
+        _ => fill_level::<4>(values, weights, width, coarse),
+    }
+}
+
+/// [`fill_from`] with `C` components (a constant, so that the loops unroll).
+fn fill_level<const C: usize>(values: &mut [f32], weights: &[f32], width: usize, coarse: &Level) {
+    let comps = C;
     let (cw, ch) = (coarse.width as isize, coarse.height as isize);
     values.par_chunks_mut(width * comps).enumerate().for_each(|(y, row)| {
         // Fine texel centre (x + 0.5) lies at coarse coordinate (x + 0.5) / 2 - 0.5.

@@ -182,32 +182,45 @@ impl TexelMap {
             let y0 = band * BAND;
             let nrows = rows.len() / w;
             let mut dist = vec![f32::INFINITY; rows.len()];
-            for &i in bin {
-                let it = &items[i as usize];
+            // The texel rectangle an item (with its ring) reaches in this band.
+            let reach = |it: &Item| {
                 let lo = it.q[0].min(it.q[1]).min(it.q[2]) - RING;
                 let hi = it.q[0].max(it.q[1]).max(it.q[2]) + RING;
                 let xa = (lo.x - 0.5).ceil().max(0.0) as usize;
                 let xb = ((hi.x - 0.5).floor().min(w as f32 - 1.0)).max(-1.0);
-                if xb < 0.0 || xa as f32 > xb {
-                    continue;
-                }
-                let xb = xb as usize;
                 let ya = ((lo.y - 0.5).ceil().max(y0 as f32)) as usize;
                 let yb = (hi.y - 0.5).floor().min((y0 + nrows) as f32 - 1.0);
-                if yb < ya as f32 {
-                    continue;
-                }
-                for y in ya..=yb as usize {
+                (xb >= 0.0 && xa as f32 <= xb && yb >= ya as f32).then_some((xa..=xb as usize, ya..=yb as usize))
+            };
+            // Two passes, with the result one pass interleaving them gave: the last item
+            // holding a centre owns it, and texels inside none take the first closest item
+            // within the ring. Searching the ring only for texels left outside skips the
+            // closest-point search at most texels of a fine mesh (its triangles are a few
+            // texels, their rings many more).
+            for &i in bin {
+                let it = &items[i as usize];
+                let Some((xs, ys)) = reach(it) else { continue };
+                for y in ys {
                     let ly = y - y0;
-                    for x in xa..=xb {
+                    for x in xs.clone() {
                         let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-                        let k = ly * w + x;
-                        let b = it.bary(c);
-                        if b.min_element() >= -1e-6 {
+                        if it.bary(c).min_element() >= -1e-6 {
+                            let k = ly * w + x;
                             rows[k] = i;
                             dist[k] = -1.0;
-                        } else if dist[k] > 0.0 {
-                            let (_, d) = it.closest(c);
+                        }
+                    }
+                }
+            }
+            for &i in bin {
+                let it = &items[i as usize];
+                let Some((xs, ys)) = reach(it) else { continue };
+                for y in ys {
+                    let ly = y - y0;
+                    for x in xs.clone() {
+                        let k = ly * w + x;
+                        if dist[k] > 0.0 {
+                            let (_, d) = it.closest(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
                             if d < RING && d < dist[k] {
                                 rows[k] = i | RING_BIT;
                                 dist[k] = d;
