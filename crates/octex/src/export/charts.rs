@@ -743,7 +743,7 @@ mod tests {
         eprintln!("bunny: {} charts, {:.1} texels per unit", a.charts, a.texels_per_unit);
         assert!(a.charts >= 100 && a.charts <= 2000, "{} charts", a.charts);
         assert_uniform_density(check_atlas(&mesh, &a, 8));
-        // The charts cover a fair share of the image, so the density is no toy value: 29%
+        // The charts cover a fair share of the image, so the density is no toy value: 31.6%
         // when written (rows of bounding rectangles; uvunwrap's shape packing gets about
         // 55% on this model, its row packing 39% on the subdivided bunny, where this gets 40%).
         let covered = mesh.area() as f64 * (a.texels_per_unit as f64).powi(2) / (2048.0 * 2048.0);
