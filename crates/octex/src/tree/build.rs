@@ -388,8 +388,8 @@ impl Octex {
     /// level's nodes on all cores, for a tree whose slots are in breadth-first order and
     /// `level_starts[d]` is the first slot of depth `d` (the reader's layout; the last entry
     /// is the slot count). Gives what [`Octex::rebuild_filtered`] gives (the same
-    /// `compute_filtered` per node), without its recursion or dirty marks; free slots get
-    /// zeros.
+    /// `compute_filtered` and side directions per node), without its recursion or dirty
+    /// marks; free slots get zeros.
     pub(crate) fn refresh_filtered_by_level(&mut self, level_starts: &[usize]) {
         use rayon::prelude::*;
         let widths: Vec<usize> = self.channels.iter().map(|c| c.desc.ty.bytes()).collect();
@@ -426,6 +426,13 @@ impl Octex {
                     v.copy_from_slice(&buf[k..k + b]);
                 });
                 at += b;
+            }
+            // The sides' directions and records (thin parts), from the level below, as
+            // `rebuild_filtered` refreshes them after each node's filtered samples.
+            for s in start..end {
+                if self.nodes[s].flags & flag::FREE == 0 {
+                    self.refresh_directions(s as u32);
+                }
             }
         }
     }

@@ -556,7 +556,7 @@ impl Octex {
     /// others start one, up to [`MAX_SAMPLES_PER_NODE`](super::MAX_SAMPLES_PER_NODE); the
     /// untagged ones make one more record. A side's record is the area-weighted mean of its
     /// contributions: the same-side leaf samples under the cell.
-    fn refresh_directions(&mut self, n: u32) {
+    pub(super) fn refresh_directions(&mut self, n: u32) {
         let node = self.nodes[n as usize];
         if node.exists == 0 || node.flags & flag::MIXED == 0 {
             // One side (or a leaf): only the direction, from the children's and the samples'
