@@ -12,18 +12,7 @@ use crate::{render_to, Ctx, DemoError, Rng};
 
 /// A hard brush swept in rows over the whole view.
 fn cover(w: f32, h: f32, color: [f32; 3]) -> Stroke {
-    let r = h / 12.0;
-    let mut pts = Vec::new();
-    let mut y = r * 0.5;
-    let mut left = true;
-    while y < h {
-        let (a, b) = if left { (0.0, w) } else { (w, 0.0) };
-        pts.push([a, y]);
-        pts.push([b, y]);
-        left = !left;
-        y += r;
-    }
-    Stroke::new(Brush { color: BrushColor::Rgb(color), radius: r, hardness: 1.0, ..Brush::default() }, &pts)
+    Stroke::covering(Brush { color: BrushColor::Rgb(color), radius: h / 12.0, hardness: 1.0, ..Brush::default() }, w, h)
 }
 
 /// Points on the faces that look straight up (`up`) or down, with their face normals.

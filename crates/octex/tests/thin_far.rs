@@ -12,20 +12,9 @@ use octex::{mesh, ChannelDesc, Filter, NodeId, Octex, PackedOctex, Surface, Valu
 use paint_common::close;
 use rand::{Rng, SeedableRng};
 
-/// A hard brush swept in rows over the whole view (as the demo's thin section does).
+/// A hard brush swept in rows over the whole view.
 fn cover(w: f32, h: f32, color: [f32; 3]) -> Stroke {
-    let r = h / 12.0;
-    let mut pts = Vec::new();
-    let mut y = r * 0.5;
-    let mut left = true;
-    while y < h {
-        let (a, b) = if left { (0.0, w) } else { (w, 0.0) };
-        pts.push([a, y]);
-        pts.push([b, y]);
-        left = !left;
-        y += r;
-    }
-    Stroke::new(Brush { color: BrushColor::Rgb(color), radius: r, hardness: 1.0, ..Brush::default() }, &pts)
+    Stroke::covering(Brush { color: BrushColor::Rgb(color), radius: h / 12.0, hardness: 1.0, ..Brush::default() }, w, h)
 }
 
 /// The wing painted `top` from above and, if given, `bottom` from below.
@@ -185,6 +174,15 @@ fn a_wing_painted_red_above_and_blue_below_shows_no_purple_at_any_footprint() {
     let (p, _) = top[0];
     let v = packed.filtered(p, None, root / 4.0, 0);
     assert!(purple(&v), "the normal-less filtered sample at depth 2 mixes both sides: {v:?}");
+    // The editable tree agrees; its all-sides lookup (what the studio's GPU view shows)
+    // blends them too, and equals the sided one where the cell holds one side only.
+    let (p, n) = top[0];
+    assert!(!purple(&t.get_filtered(p, Some(n), root / 4.0, 0)));
+    assert!(purple(&t.get_filtered_all_sides(p, Some(n), root / 4.0, 0)));
+    let fine = root / (1u32 << 8) as f32;
+    for &(p, n) in &top[..50] {
+        assert_eq!(t.get_filtered(p, Some(n), fine, 0), t.get_filtered_all_sides(p, Some(n), fine, 0), "{p}");
+    }
 }
 
 #[test]

@@ -323,30 +323,18 @@ mod tests {
     /// gutter of `gap` texels between them in a `n`x`n` texture.
     fn two_islands(n: u32, gap: u32, tex: Texture2D) -> Mesh {
         let s = n as f32;
-        let (a0, a1) = (4.0 / s, (4.0 + 16.0) / s);
-        let (b0, b1) = (a1 + gap as f32 / s, a1 + (gap + 16) as f32 / s);
-        let v = |x: f32, y: f32| Vec3::new(x, y, 0.0);
-        let positions = vec![
-            v(0.0, 0.0),
-            v(1.0, 0.0),
-            v(1.0, 1.0),
-            v(0.0, 1.0),
-            v(1.0, 0.0),
-            v(2.0, 0.0),
-            v(2.0, 1.0),
-            v(1.0, 1.0),
-        ];
-        let uvs = vec![
-            Vec2::new(a0, a0),
-            Vec2::new(a1, a0),
-            Vec2::new(a1, a1),
-            Vec2::new(a0, a1),
-            Vec2::new(b0, a0),
-            Vec2::new(b1, a0),
-            Vec2::new(b1, a1),
-            Vec2::new(b0, a1),
-        ];
-        let triangles = vec![[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]];
+        // Island k: the model's square [k, k + 1] x [0, 1], at texels 4 + k * (16 + gap)
+        // onwards, 16 texels wide.
+        let (mut positions, mut uvs, mut triangles) = (Vec::new(), Vec::new(), Vec::new());
+        for k in 0..2u32 {
+            let u0 = (4 + k * (16 + gap)) as f32 / s;
+            let base = positions.len() as u32;
+            for (x, y) in [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)] {
+                positions.push(Vec3::new(k as f32 + x, y, 0.0));
+                uvs.push(Vec2::new(u0 + x * 16.0 / s, (4.0 + y * 16.0) / s));
+            }
+            triangles.extend([[base, base + 1, base + 2], [base, base + 2, base + 3]]);
+        }
         let mut m = Mesh::from_arrays(positions, triangles, Some(uvs), None).unwrap();
         m.materials = vec![Material { texture: Some(Arc::new(tex)), ..Material::default() }];
         m.triangle_materials = vec![0; 4];

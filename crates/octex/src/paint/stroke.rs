@@ -166,6 +166,28 @@ impl Stroke {
         }
     }
 
+    /// A stroke of `brush` swept in rows over a whole `width` x `height` view, left to
+    /// right then back, the rows a brush radius apart from half a radius down: a hard brush
+    /// covers every pixel (a fill of everything the view sees). A view over about a
+    /// million rows of the radius makes as many points: keep `height / radius` sensible.
+    pub fn covering(brush: Brush, width: f32, height: f32) -> Stroke {
+        let r = brush.radius.max(0.5);
+        let mut pts = Vec::new();
+        // (One row at least: a view lower than half the radius has it through its middle.)
+        let (mut y, mut left) = ((r * 0.5).min(height * 0.5), true);
+        loop {
+            let (a, b) = if left { (0.0, width) } else { (width, 0.0) };
+            pts.push([a, y]);
+            pts.push([b, y]);
+            left = !left;
+            y += r;
+            if y >= height || !y.is_finite() {
+                break;
+            }
+        }
+        Stroke::new(brush, &pts)
+    }
+
     /// Checks the brush and the points; messages start with the field's name.
     ///
     /// # Errors
@@ -420,6 +442,16 @@ mod tests {
 
     fn brush(radius: f32, spacing: f32) -> Brush {
         Brush { radius, spacing, hardness: 1.0, ..Brush::default() }
+    }
+
+    #[test]
+    fn covering_strokes_reach_every_pixel() {
+        for (w, h, r) in [(64u32, 48u32, 4.0f32), (37, 101, 8.4), (10, 10, 30.0), (200, 3, 0.7)] {
+            let s = Stroke::covering(Brush { radius: r, hardness: 1.0, ..Brush::default() }, w as f32, h as f32);
+            let c = Coverage::from_dabs(&s.dabs().unwrap(), 1.0, w, h);
+            let missed = c.values().iter().filter(|&&v| v < 1.0).count();
+            assert_eq!(missed, 0, "{w}x{h}, radius {r}");
+        }
     }
 
     #[test]

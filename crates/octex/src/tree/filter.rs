@@ -228,6 +228,37 @@ impl Octex {
     /// than the footprint are never reached; where the tree stops above it, the deepest value
     /// is used (it is constant below).
     pub fn get_filtered(&self, p: glam::Vec3, normal: Option<glam::Vec3>, width: f32, channel: usize) -> Value {
+        self.get_filtered_sided(p, normal, width, channel, true)
+    }
+
+    /// [`Octex::get_filtered`] as the studio's GPU view answers it today: a parent at a
+    /// thin part gives the mean of all its sides (its stored filtered sample), not the
+    /// record of the side facing `normal`; leaves still pick their sample by normal.
+    pub fn get_filtered_all_sides(
+        &self,
+        p: glam::Vec3,
+        normal: Option<glam::Vec3>,
+        width: f32,
+        channel: usize,
+    ) -> Value {
+        self.get_filtered_sided(p, normal, width, channel, false)
+    }
+
+    fn get_filtered_sided(
+        &self,
+        p: glam::Vec3,
+        normal: Option<glam::Vec3>,
+        width: f32,
+        channel: usize,
+        sided: bool,
+    ) -> Value {
+        let filtered_for = |n: NodeId, normal: Option<glam::Vec3>, channel: usize| {
+            if sided {
+                self.filtered_for(n, normal, channel)
+            } else {
+                self.filtered_value(n, channel)
+            }
+        };
         let lod = if width > 0.0 { (self.root.size / width).log2() } else { f32::INFINITY };
         let lo = lod.floor().max(0.0);
         let t = if lod.is_finite() { (lod - lo).clamp(0.0, 1.0) } else { 0.0 };
@@ -235,7 +266,7 @@ impl Octex {
         let mut n = 0u32;
         let mut depth = 0u32;
         let Some(q) = self.root.lattice(p) else {
-            return self.filtered_for(NodeId(0), normal, channel);
+            return filtered_for(NodeId(0), normal, channel);
         };
         // Value at depth d0 and d0 + 1.
         let mut v0: Option<Value> = None;
@@ -246,14 +277,14 @@ impl Octex {
                 v0 = Some(if here_leaf {
                     self.node_value(NodeId(n), normal, channel)
                 } else {
-                    self.filtered_for(NodeId(n), normal, channel)
+                    filtered_for(NodeId(n), normal, channel)
                 });
             }
             if depth == d0.saturating_add(1) || here_leaf {
                 let v1 = if here_leaf {
                     self.node_value(NodeId(n), normal, channel)
                 } else {
-                    self.filtered_for(NodeId(n), normal, channel)
+                    filtered_for(NodeId(n), normal, channel)
                 };
                 let a = v0.unwrap_or(v1);
                 return std::array::from_fn(|k| a[k] + (v1[k] - a[k]) * t);
@@ -263,7 +294,7 @@ impl Octex {
                 // Missing child: the parent's own sample stands for it at every depth below
                 // (off the surface, below a parent with all its children, the filtered one).
                 let v1 = if node.exists == node.potential {
-                    self.filtered_for(NodeId(n), normal, channel)
+                    filtered_for(NodeId(n), normal, channel)
                 } else {
                     self.node_value(NodeId(n), normal, channel)
                 };
