@@ -26,23 +26,27 @@ use texture::Octex;
 /// Renders ``mesh`` textured with ``octex`` through ``camera`` with the software renderer of
 /// ``octex render --octex`` (filtered lookups at the reference pose, ``spp`` stratified
 /// samples per pixel, the same lighting and default bump scale). ``camera=None`` takes the
-/// camera ``octex render`` frames the model with (1024 x 768).
+/// camera ``octex render`` frames the model with (1024 x 768). ``filter`` is ``"smooth"``
+/// (the default, as ``octex render``'s: values interpolated between neighbouring cells) or
+/// ``"box"`` (each cell's own filtered sample).
 ///
 /// Returns uint8 (H, W, 4): RGB exactly the pixels of the PNG ``octex render`` writes (sRGB,
 /// over its background), A the pixel's coverage by the model.
 ///
-/// Raises ``ParameterError`` for a bad camera or ``spp`` (1..=256), ``MeshMismatchError``
+/// Raises ``ParameterError`` for a bad camera, ``spp`` (1..=256) or ``filter``, ``MeshMismatchError``
 /// when the octex was made for another mesh.
 #[pyfunction]
-#[pyo3(signature = (mesh, octex, camera=None, spp=4))]
+#[pyo3(signature = (mesh, octex, camera=None, spp=4, filter="smooth"))]
 fn render<'py>(
     py: Python<'py>,
     mesh: &Mesh,
     octex: &Octex,
     camera: Option<&Camera>,
     spp: u32,
+    filter: &str,
 ) -> PyResult<Bound<'py, PyAny>> {
     let camera = camera.map(|c| c.camera);
+    let filter: octex::Filter = filter.parse().py_err()?;
     let (w, h, rgba) = py
         .detach(|| {
             let packed = {
@@ -53,7 +57,7 @@ fn render<'py>(
             let rm = RenderMesh::from_mesh(&mesh.mesh)?;
             let camera = camera.unwrap_or_else(|| octex_render::camera::frame_bounds(&rm.bounds(), 1024, 768));
             let opts = RenderOptions { spp, bump_scale: rm.default_bump_scale(), ..Default::default() };
-            let (frame, _) = render_frame(&rm, &camera, &OctexTexturing::new(&packed), &opts)?;
+            let (frame, _) = render_frame(&rm, &camera, &OctexTexturing::new(&packed).with_filter(filter), &opts)?;
             Ok((frame.width as usize, frame.height as usize, frame.to_srgba8()))
         })
         .py_err()?;

@@ -17,6 +17,10 @@ def test_render_gives_the_cli_pixels(painted, sphere, tmp_path):
     assert img.shape == (120, 160, 4) and img.dtype == np.uint8
     cli("render", "builtin:sphere", "--octex", otx, "--camera", tmp_path / "cam.json", "-o", tmp_path / "r.png")
     np.testing.assert_array_equal(img[..., :3], read_png(tmp_path / "r.png"))
+    cli("render", "builtin:sphere", "--octex", otx, "--camera", tmp_path / "cam.json", "-o", tmp_path / "b.png", "--filter", "box")
+    np.testing.assert_array_equal(octex.render(sphere, t, cam, spp=4, filter="box")[..., :3], read_png(tmp_path / "b.png"))
+    with pytest.raises(octex.ParameterError):
+        octex.render(sphere, t, cam, filter="nearest")
     # Alpha is coverage: opaque inside the silhouette, clear in the corners.
     assert img[60, 80, 3] == 255 and img[0, 0, 3] == 0
     # Painted red shows up.

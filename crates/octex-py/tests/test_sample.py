@@ -22,9 +22,12 @@ def cli_sample(otx, points, normals=None, footprint=0.0, tmp=None):
 def test_sample_matches_the_cli(painted, tmp_path, footprint):
     t, otx = painted
     pts = spiral(2000)
-    ours = t.sample(pts, footprint=footprint)
+    # With the normals given (the unit sphere's are its points): without, the CLI takes the
+    # nearest triangle's (it has the model) and `sample` none, and coarse cells of curved or
+    # thin parts keep a record per side.
+    ours = t.sample(pts, normals=pts, footprint=footprint)
     assert ours.shape == (2000, 3) and ours.dtype == np.float32
-    theirs = np.array([p["diffuse"] for p in cli_sample(otx, pts, footprint=footprint, tmp=tmp_path)])
+    theirs = np.array([p["diffuse"] for p in cli_sample(otx, pts, normals=pts, footprint=footprint, tmp=tmp_path)])
     np.testing.assert_allclose(ours, theirs, atol=5e-7)  # the CLI prints 6 decimals
     # The paint is there at the finest level: red texels among the white.
     red = (ours[:, 0] > 0.9) & (ours[:, 1] < 0.1)

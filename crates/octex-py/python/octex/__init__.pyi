@@ -235,8 +235,10 @@ class Octex:
     ) -> npt.NDArray[np.float32]:
         """Look up (N, 3) points; returns (N, C) float32."""
 
-def render(mesh: Mesh, octex: Octex, camera: Optional[Camera] = None, spp: int = 4) -> npt.NDArray[np.uint8]:
-    """Render with ``octex render``'s renderer; returns (H, W, 4) uint8."""
+def render(
+    mesh: Mesh, octex: Octex, camera: Optional[Camera] = None, spp: int = 4, filter: str = "smooth"
+) -> npt.NDArray[np.uint8]:
+    """Render with ``octex render``'s renderer (``filter``: ``"smooth"`` or ``"box"``); returns (H, W, 4) uint8."""
 
 def bake(
     mesh: Mesh,
