@@ -199,35 +199,26 @@ impl TexelMap {
             // texels, their rings many more).
             for &i in bin {
                 let it = &items[i as usize];
-                let Some((xs, ys)) = reach(it) else { continue };
-                for y in ys {
-                    let ly = y - y0;
-                    for x in xs.clone() {
-                        let c = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
-                        if it.bary(c).min_element() >= -1e-6 {
-                            let k = ly * w + x;
-                            rows[k] = i;
-                            dist[k] = -1.0;
-                        }
+                let Some(r) = reach(it) else { continue };
+                each_texel(r, y0, w, |k, c| {
+                    if it.bary(c).min_element() >= -1e-6 {
+                        rows[k] = i;
+                        dist[k] = -1.0;
                     }
-                }
+                });
             }
             for &i in bin {
                 let it = &items[i as usize];
-                let Some((xs, ys)) = reach(it) else { continue };
-                for y in ys {
-                    let ly = y - y0;
-                    for x in xs.clone() {
-                        let k = ly * w + x;
-                        if dist[k] > 0.0 {
-                            let (_, d) = it.closest(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
-                            if d < RING && d < dist[k] {
-                                rows[k] = i | RING_BIT;
-                                dist[k] = d;
-                            }
+                let Some(r) = reach(it) else { continue };
+                each_texel(r, y0, w, |k, c| {
+                    if dist[k] > 0.0 {
+                        let (_, d) = it.closest(c);
+                        if d < RING && d < dist[k] {
+                            rows[k] = i | RING_BIT;
+                            dist[k] = d;
                         }
                     }
-                }
+                });
             }
             covered.fetch_add(dist.iter().filter(|&&d| d < 0.0).count() as u64, Ordering::Relaxed);
         });
@@ -659,6 +650,23 @@ fn srgb_to_linear(c: f32) -> f32 {
         c / 12.92
     } else {
         ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+/// Calls `f(k, centre)` for each texel of the rectangle `(xs, ys)` (image rows) of a band
+/// starting at row `y0`, `w` texels wide: `k` is the texel's index in the band.
+#[inline]
+fn each_texel(
+    (xs, ys): (std::ops::RangeInclusive<usize>, std::ops::RangeInclusive<usize>),
+    y0: usize,
+    w: usize,
+    mut f: impl FnMut(usize, Vec2),
+) {
+    for y in ys {
+        let ly = y - y0;
+        for x in xs.clone() {
+            f(ly * w + x, Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+        }
     }
 }
 
