@@ -19,8 +19,14 @@ const CLIENTS: u64 = 8;
 /// clients' own buffers in this process). Measured over two 240 s runs: 8.2 MiB (the log
 /// then counted without its queue's spare capacity, whose doubling of 16,384 entries, about
 /// 3 MiB, fell in that half) and 6.3 MiB. A leak of a kilobyte per request shows as about
-/// 30 MiB over the second half of a 240 s run (about 30,000 requests); the default 6 s run is
+/// 30 MiB over the second half of a 240 s run (about 30,000 requests); the default 20 s run is
 /// too short to catch it: run the soak long, `OCTEX_SOAK_SECS=240`.
+///
+/// The allocator's slack itself settles only after about 10 s of this load (RSS beside the
+/// document: +27 MiB in the first 2 s, +19 more by 6 s, +6 from 10 s to 20 s): a 6 s run's
+/// second half fell in that warm-up and failed once in CI (19.0 MiB grown, 1.8 MiB of it the
+/// document's), and locally one run in four. Over the second half of 20 s runs the unexplained
+/// growth measured 3.5 and 3.7 MiB, hence the default of 20 s.
 const UNEXPLAINED_MIB: f64 = 16.0;
 
 /// A 1000-point zigzag across the image with a 2048-pixel brush at the least spacing.
@@ -188,7 +194,7 @@ fn run_client(
 
 #[test]
 fn eight_clients_paint_undo_and_misbehave_and_every_stroke_lands_once() {
-    let secs: u64 = std::env::var("OCTEX_SOAK_SECS").ok().and_then(|s| s.parse().ok()).unwrap_or(6);
+    let secs: u64 = std::env::var("OCTEX_SOAK_SECS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
     let (d, otx) = tmp();
     let limits = octex_studio::Limits { undo_bytes: 64 << 20, ..octex_studio::Limits::default() };
     let st = start(&otx, limits);
