@@ -369,20 +369,16 @@ pub fn for_octant_pieces(tri: &[Vec3; 3], lo: Vec3, hi: Vec3, mask: u8, mut f: i
     if mask == 0 || tmin.cmpgt(bx.1).any() || tmax.cmplt(bx.0).any() {
         return;
     }
-    // The octants the triangle's bounds reach (by the signs of its bounds on each axis).
-    let reach = |lo_pos: bool, hi_pos: bool, bit: u8| -> u8 {
-        let mut m = 0u8;
-        for o in 0..8u8 {
-            let up = o & bit != 0;
-            if (up && hi_pos) || (!up && !lo_pos) {
-                m |= 1 << o;
-            }
-        }
-        m
+    // The octants the triangle's bounds reach (by the signs of its bounds on each axis):
+    // those above the axis's centre plane when the bounds end above it, those below when
+    // they start below it. `UPPER[a]`: the octants with bit `a` set.
+    const UPPER: [u8; 3] = [0xaa, 0xcc, 0xf0];
+    let reach = |lo_pos: bool, hi_pos: bool, axis: usize| -> u8 {
+        (if hi_pos { UPPER[axis] } else { 0 }) | (if lo_pos { 0 } else { !UPPER[axis] })
     };
-    let reached = reach(tmin.x > 0.0, tmax.x >= 0.0, 1)
-        & reach(tmin.y > 0.0, tmax.y >= 0.0, 2)
-        & reach(tmin.z > 0.0, tmax.z >= 0.0, 4);
+    let reached = reach(tmin.x > 0.0, tmax.x >= 0.0, 0)
+        & reach(tmin.y > 0.0, tmax.y >= 0.0, 1)
+        & reach(tmin.z > 0.0, tmax.z >= 0.0, 2);
     if reached & mask == 0 {
         return;
     }
@@ -406,8 +402,10 @@ pub fn for_octant_pieces(tri: &[Vec3; 3], lo: Vec3, hi: Vec3, mask: u8, mut f: i
 /// `0..axes` fixed so far).
 #[inline]
 fn mask_reaches(mask: u8, octant: usize, axes: usize) -> bool {
-    let low = (1usize << axes) - 1;
-    (0..8usize).any(|o| mask & (1 << o) != 0 && o & low == octant)
+    // The octants whose low `axes` bits are `octant`: every octant, every other one, every
+    // fourth one or that octant alone, from `octant` on.
+    const EVERY: [u8; 4] = [0xff, 0x55, 0x11, 0x01];
+    mask & (EVERY[axes] << octant) != 0
 }
 
 /// Splits the convex polygon `poly` by the centre planes from axis `A` on, passing each
@@ -597,6 +595,21 @@ mod tests {
             s[2] += u[0] * v[1] - u[1] * v[0];
         }
         0.5 * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt()
+    }
+
+    /// `mask_reaches` against its definition: some octant of `mask` has the low `axes` bits
+    /// `octant`.
+    #[test]
+    fn mask_reaches_is_some_octant_with_those_low_bits() {
+        for mask in 0..=255u8 {
+            for axes in 0..=3usize {
+                for octant in 0..1usize << axes {
+                    let low = (1usize << axes) - 1;
+                    let brute = (0..8usize).any(|o| mask & (1 << o) != 0 && o & low == octant);
+                    assert_eq!(mask_reaches(mask, octant, axes), brute, "{mask:#x} {octant} {axes}");
+                }
+            }
+        }
     }
 
     /// Regression: a triangle 750 cells wide, nearly parallel to the cell's bottom face,

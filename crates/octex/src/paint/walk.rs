@@ -415,6 +415,17 @@ struct Out<'a> {
     /// The candidate triangles the next level's cells inherit.
     cands: &'a mut Vec<u32>,
     report: &'a mut StrokeReport,
+    /// [`Walk::paint_subtree`]'s buffers, kept across the cells of a walk.
+    subtree: &'a mut SubtreeBuffers,
+}
+
+/// The stack and triangle lists of [`Walk::paint_subtree`], kept across its calls (a stroke
+/// paints hundreds of subtrees; each would allocate both).
+#[derive(Default)]
+struct SubtreeBuffers {
+    /// (node, cell, its triangles as a range of `tris`).
+    stack: Vec<(NodeId, Aabb, u32, u32)>,
+    tris: Vec<u32>,
 }
 
 /// When a level's cells are planned on all cores.
@@ -539,6 +550,8 @@ impl Walk<'_> {
         // Tables below `floor` belong to the levels above a slice: kept until they are done.
         let mut freed = floor;
         let mut scratch = Vec::new();
+        let mut subtree = SubtreeBuffers::default();
+        let mut spare = Vec::new();
         let (mut held, mut next_cands) = (Vec::new(), Vec::new());
         let mut first = true;
         while !level.is_empty() {
@@ -554,10 +567,11 @@ impl Walk<'_> {
                 tables[freed] = Vec::new();
                 freed += 1;
             }
-            let mut next = Vec::new();
+            // The level before last's vector, emptied (levels swap two vectors).
+            let mut next = std::mem::take(&mut spare);
             next_cands.clear();
             let pixels = level.last().map_or(0, |it| it.b) - level[0].a;
-            let mut out = Out { next: &mut next, cands: &mut next_cands, report: &mut *report };
+            let mut out = Out { next: &mut next, cands: &mut next_cands, report: &mut *report, subtree: &mut subtree };
             let parallel = match self.parallel {
                 Parallel::Auto => level.len() >= PARALLEL_CELLS || pixels >= PARALLEL_PIXELS,
                 Parallel::Always => true,
@@ -586,7 +600,8 @@ impl Walk<'_> {
             }
             made_at.resize(tables.len(), depth);
             depth += 1;
-            level = next;
+            spare = std::mem::replace(&mut level, next);
+            spare.clear();
             first = false;
             std::mem::swap(&mut held, &mut next_cands);
         }
@@ -754,7 +769,8 @@ impl Walk<'_> {
             // it does (see [`ProbeStop`]).
             let takes_mean = strongest && s.painted == s.count;
             let stop = (may_take && takes_mean && !mixed).then_some(ProbeStop { area: unseen_area, allowance });
-            let (found, complete) = self.probe_octants(mixed, &it.cell, unseen, tris, stop);
+            let mut found = [OctantProbe::default(); 8];
+            let complete = self.probe_octants(mixed, &it.cell, unseen, tris, stop, &mut found);
             let probes = || (0..8u8).filter(|&o| unseen & (1 << o) != 0).map(|o| (o, &found[usize::from(o)]));
             let whole = if !complete {
                 Some(self.groups_of_run(tex, node, cur, &s))
@@ -910,7 +926,7 @@ impl Walk<'_> {
             // Growth was blocked (or the cell is small enough): paint that falls where no
             // child exists goes to the node's own sample. (After a successful split such
             // pixels lie in no potential child, a rounding at a cell face, and are dropped.)
-            let orphans: Vec<&[Px]> = p
+            let orphans: Few<&[Px], 8> = p
                 .children
                 .iter()
                 .filter(|r| tex.probe_child(node, usize::from(r.octant)).is_none())
@@ -934,13 +950,13 @@ impl Walk<'_> {
         for o in (0..8u8).filter(|o| p.unseen & (1 << o) != 0) {
             if let Some(child) = tex.probe_child(node, usize::from(o)) {
                 let cell = it.cell.octant(usize::from(o));
-                self.paint_subtree(tex, child, &cell, &p.unseen_groups, tex.is_mixed(node), report);
+                self.paint_subtree(tex, child, &cell, &p.unseen_groups, tex.is_mixed(node), report, out.subtree);
             }
         }
         for (o, groups) in &p.own_children {
             if let Some(child) = tex.probe_child(node, usize::from(*o)) {
                 let cell = it.cell.octant(usize::from(*o));
-                self.paint_subtree(tex, child, &cell, groups, tex.is_mixed(node), report);
+                self.paint_subtree(tex, child, &cell, groups, tex.is_mixed(node), report, out.subtree);
             }
         }
         let new_id = p.new_table.take().map(|t| {
@@ -985,6 +1001,7 @@ impl Walk<'_> {
     /// Below a thin part (`mixed_above`), a one-sided cell takes only the group facing its
     /// own surface, and none when it faces away from all of them (the other side of a wing
     /// holds no pixel of this view).
+    #[allow(clippy::too_many_arguments)]
     fn paint_subtree(
         &self,
         tex: &mut Octex,
@@ -993,6 +1010,7 @@ impl Walk<'_> {
         groups: &Composites,
         mixed_above: bool,
         report: &mut StrokeReport,
+        buffers: &mut SubtreeBuffers,
     ) {
         if groups.is_empty() {
             return;
@@ -1005,13 +1023,15 @@ impl Walk<'_> {
         // test, in the same order (a subset of the parent's, as the child's cell lies in
         // the parent's), so one query at the subtree's root serves the whole subtree.
         let by_triangles = mixed_above && groups.iter().all(|g| g.0.is_some());
-        let mut tris = Vec::new();
+        let SubtreeBuffers { stack, tris } = buffers;
+        tris.clear();
         if by_triangles {
-            self.surface.query_box(cell, &mut tris);
+            self.surface.query_box(cell, tris);
         }
         // (node, cell, its triangles as a range of `tris`): a stack, so when an entry is
         // popped the ranges past its own (of entries already done) are free again.
-        let mut stack = vec![(root, *cell, 0u32, tris.len() as u32)];
+        stack.clear();
+        stack.push((root, *cell, 0u32, tris.len() as u32));
         while let Some((n, c, lo, hi)) = stack.pop() {
             tris.truncate(hi as usize);
             for (o, k) in tex.children(n) {
@@ -1187,8 +1207,10 @@ impl Walk<'_> {
     /// taken). Each triangle is clipped to the cell once and split among the octants (in the
     /// cell's centred coordinates, as the tree splits it), not clipped to each octant.
     ///
-    /// With `stop`, it may return early, `false` with what it found so far, once the rule
-    /// there shows what all of it would decide; otherwise it returns `true`.
+    /// What it finds goes to `out` (fresh records: written in place, as a returned array
+    /// of 2 KB would be copied). With `stop`, it may return early, `false` with what it
+    /// found so far, once the rule there shows what all of it would decide; otherwise it
+    /// returns `true`.
     fn probe_octants(
         &self,
         mixed: bool,
@@ -1196,9 +1218,9 @@ impl Walk<'_> {
         mask: u8,
         tris: &[u32],
         stop: Option<ProbeStop>,
-    ) -> ([OctantProbe; 8], bool) {
+        out: &mut [OctantProbe; 8],
+    ) -> bool {
         let m = self.images.projected.screen_from_model();
-        let mut out = [OctantProbe::default(); 8];
         // Over all octants (for `stop`): area probed, area hidden or facing away, and
         // whether a visible probe took paint.
         let (mut probed, mut leak, mut painted) = (0.0f32, 0.0f32, false);
@@ -1261,17 +1283,18 @@ impl Walk<'_> {
             });
             if let Some(stop) = stop {
                 if painted && stop.settled(probed, leak) {
-                    return (out, false);
+                    return false;
                 }
             }
         }
-        (out, true)
+        true
     }
 
     /// The coverage of the view at model-space point `q` of a front-facing surface with
     /// normal `normal`, when the point passes the depth test against the pixel it falls in
     /// (nothing drawn there in front of it, within [`PROBE_DEPTH_BASE`] and
     /// [`PROBE_DEPTH_SLOPE`]); `None` when it is hidden.
+    #[inline]
     fn probe(&self, m: &glam::Mat4, q: Vec3, normal: Vec3) -> Option<f32> {
         let c = *m * q.extend(1.0);
         let vd = self.view_dir.dot(q - self.eye);

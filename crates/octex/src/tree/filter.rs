@@ -718,7 +718,13 @@ impl Octex {
         }
         match self.sides(&parts) {
             Some(list) => {
-                self.dir_filtered.insert(n, list);
+                // Writing copies the map's page when a clone shares it (an undo snapshot,
+                // the tree before the stroke): not when the records stay what they are, as
+                // a coarse cell's 8-bit means mostly do after a small stroke.
+                let same = self.dir_filtered.get(&n).is_some_and(|old| same_records(old, &list));
+                if !same {
+                    self.dir_filtered.insert(n, list);
+                }
             }
             None => {
                 if self.dir_filtered.get(&n).is_some() {
@@ -796,6 +802,15 @@ impl Octex {
         }
         Some(out)
     }
+}
+
+/// Whether two lists of side records are the same bit for bit (areas compared by their
+/// bits, so that keeping the old list leaves the tree exactly as writing the new one would).
+fn same_records(a: &[Extra], b: &[Extra]) -> bool {
+    a.len() == b.len()
+        && a.iter()
+            .zip(b)
+            .all(|(x, y)| x.normal == y.normal && x.area.to_bits() == y.area.to_bits() && x.data == y.data)
 }
 
 /// Which of a node's side records (normal codes, [`normal::UNTAGGED`](super::normal::UNTAGGED)
