@@ -181,7 +181,9 @@ export class Reporter {
     this.failed = 0;
     this.passed = 0;
   }
+  /** Runs test `f`, unless E2E_ONLY is set and `name` does not contain it. */
   async run(name, f) {
+    if (process.env.E2E_ONLY && !name.includes(process.env.E2E_ONLY)) return;
     const t = Date.now();
     try {
       await f();

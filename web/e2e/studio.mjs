@@ -2,7 +2,8 @@
 // painting, the brush cursor, shortcuts and per-browser settings, the eyedropper, symmetry,
 // the panel at two window sizes, unsaved state, strokes that miss, strokes drawn while
 // disconnected, starting from a model's texture, filtered display against `octex sample
-// --footprint`, the level-of-detail cut, channels, and the thin wing against `octex sample`.
+// --footprint`, the level-of-detail cut, channels, and the thin wing against `octex sample`
+// (painted on one side, and red above / blue below at coarse footprints).
 // Run by web/e2e/run.sh after run.mjs; prints one line per test.
 import fs from "node:fs";
 import path from "node:path";
@@ -508,6 +509,70 @@ await rep.run("the thin wing: the page and `octex sample` agree at every probe",
   const bad = probes.filter(({ c }, i) => !vals[i].every((v, k) => Math.abs(v * 255 - c[k]) <= 12));
   console.log(`      ${probes.length} wing probes, ${bad.length} differ`);
   assert(probes.length > 20 && bad.length === 0, `${bad.length} of ${probes.length} differ`);
+  await p.close();
+  await stopStudio(st);
+});
+
+await rep.run("the thin wing painted red above and blue below shows no purple when small (page = octex sample)", async () => {
+  // A coarse cell holds both sides of the wing: its side records (one per side) answer a
+  // lookup facing that side, as `octex sample` does; the mean of both would be purple.
+  const dir = tmpDir("wing2");
+  const otx = path.join(dir, "wing.otx");
+  const st = await studio("builtin:wing", otx);
+  const p = await openPage(browser, st.url);
+  const view = (pitch) =>
+    p.evaluate((pitch) => {
+      const o = window.octexStudio.viewer.orbit;
+      o.yaw = 0.3;
+      o.pitch = pitch;
+      o.apply();
+      window.octexStudio.viewer.invalidate();
+    }, pitch);
+  const { width, height } = await p.evaluate(() => window.octexStudio.viewer.size());
+  await p.evaluate(() => {
+    window.octexStudio.viewer.setFilter(false);
+    for (const [id, v] of [["radius", "150"], ["hardness", "1"]]) document.getElementById(id).value = v;
+  });
+  for (const [pitch, colour] of [[1.2, "#ff0000"], [-1.2, "#0000ff"]]) {
+    await view(pitch);
+    await p.fill("#color", colour);
+    for (const dy of [-120, 0, 120]) await paintDrag(p, [width / 2 - 350, height / 2 + dy], [width / 2 + 350, height / 2 + dy]);
+  }
+  await p.click("#save");
+  await waitSaved(p);
+  await view(1.2);
+  await p.selectOption("#view", "channel:0");
+  const root = await p.evaluate(() => window.octexStudio.viewer.material.uniforms.uRootSize.value);
+  // Red and blue both, well above green (white and pink, red with white, are not purple).
+  const purple = (c) => c[0] > 60 && c[2] > 60 && c[1] < 0.6 * Math.min(c[0], c[2]);
+  // At depths 1-3 the cells hold both sides and read the side facing the view. (At depths 4-5
+  // the core itself reads the mean, purple, on this model: there the children are leaves
+  // with untagged samples, which bring no direction to their parent's side records; the
+  // page agrees with `octex sample` there too, checked at depth 5.)
+  for (const d of [1, 2, 3, 5]) {
+    const fp = root / 2 ** d;
+    await p.evaluate((fp) => window.octexStudio.viewer.setFilter(true, fp), fp);
+    await p.waitForTimeout(300);
+    const img = await screenshot(p);
+    const probes = [];
+    for (let y = height / 2 - 60; y <= height / 2 + 60; y += 12) {
+      for (let x = width / 2 - 200; x <= width / 2 + 200; x += 20) {
+        const c = img.at(x, y);
+        const flat = [[-2, 0], [2, 0], [0, -2], [0, 2]].every(([dx, dy]) => img.at(x + dx, y + dy).every((v, k) => Math.abs(v - c[k]) <= 3));
+        const q = flat && (await pick(p, x + 0.5, y + 0.5));
+        if (q) probes.push({ c, q });
+      }
+    }
+    const file = path.join(dir, "pts.txt");
+    fs.writeFileSync(file, probes.map(({ q }) => [...q.point, ...q.normal].join(" ")).join("\n") + "\n");
+    const vals = JSON.parse(octex(["sample", otx, "builtin:wing", "--points", file, "--footprint", String(fp), "--filter", "box"])).map((v) => v.diffuse);
+    const bad = probes.filter(({ c }, i) => !vals[i].every((v, k) => Math.abs(v * 255 - c[k]) <= 14));
+    const mixed = probes.filter(({ c }) => purple(c));
+    const reds = probes.filter(({ c }) => c[0] > c[2] + 60);
+    console.log(`      footprint root/${2 ** d}: ${probes.length} probes, ${bad.length} differ from octex sample, ${mixed.length} purple, ${reds.length} red`);
+    assert(probes.length > 20 && bad.length === 0, `${bad.length} of ${probes.length} differ: ${JSON.stringify(bad.slice(0, 3))}`);
+    if (d <= 3) assert(mixed.length === 0 && reds.length > probes.length / 2, `${mixed.length} purple, ${reds.length} red of ${probes.length}`);
+  }
   await p.close();
   await stopStudio(st);
 });

@@ -225,6 +225,9 @@ impl Engine for CoreEngine {
         values.extend((0..channels).map(|c| tex.filtered_value(n, c)));
         let all = tex.child_mask(n) != 0 && tex.child_mask(n) == tex.potential_mask(n);
         sink.filtered(&values, all);
+        for (normal, vals) in tex.filtered_sides(n) {
+            sink.side(normal.map(|v| v.to_array()), &vals);
+        }
         true
     }
 
@@ -470,15 +473,9 @@ mod tests {
             let size = tex.root_cube().size;
             let lod = if width > 0.0 { (size / width).log2().max(0.0) } else { f32::INFINITY };
             let (d0, t) = if lod.is_finite() { (lod.floor() as u32, lod - lod.floor()) } else { (u32::MAX - 1, 0.0) };
-            let filtered = |g: usize| self.half(2, g * st + 1 + c + ch);
-            let pick = |g: usize| {
-                let info = self.tex[1][g];
-                let (start, count) = (((info >> 8) & 0x3f_ffff) as usize, (info & 0xff) as usize);
-                let mut cands = vec![(self.half(2, g * st), self.half(2, g * st + 1 + ch))];
-                for k in 0..count {
-                    let r = (start + k) * (1 + c);
-                    cands.push((self.half(3, r), self.half(3, r + 1 + ch)));
-                }
+            // The shader's pickRecords: the closest tagged candidate within the threshold, else
+            // the first untagged one, else the closest tagged one.
+            let choose = |cands: &[([f32; 4], [f32; 4])]| {
                 let (mut best, mut bi, mut untagged) = (f32::NEG_INFINITY, None, None);
                 for (i, (tag, _)) in cands.iter().enumerate() {
                     if tag[3] < 1.5 {
@@ -491,13 +488,27 @@ mod tests {
                         }
                     }
                 }
-                let i = match (bi, untagged) {
+                match (bi, untagged) {
                     (Some(i), _) if best >= cos_t => i,
                     (_, Some(u)) => u,
                     (Some(i), None) => i,
                     _ => 0,
-                };
-                cands[i].1
+                }
+            };
+            let record = |r: usize| (self.half(3, r * (1 + c)), self.half(3, r * (1 + c) + 1 + ch));
+            let filtered = |g: usize| {
+                let (start, extras, sides) = crate::gpu::info_records(self.tex[1][g]);
+                if sides == 0 {
+                    return self.half(2, g * st + 1 + c + ch);
+                }
+                let cands: Vec<_> = (start + extras..start + extras + sides).map(record).collect();
+                cands[choose(&cands)].1
+            };
+            let pick = |g: usize| {
+                let (start, count, _) = crate::gpu::info_records(self.tex[1][g]);
+                let mut cands = vec![(self.half(2, g * st), self.half(2, g * st + 1 + ch))];
+                cands.extend((start..start + count).map(record));
+                cands[choose(&cands)].1
             };
             let lerp = |a: [f32; 4], b: [f32; 4]| std::array::from_fn(|k| a[k] + (b[k] - a[k]) * t);
             let (mut g, mut depth) = (0usize, 0u32);
@@ -579,22 +590,24 @@ mod tests {
         }
         let tex = e.octex();
         let pts = front_points(&mesh);
-        let (mut n, mut worst) = (0, 0f32);
+        let (mut n, mut worst, mut sided) = (0, 0f32, 0);
         for (i, &(p, nrm)) in pts.iter().enumerate() {
             let width = [0.0, 1e-3, 0.004, 0.013, 0.05, 0.3][i % 6];
             for ch in 0..2 {
-                // (The page has no side records of thin parts yet: coarse cells show the mean
-                // of their sides, see `get_filtered_all_sides`.)
-                let want = tex.get_filtered_all_sides(p, Some(nrm), width, ch);
+                let want = tex.get_filtered(p, Some(nrm), width, ch);
                 let got = page.lookup(tex, p, nrm, width, ch);
                 let d = (0..4).map(|k| (want[k] - got[k]).abs()).fold(0.0, f32::max);
                 worst = worst.max(d);
                 n += 1;
                 assert!(d < 2e-3, "{p} width {width} channel {ch}: tree {want:?}, page {got:?}");
+                // Lookups where a thin part's side record, not the mean of its sides, answers.
+                let mean = tex.get_filtered_all_sides(p, Some(nrm), width, ch);
+                sided += usize::from((0..4).any(|k| (mean[k] - want[k]).abs() > 1e-2));
             }
         }
-        eprintln!("{n} lookups, worst difference {worst}");
+        eprintln!("{n} lookups, worst difference {worst}, {sided} read a side record");
         assert!(n > 1000 && e.stats().nodes > 1000);
+        assert!(sided > 20, "the lookups reach side records ({sided})");
     }
 
     #[test]
@@ -607,6 +620,12 @@ mod tests {
             page.apply(&m);
         }
         let cut = page.cut.expect("a cut") as u8;
+        // Every texture but the fixed grid within the bound, the extra records included.
+        for t in 0..4 {
+            let per = if t == 2 || t == 3 { 4 } else { 1 };
+            let most = pool.max_rows() as usize * page.width * per;
+            assert!(page.tex[t].len() <= most, "texture {t}: {} texels", page.tex[t].len() / per);
+        }
         assert!(cut >= 3 && e.stats().max_depth > cut, "cut at {cut}");
         let tex = e.octex();
         let size = tex.root_cube().size;

@@ -82,6 +82,13 @@ pub trait NodeSink {
     /// its potential children exist (then a point in a missing octant is off the surface
     /// and takes the filtered value, as the core's lookups do).
     fn filtered(&mut self, values: &[[f32; 4]], all_children: bool);
+    /// Adds one side record of a parent at a thin part: the filtered sample of the surface
+    /// facing `normal` (`None`: of the untagged samples), one value per channel. A filtered
+    /// lookup whose normal faces a side reads its record instead of the filtered sample
+    /// (`octex::Octex::get_filtered`). Nodes without side records never call it.
+    fn side(&mut self, normal: Option<[f32; 3]>, values: &[[f32; 4]]) {
+        let _ = (normal, values);
+    }
 }
 
 /// Which nodes a change touched.

@@ -8,13 +8,18 @@
 //! - **info** (`R32UI`): one texel per slot: bit 31 = all potential children exist (a point in
 //!   a missing octant is off the surface and takes the filtered value, as the core does),
 //!   bit 30 = *cut* (the tree goes deeper than the GPU holds: the node's filtered value
-//!   stands for its subtree), bits 8..30 = first record of the node's extra normal-tagged
-//!   samples in `extras`, bits 0..8 = how many there are.
+//!   stands for its subtree), bits 8..30 = first record of the node's records in `extras`,
+//!   bits 0..4 = how many extra normal-tagged samples it has there, bits 4..8 = how many side
+//!   records follow them.
 //! - **samples** (`RGBA16F`, half floats): `1 + 2C` texels per slot for `C` channels: the
 //!   primary sample's tag `(nx, ny, nz, flag)` (flag 1 = untagged, 2 = tagged with that
 //!   normal), its `C` values, then the node's `C` filtered values (the paper's 3D MIP map).
-//! - **extras** (`RGBA16F`): records of `1 + C` texels (tag, values), the normal-tagged samples
-//!   of thin parts beyond the primary, every one of them.
+//! - **extras** (`RGBA16F`): records of `1 + C` texels (tag, values). A node's records are
+//!   contiguous: first the normal-tagged samples of thin parts beyond the primary (every one
+//!   of them), then, for a parent at a thin part, its *side records*: the filtered sample of
+//!   each side (`Octex::filtered_sides`), tagged like samples; a filtered lookup reads the
+//!   one facing its normal, by the rule samples are picked by, as `Octex::get_filtered`
+//!   does, and the filtered values in `samples` only where a node has none.
 //! - **grid** (`R32UI`, [`GRID_TEXELS`] texels): texel `x + 32 y + 1024 z` names the deepest
 //!   node at depth <= [`GRID_DEPTH`] holding the depth-5 cell `(x, y, z)`, as
 //!   `(slot + 1) | depth << 27`, so the shader starts most walks there.
@@ -55,8 +60,14 @@ pub const GRID_DEPTH_SHIFT: u32 = 27;
 pub const INFO_ALL_CHILDREN: u32 = 1 << 31;
 /// Info texel: the node is on the level-of-detail cut.
 pub const INFO_CUT: u32 = 1 << 30;
-/// Most extra samples one node shows (the info texel's count field).
-pub const MAX_EXTRAS: usize = 255;
+/// Most extra samples one node shows (the info texel's count field; the core keeps at most
+/// 7).
+pub const MAX_EXTRAS: usize = 15;
+/// Most side records one node shows (the info texel's side-count field; the core keeps at
+/// most 8).
+pub const MAX_SIDES: usize = 15;
+/// Bit of the info texel where the side-record count starts.
+pub const INFO_SIDES_SHIFT: u32 = 4;
 /// Most extra records in all (the info texel's start field).
 const MAX_EXTRA_RECORDS: usize = 1 << 22;
 /// Magic of a pool message ("OXPL").
@@ -120,6 +131,8 @@ struct NodeData {
     /// (tag texel, values) per sample, primary first.
     samples: Vec<([f32; 4], Vec<[f32; 4]>)>,
     filtered: Vec<[f32; 4]>,
+    /// (tag texel, values) per side record.
+    sides: Vec<([f32; 4], Vec<[f32; 4]>)>,
     all_children: bool,
 }
 
@@ -130,15 +143,22 @@ impl NodeSink for NodeData {
         }
     }
     fn sample(&mut self, normal: Option<[f32; 3]>, values: &[[f32; 4]]) {
-        let tag = match normal {
-            Some(n) => [n[0], n[1], n[2], 2.0],
-            None => [0.0, 0.0, 0.0, 1.0],
-        };
-        self.samples.push((tag, values.to_vec()));
+        self.samples.push((tag(normal), values.to_vec()));
     }
     fn filtered(&mut self, values: &[[f32; 4]], all_children: bool) {
         self.filtered = values.to_vec();
         self.all_children = all_children;
+    }
+    fn side(&mut self, normal: Option<[f32; 3]>, values: &[[f32; 4]]) {
+        self.sides.push((tag(normal), values.to_vec()));
+    }
+}
+
+/// The tag texel of a sample or side record: `(nx, ny, nz, 2)` tagged, `(0, 0, 0, 1)` not.
+fn tag(normal: Option<[f32; 3]>) -> [f32; 4] {
+    match normal {
+        Some(n) => [n[0], n[1], n[2], 2.0],
+        None => [0.0, 0.0, 0.0, 1.0],
     }
 }
 
@@ -273,11 +293,17 @@ impl GpuPool {
         self.samples.resize(self.rows(Tex::Samples) as usize * POOL_WIDTH * 4, 0.0);
     }
 
+    /// The most extra records the info texel's start field and the row bound allow.
+    fn extra_record_limit(&self) -> usize {
+        MAX_EXTRA_RECORDS.min(self.max_rows as usize * POOL_WIDTH / self.extra_texels())
+    }
+
     fn grow_extras(&mut self, records: usize) {
         let mut cap = self.extras_capacity.max(256);
         while cap < records {
             cap *= 2;
         }
+        let cap = cap.min(self.extra_record_limit()).max(self.extras_capacity);
         if cap != self.extras_capacity {
             self.extras_capacity = cap;
             self.extras.resize(self.rows(Tex::Extras) as usize * POOL_WIDTH * 4, 0.0);
@@ -330,29 +356,32 @@ impl GpuPool {
         }
         let s0 = g as usize * st;
         diff_half(&mut self.samples[s0 * 4..(s0 + st) * 4], &texels, Tex::Samples, s0, &mut self.dirty);
-        // Extras.
-        let extra: Vec<&([f32; 4], Vec<[f32; 4]>)> =
-            if live { d.samples.iter().skip(1).take(MAX_EXTRAS).collect() } else { Vec::new() };
-        let old = self.info[g as usize];
-        let (old_start, old_count) = (((old >> 8) & 0x3f_ffff) as usize, (old & 0xff) as usize);
-        let start = if extra.len() == old_count {
-            old_start
+        // Extras: the extra samples, then the side records, in one run of records.
+        let (extra, sides): (Vec<_>, Vec<_>) = if live {
+            (d.samples.iter().skip(1).take(MAX_EXTRAS).collect(), d.sides.iter().take(MAX_SIDES).collect())
         } else {
-            self.extras_garbage += old_count;
-            if extra.is_empty() {
-                0
+            (Vec::new(), Vec::new())
+        };
+        let old = self.info[g as usize];
+        let (old_start, old_extras, old_sides) = info_records(old);
+        let total = extra.len() + sides.len();
+        let (start, extra, sides) = if extra.len() == old_extras && sides.len() == old_sides {
+            (old_start, extra, sides)
+        } else {
+            self.extras_garbage += old_extras + old_sides;
+            if total == 0 || self.extras_len + total > self.extra_record_limit() {
+                // (Past the texture's bound the node shows its primary sample and its mean
+                // filtered one only, until the next compaction makes room.)
+                (0, Vec::new(), Vec::new())
             } else {
                 let s = self.extras_len;
-                self.extras_len += extra.len();
+                self.extras_len += total;
                 self.grow_extras(self.extras_len);
-                s
+                (s, extra, sides)
             }
         };
-        // (Past the start field's range the node shows its primary sample only, until the
-        // next compaction.)
-        let extra = if start + extra.len() > MAX_EXTRA_RECORDS { Vec::new() } else { extra };
         let et = self.extra_texels();
-        for (k, (tag, vals)) in extra.iter().enumerate() {
+        for (k, (tag, vals)) in extra.iter().chain(sides.iter()).enumerate() {
             let mut rec = vec![[0f32; 4]; et];
             rec[0] = *tag;
             for (c, v) in vals.iter().take(self.channels).enumerate() {
@@ -361,7 +390,7 @@ impl GpuPool {
             let r0 = (start + k) * et;
             diff_half(&mut self.extras[r0 * 4..(r0 + et) * 4], &rec, Tex::Extras, r0, &mut self.dirty);
         }
-        let mut info = (start as u32) << 8 | extra.len() as u32;
+        let mut info = (start as u32) << 8 | (sides.len() as u32) << INFO_SIDES_SHIFT | extra.len() as u32;
         if live && d.all_children {
             info |= INFO_ALL_CHILDREN;
         }
@@ -711,6 +740,11 @@ impl GpuPool {
         let s = &self.extras[i * 4..i * 4 + 4];
         [s[0], s[1], s[2], s[3]]
     }
+}
+
+/// An info texel's (first record, extra samples, side records).
+pub fn info_records(info: u32) -> (usize, usize, usize) {
+    (((info >> 8) & 0x3f_ffff) as usize, (info & 0xf) as usize, ((info >> INFO_SIDES_SHIFT) & 0xf) as usize)
 }
 
 /// Copies `new` over `old` (at texel `at` of `tex`), recording the range that differed.

@@ -174,11 +174,23 @@ fn a_wing_painted_red_above_and_blue_below_shows_no_purple_at_any_footprint() {
     let (p, _) = top[0];
     let v = packed.filtered(p, None, root / 4.0, 0);
     assert!(purple(&v), "the normal-less filtered sample at depth 2 mixes both sides: {v:?}");
-    // The editable tree agrees; its all-sides lookup (what the studio's GPU view shows)
-    // blends them too, and equals the sided one where the cell holds one side only.
+    // The editable tree agrees; its all-sides lookup (the filtered samples alone) blends them
+    // too, and equals the sided one where the cell holds one side only.
     let (p, n) = top[0];
     assert!(!purple(&t.get_filtered(p, Some(n), root / 4.0, 0)));
     assert!(purple(&t.get_filtered_all_sides(p, Some(n), root / 4.0, 0)));
+    // The side records the studio's GPU pool holds (`Octex::filtered_sides`): the record
+    // facing each side is that side's mean.
+    let node = node_at(&t, p, 2);
+    let sides = t.filtered_sides(node);
+    assert!(sides.len() >= 2, "{sides:?}");
+    for normal in [n, -n] {
+        let facing =
+            sides.iter().filter_map(|(d, v)| Some((d.as_ref()?.dot(normal), &v[0]))).max_by(|a, b| a.0.total_cmp(&b.0));
+        let (cos, v) = facing.expect("a tagged side");
+        assert!(cos > 0.9, "a record faces {normal}: {sides:?}");
+        assert!(close(*v, same_side_mean(&t, node, normal).unwrap(), 0.03), "{normal}: {v:?}");
+    }
     let fine = root / (1u32 << 8) as f32;
     for &(p, n) in &top[..50] {
         assert_eq!(t.get_filtered(p, Some(n), fine, 0), t.get_filtered_all_sides(p, Some(n), fine, 0), "{p}");

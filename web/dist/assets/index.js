@@ -4241,10 +4241,10 @@ precision highp int;
 precision highp usampler2D;
 
 uniform usampler2D uNodes;
-uniform usampler2D uInfo;      // bit 31 all children, bit 30 cut, bits 8..30 extras start, 0..8 count
+uniform usampler2D uInfo;      // bit 31 all children, bit 30 cut, bits 8..30 first record, 0..4 extras, 4..8 sides
 uniform usampler2D uGrid;      // (slot + 1) | depth << 27 of the node holding each depth-5 cell
 uniform sampler2D uSamples;    // per slot: primary tag, C values, C filtered values
-uniform sampler2D uExtras;     // records: tag, C values
+uniform sampler2D uExtras;     // records: tag, C values (extra samples, then side records)
 uniform vec3 uRootMin;
 uniform float uRootSize;
 uniform float uLatticeScale;  // 2^21 / root size, in f32 as the core computes it
@@ -4275,37 +4275,53 @@ const uint CUT = 0x40000000u;
 
 ivec2 at(int i) { return ivec2(i % W, i / W); }
 
-// The texel where a node's chosen sample's values start: >= 0 in uSamples, < 0 in uExtras
-// (-(texel + 1)).
-int pick(int node, vec3 n) {
-  int st = 1 + 2 * uChannels;
-  int base = node * st;
-  uint info = texelFetch(uInfo, at(node), 0).r;
-  int start = int((info >> 8u) & 0x3FFFFFu);
-  int count = int(info & 0xFFu);
-  int best = -1;
-  float bestDot = -1e9;
-  int untagged = -1;
-  vec4 t0 = texelFetch(uSamples, at(base), 0);
-  if (t0.w < 1.5) untagged = base + 1;
-  else { bestDot = dot(t0.xyz, n); best = base + 1; }
-  for (int k = 0; k < 16; k++) {
+// Among a node's records in uExtras from record "first" ("count" of them), after the candidate
+// already found (best, bestDot, untagged: texel addresses as below, -1 for none), the one a
+// lookup facing n reads: the closest tagged one within the threshold, else the first
+// untagged one, else the closest tagged one (the core's rule, paper section 5).
+int pickRecords(int first, int count, vec3 n, int best, float bestDot, int untagged) {
+  for (int k = 0; k < 15; k++) {
     if (k >= count) break;
-    int r = (start + k) * (1 + uChannels);
+    int r = (first + k) * (1 + uChannels);
     vec4 t = texelFetch(uExtras, at(r), 0);
-    if (t.w < 1.5) { if (untagged < 0) untagged = -(r + 1) - 1; }
+    if (t.w < 1.5) { if (untagged == -1) untagged = -(r + 1) - 1; }
     else {
       float d = dot(t.xyz, n);
-      if (d > bestDot) { bestDot = d; best = -(r + 1) - 1; }
+      if (best == -1 || d > bestDot) { bestDot = d; best = -(r + 1) - 1; }
     }
   }
   if (best != -1 && bestDot >= uCosThreshold) return best;
   if (untagged != -1) return untagged;
-  if (best != -1) return best;
-  return base + 1;
+  return best;
 }
 
-int filtered(int node) { return node * (1 + 2 * uChannels) + 1 + uChannels; }
+// The texel where a node's chosen sample's values start: >= 0 in uSamples, < 0 in uExtras
+// (-(texel + 1)).
+int pick(int node, vec3 n) {
+  int base = node * (1 + 2 * uChannels);
+  uint info = texelFetch(uInfo, at(node), 0).r;
+  int start = int((info >> 8u) & 0x3FFFFFu);
+  int count = int(info & 0xFu);
+  vec4 t0 = texelFetch(uSamples, at(base), 0);
+  int best = t0.w < 1.5 ? -1 : base + 1;
+  int untagged = t0.w < 1.5 ? base + 1 : -1;
+  int a = pickRecords(start, count, n, best, best == -1 ? -1e9 : dot(t0.xyz, n), untagged);
+  return a == -1 ? base + 1 : a;
+}
+
+// The node's filtered sample as a lookup facing n reads it: at a thin part (a parent with
+// side records, after its extra samples) the side facing n, else the mean of its subtree
+// (Octex::get_filtered).
+int filtered(int node, vec3 n) {
+  uint info = texelFetch(uInfo, at(node), 0).r;
+  int sides = int((info >> 4u) & 0xFu);
+  if (sides > 0) {
+    int first = int((info >> 8u) & 0x3FFFFFu) + int(info & 0xFu);
+    int a = pickRecords(first, sides, n, -1, -1e9, -1);
+    if (a != -1) return a;
+  }
+  return node * (1 + 2 * uChannels) + 1 + uChannels;
+}
 
 vec4 fetchValue(int addr, int ch) {
   if (addr >= 0) return texelFetch(uSamples, at(addr + ch), 0);
@@ -4342,7 +4358,7 @@ void lookup(vec3 p, vec3 n, float width, out int a0, out int a1, out float t,
       // level-of-detail cut) its filtered one.
       uint kids = 0u;
       for (int o = 0; o < 8; o++) kids |= texelFetch(uNodes, at(node * 8 + o), 0).r;
-      int here = (kids == 0u && (info & CUT) == 0u) ? pick(node, n) : filtered(node);
+      int here = (kids == 0u && (info & CUT) == 0u) ? pick(node, n) : filtered(node, n);
       if (depth == d0) a0 = here;
       if (depth == d0 + 1 || kids == 0u) {
         a1 = here;
@@ -4355,7 +4371,7 @@ void lookup(vec3 p, vec3 n, float width, out int a0, out int a1, out float t,
     if (child == 0u) {
       // A leaf, or a missing child: the node's own sample stands for everything below
       // (off the surface below a parent with all its children, or on the cut: the filtered).
-      a1 = (info & (ALL_CHILDREN | CUT)) != 0u ? filtered(node) : pick(node, n);
+      a1 = (info & (ALL_CHILDREN | CUT)) != 0u ? filtered(node, n) : pick(node, n);
       if (a0 == -2147483647) a0 = a1;
       return;
     }
@@ -4364,7 +4380,7 @@ void lookup(vec3 p, vec3 n, float width, out int a0, out int a1, out float t,
     cmin += vec3(o) * csize;
     depth += 1;
   }
-  a1 = filtered(node);
+  a1 = filtered(node, n);
   if (a0 == -2147483647) a0 = a1;
 }
 

@@ -231,9 +231,10 @@ impl Octex {
         self.get_filtered_sided(p, normal, width, channel, true)
     }
 
-    /// [`Octex::get_filtered`] as the studio's GPU view answers it today: a parent at a
-    /// thin part gives the mean of all its sides (its stored filtered sample), not the
-    /// record of the side facing `normal`; leaves still pick their sample by normal.
+    /// [`Octex::get_filtered`] without the side records of thin parts: a parent at a thin
+    /// part gives the mean of all its sides (its stored filtered sample), not the record of
+    /// the side facing `normal`; leaves still pick their sample by normal. (What a reader
+    /// that keeps only the filtered samples shows; a comparison for tests and tools.)
     pub fn get_filtered_all_sides(
         &self,
         p: glam::Vec3,
@@ -548,6 +549,20 @@ impl Octex {
             }
         }
         self.filtered_value(node, channel)
+    }
+
+    /// The side records of a parent at a thin part, among which [`Octex::get_filtered`]
+    /// picks the one facing the lookup's normal: each side's normal (`None` for the record
+    /// of the untagged samples) and its value per channel, the area-weighted mean of the
+    /// same-side samples under the cell. Empty where the node has none (a leaf, or a parent
+    /// whose surface faces one way: its filtered sample stands for every lookup). Valid
+    /// after [`Octex::update_filtered`].
+    pub fn filtered_sides(&self, node: NodeId) -> Vec<(Option<glam::Vec3>, Vec<Value>)> {
+        self.side_records(node)
+            .unwrap_or_default()
+            .into_iter()
+            .map(|(code, vals)| (super::normal::decode(code), vals))
+            .collect()
     }
 
     /// The direction of the normal-tagged samples under `node` (their area-weighted mean
