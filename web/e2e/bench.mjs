@@ -13,10 +13,11 @@
 // CPU rasterizer on this machine, not of a GPU.
 //  4. opening: a second page on the running server, then the saved octex in a fresh server
 //     (time to the first frame with the whole pool, bytes received), after growing.
-// Usage: node e2e/bench.mjs [MODEL] [--nodes N] [--seconds S] [--speed PX_PER_S] [--octex FILE]
+// Usage: node e2e/bench.mjs [MODEL] [--nodes N] [--seconds S] [--speed PX_PER_S] [--octex FILE] [--live-only]
 //        (default bunny.off, 1000000 nodes (0: do not grow), 4 s strokes at 2000 px/s; the
 //        growth stops after 60 passes, about 0.75 M nodes on the bunny: for a 1 M-node tree
-//        start from the one `e2e/latency.mjs` grows, with --octex and --nodes 0).
+//        start from the one `e2e/latency.mjs` grows, with --octex and --nodes 0; --live-only: the
+//        live strokes alone, on the given or fresh octex).
 import fs from "node:fs";
 import path from "node:path";
 import { launchBrowser, modelsDir, openPage, startStudio, stopStudio, tmpDir } from "./lib.mjs";
@@ -130,18 +131,22 @@ async function liveStroke({ seconds, speed, radius, drawing }) {
     const r = app.viewer.renderer;
     r.benchRender ??= r.render;
     r.render = drawing ? r.benchRender : () => {};
-    // The server's paint and pack time of each piece, from its ack (the ack comes after the
-    // piece's update, so the piece is recorded by then).
+    // The server's paint and pack time of each piece, from its ack, by seq: joined with the
+    // pieces once the stroke is over. (The ack is sent after the piece's update, but a
+    // compressed update, or one queued behind it, is inflated asynchronously, so its piece is
+    // recorded after the ack arrived: matching at the ack missed every piece once frames held
+    // the page and the pieces grew past 16 KiB.)
     if (!app.benchOnText) {
       app.benchOnText = app.onText;
+      app.benchAcks = new Map();
       app.onText = (m) => {
         app.benchOnText(m);
         if (m.type === "ack" && m.ok && m.paint_ms !== undefined) {
-          const pc = app.pieces.findLast((p) => p.seq === m.seq);
-          if (pc) Object.assign(pc, { serverPaint: m.paint_ms, serverPack: (m.pack_ms ?? 0) + (m.encode_ms ?? 0) });
+          app.benchAcks.set(m.seq, { serverPaint: m.paint_ms, serverPack: (m.pack_ms ?? 0) + (m.encode_ms ?? 0), serverFind: m.find_ms, slots: m.slots });
         }
       };
     }
+    app.benchAcks.clear();
     // Frame intervals while the stroke runs (requestAnimationFrame to the next one that drew).
     app.benchFrames = [];
     let last = performance.now();
@@ -189,13 +194,16 @@ async function liveStroke({ seconds, speed, radius, drawing }) {
     app.benchFrames = null;
     app.viewer.renderer.render = app.viewer.renderer.benchRender;
     app.viewer.invalidate();
-    return { pieces: app.pieces.slice(p0), frames };
+    const pieces = app.pieces.slice(p0).map((p) => ({ ...p, ...app.benchAcks.get(p.seq) }));
+    const seqs = new Set(pieces.map((p) => p.seq));
+    const unmatched = [...app.benchAcks.keys()].filter((s) => !seqs.has(s)).length;
+    return { pieces, frames, acks: app.benchAcks.size, unmatched };
   }, p0);
   await cdp.detach();
   return { ...r, events, dispatched, path: perimeter };
 }
 
-function reportLive(title, { pieces, frames, events, dispatched }, speed, drawing) {
+function reportLive(title, { pieces, frames, events, dispatched, acks, unmatched }, speed, drawing) {
   const lag = pieces.map((p) => p.toUpload);
   const third = Math.max(1, Math.floor(pieces.length / 3));
   const server = pieces.filter((p) => p.serverPaint !== undefined);
@@ -211,9 +219,12 @@ function reportLive(title, { pieces, frames, events, dispatched }, speed, drawin
   console.log(
     `  backlog: median lag of the first third ${pct(lag.slice(0, third), 0.5).toFixed(1)} ms, of the last third ${pct(lag.slice(-third), 0.5).toFixed(1)} ms`,
   );
+  // "n/a" where no piece has the figure (a percentile of nothing).
+  const ms = (xs) => (xs.length ? `${pct(xs, 0.5).toFixed(1)} ms` : "n/a");
   console.log(
-    `  per piece, medians: server paint ${pct(server.map((p) => p.serverPaint), 0.5).toFixed(1)} ms, server pack ${pct(server.map((p) => p.serverPack), 0.5).toFixed(1)} ms, ` +
-      `event -> sent ${pct(pieces.map((p) => p.toSend), 0.5).toFixed(1)} ms, bytes ${pct(server.map((p) => p.bytes), 0.5)}`,
+    `  per piece, medians: server paint ${ms(server.map((p) => p.serverPaint))}, server pack ${ms(server.map((p) => p.serverPack))}, ` +
+      `event -> sent ${ms(pieces.map((p) => p.toSend))}, bytes ${server.length ? pct(server.map((p) => p.bytes), 0.5) : "n/a"} ` +
+      `(${acks} acks with timings, ${unmatched} of them matching no piece)`,
   );
   if (frames?.length) {
     console.log(
@@ -221,6 +232,14 @@ function reportLive(title, { pieces, frames, events, dispatched }, speed, drawin
         `median ${pct(frames, 0.5).toFixed(1)} ms, p90 ${pct(frames, 0.9).toFixed(1)} ms, ${frames.length} frames`,
     );
   }
+  const f = (x) => (x === undefined ? "-" : x.toFixed(1));
+  console.log(
+    "  first pieces (lag / server paint / find slots / pack, ms; slots rewritten): " +
+      pieces
+        .slice(0, 8)
+        .map((p) => `${f(p.toUpload)}/${f(p.serverPaint)}/${f(p.serverFind)}/${f(p.serverPack)}; ${p.slots ?? "-"}`)
+        .join(", "),
+  );
   const hist = [8, 16, 30, 60, 120, 250, 500, 1000, Infinity];
   let lo = 0;
   console.log(
@@ -268,6 +287,11 @@ async function orbitFps(seconds) {
 await dabs(2, 32);
 const first = args.includes("--octex") ? "the given octex" : "the fresh octex";
 await lives(`live stroke at ${speed} px/s on ${first}`);
+if (args.includes("--live-only")) {
+  await browser.close();
+  await stopStudio(st);
+  process.exit(0);
+}
 report(`64-pixel dab (radius 32) on ${first}`, await dabs(20, 32));
 console.log(`orbit frame rate, ${(await page.evaluate(() => window.octexStudio.status.nodes)).toLocaleString()} nodes: ${(await orbitFps(5)).toFixed(1)} fps`);
 

@@ -61,16 +61,17 @@ export class PoolTextures {
       }
     }
     this.width = h.width;
+    const last = h.part + 1 === h.parts;
     if (replaced) {
-      // Fill the CPU copies first; the textures upload them whole.
+      // Fill the CPU copies first; the textures upload them whole, once the update's last
+      // part is in (the parts of a whole pool fill the copies; uploading at each part would
+      // upload the textures again and again).
       u.spans.forEach(([tex, start], k) => {
         const c = tex === 2 || tex === 3 ? 4 : 1;
         (this.tex[tex]!.image.data as Uint32Array | Uint16Array).set(u.data[k]!, start * c);
       });
-      this.tex.forEach((t) => {
-        t.needsUpdate = true;
-        this.renderer.initTexture(t);
-      });
+      this.tex.forEach((t) => (t.needsUpdate = true));
+      if (last) this.uploadPending();
       return true;
     }
     const gl = this.renderer.getContext() as WebGL2RenderingContext;
@@ -120,6 +121,14 @@ export class PoolTextures {
     });
     gl.bindTexture(gl.TEXTURE_2D, null);
     state.reset();
+    if (last) this.uploadPending();
     return false;
+  }
+
+  /** Uploads the textures reallocated by this update's parts (their CPU copies are complete). */
+  private uploadPending(): void {
+    for (const t of this.tex) {
+      if (!(this.renderer.properties.get(t) as { __webglTexture?: WebGLTexture }).__webglTexture) this.renderer.initTexture(t);
+    }
   }
 }

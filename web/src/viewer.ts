@@ -18,6 +18,12 @@ export class Viewer {
   private mesh: THREE.Mesh | null = null;
   private channels: ChannelInfo[] = [];
   private dirty = true;
+  /**
+   * An update in several parts is being applied: frames wait for its last part (a frame
+   * would show a torn pool, and in software GL each frame of a large tree takes most of a
+   * second: drawn between the parts of a whole pool, they held its opening for seconds).
+   */
+  private partial = false;
   private frameCallbacks: (() => void)[] = [];
   /** Rendered frames (for the frame-rate benchmark). */
   frames = 0;
@@ -158,6 +164,7 @@ export class Viewer {
   }
 
   applyPool(u: PoolUpdate): void {
+    this.partial = u.header.part + 1 < u.header.parts;
     const un = this.material.uniforms;
     if (this.pool.apply(u)) {
       un.uNodes!.value = this.pool.tex[0];
@@ -208,7 +215,7 @@ export class Viewer {
   }
 
   private render(): void {
-    if (!this.dirty && !this.continuous) return;
+    if ((!this.dirty && !this.continuous) || this.partial) return;
     this.dirty = false;
     this.renderer.render(this.scene, this.camera);
     this.frames++;

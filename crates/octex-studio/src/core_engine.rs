@@ -201,6 +201,11 @@ impl Engine for CoreEngine {
         self.octex().depth(NodeId(slot))
     }
 
+    fn is_live(&self, slot: u32) -> bool {
+        // As write_node: every slot below the count.
+        slot < self.slots
+    }
+
     fn write_node(&self, slot: u32, sink: &mut dyn NodeSink) -> bool {
         if slot >= self.slots {
             return false;

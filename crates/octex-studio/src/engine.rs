@@ -163,6 +163,17 @@ pub trait Engine: Send {
     fn depth(&self, slot: u32) -> u8;
     /// Writes node `slot` into `sink`; returns false if the slot holds no node.
     fn write_node(&self, slot: u32, sink: &mut dyn NodeSink) -> bool;
+    /// Whether `slot` holds a node ([`Engine::write_node`]'s answer, without writing it:
+    /// the GPU pool asks for every slot a change touched).
+    fn is_live(&self, slot: u32) -> bool {
+        struct Nothing;
+        impl NodeSink for Nothing {
+            fn child(&mut self, _: usize, _: u32) {}
+            fn sample(&mut self, _: Option<[f32; 3]>, _: &[[f32; 4]]) {}
+            fn filtered(&mut self, _: &[[f32; 4]], _: bool) {}
+        }
+        self.write_node(slot, &mut Nothing)
+    }
     /// Starts a live stroke of `brush` seen from `camera` (mirrored by `mirror`).
     ///
     /// # Errors

@@ -490,10 +490,7 @@ impl GpuPool {
             Some(c) => matches!(changed, Changed::All) || held(c) > self.slot_limit() as usize,
         };
         let depth = if rebuild { self.cut_depth_for(engine) } else { self.cut.as_ref().map_or(0, |c| c.depth) };
-        let live = |s: u32| {
-            let mut p = NodeData::default();
-            s < engine.slot_count() && engine.write_node(s, &mut p)
-        };
+        let live = |s: u32| s < engine.slot_count() && engine.is_live(s);
         let touched: Vec<u32> = if rebuild {
             let mut c = Cut { depth, ..Cut::default() };
             // Breadth-first from the root: parents get lower slots, like the engine's.

@@ -599,6 +599,11 @@ impl Painter {
         open.last_activity = Instant::now();
         let paint_ms = applied.paint_ms;
         let find_ms = t0.elapsed().as_secs_f64() * 1e3 - paint_ms;
+        // Slots the piece rewrote in the pool (-1: all), for the benchmarks.
+        let slots = match &applied.changed {
+            Changed::Nodes(v) => v.len() as i64,
+            Changed::All => -1,
+        };
         let t1 = Instant::now();
         self.doc.pool.update(self.doc.engine.as_ref(), &applied.changed);
         let pack_ms = find_ms + t1.elapsed().as_secs_f64() * 1e3;
@@ -623,7 +628,7 @@ impl Painter {
         let rev = self.shared.meta().revision;
         Ok(json!({
             "added": applied.added, "removed": applied.removed, "pixels": applied.pixels, "revision": rev,
-            "paint_ms": paint_ms, "pack_ms": pack_ms, "encode_ms": encode_ms, "bytes": bytes,
+            "paint_ms": paint_ms, "find_ms": find_ms, "pack_ms": pack_ms, "encode_ms": encode_ms, "bytes": bytes, "slots": slots,
             "logged": logged, "warning": applied.warning,
         }))
     }
