@@ -615,6 +615,76 @@ mod tests {
         assert!(sided > 20, "the lookups reach side records ({sided})");
     }
 
+    /// The built-in wing painted red from above and blue from below, over its whole surface.
+    fn painted_wing() -> (CoreEngine, Mesh) {
+        let mesh = octex::mesh::builtin("wing").unwrap();
+        let surface = Surface::new(&mesh);
+        let tex = Octex::new(&surface, vec![ChannelDesc::color("diffuse", [1.0, 1.0, 1.0])]).unwrap();
+        let mut e = CoreEngine::with_octex(&mesh, tex);
+        for (eye, color) in [(Vec3::new(0.1, 4.0, 0.2), [1.0, 0.0, 0.0]), (Vec3::new(0.1, -4.0, 0.2), [0.0, 0.0, 1.0])]
+        {
+            let cam = Camera::new(eye, Vec3::ZERO, Vec3::Z, 300, 300);
+            let brush =
+                Brush { color: octex::paint::BrushColor::Rgb(color), radius: 40.0, hardness: 1.0, ..Brush::default() };
+            e.begin_stroke(&cam, &brush, None, &Settings::default()).unwrap();
+            let pts: Vec<StrokePoint> = (0..16)
+                .flat_map(|y| (0..16).map(move |x| StrokePoint::new(10.0 + 18.0 * x as f32, 10.0 + 18.0 * y as f32)))
+                .collect();
+            e.extend_stroke(&pts, true).unwrap();
+        }
+        e.refresh_stats();
+        (e, mesh)
+    }
+
+    #[test]
+    fn the_page_textures_read_a_thin_wings_side_records_as_the_tree_does() {
+        let (e, mesh) = painted_wing();
+        let tex = e.octex();
+        let root = tex.root_cube().size;
+        // Points on both faces, with their normals (the wing's faces are y-up and y-down).
+        let mut pts = Vec::new();
+        for t in 0..mesh.triangles.len() {
+            let [a, b, c] = mesh.triangle(t);
+            let Some(n) = (b - a).cross(c - a).try_normalize() else { continue };
+            if n.y.abs() > 0.9 && t % 3 == 0 {
+                pts.push(((a + b + c) / 3.0, n));
+            }
+        }
+        for max_rows in [crate::gpu::DEFAULT_MAX_ROWS, 4] {
+            let mut pool = GpuPool::with_max_rows(&e, max_rows);
+            let mut page = PageTextures::default();
+            for m in pool.take_messages(serde_json::json!({}), false) {
+                page.apply(&m);
+            }
+            for t in 0..4 {
+                let per = if t == 2 || t == 3 { 4 } else { 1 };
+                assert!(page.tex[t].len() <= pool.max_rows() as usize * page.width * per, "texture {t}");
+            }
+            if max_rows != crate::gpu::DEFAULT_MAX_ROWS {
+                // (A cut this coarse shows its own level; the bound is what is checked.)
+                assert!(page.cut.is_some());
+                continue;
+            }
+            let (mut sided, mut n) = (0, 0);
+            for &(p, nrm) in &pts {
+                for d in 0..8 {
+                    let width = root / (1u32 << d) as f32;
+                    let want = tex.get_filtered(p, Some(nrm), width, 0);
+                    let got = page.lookup(tex, p, nrm, width, 0);
+                    assert!(
+                        (0..4).all(|k| (want[k] - got[k]).abs() < 2e-3),
+                        "{p} {nrm} depth {d}: {want:?} vs {got:?}"
+                    );
+                    let mean = tex.get_filtered_all_sides(p, Some(nrm), width, 0);
+                    sided += usize::from((0..4).any(|k| (mean[k] - want[k]).abs() > 0.1));
+                    n += 1;
+                }
+            }
+            eprintln!("{n} wing lookups, {sided} read a side record");
+            assert!(n > 500 && sided > n / 10, "{sided} of {n}");
+        }
+    }
+
     #[test]
     fn a_tree_too_large_for_the_textures_is_shown_as_a_cut() {
         let (e, mesh) = painted_sphere();
