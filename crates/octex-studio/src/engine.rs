@@ -82,6 +82,13 @@ pub trait NodeSink {
     /// its potential children exist (then a point in a missing octant is off the surface
     /// and takes the filtered value, as the core's lookups do).
     fn filtered(&mut self, values: &[[f32; 4]], all_children: bool);
+    /// Adds one side record of a parent at a thin part: the filtered sample of the surface
+    /// facing `normal` (`None`: of the untagged samples), one value per channel. A filtered
+    /// lookup whose normal faces a side reads its record instead of the filtered sample
+    /// (`octex::Octex::get_filtered`). Nodes without side records never call it.
+    fn side(&mut self, normal: Option<[f32; 3]>, values: &[[f32; 4]]) {
+        let _ = (normal, values);
+    }
 }
 
 /// Which nodes a change touched.
@@ -156,6 +163,17 @@ pub trait Engine: Send {
     fn depth(&self, slot: u32) -> u8;
     /// Writes node `slot` into `sink`; returns false if the slot holds no node.
     fn write_node(&self, slot: u32, sink: &mut dyn NodeSink) -> bool;
+    /// Whether `slot` holds a node ([`Engine::write_node`]'s answer, without writing it:
+    /// the GPU pool asks for every slot a change touched).
+    fn is_live(&self, slot: u32) -> bool {
+        struct Nothing;
+        impl NodeSink for Nothing {
+            fn child(&mut self, _: usize, _: u32) {}
+            fn sample(&mut self, _: Option<[f32; 3]>, _: &[[f32; 4]]) {}
+            fn filtered(&mut self, _: &[[f32; 4]], _: bool) {}
+        }
+        self.write_node(slot, &mut Nothing)
+    }
     /// Starts a live stroke of `brush` seen from `camera` (mirrored by `mirror`).
     ///
     /// # Errors
