@@ -10,6 +10,7 @@
 //! OCTEX_SCALE_SIZES=12000,1000000 cargo bench -p octex --bench scale
 //! OCTEX_SCALE_ROUNDS=5 OCTEX_SCALE_SEED=1 OCTEX_SCALE_MODEL=path/to/mesh.off ...
 //! OCTEX_SCALE_SOAK=20000 cargo bench -p octex --bench scale   # the soak run instead
+//! OCTEX_SCALE_SOAK_COMPACT=0 ...                           # the soak, the session never compacting
 //! OCTEX_SCALE_CACHE=0 ...                                  # grow again, ignore the cache
 //! OCTEX_SCALE_MEMORY=0 ...                                 # times only: no memory, pack, save
 //! OCTEX_SCALE_CASES=0,1 ...                                # only these cases (0 dab 64 px^2,
@@ -21,7 +22,13 @@
 //! later run loads them when every size asked for is there, and grows them again (and
 //! rewrites the cache) when one is missing or does not load (the file format changed). A
 //! loaded tree holds the same cells and samples as the grown one but in the file's
-//! breadth-first slot order, so compare figures measured on the same kind of tree.
+//! breadth-first slot order (the compact layout, [`Octex::compact`]), so compare figures
+//! measured on the same kind of tree.
+//!
+//! When it grows the trees, the bench paints each stroke on a twin too, compacted whenever
+//! [`CompactPolicy::default`] says so (as a [`Session`] does), and checks that both save
+//! to the same bytes; at each size it times the grown tree, the same tree compacted, the
+//! twin, and the compacted tree through a session with the default policy, interleaved.
 //!
 //! The growth is a pure function of the seed and the model (a splitmix64 stream, no
 //! threads deciding anything): the same seed gives the same tree, stroke for stroke. Each
@@ -40,7 +47,7 @@ use glam::Vec3;
 use octex::paint::{
     apply_stroke_with, Brush, BrushColor, Camera, ProjectedSurface, Scratch, Session, Settings, Stroke,
 };
-use octex::{mesh, ChannelDesc, Octex, Surface};
+use octex::{mesh, ChannelDesc, CompactPolicy, Octex, Surface};
 
 /// splitmix64: a small, fixed generator, so that the grown tree does not depend on the
 /// version of any random-number crate.
@@ -105,16 +112,48 @@ fn growth_stroke(rng: &mut Rng) -> Stroke {
     Stroke::new(brush, &pts)
 }
 
-/// Grows `tex` by random strokes until it holds at least `target` nodes.
-fn grow(tex: &mut Octex, s: &Surface, rng: &mut Rng, target: usize, scratch: &mut Scratch, strokes: &mut usize) {
+/// A tree grown by the same strokes as the plain one, compacted whenever the default
+/// policy says so after a stroke (as a [`Session`] does): how many times and how long.
+struct Compacting {
+    tex: Octex,
+    count: usize,
+    time: Duration,
+    paint: Duration,
+}
+
+/// Grows `tex` by random strokes until it holds at least `target` nodes; paints the same
+/// strokes on `twin` (compacting it when due), timing each tree's strokes apart.
+#[allow(clippy::too_many_arguments)]
+fn grow(
+    tex: &mut Octex,
+    twin: &mut Compacting,
+    s: &Surface,
+    rng: &mut Rng,
+    target: usize,
+    scratch: &mut Scratch,
+    strokes: &mut usize,
+    paint: &mut Duration,
+) {
     let extent = s.bounds().extent().max_element();
     let settings = Settings::default();
+    let policy = CompactPolicy::default();
     while tex.node_count() < target {
         let cam = growth_camera(rng, s, extent);
         let proj = ProjectedSurface::new(s, &cam);
         for _ in 0..8 {
             let st = growth_stroke(rng);
+            let t0 = Instant::now();
             apply_stroke_with(tex, s, &proj, &st, &settings, scratch).expect("growth stroke");
+            *paint += t0.elapsed();
+            let t0 = Instant::now();
+            apply_stroke_with(&mut twin.tex, s, &proj, &st, &settings, scratch).expect("growth stroke");
+            twin.paint += t0.elapsed();
+            if policy.due(&twin.tex) {
+                let t0 = Instant::now();
+                twin.tex.compact();
+                twin.time += t0.elapsed();
+                twin.count += 1;
+            }
             *strokes += 1;
             if tex.node_count() >= target {
                 break;
@@ -215,9 +254,10 @@ fn cases() -> Vec<Case> {
     ]
 }
 
-/// Times every case on `tex` through the engine and through a session, interleaved, and
+/// Times every case on each tree of `trees` (a name, the tree, the session's compaction
+/// policy) through the engine and through a session, all interleaved round by round, and
 /// prints the minima.
-fn measure(tex: &Octex, s: &Surface, rounds: usize) {
+fn measure(trees: &[(&str, &Octex, Option<CompactPolicy>)], s: &Surface, rounds: usize) {
     let b = s.bounds();
     let cam = Camera::framing(b.center(), b.extent().length() * 0.5, Vec3::Z, 1920, 1080);
     let proj = ProjectedSurface::new(s, &cam);
@@ -232,59 +272,106 @@ fn measure(tex: &Octex, s: &Surface, rounds: usize) {
         .filter(|(i, _)| pick.as_ref().is_none_or(|p| p.contains(i)))
         .map(|(_, c)| c)
         .collect();
-    let mut session = Session::new(tex.clone(), s.clone());
-    session.prepare_view(&cam).unwrap();
     let n = cases.len();
-    let mut engine = vec![Duration::MAX; n];
-    let mut engine_prune = vec![Duration::MAX; n];
-    let mut sess = vec![Duration::MAX; n];
-    let mut engine_cpu = vec![Duration::MAX; n];
-    let mut sess_cpu = vec![Duration::MAX; n];
-    let mut undo = vec![Duration::MAX; n];
-    // Bytes of journal each case's undo step holds: the pages its stroke copied (a figure
-    // that, unlike the times, does not vary with the load of the machine).
-    let mut step_bytes = vec![0usize; n];
-    for _ in 0..rounds {
-        for (i, c) in cases.iter().enumerate() {
-            let mut t = tex.clone();
-            let c0 = cpu_time();
-            let t0 = Instant::now();
-            let r = apply_stroke_with(&mut t, s, &proj, &c.stroke, &settings, &mut scratch).unwrap();
-            let e = t0.elapsed();
-            engine_cpu[i] = engine_cpu[i].min(cpu_time().saturating_sub(c0));
-            if e < engine[i] {
-                engine[i] = e;
-                engine_prune[i] = r.timings.prune;
+    struct Figures {
+        session: Session,
+        engine: Vec<Duration>,
+        engine_prune: Vec<Duration>,
+        sess: Vec<Duration>,
+        engine_cpu: Vec<Duration>,
+        sess_cpu: Vec<Duration>,
+        undo: Vec<Duration>,
+        // Bytes of journal each case's undo step holds: the pages its stroke copied (a
+        // figure that, unlike the times, does not vary with the load of the machine).
+        step_bytes: Vec<usize>,
+    }
+    let mut figs: Vec<Figures> = trees
+        .iter()
+        .map(|&(_, tex, policy)| {
+            let mut session = Session::new(tex.clone(), s.clone());
+            session.set_compaction(policy);
+            session.prepare_view(&cam).unwrap();
+            Figures {
+                session,
+                engine: vec![Duration::MAX; n],
+                engine_prune: vec![Duration::MAX; n],
+                sess: vec![Duration::MAX; n],
+                engine_cpu: vec![Duration::MAX; n],
+                sess_cpu: vec![Duration::MAX; n],
+                undo: vec![Duration::MAX; n],
+                step_bytes: vec![0; n],
             }
-            drop(t);
-            let c0 = cpu_time();
-            let t0 = Instant::now();
-            session.apply_stroke(&cam, &c.stroke, &settings).unwrap();
-            sess[i] = sess[i].min(t0.elapsed());
-            sess_cpu[i] = sess_cpu[i].min(cpu_time().saturating_sub(c0));
-            // Every earlier stroke was undone and the redo stack goes with a new stroke:
-            // the journal holds this step alone.
-            step_bytes[i] = session.journal().bytes();
-            let t0 = Instant::now();
-            assert!(session.undo().is_some(), "the stroke was recorded");
-            undo[i] = undo[i].min(t0.elapsed());
+        })
+        .collect();
+    for _ in 0..rounds {
+        for (&(_, tex, _), f) in trees.iter().zip(figs.iter_mut()) {
+            for (i, c) in cases.iter().enumerate() {
+                let mut t = tex.clone();
+                let c0 = cpu_time();
+                let t0 = Instant::now();
+                let r = apply_stroke_with(&mut t, s, &proj, &c.stroke, &settings, &mut scratch).unwrap();
+                let e = t0.elapsed();
+                f.engine_cpu[i] = f.engine_cpu[i].min(cpu_time().saturating_sub(c0));
+                if e < f.engine[i] {
+                    f.engine[i] = e;
+                    f.engine_prune[i] = r.timings.prune;
+                }
+                drop(t);
+                let c0 = cpu_time();
+                let t0 = Instant::now();
+                f.session.apply_stroke(&cam, &c.stroke, &settings).unwrap();
+                f.sess[i] = f.sess[i].min(t0.elapsed());
+                f.sess_cpu[i] = f.sess_cpu[i].min(cpu_time().saturating_sub(c0));
+                // Every earlier stroke was undone and the redo stack goes with a new stroke:
+                // the journal holds this step alone.
+                f.step_bytes[i] = f.session.journal().bytes();
+                let t0 = Instant::now();
+                assert!(f.session.undo().is_some(), "the stroke was recorded");
+                f.undo[i] = f.undo[i].min(t0.elapsed());
+            }
         }
     }
-    assert!(session.octex() == tex, "undo gave the tree back");
-    for i in 0..n {
+    for (&(name, tex, policy), f) in trees.iter().zip(&figs) {
+        assert!(f.session.octex() == tex, "undo gave the tree back");
         println!(
-            "  {:<18} engine {:>9.2} ms (prune+filter {:>8.2}; cpu {:>9.2})   Session {:>9.2} ms (cpu {:>9.2})   undo {:>8.2} ms   step {:>6.1} MB",
-            cases[i].name,
-            ms(engine[i]),
-            ms(engine_prune[i]),
-            ms(engine_cpu[i]),
-            ms(sess[i]),
-            ms(sess_cpu[i]),
-            ms(undo[i]),
-            step_bytes[i] as f64 / 1e6
+            "  [{name}] {} slots, {} scattered; session compaction {}",
+            tex.stats().slots,
+            tex.scattered_slots(),
+            if policy.is_some() { "on" } else { "off" }
+        );
+        for i in 0..n {
+            println!(
+                "  {:<18} engine {:>9.2} ms (prune+filter {:>8.2}; cpu {:>9.2})   Session {:>9.2} ms (cpu {:>9.2})   undo {:>8.2} ms   step {:>6.1} MB",
+                cases[i].name,
+                ms(f.engine[i]),
+                ms(f.engine_prune[i]),
+                ms(f.engine_cpu[i]),
+                ms(f.sess[i]),
+                ms(f.sess_cpu[i]),
+                ms(f.undo[i]),
+                f.step_bytes[i] as f64 / 1e6
+            );
+        }
+        println!(
+            "  session journal after the rounds: {} bytes; {} compactions in the session's strokes",
+            f.session.journal().bytes(),
+            f.session.compactions()
         );
     }
-    println!("  session journal after the rounds: {} bytes", session.journal().bytes());
+}
+
+/// `tex` compacted, and the least of `runs` compaction times (each on a fresh clone).
+fn compacted(tex: &Octex, runs: usize) -> (Octex, Duration) {
+    let mut best = Duration::MAX;
+    let mut out = None;
+    for _ in 0..runs.max(1) {
+        let mut c = tex.clone();
+        let t0 = Instant::now();
+        c.compact();
+        best = best.min(t0.elapsed());
+        out = Some(c);
+    }
+    (out.expect("at least one run"), best)
 }
 
 fn memory(tex: &Octex) {
@@ -346,28 +433,42 @@ fn rss_bytes() -> Option<u64> {
 }
 
 /// Paints `strokes` scripted strokes with undos and redos between on one model; prints the
-/// dab time, the tree and the journal every 1,000 strokes.
+/// dab time, the tree and the journal every 1,000 strokes. The strokes come from a fixed
+/// set of places (16 views, 8 stroke paths and brush sizes in each), each painted in a new
+/// colour every time, so that the tree stops growing once every place has been painted
+/// (`OCTEX_SCALE_SOAK_COMPACT=0`: the session never compacts).
 fn soak(s: &Surface, strokes: usize, seed: u64) {
     let tex = Octex::new(s, vec![ChannelDesc::color("diffuse", [1.0, 1.0, 1.0])]).unwrap();
     let mut session = Session::new(tex, s.clone());
+    if env_or("OCTEX_SCALE_SOAK_COMPACT", "1") == "0" {
+        session.set_compaction(None);
+    }
     let mut rng = Rng(seed);
     let extent = s.bounds().extent().max_element();
     let settings = Settings::default();
-    // A handful of views the artist comes back to, as in a real session.
+    // The places an artist comes back to, as in a real session: a view and a stroke in it.
     let views: Vec<Camera> = (0..16).map(|_| growth_camera(&mut rng, s, extent)).collect();
+    let places: Vec<(usize, Stroke)> = (0..views.len() * 8).map(|k| (k / 8, growth_stroke(&mut rng))).collect();
     let b = s.bounds();
     let probe_cam = Camera::framing(b.center(), b.extent().length() * 0.5, Vec3::Z, 1920, 1080);
     let probe = &cases()[1].stroke;
     let mut window = Duration::ZERO;
+    let mut window_cpu = Duration::ZERO;
     let mut count = 0u32;
     let t_all = Instant::now();
-    println!("soak: {strokes} strokes; every 1000: strokes, nodes, mean stroke ms, probe dab ms (min of 3), editable MB, journal MB, RSS MB");
+    println!(
+        "soak: {strokes} strokes from {} places; every 1000: strokes, nodes, slots, compactions, mean stroke ms (cpu), probe dab ms (min of 3; cpu), editable MB, journal MB, RSS MB",
+        places.len()
+    );
     for i in 1..=strokes {
-        let cam = &views[(rng.next() % views.len() as u64) as usize];
-        let st = growth_stroke(&mut rng);
+        let (view, shape) = &places[(rng.next() % places.len() as u64) as usize];
+        let mut st = shape.clone();
+        st.brush.color = BrushColor::Rgb([rng.f(), rng.f(), rng.f()]);
+        let c0 = cpu_time();
         let t0 = Instant::now();
-        session.apply_stroke(cam, &st, &settings).unwrap();
+        session.apply_stroke(&views[*view], &st, &settings).unwrap();
         window += t0.elapsed();
+        window_cpu += cpu_time().saturating_sub(c0);
         count += 1;
         match rng.next() % 10 {
             0 => {
@@ -382,27 +483,35 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
         }
         if i % 1000 == 0 {
             let mut probe_t = Duration::MAX;
+            let mut probe_cpu = Duration::MAX;
             for _ in 0..3 {
+                let c0 = cpu_time();
                 let t0 = Instant::now();
                 session.apply_stroke(&probe_cam, probe, &settings).unwrap();
                 probe_t = probe_t.min(t0.elapsed());
+                probe_cpu = probe_cpu.min(cpu_time().saturating_sub(c0));
                 session.undo();
             }
             println!(
-                "  {:>6} {:>9} {:>8.2} {:>8.2} {:>8.1} {:>8.1} {:>8.1}",
+                "  {:>6} {:>9} {:>9} {:>4} {:>8.2} ({:>7.2}) {:>8.2} ({:>7.2}) {:>8.1} {:>8.1} {:>8.1}",
                 i,
                 session.octex().node_count(),
+                session.octex().stats().slots,
+                session.compactions(),
                 ms(window) / count as f64,
+                ms(window_cpu) / count as f64,
                 ms(probe_t),
+                ms(probe_cpu),
                 session.octex().memory().total() as f64 / 1e6,
                 session.journal().bytes() as f64 / 1e6,
                 rss_bytes().unwrap_or(0) as f64 / 1e6
             );
             window = Duration::ZERO;
+            window_cpu = Duration::ZERO;
             count = 0;
         }
     }
-    println!("soak: {:.1} s in all", t_all.elapsed().as_secs_f64());
+    println!("soak: {:.1} s in all, {} compactions", t_all.elapsed().as_secs_f64(), session.compactions());
 }
 
 fn main() {
@@ -430,7 +539,7 @@ fn main() {
         for tex in &trees {
             let st = tex.stats();
             println!("{} nodes ({} leaves, depth {}), from the cache", tex.node_count(), st.leaves, st.max_depth);
-            measure(tex, &s, rounds);
+            measure(&[("loaded", tex, Some(CompactPolicy::default()))], &s, rounds);
             if memory_too {
                 memory(tex);
             }
@@ -438,20 +547,36 @@ fn main() {
         return;
     }
     let mut tex = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0, 1.0, 1.0])]).unwrap();
+    let mut twin = Compacting { tex: tex.clone(), count: 0, time: Duration::ZERO, paint: Duration::ZERO };
     let mut rng = Rng(seed);
     let mut scratch = Scratch::default();
     let mut strokes = 0;
+    let mut paint = Duration::ZERO;
     let t_grow = Instant::now();
     for &size in &sizes {
-        grow(&mut tex, &s, &mut rng, size, &mut scratch, &mut strokes);
+        grow(&mut tex, &mut twin, &s, &mut rng, size, &mut scratch, &mut strokes, &mut paint);
         let st = tex.stats();
         println!(
-            "{} nodes ({} leaves, depth {}), grown by {strokes} strokes in {:.1} s",
+            "{} nodes ({} leaves, depth {}), grown by {strokes} strokes ({:.1} s both trees, {:.1} s painting the plain one)",
             tex.node_count(),
             st.leaves,
             st.max_depth,
-            t_grow.elapsed().as_secs_f64()
+            t_grow.elapsed().as_secs_f64(),
+            paint.as_secs_f64()
         );
+        println!(
+            "  plain: {} slots, {} scattered; twin (default policy): {:.1} s painting, {} compactions taking {:.1} s, {} slots, {} scattered",
+            st.slots,
+            tex.scattered_slots(),
+            twin.paint.as_secs_f64(),
+            twin.count,
+            twin.time.as_secs_f64(),
+            twin.tex.stats().slots,
+            twin.tex.scattered_slots()
+        );
+        let same = octex::io::to_bytes(&tex).unwrap() == octex::io::to_bytes(&twin.tex).unwrap();
+        println!("  the two trees save to the same bytes: {same}");
+        assert!(same, "compaction changed what the strokes painted");
         if let Some(p) = cache_path(&path, seed, size) {
             let saved = std::fs::create_dir_all(p.parent().expect("a cache file has a folder"))
                 .map_err(|e| octex::Error::io(p.clone(), e))
@@ -460,9 +585,26 @@ fn main() {
                 println!("  (not cached: {e})");
             }
         }
-        measure(&tex, &s, rounds);
+        // The grown layout against the compacted one (the same cells and samples), each
+        // through a session that does not compact (so the grown figures stay the grown
+        // layout's), the twin as a session would have left it, and the compacted tree
+        // through the default policy (what users get: a stroke that allocates or frees
+        // enough compacts after itself).
+        let (c, tc) = compacted(&tex, 2);
+        println!("  compaction: {:.1} ms (min of 2), {} slots after", ms(tc), c.stats().slots);
+        measure(
+            &[
+                ("grown", &tex, None),
+                ("compacted", &c, None),
+                ("twin", &twin.tex, None),
+                ("compacted, policy on", &c, Some(CompactPolicy::default())),
+            ],
+            &s,
+            rounds,
+        );
         if memory_too {
             memory(&tex);
+            memory(&c);
         }
     }
 }

@@ -47,4 +47,6 @@ pub use packed::{Accessor, PackedOctex};
 pub use sample::Footprints;
 pub use surface::Surface;
 pub use texture::Texture2D;
-pub use tree::{ChannelDesc, ChannelSpecError, ChannelType, Filter, Limits, NodeId, Octex, RootCube, Stats, Value};
+pub use tree::{
+    ChannelDesc, ChannelSpecError, ChannelType, CompactPolicy, Filter, Limits, NodeId, Octex, RootCube, Stats, Value,
+};

@@ -34,7 +34,7 @@ use super::undo::{Journal, DEFAULT_UNDO_BUDGET_BYTES};
 use crate::error::{Error, Result};
 use crate::geom::Aabb;
 use crate::surface::Surface;
-use crate::tree::Octex;
+use crate::tree::{CompactPolicy, Octex};
 
 /// How many changes [`Session::changes_since`] remembers.
 const CHANGE_LOG_LEN: usize = 1024;
@@ -61,6 +61,11 @@ struct Open {
 /// Every change (stroke, undo, redo, replace) bumps [`Session::generation`] and logs the
 /// model-space region it touched, so a viewer that uploaded the tree at generation `g` asks
 /// [`Session::changes_since`]`(g)` for the box to refresh instead of re-uploading everything.
+///
+/// After a stroke, when the slots allocated and freed since the last compaction reach a
+/// share of the tree ([`Session::compaction`]), the session renumbers the tree's slots in
+/// breadth-first order ([`Octex::compact`]) so that strokes stay fast in long sessions; that
+/// change is logged as everywhere (node ids change, lookups do not).
 #[derive(Debug)]
 pub struct Session {
     octex: Octex,
@@ -76,6 +81,10 @@ pub struct Session {
     open: Option<Open>,
     /// The surface projected for the last mirrored camera.
     mirror_projected: Option<ProjectedSurface>,
+    /// When the tree's layout is compacted after a stroke (`None`: never).
+    compaction: Option<CompactPolicy>,
+    /// Compactions done so far.
+    compactions: u64,
 }
 
 impl Session {
@@ -100,6 +109,8 @@ impl Session {
             changes: VecDeque::new(),
             open: None,
             mirror_projected: None,
+            compaction: Some(CompactPolicy::default()),
+            compactions: 0,
         }
     }
 
@@ -195,6 +206,7 @@ impl Session {
                 }
                 self.journal.record(owned(open.before), &self.octex, report.dirty);
                 self.bump(report.dirty);
+                self.compact_if_due();
                 Ok(report)
             }
             Err(e) => {
@@ -284,6 +296,7 @@ impl Session {
             // Only the settings changed: still a change.
             self.bump(report.dirty);
         }
+        self.compact_if_due();
         Ok(report)
     }
 
@@ -426,6 +439,49 @@ impl Session {
         match &self.spare {
             Some((_, t)) => Arc::clone(t),
             None => Arc::new(self.octex.clone()),
+        }
+    }
+
+    /// When the session compacts its tree's layout ([`Octex::compact`]) after a stroke;
+    /// `None` never. By default [`CompactPolicy::default`]: a tree grown by painting
+    /// scatters each stroke's nodes over many pages, which makes strokes slower the longer
+    /// a session goes on (README, "Painting at scale").
+    pub fn compaction(&self) -> Option<CompactPolicy> {
+        self.compaction
+    }
+
+    /// Sets when the session compacts its tree (see [`Session::compaction`]).
+    pub fn set_compaction(&mut self, policy: Option<CompactPolicy>) {
+        self.compaction = policy;
+    }
+
+    /// Compactions done so far (by the policy and by [`Session::compact`]).
+    pub fn compactions(&self) -> u64 {
+        self.compactions
+    }
+
+    /// Compacts the tree's layout now ([`Octex::compact`]), as part of the last undo step:
+    /// undo gives back the tree before that step exactly (in its old layout), redo the
+    /// compacted one. Every lookup is as before, but node ids change: the change is logged
+    /// as everywhere, so viewers that mirror slots re-read the tree, and so are undoing and
+    /// redoing the step beside it. Does nothing while a stroke is being painted (returns
+    /// false).
+    pub fn compact(&mut self) -> bool {
+        if self.open.is_some() {
+            return false;
+        }
+        self.octex.compact();
+        self.journal.rebase(&self.octex, EVERYWHERE);
+        self.spare = None;
+        self.compactions += 1;
+        self.bump(EVERYWHERE);
+        true
+    }
+
+    /// Compacts after a stroke when the policy says the layout has scattered enough.
+    fn compact_if_due(&mut self) {
+        if self.compaction.is_some_and(|p| p.due(&self.octex)) {
+            self.compact();
         }
     }
 

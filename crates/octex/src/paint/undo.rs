@@ -111,6 +111,25 @@ impl Journal {
         Some(dirty)
     }
 
+    /// After `current` was renumbered ([`Octex::compact`]): the steps beside it share none
+    /// of its pages now, so their bytes are counted again (about a whole tree for the
+    /// newest undo step), and their regions become everywhere (undoing or redoing them
+    /// renumbers every slot, so viewers that mirror slots re-read the tree). The oldest
+    /// steps go while the journal is over budget, the newest undo step is kept.
+    pub fn rebase(&mut self, current: &Octex, everywhere: Aabb) {
+        for e in self.undo.back_mut().into_iter().chain(self.redo.last_mut()) {
+            self.bytes -= e.bytes;
+            e.bytes = e.tree.unshared_bytes(current);
+            self.bytes += e.bytes;
+            e.dirty = everywhere;
+        }
+        while self.bytes > self.budget_bytes && self.undo.len() > 1 {
+            if let Some(e) = self.undo.pop_front() {
+                self.bytes -= e.bytes;
+            }
+        }
+    }
+
     /// Steps that can be undone.
     pub fn undo_len(&self) -> usize {
         self.undo.len()

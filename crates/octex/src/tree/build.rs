@@ -120,6 +120,7 @@ impl Octex {
         if let Some(b) = self.free_blocks[n].pop() {
             return b;
         }
+        self.scatter.add(n);
         let start = self.nodes.len() as u32;
         for _ in 0..n {
             self.nodes.push(Node {

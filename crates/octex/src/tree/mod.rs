@@ -18,6 +18,7 @@ pub(crate) mod build;
 mod channel;
 mod channel_spec;
 mod channels_edit;
+mod compact;
 pub(crate) mod edit;
 mod filter;
 pub mod normal;
@@ -32,6 +33,8 @@ pub(crate) use paged::{Paged, PagedBytes, PagedMap};
 
 pub use channel::{ChannelDesc, ChannelType, Value};
 pub use channel_spec::{check_channel_name, ChannelSpecError, MAX_CHANNEL_NAME_BYTES};
+pub use compact::CompactPolicy;
+pub(crate) use compact::Scatter;
 pub use edit::within_epsilon;
 pub use filter::Filter;
 pub(crate) use filter::{blend_corners, pick_side, smooth_corners, smooth_level, Corners, GRAY};
@@ -244,6 +247,9 @@ pub struct Octex {
     pub(crate) limits: Limits,
     pub(crate) normal_threshold_deg: f32,
     pub(crate) fingerprint: u64,
+    /// Slots allocated or freed since the layout was last compact (see
+    /// [`Octex::scattered_slots`]); not part of the tree's value.
+    pub(crate) scatter: Scatter,
 }
 
 impl Octex {
@@ -315,6 +321,7 @@ impl Octex {
             limits: Limits::default(),
             normal_threshold_deg: 90.0,
             fingerprint,
+            scatter: Scatter::default(),
         };
         for c in channels {
             t.push_channel(c);
@@ -561,6 +568,8 @@ impl Octex {
         self.areas = Paged::from_slice(areas);
         self.dirs = Paged::from_slice(&vec![normal::UNTAGGED; nodes.len()]);
         self.dir_filtered = PagedMap::new();
+        self.free_blocks = Default::default();
+        self.scatter = Scatter::default();
         for (c, v) in self.channels.iter_mut().zip(values) {
             let b = c.desc.ty.bytes();
             c.values = PagedBytes::from_bytes(b, v);

@@ -159,6 +159,32 @@ impl<T: Copy + Default + PartialEq> Paged<T> {
         out
     }
 
+    /// An array of `len` elements, element `i` being `f(i)`, built a page at a time (no
+    /// copy-on-write check per element), the pages on all cores.
+    pub fn from_fn(len: usize, f: impl Fn(usize) -> T + Sync) -> Paged<T>
+    where
+        T: Send + Sync,
+    {
+        use rayon::prelude::*;
+        let pages: Vec<Arc<[T]>> = (0..len.div_ceil(PAGE))
+            .into_par_iter()
+            .map(|p| {
+                let start = p * PAGE;
+                let mut page = vec![T::default(); PAGE];
+                for (k, v) in page[..(len - start).min(PAGE)].iter_mut().enumerate() {
+                    *v = f(start + k);
+                }
+                Arc::from(page)
+            })
+            .collect();
+        let mut out = Paged::new();
+        for page in pages {
+            out.pages.push(page);
+        }
+        out.len = len;
+        out
+    }
+
     /// The elements in order.
     pub fn iter(&self) -> impl Iterator<Item = &T> + '_ {
         self.pages.iter().flat_map(|p| p.iter()).take(self.len)
@@ -277,10 +303,41 @@ impl PagedBytes {
         b
     }
 
+    /// `len` records of `stride` bytes, record `i` written by `f(i, record)` (given zeroed),
+    /// built a page at a time, the pages on all cores.
+    pub fn from_fn(stride: usize, len: usize, f: impl Fn(usize, &mut [u8]) + Sync) -> PagedBytes {
+        use rayon::prelude::*;
+        let pages: Vec<Arc<[u8]>> = (0..len.div_ceil(PAGE))
+            .into_par_iter()
+            .map(|p| {
+                let start = p * PAGE;
+                let mut page = vec![0u8; PAGE * stride];
+                let n = (len - start).min(PAGE);
+                if stride > 0 {
+                    for (k, rec) in page[..n * stride].chunks_exact_mut(stride).enumerate() {
+                        f(start + k, rec);
+                    }
+                }
+                Arc::from(page)
+            })
+            .collect();
+        let mut b = PagedBytes { pages: Table::new(), len, stride };
+        for page in pages {
+            b.pages.push(page);
+        }
+        b
+    }
+
     /// Records.
     #[inline]
     pub fn len(&self) -> usize {
         self.len
+    }
+
+    /// Bytes per record.
+    #[inline]
+    pub fn stride(&self) -> usize {
+        self.stride
     }
 
     /// Grows to `n` records, the new ones copies of `fill`.

@@ -1,0 +1,170 @@
+//! A session that compacts its tree's layout: undo and redo stay exact against full copies,
+//! the compacted tree holds the same cells as one painted without compaction, and viewers
+//! are told to re-read everything.
+
+mod paint_common;
+
+use glam::Vec3;
+use octex::paint::{Brush, BrushColor, BrushMode, Camera, Session, Settings, Stroke};
+use octex::{CompactPolicy, NodeId, Octex};
+use paint_common::*;
+
+/// Compacts after every stroke that allocated or freed a slot.
+const ALWAYS: CompactPolicy = CompactPolicy { ratio: 0.0, min_slots: 1 };
+
+/// splitmix64.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    fn f(&mut self) -> f32 {
+        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+    }
+}
+
+fn stroke(rng: &mut Rng, k: usize) -> (Camera, Stroke) {
+    let eyes = [Vec3::new(0.0, 0.0, 3.0), Vec3::new(3.0, 0.5, 0.0), Vec3::new(-1.0, 2.5, -1.5)];
+    let cam = Camera::new(eyes[k % 3], Vec3::ZERO, Vec3::Y, 200, 150);
+    let brush = Brush {
+        color: BrushColor::Rgb([rng.f(), rng.f(), rng.f()]),
+        radius: 3.0 + 15.0 * rng.f(),
+        hardness: 0.4 + 0.6 * rng.f(),
+        mode: if k % 5 == 4 { BrushMode::Erase } else { BrushMode::default() },
+        ..Brush::default()
+    };
+    let pts: Vec<[f32; 2]> = (0..1 + rng.next() % 3).map(|_| [40.0 + 120.0 * rng.f(), 30.0 + 90.0 * rng.f()]).collect();
+    (cam, Stroke::new(brush, &pts))
+}
+
+/// Panics unless the two trees hold the same cells (by octant path) with the same samples,
+/// filtered samples, areas and flags, whatever their slots.
+fn assert_same_cells(a: &Octex, b: &Octex) {
+    assert_eq!(a.node_count(), b.node_count());
+    let mut stack = vec![(Octex::ROOT, Octex::ROOT)];
+    while let Some((x, y)) = stack.pop() {
+        assert_eq!(
+            (a.potential_mask(x), a.child_mask(x), a.depth(x), a.is_mixed(x), a.is_split(x)),
+            (b.potential_mask(y), b.child_mask(y), b.depth(y), b.is_mixed(y), b.is_split(y))
+        );
+        assert_eq!(a.node_area(x).to_bits(), b.node_area(y).to_bits());
+        for c in 0..a.channel_count() {
+            assert_eq!(a.node_samples(x, c), b.node_samples(y, c));
+            assert_eq!(a.filtered_value(x, c), b.filtered_value(y, c));
+        }
+        let ca: Vec<(usize, f32)> = a.child_areas(x).collect();
+        let cb: Vec<(usize, f32)> = b.child_areas(y).collect();
+        assert_eq!(ca, cb);
+        let kids_a: Vec<(usize, NodeId)> = a.children(x).collect();
+        let kids_b: Vec<(usize, NodeId)> = b.children(y).collect();
+        assert_eq!(kids_a.iter().map(|k| k.0).collect::<Vec<_>>(), kids_b.iter().map(|k| k.0).collect::<Vec<_>>());
+        stack.extend(kids_a.iter().zip(&kids_b).map(|(p, q)| (p.1, q.1)));
+    }
+}
+
+#[test]
+fn undo_and_redo_across_compactions_are_exact_and_the_cells_are_those_painted_without() {
+    let (_m, s, t) = white("wing");
+    let mut ses = Session::new(t.clone(), s.clone());
+    ses.set_compaction(Some(ALWAYS));
+    let mut plain = Session::new(t, s);
+    plain.set_compaction(None);
+    let mut rng = Rng(20021);
+    let mut states = vec![ses.octex().clone()];
+    for k in 0..18 {
+        let (cam, st) = stroke(&mut rng, k);
+        ses.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+        plain.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+        assert_same_cells(ses.octex(), plain.octex());
+        assert_eq!(ses.octex().scattered_slots(), 0, "stroke {k}: compacted after it");
+        // (A stroke that paints nothing is not recorded.)
+        if ses.journal().undo_len() == states.len() {
+            states.push(ses.octex().clone());
+        }
+    }
+    let steps = states.len() - 1;
+    assert!(steps >= 10, "{steps} strokes recorded");
+    assert!(ses.compactions() >= 10, "{} compactions", ses.compactions());
+    assert_eq!(plain.compactions(), 0);
+    assert!(plain.octex().scattered_slots() > 0);
+    // Undo everything, checking each state exactly (slot for slot, as recorded).
+    for i in (0..steps).rev() {
+        assert!(ses.undo().is_some());
+        assert!(*ses.octex() == states[i], "undo to state {i}");
+    }
+    while ses.redo().is_some() {}
+    assert!(*ses.octex() == states[steps]);
+    // Random undos, redos and strokes against a reference of full copies.
+    let mut reference = states.clone();
+    let mut at = reference.len() - 1;
+    for k in 0..30 {
+        match rng.next() % 4 {
+            0 if at > 0 => {
+                ses.undo().unwrap();
+                at -= 1;
+            }
+            1 if at + 1 < reference.len() => {
+                ses.redo().unwrap();
+                at += 1;
+            }
+            _ => {
+                let (cam, st) = stroke(&mut rng, k);
+                let r = ses.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+                // (A stroke that paints nothing is not recorded and keeps the redo side.)
+                if r.pixels_painted > 0 || *ses.octex() != reference[at] {
+                    reference.truncate(at + 1);
+                    reference.push(ses.octex().clone());
+                    at += 1;
+                }
+            }
+        }
+        assert!(*ses.octex() == reference[at], "step {k}");
+    }
+}
+
+#[test]
+fn a_compaction_is_logged_everywhere_and_within_the_budget() {
+    let (_m, s, t) = white("sphere");
+    let mut ses = Session::new(t, s);
+    assert_eq!(ses.compaction(), Some(CompactPolicy::default()));
+    ses.set_compaction(None);
+    let mut rng = Rng(7);
+    for k in 0..6 {
+        let (cam, st) = stroke(&mut rng, k);
+        ses.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+    }
+    let before = ses.octex().clone();
+    let g = ses.generation();
+    let bytes = ses.journal().bytes();
+    assert!(ses.compact());
+    assert_eq!(ses.compactions(), 1);
+    assert_same_cells(&before, ses.octex());
+    // Node ids changed: a viewer at `g` must re-read everything.
+    let r = ses.changes_since(g).unwrap();
+    assert!(!r.min.is_finite() && !r.max.is_finite(), "{r:?}");
+    // The step beside the tree shares none of its pages now.
+    assert!(ses.journal().bytes() >= bytes);
+    let whole = octex::paint::undo::tree_bytes(ses.octex());
+    assert!(ses.journal().bytes() >= whole / 2, "{} of a {whole}-byte tree", ses.journal().bytes());
+    // Undoing the step beside the compaction renumbers too.
+    let r = ses.undo().unwrap();
+    assert!(!r.min.is_finite());
+    let r = ses.redo().unwrap();
+    assert!(!r.min.is_finite());
+    assert_same_cells(&before, ses.octex());
+    // A budget smaller than a tree keeps only the newest step.
+    let (_m, s, t) = white("sphere");
+    let mut small = Session::with_undo_budget(t, s, 1000);
+    small.set_compaction(Some(ALWAYS));
+    for k in 0..4 {
+        let (cam, st) = stroke(&mut rng, k);
+        small.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+    }
+    assert_eq!(small.journal().undo_len(), 1);
+    assert!(small.compactions() >= 3);
+}
