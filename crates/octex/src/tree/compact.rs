@@ -38,8 +38,9 @@ impl PartialEq for Scatter {
 /// since the last compaction, or free) reach `ratio` times the live nodes and at least
 /// `min_slots`. A compaction costs about as much as copying the tree (a few hundred ns a
 /// slot: its reads are a gather from scattered slots), so while a tree grows, a ratio of
-/// `r` costs about `1 / r` such copies per slot the strokes append (by default, a tenth of
-/// what painting a slot costs on the scale benchmark's growth: README, "Painting at scale").
+/// `r` costs about `1 / r` such copies per slot the strokes append (by default, 4% of the
+/// painting time over the scale benchmark's growth to 5 M nodes: README, "Painting at
+/// scale").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CompactPolicy {
     /// Slots out of place, as a fraction of the live nodes, that make a compaction due.
