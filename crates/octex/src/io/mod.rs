@@ -7,6 +7,8 @@
 //! data it has actually read and decompressed.
 
 mod read;
+#[cfg(test)]
+mod read_reference;
 mod write;
 
 use std::io::Write;
@@ -60,6 +62,7 @@ pub(crate) fn to_planes(data: &[u8], width: usize) -> Vec<u8> {
 }
 
 /// The inverse of [`to_planes`]: records of `width` bytes from byte planes.
+#[cfg(test)]
 pub(crate) fn from_planes(planes: &[u8], width: usize) -> Vec<u8> {
     let n = planes.len() / width;
     let mut out = vec![0u8; n * width];

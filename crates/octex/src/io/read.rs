@@ -3,13 +3,17 @@
 use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use glam::Vec3;
 
 use super::{tag, MAGIC, MAX_SECTION_BYTES, VERSION};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use crate::tree::{flag_bits as flag, normal, ChannelDesc, ChannelType, Extra, Limits, Node, Octex, RootCube, NONE};
+use crate::tree::{
+    flag_bits as flag, normal, ChannelDesc, ChannelType, Extra, Limits, Node, Octex, Paged, PagedBytes, PagedMap,
+    RootCube, NONE, PAGE,
+};
 
 /// Loads an `.otx` file (a regular file of at most [`super::MAX_OTX_FILE_BYTES`]).
 ///
@@ -48,20 +52,20 @@ pub fn check_mesh(octex: &Octex, mesh: &Mesh) -> Result<()> {
     Ok(())
 }
 
-struct Cursor<'a> {
-    data: &'a [u8],
-    pos: usize,
+pub(super) struct Cursor<'a> {
+    pub(super) data: &'a [u8],
+    pub(super) pos: usize,
     /// Offset of `data` in the file, for messages.
-    base: u64,
-    path: &'a Path,
-    what: &'static str,
+    pub(super) base: u64,
+    pub(super) path: &'a Path,
+    pub(super) what: &'static str,
 }
 
 impl<'a> Cursor<'a> {
-    fn err(&self, reason: impl Into<String>) -> Error {
+    pub(super) fn err(&self, reason: impl Into<String>) -> Error {
         Error::format(self.path, self.base + self.pos as u64, format!("{}: {}", self.what, reason.into()))
     }
-    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
+    pub(super) fn take(&mut self, n: usize) -> Result<&'a [u8]> {
         if self.data.len() - self.pos < n {
             return Err(self.err("unexpected end of data"));
         }
@@ -69,29 +73,29 @@ impl<'a> Cursor<'a> {
         self.pos += n;
         Ok(s)
     }
-    fn u8(&mut self) -> Result<u8> {
+    pub(super) fn u8(&mut self) -> Result<u8> {
         Ok(self.take(1)?[0])
     }
-    fn u16(&mut self) -> Result<u16> {
+    pub(super) fn u16(&mut self) -> Result<u16> {
         Ok(u16::from_le_bytes(self.take(2)?.try_into().expect("2 bytes")))
     }
-    fn u32(&mut self) -> Result<u32> {
+    pub(super) fn u32(&mut self) -> Result<u32> {
         Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
     }
-    fn u64(&mut self) -> Result<u64> {
+    pub(super) fn u64(&mut self) -> Result<u64> {
         Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
     }
-    fn f32(&mut self) -> Result<f32> {
+    pub(super) fn f32(&mut self) -> Result<f32> {
         Ok(f32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
     }
-    fn finite(&mut self, what: &str) -> Result<f32> {
+    pub(super) fn finite(&mut self, what: &str) -> Result<f32> {
         let v = self.f32()?;
         if !v.is_finite() {
             return Err(self.err(format!("{what} is not a finite number")));
         }
         Ok(v)
     }
-    fn done(&self) -> Result<()> {
+    pub(super) fn done(&self) -> Result<()> {
         if self.pos != self.data.len() {
             return Err(self.err(format!("{} unexpected bytes at the end", self.data.len() - self.pos)));
         }
@@ -130,20 +134,20 @@ pub fn load_with_budget(path: &Path, budget: u64) -> Result<Octex> {
 }
 
 /// One section as its header describes it; nothing decompressed yet.
-struct Section<'a> {
-    tag: [u8; 4],
+pub(super) struct Section<'a> {
+    pub(super) tag: [u8; 4],
     /// Offset of the section header.
-    header: usize,
+    pub(super) header: usize,
     /// Offset of the stored bytes.
-    body: usize,
-    codec: u8,
-    raw_len: u64,
-    stored: &'a [u8],
+    pub(super) body: usize,
+    pub(super) codec: u8,
+    pub(super) raw_len: u64,
+    pub(super) stored: &'a [u8],
 }
 
 /// What the counts read so far imply about a section's uncompressed size.
 #[derive(Clone, Copy)]
-enum Expect {
+pub(super) enum Expect {
     Exactly(u64),
     AtMost(u64),
 }
@@ -151,7 +155,7 @@ enum Expect {
 /// Checks `s`'s declared size against `expect` and the most zstd can expand its stored
 /// bytes, then decompresses it into a buffer that grows only with what really comes out and
 /// never past the declared size.
-fn decompress(s: &Section<'_>, expect: Expect, path: &Path) -> Result<Vec<u8>> {
+pub(super) fn decompress(s: &Section<'_>, expect: Expect, path: &Path) -> Result<Vec<u8>> {
     let name = tag_name(&s.tag);
     let fe = |off: usize, r: String| Error::format(path, off as u64, r);
     match expect {
@@ -214,10 +218,10 @@ fn decompress(s: &Section<'_>, expect: Expect, path: &Path) -> Result<Vec<u8>> {
 }
 
 /// Bytes of the META section.
-const META_BYTES: u64 = 4 * 4 + 8 + 4 + 8 + 1 + 1 + 8 + 4;
+pub(super) const META_BYTES: u64 = 4 * 4 + 8 + 4 + 8 + 1 + 1 + 8 + 4;
 /// Largest CHAN section: a count, then up to 65535 channels of a name length, a name of up to
 /// 255 bytes, a type code and four defaults.
-const CHAN_MAX_BYTES: u64 = 2 + 65535 * (1 + 255 + 1 + 16);
+pub(super) const CHAN_MAX_BYTES: u64 = 2 + 65535 * (1 + 255 + 1 + 16);
 
 /// Parses `.otx` bytes into a tree that may use at most `budget` bytes of memory (`path` is
 /// only used in messages). Every section's declared size is checked against what the counts
@@ -333,29 +337,18 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     if node_count.saturating_mul(per_slot) > budget {
         return Err(over_budget(node_count));
     }
-    let mut tree_raw = unpack(tag::TREE, Expect::Exactly(node_count.saturating_mul(3)))?;
-    if version >= 2 {
-        // Byte planes of potential, exists XOR potential, flags (version 3: the split bit
-        // XOR potential != 0).
-        let mut nodes = super::from_planes(&tree_raw.1, 3);
-        for nb in nodes.chunks_exact_mut(3) {
-            nb[1] ^= nb[0];
-            if version >= 3 {
-                nb[2] ^= (nb[0] != 0) as u8;
-            }
-        }
-        tree_raw.1 = nodes;
-    }
+    let (tree_at, tree_raw) = unpack(tag::TREE, Expect::Exactly(node_count.saturating_mul(3)))?;
+    let tree = TreePlanes::new(tree_raw, version);
     // Slots (live nodes and the free slots of absent potential children) and sample holders.
     let (slots, holders_count, groups) = {
         let mut slots = 1u64;
         let mut holders = 0u64;
         let mut groups = 0u64;
-        for (i, n) in tree_raw.1.chunks_exact(3).enumerate() {
-            let (pot, exists, fl) = (n[0], n[1], n[2]);
+        for i in 0..tree.len() {
+            let (pot, exists, fl) = tree.node(i);
             // The masks decide the sizes of AREA and SMPL: check them here, so that a bad
             // mask is reported as such and not as a size mismatch further on.
-            let at = |r: String| Error::format(path, (tree_raw.0 + 3 * i) as u64, format!("TREE: node {i}: {r}"));
+            let at = |r: String| Error::format(path, (tree_at + 3 * i) as u64, format!("TREE: node {i}: {r}"));
             if exists & !pot != 0 {
                 return Err(at("children outside its potential mask".into()));
             }
@@ -378,65 +371,44 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     if slots > u32::MAX as u64 {
         return Err(Error::Limits(format!("{}: {slots} slots is more than a tree indexes", path.display())));
     }
-    // The three remaining sections decompress at once (their sizes are known now); errors are
-    // still reported in file-format order.
+    // The three remaining sections decompress at once (their sizes are known now), beside
+    // the walk of TREE that places every node in its slot; errors are still reported in
+    // file-format order.
     let most_extras = (crate::tree::MAX_SAMPLES_PER_NODE as u64 - 1) * (1 + rec);
-    let (area_raw, (smpl_raw, tags_raw)) = rayon::join(
-        || {
-            let shares = 2 * (slots - 1);
-            // Version 3: one mode bit per share group, and 1 or 2 bytes per share.
-            unpack(
-                tag::AREA,
-                if version >= 3 { Expect::AtMost(groups.div_ceil(8) + shares) } else { Expect::Exactly(shares) },
-            )
-        },
+    let (shape, (area_raw, (smpl_raw, tags_raw))) = rayon::join(
+        || Shape::new(&tree),
         || {
             rayon::join(
-                || unpack(tag::SMPL, Expect::Exactly(holders_count * (rec + 1))),
-                || unpack(tag::TAGS, Expect::AtMost(4 + node_count.min(holders_count) * (4 + 1 + most_extras))),
+                || {
+                    let shares = 2 * (slots - 1);
+                    // Version 3: one mode bit per share group, and 1 or 2 bytes per share.
+                    unpack(
+                        tag::AREA,
+                        if version >= 3 {
+                            Expect::AtMost(groups.div_ceil(8) + shares)
+                        } else {
+                            Expect::Exactly(shares)
+                        },
+                    )
+                },
+                || {
+                    rayon::join(
+                        || unpack(tag::SMPL, Expect::Exactly(holders_count * (rec + 1))),
+                        || unpack(tag::TAGS, Expect::AtMost(4 + node_count.min(holders_count) * (4 + 1 + most_extras))),
+                    )
+                },
             )
         },
     );
-    let (mut area_raw, smpl_raw, tags_raw) = (area_raw?, smpl_raw?, tags_raw?);
-    if version >= 3 {
-        area_raw.1 = area_v3_to_v2(&area_raw.1, &tree_raw.1, groups as usize)
-            .map_err(|r| Error::format(path, area_raw.0 as u64, format!("AREA: {r}")))?;
-    }
-    if version >= 2 {
-        // Byte planes of u16 shares, each split node's last one coded against what the others
-        // leave. The size check above makes the shares exactly the split nodes' potential
-        // children.
-        let mut shares = super::from_planes(&area_raw.1, 2);
-        let mut at = 0usize;
-        for nb in tree_raw.1.chunks_exact(3) {
-            if nb[2] & 1 == 0 || nb[0] == 0 {
-                continue;
-            }
-            let k = nb[0].count_ones() as usize;
-            let group = &mut shares[2 * at..2 * (at + k)];
-            let pred = super::predicted_last_share(
-                group[..2 * (k - 1)].chunks_exact(2).map(|q| u16::from_le_bytes([q[0], q[1]])),
-            );
-            let last = u16::from_le_bytes([group[2 * k - 2], group[2 * k - 1]]).wrapping_add(pred);
-            group[2 * k - 2..].copy_from_slice(&last.to_le_bytes());
-            at += k;
-        }
-        area_raw.1 = shares;
-    }
-    let get = |t: [u8; 4], what: &'static str| -> Result<Cursor<'_>> {
-        let raw = match t {
-            tag::META => &meta_raw,
-            tag::CHAN => &chan_raw,
-            tag::TREE => &tree_raw,
-            tag::AREA => &area_raw,
-            tag::SMPL => &smpl_raw,
-            _ => &tags_raw,
-        };
-        Ok(cursor(raw, path, what))
-    };
+    let (area_raw, smpl_raw, tags_raw) = (area_raw?, smpl_raw?, tags_raw?);
+    // Each slot's share of its parent's area (slot s at index s - 1: the shares come in slot
+    // order, every split node's potential children in octant order).
+    let shares = decode_shares(version, &area_raw.1, &tree, (slots - 1) as usize, groups as usize)
+        .map_err(|r| Error::format(path, area_raw.0 as u64, format!("AREA: {r}")))?;
+    drop(area_raw);
 
     // META
-    let mut m = get(tag::META, "META")?;
+    let mut m = cursor(&meta_raw, path, "META");
     let origin = Vec3::new(m.finite("root origin")?, m.finite("root origin")?, m.finite("root origin")?);
     let size = m.finite("root size")?;
     if size <= 0.0 {
@@ -468,7 +440,7 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     }
 
     // CHAN
-    let mut c = get(tag::CHAN, "CHAN")?;
+    let mut c = cursor(&chan_raw, path, "CHAN");
     let nch = c.u16()? as usize;
     let mut channels = Vec::new();
     for _ in 0..nch {
@@ -481,192 +453,85 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     }
     c.done()?;
 
-    // TREE
-    let mut tr = get(tag::TREE, "TREE")?;
-    if tr.data.len() as u64 != node_count * 3 {
-        return Err(tr.err(format!("{} bytes for {node_count} nodes (expected 3 per node)", tr.data.len())));
-    }
     let n = node_count as usize;
     let mut t = Octex::with_root(RootCube { origin, size }, root_area, fingerprint, channels)
         .map_err(|e| Error::format(path, 0, format!("CHAN: {e}")))?;
     t.set_limits(Limits { max_depth, max_nodes: max_nodes.min(usize::MAX as u64) as usize, frozen });
     t.set_normal_threshold_deg(threshold);
 
-    let mut area = get(tag::AREA, "AREA")?;
-    let tb = tr.data;
-    // SMPL, undone into one array of samples per channel, in holder order (checked below,
-    // after the tree, so that errors come in file order).
-    let mut sm = get(tag::SMPL, "SMPL")?;
-    let rec: usize = t.record_bytes();
-    let h = holders_count as usize;
-    if sm.data.len() != h * (rec + 1) {
-        return Err(sm.err(format!("{} bytes for {h} samples (expected {})", sm.data.len(), h * (rec + 1))));
-    }
-    let mut samples: Vec<Vec<u8>> = Vec::with_capacity(t.channels.len());
-    for ch in 0..t.channels.len() {
-        let b = t.channels[ch].desc.ty.bytes();
-        let mut src = sm.take(h * b)?.to_vec();
-        if version >= 2 {
-            src = super::from_planes(&src, b);
-        }
-        for i in b..src.len() {
-            src[i] = src[i].wrapping_add(src[i - b]);
-        }
-        samples.push(src);
-    }
-    let codes = sm.take(h)?;
-    sm.done()?;
+    // TREE: where the walk beside the decompression stopped, if it did.
+    let shape = shape.map_err(|(at, r)| Error::format(path, (tree_at + at) as u64, format!("TREE: {r}")))?;
 
-    // First slot of the children of each split node: slots are handed out in breadth-first
-    // order, so it is the count of slots before them.
-    let mut first_of: Vec<u32> = Vec::with_capacity(n);
-    let mut next_slot = 1u32;
-    for nb in tb.chunks_exact(3) {
-        first_of.push(next_slot);
-        if nb[2] & 1 != 0 {
-            next_slot += nb[0].count_ones();
-        }
-    }
-    let holds = |pot: u8, exists: u8| exists == 0 || exists != pot;
-    // A node as its TREE bytes describe it, its children's slots included.
-    let node_at = |j: usize, parent: u32, depth: u8| {
-        let (pot, exists, fl) = (tb[3 * j], tb[3 * j + 1], tb[3 * j + 2]);
-        let split = fl & 1 != 0;
-        Node {
-            first_child: if split && pot != 0 { first_of[j] } else { NONE },
-            parent,
-            potential: if split { pot } else { 0 },
-            exists: if split { exists } else { 0 },
-            depth,
-            flags: if fl & 2 != 0 { flag::MIXED } else { 0 } | if split { flag::SPLIT } else { 0 },
-        }
-    };
-    // The slots are built in plain arrays, handed to the tree at the end in one copy: the
-    // root first (its area from META), then every other slot pushed once, whole.
-    let total = next_slot as usize;
-    let mut nodes: Vec<Node> = Vec::with_capacity(total);
-    let mut normals: Vec<u8> = Vec::with_capacity(total);
-    let mut areas: Vec<f32> = Vec::with_capacity(total);
+    // SMPL: each channel's samples as byte planes (byte k of every sample together), the
+    // differences undone (a running sum down each plane), then the normal codes.
     let widths: Vec<usize> = t.channels.iter().map(|c| c.desc.ty.bytes()).collect();
-    let mut values: Vec<Vec<u8>> = widths.iter().map(|&b| Vec::with_capacity(total * b)).collect();
-    let mut holder_k = 0usize;
-    let mut put = |nodes: &mut Vec<Node>, node: Node, code: Option<usize>| {
-        nodes.push(node);
-        normals.push(code.map_or(normal::UNTAGGED, |k| codes[k]));
-        for ((v, src), &b) in values.iter_mut().zip(&samples).zip(&widths) {
-            match code {
-                Some(k) => v.extend_from_slice(&src[k * b..k * b + b]),
-                None => v.resize(v.len() + b, 0),
-            }
-        }
-    };
-    let mut holder = |j: usize| {
-        holds(tb[3 * j], tb[3 * j + 1]).then(|| {
-            holder_k += 1;
-            holder_k - 1
-        })
-    };
-    put(&mut nodes, node_at(0, NONE, 0), holder(0));
-    areas.push(t.areas[0]);
-    // Slot of each node in file (breadth-first) order.
-    let mut slot_of: Vec<u32> = Vec::with_capacity(n);
-    slot_of.push(0);
-    let mut next_file_index = 1usize;
-    for i in 0..n {
-        let pot = tr.u8()?;
-        let exists = tr.u8()?;
-        let fl = tr.u8()?;
-        if exists & !pot != 0 {
-            return Err(tr.err(format!("node {i}: children outside its potential mask")));
-        }
-        if fl & !3 != 0 || (fl & 1 == 0 && pot != 0) {
-            return Err(tr.err(format!("node {i}: bad flags {fl:#x}")));
-        }
-        let s = slot_of[i];
-        let depth = nodes[s as usize].depth;
-        if exists != 0 && depth >= crate::tree::MAX_DEPTH {
-            return Err(tr.err(format!("node {i}: children below the deepest level")));
-        }
-        if fl & 1 != 0 {
-            let parent_area = areas[s as usize];
-            for o in 0..8 {
-                if pot & (1 << o) == 0 {
-                    continue;
-                }
-                let q = area.u16()? as f32 / 65535.0;
-                if exists & (1 << o) != 0 {
-                    let j = next_file_index;
-                    if j >= n {
-                        return Err(tr.err(format!("node {i}: more children than the {n} nodes declared")));
-                    }
-                    next_file_index += 1;
-                    slot_of.push(nodes.len() as u32);
-                    let k = holder(j);
-                    put(&mut nodes, node_at(j, s, depth + 1), k);
-                } else {
-                    let free = Node {
-                        first_child: NONE,
-                        parent: s,
-                        potential: 0,
-                        exists: 0,
-                        depth: depth + 1,
-                        flags: flag::FREE,
-                    };
-                    put(&mut nodes, free, None);
-                }
-                areas.push(q * parent_area);
-            }
-        }
-        if slot_of.len() <= i + 1 && i + 1 < n {
-            return Err(tr.err(format!("node {}: not reachable from the root (the tree is disconnected)", i + 1)));
+    let h = holders_count as usize;
+    let (smpl_at, mut smpl) = smpl_raw;
+    if smpl.len() != h * (rec as usize + 1) {
+        return Err(fe(
+            smpl_at,
+            format!("SMPL: {} bytes for {h} samples (expected {})", smpl.len(), h * (rec as usize + 1)),
+        ));
+    }
+    if version < 2 {
+        // Version 1: each channel's samples one after the other: into planes.
+        let mut at = 0;
+        for &b in &widths {
+            let planes = samples_to_planes(&smpl[at..at + h * b], b);
+            smpl[at..at + h * b].copy_from_slice(&planes);
+            at += h * b;
         }
     }
-    if next_file_index != n {
-        return Err(tr.err(format!("the tree reaches {next_file_index} nodes but {n} are declared")));
+    {
+        use rayon::prelude::*;
+        let rec = rec as usize;
+        smpl[..h * rec].par_chunks_mut(h.max(1)).for_each(|plane| {
+            let mut sum = 0u8;
+            for b in plane {
+                sum = sum.wrapping_add(*b);
+                *b = sum;
+            }
+        });
     }
-    tr.done()?;
-    area.done()?;
-    debug_assert_eq!(holder_k, h);
-    debug_assert_eq!(nodes.len(), total);
-
+    let (planes, codes) = smpl.split_at(h * rec as usize);
     // Every sample must be a finite number.
-    for (ch, src) in samples.iter().enumerate() {
+    let mut at = 0;
+    for (ch, &b) in widths.iter().enumerate() {
         let ty = t.channels[ch].desc.ty;
-        if let Some(k) = src.chunks_exact(widths[ch]).position(|v| !ty.stored_is_finite(v)) {
-            return Err(sm.err(format!("channel {}: sample {k} is not a finite number", t.channels[ch].desc.name)));
-        }
-    }
-    // Parents with all children present hold no sample: give them their first child's, so
-    // that the in-memory tree has no uninitialized values.
-    // (Breadth-first slots: parents come before children, so walk in reverse.)
-    for &s in slot_of.iter().rev() {
-        let node = nodes[s as usize];
-        if node.exists != 0 && node.exists == node.potential {
-            let (s, c) = (s as usize, node.slot_of(node.exists.trailing_zeros() as usize) as usize);
-            for (v, &b) in values.iter_mut().zip(&widths) {
-                v.copy_within(c * b..c * b + b, s * b);
+        let mine = &planes[at..at + h * b];
+        // (8-bit samples are always finite.)
+        if matches!(ty, ChannelType::Rgb16f | ChannelType::Rgba16f | ChannelType::F32) {
+            let mut one = [0u8; 16];
+            if let Some(k) = (0..h).position(|k| {
+                for j in 0..b {
+                    one[j] = mine[j * h + k];
+                }
+                !ty.stored_is_finite(&one[..b])
+            }) {
+                return Err(fe(
+                    smpl_at + smpl.len(),
+                    format!("SMPL: channel {}: sample {k} is not a finite number", t.channels[ch].desc.name),
+                ));
             }
-            normals[s] = normals[c];
         }
+        at += h * b;
     }
-    // Slots are breadth-first, so each depth is one run of them: where each starts.
-    let mut level_starts = vec![0usize];
-    for (s, w) in nodes.windows(2).enumerate() {
-        if w[1].depth != w[0].depth {
-            level_starts.push(s + 1);
-        }
-    }
-    level_starts.push(nodes.len());
-    t.set_slots(&nodes, &normals, &areas, &values);
-    drop((nodes, normals, areas, values));
+    let total = slots as usize;
+    let areas = shape.areas(&tree, &shares, root_area, total);
+    drop(shares);
+    let pages = SlotPages::build(&tree, &shape, &areas, planes, codes, &widths, total);
+    drop(areas);
+    pages.install(&mut t, total);
     t.live = n;
+    let slot_of = shape.slot_of;
 
     // TAGS
-    let mut tg = get(tag::TAGS, "TAGS")?;
+    let mut tg = cursor(&tags_raw, path, "TAGS");
     let tagged = tg.u32()? as usize;
     if tagged > n {
         return Err(tg.err(format!("{tagged} tagged nodes but only {n} nodes")));
     }
+    let rec = rec as usize;
     for _ in 0..tagged {
         let idx = tg.u32()? as usize;
         if idx >= n {
@@ -699,16 +564,441 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
         t.nodes[s as usize].flags |= flag::EXTRAS;
     }
     tg.done()?;
-    t.refresh_filtered_by_level(&level_starts);
+    drop(slot_of);
+    t.refresh_filtered_loaded(&shape.level_slots);
     Ok(t)
 }
 
+/// TREE as three byte planes, whatever the version stored: potential masks, children masks,
+/// flags (the split bit as is).
+struct TreePlanes {
+    /// `potential`, then `children`, then `flags`, N bytes each.
+    bytes: Vec<u8>,
+    n: usize,
+}
+
+impl TreePlanes {
+    /// From TREE's raw bytes (exactly 3 N): version 1's node records, version 2's planes with
+    /// `children XOR potential`, version 3's with the split bit XOR `potential != 0` too.
+    fn new(mut raw: Vec<u8>, version: u32) -> TreePlanes {
+        let n = raw.len() / 3;
+        if version < 2 {
+            raw = samples_to_planes(&raw, 3);
+        } else {
+            let (pot, rest) = raw.split_at_mut(n);
+            let (exists, fl) = rest.split_at_mut(n);
+            for ((p, e), f) in pot.iter().zip(exists.iter_mut()).zip(fl.iter_mut()) {
+                *e ^= *p;
+                if version >= 3 {
+                    *f ^= (*p != 0) as u8;
+                }
+            }
+        }
+        TreePlanes { bytes: raw, n }
+    }
+
+    fn len(&self) -> usize {
+        self.n
+    }
+
+    /// (potential, children, flags) of node `i`.
+    #[inline(always)]
+    fn node(&self, i: usize) -> (u8, u8, u8) {
+        (self.bytes[i], self.bytes[self.n + i], self.bytes[2 * self.n + i])
+    }
+
+    /// The size of node `i`'s block of child slots: its potential children if split.
+    #[inline(always)]
+    fn group(&self, i: usize) -> usize {
+        let (pot, _, fl) = self.node(i);
+        if fl & 1 != 0 {
+            pot.count_ones() as usize
+        } else {
+            0
+        }
+    }
+}
+
+/// `data`, records of `width` bytes, as byte planes (version 1's layouts read as version 2's).
+fn samples_to_planes(data: &[u8], width: usize) -> Vec<u8> {
+    let n = data.len() / width.max(1);
+    let mut out = vec![0u8; n * width];
+    for (k, rec) in data.chunks_exact(width).enumerate() {
+        for (j, &b) in rec.iter().enumerate() {
+            out[j * n + k] = b;
+        }
+    }
+    out
+}
+
+/// Every slot's share of its parent's area from AREA (slot s at index s - 1), for each
+/// version's layout; `shares` is the slot count less the root, `groups` the split nodes with
+/// potential children. Version 3's errors name what is wrong (the caller adds the offset).
+fn decode_shares(
+    version: u32,
+    raw: &[u8],
+    tree: &TreePlanes,
+    shares: usize,
+    groups: usize,
+) -> std::result::Result<Vec<u16>, String> {
+    let mut out = Vec::with_capacity(shares);
+    if version < 2 {
+        out.extend(raw.chunks_exact(2).map(|q| u16::from_le_bytes([q[0], q[1]])));
+        return Ok(out);
+    }
+    // Each group's last share is stored against what the others leave (mod 2^16).
+    let finish = |group: &mut [u16]| {
+        let k = group.len();
+        let pred = super::predicted_last_share(group[..k - 1].iter().copied());
+        group[k - 1] = group[k - 1].wrapping_add(pred);
+    };
+    if version == 2 {
+        let (lo, hi) = raw.split_at(shares);
+        out.extend(lo.iter().zip(hi).map(|(&l, &h)| u16::from_le_bytes([l, h])));
+        let mut at = 0;
+        for i in 0..tree.len() {
+            let k = tree.group(i);
+            if k != 0 {
+                finish(&mut out[at..at + k]);
+                at += k;
+            }
+        }
+        return Ok(out);
+    }
+    // Version 3: mode bits, then coarse groups' 8-bit shares, then fine groups' 16-bit planes.
+    let mode_len = groups.div_ceil(8);
+    if raw.len() < mode_len {
+        return Err(format!("{} bytes, too few for the {groups} mode bits", raw.len()));
+    }
+    let (modes, rest) = raw.split_at(mode_len);
+    let coarse = |g: usize| modes[g / 8] >> (g % 8) & 1 != 0;
+    let (mut coarse_bytes, mut fine_count, mut g) = (0usize, 0usize, 0usize);
+    for i in 0..tree.len() {
+        let k = tree.group(i);
+        if k == 0 {
+            continue;
+        }
+        if coarse(g) {
+            coarse_bytes += k - 1;
+        } else {
+            fine_count += k;
+        }
+        g += 1;
+    }
+    if g % 8 != 0 && modes[g / 8] >> (g % 8) != 0 {
+        return Err("mode bits set past the last share group".into());
+    }
+    if rest.len() != coarse_bytes + 2 * fine_count {
+        return Err(format!("{} bytes of shares, the mode bits imply {}", rest.len(), coarse_bytes + 2 * fine_count));
+    }
+    let (eight, fine) = rest.split_at(coarse_bytes);
+    let (fine_lo, fine_hi) = fine.split_at(fine_count);
+    let (mut c, mut f, mut g) = (0usize, 0usize, 0usize);
+    for i in 0..tree.len() {
+        let k = tree.group(i);
+        if k == 0 {
+            continue;
+        }
+        let at = out.len();
+        if coarse(g) {
+            let q = &eight[c..c + k - 1];
+            let sum: u32 = q.iter().map(|&v| u32::from(v)).sum();
+            if sum > 255 {
+                return Err(format!("share group {g}: 8-bit shares add up to {sum}, over 255"));
+            }
+            // An 8-bit share q is the 16-bit share 257 q; the last is what the others leave.
+            out.extend(q.iter().map(|&v| 257 * u16::from(v)));
+            out.push(0);
+            c += k - 1;
+        } else {
+            out.extend(fine_lo[f..f + k].iter().zip(&fine_hi[f..f + k]).map(|(&l, &h)| u16::from_le_bytes([l, h])));
+            f += k;
+        }
+        finish(&mut out[at..at + k]);
+        g += 1;
+    }
+    Ok(out)
+}
+
+/// Where TREE puts every node: the arrays the slot pages are built from, in file
+/// (breadth-first) order of nodes.
+struct Shape {
+    /// First slot of node i's block of children (N + 1 entries, the last the slot count).
+    first_of: Vec<u32>,
+    /// File index of node i's first existing child (N + 1 entries, the last N).
+    child_of: Vec<u32>,
+    /// Slot of node i.
+    slot_of: Vec<u32>,
+    /// Index (in SMPL's order) of the sample node i's slot holds: its own, or for a parent
+    /// with every potential child present (which holds none), its first child's.
+    src: Vec<u32>,
+    /// File index of the first node of each depth, then N.
+    level_nodes: Vec<usize>,
+    /// First slot of each depth, then the slot count (free slots one depth below the
+    /// deepest node may make a last depth of free slots alone).
+    level_slots: Vec<usize>,
+}
+
+impl Shape {
+    /// Walks TREE's masks (already checked: children within potential, valid flags) in
+    /// breadth-first order. Errors: (offset in TREE, reason), as a reader of the node records
+    /// one after the other would meet them.
+    fn new(tree: &TreePlanes) -> std::result::Result<Shape, (usize, String)> {
+        let n = tree.len();
+        let mut first_of = Vec::with_capacity(n + 1);
+        let mut child_of = Vec::with_capacity(n + 1);
+        let mut slot_of = Vec::with_capacity(n);
+        let mut src = Vec::with_capacity(n);
+        let mut level_nodes = vec![0usize];
+        slot_of.push(0u32);
+        let (mut next_slot, mut next_node, mut holders) = (1u32, 1usize, 0u32);
+        let (mut depth, mut level_end) = (0u8, 1usize);
+        for i in 0..n {
+            if i == level_end {
+                depth += 1;
+                level_end = next_node;
+                level_nodes.push(i);
+            }
+            let (pot, exists, fl) = tree.node(i);
+            first_of.push(next_slot);
+            child_of.push(next_node as u32);
+            let err = |r: String| (3 * (i + 1), r);
+            if exists != 0 && depth >= crate::tree::MAX_DEPTH {
+                return Err(err(format!("node {i}: children below the deepest level")));
+            }
+            if fl & 1 != 0 {
+                if next_node + exists.count_ones() as usize > n {
+                    return Err(err(format!("node {i}: more children than the {n} nodes declared")));
+                }
+                let mut slot = next_slot;
+                for o in 0..8 {
+                    if pot & (1 << o) != 0 {
+                        if exists & (1 << o) != 0 {
+                            slot_of.push(slot);
+                        }
+                        slot += 1;
+                    }
+                }
+                next_node += exists.count_ones() as usize;
+                next_slot = slot;
+            }
+            src.push(if exists == 0 || exists != pot {
+                holders += 1;
+                holders - 1
+            } else {
+                NONE
+            });
+            if next_node <= i + 1 && i + 1 < n {
+                return Err(err(format!("node {}: not reachable from the root (the tree is disconnected)", i + 1)));
+            }
+        }
+        if next_node != n {
+            return Err((3 * n, format!("the tree reaches {next_node} nodes but {n} are declared")));
+        }
+        first_of.push(next_slot);
+        child_of.push(n as u32);
+        level_nodes.push(n);
+        // A parent with all its children holds its first child's sample (breadth-first:
+        // children after parents, so walk back).
+        for j in (0..n).rev() {
+            if src[j] == NONE {
+                src[j] = src[child_of[j] as usize];
+            }
+        }
+        let mut level_slots = vec![0usize];
+        level_slots.extend(level_nodes.iter().map(|&i| first_of[i] as usize));
+        Ok(Shape { first_of, child_of, slot_of, src, level_nodes, level_slots })
+    }
+
+    /// Every slot's surface area: its share of its parent's, down from the root's.
+    fn areas(&self, tree: &TreePlanes, shares: &[u16], root_area: f32, total: usize) -> Vec<f32> {
+        let mut areas = vec![0.0f32; total];
+        areas[0] = root_area;
+        for i in 0..tree.len() {
+            let (a, b) = (self.first_of[i] as usize, self.first_of[i + 1] as usize);
+            if a == b {
+                continue;
+            }
+            let parent = areas[self.slot_of[i] as usize];
+            for s in a..b {
+                areas[s] = shares[s - 1] as f32 / 65535.0 * parent;
+            }
+        }
+        areas
+    }
+}
+
+/// One page of each per-slot array, built by one task.
+struct SlotPage {
+    nodes: Arc<[Node]>,
+    normals: Arc<[u8]>,
+    areas: Arc<[f32]>,
+    dirs: Arc<[u8]>,
+    values: Vec<Arc<[u8]>>,
+    filtered: Vec<Arc<[u8]>>,
+}
+
+/// Every per-slot array of the loaded tree, page by page.
+struct SlotPages(Vec<SlotPage>);
+
+impl SlotPages {
+    /// Builds every page of the tree's arrays, pages in parallel: nodes, normal codes, areas,
+    /// directions (untagged), each channel's samples (free slots zero) and filtered samples
+    /// (a leaf's is its sample, as [`Octex::compute_filtered`] gives a lone sample back bit
+    /// for bit; parents and free slots zero until [`Octex::refresh_filtered_loaded`]).
+    fn build(
+        tree: &TreePlanes,
+        shape: &Shape,
+        areas: &[f32],
+        planes: &[u8],
+        codes: &[u8],
+        widths: &[usize],
+        total: usize,
+    ) -> SlotPages {
+        use rayon::prelude::*;
+        let h = codes.len();
+        let mut offsets = Vec::with_capacity(widths.len());
+        let mut at = 0;
+        for &b in widths {
+            offsets.push(at);
+            at += h * b;
+        }
+        let pages = (0..total.div_ceil(PAGE))
+            .into_par_iter()
+            .map(|p| {
+                let (s0, s1) = (p * PAGE, ((p + 1) * PAGE).min(total));
+                // (file index or NONE for a free slot, parent slot, depth) of each slot.
+                let mut desc = vec![(NONE, NONE, 0u8); s1 - s0];
+                let mut lo = s0;
+                if s0 == 0 {
+                    desc[0] = (0, NONE, 0);
+                    lo = 1;
+                }
+                let n = tree.len();
+                if lo < s1 {
+                    // The node whose block holds slot `lo`: the last whose block starts there or before.
+                    let mut i = shape.first_of[..n].partition_point(|&f| f as usize <= lo) - 1;
+                    let mut d = shape.level_nodes.partition_point(|&st| st <= i) - 1;
+                    while i < n && (shape.first_of[i] as usize) < s1 {
+                        while shape.level_nodes[d + 1] <= i {
+                            d += 1;
+                        }
+                        let (pot, exists, fl) = tree.node(i);
+                        if fl & 1 != 0 {
+                            let (parent, mut child) = (shape.slot_of[i], shape.child_of[i]);
+                            let mut s = shape.first_of[i] as usize;
+                            for o in 0..8 {
+                                if pot & (1 << o) == 0 {
+                                    continue;
+                                }
+                                let j = if exists & (1 << o) != 0 {
+                                    child += 1;
+                                    child - 1
+                                } else {
+                                    NONE
+                                };
+                                if (lo..s1).contains(&s) {
+                                    desc[s - s0] = (j, parent, d as u8 + 1);
+                                }
+                                s += 1;
+                            }
+                        }
+                        i += 1;
+                    }
+                }
+                let node_of = |&(j, parent, depth): &(u32, u32, u8)| {
+                    if j == NONE {
+                        return Node { first_child: NONE, parent, potential: 0, exists: 0, depth, flags: flag::FREE };
+                    }
+                    let (pot, exists, fl) = tree.node(j as usize);
+                    let split = fl & 1 != 0;
+                    Node {
+                        first_child: if split && pot != 0 { shape.first_of[j as usize] } else { NONE },
+                        parent,
+                        potential: if split { pot } else { 0 },
+                        exists: if split { exists } else { 0 },
+                        depth,
+                        flags: if fl & 2 != 0 { flag::MIXED } else { 0 } | if split { flag::SPLIT } else { 0 },
+                    }
+                };
+                let pad = PAGE - desc.len();
+                let nodes: Arc<[Node]> =
+                    desc.iter().map(node_of).chain(std::iter::repeat_n(Node::default(), pad)).collect();
+                let normals: Arc<[u8]> = desc
+                    .iter()
+                    .map(|&(j, _, _)| if j == NONE { normal::UNTAGGED } else { codes[shape.src[j as usize] as usize] })
+                    .chain(std::iter::repeat_n(0, pad))
+                    .collect();
+                let areas: Arc<[f32]> = areas[s0..s1].iter().copied().chain(std::iter::repeat_n(0.0, pad)).collect();
+                let dirs: Arc<[u8]> =
+                    std::iter::repeat_n(normal::UNTAGGED, desc.len()).chain(std::iter::repeat_n(0, pad)).collect();
+                let (mut values, mut filtered) = (Vec::new(), Vec::new());
+                for (&b, &off) in widths.iter().zip(&offsets) {
+                    let mine = &planes[off..off + h * b];
+                    let mut v = vec![0u8; PAGE * b];
+                    let mut f = vec![0u8; PAGE * b];
+                    for (k, &(j, _, _)) in desc.iter().enumerate() {
+                        if j == NONE {
+                            continue;
+                        }
+                        let at = shape.src[j as usize] as usize;
+                        for m in 0..b {
+                            v[k * b + m] = mine[m * h + at];
+                        }
+                        if tree.node(j as usize).1 == 0 {
+                            f[k * b..k * b + b].copy_from_slice(&v[k * b..k * b + b]);
+                        }
+                    }
+                    values.push(Arc::from(v));
+                    filtered.push(Arc::from(f));
+                }
+                SlotPage { nodes, normals, areas, dirs, values, filtered }
+            })
+            .collect();
+        SlotPages(pages)
+    }
+
+    /// Makes these pages the tree's slots (`total` of them), with no side records.
+    fn install(self, t: &mut Octex, total: usize) {
+        let count = self.0.len();
+        let mut nodes = Vec::with_capacity(count);
+        let mut normals = Vec::with_capacity(count);
+        let mut areas = Vec::with_capacity(count);
+        let mut dirs = Vec::with_capacity(count);
+        let mut values: Vec<Vec<Arc<[u8]>>> = t.channels.iter().map(|_| Vec::with_capacity(count)).collect();
+        let mut filtered: Vec<Vec<Arc<[u8]>>> = t.channels.iter().map(|_| Vec::with_capacity(count)).collect();
+        for p in self.0 {
+            nodes.push(p.nodes);
+            normals.push(p.normals);
+            areas.push(p.areas);
+            dirs.push(p.dirs);
+            for (c, v) in p.values.into_iter().enumerate() {
+                values[c].push(v);
+            }
+            for (c, f) in p.filtered.into_iter().enumerate() {
+                filtered[c].push(f);
+            }
+        }
+        t.nodes = Paged::from_pages(nodes, total);
+        t.normals = Paged::from_pages(normals, total);
+        t.areas = Paged::from_pages(areas, total);
+        t.dirs = Paged::from_pages(dirs, total);
+        t.dir_filtered = PagedMap::new();
+        for ((c, v), f) in t.channels.iter_mut().zip(values).zip(filtered) {
+            let b = c.desc.ty.bytes();
+            c.values = PagedBytes::from_pages(b, v, total);
+            c.filtered = PagedBytes::from_pages(b, f, total);
+        }
+    }
+}
+
+#[cfg(test)]
 /// Version 3 `AREA` (mode bits, 8-bit shares, 16-bit byte planes) rewritten as version 2's
 /// (16-bit byte planes, each group's last share against what the others leave): an 8-bit
 /// share q is the 16-bit share 257 q exactly, since q / 255 = 257 q / 65535. `tree` is TREE in
 /// node order (potential, exists, flags), checked already; `groups` its split nodes with
 /// potential children.
-fn area_v3_to_v2(raw: &[u8], tree: &[u8], groups: usize) -> std::result::Result<Vec<u8>, String> {
+pub(super) fn area_v3_to_v2(raw: &[u8], tree: &[u8], groups: usize) -> std::result::Result<Vec<u8>, String> {
     let mode_len = groups.div_ceil(8);
     if raw.len() < mode_len {
         return Err(format!("{} bytes, too few for the {groups} mode bits", raw.len()));
@@ -772,11 +1062,11 @@ fn area_v3_to_v2(raw: &[u8], tree: &[u8], groups: usize) -> std::result::Result<
     Ok(out)
 }
 
-fn cursor<'a>((off, raw): &'a (usize, Vec<u8>), path: &'a Path, what: &'static str) -> Cursor<'a> {
+pub(super) fn cursor<'a>((off, raw): &'a (usize, Vec<u8>), path: &'a Path, what: &'static str) -> Cursor<'a> {
     Cursor { data: raw, pos: 0, base: *off as u64, path, what }
 }
 
-fn tag_name(t: &[u8; 4]) -> String {
+pub(super) fn tag_name(t: &[u8; 4]) -> String {
     String::from_utf8_lossy(t).into_owned()
 }
 

@@ -1011,3 +1011,127 @@ fn version_3_round_trips_every_sample_bit_for_bit() {
         assert!(types.contains(&ty), "{ty:?} is covered");
     }
 }
+
+/// Every input the comparison below reads: the fixtures of every version, the fuzz seeds,
+/// and trees written by today's writer.
+fn comparison_inputs() -> Vec<(String, Vec<u8>)> {
+    let mut all = Vec::new();
+    for dir in [fixture_path(""), Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fuzz/seeds/otx")] {
+        let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).collect();
+        files.sort();
+        for p in files.into_iter().filter(|p| p.extension().is_some_and(|e| e == "otx")) {
+            all.push((p.display().to_string(), std::fs::read(&p).unwrap()));
+        }
+    }
+    for (name, t) in fixture_trees() {
+        all.push((format!("{name} as written today"), to_bytes(&t).unwrap()));
+    }
+    let triangle = eight_bit_tree_on(&one_triangle(1.0), 4, |i| [(i % 7) as f32 / 7.0, 0.5, 0.25, 1.0]);
+    all.push(("8-bit triangle".into(), to_bytes(&triangle).unwrap()));
+    all
+}
+
+/// The reader and the reader it replaced (`read_reference.rs`) on the same bytes: the same
+/// tree (`==`, every array and map of it) or the same error.
+fn assert_same_as_reference(name: &str, bytes: &[u8]) {
+    let budget = crate::memory::max_memory();
+    let new = from_bytes_with_budget(bytes, Path::new("c.otx"), budget);
+    let old = super::read_reference::from_bytes_reference(bytes, Path::new("c.otx"), budget);
+    match (new, old) {
+        (Ok(a), Ok(b)) => assert!(a == b, "{name}: the trees differ"),
+        (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string(), "{name}"),
+        (a, b) => panic!("{name}: new {:?}, reference {:?}", a.map(|_| "a tree"), b.map(|_| "a tree")),
+    }
+}
+
+/// The loader rebuilt for speed (issue 13: slots built page by page in parallel, filtered
+/// samples computed only where a node has children or extras) gives exactly what the former
+/// loader gives, on every fixture and seed and on edits of each section's uncompressed
+/// bytes (re-sealed, so that the checksums pass and the consistency checks, the tree walk
+/// and the filter pass see them): byte flips at spread positions and truncations.
+#[test]
+fn the_loader_gives_what_the_former_loader_gives() {
+    let mut cases = 0;
+    for (name, bytes) in comparison_inputs() {
+        assert_same_as_reference(&name, &bytes);
+        cases += 1;
+        if bytes.len() > 64 << 10 {
+            continue;
+        }
+        for tag in [tag::META, tag::CHAN, tag::TREE, tag::AREA, tag::SMPL, tag::TAGS] {
+            let raw = section_raw(&bytes, tag);
+            let step = (raw.len() / 48).max(1);
+            for at in (0..raw.len()).step_by(step) {
+                for flip in [0x01u8, 0x80, 0xff] {
+                    let edited = reseal(&bytes, tag, |r| r[at] ^= flip);
+                    assert_same_as_reference(&format!("{name}: {} byte {at} ^ {flip:#x}", tag_name(&tag)), &edited);
+                    cases += 1;
+                }
+            }
+            for cut in [1, 2, 3, raw.len() / 2] {
+                if cut <= raw.len() {
+                    let edited = reseal(&bytes, tag, |r| r.truncate(r.len() - cut));
+                    assert_same_as_reference(&format!("{name}: {} less {cut} bytes", tag_name(&tag)), &edited);
+                    cases += 1;
+                }
+            }
+        }
+    }
+    assert!(cases > 1000, "{cases} cases");
+}
+
+fn tag_name(t: &[u8; 4]) -> String {
+    String::from_utf8_lossy(t).into_owned()
+}
+
+/// The same on a large file (the baked spider's, say):
+/// `OCTEX_OTX_COMPARE=spider.otx cargo test -p octex --lib --release large_file_loads_as_before -- --ignored`.
+#[test]
+#[ignore]
+fn large_file_loads_as_before() {
+    let path = std::env::var("OCTEX_OTX_COMPARE").expect("OCTEX_OTX_COMPARE: the .otx file to compare");
+    assert_same_as_reference(&path, &std::fs::read(&path).unwrap());
+}
+
+/// What the loader relies on to give a leaf its primary sample's bytes as its filtered
+/// sample: the filtered value of a lone sample is its decoded value, encoded again, and that
+/// gives back the stored bytes for every finite sample of every type (exhaustively for the
+/// 8-bit and half-float components; f32 is stored as its bits).
+#[test]
+fn a_lone_samples_filtered_value_is_its_own_bytes() {
+    let back = |ty: ChannelType, b: &[u8]| {
+        let mut out = vec![0u8; b.len()];
+        ty.encode(ty.decode(b), &mut out);
+        out
+    };
+    for v in 0..=255u8 {
+        assert_eq!(back(ChannelType::Rgb8, &[v, 255 - v, v / 2]), [v, 255 - v, v / 2]);
+        assert_eq!(back(ChannelType::Rgba8, &[v, 255 - v, v / 2, v ^ 0x55]), [v, 255 - v, v / 2, v ^ 0x55]);
+    }
+    let mut finite = 0;
+    for bits in 0..=u16::MAX {
+        let h = bits.to_le_bytes();
+        let s: Vec<u8> = [h, (!bits).to_le_bytes(), h, h].concat();
+        if !ChannelType::Rgba16f.stored_is_finite(&s) {
+            continue;
+        }
+        finite += 1;
+        assert_eq!(back(ChannelType::Rgba16f, &s), s, "{bits:#06x}");
+        assert_eq!(back(ChannelType::Rgb16f, &s[..6]), &s[..6], "{bits:#06x}");
+    }
+    assert!(finite > 60000, "{finite}");
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    for i in 0..100_000u32 {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        let v = if i < 4 {
+            [0.0f32, -0.0, f32::MIN_POSITIVE / 4.0, f32::MAX][i as usize]
+        } else {
+            f32::from_bits(x as u32)
+        };
+        if v.is_finite() {
+            assert_eq!(back(ChannelType::F32, &v.to_le_bytes()), v.to_le_bytes());
+        }
+    }
+}

@@ -378,7 +378,7 @@ impl Octex {
     }
 }
 
-/// Slots per task when [`Octex::refresh_filtered_by_level`] spreads a level over threads:
+/// Slots per task when [`Octex::refresh_filtered_loaded`] spreads a level over threads:
 /// small enough to balance two cores on a level of a few thousand nodes, large enough that a
 /// task's overhead (a buffer, a join) is noise against its compute_filtered calls.
 const FILTER_TASK_SLOTS: usize = 16 << 10;
@@ -389,7 +389,9 @@ impl Octex {
     /// `level_starts[d]` is the first slot of depth `d` (the reader's layout; the last entry
     /// is the slot count). Gives what [`Octex::rebuild_filtered`] gives (the same
     /// `compute_filtered` and side directions per node), without its recursion or dirty
-    /// marks; free slots get zeros.
+    /// marks; free slots get zeros. (The reader before version 3's loader was rebuilt, kept as
+    /// the tests' oracle.)
+    #[cfg(test)]
     pub(crate) fn refresh_filtered_by_level(&mut self, level_starts: &[usize]) {
         use rayon::prelude::*;
         let widths: Vec<usize> = self.channels.iter().map(|c| c.desc.ty.bytes()).collect();
@@ -432,6 +434,81 @@ impl Octex {
             for s in start..end {
                 if self.nodes[s].flags & flag::FREE == 0 {
                     self.refresh_directions(s as u32);
+                }
+            }
+        }
+    }
+
+    /// Computes the filtered samples and side directions of a tree the reader has just
+    /// built, deepest level first, each level's nodes on all cores; `level_starts[d]` is the
+    /// first slot of depth `d` (breadth-first slots; the last entry is the slot count).
+    /// Gives what [`Octex::rebuild_filtered`] gives, for a tree in the reader's state: every
+    /// leaf without extra samples already holding its filtered sample (its primary sample's
+    /// bytes: [`Octex::compute_filtered`] of a lone sample gives them back bit for bit, see
+    /// the test `a_lone_samples_filtered_value_is_its_own_bytes`), free slots zero,
+    /// directions untagged and no side records. Only parents and leaves with extras are
+    /// computed, and [`Octex::refresh_directions`] runs only where a normal-tagged sample is
+    /// at or below the node (elsewhere it leaves the node untagged and without sides, as it
+    /// already is).
+    pub(crate) fn refresh_filtered_loaded(&mut self, level_starts: &[usize]) {
+        use rayon::prelude::*;
+        let widths: Vec<usize> = self.channels.iter().map(|c| c.desc.ty.bytes()).collect();
+        let rec: usize = widths.iter().sum();
+        for d in (0..level_starts.len().saturating_sub(1)).rev() {
+            let (start, end) = (level_starts[d], level_starts[d + 1]);
+            if start >= end {
+                continue;
+            }
+            let this = &*self;
+            // Per task: the slots computed, their records, and the slots whose directions
+            // need refreshing.
+            let done: Vec<(Vec<u32>, Vec<u8>, Vec<u32>)> = (0..(end - start).div_ceil(FILTER_TASK_SLOTS))
+                .into_par_iter()
+                .map(|task| {
+                    let a = start + task * FILTER_TASK_SLOTS;
+                    let b = (a + FILTER_TASK_SLOTS).min(end);
+                    let (mut slots, mut recs, mut sided) = (Vec::new(), Vec::new(), Vec::new());
+                    for s in a..b {
+                        let node = this.nodes[s];
+                        if node.flags & flag::FREE != 0 {
+                            continue;
+                        }
+                        if node.exists != 0 || node.flags & flag::EXTRAS != 0 {
+                            slots.push(s as u32);
+                            let mut at = recs.len();
+                            recs.resize(at + rec, 0);
+                            for (c, &w) in widths.iter().enumerate() {
+                                let v = this.compute_filtered(s as u32, c);
+                                this.channels[c].desc.ty.encode(v, &mut recs[at..at + w]);
+                                at += w;
+                            }
+                        }
+                        let tagged_below = this.normals[s] != normal::UNTAGGED
+                            || node.flags & flag::EXTRAS != 0
+                            || (0..8).any(|o| {
+                                node.exists & (1 << o) != 0 && this.dirs[node.slot_of(o) as usize] != normal::UNTAGGED
+                            });
+                        if tagged_below {
+                            sided.push(s as u32);
+                        }
+                    }
+                    (slots, recs, sided)
+                })
+                .collect();
+            for (slots, recs, _) in &done {
+                for (&s, r) in slots.iter().zip(recs.chunks_exact(rec)) {
+                    let mut at = 0;
+                    for (c, &w) in widths.iter().enumerate() {
+                        self.channels[c].filtered.get_mut(s as usize).copy_from_slice(&r[at..at + w]);
+                        at += w;
+                    }
+                }
+            }
+            // The sides' directions and records (thin parts), from the level below, as
+            // `rebuild_filtered` refreshes them after each node's filtered samples.
+            for (_, _, sided) in &done {
+                for &s in sided {
+                    self.refresh_directions(s);
                 }
             }
         }

@@ -28,7 +28,7 @@ mod validate;
 
 use glam::Vec3;
 
-pub(crate) use paged::{Paged, PagedBytes, PagedMap};
+pub(crate) use paged::{Paged, PagedBytes, PagedMap, PAGE};
 
 pub use channel::{ChannelDesc, ChannelType, Value};
 pub use channel_spec::{check_channel_name, ChannelSpecError, MAX_CHANNEL_NAME_BYTES};
@@ -551,7 +551,9 @@ impl Octex {
 
     /// Replaces every slot (loaders): the nodes, their normal codes and areas, and one array
     /// of primary samples per channel (`nodes.len()` records each); filtered samples are
-    /// zeroed. One copy per page, no work per slot.
+    /// zeroed. One copy per page, no work per slot. (The reader before version 3's loader
+    /// was rebuilt, kept as the tests' oracle.)
+    #[cfg(test)]
     pub(crate) fn set_slots(&mut self, nodes: &[Node], normals: &[u8], areas: &[f32], values: &[Vec<u8>]) {
         debug_assert!(
             normals.len() == nodes.len() && areas.len() == nodes.len() && values.len() == self.channels.len()

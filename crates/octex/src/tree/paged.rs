@@ -148,6 +148,7 @@ impl<T: Copy + Default + PartialEq> Paged<T> {
     }
 
     /// An array holding `v` (loaders: a copy per page, no work per element).
+    #[cfg(test)]
     pub fn from_slice(v: &[T]) -> Paged<T> {
         let mut out = Paged::new();
         for part in v.chunks(PAGE) {
@@ -156,6 +157,18 @@ impl<T: Copy + Default + PartialEq> Paged<T> {
             out.pages.push(Arc::from(page));
         }
         out.len = v.len();
+        out
+    }
+
+    /// An array of `len` elements held by `pages` (loaders build pages in parallel): each
+    /// [`PAGE`] elements long, those past `len` `T::default()`.
+    pub fn from_pages(pages: Vec<Arc<[T]>>, len: usize) -> Paged<T> {
+        debug_assert!(pages.len() == len.div_ceil(PAGE) && pages.iter().all(|p| p.len() == PAGE));
+        let mut out = Paged::new();
+        for page in pages {
+            out.pages.push(page);
+        }
+        out.len = len;
         out
     }
 
@@ -266,6 +279,7 @@ impl PagedBytes {
 
     /// Records of `stride` bytes holding `bytes` (whose length is a multiple of `stride`;
     /// loaders: a copy per page, no work per record).
+    #[cfg(test)]
     pub fn from_bytes(stride: usize, bytes: &[u8]) -> PagedBytes {
         debug_assert_eq!(bytes.len() % stride.max(1), 0);
         let mut b = PagedBytes { pages: Table::new(), len: bytes.len() / stride.max(1), stride };
@@ -273,6 +287,17 @@ impl PagedBytes {
             let mut page = vec![0u8; PAGE * stride];
             page[..part.len()].copy_from_slice(part);
             b.pages.push(Arc::from(page));
+        }
+        b
+    }
+
+    /// `len` records of `stride` bytes held by `pages` (loaders build pages in parallel): each
+    /// [`PAGE`] records long, those past `len` zeros.
+    pub fn from_pages(stride: usize, pages: Vec<Arc<[u8]>>, len: usize) -> PagedBytes {
+        debug_assert!(pages.len() == len.div_ceil(PAGE) && pages.iter().all(|p| p.len() == PAGE * stride));
+        let mut b = PagedBytes { pages: Table::new(), len, stride };
+        for page in pages {
+            b.pages.push(page);
         }
         b
     }
