@@ -309,22 +309,24 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     let chan_raw = unpack(tag::CHAN, Expect::AtMost(CHAN_MAX_BYTES))?;
     // The sizes of TREE, AREA, SMPL and TAGS follow from META and CHAN (and TREE's masks):
     // read those first, so that nothing large is decompressed on a claim alone.
-    let (node_count, rec) = {
+    let (node_count, rec, types) = {
         let mut m = cursor(&meta_raw, path, "META");
         m.take(16 + 8 + 4)?;
         let node_count = m.u64()?;
         let mut c = cursor(&chan_raw, path, "CHAN");
         let nch = c.u16()? as usize;
         let mut rec = 0u64;
+        let mut types = Vec::new();
         for _ in 0..nch {
             let len = c.u8()? as usize;
             c.take(len)?;
             let code = c.u8()?;
             let ty = ChannelType::from_code(code).ok_or_else(|| c.err(format!("unknown channel type code {code}")))?;
             rec += ty.bytes() as u64;
+            types.push(ty);
             c.take(16)?;
         }
-        (node_count, rec)
+        (node_count, rec, types)
     };
     // Every live node is a slot: its node, area, normal code, and a value and a filtered
     // value per channel.
@@ -401,10 +403,45 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
         },
     );
     let (area_raw, smpl_raw, tags_raw) = (area_raw?, smpl_raw?, tags_raw?);
-    // Each slot's share of its parent's area (slot s at index s - 1: the shares come in slot
-    // order, every split node's potential children in octant order).
-    let shares = decode_shares(version, &area_raw.1, &tree, (slots - 1) as usize, groups as usize)
-        .map_err(|r| Error::format(path, area_raw.0 as u64, format!("AREA: {r}")))?;
+    let h = holders_count as usize;
+    let (smpl_at, mut smpl) = smpl_raw;
+    if smpl.len() != h * (rec as usize + 1) {
+        return Err(fe(
+            smpl_at,
+            format!("SMPL: {} bytes for {h} samples (expected {})", smpl.len(), h * (rec as usize + 1)),
+        ));
+    }
+    // Each slot's area, from the shares of its parent's (they come in slot order, every
+    // split node's potential children in octant order), beside the samples' decoding.
+    let total = slots as usize;
+    // (The slot pages but the areas' are built there too, when TREE's walk went through and
+    // every sample is finite; any error is still reported in file-format order below.)
+    let widths: Vec<usize> = types.iter().map(|ty| ty.bytes()).collect();
+    let (areas, (bad_sample, pages)) = rayon::join(
+        || {
+            decode_areas(
+                version,
+                &area_raw.1,
+                &tree,
+                shape.as_ref().ok(),
+                root_area_of(&meta_raw.1),
+                total,
+                groups as usize,
+            )
+        },
+        || {
+            let bad = decode_samples(&mut smpl, &types, h, version);
+            let pages = match (&shape, bad) {
+                (Ok(shape), None) => {
+                    let (planes, codes) = smpl.split_at(h * rec as usize);
+                    Some(SlotPages::build(&tree, shape, planes, codes, &widths, total))
+                }
+                _ => None,
+            };
+            (bad, pages)
+        },
+    );
+    let areas = areas.map_err(|r| Error::format(path, area_raw.0 as u64, format!("AREA: {r}")))?;
     drop(area_raw);
 
     // META
@@ -460,69 +497,32 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     t.set_normal_threshold_deg(threshold);
 
     // TREE: where the walk beside the decompression stopped, if it did.
-    let shape = shape.map_err(|(at, r)| Error::format(path, (tree_at + at) as u64, format!("TREE: {r}")))?;
+    let mut shape = shape.map_err(|(at, r)| Error::format(path, (tree_at + at) as u64, format!("TREE: {r}")))?;
 
-    // SMPL: each channel's samples as byte planes (byte k of every sample together), the
-    // differences undone (a running sum down each plane), then the normal codes.
-    let widths: Vec<usize> = t.channels.iter().map(|c| c.desc.ty.bytes()).collect();
-    let h = holders_count as usize;
-    let (smpl_at, mut smpl) = smpl_raw;
-    if smpl.len() != h * (rec as usize + 1) {
+    // SMPL: every sample must be a finite number.
+    if let Some((ch, k)) = bad_sample {
         return Err(fe(
-            smpl_at,
-            format!("SMPL: {} bytes for {h} samples (expected {})", smpl.len(), h * (rec as usize + 1)),
+            smpl_at + smpl.len(),
+            format!("SMPL: channel {}: sample {k} is not a finite number", t.channels[ch].desc.name),
         ));
     }
-    if version < 2 {
-        // Version 1: each channel's samples one after the other: into planes.
-        let mut at = 0;
-        for &b in &widths {
-            let planes = samples_to_planes(&smpl[at..at + h * b], b);
-            smpl[at..at + h * b].copy_from_slice(&planes);
-            at += h * b;
-        }
-    }
-    {
-        use rayon::prelude::*;
-        let rec = rec as usize;
-        smpl[..h * rec].par_chunks_mut(h.max(1)).for_each(|plane| {
-            let mut sum = 0u8;
-            for b in plane {
-                sum = sum.wrapping_add(*b);
-                *b = sum;
-            }
-        });
-    }
-    let (planes, codes) = smpl.split_at(h * rec as usize);
-    // Every sample must be a finite number.
-    let mut at = 0;
-    for (ch, &b) in widths.iter().enumerate() {
-        let ty = t.channels[ch].desc.ty;
-        let mine = &planes[at..at + h * b];
-        // (8-bit samples are always finite.)
-        if matches!(ty, ChannelType::Rgb16f | ChannelType::Rgba16f | ChannelType::F32) {
-            let mut one = [0u8; 16];
-            if let Some(k) = (0..h).position(|k| {
-                for j in 0..b {
-                    one[j] = mine[j * h + k];
-                }
-                !ty.stored_is_finite(&one[..b])
-            }) {
-                return Err(fe(
-                    smpl_at + smpl.len(),
-                    format!("SMPL: channel {}: sample {k} is not a finite number", t.channels[ch].desc.name),
-                ));
-            }
-        }
-        at += h * b;
-    }
-    let total = slots as usize;
-    let areas = shape.areas(&tree, &shares, root_area, total);
-    drop(shares);
-    let pages = SlotPages::build(&tree, &shape, &areas, planes, codes, &widths, total);
+    let codes = &smpl[h * rec as usize..];
+    // (Built beside AREA's decoding whenever the walk and the samples were fine, as they are
+    // here.)
+    let pages =
+        pages.unwrap_or_else(|| SlotPages::build(&tree, &shape, &smpl[..h * rec as usize], codes, &widths, total));
+    pages.install(&mut t, &areas, total);
     drop(areas);
-    pages.install(&mut t, total);
     t.live = n;
+    // The slots whose filtered samples or directions need computing: parents, and nodes
+    // with a tagged sample (below: with extras).
+    let mut todo = std::mem::take(&mut shape.parents);
+    if codes.iter().any(|&c| c != normal::UNTAGGED) {
+        todo = (0..n)
+            .filter(|&i| tree.node(i).1 != 0 || codes[shape.src[i] as usize] != normal::UNTAGGED)
+            .map(|i| shape.slot_of[i])
+            .collect();
+    }
     let slot_of = shape.slot_of;
 
     // TAGS
@@ -565,7 +565,12 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     }
     tg.done()?;
     drop(slot_of);
-    t.refresh_filtered_loaded(&shape.level_slots);
+    if tagged > 0 {
+        todo.extend(t.extras.iter().map(|(&s, _)| s));
+        todo.sort_unstable();
+        todo.dedup();
+    }
+    t.refresh_filtered_loaded(&shape.level_slots, &todo);
     Ok(t)
 }
 
@@ -631,39 +636,69 @@ fn samples_to_planes(data: &[u8], width: usize) -> Vec<u8> {
     out
 }
 
-/// Every slot's share of its parent's area from AREA (slot s at index s - 1), for each
-/// version's layout; `shares` is the slot count less the root, `groups` the split nodes with
-/// potential children. Version 3's errors name what is wrong (the caller adds the offset).
-fn decode_shares(
+/// The root's surface area as META stores it (bytes 46..50; checked when META is parsed).
+fn root_area_of(meta: &[u8]) -> f32 {
+    f32::from_le_bytes(meta[46..50].try_into().expect("META is 50 bytes"))
+}
+
+/// Every slot's surface area from AREA's shares, for each version's layout: a slot's share of
+/// its parent's area times that area, down from the root's (`root_area`); `total` slots,
+/// `groups` split nodes with potential children. Without `shape` (TREE's walk failed, which
+/// is reported after AREA's errors) AREA is only checked. Version 3's errors name what is
+/// wrong (the caller adds the offset).
+fn decode_areas(
     version: u32,
     raw: &[u8],
     tree: &TreePlanes,
-    shares: usize,
+    shape: Option<&Shape>,
+    root_area: f32,
+    total: usize,
     groups: usize,
-) -> std::result::Result<Vec<u16>, String> {
-    let mut out = Vec::with_capacity(shares);
-    if version < 2 {
-        out.extend(raw.chunks_exact(2).map(|q| u16::from_le_bytes([q[0], q[1]])));
-        return Ok(out);
+) -> std::result::Result<Vec<f32>, String> {
+    let mut areas = vec![0.0f32; if shape.is_some() { total } else { 0 }];
+    if let Some(a) = areas.first_mut() {
+        *a = root_area;
     }
-    // Each group's last share is stored against what the others leave (mod 2^16).
-    let finish = |group: &mut [u16]| {
-        let k = group.len();
-        let pred = super::predicted_last_share(group[..k - 1].iter().copied());
-        group[k - 1] = group[k - 1].wrapping_add(pred);
+    // Node i's children: each share of its area (16 bits), the last one as stored against
+    // what the others leave (mod 2^16) from version 2 on.
+    let mut put = |i: usize, q: &mut [u16]| {
+        let k = q.len();
+        if version >= 2 {
+            let pred = super::predicted_last_share(q[..k - 1].iter().copied());
+            q[k - 1] = q[k - 1].wrapping_add(pred);
+        }
+        if let Some(sh) = shape {
+            let (first, parent) = (sh.first_of[i] as usize, areas[sh.slot_of[i] as usize]);
+            for (a, &v) in areas[first..first + k].iter_mut().zip(q.iter()) {
+                *a = v as f32 / 65535.0 * parent;
+            }
+        }
     };
-    if version == 2 {
-        let (lo, hi) = raw.split_at(shares);
-        out.extend(lo.iter().zip(hi).map(|(&l, &h)| u16::from_le_bytes([l, h])));
+    let shares = total - 1;
+    let mut q = [0u16; 8];
+    if version < 3 {
+        // Version 1: the u16 shares one after the other; version 2: as two byte planes.
+        let at16 = |at: usize| {
+            if version < 2 {
+                u16::from_le_bytes([raw[2 * at], raw[2 * at + 1]])
+            } else {
+                u16::from_le_bytes([raw[at], raw[shares + at]])
+            }
+        };
         let mut at = 0;
         for i in 0..tree.len() {
             let k = tree.group(i);
-            if k != 0 {
-                finish(&mut out[at..at + k]);
-                at += k;
+            if k == 0 {
+                continue;
             }
+            for (r, v) in q[..k].iter_mut().enumerate() {
+                *v = at16(at + r);
+            }
+            put(i, &mut q[..k]);
+            at += k;
         }
-        return Ok(out);
+        drop(put);
+        return Ok(areas);
     }
     // Version 3: mode bits, then coarse groups' 8-bit shares, then fine groups' 16-bit planes.
     let mode_len = groups.div_ceil(8);
@@ -699,25 +734,74 @@ fn decode_shares(
         if k == 0 {
             continue;
         }
-        let at = out.len();
         if coarse(g) {
-            let q = &eight[c..c + k - 1];
-            let sum: u32 = q.iter().map(|&v| u32::from(v)).sum();
+            let e = &eight[c..c + k - 1];
+            let sum: u32 = e.iter().map(|&v| u32::from(v)).sum();
             if sum > 255 {
                 return Err(format!("share group {g}: 8-bit shares add up to {sum}, over 255"));
             }
-            // An 8-bit share q is the 16-bit share 257 q; the last is what the others leave.
-            out.extend(q.iter().map(|&v| 257 * u16::from(v)));
-            out.push(0);
+            // An 8-bit share v is the 16-bit share 257 v; the last is what the others leave.
+            for (x, &v) in q.iter_mut().zip(e) {
+                *x = 257 * u16::from(v);
+            }
+            q[k - 1] = 0;
             c += k - 1;
         } else {
-            out.extend(fine_lo[f..f + k].iter().zip(&fine_hi[f..f + k]).map(|(&l, &h)| u16::from_le_bytes([l, h])));
+            for r in 0..k {
+                q[r] = u16::from_le_bytes([fine_lo[f + r], fine_hi[f + r]]);
+            }
             f += k;
         }
-        finish(&mut out[at..at + k]);
+        put(i, &mut q[..k]);
         g += 1;
     }
-    Ok(out)
+    drop(put);
+    Ok(areas)
+}
+
+/// SMPL's samples made ready in place: each channel's as byte planes (byte k of every sample
+/// together; version 1's records rearranged), the differences undone (a running sum down
+/// each plane, planes on all cores). Returns the first sample that is not a finite number,
+/// as (channel, sample index), if any.
+fn decode_samples(smpl: &mut [u8], types: &[ChannelType], h: usize, version: u32) -> Option<(usize, usize)> {
+    use rayon::prelude::*;
+    let rec: usize = types.iter().map(|ty| ty.bytes()).sum();
+    if version < 2 {
+        let mut at = 0;
+        for ty in types {
+            let b = ty.bytes();
+            let planes = samples_to_planes(&smpl[at..at + h * b], b);
+            smpl[at..at + h * b].copy_from_slice(&planes);
+            at += h * b;
+        }
+    }
+    smpl[..h * rec].par_chunks_mut(h.max(1)).for_each(|plane| {
+        let mut sum = 0u8;
+        for b in plane {
+            sum = sum.wrapping_add(*b);
+            *b = sum;
+        }
+    });
+    let mut at = 0;
+    for (ch, &ty) in types.iter().enumerate() {
+        let b = ty.bytes();
+        let mine = &smpl[at..at + h * b];
+        // (8-bit samples are always finite.)
+        if matches!(ty, ChannelType::Rgb16f | ChannelType::Rgba16f | ChannelType::F32) {
+            let mut one = [0u8; 16];
+            let bad = (0..h).position(|k| {
+                for j in 0..b {
+                    one[j] = mine[j * h + k];
+                }
+                !ty.stored_is_finite(&one[..b])
+            });
+            if let Some(k) = bad {
+                return Some((ch, k));
+            }
+        }
+        at += h * b;
+    }
+    None
 }
 
 /// Where TREE puts every node: the arrays the slot pages are built from, in file
@@ -734,6 +818,8 @@ struct Shape {
     src: Vec<u32>,
     /// File index of the first node of each depth, then N.
     level_nodes: Vec<usize>,
+    /// The slots of the nodes with children, ascending.
+    parents: Vec<u32>,
     /// First slot of each depth, then the slot count (free slots one depth below the
     /// deepest node may make a last depth of free slots alone).
     level_slots: Vec<usize>,
@@ -750,6 +836,7 @@ impl Shape {
         let mut slot_of = Vec::with_capacity(n);
         let mut src = Vec::with_capacity(n);
         let mut level_nodes = vec![0usize];
+        let mut parents = Vec::new();
         slot_of.push(0u32);
         let (mut next_slot, mut next_node, mut holders) = (1u32, 1usize, 0u32);
         let (mut depth, mut level_end) = (0u8, 1usize);
@@ -766,21 +853,21 @@ impl Shape {
             if exists != 0 && depth >= crate::tree::MAX_DEPTH {
                 return Err(err(format!("node {i}: children below the deepest level")));
             }
+            if exists != 0 {
+                parents.push(slot_of[i]);
+            }
             if fl & 1 != 0 {
                 if next_node + exists.count_ones() as usize > n {
                     return Err(err(format!("node {i}: more children than the {n} nodes declared")));
                 }
-                let mut slot = next_slot;
-                for o in 0..8 {
-                    if pot & (1 << o) != 0 {
-                        if exists & (1 << o) != 0 {
-                            slot_of.push(slot);
-                        }
-                        slot += 1;
-                    }
+                let mut e = exists;
+                while e != 0 {
+                    let below = (1u8 << e.trailing_zeros()) - 1;
+                    slot_of.push(next_slot + (pot & below).count_ones());
+                    e &= e - 1;
                 }
                 next_node += exists.count_ones() as usize;
-                next_slot = slot;
+                next_slot += pot.count_ones();
             }
             src.push(if exists == 0 || exists != pot {
                 holders += 1;
@@ -807,24 +894,7 @@ impl Shape {
         }
         let mut level_slots = vec![0usize];
         level_slots.extend(level_nodes.iter().map(|&i| first_of[i] as usize));
-        Ok(Shape { first_of, child_of, slot_of, src, level_nodes, level_slots })
-    }
-
-    /// Every slot's surface area: its share of its parent's, down from the root's.
-    fn areas(&self, tree: &TreePlanes, shares: &[u16], root_area: f32, total: usize) -> Vec<f32> {
-        let mut areas = vec![0.0f32; total];
-        areas[0] = root_area;
-        for i in 0..tree.len() {
-            let (a, b) = (self.first_of[i] as usize, self.first_of[i + 1] as usize);
-            if a == b {
-                continue;
-            }
-            let parent = areas[self.slot_of[i] as usize];
-            for s in a..b {
-                areas[s] = shares[s - 1] as f32 / 65535.0 * parent;
-            }
-        }
-        areas
+        Ok(Shape { first_of, child_of, slot_of, src, level_nodes, parents, level_slots })
     }
 }
 
@@ -832,7 +902,6 @@ impl Shape {
 struct SlotPage {
     nodes: Arc<[Node]>,
     normals: Arc<[u8]>,
-    areas: Arc<[f32]>,
     dirs: Arc<[u8]>,
     values: Vec<Arc<[u8]>>,
     filtered: Vec<Arc<[u8]>>,
@@ -849,7 +918,6 @@ impl SlotPages {
     fn build(
         tree: &TreePlanes,
         shape: &Shape,
-        areas: &[f32],
         planes: &[u8],
         codes: &[u8],
         widths: &[usize],
@@ -863,6 +931,7 @@ impl SlotPages {
             offsets.push(at);
             at += h * b;
         }
+        let untagged_page: Option<Arc<[u8]>> = (total >= PAGE).then(|| Arc::from(vec![normal::UNTAGGED; PAGE]));
         let pages = (0..total.div_ceil(PAGE))
             .into_par_iter()
             .map(|p| {
@@ -885,22 +954,24 @@ impl SlotPages {
                         }
                         let (pot, exists, fl) = tree.node(i);
                         if fl & 1 != 0 {
-                            let (parent, mut child) = (shape.slot_of[i], shape.child_of[i]);
-                            let mut s = shape.first_of[i] as usize;
-                            for o in 0..8 {
-                                if pot & (1 << o) == 0 {
-                                    continue;
+                            let (parent, first, child) =
+                                (shape.slot_of[i], shape.first_of[i] as usize, shape.child_of[i]);
+                            let mut rest = pot;
+                            while rest != 0 {
+                                let bit = rest & rest.wrapping_neg();
+                                rest &= rest - 1;
+                                let s = first + (pot & (bit - 1)).count_ones() as usize;
+                                if s >= s1 {
+                                    break;
                                 }
-                                let j = if exists & (1 << o) != 0 {
-                                    child += 1;
-                                    child - 1
-                                } else {
-                                    NONE
-                                };
-                                if (lo..s1).contains(&s) {
+                                if s >= lo {
+                                    let j = if exists & bit != 0 {
+                                        child + (exists & (bit - 1)).count_ones()
+                                    } else {
+                                        NONE
+                                    };
                                     desc[s - s0] = (j, parent, d as u8 + 1);
                                 }
-                                s += 1;
                             }
                         }
                         i += 1;
@@ -929,48 +1000,52 @@ impl SlotPages {
                     .map(|&(j, _, _)| if j == NONE { normal::UNTAGGED } else { codes[shape.src[j as usize] as usize] })
                     .chain(std::iter::repeat_n(0, pad))
                     .collect();
-                let areas: Arc<[f32]> = areas[s0..s1].iter().copied().chain(std::iter::repeat_n(0.0, pad)).collect();
-                let dirs: Arc<[u8]> =
-                    std::iter::repeat_n(normal::UNTAGGED, desc.len()).chain(std::iter::repeat_n(0, pad)).collect();
+                // (Every full page of directions is the same: one page, shared copy-on-write.)
+                let dirs: Arc<[u8]> = match &untagged_page {
+                    Some(page) if pad == 0 => Arc::clone(page),
+                    _ => std::iter::repeat_n(normal::UNTAGGED, desc.len()).chain(std::iter::repeat_n(0, pad)).collect(),
+                };
                 let (mut values, mut filtered) = (Vec::new(), Vec::new());
                 for (&b, &off) in widths.iter().zip(&offsets) {
                     let mine = &planes[off..off + h * b];
-                    let mut v = vec![0u8; PAGE * b];
-                    let mut f = vec![0u8; PAGE * b];
-                    for (k, &(j, _, _)) in desc.iter().enumerate() {
+                    // (Made zeroed in place and written through the one reference: no copy.)
+                    let mut v: Arc<[u8]> = std::iter::repeat_n(0u8, PAGE * b).collect();
+                    let mut f: Arc<[u8]> = std::iter::repeat_n(0u8, PAGE * b).collect();
+                    let (vm, fm) = (Arc::get_mut(&mut v).expect("new"), Arc::get_mut(&mut f).expect("new"));
+                    let plane: Vec<&[u8]> = mine.chunks_exact(h.max(1)).collect();
+                    for ((&(j, _, _), v), f) in desc.iter().zip(vm.chunks_exact_mut(b)).zip(fm.chunks_exact_mut(b)) {
                         if j == NONE {
                             continue;
                         }
                         let at = shape.src[j as usize] as usize;
-                        for m in 0..b {
-                            v[k * b + m] = mine[m * h + at];
+                        for (x, p) in v.iter_mut().zip(&plane) {
+                            *x = p[at];
                         }
                         if tree.node(j as usize).1 == 0 {
-                            f[k * b..k * b + b].copy_from_slice(&v[k * b..k * b + b]);
+                            f.copy_from_slice(v);
                         }
                     }
-                    values.push(Arc::from(v));
-                    filtered.push(Arc::from(f));
+                    values.push(v);
+                    filtered.push(f);
                 }
-                SlotPage { nodes, normals, areas, dirs, values, filtered }
+                SlotPage { nodes, normals, dirs, values, filtered }
             })
             .collect();
         SlotPages(pages)
     }
 
     /// Makes these pages the tree's slots (`total` of them), with no side records.
-    fn install(self, t: &mut Octex, total: usize) {
+    fn install(self, t: &mut Octex, areas: &[f32], total: usize) {
+        use rayon::prelude::*;
         let count = self.0.len();
         let mut nodes = Vec::with_capacity(count);
         let mut normals = Vec::with_capacity(count);
-        let mut areas = Vec::with_capacity(count);
         let mut dirs = Vec::with_capacity(count);
         let mut values: Vec<Vec<Arc<[u8]>>> = t.channels.iter().map(|_| Vec::with_capacity(count)).collect();
         let mut filtered: Vec<Vec<Arc<[u8]>>> = t.channels.iter().map(|_| Vec::with_capacity(count)).collect();
         for p in self.0 {
             nodes.push(p.nodes);
             normals.push(p.normals);
-            areas.push(p.areas);
             dirs.push(p.dirs);
             for (c, v) in p.values.into_iter().enumerate() {
                 values[c].push(v);
@@ -981,6 +1056,10 @@ impl SlotPages {
         }
         t.nodes = Paged::from_pages(nodes, total);
         t.normals = Paged::from_pages(normals, total);
+        let areas = areas
+            .par_chunks(PAGE)
+            .map(|part| part.iter().copied().chain(std::iter::repeat_n(0.0, PAGE - part.len())).collect())
+            .collect();
         t.areas = Paged::from_pages(areas, total);
         t.dirs = Paged::from_pages(dirs, total);
         t.dir_filtered = PagedMap::new();

@@ -441,67 +441,73 @@ impl Octex {
 
     /// Computes the filtered samples and side directions of a tree the reader has just
     /// built, deepest level first, each level's nodes on all cores; `level_starts[d]` is the
-    /// first slot of depth `d` (breadth-first slots; the last entry is the slot count).
-    /// Gives what [`Octex::rebuild_filtered`] gives, for a tree in the reader's state: every
-    /// leaf without extra samples already holding its filtered sample (its primary sample's
-    /// bytes: [`Octex::compute_filtered`] of a lone sample gives them back bit for bit, see
-    /// the test `a_lone_samples_filtered_value_is_its_own_bytes`), free slots zero,
-    /// directions untagged and no side records. Only parents and leaves with extras are
-    /// computed, and [`Octex::refresh_directions`] runs only where a normal-tagged sample is
-    /// at or below the node (elsewhere it leaves the node untagged and without sides, as it
-    /// already is).
-    pub(crate) fn refresh_filtered_loaded(&mut self, level_starts: &[usize]) {
+    /// first slot of depth `d` (breadth-first slots; the last entry is the slot count), and
+    /// `todo` (ascending) holds every parent, every node with a normal-tagged primary sample
+    /// and every node with extras. Gives what [`Octex::rebuild_filtered`] gives, for a tree
+    /// in the reader's state: every leaf without extra samples already holding its filtered
+    /// sample (its primary sample's bytes: [`Octex::compute_filtered`] of a lone sample gives
+    /// them back bit for bit, see the test `a_lone_samples_filtered_value_is_its_own_bytes`),
+    /// free slots zero, directions untagged and no side records. So only `todo` is visited:
+    /// parents and leaves with extras are computed, and [`Octex::refresh_directions`] runs
+    /// only where a normal-tagged sample is at or below the node (elsewhere it leaves the
+    /// node untagged and without sides, as it already is).
+    pub(crate) fn refresh_filtered_loaded(&mut self, level_starts: &[usize], todo: &[u32]) {
         use rayon::prelude::*;
         let widths: Vec<usize> = self.channels.iter().map(|c| c.desc.ty.bytes()).collect();
         let rec: usize = widths.iter().sum();
         for d in (0..level_starts.len().saturating_sub(1)).rev() {
-            let (start, end) = (level_starts[d], level_starts[d + 1]);
-            if start >= end {
+            let (start, end) = (level_starts[d] as u32, level_starts[d + 1] as u32);
+            let level = &todo[todo.partition_point(|&s| s < start)..todo.partition_point(|&s| s < end)];
+            if level.is_empty() {
                 continue;
             }
             let this = &*self;
             // Per task: the slots computed, their records, and the slots whose directions
             // need refreshing.
-            let done: Vec<(Vec<u32>, Vec<u8>, Vec<u32>)> = (0..(end - start).div_ceil(FILTER_TASK_SLOTS))
-                .into_par_iter()
-                .map(|task| {
-                    let a = start + task * FILTER_TASK_SLOTS;
-                    let b = (a + FILTER_TASK_SLOTS).min(end);
+            let done: Vec<(Vec<u32>, Vec<u8>, Vec<u32>)> = level
+                .par_chunks(FILTER_TASK_SLOTS)
+                .map(|part| {
                     let (mut slots, mut recs, mut sided) = (Vec::new(), Vec::new(), Vec::new());
-                    for s in a..b {
-                        let node = this.nodes[s];
+                    for &s in part {
+                        let node = this.nodes[s as usize];
                         if node.flags & flag::FREE != 0 {
                             continue;
                         }
                         if node.exists != 0 || node.flags & flag::EXTRAS != 0 {
-                            slots.push(s as u32);
+                            slots.push(s);
                             let mut at = recs.len();
                             recs.resize(at + rec, 0);
                             for (c, &w) in widths.iter().enumerate() {
-                                let v = this.compute_filtered(s as u32, c);
+                                let v = this.compute_filtered(s, c);
                                 this.channels[c].desc.ty.encode(v, &mut recs[at..at + w]);
                                 at += w;
                             }
                         }
-                        let tagged_below = this.normals[s] != normal::UNTAGGED
+                        let tagged_below = this.normals[s as usize] != normal::UNTAGGED
                             || node.flags & flag::EXTRAS != 0
                             || (0..8).any(|o| {
                                 node.exists & (1 << o) != 0 && this.dirs[node.slot_of(o) as usize] != normal::UNTAGGED
                             });
                         if tagged_below {
-                            sided.push(s as u32);
+                            sided.push(s);
                         }
                     }
                     (slots, recs, sided)
                 })
                 .collect();
+            // Written run by run (each page made unique once, not once per slot).
             for (slots, recs, _) in &done {
-                for (&s, r) in slots.iter().zip(recs.chunks_exact(rec)) {
-                    let mut at = 0;
-                    for (c, &w) in widths.iter().enumerate() {
-                        self.channels[c].filtered.get_mut(s as usize).copy_from_slice(&r[at..at + w]);
-                        at += w;
-                    }
+                let (Some(&first), Some(&last)) = (slots.first(), slots.last()) else { continue };
+                let mut at = 0;
+                for (c, &w) in widths.iter().enumerate() {
+                    let mut next = 0;
+                    self.channels[c].filtered.for_run(first as usize..last as usize + 1, |s, v| {
+                        if slots.get(next) == Some(&(s as u32)) {
+                            v.copy_from_slice(&recs[next * rec + at..next * rec + at + w]);
+                            next += 1;
+                        }
+                    });
+                    at += w;
                 }
             }
             // The sides' directions and records (thin parts), from the level below, as
