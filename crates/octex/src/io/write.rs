@@ -1,7 +1,5 @@
 //! Writing `.otx` bytes.
 
-use rayon::prelude::*;
-
 use super::{tag, MAGIC, VERSION, ZSTD_LEVEL};
 use crate::error::{Error, Result};
 use crate::tree::{flag_bits as flag, ChannelDesc, NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE};
@@ -19,16 +17,36 @@ const ZSTD: u8 = 1;
 /// that is not a finite number, a threshold or limit out of range, a channel name of the
 /// wrong length, a non-finite default or sample, too many channels or extra samples.
 pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
-    // Breadth-first order, the order every per-node section uses.
-    let mut order: Vec<u32> = Vec::with_capacity(octex.live.max(1));
+    // Breadth-first order, the order every per-node section uses, and in the same walk TREE's
+    // three byte planes: potential, exists XOR potential, flags with the split bit XOR
+    // (potential != 0) (a node with potential children is always split); the sample holders
+    // and the nodes with extras.
+    let live = octex.live.max(1);
+    let mut order: Vec<u32> = Vec::with_capacity(live);
+    let (mut pot_plane, mut ex_plane, mut fl_plane) =
+        (Vec::with_capacity(live), Vec::with_capacity(live), Vec::with_capacity(live));
+    let mut holders: Vec<u32> = Vec::new();
+    let mut with_extras: Vec<(usize, u32)> = Vec::new();
     order.push(Octex::ROOT.0);
     let mut i = 0;
     while i < order.len() {
-        let nd = octex.nodes[order[i] as usize];
+        let s = order[i];
+        let nd = octex.nodes[s as usize];
         let mut m = nd.exists;
         while m != 0 {
             order.push(nd.slot_of(m.trailing_zeros() as usize));
             m &= m - 1;
+        }
+        let split = nd.flags & flag::SPLIT != 0;
+        let pot = if split { nd.potential } else { 0 };
+        pot_plane.push(pot);
+        ex_plane.push(nd.exists ^ pot);
+        fl_plane.push((split as u8 ^ (pot != 0) as u8) | ((nd.flags & flag::MIXED != 0) as u8) << 1);
+        if nd.exists == 0 || nd.exists != nd.potential {
+            holders.push(s);
+        }
+        if nd.flags & flag::EXTRAS != 0 {
+            with_extras.push((i, s));
         }
         i += 1;
     }
@@ -87,40 +105,25 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
         }
     }
 
-    let n = order.len();
-    // TREE: three byte planes: potential, exists XOR potential, flags with the split bit XOR
-    // (potential != 0) (a node with potential children is always split).
-    let mut tree = vec![0u8; 3 * n];
-    let (pot_plane, rest) = tree.split_at_mut(n);
-    let (ex_plane, fl_plane) = rest.split_at_mut(n);
-    let mut holders: Vec<u32> = Vec::new();
-    for (k, &s) in order.iter().enumerate() {
-        let nd = octex.nodes[s as usize];
-        let split = nd.flags & flag::SPLIT != 0;
-        let pot = if split { nd.potential } else { 0 };
-        pot_plane[k] = pot;
-        ex_plane[k] = nd.exists ^ pot;
-        fl_plane[k] = (split as u8 ^ (pot != 0) as u8) | ((nd.flags & flag::MIXED != 0) as u8) << 1;
-        if nd.exists == 0 || nd.exists != nd.potential {
-            holders.push(s);
-        }
-    }
-
-    // SMPL and AREA are built side by side (they only read the tree).
-    let (smpl, area) = rayon::join(
-        || samples_section(octex, &channels, &holders),
-        || area_section(octex, &order, pot_plane, fl_plane),
+    // TREE compresses while SMPL and AREA are built side by side (they only read the tree).
+    let tree = [&pot_plane[..], &ex_plane[..], &fl_plane[..]].concat();
+    drop(ex_plane);
+    let (tree_stored, (smpl, area)) = rayon::join(
+        || compress(&tree),
+        || {
+            rayon::join(
+                || samples_section(octex, &channels, &holders),
+                || area_section(octex, &order, &pot_plane, &fl_plane),
+            )
+        },
     );
     let smpl = smpl?;
 
     // TAGS: extra normal-tagged samples.
     let mut tags = Vec::new();
     let mut tagged = 0u32;
-    for (idx, &n) in order.iter().enumerate() {
+    for &(idx, n) in &with_extras {
         let n = NodeId(n);
-        if octex.nodes[n.0 as usize].flags & flag::EXTRAS == 0 {
-            continue;
-        }
         let extras = octex.raw_extras(n);
         if extras.is_empty() {
             continue;
@@ -152,13 +155,16 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
     let mut tags_full = tagged.to_le_bytes().to_vec();
     tags_full.extend_from_slice(&tags);
 
-    let sections: [([u8; 4], Vec<u8>); 6] = [
-        (tag::META, meta),
-        (tag::CHAN, chan),
-        (tag::TREE, tree),
-        (tag::AREA, area),
-        (tag::SMPL, smpl),
-        (tag::TAGS, tags_full),
+    // The other sections compress independently: on all cores (the output does not depend
+    // on it).
+    let (area_stored, smpl_stored) = rayon::join(|| compress(&area), || compress(&smpl));
+    let sections: [([u8; 4], usize, Vec<u8>); 6] = [
+        (tag::META, meta.len(), compress(&meta)),
+        (tag::CHAN, chan.len(), compress(&chan)),
+        (tag::TREE, tree.len(), tree_stored),
+        (tag::AREA, area.len(), area_stored),
+        (tag::SMPL, smpl.len(), smpl_stored),
+        (tag::TAGS, tags_full.len(), compress(&tags_full)),
     ];
     let mut out = Vec::new();
     out.extend_from_slice(&MAGIC);
@@ -167,15 +173,7 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
     out.extend_from_slice(&(sections.len() as u32).to_le_bytes());
     let crc = crc32fast::hash(&out);
     out.extend_from_slice(&crc.to_le_bytes());
-    // Sections compress independently: on all cores (the output does not depend on it).
-    let compressed: Vec<([u8; 4], usize, Vec<u8>)> = sections
-        .into_par_iter()
-        .map(|(t, raw)| {
-            let stored = zstd::bulk::compress(&raw, ZSTD_LEVEL).expect("zstd compression of an in-memory buffer");
-            (t, raw.len(), stored)
-        })
-        .collect();
-    for (t, raw_len, stored) in compressed {
+    for (t, raw_len, stored) in sections {
         let mut h = Vec::with_capacity(32);
         h.extend_from_slice(&t);
         h.push(ZSTD);
@@ -189,6 +187,11 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
         out.extend_from_slice(&stored);
     }
     Ok(out)
+}
+
+/// `raw` as one zstd frame at the format's level.
+fn compress(raw: &[u8]) -> Vec<u8> {
+    zstd::bulk::compress(raw, ZSTD_LEVEL).expect("zstd compression of an in-memory buffer")
 }
 
 /// SMPL: the primary sample of every holder (leaves, and parents with missing children),
