@@ -697,7 +697,6 @@ fn decode_areas(
             put(i, &mut q[..k]);
             at += k;
         }
-        drop(put);
         return Ok(areas);
     }
     // Version 3: mode bits, then coarse groups' 8-bit shares, then fine groups' 16-bit planes.
@@ -755,7 +754,6 @@ fn decode_areas(
         put(i, &mut q[..k]);
         g += 1;
     }
-    drop(put);
     Ok(areas)
 }
 
