@@ -3,13 +3,17 @@
 use std::collections::HashMap;
 use std::io::Read;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use glam::Vec3;
 
 use super::{tag, MAGIC, MAX_SECTION_BYTES, VERSION};
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use crate::tree::{flag_bits as flag, normal, ChannelDesc, ChannelType, Extra, Limits, Node, Octex, RootCube, NONE};
+use crate::tree::{
+    flag_bits as flag, normal, ChannelDesc, ChannelType, Extra, Limits, Node, Octex, Paged, PagedBytes, PagedMap,
+    RootCube, NONE, PAGE,
+};
 
 /// Loads an `.otx` file (a regular file of at most [`super::MAX_OTX_FILE_BYTES`]).
 ///
@@ -48,20 +52,20 @@ pub fn check_mesh(octex: &Octex, mesh: &Mesh) -> Result<()> {
     Ok(())
 }
 
-struct Cursor<'a> {
-    data: &'a [u8],
-    pos: usize,
+pub(super) struct Cursor<'a> {
+    pub(super) data: &'a [u8],
+    pub(super) pos: usize,
     /// Offset of `data` in the file, for messages.
-    base: u64,
-    path: &'a Path,
-    what: &'static str,
+    pub(super) base: u64,
+    pub(super) path: &'a Path,
+    pub(super) what: &'static str,
 }
 
 impl<'a> Cursor<'a> {
-    fn err(&self, reason: impl Into<String>) -> Error {
+    pub(super) fn err(&self, reason: impl Into<String>) -> Error {
         Error::format(self.path, self.base + self.pos as u64, format!("{}: {}", self.what, reason.into()))
     }
-    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
+    pub(super) fn take(&mut self, n: usize) -> Result<&'a [u8]> {
         if self.data.len() - self.pos < n {
             return Err(self.err("unexpected end of data"));
         }
@@ -69,29 +73,29 @@ impl<'a> Cursor<'a> {
         self.pos += n;
         Ok(s)
     }
-    fn u8(&mut self) -> Result<u8> {
+    pub(super) fn u8(&mut self) -> Result<u8> {
         Ok(self.take(1)?[0])
     }
-    fn u16(&mut self) -> Result<u16> {
+    pub(super) fn u16(&mut self) -> Result<u16> {
         Ok(u16::from_le_bytes(self.take(2)?.try_into().expect("2 bytes")))
     }
-    fn u32(&mut self) -> Result<u32> {
+    pub(super) fn u32(&mut self) -> Result<u32> {
         Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
     }
-    fn u64(&mut self) -> Result<u64> {
+    pub(super) fn u64(&mut self) -> Result<u64> {
         Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
     }
-    fn f32(&mut self) -> Result<f32> {
+    pub(super) fn f32(&mut self) -> Result<f32> {
         Ok(f32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
     }
-    fn finite(&mut self, what: &str) -> Result<f32> {
+    pub(super) fn finite(&mut self, what: &str) -> Result<f32> {
         let v = self.f32()?;
         if !v.is_finite() {
             return Err(self.err(format!("{what} is not a finite number")));
         }
         Ok(v)
     }
-    fn done(&self) -> Result<()> {
+    pub(super) fn done(&self) -> Result<()> {
         if self.pos != self.data.len() {
             return Err(self.err(format!("{} unexpected bytes at the end", self.data.len() - self.pos)));
         }
@@ -130,20 +134,20 @@ pub fn load_with_budget(path: &Path, budget: u64) -> Result<Octex> {
 }
 
 /// One section as its header describes it; nothing decompressed yet.
-struct Section<'a> {
-    tag: [u8; 4],
+pub(super) struct Section<'a> {
+    pub(super) tag: [u8; 4],
     /// Offset of the section header.
-    header: usize,
+    pub(super) header: usize,
     /// Offset of the stored bytes.
-    body: usize,
-    codec: u8,
-    raw_len: u64,
-    stored: &'a [u8],
+    pub(super) body: usize,
+    pub(super) codec: u8,
+    pub(super) raw_len: u64,
+    pub(super) stored: &'a [u8],
 }
 
 /// What the counts read so far imply about a section's uncompressed size.
 #[derive(Clone, Copy)]
-enum Expect {
+pub(super) enum Expect {
     Exactly(u64),
     AtMost(u64),
 }
@@ -151,7 +155,7 @@ enum Expect {
 /// Checks `s`'s declared size against `expect` and the most zstd can expand its stored
 /// bytes, then decompresses it into a buffer that grows only with what really comes out and
 /// never past the declared size.
-fn decompress(s: &Section<'_>, expect: Expect, path: &Path) -> Result<Vec<u8>> {
+pub(super) fn decompress(s: &Section<'_>, expect: Expect, path: &Path) -> Result<Vec<u8>> {
     let name = tag_name(&s.tag);
     let fe = |off: usize, r: String| Error::format(path, off as u64, r);
     match expect {
@@ -214,10 +218,10 @@ fn decompress(s: &Section<'_>, expect: Expect, path: &Path) -> Result<Vec<u8>> {
 }
 
 /// Bytes of the META section.
-const META_BYTES: u64 = 4 * 4 + 8 + 4 + 8 + 1 + 1 + 8 + 4;
+pub(super) const META_BYTES: u64 = 4 * 4 + 8 + 4 + 8 + 1 + 1 + 8 + 4;
 /// Largest CHAN section: a count, then up to 65535 channels of a name length, a name of up to
 /// 255 bytes, a type code and four defaults.
-const CHAN_MAX_BYTES: u64 = 2 + 65535 * (1 + 255 + 1 + 16);
+pub(super) const CHAN_MAX_BYTES: u64 = 2 + 65535 * (1 + 255 + 1 + 16);
 
 /// Parses `.otx` bytes into a tree that may use at most `budget` bytes of memory (`path` is
 /// only used in messages). Every section's declared size is checked against what the counts
@@ -305,22 +309,24 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     let chan_raw = unpack(tag::CHAN, Expect::AtMost(CHAN_MAX_BYTES))?;
     // The sizes of TREE, AREA, SMPL and TAGS follow from META and CHAN (and TREE's masks):
     // read those first, so that nothing large is decompressed on a claim alone.
-    let (node_count, rec) = {
+    let (node_count, rec, types) = {
         let mut m = cursor(&meta_raw, path, "META");
         m.take(16 + 8 + 4)?;
         let node_count = m.u64()?;
         let mut c = cursor(&chan_raw, path, "CHAN");
         let nch = c.u16()? as usize;
         let mut rec = 0u64;
+        let mut types = Vec::new();
         for _ in 0..nch {
             let len = c.u8()? as usize;
             c.take(len)?;
             let code = c.u8()?;
             let ty = ChannelType::from_code(code).ok_or_else(|| c.err(format!("unknown channel type code {code}")))?;
             rec += ty.bytes() as u64;
+            types.push(ty);
             c.take(16)?;
         }
-        (node_count, rec)
+        (node_count, rec, types)
     };
     // Every live node is a slot: its node, area, normal code, and a value and a filtered
     // value per channel.
@@ -333,29 +339,18 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     if node_count.saturating_mul(per_slot) > budget {
         return Err(over_budget(node_count));
     }
-    let mut tree_raw = unpack(tag::TREE, Expect::Exactly(node_count.saturating_mul(3)))?;
-    if version >= 2 {
-        // Byte planes of potential, exists XOR potential, flags (version 3: the split bit
-        // XOR potential != 0).
-        let mut nodes = super::from_planes(&tree_raw.1, 3);
-        for nb in nodes.chunks_exact_mut(3) {
-            nb[1] ^= nb[0];
-            if version >= 3 {
-                nb[2] ^= (nb[0] != 0) as u8;
-            }
-        }
-        tree_raw.1 = nodes;
-    }
+    let (tree_at, tree_raw) = unpack(tag::TREE, Expect::Exactly(node_count.saturating_mul(3)))?;
+    let tree = TreePlanes::new(tree_raw, version);
     // Slots (live nodes and the free slots of absent potential children) and sample holders.
     let (slots, holders_count, groups) = {
         let mut slots = 1u64;
         let mut holders = 0u64;
         let mut groups = 0u64;
-        for (i, n) in tree_raw.1.chunks_exact(3).enumerate() {
-            let (pot, exists, fl) = (n[0], n[1], n[2]);
+        for i in 0..tree.len() {
+            let (pot, exists, fl) = tree.node(i);
             // The masks decide the sizes of AREA and SMPL: check them here, so that a bad
             // mask is reported as such and not as a size mismatch further on.
-            let at = |r: String| Error::format(path, (tree_raw.0 + 3 * i) as u64, format!("TREE: node {i}: {r}"));
+            let at = |r: String| Error::format(path, (tree_at + 3 * i) as u64, format!("TREE: node {i}: {r}"));
             if exists & !pot != 0 {
                 return Err(at("children outside its potential mask".into()));
             }
@@ -378,65 +373,79 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     if slots > u32::MAX as u64 {
         return Err(Error::Limits(format!("{}: {slots} slots is more than a tree indexes", path.display())));
     }
-    // The three remaining sections decompress at once (their sizes are known now); errors are
-    // still reported in file-format order.
+    // The three remaining sections decompress at once (their sizes are known now), beside
+    // the walk of TREE that places every node in its slot; errors are still reported in
+    // file-format order.
     let most_extras = (crate::tree::MAX_SAMPLES_PER_NODE as u64 - 1) * (1 + rec);
-    let (area_raw, (smpl_raw, tags_raw)) = rayon::join(
-        || {
-            let shares = 2 * (slots - 1);
-            // Version 3: one mode bit per share group, and 1 or 2 bytes per share.
-            unpack(
-                tag::AREA,
-                if version >= 3 { Expect::AtMost(groups.div_ceil(8) + shares) } else { Expect::Exactly(shares) },
-            )
-        },
+    let (shape, (area_raw, (smpl_raw, tags_raw))) = rayon::join(
+        || Shape::new(&tree),
         || {
             rayon::join(
-                || unpack(tag::SMPL, Expect::Exactly(holders_count * (rec + 1))),
-                || unpack(tag::TAGS, Expect::AtMost(4 + node_count.min(holders_count) * (4 + 1 + most_extras))),
+                || {
+                    let shares = 2 * (slots - 1);
+                    // Version 3: one mode bit per share group, and 1 or 2 bytes per share.
+                    unpack(
+                        tag::AREA,
+                        if version >= 3 {
+                            Expect::AtMost(groups.div_ceil(8) + shares)
+                        } else {
+                            Expect::Exactly(shares)
+                        },
+                    )
+                },
+                || {
+                    rayon::join(
+                        || unpack(tag::SMPL, Expect::Exactly(holders_count * (rec + 1))),
+                        || unpack(tag::TAGS, Expect::AtMost(4 + node_count.min(holders_count) * (4 + 1 + most_extras))),
+                    )
+                },
             )
         },
     );
-    let (mut area_raw, smpl_raw, tags_raw) = (area_raw?, smpl_raw?, tags_raw?);
-    if version >= 3 {
-        area_raw.1 = area_v3_to_v2(&area_raw.1, &tree_raw.1, groups as usize)
-            .map_err(|r| Error::format(path, area_raw.0 as u64, format!("AREA: {r}")))?;
+    let (area_raw, smpl_raw, tags_raw) = (area_raw?, smpl_raw?, tags_raw?);
+    let h = holders_count as usize;
+    let (smpl_at, mut smpl) = smpl_raw;
+    if smpl.len() != h * (rec as usize + 1) {
+        return Err(fe(
+            smpl_at,
+            format!("SMPL: {} bytes for {h} samples (expected {})", smpl.len(), h * (rec as usize + 1)),
+        ));
     }
-    if version >= 2 {
-        // Byte planes of u16 shares, each split node's last one coded against what the others
-        // leave. The size check above makes the shares exactly the split nodes' potential
-        // children.
-        let mut shares = super::from_planes(&area_raw.1, 2);
-        let mut at = 0usize;
-        for nb in tree_raw.1.chunks_exact(3) {
-            if nb[2] & 1 == 0 || nb[0] == 0 {
-                continue;
-            }
-            let k = nb[0].count_ones() as usize;
-            let group = &mut shares[2 * at..2 * (at + k)];
-            let pred = super::predicted_last_share(
-                group[..2 * (k - 1)].chunks_exact(2).map(|q| u16::from_le_bytes([q[0], q[1]])),
-            );
-            let last = u16::from_le_bytes([group[2 * k - 2], group[2 * k - 1]]).wrapping_add(pred);
-            group[2 * k - 2..].copy_from_slice(&last.to_le_bytes());
-            at += k;
-        }
-        area_raw.1 = shares;
-    }
-    let get = |t: [u8; 4], what: &'static str| -> Result<Cursor<'_>> {
-        let raw = match t {
-            tag::META => &meta_raw,
-            tag::CHAN => &chan_raw,
-            tag::TREE => &tree_raw,
-            tag::AREA => &area_raw,
-            tag::SMPL => &smpl_raw,
-            _ => &tags_raw,
-        };
-        Ok(cursor(raw, path, what))
-    };
+    // Each slot's area, from the shares of its parent's (they come in slot order, every
+    // split node's potential children in octant order), beside the samples' decoding.
+    let total = slots as usize;
+    // (The slot pages but the areas' are built there too, when TREE's walk went through and
+    // every sample is finite; any error is still reported in file-format order below.)
+    let widths: Vec<usize> = types.iter().map(|ty| ty.bytes()).collect();
+    let (areas, (bad_sample, pages)) = rayon::join(
+        || {
+            decode_areas(
+                version,
+                &area_raw.1,
+                &tree,
+                shape.as_ref().ok(),
+                root_area_of(&meta_raw.1),
+                total,
+                groups as usize,
+            )
+        },
+        || {
+            let bad = decode_samples(&mut smpl, &types, h, version);
+            let pages = match (&shape, bad) {
+                (Ok(shape), None) => {
+                    let (planes, codes) = smpl.split_at(h * rec as usize);
+                    Some(SlotPages::build(&tree, shape, planes, codes, &widths, total))
+                }
+                _ => None,
+            };
+            (bad, pages)
+        },
+    );
+    let areas = areas.map_err(|r| Error::format(path, area_raw.0 as u64, format!("AREA: {r}")))?;
+    drop(area_raw);
 
     // META
-    let mut m = get(tag::META, "META")?;
+    let mut m = cursor(&meta_raw, path, "META");
     let origin = Vec3::new(m.finite("root origin")?, m.finite("root origin")?, m.finite("root origin")?);
     let size = m.finite("root size")?;
     if size <= 0.0 {
@@ -468,7 +477,7 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     }
 
     // CHAN
-    let mut c = get(tag::CHAN, "CHAN")?;
+    let mut c = cursor(&chan_raw, path, "CHAN");
     let nch = c.u16()? as usize;
     let mut channels = Vec::new();
     for _ in 0..nch {
@@ -481,192 +490,48 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     }
     c.done()?;
 
-    // TREE
-    let mut tr = get(tag::TREE, "TREE")?;
-    if tr.data.len() as u64 != node_count * 3 {
-        return Err(tr.err(format!("{} bytes for {node_count} nodes (expected 3 per node)", tr.data.len())));
-    }
     let n = node_count as usize;
     let mut t = Octex::with_root(RootCube { origin, size }, root_area, fingerprint, channels)
         .map_err(|e| Error::format(path, 0, format!("CHAN: {e}")))?;
     t.set_limits(Limits { max_depth, max_nodes: max_nodes.min(usize::MAX as u64) as usize, frozen });
     t.set_normal_threshold_deg(threshold);
 
-    let mut area = get(tag::AREA, "AREA")?;
-    let tb = tr.data;
-    // SMPL, undone into one array of samples per channel, in holder order (checked below,
-    // after the tree, so that errors come in file order).
-    let mut sm = get(tag::SMPL, "SMPL")?;
-    let rec: usize = t.record_bytes();
-    let h = holders_count as usize;
-    if sm.data.len() != h * (rec + 1) {
-        return Err(sm.err(format!("{} bytes for {h} samples (expected {})", sm.data.len(), h * (rec + 1))));
-    }
-    let mut samples: Vec<Vec<u8>> = Vec::with_capacity(t.channels.len());
-    for ch in 0..t.channels.len() {
-        let b = t.channels[ch].desc.ty.bytes();
-        let mut src = sm.take(h * b)?.to_vec();
-        if version >= 2 {
-            src = super::from_planes(&src, b);
-        }
-        for i in b..src.len() {
-            src[i] = src[i].wrapping_add(src[i - b]);
-        }
-        samples.push(src);
-    }
-    let codes = sm.take(h)?;
-    sm.done()?;
+    // TREE: where the walk beside the decompression stopped, if it did.
+    let mut shape = shape.map_err(|(at, r)| Error::format(path, (tree_at + at) as u64, format!("TREE: {r}")))?;
 
-    // First slot of the children of each split node: slots are handed out in breadth-first
-    // order, so it is the count of slots before them.
-    let mut first_of: Vec<u32> = Vec::with_capacity(n);
-    let mut next_slot = 1u32;
-    for nb in tb.chunks_exact(3) {
-        first_of.push(next_slot);
-        if nb[2] & 1 != 0 {
-            next_slot += nb[0].count_ones();
-        }
+    // SMPL: every sample must be a finite number.
+    if let Some((ch, k)) = bad_sample {
+        return Err(fe(
+            smpl_at + smpl.len(),
+            format!("SMPL: channel {}: sample {k} is not a finite number", t.channels[ch].desc.name),
+        ));
     }
-    let holds = |pot: u8, exists: u8| exists == 0 || exists != pot;
-    // A node as its TREE bytes describe it, its children's slots included.
-    let node_at = |j: usize, parent: u32, depth: u8| {
-        let (pot, exists, fl) = (tb[3 * j], tb[3 * j + 1], tb[3 * j + 2]);
-        let split = fl & 1 != 0;
-        Node {
-            first_child: if split && pot != 0 { first_of[j] } else { NONE },
-            parent,
-            potential: if split { pot } else { 0 },
-            exists: if split { exists } else { 0 },
-            depth,
-            flags: if fl & 2 != 0 { flag::MIXED } else { 0 } | if split { flag::SPLIT } else { 0 },
-        }
-    };
-    // The slots are built in plain arrays, handed to the tree at the end in one copy: the
-    // root first (its area from META), then every other slot pushed once, whole.
-    let total = next_slot as usize;
-    let mut nodes: Vec<Node> = Vec::with_capacity(total);
-    let mut normals: Vec<u8> = Vec::with_capacity(total);
-    let mut areas: Vec<f32> = Vec::with_capacity(total);
-    let widths: Vec<usize> = t.channels.iter().map(|c| c.desc.ty.bytes()).collect();
-    let mut values: Vec<Vec<u8>> = widths.iter().map(|&b| Vec::with_capacity(total * b)).collect();
-    let mut holder_k = 0usize;
-    let mut put = |nodes: &mut Vec<Node>, node: Node, code: Option<usize>| {
-        nodes.push(node);
-        normals.push(code.map_or(normal::UNTAGGED, |k| codes[k]));
-        for ((v, src), &b) in values.iter_mut().zip(&samples).zip(&widths) {
-            match code {
-                Some(k) => v.extend_from_slice(&src[k * b..k * b + b]),
-                None => v.resize(v.len() + b, 0),
-            }
-        }
-    };
-    let mut holder = |j: usize| {
-        holds(tb[3 * j], tb[3 * j + 1]).then(|| {
-            holder_k += 1;
-            holder_k - 1
-        })
-    };
-    put(&mut nodes, node_at(0, NONE, 0), holder(0));
-    areas.push(t.areas[0]);
-    // Slot of each node in file (breadth-first) order.
-    let mut slot_of: Vec<u32> = Vec::with_capacity(n);
-    slot_of.push(0);
-    let mut next_file_index = 1usize;
-    for i in 0..n {
-        let pot = tr.u8()?;
-        let exists = tr.u8()?;
-        let fl = tr.u8()?;
-        if exists & !pot != 0 {
-            return Err(tr.err(format!("node {i}: children outside its potential mask")));
-        }
-        if fl & !3 != 0 || (fl & 1 == 0 && pot != 0) {
-            return Err(tr.err(format!("node {i}: bad flags {fl:#x}")));
-        }
-        let s = slot_of[i];
-        let depth = nodes[s as usize].depth;
-        if exists != 0 && depth >= crate::tree::MAX_DEPTH {
-            return Err(tr.err(format!("node {i}: children below the deepest level")));
-        }
-        if fl & 1 != 0 {
-            let parent_area = areas[s as usize];
-            for o in 0..8 {
-                if pot & (1 << o) == 0 {
-                    continue;
-                }
-                let q = area.u16()? as f32 / 65535.0;
-                if exists & (1 << o) != 0 {
-                    let j = next_file_index;
-                    if j >= n {
-                        return Err(tr.err(format!("node {i}: more children than the {n} nodes declared")));
-                    }
-                    next_file_index += 1;
-                    slot_of.push(nodes.len() as u32);
-                    let k = holder(j);
-                    put(&mut nodes, node_at(j, s, depth + 1), k);
-                } else {
-                    let free = Node {
-                        first_child: NONE,
-                        parent: s,
-                        potential: 0,
-                        exists: 0,
-                        depth: depth + 1,
-                        flags: flag::FREE,
-                    };
-                    put(&mut nodes, free, None);
-                }
-                areas.push(q * parent_area);
-            }
-        }
-        if slot_of.len() <= i + 1 && i + 1 < n {
-            return Err(tr.err(format!("node {}: not reachable from the root (the tree is disconnected)", i + 1)));
-        }
-    }
-    if next_file_index != n {
-        return Err(tr.err(format!("the tree reaches {next_file_index} nodes but {n} are declared")));
-    }
-    tr.done()?;
-    area.done()?;
-    debug_assert_eq!(holder_k, h);
-    debug_assert_eq!(nodes.len(), total);
-
-    // Every sample must be a finite number.
-    for (ch, src) in samples.iter().enumerate() {
-        let ty = t.channels[ch].desc.ty;
-        if let Some(k) = src.chunks_exact(widths[ch]).position(|v| !ty.stored_is_finite(v)) {
-            return Err(sm.err(format!("channel {}: sample {k} is not a finite number", t.channels[ch].desc.name)));
-        }
-    }
-    // Parents with all children present hold no sample: give them their first child's, so
-    // that the in-memory tree has no uninitialized values.
-    // (Breadth-first slots: parents come before children, so walk in reverse.)
-    for &s in slot_of.iter().rev() {
-        let node = nodes[s as usize];
-        if node.exists != 0 && node.exists == node.potential {
-            let (s, c) = (s as usize, node.slot_of(node.exists.trailing_zeros() as usize) as usize);
-            for (v, &b) in values.iter_mut().zip(&widths) {
-                v.copy_within(c * b..c * b + b, s * b);
-            }
-            normals[s] = normals[c];
-        }
-    }
-    // Slots are breadth-first, so each depth is one run of them: where each starts.
-    let mut level_starts = vec![0usize];
-    for (s, w) in nodes.windows(2).enumerate() {
-        if w[1].depth != w[0].depth {
-            level_starts.push(s + 1);
-        }
-    }
-    level_starts.push(nodes.len());
-    t.set_slots(&nodes, &normals, &areas, &values);
-    drop((nodes, normals, areas, values));
+    let codes = &smpl[h * rec as usize..];
+    // (Built beside AREA's decoding whenever the walk and the samples were fine, as they are
+    // here.)
+    let pages =
+        pages.unwrap_or_else(|| SlotPages::build(&tree, &shape, &smpl[..h * rec as usize], codes, &widths, total));
+    pages.install(&mut t, &areas, total);
+    drop(areas);
     t.live = n;
+    // The slots whose filtered samples or directions need computing: parents, and nodes
+    // with a tagged sample (below: with extras).
+    let mut todo = std::mem::take(&mut shape.parents);
+    if codes.iter().any(|&c| c != normal::UNTAGGED) {
+        todo = (0..n)
+            .filter(|&i| tree.node(i).1 != 0 || codes[shape.src[i] as usize] != normal::UNTAGGED)
+            .map(|i| shape.slot_of[i])
+            .collect();
+    }
+    let slot_of = shape.slot_of;
 
     // TAGS
-    let mut tg = get(tag::TAGS, "TAGS")?;
+    let mut tg = cursor(&tags_raw, path, "TAGS");
     let tagged = tg.u32()? as usize;
     if tagged > n {
         return Err(tg.err(format!("{tagged} tagged nodes but only {n} nodes")));
     }
+    let rec = rec as usize;
     for _ in 0..tagged {
         let idx = tg.u32()? as usize;
         if idx >= n {
@@ -699,16 +564,518 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
         t.nodes[s as usize].flags |= flag::EXTRAS;
     }
     tg.done()?;
-    t.refresh_filtered_by_level(&level_starts);
+    drop(slot_of);
+    if tagged > 0 {
+        todo.extend(t.extras.iter().map(|(&s, _)| s));
+        todo.sort_unstable();
+        todo.dedup();
+    }
+    t.refresh_filtered_loaded(&shape.level_slots, &todo);
     Ok(t)
 }
 
+/// TREE as three byte planes, whatever the version stored: potential masks, children masks,
+/// flags (the split bit as is).
+struct TreePlanes {
+    /// `potential`, then `children`, then `flags`, N bytes each.
+    bytes: Vec<u8>,
+    n: usize,
+}
+
+impl TreePlanes {
+    /// From TREE's raw bytes (exactly 3 N): version 1's node records, version 2's planes with
+    /// `children XOR potential`, version 3's with the split bit XOR `potential != 0` too.
+    fn new(mut raw: Vec<u8>, version: u32) -> TreePlanes {
+        let n = raw.len() / 3;
+        if version < 2 {
+            raw = samples_to_planes(&raw, 3);
+        } else {
+            let (pot, rest) = raw.split_at_mut(n);
+            let (exists, fl) = rest.split_at_mut(n);
+            for ((p, e), f) in pot.iter().zip(exists.iter_mut()).zip(fl.iter_mut()) {
+                *e ^= *p;
+                if version >= 3 {
+                    *f ^= (*p != 0) as u8;
+                }
+            }
+        }
+        TreePlanes { bytes: raw, n }
+    }
+
+    fn len(&self) -> usize {
+        self.n
+    }
+
+    /// (potential, children, flags) of node `i`.
+    #[inline(always)]
+    fn node(&self, i: usize) -> (u8, u8, u8) {
+        (self.bytes[i], self.bytes[self.n + i], self.bytes[2 * self.n + i])
+    }
+
+    /// The size of node `i`'s block of child slots: its potential children if split.
+    #[inline(always)]
+    fn group(&self, i: usize) -> usize {
+        let (pot, _, fl) = self.node(i);
+        if fl & 1 != 0 {
+            pot.count_ones() as usize
+        } else {
+            0
+        }
+    }
+}
+
+/// `data`, records of `width` bytes, as byte planes (version 1's layouts read as version 2's).
+fn samples_to_planes(data: &[u8], width: usize) -> Vec<u8> {
+    let n = data.len() / width.max(1);
+    let mut out = vec![0u8; n * width];
+    for (k, rec) in data.chunks_exact(width).enumerate() {
+        for (j, &b) in rec.iter().enumerate() {
+            out[j * n + k] = b;
+        }
+    }
+    out
+}
+
+/// The root's surface area as META stores it (bytes 46..50; checked when META is parsed).
+fn root_area_of(meta: &[u8]) -> f32 {
+    f32::from_le_bytes(meta[46..50].try_into().expect("META is 50 bytes"))
+}
+
+/// Every slot's surface area from AREA's shares, for each version's layout: a slot's share of
+/// its parent's area times that area, down from the root's (`root_area`); `total` slots,
+/// `groups` split nodes with potential children. Without `shape` (TREE's walk failed, which
+/// is reported after AREA's errors) AREA is only checked. Version 3's errors name what is
+/// wrong (the caller adds the offset).
+fn decode_areas(
+    version: u32,
+    raw: &[u8],
+    tree: &TreePlanes,
+    shape: Option<&Shape>,
+    root_area: f32,
+    total: usize,
+    groups: usize,
+) -> std::result::Result<Vec<f32>, String> {
+    let mut areas = vec![0.0f32; if shape.is_some() { total } else { 0 }];
+    if let Some(a) = areas.first_mut() {
+        *a = root_area;
+    }
+    // Node i's children: each share of its area (16 bits), the last one as stored against
+    // what the others leave (mod 2^16) from version 2 on.
+    let mut put = |i: usize, q: &mut [u16]| {
+        let k = q.len();
+        if version >= 2 {
+            let pred = super::predicted_last_share(q[..k - 1].iter().copied());
+            q[k - 1] = q[k - 1].wrapping_add(pred);
+        }
+        if let Some(sh) = shape {
+            let (first, parent) = (sh.first_of[i] as usize, areas[sh.slot_of[i] as usize]);
+            for (a, &v) in areas[first..first + k].iter_mut().zip(q.iter()) {
+                *a = v as f32 / 65535.0 * parent;
+            }
+        }
+    };
+    let shares = total - 1;
+    let mut q = [0u16; 8];
+    if version < 3 {
+        // Version 1: the u16 shares one after the other; version 2: as two byte planes.
+        let at16 = |at: usize| {
+            if version < 2 {
+                u16::from_le_bytes([raw[2 * at], raw[2 * at + 1]])
+            } else {
+                u16::from_le_bytes([raw[at], raw[shares + at]])
+            }
+        };
+        let mut at = 0;
+        for i in 0..tree.len() {
+            let k = tree.group(i);
+            if k == 0 {
+                continue;
+            }
+            for (r, v) in q[..k].iter_mut().enumerate() {
+                *v = at16(at + r);
+            }
+            put(i, &mut q[..k]);
+            at += k;
+        }
+        return Ok(areas);
+    }
+    // Version 3: mode bits, then coarse groups' 8-bit shares, then fine groups' 16-bit planes.
+    let mode_len = groups.div_ceil(8);
+    if raw.len() < mode_len {
+        return Err(format!("{} bytes, too few for the {groups} mode bits", raw.len()));
+    }
+    let (modes, rest) = raw.split_at(mode_len);
+    let coarse = |g: usize| modes[g / 8] >> (g % 8) & 1 != 0;
+    let (mut coarse_bytes, mut fine_count, mut g) = (0usize, 0usize, 0usize);
+    for i in 0..tree.len() {
+        let k = tree.group(i);
+        if k == 0 {
+            continue;
+        }
+        if coarse(g) {
+            coarse_bytes += k - 1;
+        } else {
+            fine_count += k;
+        }
+        g += 1;
+    }
+    if g % 8 != 0 && modes[g / 8] >> (g % 8) != 0 {
+        return Err("mode bits set past the last share group".into());
+    }
+    if rest.len() != coarse_bytes + 2 * fine_count {
+        return Err(format!("{} bytes of shares, the mode bits imply {}", rest.len(), coarse_bytes + 2 * fine_count));
+    }
+    let (eight, fine) = rest.split_at(coarse_bytes);
+    let (fine_lo, fine_hi) = fine.split_at(fine_count);
+    let (mut c, mut f, mut g) = (0usize, 0usize, 0usize);
+    for i in 0..tree.len() {
+        let k = tree.group(i);
+        if k == 0 {
+            continue;
+        }
+        if coarse(g) {
+            let e = &eight[c..c + k - 1];
+            let sum: u32 = e.iter().map(|&v| u32::from(v)).sum();
+            if sum > 255 {
+                return Err(format!("share group {g}: 8-bit shares add up to {sum}, over 255"));
+            }
+            // An 8-bit share v is the 16-bit share 257 v; the last is what the others leave.
+            for (x, &v) in q.iter_mut().zip(e) {
+                *x = 257 * u16::from(v);
+            }
+            q[k - 1] = 0;
+            c += k - 1;
+        } else {
+            for r in 0..k {
+                q[r] = u16::from_le_bytes([fine_lo[f + r], fine_hi[f + r]]);
+            }
+            f += k;
+        }
+        put(i, &mut q[..k]);
+        g += 1;
+    }
+    Ok(areas)
+}
+
+/// SMPL's samples made ready in place: each channel's as byte planes (byte k of every sample
+/// together; version 1's records rearranged), the differences undone (a running sum down
+/// each plane, planes on all cores). Returns the first sample that is not a finite number,
+/// as (channel, sample index), if any.
+fn decode_samples(smpl: &mut [u8], types: &[ChannelType], h: usize, version: u32) -> Option<(usize, usize)> {
+    use rayon::prelude::*;
+    let rec: usize = types.iter().map(|ty| ty.bytes()).sum();
+    if version < 2 {
+        let mut at = 0;
+        for ty in types {
+            let b = ty.bytes();
+            let planes = samples_to_planes(&smpl[at..at + h * b], b);
+            smpl[at..at + h * b].copy_from_slice(&planes);
+            at += h * b;
+        }
+    }
+    smpl[..h * rec].par_chunks_mut(h.max(1)).for_each(|plane| {
+        let mut sum = 0u8;
+        for b in plane {
+            sum = sum.wrapping_add(*b);
+            *b = sum;
+        }
+    });
+    let mut at = 0;
+    for (ch, &ty) in types.iter().enumerate() {
+        let b = ty.bytes();
+        let mine = &smpl[at..at + h * b];
+        // (8-bit samples are always finite.)
+        if matches!(ty, ChannelType::Rgb16f | ChannelType::Rgba16f | ChannelType::F32) {
+            let mut one = [0u8; 16];
+            let bad = (0..h).position(|k| {
+                for j in 0..b {
+                    one[j] = mine[j * h + k];
+                }
+                !ty.stored_is_finite(&one[..b])
+            });
+            if let Some(k) = bad {
+                return Some((ch, k));
+            }
+        }
+        at += h * b;
+    }
+    None
+}
+
+/// Where TREE puts every node: the arrays the slot pages are built from, in file
+/// (breadth-first) order of nodes.
+struct Shape {
+    /// First slot of node i's block of children (N + 1 entries, the last the slot count).
+    first_of: Vec<u32>,
+    /// File index of node i's first existing child (N + 1 entries, the last N).
+    child_of: Vec<u32>,
+    /// Slot of node i.
+    slot_of: Vec<u32>,
+    /// Index (in SMPL's order) of the sample node i's slot holds: its own, or for a parent
+    /// with every potential child present (which holds none), its first child's.
+    src: Vec<u32>,
+    /// File index of the first node of each depth, then N.
+    level_nodes: Vec<usize>,
+    /// The slots of the nodes with children, ascending.
+    parents: Vec<u32>,
+    /// First slot of each depth, then the slot count (free slots one depth below the
+    /// deepest node may make a last depth of free slots alone).
+    level_slots: Vec<usize>,
+}
+
+impl Shape {
+    /// Walks TREE's masks (already checked: children within potential, valid flags) in
+    /// breadth-first order. Errors: (offset in TREE, reason), as a reader of the node records
+    /// one after the other would meet them.
+    fn new(tree: &TreePlanes) -> std::result::Result<Shape, (usize, String)> {
+        let n = tree.len();
+        let mut first_of = Vec::with_capacity(n + 1);
+        let mut child_of = Vec::with_capacity(n + 1);
+        let mut slot_of = Vec::with_capacity(n);
+        let mut src = Vec::with_capacity(n);
+        let mut level_nodes = vec![0usize];
+        let mut parents = Vec::new();
+        slot_of.push(0u32);
+        let (mut next_slot, mut next_node, mut holders) = (1u32, 1usize, 0u32);
+        let (mut depth, mut level_end) = (0u8, 1usize);
+        for i in 0..n {
+            if i == level_end {
+                depth += 1;
+                level_end = next_node;
+                level_nodes.push(i);
+            }
+            let (pot, exists, fl) = tree.node(i);
+            first_of.push(next_slot);
+            child_of.push(next_node as u32);
+            let err = |r: String| (3 * (i + 1), r);
+            if exists != 0 && depth >= crate::tree::MAX_DEPTH {
+                return Err(err(format!("node {i}: children below the deepest level")));
+            }
+            if exists != 0 {
+                parents.push(slot_of[i]);
+            }
+            if fl & 1 != 0 {
+                if next_node + exists.count_ones() as usize > n {
+                    return Err(err(format!("node {i}: more children than the {n} nodes declared")));
+                }
+                let mut e = exists;
+                while e != 0 {
+                    let below = (1u8 << e.trailing_zeros()) - 1;
+                    slot_of.push(next_slot + (pot & below).count_ones());
+                    e &= e - 1;
+                }
+                next_node += exists.count_ones() as usize;
+                next_slot += pot.count_ones();
+            }
+            src.push(if exists == 0 || exists != pot {
+                holders += 1;
+                holders - 1
+            } else {
+                NONE
+            });
+            if next_node <= i + 1 && i + 1 < n {
+                return Err(err(format!("node {}: not reachable from the root (the tree is disconnected)", i + 1)));
+            }
+        }
+        if next_node != n {
+            return Err((3 * n, format!("the tree reaches {next_node} nodes but {n} are declared")));
+        }
+        first_of.push(next_slot);
+        child_of.push(n as u32);
+        level_nodes.push(n);
+        // A parent with all its children holds its first child's sample (breadth-first:
+        // children after parents, so walk back).
+        for j in (0..n).rev() {
+            if src[j] == NONE {
+                src[j] = src[child_of[j] as usize];
+            }
+        }
+        let mut level_slots = vec![0usize];
+        level_slots.extend(level_nodes.iter().map(|&i| first_of[i] as usize));
+        Ok(Shape { first_of, child_of, slot_of, src, level_nodes, parents, level_slots })
+    }
+}
+
+/// One page of each per-slot array, built by one task.
+struct SlotPage {
+    nodes: Arc<[Node]>,
+    normals: Arc<[u8]>,
+    dirs: Arc<[u8]>,
+    values: Vec<Arc<[u8]>>,
+    filtered: Vec<Arc<[u8]>>,
+}
+
+/// Every per-slot array of the loaded tree, page by page.
+struct SlotPages(Vec<SlotPage>);
+
+impl SlotPages {
+    /// Builds every page of the tree's arrays, pages in parallel: nodes, normal codes, areas,
+    /// directions (untagged), each channel's samples (free slots zero) and filtered samples
+    /// (a leaf's is its sample, as [`Octex::compute_filtered`] gives a lone sample back bit
+    /// for bit; parents and free slots zero until [`Octex::refresh_filtered_loaded`]).
+    fn build(
+        tree: &TreePlanes,
+        shape: &Shape,
+        planes: &[u8],
+        codes: &[u8],
+        widths: &[usize],
+        total: usize,
+    ) -> SlotPages {
+        use rayon::prelude::*;
+        let h = codes.len();
+        let mut offsets = Vec::with_capacity(widths.len());
+        let mut at = 0;
+        for &b in widths {
+            offsets.push(at);
+            at += h * b;
+        }
+        let untagged_page: Option<Arc<[u8]>> = (total >= PAGE).then(|| Arc::from(vec![normal::UNTAGGED; PAGE]));
+        let pages = (0..total.div_ceil(PAGE))
+            .into_par_iter()
+            .map(|p| {
+                let (s0, s1) = (p * PAGE, ((p + 1) * PAGE).min(total));
+                // (file index or NONE for a free slot, parent slot, depth) of each slot.
+                let mut desc = vec![(NONE, NONE, 0u8); s1 - s0];
+                let mut lo = s0;
+                if s0 == 0 {
+                    desc[0] = (0, NONE, 0);
+                    lo = 1;
+                }
+                let n = tree.len();
+                if lo < s1 {
+                    // The node whose block holds slot `lo`: the last whose block starts there or before.
+                    let mut i = shape.first_of[..n].partition_point(|&f| f as usize <= lo) - 1;
+                    let mut d = shape.level_nodes.partition_point(|&st| st <= i) - 1;
+                    while i < n && (shape.first_of[i] as usize) < s1 {
+                        while shape.level_nodes[d + 1] <= i {
+                            d += 1;
+                        }
+                        let (pot, exists, fl) = tree.node(i);
+                        if fl & 1 != 0 {
+                            let (parent, first, child) =
+                                (shape.slot_of[i], shape.first_of[i] as usize, shape.child_of[i]);
+                            let mut rest = pot;
+                            while rest != 0 {
+                                let bit = rest & rest.wrapping_neg();
+                                rest &= rest - 1;
+                                let s = first + (pot & (bit - 1)).count_ones() as usize;
+                                if s >= s1 {
+                                    break;
+                                }
+                                if s >= lo {
+                                    let j = if exists & bit != 0 {
+                                        child + (exists & (bit - 1)).count_ones()
+                                    } else {
+                                        NONE
+                                    };
+                                    desc[s - s0] = (j, parent, d as u8 + 1);
+                                }
+                            }
+                        }
+                        i += 1;
+                    }
+                }
+                let node_of = |&(j, parent, depth): &(u32, u32, u8)| {
+                    if j == NONE {
+                        return Node { first_child: NONE, parent, potential: 0, exists: 0, depth, flags: flag::FREE };
+                    }
+                    let (pot, exists, fl) = tree.node(j as usize);
+                    let split = fl & 1 != 0;
+                    Node {
+                        first_child: if split && pot != 0 { shape.first_of[j as usize] } else { NONE },
+                        parent,
+                        potential: if split { pot } else { 0 },
+                        exists: if split { exists } else { 0 },
+                        depth,
+                        flags: if fl & 2 != 0 { flag::MIXED } else { 0 } | if split { flag::SPLIT } else { 0 },
+                    }
+                };
+                let pad = PAGE - desc.len();
+                let nodes: Arc<[Node]> =
+                    desc.iter().map(node_of).chain(std::iter::repeat_n(Node::default(), pad)).collect();
+                let normals: Arc<[u8]> = desc
+                    .iter()
+                    .map(|&(j, _, _)| if j == NONE { normal::UNTAGGED } else { codes[shape.src[j as usize] as usize] })
+                    .chain(std::iter::repeat_n(0, pad))
+                    .collect();
+                // (Every full page of directions is the same: one page, shared copy-on-write.)
+                let dirs: Arc<[u8]> = match &untagged_page {
+                    Some(page) if pad == 0 => Arc::clone(page),
+                    _ => std::iter::repeat_n(normal::UNTAGGED, desc.len()).chain(std::iter::repeat_n(0, pad)).collect(),
+                };
+                let (mut values, mut filtered) = (Vec::new(), Vec::new());
+                for (&b, &off) in widths.iter().zip(&offsets) {
+                    let mine = &planes[off..off + h * b];
+                    // (Made zeroed in place and written through the one reference: no copy.)
+                    let mut v: Arc<[u8]> = std::iter::repeat_n(0u8, PAGE * b).collect();
+                    let mut f: Arc<[u8]> = std::iter::repeat_n(0u8, PAGE * b).collect();
+                    let (vm, fm) = (Arc::get_mut(&mut v).expect("new"), Arc::get_mut(&mut f).expect("new"));
+                    let plane: Vec<&[u8]> = mine.chunks_exact(h.max(1)).collect();
+                    for ((&(j, _, _), v), f) in desc.iter().zip(vm.chunks_exact_mut(b)).zip(fm.chunks_exact_mut(b)) {
+                        if j == NONE {
+                            continue;
+                        }
+                        let at = shape.src[j as usize] as usize;
+                        for (x, p) in v.iter_mut().zip(&plane) {
+                            *x = p[at];
+                        }
+                        if tree.node(j as usize).1 == 0 {
+                            f.copy_from_slice(v);
+                        }
+                    }
+                    values.push(v);
+                    filtered.push(f);
+                }
+                SlotPage { nodes, normals, dirs, values, filtered }
+            })
+            .collect();
+        SlotPages(pages)
+    }
+
+    /// Makes these pages the tree's slots (`total` of them), with no side records.
+    fn install(self, t: &mut Octex, areas: &[f32], total: usize) {
+        use rayon::prelude::*;
+        let count = self.0.len();
+        let mut nodes = Vec::with_capacity(count);
+        let mut normals = Vec::with_capacity(count);
+        let mut dirs = Vec::with_capacity(count);
+        let mut values: Vec<Vec<Arc<[u8]>>> = t.channels.iter().map(|_| Vec::with_capacity(count)).collect();
+        let mut filtered: Vec<Vec<Arc<[u8]>>> = t.channels.iter().map(|_| Vec::with_capacity(count)).collect();
+        for p in self.0 {
+            nodes.push(p.nodes);
+            normals.push(p.normals);
+            dirs.push(p.dirs);
+            for (c, v) in p.values.into_iter().enumerate() {
+                values[c].push(v);
+            }
+            for (c, f) in p.filtered.into_iter().enumerate() {
+                filtered[c].push(f);
+            }
+        }
+        t.nodes = Paged::from_pages(nodes, total);
+        t.normals = Paged::from_pages(normals, total);
+        let areas = areas
+            .par_chunks(PAGE)
+            .map(|part| part.iter().copied().chain(std::iter::repeat_n(0.0, PAGE - part.len())).collect())
+            .collect();
+        t.areas = Paged::from_pages(areas, total);
+        t.dirs = Paged::from_pages(dirs, total);
+        t.dir_filtered = PagedMap::new();
+        for ((c, v), f) in t.channels.iter_mut().zip(values).zip(filtered) {
+            let b = c.desc.ty.bytes();
+            c.values = PagedBytes::from_pages(b, v, total);
+            c.filtered = PagedBytes::from_pages(b, f, total);
+        }
+    }
+}
+
+#[cfg(test)]
 /// Version 3 `AREA` (mode bits, 8-bit shares, 16-bit byte planes) rewritten as version 2's
 /// (16-bit byte planes, each group's last share against what the others leave): an 8-bit
 /// share q is the 16-bit share 257 q exactly, since q / 255 = 257 q / 65535. `tree` is TREE in
 /// node order (potential, exists, flags), checked already; `groups` its split nodes with
 /// potential children.
-fn area_v3_to_v2(raw: &[u8], tree: &[u8], groups: usize) -> std::result::Result<Vec<u8>, String> {
+pub(super) fn area_v3_to_v2(raw: &[u8], tree: &[u8], groups: usize) -> std::result::Result<Vec<u8>, String> {
     let mode_len = groups.div_ceil(8);
     if raw.len() < mode_len {
         return Err(format!("{} bytes, too few for the {groups} mode bits", raw.len()));
@@ -772,11 +1139,11 @@ fn area_v3_to_v2(raw: &[u8], tree: &[u8], groups: usize) -> std::result::Result<
     Ok(out)
 }
 
-fn cursor<'a>((off, raw): &'a (usize, Vec<u8>), path: &'a Path, what: &'static str) -> Cursor<'a> {
+pub(super) fn cursor<'a>((off, raw): &'a (usize, Vec<u8>), path: &'a Path, what: &'static str) -> Cursor<'a> {
     Cursor { data: raw, pos: 0, base: *off as u64, path, what }
 }
 
-fn tag_name(t: &[u8; 4]) -> String {
+pub(super) fn tag_name(t: &[u8; 4]) -> String {
     String::from_utf8_lossy(t).into_owned()
 }
 
