@@ -71,6 +71,8 @@ impl CoreEngine {
             slots: 1,
             stats: EngineStats::default(),
         };
+        // The painter thread answers the pages: its strokes leave compaction to idle time.
+        e.session.set_background_compaction(true);
         e.refresh_stats();
         e
     }
@@ -345,6 +347,18 @@ impl Engine for CoreEngine {
             self.session.prepare();
             self.refresh_stats();
         }
+    }
+
+    fn poll(&mut self) -> Option<Changed> {
+        let g = self.session.generation();
+        if !self.session.poll_compaction() {
+            return None;
+        }
+        Some(self.changed_since(g))
+    }
+
+    fn poll_pending(&self) -> bool {
+        self.session.compaction_pending()
     }
 
     fn history(&self) -> (bool, bool) {
@@ -757,5 +771,65 @@ mod tests {
         }
         eprintln!("bytes per dab: {sizes:?}");
         assert!(sizes.iter().skip(1).all(|&b| b < 64 << 10), "{sizes:?}");
+    }
+
+    #[test]
+    fn a_background_compaction_reaches_the_page_at_a_poll() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut e = CoreEngine::open("builtin:sphere", &dir.path().join("s.otx"), false).unwrap();
+        e.session.set_compaction(Some(octex::CompactPolicy { ratio: 0.0, min_slots: 1 }));
+        let mut pool = GpuPool::new(&e);
+        let mut page = PageTextures::default();
+        for m in pool.take_messages(serde_json::json!({}), false) {
+            page.apply(&m);
+        }
+        let mut swaps = 0;
+        for i in 0..6 {
+            let a = dab(&mut e, 120.0 + 25.0 * i as f32, 200.0, [1.0, i as f32 / 6.0, 0.0]);
+            pool.update(&e, &a.changed);
+            // The stroke call left the compaction to the background.
+            assert!(e.octex().scattered_slots() > 0 && e.poll_pending());
+            // (The last dab comes after a compaction: its slots are the new layout's.)
+            if i % 2 == 0 {
+                // Idle time until it is in place (a stale one is dropped and started again).
+                let t = std::time::Instant::now();
+                let changed = loop {
+                    if let Some(c) = e.poll() {
+                        break c;
+                    }
+                    assert!(e.poll_pending() && t.elapsed().as_secs() < 120, "no compaction came");
+                    std::thread::sleep(std::time::Duration::from_millis(1));
+                };
+                assert!(matches!(changed, Changed::All));
+                assert_eq!(e.octex().scattered_slots(), 0);
+                pool.update(&e, &changed);
+                swaps += 1;
+            }
+            for m in pool.take_messages(serde_json::json!({}), false) {
+                page.apply(&m);
+            }
+        }
+        assert_eq!(swaps, 3);
+        // The nodes the page reaches from the root are those a page opened now gets (the
+        // old layout's slots would give wrong children), and it shows the tree.
+        let mut again = PageTextures::default();
+        for m in GpuPool::new(&e).take_messages(serde_json::json!({}), true) {
+            again.apply(&m);
+        }
+        let mut stack = vec![0usize];
+        let mut reached = 0;
+        while let Some(g) = stack.pop() {
+            reached += 1;
+            assert_eq!(page.tex[0][g * 8..g * 8 + 8], again.tex[0][g * 8..g * 8 + 8], "children of {g}");
+            stack.extend(again.tex[0][g * 8..g * 8 + 8].iter().filter(|&&k| k != 0).map(|&k| k as usize - 1));
+        }
+        assert_eq!(reached, e.octex().node_count());
+        let mesh = e.mesh.clone();
+        let tex = e.octex();
+        for (p, nrm) in front_points(&mesh) {
+            let want = tex.get_filtered(p, Some(nrm), 0.0, 0);
+            let got = page.lookup(tex, p, nrm, 0.0, 0);
+            assert!((0..4).all(|k| (want[k] - got[k]).abs() < 2e-3), "{p}: {want:?} vs {got:?}");
+        }
     }
 }

@@ -229,6 +229,16 @@ pub trait Engine: Send {
     /// Work that can wait until the change has been sent (caches for the next stroke,
     /// statistics). Called after every change.
     fn idle(&mut self) {}
+    /// Idle-time work that changes the tree's slots but no lookup (a background layout
+    /// compaction put in place): what to send the pages, `None` when nothing changed. Never
+    /// changes anything while a stroke is open.
+    fn poll(&mut self) -> Option<Changed> {
+        None
+    }
+    /// True while [`Engine::poll`] has work coming (so the painter polls soon).
+    fn poll_pending(&self) -> bool {
+        false
+    }
     /// (can undo, can redo).
     fn history(&self) -> (bool, bool);
     /// Writes the octex to `path` atomically.

@@ -316,9 +316,10 @@ impl Painter {
         loop {
             let job = match self.ahead.pop_front() {
                 Some(j) => j,
-                None => match jobs.recv_timeout(Duration::from_millis(if self.dirty { 0 } else { 500 })) {
+                None => match jobs.recv_timeout(Duration::from_millis(self.wait_ms())) {
                     Ok(j) => j,
                     Err(RecvTimeoutError::Timeout) => {
+                        self.poll_background();
                         if self.dirty {
                             self.idle();
                         }
@@ -873,8 +874,35 @@ impl Painter {
         self.shared.meta().snapshot = Some((rev, snap));
     }
 
-    /// Idle-time work: the next undo step's copy, statistics, a snapshot for saves.
+    /// Puts the engine's background work in place when it is done (not while a stroke is
+    /// open) and sends the pages what changed.
+    fn poll_background(&mut self) {
+        if self.open.is_some() {
+            return;
+        }
+        if let Some(changed) = self.doc.engine.poll() {
+            self.doc.pool.update(self.doc.engine.as_ref(), &changed);
+            // Not a change of the document (the same lookups, the same saved bytes).
+            self.changed(0, 0, false);
+        }
+    }
+
+    /// How long to wait for a job before idle-time work: none after a change, a little while
+    /// the engine works in the background (a compaction to put in place), else a while.
+    fn wait_ms(&self) -> u64 {
+        if self.dirty {
+            0
+        } else if self.doc.engine.poll_pending() {
+            20
+        } else {
+            500
+        }
+    }
+
+    /// Idle-time work: a background compaction put in place (the pages get every slot
+    /// again), the next undo step's copy, statistics, a snapshot for saves.
     fn idle(&mut self) {
+        self.poll_background();
         self.doc.engine.idle();
         self.publish_snapshot();
         self.publish_status();

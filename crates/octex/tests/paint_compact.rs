@@ -168,3 +168,174 @@ fn a_compaction_is_logged_everywhere_and_within_the_budget() {
     assert_eq!(small.journal().undo_len(), 1);
     assert!(small.compactions() >= 3);
 }
+
+/// A session compacting in the background with `policy`, and one that never compacts, on
+/// the same tree.
+fn background_and_plain(model: &str, policy: CompactPolicy) -> (Session, Session) {
+    let (_m, s, t) = white(model);
+    let mut ses = Session::new(t.clone(), s.clone());
+    ses.set_compaction(Some(policy));
+    ses.set_background_compaction(true);
+    let mut plain = Session::new(t, s);
+    plain.set_compaction(None);
+    (ses, plain)
+}
+
+#[test]
+fn a_background_compaction_leaves_the_stroke_call_and_lands_when_polled() {
+    let (mut ses, mut plain) = background_and_plain("wing", ALWAYS);
+    assert!(!Session::new(ses.octex().clone(), ses.surface().clone()).background_compaction());
+    let mut rng = Rng(20021);
+    // (A stroke may paint nothing: then nothing is due.)
+    for k in 0.. {
+        let (cam, st) = stroke(&mut rng, k);
+        ses.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+        plain.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+        if ses.compaction_pending() {
+            break;
+        }
+        assert!(k < 20, "no stroke painted");
+    }
+    // The stroke call did not compact: its tree is the plain one, slot for slot.
+    assert!(ses.octex().scattered_slots() > 0);
+    assert_eq!(ses.compactions(), 0);
+    assert!(ses.compaction_pending());
+    assert!(*ses.octex() == *plain.octex());
+    let g = ses.generation();
+    let painted = ses.octex().clone();
+    assert!(ses.wait_compaction());
+    assert!(!ses.compaction_pending());
+    assert_eq!(ses.compactions(), 1);
+    assert_eq!(ses.octex().scattered_slots(), 0);
+    // The tree a synchronous compaction gives, with the cells painted.
+    let mut oracle = painted.clone();
+    oracle.compact();
+    assert!(*ses.octex() == oracle);
+    assert_same_cells(ses.octex(), plain.octex());
+    let r = ses.changes_since(g).unwrap();
+    assert!(!r.min.is_finite() && !r.max.is_finite(), "{r:?}");
+    // Nothing more to put in place.
+    assert!(!ses.poll_compaction());
+    assert!(!ses.wait_compaction());
+    assert_eq!(ses.compactions(), 1);
+    // Undo gives the tree before the stroke, redo the compacted one.
+    while ses.undo().is_some() {}
+    assert_eq!(ses.octex().node_count(), 1);
+    while ses.redo().is_some() {}
+    assert!(*ses.octex() == oracle);
+    // Dropped with a compaction running: the thread ends on its own.
+    for k in 0.. {
+        let (cam, st) = stroke(&mut rng, k);
+        ses.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+        if ses.compaction_pending() {
+            break;
+        }
+        assert!(k < 20, "no stroke painted");
+    }
+    drop(ses);
+}
+
+#[test]
+fn a_change_while_compacting_in_the_background_drops_the_result_and_starts_again() {
+    let (mut ses, mut plain) = background_and_plain("sphere", ALWAYS);
+    let mut rng = Rng(5);
+    let mut paint = |ses: &mut Session, plain: &mut Session, k: usize| {
+        let (cam, st) = stroke(&mut rng, k);
+        ses.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+        plain.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+    };
+    paint(&mut ses, &mut plain, 0);
+    assert!(ses.compaction_pending());
+    // A second stroke before the first compaction is put in place: it is of a stale tree.
+    paint(&mut ses, &mut plain, 1);
+    assert!(*ses.octex() == *plain.octex(), "nothing compacted yet");
+    assert!(!ses.wait_compaction(), "a stale compaction is dropped");
+    assert_eq!(ses.compactions(), 0);
+    assert!(*ses.octex() == *plain.octex());
+    // Still due: a new one started, of the tree as it is now.
+    assert!(ses.compaction_pending());
+    let mut oracle = ses.octex().clone();
+    oracle.compact();
+    assert!(ses.wait_compaction());
+    assert!(*ses.octex() == oracle);
+    assert_eq!(ses.compactions(), 1);
+    // An undo overtakes one too, and so does replacing the tree.
+    paint(&mut ses, &mut plain, 2);
+    assert!(ses.compaction_pending());
+    let after = ses.octex().clone();
+    ses.undo().unwrap();
+    assert!(*ses.octex() == oracle, "undo gives the compacted tree the stroke began from");
+    assert!(!ses.wait_compaction());
+    assert!(*ses.octex() == oracle);
+    ses.redo().unwrap();
+    assert!(*ses.octex() == after);
+    // Undo and redo start none (as they compact nothing without one).
+    assert!(!ses.compaction_pending());
+    paint(&mut ses, &mut plain, 3);
+    assert!(ses.wait_compaction());
+    assert_same_cells(ses.octex(), plain.octex());
+    paint(&mut ses, &mut plain, 5);
+    ses.replace_octex(plain.octex().clone());
+    assert!(!ses.compaction_pending());
+    assert!(!ses.wait_compaction());
+    // Turned off: strokes compact inside the call again.
+    ses.set_background_compaction(false);
+    paint(&mut ses, &mut plain, 4);
+    assert_eq!(ses.octex().scattered_slots(), 0);
+    assert!(!ses.compaction_pending());
+}
+
+#[test]
+fn undo_and_redo_across_background_compactions_are_exact() {
+    let (mut ses, _plain) = background_and_plain("wing", ALWAYS);
+    let mut rng = Rng(77);
+    let mut reference = vec![ses.octex().clone()];
+    let mut at = 0;
+    let mut swaps = 0;
+    for k in 0..80 {
+        match rng.next() % 5 {
+            0 if at > 0 => {
+                ses.undo().unwrap();
+                at -= 1;
+            }
+            1 if at + 1 < reference.len() => {
+                ses.redo().unwrap();
+                at += 1;
+            }
+            2 => {
+                // Idle time: the compaction, if current, becomes the state of this step.
+                let before = ses.octex().clone();
+                if ses.wait_compaction() {
+                    swaps += 1;
+                    assert_same_cells(&before, ses.octex());
+                    reference[at] = ses.octex().clone();
+                } else {
+                    assert!(*ses.octex() == before);
+                }
+            }
+            _ => {
+                let (cam, st) = stroke(&mut rng, k);
+                let r = ses.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+                if r.pixels_painted > 0 || *ses.octex() != reference[at] {
+                    reference.truncate(at + 1);
+                    reference.push(ses.octex().clone());
+                    at += 1;
+                }
+            }
+        }
+        assert!(*ses.octex() == reference[at], "step {k}");
+    }
+    assert!(swaps >= 5, "{swaps} compactions put in place");
+    assert_eq!(ses.compactions(), swaps);
+    // Every state back, slot for slot, and forward again.
+    while at > 0 {
+        ses.undo().unwrap();
+        at -= 1;
+        assert!(*ses.octex() == reference[at], "undo to {at}");
+    }
+    while ses.redo().is_some() {
+        at += 1;
+        assert!(*ses.octex() == reference[at], "redo to {at}");
+    }
+    assert_eq!(at, reference.len() - 1);
+}

@@ -26,6 +26,8 @@
 //! session.prepare()                       // idle time: take the next undo snapshot now
 //! session.snapshot() -> Arc<Octex>        // that copy, shared: save it on another thread
 //! session.prepare_view(&Camera)           // idle time: project for the view the user stopped at
+//! session.set_background_compaction(true) // a due compaction leaves the stroke call...
+//! session.poll_compaction() -> bool       // ...idle time: put it in place (true: changed everywhere)
 //! session.generation() -> u64             // bumped by every change
 //! session.changes_since(g) -> Option<Aabb>   // region to re-upload; None = everything
 //! session.octex() / surface() / into_octex() / replace_octex(Octex)

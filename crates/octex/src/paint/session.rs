@@ -22,6 +22,7 @@
 
 use std::collections::VecDeque;
 use std::sync::Arc;
+use std::thread::JoinHandle;
 
 use super::apply::{apply_stroke_with, paint_target, Scratch, Settings, StrokeReport, MAX_PAINT_PIXELS};
 use super::brush::Brush;
@@ -65,7 +66,10 @@ struct Open {
 /// After a stroke, when the slots allocated and freed since the last compaction reach a
 /// share of the tree ([`Session::compaction`]), the session renumbers the tree's slots in
 /// breadth-first order ([`Octex::compact`]) so that strokes stay fast in long sessions; that
-/// change is logged as everywhere (node ids change, lookups do not).
+/// change is logged as everywhere (node ids change, lookups do not). By default it compacts
+/// inside the stroke call; with [`Session::set_background_compaction`] it compacts a shared
+/// copy of the tree on a thread of its own instead, and [`Session::poll_compaction`] (the
+/// caller's idle time) puts the result in place if nothing changed since.
 #[derive(Debug)]
 pub struct Session {
     octex: Octex,
@@ -85,6 +89,11 @@ pub struct Session {
     compaction: Option<CompactPolicy>,
     /// Compactions done so far.
     compactions: u64,
+    /// Whether a due compaction runs on a thread of its own ([`Session::poll_compaction`]).
+    background: bool,
+    /// The compaction running in the background: the generation of the tree it compacts,
+    /// and the thread giving it back.
+    job: Option<(u64, JoinHandle<Octex>)>,
 }
 
 impl Session {
@@ -111,6 +120,8 @@ impl Session {
             mirror_projected: None,
             compaction: Some(CompactPolicy::default()),
             compactions: 0,
+            background: false,
+            job: None,
         }
     }
 
@@ -142,6 +153,7 @@ impl Session {
         self.octex = octex;
         self.journal.clear();
         self.spare = None;
+        self.job = None;
         self.bump(Aabb { min: glam::Vec3::splat(f32::NEG_INFINITY), max: glam::Vec3::splat(f32::INFINITY) });
     }
 
@@ -470,18 +482,121 @@ impl Session {
         if self.open.is_some() {
             return false;
         }
+        // A compaction running in the background is of this tree or an older one: not needed.
+        self.job = None;
         self.octex.compact();
+        self.record_compaction();
+        true
+    }
+
+    /// Records the tree just compacted (lookups equal, slots renumbered) as part of the last
+    /// undo step, logged as everywhere.
+    fn record_compaction(&mut self) {
         self.journal.rebase(&self.octex, EVERYWHERE);
         self.spare = None;
         self.compactions += 1;
         self.bump(EVERYWHERE);
-        true
     }
 
-    /// Compacts after a stroke when the policy says the layout has scattered enough.
+    /// Compacts after a stroke when the policy says the layout has scattered enough: now, or
+    /// on a thread of its own ([`Session::set_background_compaction`]).
     fn compact_if_due(&mut self) {
-        if self.compaction.is_some_and(|p| p.due(&self.octex)) {
+        if !self.compaction.is_some_and(|p| p.due(&self.octex)) {
+            return;
+        }
+        if self.background {
+            self.start_compaction();
+        } else {
             self.compact();
+        }
+    }
+
+    /// Starts compacting a copy of the tree (pages shared, copied on write) on a thread of
+    /// its own, unless one is running (a finished one is left for
+    /// [`Session::poll_compaction`]). If the thread cannot be made, nothing is compacted.
+    fn start_compaction(&mut self) {
+        if self.job.is_some() || self.open.is_some() {
+            return;
+        }
+        let mut t = self.octex.clone();
+        let spawned = std::thread::Builder::new().name("octex-compact".into()).spawn(move || {
+            // A pool of its own: on the global one its page tasks would queue ahead of the
+            // strokes' (rayon's workers take their own queue's tasks first).
+            match rayon::ThreadPoolBuilder::new().thread_name(|i| format!("octex-compact-{i}")).build() {
+                Ok(pool) => pool.install(|| t.compact()),
+                Err(_) => t.compact(),
+            }
+            t
+        });
+        if let Ok(handle) = spawned {
+            self.job = Some((self.generation, handle));
+        }
+    }
+
+    /// Whether [`Session::compaction`] runs on a thread of its own (`false` by default:
+    /// compacting inside the stroke call that makes it due, which keeps a script's session
+    /// the same from run to run).
+    pub fn background_compaction(&self) -> bool {
+        self.background
+    }
+
+    /// Sets whether a due compaction runs on a thread of its own, on a copy-on-write copy of
+    /// the tree, so that the stroke call that makes it due returns without it: then call
+    /// [`Session::poll_compaction`] in idle time to put the result in place (nothing else
+    /// does). Turning it off drops a compaction running (its thread ends on its own).
+    pub fn set_background_compaction(&mut self, on: bool) {
+        self.background = on;
+        if !on {
+            self.job = None;
+        }
+    }
+
+    /// True while a background compaction is running or finished and not yet put in place
+    /// or dropped by [`Session::poll_compaction`].
+    pub fn compaction_pending(&self) -> bool {
+        self.job.is_some()
+    }
+
+    /// Idle-time work for a background compaction ([`Session::set_background_compaction`]):
+    /// when the compaction has finished and the tree has not changed since it began (no
+    /// stroke, undo, redo or replace: the same [`Session::generation`]), puts the compacted
+    /// tree in place exactly as [`Session::compact`] does (part of the last undo step, logged
+    /// as everywhere) and returns true. A result overtaken by a change is dropped, and a new
+    /// compaction starts if the policy still says so. Returns false, changing nothing, while
+    /// the compaction runs or a stroke is open.
+    pub fn poll_compaction(&mut self) -> bool {
+        match &self.job {
+            Some((_, h)) if h.is_finished() => self.finish_compaction(),
+            _ => false,
+        }
+    }
+
+    /// [`Session::poll_compaction`], but waiting for a running compaction to finish first
+    /// (unless a stroke is open).
+    pub fn wait_compaction(&mut self) -> bool {
+        self.finish_compaction()
+    }
+
+    fn finish_compaction(&mut self) -> bool {
+        if self.open.is_some() {
+            return false;
+        }
+        let Some((g, handle)) = self.job.take() else {
+            return false;
+        };
+        match handle.join() {
+            Ok(t) if g == self.generation => {
+                self.octex = t;
+                self.record_compaction();
+                true
+            }
+            // Overtaken by a change (or the thread panicked): try again if still due.
+            _ => {
+                if self.background && self.compaction.is_some_and(|p| p.due(&self.octex)) {
+                    self.start_compaction();
+                }
+                false
+            }
         }
     }
 
