@@ -44,6 +44,19 @@ fn stroke(rng: &mut Rng, k: usize) -> (Camera, Stroke) {
 
 /// Panics unless the two trees hold the same cells (by octant path) with the same samples,
 /// filtered samples, areas and flags, whatever their slots.
+/// Paints a random stroke and keeps `reference` (full copies, `at` the current one) in step:
+/// a stroke that paints nothing is not recorded and keeps the redo side. Returns the new `at`.
+fn stroke_against(ses: &mut Session, rng: &mut Rng, k: usize, reference: &mut Vec<Octex>, at: usize) -> usize {
+    let (cam, st) = stroke(rng, k);
+    let r = ses.apply_stroke(&cam, &st, &Settings::default()).unwrap();
+    if r.pixels_painted > 0 || *ses.octex() != reference[at] {
+        reference.truncate(at + 1);
+        reference.push(ses.octex().clone());
+        return at + 1;
+    }
+    at
+}
+
 fn assert_same_cells(a: &Octex, b: &Octex) {
     assert_eq!(a.node_count(), b.node_count());
     let mut stack = vec![(Octex::ROOT, Octex::ROOT)];
@@ -112,16 +125,7 @@ fn undo_and_redo_across_compactions_are_exact_and_the_cells_are_those_painted_wi
                 ses.redo().unwrap();
                 at += 1;
             }
-            _ => {
-                let (cam, st) = stroke(&mut rng, k);
-                let r = ses.apply_stroke(&cam, &st, &Settings::default()).unwrap();
-                // (A stroke that paints nothing is not recorded and keeps the redo side.)
-                if r.pixels_painted > 0 || *ses.octex() != reference[at] {
-                    reference.truncate(at + 1);
-                    reference.push(ses.octex().clone());
-                    at += 1;
-                }
-            }
+            _ => at = stroke_against(&mut ses, &mut rng, k, &mut reference, at),
         }
         assert!(*ses.octex() == reference[at], "step {k}");
     }
@@ -313,15 +317,7 @@ fn undo_and_redo_across_background_compactions_are_exact() {
                     assert!(*ses.octex() == before);
                 }
             }
-            _ => {
-                let (cam, st) = stroke(&mut rng, k);
-                let r = ses.apply_stroke(&cam, &st, &Settings::default()).unwrap();
-                if r.pixels_painted > 0 || *ses.octex() != reference[at] {
-                    reference.truncate(at + 1);
-                    reference.push(ses.octex().clone());
-                    at += 1;
-                }
-            }
+            _ => at = stroke_against(&mut ses, &mut rng, k, &mut reference, at),
         }
         assert!(*ses.octex() == reference[at], "step {k}");
     }
