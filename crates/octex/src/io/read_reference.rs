@@ -7,7 +7,7 @@ use std::path::Path;
 
 use glam::Vec3;
 
-use super::read::{area_v3_to_v2, cursor, decompress, tag_name, Cursor, Expect, Section, CHAN_MAX_BYTES, META_BYTES};
+use super::read::{cursor, decompress, tag_name, Cursor, Expect, Section, CHAN_MAX_BYTES, META_BYTES};
 use super::{tag, MAGIC, MAX_SECTION_BYTES, VERSION};
 use crate::error::{Error, Result};
 use crate::tree::{flag_bits as flag, normal, ChannelDesc, ChannelType, Extra, Limits, Node, Octex, RootCube, NONE};
@@ -487,4 +487,73 @@ pub(crate) fn from_bytes_reference(bytes: &[u8], path: &Path, budget: u64) -> Re
     tg.done()?;
     t.refresh_filtered_by_level(&level_starts);
     Ok(t)
+}
+
+/// Version 3 `AREA` (mode bits, 8-bit shares, 16-bit byte planes) rewritten as version 2's
+/// (16-bit byte planes, each group's last share against what the others leave): an 8-bit
+/// share q is the 16-bit share 257 q exactly, since q / 255 = 257 q / 65535. `tree` is TREE in
+/// node order (potential, exists, flags), checked already; `groups` its split nodes with
+/// potential children.
+fn area_v3_to_v2(raw: &[u8], tree: &[u8], groups: usize) -> std::result::Result<Vec<u8>, String> {
+    let mode_len = groups.div_ceil(8);
+    if raw.len() < mode_len {
+        return Err(format!("{} bytes, too few for the {groups} mode bits", raw.len()));
+    }
+    let (modes, rest) = raw.split_at(mode_len);
+    let (mut coarse_bytes, mut fine_count) = (0usize, 0usize);
+    let mut g = 0usize;
+    for nb in tree.chunks_exact(3) {
+        if nb[2] & 1 == 0 || nb[0] == 0 {
+            continue;
+        }
+        let k = nb[0].count_ones() as usize;
+        if modes[g / 8] >> (g % 8) & 1 != 0 {
+            coarse_bytes += k - 1;
+        } else {
+            fine_count += k;
+        }
+        g += 1;
+    }
+    if g % 8 != 0 && modes[g / 8] >> (g % 8) != 0 {
+        return Err("mode bits set past the last share group".into());
+    }
+    if rest.len() != coarse_bytes + 2 * fine_count {
+        return Err(format!("{} bytes of shares, the mode bits imply {}", rest.len(), coarse_bytes + 2 * fine_count));
+    }
+    let (coarse, fine) = rest.split_at(coarse_bytes);
+    let (fine_lo, fine_hi) = fine.split_at(fine_count);
+    let shares: usize = tree.chunks_exact(3).filter(|nb| nb[2] & 1 != 0).map(|nb| nb[0].count_ones() as usize).sum();
+    let mut out = vec![0u8; 2 * shares];
+    let (lo, hi) = out.split_at_mut(shares);
+    let (mut c, mut f, mut at, mut g) = (0usize, 0usize, 0usize, 0usize);
+    for nb in tree.chunks_exact(3) {
+        if nb[2] & 1 == 0 || nb[0] == 0 {
+            continue;
+        }
+        let k = nb[0].count_ones() as usize;
+        if modes[g / 8] >> (g % 8) & 1 != 0 {
+            let q = &coarse[c..c + k - 1];
+            let sum: u32 = q.iter().map(|&v| u32::from(v)).sum();
+            if sum > 255 {
+                return Err(format!("share group {g}: 8-bit shares add up to {sum}, over 255"));
+            }
+            // As version 2 codes them: the last share against what the others leave, which it
+            // is, so its stored difference is 0.
+            for (j, &v) in q.iter().enumerate() {
+                let v = 257 * u16::from(v);
+                lo[at + j] = v as u8;
+                hi[at + j] = (v >> 8) as u8;
+            }
+            lo[at + k - 1] = 0;
+            hi[at + k - 1] = 0;
+            c += k - 1;
+        } else {
+            lo[at..at + k].copy_from_slice(&fine_lo[f..f + k]);
+            hi[at..at + k].copy_from_slice(&fine_hi[f..f + k]);
+            f += k;
+        }
+        at += k;
+        g += 1;
+    }
+    Ok(out)
 }
