@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Runs every test of the project: formatting, lints, the Rust workspace's unit, integration
-# and doc tests, the Python package's tests, the C example, and the studio's end-to-end tests in headless
-# Chromium.
+# Runs every test of the project: formatting, lints, the API docs' links, the Rust workspace's
+# unit, integration and doc tests, the Python package's tests, the C example, and the studio's
+# end-to-end tests in headless Chromium.
 # Needs: Rust (with clippy and rustfmt), Python 3.9+ with venv (maturin, numpy and pytest come
 # from PyPI), Node.js with npm, and Debian's chromium
 # (`.ci/run` installs what a fresh machine lacks).
@@ -13,6 +13,9 @@ cargo fmt --all -- --check
 
 echo "== cargo clippy"
 cargo clippy --workspace --all-targets --quiet -- -D warnings
+
+echo "== cargo doc (broken or private links in doc comments are errors)"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet
 
 echo "== cargo test"
 # Property tests draw their cases from this seed, so a CI run is reproducible; set

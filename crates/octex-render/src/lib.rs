@@ -11,8 +11,8 @@
 //! - [`UvTextures`]: the classic baseline, trilinear mipmapped 2D textures;
 //! - [`BaseColor`]: the materials' colours; [`CellView`]: octex leaf cells (paper figure 7).
 //!
-//! Models are drawn posed and looked up in their reference pose: [`deform`] bends or
-//! twists the posed copy, [`subdivide`] refines both together.
+//! Models are drawn posed and looked up in their reference pose: [`deform()`] bends or
+//! twists the posed copy, [`subdivide()`] refines both together.
 //!
 //! ```
 //! use octex_render::{render, BaseColor, Camera, RenderMesh, RenderOptions};

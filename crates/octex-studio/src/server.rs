@@ -15,7 +15,7 @@
 //! whole pool, taken by the painter in order with every update, so it never misses or
 //! reorders one.
 //!
-//! Strokes, undo and the rest run on one painter thread ([`crate::painter`]); status, script
+//! Strokes, undo and the rest run on one painter thread (the `painter` module); status, script
 //! and save requests are answered here from what the painter published, so they answer at
 //! once while a long stroke is painted.
 

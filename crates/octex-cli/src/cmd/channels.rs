@@ -25,7 +25,7 @@ pub struct Args {
 #[derive(clap::Subcommand)]
 pub enum Action {
     /// Add a channel NAME:TYPE[=DEFAULT] (TYPE rgb8, rgba8, rgb16f, rgba16f or f32; DEFAULT
-    /// R,G,B[,A] or one number), holding its default everywhere.
+    /// R,G,B, R,G,B,A or one number), holding its default everywhere.
     Add {
         /// The new channel, e.g. roughness:f32=0.5.
         #[arg(value_name = "NAME:TYPE[=DEFAULT]")]

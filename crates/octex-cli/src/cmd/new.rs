@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long, value_parser = super::parse_color, conflicts_with = "channels")]
     pub color: Option<[f32; 3]>,
     /// A channel NAME:TYPE[=DEFAULT]; repeat for several, in the order given. TYPE is rgb8,
-    /// rgba8, rgb16f, rgba16f or f32; DEFAULT is R,G,B[,A] or one number (colours default to
+    /// rgba8, rgb16f, rgba16f or f32; DEFAULT is R,G,B, R,G,B,A or one number (colours default to
     /// white, scalars to 0). Without any, one `diffuse:rgb8` channel.
     /// Example: --channel base_color:rgb8=0.8,0.8,0.8 --channel roughness:f32=0.5
     #[arg(long = "channel", value_name = "NAME:TYPE[=DEFAULT]")]

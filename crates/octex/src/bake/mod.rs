@@ -16,7 +16,7 @@
 //! whose texel centres disagree are split further, down to a quarter texel, so that every
 //! texel centre reads its own texel back ([`texel_fidelity`] measures how closely).
 //!
-//! Every texture read stays inside the triangle's own UV chart ([`charts`]): an atlas's
+//! Every texture read stays inside the triangle's own UV chart (see the `charts` module): an atlas's
 //! gutters (black where it was not padded) and neighbouring charts never bleed into the
 //! octex as seams.
 

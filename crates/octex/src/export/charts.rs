@@ -449,7 +449,7 @@ pub(crate) fn overlaps(faces: impl Iterator<Item = [DVec2; 3]> + Clone) -> bool 
 ///
 /// # Errors
 /// [`Error::InvalidParameter`] when the charts' padding alone does not fit the image, or
-/// when charts still overlap after [`MAX_SPLIT_ROUNDS`] rounds of splitting.
+/// when charts still overlap after 32 rounds of splitting (`MAX_SPLIT_ROUNDS`).
 pub fn fast_atlas(mesh: &Mesh, size: u32, padding: u32) -> Result<AtlasMesh> {
     let side = CHART_SIDE_PADDINGS * padding.max(1) as f64 / size as f64;
     fast_atlas_with(mesh, size, padding, CHART_AREA_SHARE.max(side * side))

@@ -6,7 +6,7 @@
 //!    inverse projection of its depth), the triangle's normal, its coverage, and the surface
 //!    area it stands for.
 //! 3. The tree is walked top-down, level by level, with the run of samples that falls in each
-//!    cell (see [`walk`](super::walk)): cells whose paint varies are refined down to about a
+//!    cell (see `paint/walk.rs`): cells whose paint varies are refined down to about a
 //!    pixel on screen, cells painted evenly and seen whole are painted whole, and the paint
 //!    is composited into the samples facing the surface normal.
 //! 4. The tree is pruned (children equal to their parent within an epsilon go) and its

@@ -162,7 +162,7 @@ impl Session {
     /// stroke from that view does not pay for it (about 30 ns a triangle).
     ///
     /// # Errors
-    /// [`Error::InvalidParameter`](crate::Error::InvalidParameter) for an invalid camera.
+    /// [`Error::InvalidParameter`] for an invalid camera.
     pub fn prepare_view(&mut self, camera: &Camera) -> Result<()> {
         camera.validate()?;
         if self.projected.as_ref().map(|p| p.camera()) != Some(camera) {

@@ -205,7 +205,9 @@ fn parse_default(name: &str, ty: ChannelType, text: &str) -> Result<Value, Chann
 }
 
 impl ChannelDesc {
-    /// Parses a channel spec `NAME:TYPE[=DEFAULT]` (see the [module docs](self)).
+    /// Parses a channel spec `NAME:TYPE[=DEFAULT]` (`NAME` as [`check_channel_name`] allows; `TYPE` one of `rgb8`, `rgba8`,
+    /// `rgb16f`, `rgba16f`, `f32`, any letter case; `DEFAULT` comma-separated numbers: one for a
+    /// scalar or a grey, `R,G,B`, or `R,G,B,A` for an RGBA type).
     ///
     /// # Errors
     /// A [`ChannelSpecError`] naming what is wrong: the form, the name, the type, or the
