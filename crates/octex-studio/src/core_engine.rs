@@ -204,12 +204,13 @@ impl Engine for CoreEngine {
     }
 
     fn is_live(&self, slot: u32) -> bool {
-        // As write_node: every slot below the count.
-        slot < self.slots
+        slot < self.slots && self.octex().is_live(NodeId(slot))
     }
 
     fn write_node(&self, slot: u32, sink: &mut dyn NodeSink) -> bool {
-        if slot >= self.slots {
+        // Free slots (octants without a child, pruned nodes) hold no node: the pool clears
+        // them rather than sending whatever they held last.
+        if !self.is_live(slot) {
             return false;
         }
         let n = NodeId(slot);
@@ -830,6 +831,59 @@ mod tests {
             let want = tex.get_filtered(p, Some(nrm), 0.0, 0);
             let got = page.lookup(tex, p, nrm, 0.0, 0);
             assert!((0..4).all(|k| (want[k] - got[k]).abs() < 2e-3), "{p}: {want:?} vs {got:?}");
+        }
+    }
+    #[test]
+    fn free_slots_are_sent_blank_and_live_ones_whole() {
+        // Dabs grow the tree, painting the same place white again prunes it: blocks keep
+        // free octants and freed slots. Oracle: the nodes a walk from the root reaches.
+        let dir = tempfile::tempdir().unwrap();
+        let mut e = CoreEngine::open("builtin:sphere", &dir.path().join("s.otx"), false).unwrap();
+        for i in 0..6 {
+            dab(&mut e, 150.0 + 20.0 * i as f32, 200.0, [1.0, 0.0, 0.0]);
+        }
+        for i in 0..3 {
+            dab(&mut e, 150.0 + 20.0 * i as f32, 200.0, [1.0, 1.0, 1.0]);
+        }
+        let tex = e.octex();
+        let mut reachable = std::collections::HashSet::new();
+        let mut stack = vec![Octex::ROOT];
+        while let Some(n) = stack.pop() {
+            reachable.insert(n.0);
+            stack.extend(tex.children(n).map(|(_, c)| c));
+        }
+        let slots = e.slot_count();
+        assert!(
+            slots as usize > reachable.len() + 100,
+            "free slots to tell apart: {slots} slots, {} nodes",
+            reachable.len()
+        );
+        struct Count(usize);
+        impl NodeSink for Count {
+            fn child(&mut self, _: usize, _: u32) {}
+            fn sample(&mut self, _: Option<[f32; 3]>, _: &[[f32; 4]]) {
+                self.0 += 1;
+            }
+            fn filtered(&mut self, _: &[[f32; 4]], _: bool) {}
+        }
+        for s in 0..slots + 10 {
+            let mut c = Count(0);
+            let live = reachable.contains(&s);
+            assert_eq!(e.is_live(s), live, "slot {s}");
+            assert_eq!(e.write_node(s, &mut c), live, "slot {s}");
+            assert_eq!(c.0 > 0, live, "slot {s} wrote {} samples", c.0);
+        }
+        // The pool's info texel is blank exactly on the free slots.
+        let mut pool = GpuPool::new(&e);
+        let mut page = PageTextures::default();
+        for m in pool.take_messages(serde_json::json!({}), true) {
+            page.apply(&m);
+        }
+        for s in 0..slots as usize {
+            let blank = page.tex[0][s * 8..s * 8 + 8].iter().all(|&k| k == 0) && page.tex[1][s] == 0;
+            if !reachable.contains(&(s as u32)) {
+                assert!(blank, "free slot {s} was sent as a node");
+            }
         }
     }
 }

@@ -124,16 +124,36 @@ pub struct Span {
     pub len: u32,
 }
 
-/// One node as the engine writes it.
-#[derive(Default)]
+/// One node as the engine writes it. Its buffers are kept across nodes ([`NodeData::clear`])
+/// so that rewriting a slot allocates nothing.
+#[derive(Debug, Clone, Default)]
 struct NodeData {
     children: [u32; 8],
-    /// (tag texel, values) per sample, primary first.
-    samples: Vec<([f32; 4], Vec<[f32; 4]>)>,
+    /// Per sample, primary first: its tag texel and the range of its values in `values`.
+    samples: Vec<([f32; 4], std::ops::Range<usize>)>,
     filtered: Vec<[f32; 4]>,
-    /// (tag texel, values) per side record.
-    sides: Vec<([f32; 4], Vec<[f32; 4]>)>,
+    /// Per side record: its tag texel and the range of its values in `values`.
+    sides: Vec<([f32; 4], std::ops::Range<usize>)>,
+    /// The values of the samples and side records, one per channel each.
+    values: Vec<[f32; 4]>,
     all_children: bool,
+}
+
+impl NodeData {
+    fn clear(&mut self) {
+        self.children = [0; 8];
+        self.samples.clear();
+        self.filtered.clear();
+        self.sides.clear();
+        self.values.clear();
+        self.all_children = false;
+    }
+
+    fn push_values(&mut self, values: &[[f32; 4]]) -> std::ops::Range<usize> {
+        let start = self.values.len();
+        self.values.extend_from_slice(values);
+        start..self.values.len()
+    }
 }
 
 impl NodeSink for NodeData {
@@ -143,14 +163,17 @@ impl NodeSink for NodeData {
         }
     }
     fn sample(&mut self, normal: Option<[f32; 3]>, values: &[[f32; 4]]) {
-        self.samples.push((tag(normal), values.to_vec()));
+        let r = self.push_values(values);
+        self.samples.push((tag(normal), r));
     }
     fn filtered(&mut self, values: &[[f32; 4]], all_children: bool) {
-        self.filtered = values.to_vec();
+        self.filtered.clear();
+        self.filtered.extend_from_slice(values);
         self.all_children = all_children;
     }
     fn side(&mut self, normal: Option<[f32; 3]>, values: &[[f32; 4]]) {
-        self.sides.push((tag(normal), values.to_vec()));
+        let r = self.push_values(values);
+        self.sides.push((tag(normal), r));
     }
 }
 
@@ -196,6 +219,9 @@ pub struct GpuPool {
     cut: Option<Cut>,
     /// The node in each grid cell changed since the grid was last rebuilt.
     grid_stale: bool,
+    /// Buffers [`GpuPool::write_slot`] reuses from slot to slot.
+    scratch_node: NodeData,
+    scratch_texels: Vec<[f32; 4]>,
 }
 
 impl GpuPool {
@@ -224,6 +250,8 @@ impl GpuPool {
             full: true,
             cut: None,
             grid_stale: true,
+            scratch_node: NodeData::default(),
+            scratch_texels: Vec::new(),
         };
         pool.grow_extras(1);
         pool.update(engine, &Changed::All);
@@ -321,7 +349,10 @@ impl GpuPool {
     /// Rewrites GPU slot `g` from the engine and records the texels that changed.
     fn write_slot(&mut self, engine: &dyn Engine, g: u32) {
         let e = self.engine_slot(g);
-        let mut d = NodeData::default();
+        // The scratch buffers, taken so that the pool's arrays can be written beside them.
+        let mut d = std::mem::take(&mut self.scratch_node);
+        let mut texels = std::mem::take(&mut self.scratch_texels);
+        d.clear();
         let live = e != u32::MAX && e < engine.slot_count() && engine.write_node(e, &mut d);
         let mut cut_here = false;
         if let Some(c) = &self.cut {
@@ -342,11 +373,12 @@ impl GpuPool {
         diff_u32(&mut self.nodes[n0..n0 + 8], &d.children, Tex::Nodes, n0, &mut self.dirty);
         // Samples: the primary, then the filtered values.
         let st = self.slot_texels();
-        let mut texels = vec![[0f32; 4]; st];
+        texels.clear();
+        texels.resize(st, [0f32; 4]);
         if live {
             if let Some((tag, vals)) = d.samples.first() {
                 texels[0] = *tag;
-                for (c, v) in vals.iter().take(self.channels).enumerate() {
+                for (c, v) in d.values[vals.clone()].iter().take(self.channels).enumerate() {
                     texels[1 + c] = *v;
                 }
             }
@@ -357,22 +389,22 @@ impl GpuPool {
         let s0 = g as usize * st;
         diff_half(&mut self.samples[s0 * 4..(s0 + st) * 4], &texels, Tex::Samples, s0, &mut self.dirty);
         // Extras: the extra samples, then the side records, in one run of records.
-        let (extra, sides): (Vec<_>, Vec<_>) = if live {
-            (d.samples.iter().skip(1).take(MAX_EXTRAS).collect(), d.sides.iter().take(MAX_SIDES).collect())
+        let (extra, sides) = if live {
+            (d.samples.len().saturating_sub(1).min(MAX_EXTRAS), d.sides.len().min(MAX_SIDES))
         } else {
-            (Vec::new(), Vec::new())
+            (0, 0)
         };
         let old = self.info[g as usize];
         let (old_start, old_extras, old_sides) = info_records(old);
-        let total = extra.len() + sides.len();
-        let (start, extra, sides) = if extra.len() == old_extras && sides.len() == old_sides {
+        let total = extra + sides;
+        let (start, extra, sides) = if extra == old_extras && sides == old_sides {
             (old_start, extra, sides)
         } else {
             self.extras_garbage += old_extras + old_sides;
             if total == 0 || self.extras_len + total > self.extra_record_limit() {
                 // (Past the texture's bound the node shows its primary sample and its mean
                 // filtered one only, until the next compaction makes room.)
-                (0, Vec::new(), Vec::new())
+                (0, 0, 0)
             } else {
                 let s = self.extras_len;
                 self.extras_len += total;
@@ -381,16 +413,18 @@ impl GpuPool {
             }
         };
         let et = self.extra_texels();
-        for (k, (tag, vals)) in extra.iter().chain(sides.iter()).enumerate() {
-            let mut rec = vec![[0f32; 4]; et];
-            rec[0] = *tag;
-            for (c, v) in vals.iter().take(self.channels).enumerate() {
-                rec[1 + c] = *v;
+        let records = d.samples.iter().skip(1).take(extra).chain(d.sides.iter().take(sides));
+        for (k, (tag, vals)) in records.enumerate() {
+            texels.clear();
+            texels.resize(et, [0f32; 4]);
+            texels[0] = *tag;
+            for (c, v) in d.values[vals.clone()].iter().take(self.channels).enumerate() {
+                texels[1 + c] = *v;
             }
             let r0 = (start + k) * et;
-            diff_half(&mut self.extras[r0 * 4..(r0 + et) * 4], &rec, Tex::Extras, r0, &mut self.dirty);
+            diff_half(&mut self.extras[r0 * 4..(r0 + et) * 4], &texels, Tex::Extras, r0, &mut self.dirty);
         }
-        let mut info = (start as u32) << 8 | (sides.len() as u32) << INFO_SIDES_SHIFT | extra.len() as u32;
+        let mut info = (start as u32) << 8 | (sides as u32) << INFO_SIDES_SHIFT | extra as u32;
         if live && d.all_children {
             info |= INFO_ALL_CHILDREN;
         }
@@ -401,6 +435,8 @@ impl GpuPool {
             info = 0;
         }
         diff_u32(&mut self.info[g as usize..g as usize + 1], &[info], Tex::Info, g as usize, &mut self.dirty);
+        self.scratch_node = d;
+        self.scratch_texels = texels;
     }
 
     /// Rewrites the slots `changed` names and records the texels that now differ.
@@ -470,8 +506,9 @@ impl GpuPool {
                 return depth.saturating_sub(1);
             }
             let mut next = Vec::new();
+            let mut d = NodeData::default();
             for &s in &level {
-                let mut d = NodeData::default();
+                d.clear();
                 engine.write_node(s, &mut d);
                 next.extend(d.children.iter().filter(|&&k| k != 0).map(|&k| k - 1));
             }
@@ -495,12 +532,13 @@ impl GpuPool {
             let mut c = Cut { depth, ..Cut::default() };
             // Breadth-first from the root: parents get lower slots, like the engine's.
             let mut queue = std::collections::VecDeque::from([0u32]);
+            let mut d = NodeData::default();
             while let Some(s) = queue.pop_front() {
                 let g = c.back.len() as u32;
                 c.map.insert(s, g);
                 c.back.push(s);
                 if engine.depth(s) < depth {
-                    let mut d = NodeData::default();
+                    d.clear();
                     engine.write_node(s, &mut d);
                     queue.extend(d.children.iter().filter(|&&k| k != 0).map(|&k| k - 1));
                 }

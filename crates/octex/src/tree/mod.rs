@@ -421,6 +421,14 @@ impl Octex {
         self.live
     }
 
+    /// True when slot `node` holds a live node of the tree (the root, or a node reachable
+    /// from it); false for slots past the tree's end and for the free slots of its blocks
+    /// (octants without a child, nodes pruned away), which hold no node.
+    #[inline]
+    pub fn is_live(&self, node: NodeId) -> bool {
+        (node.0 as usize) < self.nodes.len() && self.nodes[node.0 as usize].flags & flag::FREE == 0
+    }
+
     /// True when `node` has no children.
     #[inline]
     pub fn is_leaf(&self, node: NodeId) -> bool {

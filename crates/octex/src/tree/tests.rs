@@ -400,3 +400,42 @@ proptest::proptest! {
         proptest::prop_assert!(t.validate().is_ok(), "{:?}", t.validate());
     }
 }
+
+#[test]
+fn is_live_is_exactly_the_slots_reachable_from_the_root() {
+    // Oracle: the nodes a walk from the root reaches through `children`; every other slot
+    // (free octants of blocks, pruned nodes, slots past the end) is not live.
+    let m = thin_plate();
+    let s = Surface::new(&m);
+    let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+    let mut state = 7u64;
+    let mut next = || {
+        state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (state >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let mut free_seen = 0;
+    for round in 0..6 {
+        for _ in 0..60 {
+            let p = Vec3::new(next(), next(), if next() < 0.5 { 0.001 } else { -0.001 });
+            let colour = if round % 2 == 0 { red() } else { [1.0; 4] };
+            t.set_value_at(p, 4 + (next() * 5.0) as u8, None, 0, colour, &s).unwrap();
+        }
+        t.prune(&|_| 0.0);
+        t.update_filtered();
+        let mut reachable = std::collections::HashSet::new();
+        let mut stack = vec![Octex::ROOT];
+        while let Some(n) = stack.pop() {
+            reachable.insert(n.0);
+            stack.extend(t.children(n).map(|(_, c)| c));
+        }
+        assert_eq!(reachable.len(), t.node_count());
+        let slots = t.stats().slots as u32;
+        let live = (0..slots + 100).filter(|&i| t.is_live(NodeId(i))).count();
+        assert_eq!(live, reachable.len(), "round {round}");
+        free_seen += slots as usize - live;
+        for i in 0..slots + 100 {
+            assert_eq!(t.is_live(NodeId(i)), reachable.contains(&i), "slot {i}, round {round}");
+        }
+    }
+    assert!(free_seen > 1000, "the walk saw free slots to tell apart ({free_seen})");
+}
