@@ -47,6 +47,20 @@ pub(crate) fn strip(m: &str) -> &str {
     m.strip_prefix("invalid parameter: ").unwrap_or(m)
 }
 
+/// `text` with its control characters (line breaks, tabs, escapes) written as Rust escapes:
+/// a message for the page (a file name, a quoted field) stays one line.
+pub(crate) fn one_line(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        if c.is_control() {
+            out.extend(c.escape_default());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
 /// A channel as the page sees it.
 #[derive(Debug, Clone, Serialize)]
 pub struct ChannelInfo {

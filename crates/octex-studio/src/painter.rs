@@ -283,6 +283,7 @@ struct Reply {
 }
 
 fn ack(seq: u64, ok: bool, error: Option<String>, extra: serde_json::Value) -> serde_json::Value {
+    let error = error.map(|e| crate::engine::one_line(&e));
     let mut v = json!({"type": "ack", "seq": seq, "ok": ok, "error": error});
     if let (Some(o), serde_json::Value::Object(e)) = (v.as_object_mut(), extra) {
         o.extend(e);

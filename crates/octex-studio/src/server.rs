@@ -120,7 +120,10 @@ pub struct PageRequest {
 /// # Errors
 /// `bad request: ...` with serde's message for malformed JSON or fields.
 pub fn parse_request(text: &str) -> Result<PageRequest, String> {
-    let r: PageRequest = serde_json::from_str(text).map_err(|e| format!("bad request: {e}"))?;
+    // serde quotes what it refused (an unknown field's name, a string value): control
+    // characters there are escaped, so the reply stays one line.
+    let r: PageRequest =
+        serde_json::from_str(text).map_err(|e| format!("bad request: {}", crate::engine::one_line(&e.to_string())))?;
     if let Some(p) = &r.points {
         crate::painter::check_points(p)?;
     }
@@ -524,7 +527,7 @@ async fn save_request(shared: Arc<Shared>, seq: u64) -> (serde_json::Value, serd
     let _ = shared.tx.send(Out::Text(status.to_string().into()));
     let ack = match r {
         Ok(()) => json!({"type": "ack", "seq": seq, "ok": true, "error": null, "path": path}),
-        Err(e) => json!({"type": "ack", "seq": seq, "ok": false, "error": e}),
+        Err(e) => json!({"type": "ack", "seq": seq, "ok": false, "error": crate::engine::one_line(&e)}),
     };
     (ack, status)
 }
@@ -617,6 +620,20 @@ mod tests {
         assert_eq!(safe_name("a b.OBJ"), Some(("a_b".into(), "obj".into())));
         assert_eq!(safe_name("x.exe"), None);
         assert_eq!(safe_name(".obj"), None);
+    }
+
+    #[test]
+    fn a_refused_request_is_answered_in_one_line() {
+        // A field name and a string value with line breaks, tabs and an escape in them
+        // (JSON escapes, so the text itself is one line; serde's message quotes them raw).
+        for text in [
+            "{\"type\": \"stroke\", \"stroke\": {\"ch\\nnel\": 1}}",
+            "{\"type\": \"points\", \"seq\": \"a\\r\\nb\\t\\u001b[2J\"}",
+        ] {
+            let e = parse_request(text).unwrap_err();
+            assert!(e.starts_with("bad request: ") && !e.chars().any(char::is_control), "{text}: {e:?}");
+            assert!(e.contains("\\n"), "the break is shown escaped: {e}");
+        }
     }
 
     #[test]
