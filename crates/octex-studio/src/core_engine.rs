@@ -701,6 +701,90 @@ mod tests {
     }
 
     #[test]
+    fn past_the_extras_bound_a_node_shows_its_primary_sample_and_the_others_read_as_the_tree() {
+        let (e, mesh) = painted_wing();
+        let tex = e.octex();
+        // Records each live node needs: its samples past the primary, and its side records.
+        #[derive(Default)]
+        struct Records(usize, usize);
+        impl NodeSink for Records {
+            fn child(&mut self, _: usize, _: u32) {}
+            fn sample(&mut self, _: Option<[f32; 3]>, _: &[[f32; 4]]) {
+                self.0 += 1;
+            }
+            fn filtered(&mut self, _: &[[f32; 4]], _: bool) {}
+            fn side(&mut self, _: Option<[f32; 3]>, _: &[[f32; 4]]) {
+                self.1 += 1;
+            }
+        }
+        let need: std::collections::HashMap<u32, usize> = (0..e.slot_count())
+            .filter_map(|s| {
+                let mut r = Records::default();
+                e.write_node(s, &mut r).then(|| (s, r.0.saturating_sub(1).min(15) + r.1.min(15)))
+            })
+            .filter(|&(_, k)| k > 0)
+            .collect();
+        let total: usize = need.values().sum();
+        assert!(need.len() > 50, "{} nodes with records", need.len());
+        let limit = total / 2;
+        let mut pool = GpuPool::with_limits(&e, crate::gpu::DEFAULT_MAX_ROWS, limit);
+        let mut page = PageTextures::default();
+        for m in pool.take_messages(serde_json::json!({}), false) {
+            page.apply(&m);
+        }
+        // Each node shows all its records or none, within the bound.
+        let (mut shown, mut placed) = (0, 0);
+        for (&s, &k) in &need {
+            let (start, extras, sides) = crate::gpu::info_records(page.tex[1][s as usize]);
+            assert!(extras + sides == 0 || extras + sides == k, "slot {s}: {extras} + {sides} of {k}");
+            if extras + sides > 0 {
+                assert!(start + k <= limit, "slot {s}: records {start}.. past the bound {limit}");
+                shown += 1;
+                placed += k;
+            }
+        }
+        assert!(
+            placed <= limit && shown > 0 && shown < need.len(),
+            "{shown} of {} nodes, {placed} records",
+            need.len()
+        );
+        // Finest lookups at leaves: a leaf without its records reads its primary sample, any
+        // other as the tree answers (the facing one of its samples).
+        let (mut cut_off, mut whole, mut differs) = (0, 0, 0);
+        for t in 0..mesh.triangles.len() {
+            let [a, b, c] = mesh.triangle(t);
+            let Some(nrm) = (b - a).cross(c - a).try_normalize() else { continue };
+            for (u, v) in [(1.0 / 3.0, 1.0 / 3.0), (0.6, 0.2), (0.15, 0.7)] {
+                let p = a + (b - a) * u + (c - a) * v;
+                let (leaf, _, _) = tex.probe_leaf(p);
+                if !tex.is_leaf(leaf) {
+                    continue;
+                }
+                let (_, extras, sides) = crate::gpu::info_records(page.tex[1][leaf.0 as usize]);
+                let lacks = need.contains_key(&leaf.0) && extras + sides == 0;
+                let want = if lacks { tex.node_samples(leaf, 0)[0].1 } else { tex.get_filtered(p, Some(nrm), 0.0, 0) };
+                let got = page.lookup(tex, p, nrm, 0.0, 0);
+                assert!(
+                    (0..4).all(|k| (want[k] - got[k]).abs() < 2e-3),
+                    "{p} {nrm}: {want:?} vs {got:?} (lacks {lacks})"
+                );
+                if lacks {
+                    cut_off += 1;
+                    let facing = tex.get_filtered(p, Some(nrm), 0.0, 0);
+                    differs += usize::from((0..4).any(|k| (facing[k] - want[k]).abs() > 0.1));
+                } else if need.contains_key(&leaf.0) {
+                    whole += 1;
+                }
+            }
+        }
+        eprintln!(
+            "{cut_off} lookups at leaves past the bound ({differs} of them where the facing sample \
+             is another colour), {whole} at leaves with their records"
+        );
+        assert!(cut_off > 10 && whole > 10 && differs > 0, "{cut_off} / {whole} / {differs}");
+    }
+
+    #[test]
     fn a_tree_too_large_for_the_textures_is_shown_as_a_cut() {
         let (e, mesh) = painted_sphere();
         // Room for about 700 of the tree's nodes.

@@ -219,6 +219,8 @@ pub struct GpuPool {
     cut: Option<Cut>,
     /// The node in each grid cell changed since the grid was last rebuilt.
     grid_stale: bool,
+    /// The most extra records, whatever the rows allow ([`MAX_EXTRA_RECORDS`] but in tests).
+    max_records: usize,
     /// Buffers [`GpuPool::write_slot`] reuses from slot to slot.
     scratch_node: NodeData,
     scratch_texels: Vec<[f32; 4]>,
@@ -232,6 +234,12 @@ impl GpuPool {
 
     /// A pool whose textures have at most `max_rows` rows.
     pub fn with_max_rows(engine: &dyn Engine, max_rows: u32) -> Self {
+        GpuPool::with_limits(engine, max_rows, MAX_EXTRA_RECORDS)
+    }
+
+    /// A pool with at most `max_rows` texture rows and `max_records` extra records (tests
+    /// reach the extras' overflow path with a small one).
+    pub(crate) fn with_limits(engine: &dyn Engine, max_rows: u32, max_records: usize) -> Self {
         let channels = engine.channels().len().max(1);
         let mut pool = GpuPool {
             channels,
@@ -252,6 +260,7 @@ impl GpuPool {
             grid_stale: true,
             scratch_node: NodeData::default(),
             scratch_texels: Vec::new(),
+            max_records: max_records.min(MAX_EXTRA_RECORDS),
         };
         pool.grow_extras(1);
         pool.update(engine, &Changed::All);
@@ -323,7 +332,7 @@ impl GpuPool {
 
     /// The most extra records the info texel's start field and the row bound allow.
     fn extra_record_limit(&self) -> usize {
-        MAX_EXTRA_RECORDS.min(self.max_rows as usize * POOL_WIDTH / self.extra_texels())
+        self.max_records.min(self.max_rows as usize * POOL_WIDTH / self.extra_texels())
     }
 
     fn grow_extras(&mut self, records: usize) {
