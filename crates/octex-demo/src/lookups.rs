@@ -36,6 +36,9 @@ pub(crate) fn run(ctx: &Ctx<'_>, sq: &Square) -> Result<Section, DemoError> {
     let mut rows = Vec::new();
     for (order, pts) in [("coherent", &coherent), ("random", &random)] {
         let per = |s: f64| s * 1e9 / pts.len() as f64;
+        let flat: Vec<[f32; 3]> = pts.iter().map(|(p, _)| p.to_array()).collect();
+        let mut out = vec![0.0f32; flat.len() * 3];
+        let mut out2 = out.clone();
         let t = interleaved_min(
             ctx.rounds(15),
             &mut [
@@ -69,10 +72,21 @@ pub(crate) fn run(ctx: &Ctx<'_>, sq: &Square) -> Result<Section, DemoError> {
                     }
                     black_box(acc);
                 },
+                // The same points in one batch: descents side by side (lanes).
+                &mut || {
+                    packed.sample_into(0, &flat, None, Footprints::Uniform(0.0), &mut out).expect("checked points");
+                    black_box(&out);
+                },
+                &mut || {
+                    packed.sample_into(0, &flat, None, Footprints::Uniform(width), &mut out2).expect("checked points");
+                    black_box(&out2);
+                },
             ],
         );
         rows.push((format!("point, {order} (2D: bilinear)"), per(t[0]), per(t[2])));
         rows.push((format!("filtered, {order} (2D: trilinear)"), per(t[1]), per(t[3])));
+        rows.push((format!("point, {order}, batched: sample_into (2D: bilinear)"), per(t[0]), per(t[4])));
+        rows.push((format!("filtered, {order}, batched: sample_into (2D: trilinear)"), per(t[1]), per(t[5])));
     }
     // The same random points in one batch: one core's loop in input order beside the
     // Morton-sorted batch on all cores.
@@ -104,8 +118,11 @@ pub(crate) fn run(ctx: &Ctx<'_>, sq: &Square) -> Result<Section, DemoError> {
          shuffled (random); octex lookups go through the path-caching accessor, one core, fastest of {} \
          interleaved rounds. A 2D lookup is an array access that only cache misses slow down in random \
          order; an octex lookup in random order also loses the accessor's cached path and starts again from \
-         the top-level grid (depth {}), one cache line per level below it. The batched table looks up the \
-         random points in one call: sample_many sorts them by Morton code first.",
+         the top-level grid (depth {}), one cache line per level below it, each depending on the one \
+         before. The batched rows look up the same points in one sample_into call on one core: 16 \
+         lookups descend side by side, each lane with a cached path of its own, so that their cache \
+         misses overlap as a 2D texture's do. The batched table looks up the random points in one call: \
+         sample_many sorts them by Morton code first.",
         side * side,
         sq.side,
         sq.side,

@@ -119,7 +119,9 @@ fn interleaved(s: &Scene, rounds: usize) {
     let width = 1.0 / SIDE as f32;
     let lod = (N as f32 / SIDE as f32).log2();
     for (order, pts) in [("coherent", &s.coherent), ("random", &s.random)] {
-        let mut best = [f64::INFINITY; 7];
+        let flat: Vec<[f32; 3]> = pts.iter().map(|(p, _)| p.to_array()).collect();
+        let mut out = vec![0.0f32; flat.len() * 3];
+        let mut best = [f64::INFINITY; 9];
         for _ in 0..rounds {
             let t0 = Instant::now();
             let mut acc = 0.0f32;
@@ -156,15 +158,24 @@ fn interleaved(s: &Scene, rounds: usize) {
                 acc += a.smooth(p, None, width, 0)[0];
             }
             let t7 = Instant::now();
+            // The same lookups in one batch on one core: the descents run side by side.
+            s.packed.sample_into(0, &flat, None, Footprints::Uniform(0.0), &mut out).unwrap();
+            let t8 = Instant::now();
+            s.packed.sample_into(0, &flat, None, Footprints::Uniform(width), &mut out).unwrap();
+            let t9 = Instant::now();
             black_box(acc);
-            for (k, d) in [t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6].into_iter().enumerate() {
+            black_box(&out);
+            let times = [t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6, t8 - t7, t9 - t8];
+            for (k, d) in times.into_iter().enumerate() {
                 best[k] = best[k].min(d.as_secs_f64() * 1e9 / pts.len() as f64);
             }
         }
         eprintln!(
             "{order}: 2d bilinear {:.1} ns, 2d trilinear {:.1} ns, octex point {:.1} ns, octex filtered {:.1} ns; \
              filtered/trilinear = {:.2}, point/bilinear = {:.2}; without the grid: point {:.1} ns ({:.2}x \
-             bilinear), filtered {:.1} ns ({:.2}x trilinear); smooth {:.1} ns ({:.2}x trilinear, {:.2}x box filtered)",
+             bilinear), filtered {:.1} ns ({:.2}x trilinear); smooth {:.1} ns ({:.2}x trilinear, {:.2}x box filtered); \
+             batched on one core (sample_into): point {:.1} ns ({:.2}x bilinear, {:.2}x the accessor's loop), \
+             filtered {:.1} ns ({:.2}x trilinear, {:.2}x the accessor's loop)",
             best[0],
             best[1],
             best[2],
@@ -177,7 +188,13 @@ fn interleaved(s: &Scene, rounds: usize) {
             best[5] / best[1],
             best[6],
             best[6] / best[1],
-            best[6] / best[3]
+            best[6] / best[3],
+            best[7],
+            best[7] / best[0],
+            best[7] / best[2],
+            best[8],
+            best[8] / best[1],
+            best[8] / best[3]
         );
     }
 }
@@ -307,7 +324,9 @@ fn painted(s: &Scene, rounds: usize) {
             (a + (b - a) * u + (c - a) * v, Vec2::new(rng.f(), rng.f()))
         })
         .collect();
-    let mut best = [f64::INFINITY; 3];
+    let flat: Vec<[f32; 3]> = pts.iter().map(|(p, _)| p.to_array()).collect();
+    let mut out = vec![0.0f32; flat.len() * 3];
+    let mut best = [f64::INFINITY; 4];
     for _ in 0..rounds {
         let t0 = Instant::now();
         let mut acc = 0.0f32;
@@ -325,14 +344,18 @@ fn painted(s: &Scene, rounds: usize) {
             acc += a.lookup(p, None, 0)[0];
         }
         let t3 = Instant::now();
+        packed.sample_into(0, &flat, None, Footprints::Uniform(0.0), &mut out).unwrap();
+        let t4 = Instant::now();
         black_box(acc);
-        for (k, d) in [t1 - t0, t2 - t1, t3 - t2].into_iter().enumerate() {
+        black_box(&out);
+        for (k, d) in [t1 - t0, t2 - t1, t3 - t2, t4 - t3].into_iter().enumerate() {
             best[k] = best[k].min(d.as_secs_f64() * 1e9 / pts.len() as f64);
         }
     }
     eprintln!(
         "painted bunny, {} nodes ({} leaves, depth {}, grown in {:.0} s), grid depth {:?} ({} bytes): random \
-         2d bilinear {:.1} ns, octex point {:.1} ns ({:.2}x), without the grid {:.1} ns ({:.2}x)",
+         2d bilinear {:.1} ns, octex point {:.1} ns ({:.2}x), without the grid {:.1} ns ({:.2}x), batched on one \
+         core (sample_into) {:.1} ns ({:.2}x)",
         packed.node_count(),
         packed.leaf_count(),
         packed.max_depth(),
@@ -343,16 +366,21 @@ fn painted(s: &Scene, rounds: usize) {
         best[1],
         best[1] / best[0],
         best[2],
-        best[2] / best[0]
+        best[2] / best[0],
+        best[3],
+        best[3] / best[0]
     );
 }
 
 /// The criterion benchmarks.
 fn lookups(c: &mut Criterion) {
     let s = scene();
-    interleaved(&s, 15);
-    batched(&s, 15);
-    painted(&s, 15);
+    // More rounds on a busy machine (OCTEX_LOOKUP_ROUNDS): the best of more rounds is more
+    // likely one the other processes left alone.
+    let rounds = std::env::var("OCTEX_LOOKUP_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(15);
+    interleaved(&s, rounds);
+    batched(&s, rounds);
+    painted(&s, rounds);
     let width = 1.0 / SIDE as f32;
     let lod = (N as f32 / SIDE as f32).log2();
     let mut g = c.benchmark_group("lookup");

@@ -11,6 +11,8 @@
 
 use glam::Vec3;
 
+mod batch;
+
 use crate::tree::{
     blend_corners, lattice_octant, normal, smooth_corners, smooth_level, ChannelDesc, Filter, NodeId, Octex, RootCube,
     Value, LATTICE_BITS,

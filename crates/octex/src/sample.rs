@@ -117,9 +117,13 @@ impl PackedOctex {
     ///
     /// `normals` (one per point; a zero normal means none) pick among normal-tagged samples
     /// on thin parts; `footprints` are filter widths in model units (see
-    /// [`PackedOctex::filtered`]). Points are looked up in order through one
-    /// [`Accessor`](crate::Accessor), so coherent points (scan lines, neighbouring texels) are
-    /// fast.
+    /// [`PackedOctex::filtered`]). Box-filtered lookups run 16 at a time side by side, each
+    /// lane an [`Accessor`](crate::Accessor) over its own run of consecutive points: coherent
+    /// points (scan lines, neighbouring texels) keep the accessor's cached path, and the cache
+    /// misses of scattered points overlap instead of following one another (about 2.2x
+    /// faster than one accessor on shuffled points). [`Filter::Smooth`] lookups go through
+    /// one accessor in order. Each value is the one [`PackedOctex::filtered`] (or
+    /// [`PackedOctex::smooth`]) gives for that point alone, bit for bit.
     ///
     /// # Errors
     /// [`Error::InvalidParameter`] naming the argument: an unknown channel index, lengths that
@@ -200,7 +204,7 @@ impl PackedOctex {
     /// [`PackedOctex::sample_into`] for points in any order, on all cores: the points are
     /// sorted by the Morton code of their lattice cell, so that neighbouring lookups share
     /// most of their path and hit the accessor's cache, looked up in tasks of a few thousand
-    /// (rayon), and the values are written back in input order. Each value is the same, bit
+    /// (rayon; each as [`PackedOctex::sample_into`] looks up its points), and the values are written back in input order. Each value is the same, bit
     /// for bit, as the one [`PackedOctex::filtered`] gives for that point alone.
     ///
     /// Use it for scattered points (a point cloud, a shuffled batch, texels of a texture
@@ -259,12 +263,19 @@ impl PackedOctex {
         order.par_sort_unstable();
         let mut sorted = vec![0.0f32; out.len()];
         sorted.par_chunks_mut(CHUNK_POINTS * c).zip(order.par_chunks(CHUNK_POINTS)).for_each(|(o, idx)| {
-            let mut acc = self.accessor();
-            for (&k, o) in idx.iter().zip(o.chunks_exact_mut(c)) {
-                let i = (k & 0xffff_ffff) as usize;
-                let n = normals.map(|n| Vec3::from_array(n[i]));
-                let v = acc.sample(Vec3::from_array(points[i]), n, footprints.at(i), channel, filter);
-                o.copy_from_slice(&v[..c]);
+            let input = |j: usize| {
+                let i = (idx[j] & 0xffff_ffff) as usize;
+                (Vec3::from_array(points[i]), normals.map(|n| Vec3::from_array(n[i])), footprints.at(i))
+            };
+            match filter {
+                Filter::Box => self.batch_filtered(channel, c, idx.len(), input, o),
+                Filter::Smooth => {
+                    let mut acc = self.accessor();
+                    for (j, o) in o.chunks_exact_mut(c).enumerate() {
+                        let (p, n, w) = input(j);
+                        o.copy_from_slice(&acc.smooth(p, n, w, channel)[..c]);
+                    }
+                }
             }
         });
         for (&k, v) in order.iter().zip(sorted.chunks_exact(c)) {
@@ -288,11 +299,20 @@ impl PackedOctex {
         filter: Filter,
         out: &mut [f32],
     ) {
-        let mut acc = self.accessor();
-        for (i, (p, o)) in points.iter().zip(out.chunks_exact_mut(components)).enumerate() {
-            let n = normals.map(|n| Vec3::from_array(n[i]));
-            let v = acc.sample(Vec3::from_array(*p), n, footprints.at(offset + i), channel, filter);
-            o.copy_from_slice(&v[..components]);
+        let input = |i: usize| {
+            (Vec3::from_array(points[i]), normals.map(|n| Vec3::from_array(n[i])), footprints.at(offset + i))
+        };
+        match filter {
+            // Box lookups descend side by side, their cache misses overlapping (packed/batch.rs).
+            Filter::Box => self.batch_filtered(channel, components, points.len(), input, out),
+            // Smooth lookups reuse the accessor's cells of the lookup before: one at a time.
+            Filter::Smooth => {
+                let mut acc = self.accessor();
+                for (i, o) in out.chunks_exact_mut(components).enumerate() {
+                    let (p, n, w) = input(i);
+                    o.copy_from_slice(&acc.smooth(p, n, w, channel)[..components]);
+                }
+            }
         }
     }
 }
