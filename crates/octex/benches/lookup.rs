@@ -143,29 +143,31 @@ fn interleaved(s: &Scene, rounds: usize) {
                 acc += a.filtered(p, None, width, 0)[0];
             }
             let t4 = Instant::now();
+            // The same lookups in one batch on one core: the descents run side by side. Beside
+            // the accessor's loops in the round (a busy machine's scheduler tends to preempt
+            // what follows the long smooth loop).
+            s.packed.sample_into(0, &flat, None, Footprints::Uniform(0.0), &mut out).unwrap();
+            let t5 = Instant::now();
+            s.packed.sample_into(0, &flat, None, Footprints::Uniform(width), &mut out).unwrap();
+            let t6 = Instant::now();
             let mut a = s.no_grid.accessor();
             for &(p, _) in pts.iter() {
                 acc += a.lookup(p, None, 0)[0];
             }
-            let t5 = Instant::now();
+            let t7 = Instant::now();
             let mut a = s.no_grid.accessor();
             for &(p, _) in pts.iter() {
                 acc += a.filtered(p, None, width, 0)[0];
             }
-            let t6 = Instant::now();
+            let t8 = Instant::now();
             let mut a = s.packed.accessor();
             for &(p, _) in pts.iter() {
                 acc += a.smooth(p, None, width, 0)[0];
             }
-            let t7 = Instant::now();
-            // The same lookups in one batch on one core: the descents run side by side.
-            s.packed.sample_into(0, &flat, None, Footprints::Uniform(0.0), &mut out).unwrap();
-            let t8 = Instant::now();
-            s.packed.sample_into(0, &flat, None, Footprints::Uniform(width), &mut out).unwrap();
             let t9 = Instant::now();
             black_box(acc);
             black_box(&out);
-            let times = [t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6, t8 - t7, t9 - t8];
+            let times = [t1 - t0, t2 - t1, t3 - t2, t4 - t3, t7 - t6, t8 - t7, t9 - t8, t5 - t4, t6 - t5];
             for (k, d) in times.into_iter().enumerate() {
                 best[k] = best[k].min(d.as_secs_f64() * 1e9 / pts.len() as f64);
             }
@@ -339,16 +341,16 @@ fn painted(s: &Scene, rounds: usize) {
             acc += a.lookup(p, None, 0)[0];
         }
         let t2 = Instant::now();
+        packed.sample_into(0, &flat, None, Footprints::Uniform(0.0), &mut out).unwrap();
+        let t3 = Instant::now();
         let mut a = no_grid.accessor();
         for &(p, _) in &pts {
             acc += a.lookup(p, None, 0)[0];
         }
-        let t3 = Instant::now();
-        packed.sample_into(0, &flat, None, Footprints::Uniform(0.0), &mut out).unwrap();
         let t4 = Instant::now();
         black_box(acc);
         black_box(&out);
-        for (k, d) in [t1 - t0, t2 - t1, t3 - t2, t4 - t3].into_iter().enumerate() {
+        for (k, d) in [t1 - t0, t2 - t1, t4 - t3, t3 - t2].into_iter().enumerate() {
             best[k] = best[k].min(d.as_secs_f64() * 1e9 / pts.len() as f64);
         }
     }

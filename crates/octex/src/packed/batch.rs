@@ -21,8 +21,8 @@ use glam::Vec3;
 use super::{lerp, Own, PackedOctex, PathEntry, RankBlock, PARENT_RECORD};
 use crate::tree::{lattice_octant, Value, LATTICE_BITS};
 
-/// Lookups in flight per batch: more lanes overlap more misses (the CPU tracks a few dozen
-/// outstanding loads per core), but each lane's state (its cached path, 0.3 KiB) must stay in
+/// Lookups in flight per batch: more lanes overlap more misses (a core tracks a dozen or so
+/// outstanding L1 misses), but each lane's state (its cached path, 0.3 KiB) must stay in
 /// L1 beside the others. On the random-texel square 8 to 48 lanes measured alike (shuffled
 /// point lookups 56-66 ns against 120-180 ns one at a time, prefetch off 85 ns); 16 keeps the
 /// state small. A lane that descended at once when its cached path was deep (coherent
