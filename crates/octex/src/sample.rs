@@ -120,8 +120,8 @@ impl PackedOctex {
     /// [`PackedOctex::filtered`]). Box-filtered lookups run 16 at a time side by side, each
     /// lane an [`Accessor`](crate::Accessor) over its own run of consecutive points: coherent
     /// points (scan lines, neighbouring texels) keep the accessor's cached path, and the cache
-    /// misses of scattered points overlap instead of following one another (about 2.2x
-    /// faster than one accessor on shuffled points). [`Filter::Smooth`] lookups go through
+    /// misses of scattered points overlap instead of following one another (1.5-4x faster
+    /// than one accessor on the benchmark's shuffled points). [`Filter::Smooth`] lookups go through
     /// one accessor in order. Each value is the one [`PackedOctex::filtered`] (or
     /// [`PackedOctex::smooth`]) gives for that point alone, bit for bit.
     ///
