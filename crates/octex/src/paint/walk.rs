@@ -425,8 +425,22 @@ struct Out<'a> {
 struct SubtreeBuffers {
     /// (node, cell, its triangles as a range of `tris`).
     stack: Vec<(NodeId, Aabb, u32, u32)>,
-    tris: Vec<u32>,
+    tris: Vec<SubtreeTri>,
 }
+
+/// A triangle of [`Walk::paint_subtree`]'s lists, with what the subtree's cells test it
+/// by worked out once at its root (a subtree of millions of nodes tests each triangle in
+/// each of its cells): its bounds and the group its normal votes for.
+#[derive(Debug, Clone, Copy)]
+struct SubtreeTri {
+    tri: u32,
+    /// [`StoredGroups::pick`] of its normal, [`NO_VOTE`] for none.
+    vote: u8,
+    bounds: Aabb,
+}
+
+/// [`SubtreeTri::vote`] of a triangle that votes for no group.
+const NO_VOTE: u8 = u8::MAX;
 
 /// When a level's cells are planned on all cores.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -1026,7 +1040,13 @@ impl Walk<'_> {
         let SubtreeBuffers { stack, tris } = buffers;
         tris.clear();
         if by_triangles {
-            self.surface.query_box(cell, tris);
+            let mut ids = Vec::new();
+            self.surface.query_box(cell, &mut ids);
+            tris.extend(ids.iter().map(|&tri| SubtreeTri {
+                tri,
+                vote: stored.pick(self.surface.normal(tri), self.cos_threshold).map_or(NO_VOTE, |i| i as u8),
+                bounds: crate::mesh::bvh::triangle_box(self.surface.triangle(tri)),
+            }));
         }
         // (node, cell, its triangles as a range of `tris`): a stack, so when an entry is
         // popped the ranges past its own (of entries already done) are free again.
@@ -1038,10 +1058,11 @@ impl Walk<'_> {
                 let cc = c.octant(o);
                 let start = tris.len() as u32;
                 if by_triangles {
+                    // (The test of `Surface::triangle_overlaps_box`, on the bounds kept.)
                     for i in lo as usize..hi as usize {
-                        let tri = tris[i];
-                        if self.surface.triangle_overlaps_box(tri, &cc) {
-                            tris.push(tri);
+                        let e = tris[i];
+                        if e.bounds.overlaps(&cc) {
+                            tris.push(e);
                         }
                     }
                 }
@@ -1121,7 +1142,7 @@ impl Walk<'_> {
     /// holding them stands for it: each triangle crossing `cell` votes, by the area it has
     /// there, for the group whose quantized normal is closest to its own within the
     /// threshold (or for none). `None` when "none" wins; the node's tag `code` decides when
-    /// no triangle is found. `tris` are the cell's box query ([`Surface::query_box`]),
+    /// no triangle is found. `tris` are the cell's box query ([`Surface::query_box`]) with their votes,
     /// `stored` the groups' [`StoredGroups`].
     fn lookup_group(
         &self,
@@ -1129,7 +1150,7 @@ impl Walk<'_> {
         groups: &Composites,
         stored: &StoredGroups,
         code: u8,
-        tris: &[u32],
+        tris: &[SubtreeTri],
     ) -> Option<usize> {
         use crate::tree::normal;
         if let Some(i) = groups.iter().position(|g| g.0.is_none()) {
@@ -1147,23 +1168,27 @@ impl Walk<'_> {
             let (area, _) = polygon_area_centroid(&poly[..n], false);
             (area > 0.0 || area.is_nan()).then_some(area)
         };
-        if let Some(&first) = tris.first() {
-            let vote = pick(self.surface.normal(first));
-            if tris[1..].iter().all(|&k| pick(self.surface.normal(k)) == vote) {
+        let vote_of = |e: &SubtreeTri| (e.vote != NO_VOTE).then_some(usize::from(e.vote));
+        if let Some(first) = tris.first() {
+            let vote = vote_of(first);
+            if tris[1..].iter().all(|e| e.vote == first.vote) {
                 // Every triangle votes alike (most cells: a smooth patch): that vote wins
-                // as soon as one of them has area in the cell, so clip only until one does.
-                if tris.iter().any(|&k| area_in(k, &mut poly).is_some()) {
+                // as soon as one of them has area in the cell, so clip only until one does;
+                // and not at all when the node's tag, which decides where none has, votes
+                // alike too (most cells again: the tag came from that surface's paint).
+                let by_tag = normal::decode(code).and_then(pick);
+                if by_tag == vote || tris.iter().any(|e| area_in(e.tri, &mut poly).is_some()) {
                     return vote;
                 }
-                return normal::decode(code).and_then(pick);
+                return by_tag;
             }
         }
         let mut votes = [0.0f32; MAX_GROUPS + 1];
         let mut any = false;
-        for &k in tris {
-            let Some(area) = area_in(k, &mut poly) else { continue };
+        for e in tris {
+            let Some(area) = area_in(e.tri, &mut poly) else { continue };
             any = true;
-            votes[pick(self.surface.normal(k)).unwrap_or(MAX_GROUPS)] += area;
+            votes[vote_of(e).unwrap_or(MAX_GROUPS)] += area;
         }
         if !any {
             return normal::decode(code).and_then(pick);

@@ -151,9 +151,11 @@ impl Octex {
             let size = n.potential.count_ones() as usize;
             let block = n.first_child as usize..n.first_child as usize + size;
             let free = Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::FREE };
-            self.nodes.for_run(block.clone(), |_, v| *v = free);
-            self.areas.for_run(block.clone(), |_, v| *v = 0.0);
-            self.normals.for_run(block, |_, v| *v = normal::UNTAGGED);
+            // Only the node records: what marks a slot free for everything that scans the
+            // slots. Its area and normal code are rewritten when the block is handed out
+            // again ([`Octex::apply_split`]); not writing them here spares a full-view
+            // stroke, which frees millions of slots, the copy-on-write copies of those pages.
+            self.nodes.for_run(block, |_, v| *v = free);
             self.free_blocks[size].push(n.first_child);
         }
         let nm = &mut self.nodes[node as usize];
@@ -199,7 +201,9 @@ impl Octex {
                 flags: flag::FREE | if g.mixed & (1 << o) != 0 { flag::MIXED } else { 0 },
             };
         });
-        self.areas.for_run(block, |s, v| *v = g.area[octants[s - first as usize]]);
+        self.areas.for_run(block.clone(), |s, v| *v = g.area[octants[s - first as usize]]);
+        // A block from the free list keeps the normal codes of the nodes it held.
+        self.normals.for_run(block, |_, v| *v = normal::UNTAGGED);
         let n = &mut self.nodes[node as usize];
         n.first_child = first;
         n.potential = g.potential;

@@ -306,6 +306,11 @@ impl Octex {
             let own = leaves.iter().filter(|&&(_, b)| self.nodes_match(n, b, e)).count();
             let mut best = (own, n);
             for &(_, a) in leaves {
+                if best.0 == leaves.len() {
+                    // No leaf can match more than all of them (a region painted evenly: the
+                    // first one does), and a later one wins only with more.
+                    break;
+                }
                 let m = leaves.iter().filter(|&&(_, b)| self.nodes_match(a, b, e)).count();
                 if m > best.0 {
                     best = (m, a);
