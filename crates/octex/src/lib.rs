@@ -43,7 +43,7 @@ pub use geom::Aabb;
 pub use info::info_json;
 pub use mesh::{Bvh, RayHit};
 pub use mesh::{Material, Mesh};
-pub use packed::{Accessor, PackedOctex};
+pub use packed::{Accessor, PackedMemory, PackedOctex};
 pub use sample::Footprints;
 pub use surface::Surface;
 pub use texture::Texture2D;

@@ -6,8 +6,10 @@
 //! index of its first child and an 8-bit child mask (5 bytes), found from the node number
 //! by a rank query over those bits. Leaves carry nothing but their samples, stored densely
 //! by leaf rank. Parents carry their filtered (MIP) sample and, only when some potential
-//! children are missing, the sample that stands for them. Normal-tagged samples sit in a
-//! small sorted side table flagged by one more bit per node.
+//! children are missing, the sample that stands for them. The nodes that hold several
+//! normal-tagged samples are flagged by one more bit per node (without a rank directory of
+//! its own, for they are few); their samples lie densely by rank among them, as the leaf
+//! samples do, and so do the side records of thin parts.
 
 use glam::Vec3;
 
@@ -70,6 +72,105 @@ impl RankBits {
     }
 }
 
+/// A bit vector for flags that lookups test often but rank only where they are set (few
+/// set): one bit per position and a rank directory of one `u32` per [`SPARSE_BLOCK`] bits,
+/// so a test reads one word of a smaller array than [`RankBits`]' and a rank adds up to
+/// `SPARSE_BLOCK / 64` popcounts. Empty (no words) when no bit is set; callers check
+/// [`SparseBits::is_empty`] first.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct SparseBits {
+    words: Vec<u64>,
+    /// Set bits before each block of [`SPARSE_BLOCK`] bits.
+    ranks: Vec<u32>,
+}
+
+/// Bits per rank entry of a [`SparseBits`]: 256 costs 1/8 bit per bit and a rank at most
+/// three full-word popcounts (one 32-byte stretch of words).
+const SPARSE_BLOCK: usize = 256;
+
+impl SparseBits {
+    /// The bits, or an empty vector when none is set.
+    fn from_bits(bits: &[bool]) -> SparseBits {
+        if !bits.iter().any(|&b| b) {
+            return SparseBits::default();
+        }
+        let mut words = vec![0u64; bits.len().div_ceil(64)];
+        for (i, &b) in bits.iter().enumerate() {
+            if b {
+                words[i >> 6] |= 1 << (i & 63);
+            }
+        }
+        let per = SPARSE_BLOCK / 64;
+        let mut ranks = Vec::with_capacity(words.len().div_ceil(per));
+        let mut acc = 0u32;
+        for chunk in words.chunks(per) {
+            ranks.push(acc);
+            acc += chunk.iter().map(|w| w.count_ones()).sum::<u32>();
+        }
+        SparseBits { words, ranks }
+    }
+
+    #[inline(always)]
+    fn is_empty(&self) -> bool {
+        self.words.is_empty()
+    }
+
+    /// Bit `i` (the vector must not be empty).
+    #[inline(always)]
+    fn get(&self, i: usize) -> bool {
+        self.words[i >> 6] >> (i & 63) & 1 != 0
+    }
+
+    /// Number of set bits before `i`.
+    #[inline]
+    fn rank(&self, i: usize) -> usize {
+        let w = i >> 6;
+        let start = w & !(SPARSE_BLOCK / 64 - 1);
+        let full: u32 = self.words[start..w].iter().map(|x| x.count_ones()).sum();
+        let below = self.words[w] & ((1u64 << (i & 63)) - 1);
+        self.ranks[i / SPARSE_BLOCK] as usize + full as usize + below.count_ones() as usize
+    }
+
+    fn bytes(&self) -> usize {
+        self.words.len() * 8 + self.ranks.len() * 4
+    }
+}
+
+/// A sequence of normal codes stored as runs: a bit where each run starts and the code of
+/// each run (a painted tree's neighbouring cells, consecutive in breadth-first order, mostly
+/// face one way: its leaves' codes come in runs of 15 on average). An entry costs a rank
+/// query; only lookups with a normal on trees with normal-tagged samples read them.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct RunCodes {
+    starts: SparseBits,
+    /// The code of each run.
+    codes: Vec<u8>,
+}
+
+impl RunCodes {
+    fn new(seq: &[u8]) -> RunCodes {
+        let starts: Vec<bool> = (0..seq.len()).map(|i| i == 0 || seq[i] != seq[i - 1]).collect();
+        let mut codes: Vec<u8> = seq.iter().zip(&starts).filter(|(_, &s)| s).map(|(&c, _)| c).collect();
+        codes.shrink_to_fit();
+        RunCodes { starts: SparseBits::from_bits(&starts), codes }
+    }
+
+    #[inline(always)]
+    fn is_empty(&self) -> bool {
+        self.codes.is_empty()
+    }
+
+    /// The `i`th code (the run holding `i` starts at or before it).
+    #[inline]
+    fn get(&self, i: usize) -> u8 {
+        self.codes[self.starts.rank(i) + usize::from(self.starts.get(i)) - 1]
+    }
+
+    fn bytes(&self) -> usize {
+        self.starts.bytes() + self.codes.len()
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 struct PackedChannel {
     desc: ChannelDesc,
@@ -79,16 +180,11 @@ struct PackedChannel {
     filtered: Vec<u8>,
     /// Samples for missing children, by rank among parents that have missing children.
     missing: Vec<u8>,
-}
-
-/// Normal-tagged samples of one node: (normal code, one value per channel) for every sample
-/// of the node, primary first.
-#[derive(Debug, Clone, PartialEq)]
-struct TaggedSamples {
-    node: u32,
-    samples: Vec<(u8, Vec<Value>)>,
-    /// The sample a lookup without a normal takes (as the editable form picks it).
-    without_normal: u8,
+    /// The samples of the nodes that hold several, by sample index (see
+    /// [`PackedOctex::tagged_first`]).
+    tagged: Vec<u8>,
+    /// The side records' values, by record index (see [`PackedOctex::side_first`]).
+    sides: Vec<u8>,
 }
 
 /// The compact read-only octex. Build one with [`Octex::pack`].
@@ -100,25 +196,79 @@ pub struct PackedOctex {
     /// (u32 LE) and its child mask.
     parents: Vec<[u8; PARENT_RECORD]>,
     has_missing: RankBits,
-    has_tagged: RankBits,
-    tagged: Vec<TaggedSamples>,
+    /// Nodes (by node number) that hold several normal-tagged samples (a thin part's two
+    /// sides, or paint from two directions); empty when none does.
+    has_tagged: SparseBits,
+    /// By tagged rank (rank among those nodes), the index of the node's first sample in
+    /// `tagged_codes` and in each channel's `tagged` samples; one more entry ends the last.
+    tagged_first: Vec<u32>,
+    /// Each tagged sample's normal code ([`normal::UNTAGGED`] for the untagged one), primary
+    /// first within its node.
+    tagged_codes: Vec<u8>,
+    /// By tagged rank: which of the node's samples a lookup without a normal takes (as the
+    /// editable form picks it).
+    tagged_pick: Vec<u8>,
     channels: Vec<PackedChannel>,
     max_depth: u8,
     normal_cos: f32,
     /// Parents (by parent rank) with normal-tagged filtered samples: thin parts, whose sides
-    /// a lookup with a normal reads apart at that level.
-    has_sides: RankBits,
-    /// Their side records, by rank among those parents: (normal code, one value per channel);
-    /// [`normal::UNTAGGED`] for the untagged samples' record.
-    sides: Vec<Vec<(u8, Vec<Value>)>>,
-    /// For trees with normal-tagged samples (empty otherwise): each node's primary sample's
-    /// normal code, by node number, and each parent's direction (that of the tagged samples
-    /// below it), by parent rank. Smooth lookups skip neighbour cells of another side.
-    codes: Vec<u8>,
-    parent_dirs: Vec<u8>,
+    /// a lookup with a normal reads apart at that level. Empty when no parent has them.
+    has_sides: SparseBits,
+    /// By rank among those parents, the index of the first of its side records in
+    /// `side_codes` and in each channel's `sides`; one more entry ends the last.
+    side_first: Vec<u32>,
+    /// Each side record's normal code; [`normal::UNTAGGED`] for the untagged samples' record.
+    side_codes: Vec<u8>,
+    /// For trees with normal-tagged samples (empty otherwise): the normal code of each
+    /// leaf's primary sample by leaf rank, of each parent's primary sample by rank among the
+    /// parents with missing children (those whose own samples lookups read), and each
+    /// parent's direction (that of the tagged samples below it) by parent rank, as runs.
+    /// Smooth lookups skip neighbour cells of another side.
+    leaf_codes: RunCodes,
+    missing_codes: RunCodes,
+    parent_dirs: RunCodes,
     /// The path entries at a fixed depth, one per cell, so that a lookup starts there
     /// instead of at the root (`None` for trees too small to gain from it).
     grid: Option<TopGrid>,
+}
+
+/// Bytes of each part of a [`PackedOctex`] ([`PackedOctex::memory`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PackedMemory {
+    /// The node structure: the parent bits, the parents' records, and the bits saying which
+    /// parents have missing children and which nodes hold normal-tagged samples.
+    pub structure: usize,
+    /// The leaves' samples.
+    pub leaf_samples: usize,
+    /// The parents' filtered samples.
+    pub filtered: usize,
+    /// The samples standing for missing children.
+    pub missing: usize,
+    /// The normal-tagged samples of the nodes that hold several.
+    pub tagged: usize,
+    /// The side records of the parents at thin parts, and the bits saying which have them.
+    pub sides: usize,
+    /// The normal codes of the nodes' own samples (empty for trees without normal tags).
+    pub codes: usize,
+    /// The parents' directions (empty for trees without normal tags).
+    pub parent_dirs: usize,
+    /// The top-level grid lookups start from.
+    pub grid: usize,
+}
+
+impl PackedMemory {
+    /// Bytes of all parts.
+    pub fn total(&self) -> usize {
+        self.structure
+            + self.leaf_samples
+            + self.filtered
+            + self.missing
+            + self.tagged
+            + self.sides
+            + self.codes
+            + self.parent_dirs
+            + self.grid
+    }
 }
 
 /// Bytes of a parent's record: the child index and mask. Storing the first child's parent
@@ -195,57 +345,69 @@ impl Octex {
         let mut parents: Vec<[u8; PARENT_RECORD]> = Vec::new();
         let mut has_missing = Vec::new();
         let mut has_sides = Vec::new();
-        let mut sides = Vec::new();
-        let mut codes = Vec::new();
+        let mut side_first = vec![0u32];
+        let mut side_codes = Vec::new();
+        let mut leaf_codes = Vec::new();
+        let mut missing_codes = Vec::new();
+        // Whether any node's primary sample is tagged: parents without missing children too,
+        // although no lookup reads their code (the rule the form had when it kept every node's).
+        let mut any_code = false;
         let mut parent_dirs = Vec::new();
         let mut has_tagged = Vec::with_capacity(order.len());
-        let mut tagged = Vec::new();
+        let mut tagged_first = vec![0u32];
+        let mut tagged_codes = Vec::new();
+        let mut tagged_pick = Vec::new();
         let mut channels: Vec<PackedChannel> = self
             .channels()
             .into_iter()
-            .map(|desc| PackedChannel { desc, leaves: Vec::new(), filtered: Vec::new(), missing: Vec::new() })
+            .map(|desc| PackedChannel {
+                desc,
+                leaves: Vec::new(),
+                filtered: Vec::new(),
+                missing: Vec::new(),
+                tagged: Vec::new(),
+                sides: Vec::new(),
+            })
             .collect();
+        let push = |buf: &mut Vec<u8>, ty: crate::tree::ChannelType, v: Value| {
+            let at = buf.len();
+            buf.resize(at + ty.bytes(), 0);
+            ty.encode(v, &mut buf[at..]);
+        };
         let mut next = 1u32;
         let mut max_depth = 0u8;
-        for (idx, &n) in order.iter().enumerate() {
+        for &n in &order {
             let id = NodeId(n);
             let leaf = self.is_leaf(id);
             max_depth = max_depth.max(self.depth(id));
             is_parent.push(!leaf);
-            codes.push(self.primary_normal_code(id));
+            let code = self.primary_normal_code(id);
+            any_code |= code != normal::UNTAGGED;
             if !leaf {
                 parent_dirs.push(self.subtree_direction(id));
             }
             let count = self.sample_count(id);
             has_tagged.push(count > 1);
             if count > 1 {
-                let samples = (0..self.channel_count()).map(|c| self.node_samples(id, c)).collect::<Vec<_>>();
-                let per_sample = (0..count)
-                    .map(|s| {
-                        let code = samples[0][s].0.map_or(normal::UNTAGGED, normal::encode);
-                        (code, samples.iter().map(|ch| ch[s].1).collect())
-                    })
-                    .collect();
-                let without_normal = match self.pick_without_normal(n) {
+                // Stored in the channel's own type: the values decoded from it, so that
+                // encoding them again gives the same bytes.
+                for (c, ch) in channels.iter_mut().enumerate() {
+                    for (_, v) in self.node_samples(id, c) {
+                        push(&mut ch.tagged, ch.desc.ty, v);
+                    }
+                }
+                tagged_codes
+                    .extend(self.node_samples(id, 0).iter().map(|s| s.0.map_or(normal::UNTAGGED, normal::encode)));
+                tagged_first.push(tagged_codes.len() as u32);
+                tagged_pick.push(match self.pick_without_normal(n) {
                     crate::tree::SampleRef::Primary => 0,
                     crate::tree::SampleRef::Extra(i) => i as u8 + 1,
-                };
-                tagged.push(TaggedSamples { node: idx as u32, samples: per_sample, without_normal });
+                });
             }
-            let enc = |ch: &mut PackedChannel, v: Value, which: u8| {
-                let b = ch.desc.ty.bytes();
-                let buf = match which {
-                    0 => &mut ch.leaves,
-                    1 => &mut ch.filtered,
-                    _ => &mut ch.missing,
-                };
-                let at = buf.len();
-                buf.resize(at + b, 0);
-                ch.desc.ty.encode(v, &mut buf[at..]);
-            };
             if leaf {
+                leaf_codes.push(code);
                 for (c, ch) in channels.iter_mut().enumerate() {
-                    enc(ch, self.node_value(id, None, c), 0);
+                    push(&mut ch.leaves, ch.desc.ty, self.node_value(id, None, c));
                 }
             } else {
                 let mask = self.child_mask(id);
@@ -254,38 +416,61 @@ impl Octex {
                 next += mask.count_ones();
                 let missing = mask != self.potential_mask(id);
                 has_missing.push(missing);
+                if missing {
+                    missing_codes.push(code);
+                }
                 let side_list = self.side_records(id);
                 has_sides.push(side_list.is_some());
-                sides.extend(side_list);
+                if let Some(list) = side_list {
+                    for (code, vals) in list {
+                        side_codes.push(code);
+                        for (ch, v) in channels.iter_mut().zip(vals) {
+                            push(&mut ch.sides, ch.desc.ty, v);
+                        }
+                    }
+                    side_first.push(side_codes.len() as u32);
+                }
                 for (c, ch) in channels.iter_mut().enumerate() {
-                    enc(ch, self.filtered_value(id, c), 1);
+                    push(&mut ch.filtered, ch.desc.ty, self.filtered_value(id, c));
                     if missing {
-                        enc(ch, self.node_value(id, None, c), 2);
+                        push(&mut ch.missing, ch.desc.ty, self.node_value(id, None, c));
                     }
                 }
             }
         }
-        let any_tag = codes.iter().chain(&parent_dirs).any(|&c| c != normal::UNTAGGED) || !tagged.is_empty();
-        for ch in &mut channels {
-            ch.leaves.shrink_to_fit();
-            ch.filtered.shrink_to_fit();
-            ch.missing.shrink_to_fit();
+        let any_tag = any_code || parent_dirs.iter().any(|&c| c != normal::UNTAGGED) || !tagged_pick.is_empty();
+        if side_first.len() == 1 {
+            side_first.clear();
         }
+        if tagged_pick.is_empty() {
+            tagged_first.clear();
+        }
+        for ch in &mut channels {
+            for buf in [&mut ch.leaves, &mut ch.filtered, &mut ch.missing, &mut ch.tagged, &mut ch.sides] {
+                buf.shrink_to_fit();
+            }
+        }
+        let keep = |v: Vec<u8>| if any_tag { RunCodes::new(&v) } else { RunCodes::default() };
         let mut packed = PackedOctex {
             root: self.root_cube(),
             is_parent: RankBits::from_bits(&is_parent),
             parents,
             has_missing: RankBits::from_bits(&has_missing),
-            has_tagged: RankBits::from_bits(&has_tagged),
-            tagged,
+            // Most trees have no node with several samples and no thin part with two painted
+            // sides: no bits then.
+            has_tagged: SparseBits::from_bits(&has_tagged),
+            tagged_first,
+            tagged_codes,
+            tagged_pick,
             channels,
             max_depth,
             normal_cos: self.normal_threshold_deg().to_radians().cos(),
-            // Most trees have no thin part with two painted sides: no bits then.
-            has_sides: if sides.is_empty() { RankBits::default() } else { RankBits::from_bits(&has_sides) },
-            sides,
-            codes: if any_tag { codes } else { Vec::new() },
-            parent_dirs: if any_tag { parent_dirs } else { Vec::new() },
+            has_sides: SparseBits::from_bits(&has_sides),
+            side_first,
+            side_codes,
+            leaf_codes: keep(leaf_codes),
+            missing_codes: keep(missing_codes),
+            parent_dirs: keep(parent_dirs),
             grid: None,
         };
         packed.grid = packed.build_grid();
@@ -333,19 +518,30 @@ impl PackedOctex {
         self.channels.iter().position(|c| c.desc.name == name)
     }
 
-    /// Bytes of all parts.
+    /// Bytes of all parts ([`PackedMemory::total`] of [`PackedOctex::memory`]).
     pub fn memory_bytes(&self) -> usize {
-        self.is_parent.bytes()
-            + self.parents.len() * PARENT_RECORD
-            + self.has_missing.bytes()
-            + self.has_tagged.bytes()
-            + self.has_sides.bytes()
-            + self.codes.len()
-            + self.parent_dirs.len()
-            + self.sides.iter().map(|s| 24 + s.len() * (1 + 24 + 16 * self.channels.len())).sum::<usize>()
-            + self.tagged.iter().map(|t| 8 + t.samples.len() * (1 + 24 + 16 * self.channels.len())).sum::<usize>()
-            + self.channels.iter().map(|c| c.leaves.len() + c.filtered.len() + c.missing.len()).sum::<usize>()
-            + self.grid_bytes()
+        self.memory().total()
+    }
+
+    /// Bytes of each part of the tree.
+    pub fn memory(&self) -> PackedMemory {
+        PackedMemory {
+            structure: self.structure_bytes(),
+            leaf_samples: self.channels.iter().map(|c| c.leaves.len()).sum(),
+            filtered: self.channels.iter().map(|c| c.filtered.len()).sum(),
+            missing: self.channels.iter().map(|c| c.missing.len()).sum(),
+            tagged: self.tagged_first.len() * 4
+                + self.tagged_codes.len()
+                + self.tagged_pick.len()
+                + self.channels.iter().map(|c| c.tagged.len()).sum::<usize>(),
+            sides: self.has_sides.bytes()
+                + self.side_first.len() * 4
+                + self.side_codes.len()
+                + self.channels.iter().map(|c| c.sides.len()).sum::<usize>(),
+            codes: self.leaf_codes.bytes() + self.missing_codes.bytes(),
+            parent_dirs: self.parent_dirs.bytes(),
+            grid: self.grid_bytes(),
+        }
     }
 
     /// Bytes of the top-level grid that lookups start from (0 when the tree has none; it is
@@ -408,10 +604,10 @@ impl PackedOctex {
 
     #[inline]
     fn own_value(&self, node: usize, own: Own, normal: Option<Vec3>, channel: usize) -> Value {
-        if !self.tagged.is_empty() && self.has_tagged.get(node) {
-            if let Ok(i) = self.tagged.binary_search_by_key(&(node as u32), |t| t.node) {
-                return self.pick_tagged(&self.tagged[i], normal, channel);
-            }
+        if !self.has_tagged.is_empty() && self.has_tagged.get(node) {
+            let t = self.has_tagged.rank(node);
+            let i = self.tagged_first[t] as usize + self.pick_tagged_index(t, normal);
+            return self.decode_at(&self.channels[channel].tagged, i, channel);
         }
         let ch = &self.channels[channel];
         let b = ch.desc.ty.bytes();
@@ -429,74 +625,99 @@ impl PackedOctex {
         }
     }
 
-    fn pick_tagged(&self, t: &TaggedSamples, normal_dir: Option<Vec3>, channel: usize) -> Value {
-        t.samples[self.pick_tagged_index(t, normal_dir)].1[channel]
+    /// The `i`th sample of `buf`, stored in channel `channel`'s type.
+    #[inline(always)]
+    fn decode_at(&self, buf: &[u8], i: usize, channel: usize) -> Value {
+        let ty = self.channels[channel].desc.ty;
+        let b = ty.bytes();
+        ty.decode(&buf[i * b..i * b + b])
     }
 
-    fn pick_tagged_index(&self, t: &TaggedSamples, normal_dir: Option<Vec3>) -> usize {
-        let dir = normal_dir.and_then(|d| d.try_normalize());
+    /// Which sample of the node of tagged rank `t` a lookup facing `normal_dir` reads (its
+    /// index among the node's samples): the rule of [`Octex::node_value`].
+    fn pick_tagged_index(&self, t: usize, normal_dir: Option<Vec3>) -> usize {
+        let Some(dir) = normal_dir.and_then(|d| d.try_normalize()) else {
+            return usize::from(self.tagged_pick[t]);
+        };
+        let codes = &self.tagged_codes[self.tagged_first[t] as usize..self.tagged_first[t + 1] as usize];
         let mut best: Option<(usize, f32)> = None;
         let mut untagged = None;
-        for (i, (code, _)) in t.samples.iter().enumerate() {
+        for (i, code) in codes.iter().enumerate() {
             match normal::decode(*code) {
                 None => {
                     untagged.get_or_insert(i);
                 }
                 Some(nd) => {
-                    if let Some(d) = dir {
-                        let c = nd.dot(d);
-                        if best.is_none_or(|(_, bc)| c > bc) {
-                            best = Some((i, c));
-                        }
+                    let c = nd.dot(dir);
+                    if best.is_none_or(|(_, bc)| c > bc) {
+                        best = Some((i, c));
                     }
                 }
             }
         }
-        match (dir, best, untagged) {
-            (None, _, _) => usize::from(t.without_normal),
-            (Some(_), Some((i, c)), _) if c >= self.normal_cos => i,
-            (Some(_), _, Some(u)) => u,
-            (Some(_), Some((i, _)), None) => i,
+        match (best, untagged) {
+            (Some((i, c)), _) if c >= self.normal_cos => i,
+            (_, Some(u)) => u,
+            (Some((i, _)), None) => i,
             _ => 0,
         }
     }
 
     /// True when the sample a lookup facing `normal` reads from node `node`'s own samples
     /// faces it (tagged within the merge threshold, or untagged): a cell whose sample belongs
-    /// to another side of a thin part does not stand for this lookup's side.
+    /// to another side of a thin part does not stand for this lookup's side. (For a parent
+    /// without missing children, whose own value is its filtered one, that of
+    /// [`PackedOctex::filtered_faces`].)
     #[inline]
     fn own_faces(&self, node: usize, normal: Option<Vec3>) -> bool {
-        if self.codes.is_empty() {
+        if self.leaf_codes.is_empty() {
             return true;
         }
         let Some(dir) = normal.and_then(|d| d.try_normalize()) else { return true };
-        let code = if self.has_tagged.get(node) {
-            match self.tagged.binary_search_by_key(&(node as u32), |t| t.node) {
-                Ok(i) => {
-                    let t = &self.tagged[i];
-                    t.samples[self.pick_tagged_index(t, Some(dir))].0
-                }
-                Err(_) => self.codes[node],
-            }
+        let code = if !self.has_tagged.is_empty() && self.has_tagged.get(node) {
+            let t = self.has_tagged.rank(node);
+            self.tagged_codes[self.tagged_first[t] as usize + self.pick_tagged_index(t, Some(dir))]
         } else {
-            self.codes[node]
+            let (rank, parent) = self.is_parent.rank_get(node);
+            if !parent {
+                self.leaf_codes.get(node - rank)
+            } else if self.has_missing.get(rank) {
+                self.missing_codes.get(self.has_missing.rank(rank))
+            } else {
+                return self.filtered_faces(rank, normal);
+            }
         };
         faces(code, dir, self.normal_cos)
+    }
+
+    /// The side records of the parent of rank `parent_rank`, if it has some: the range of
+    /// their indices in `side_codes` and the channels' `sides`.
+    #[inline(always)]
+    fn side_range(&self, parent_rank: usize) -> Option<std::ops::Range<usize>> {
+        if self.has_sides.is_empty() || !self.has_sides.get(parent_rank) {
+            return None;
+        }
+        let s = self.has_sides.rank(parent_rank);
+        Some(self.side_first[s] as usize..self.side_first[s + 1] as usize)
+    }
+
+    /// The index of the side record (of those in `range`) a lookup facing `dir` reads.
+    #[inline]
+    fn pick_side_in(&self, range: std::ops::Range<usize>, dir: Vec3) -> usize {
+        range.start + crate::tree::pick_side(self.side_codes[range].iter().copied(), dir, self.normal_cos)
     }
 
     /// [`PackedOctex::own_faces`] for a parent's filtered sample (its side record, or the
     /// direction of the tagged samples below it).
     #[inline]
     fn filtered_faces(&self, parent_rank: usize, normal: Option<Vec3>) -> bool {
-        if self.codes.is_empty() {
+        if self.leaf_codes.is_empty() {
             return true;
         }
         let Some(dir) = normal.and_then(|d| d.try_normalize()) else { return true };
-        let code = if !self.sides.is_empty() && self.has_sides.get(parent_rank) {
-            let list = &self.sides[self.has_sides.rank(parent_rank)];
-            list[crate::tree::pick_side(list.iter().map(|s| s.0), dir, self.normal_cos)].0
-        } else {
-            self.parent_dirs[parent_rank]
+        let code = match self.side_range(parent_rank) {
+            Some(range) => self.side_codes[self.pick_side_in(range, dir)],
+            None => self.parent_dirs.get(parent_rank),
         };
         faces(code, dir, self.normal_cos)
     }
@@ -505,11 +726,10 @@ impl PackedOctex {
     /// reads it.
     #[inline(always)]
     fn filtered_for(&self, parent_rank: usize, normal: Option<Vec3>, channel: usize) -> Value {
-        if !self.sides.is_empty() && self.has_sides.get(parent_rank) {
+        if let Some(range) = self.side_range(parent_rank) {
             if let Some(dir) = normal.and_then(|d| d.try_normalize()) {
-                let list = &self.sides[self.has_sides.rank(parent_rank)];
-                let i = crate::tree::pick_side(list.iter().map(|s| s.0), dir, self.normal_cos);
-                return list[i].1[channel];
+                let i = self.pick_side_in(range, dir);
+                return self.decode_at(&self.channels[channel].sides, i, channel);
             }
         }
         self.filtered_of(parent_rank, channel)
@@ -519,7 +739,7 @@ impl PackedOctex {
     /// (then its answer depends on the normal).
     #[inline(always)]
     fn sided(&self, e: PathEntry) -> bool {
-        e.parent && !self.sides.is_empty() && self.has_sides.get(e.rank as usize)
+        e.parent && !self.has_sides.is_empty() && self.has_sides.get(e.rank as usize)
     }
 
     #[inline(always)]
@@ -729,7 +949,7 @@ impl Accessor<'_> {
     #[inline(always)]
     fn remember(&mut self, end: usize, node: u32, channel: usize, v: Value, sided: bool) {
         let t = self.tree;
-        let tagged = sided || (!t.tagged.is_empty() && t.has_tagged.get(node as usize));
+        let tagged = sided || (!t.has_tagged.is_empty() && t.has_tagged.get(node as usize));
         self.cached = if tagged { None } else { Some((end, channel, v)) };
     }
 
@@ -770,7 +990,7 @@ impl Accessor<'_> {
         let t = self.tree;
         let b = (d & 1) as usize;
         let old = self.blocks[b];
-        let normal_free = t.tagged.is_empty() && t.sides.is_empty() && t.codes.is_empty();
+        let normal_free = t.has_tagged.is_empty() && t.has_sides.is_empty() && t.leaf_codes.is_empty();
         let reuse = old.have != 0 && old.depth == d && old.channel == channel && (normal_free || old.normal == normal);
         let mut new = Block { depth: d, base: c.base, channel, normal, have: 0, values: [([0.0; 4], false); 8] };
         let v = blend_corners(c, |slot, q| {
@@ -868,4 +1088,194 @@ pub(crate) fn faces(code: u8, dir: Vec3, cos_t: f32) -> bool {
 #[inline]
 fn lerp(a: Value, b: Value, t: f32) -> Value {
     [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t, a[3] + (b[3] - a[3]) * t]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::paint::{Brush, BrushColor, Camera, Session, Settings, Stroke};
+    use crate::tree::ChannelType;
+    use crate::{mesh, Surface};
+    use rand::{Rng, SeedableRng};
+
+    /// The wing painted from above, below and one edge (nodes with two and three
+    /// normal-tagged samples, side records at coarse levels), with a second channel in
+    /// half floats that the paint leaves at its base value.
+    fn painted_wing() -> (Surface, Octex) {
+        let m = mesh::builtin("wing").unwrap();
+        let surface = Surface::new(&m);
+        let b = m.bounds();
+        let (w, h) = (320, 240);
+        let channels = vec![
+            ChannelDesc::color("diffuse", [1.0, 1.0, 1.0]),
+            ChannelDesc { name: "spec".into(), ty: ChannelType::Rgba16f, default: [0.25, 0.5, 0.75, 1.0] },
+        ];
+        let tex = Octex::new(&surface, channels).unwrap();
+        let mut s = Session::with_undo_budget(tex, surface.clone(), 0);
+        let views = [
+            (Vec3::new(0.15, 1.0, 0.1), [0.9, 0.1, 0.1], 12.0),
+            (Vec3::new(0.15, -1.0, 0.1), [0.1, 0.2, 0.9], 12.0),
+            (Vec3::new(1.0, 0.3, 0.2), [0.1, 0.8, 0.2], 5.0),
+        ];
+        for (dir, color, rows) in views {
+            let cam = Camera::framing(b.center(), b.extent().length() * 0.5, dir, w, h);
+            let brush =
+                Brush { color: BrushColor::Rgb(color), radius: h as f32 / rows, hardness: 1.0, ..Brush::default() };
+            s.apply_stroke(&cam, &Stroke::covering(brush, w as f32, h as f32), &Settings::default()).unwrap();
+        }
+        (surface, s.into_octex())
+    }
+
+    /// The nodes of `t` in the packed form's order (breadth first).
+    fn breadth_first(t: &Octex) -> Vec<NodeId> {
+        let mut order = vec![Octex::ROOT];
+        let mut i = 0;
+        while i < order.len() {
+            order.extend(t.children(order[i]).map(|(_, c)| c));
+            i += 1;
+        }
+        order
+    }
+
+    fn random_dir(rng: &mut impl Rng) -> Vec3 {
+        loop {
+            let d = Vec3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+            if let Some(n) = d.try_normalize() {
+                return n;
+            }
+        }
+    }
+
+    #[test]
+    fn each_nodes_reads_are_the_editable_trees_bit_for_bit() {
+        let (_, t) = painted_wing();
+        let p = t.pack();
+        let order = breadth_first(&t);
+        assert_eq!(order.len(), p.node_count());
+        let cos_t = t.normal_threshold_deg().to_radians().cos();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(20021);
+        let (mut three, mut tagged, mut sided, mut missing) = (0, 0, 0, 0);
+        for (idx, &id) in order.iter().enumerate() {
+            let (rank, parent) = p.is_parent.rank_get(idx);
+            let count = t.sample_count(id);
+            three += usize::from(count >= 3);
+            tagged += usize::from(count >= 2);
+            let sides = if parent { t.side_records(id) } else { None };
+            sided += usize::from(sides.is_some());
+            let has_missing = parent && t.child_mask(id) != t.potential_mask(id);
+            missing += usize::from(has_missing);
+            // The tree's own normals, their opposites, random ones and none.
+            let mut normals: Vec<Option<Vec3>> = vec![None, Some(Vec3::Y), Some(-Vec3::Y), Some(Vec3::X)];
+            normals.extend((0..6).map(|_| Some(random_dir(&mut rng))));
+            for n in normals {
+                let dir = n.and_then(|d| d.try_normalize());
+                let faces_code = |code: u8| dir.is_none_or(|d| faces(code, d, cos_t));
+                let own_code = t.sample_normal(id.0, t.pick_sample(id.0, n));
+                let filtered_code = match (&sides, dir) {
+                    (_, None) => normal::UNTAGGED,
+                    (Some(list), Some(d)) => list[crate::tree::pick_side(list.iter().map(|s| s.0), d, cos_t)].0,
+                    (None, Some(_)) => t.subtree_direction(id),
+                };
+                for c in 0..2 {
+                    if parent {
+                        assert_eq!(
+                            p.filtered_for(rank, n, c).map(f32::to_bits),
+                            t.filtered_for(id, n, c).map(f32::to_bits)
+                        );
+                        let own =
+                            if has_missing || count > 1 { t.node_value(id, n, c) } else { t.filtered_for(id, n, c) };
+                        assert_eq!(p.own_value(idx, Own::Missing(rank), n, c).map(f32::to_bits), own.map(f32::to_bits));
+                    } else {
+                        let v = p.own_value(idx, Own::Leaf(idx - rank), n, c);
+                        assert_eq!(
+                            v.map(f32::to_bits),
+                            t.node_value(id, n, c).map(f32::to_bits),
+                            "leaf {idx} normal {n:?}"
+                        );
+                    }
+                }
+                if parent {
+                    assert_eq!(p.filtered_faces(rank, n), faces_code(filtered_code), "parent {idx} normal {n:?}");
+                }
+                if !parent || has_missing || count > 1 {
+                    assert_eq!(p.own_faces(idx, n), faces_code(own_code), "node {idx} normal {n:?}");
+                } else {
+                    assert_eq!(p.own_faces(idx, n), faces_code(filtered_code), "parent {idx} normal {n:?}");
+                }
+            }
+        }
+        // The fixture has what the test is about.
+        assert!(three > 0 && tagged > 50 && sided > 5 && missing > 50, "{three} {tagged} {sided} {missing}");
+    }
+
+    #[test]
+    fn stored_samples_survive_decoding_and_encoding_again() {
+        // The packed form stores the tagged samples and side records from their decoded
+        // values: every finite stored sample must come back as the same bytes.
+        for ty in ChannelType::ALL {
+            let b = ty.bytes();
+            let mut checked = 0;
+            let mut bytes = [0u8; 8];
+            let mut rng = rand::rngs::StdRng::seed_from_u64(20021);
+            for k in 0..200_000u32 {
+                // Every 16-bit pattern in each component position, then random ones.
+                if k < 65_536 {
+                    for (i, x) in bytes[..b].iter_mut().enumerate() {
+                        *x = (k >> (8 * (i % 2))) as u8;
+                    }
+                } else {
+                    rng.fill(&mut bytes[..b]);
+                }
+                if !ty.stored_is_finite(&bytes[..b]) {
+                    continue;
+                }
+                let mut again = [0u8; 8];
+                ty.encode(ty.decode(&bytes[..b]), &mut again[..b]);
+                assert_eq!(again[..b], bytes[..b], "{ty:?}");
+                checked += 1;
+            }
+            assert!(checked > 100_000, "{ty:?}: {checked}");
+        }
+    }
+
+    #[test]
+    fn sparse_bits_rank_counts_the_bits_below() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(20021);
+        for (len, p) in [(1, 1.0), (700, 0.01), (3000, 0.3), (5000, 0.99)] {
+            let bits: Vec<bool> = (0..len).map(|_| rng.gen_bool(p)).collect();
+            let s = SparseBits::from_bits(&bits);
+            assert_eq!(s.is_empty(), !bits.contains(&true));
+            let mut below = 0;
+            for (i, &bit) in bits.iter().enumerate() {
+                if !s.is_empty() {
+                    assert_eq!(s.get(i), bit);
+                    assert_eq!(s.rank(i), below, "rank({i}) of {len}");
+                }
+                below += usize::from(bit);
+            }
+        }
+        assert!(SparseBits::from_bits(&[false; 100]).is_empty());
+    }
+
+    #[test]
+    fn run_codes_give_back_their_sequence() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(20021);
+        for (len, change) in [(1, 0.5), (64, 0.0), (256, 1.0), (1000, 0.1), (4097, 0.5)] {
+            let mut c = 7u8;
+            let seq: Vec<u8> = (0..len)
+                .map(|_| {
+                    if rng.gen_bool(change) {
+                        c = rng.gen();
+                    }
+                    c
+                })
+                .collect();
+            let r = RunCodes::new(&seq);
+            assert!(!r.is_empty());
+            for (i, &x) in seq.iter().enumerate() {
+                assert_eq!(r.get(i), x, "entry {i} of {len}");
+            }
+        }
+        assert!(RunCodes::new(&[]).is_empty());
+    }
 }

@@ -1,0 +1,98 @@
+//! A digest of many packed lookups, for checking that two builds of the packed form answer
+//! the same bits: `cargo run --release -p octex --example packed_digest -- FILE.otx [N]`.
+//! Loads the tree, packs it, and looks up N (default 1,000,000) points (inside random leaf
+//! cells, and a tenth anywhere in the root cube) with random normals (none, random unit
+//! vectors, their opposites) and footprints, box and smooth, through one accessor (runs of
+//! neighbouring points) and fresh ones; prints an FNV-1a hash of every result's bits.
+
+use glam::Vec3;
+use octex::{Filter, Octex};
+
+/// splitmix64, so that the points do not depend on a random-number crate's version.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    fn f(&mut self) -> f32 {
+        (self.next() >> 40) as f32 / (1u64 << 24) as f32
+    }
+    fn dir(&mut self) -> Vec3 {
+        loop {
+            let d = Vec3::new(self.f() * 2.0 - 1.0, self.f() * 2.0 - 1.0, self.f() * 2.0 - 1.0);
+            if d.length_squared() > 1e-4 && d.length_squared() <= 1.0 {
+                return d.normalize();
+            }
+        }
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let path = args.get(1).expect("usage: packed_digest FILE.otx [N]");
+    let n: usize = args.get(2).map_or(1_000_000, |s| s.parse().expect("N: an integer"));
+    let tex = octex::io::load(std::path::Path::new(path)).unwrap_or_else(|e| panic!("{path}: {e}"));
+    let mut leaves = Vec::new();
+    let mut stack = vec![Octex::ROOT];
+    while let Some(node) = stack.pop() {
+        if tex.is_leaf(node) {
+            leaves.push(tex.cell_of(node));
+        }
+        stack.extend(tex.children(node).map(|(_, c)| c));
+    }
+    let packed = tex.pack();
+    let root = packed.root_cube();
+    let mut rng = Rng(20021);
+    let mut hash: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut add = |v: [f32; 4]| {
+        for x in v {
+            for b in x.to_bits().to_le_bytes() {
+                hash = (hash ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+    };
+    let mut acc = packed.accessor();
+    let mut p = Vec3::ZERO;
+    let mut dir = Vec3::Z;
+    let t0 = std::time::Instant::now();
+    for i in 0..n {
+        if i % 8 == 0 {
+            p = if rng.next() % 10 == 0 {
+                root.origin + Vec3::new(rng.f(), rng.f(), rng.f()) * root.size
+            } else {
+                let c = leaves[(rng.next() % leaves.len() as u64) as usize];
+                c.min + (c.max - c.min) * Vec3::new(rng.f(), rng.f(), rng.f())
+            };
+            dir = rng.dir();
+        } else {
+            p += rng.dir() * (root.size * 1e-4 * rng.f());
+        }
+        let normal = match rng.next() % 4 {
+            0 => None,
+            1 => Some(dir),
+            2 => Some(-dir),
+            _ => Some(rng.dir()),
+        };
+        let width = match rng.next() % 4 {
+            0 => 0.0,
+            _ => root.size * 2f32.powf(-20.0 * rng.f()),
+        };
+        let channel = (rng.next() % packed.channels().len() as u64) as usize;
+        for f in [Filter::Box, Filter::Smooth] {
+            add(acc.sample(p, normal, width, channel, f));
+        }
+        if i % 16 == 0 {
+            add(packed.sample(p, normal, width, channel, Filter::Smooth));
+        }
+    }
+    println!(
+        "{path}: {} nodes, {n} points, digest {hash:016x} ({:.2} s)",
+        packed.node_count(),
+        t0.elapsed().as_secs_f64()
+    );
+}
