@@ -73,19 +73,24 @@ impl RankBits {
 }
 
 /// A bit vector for flags that lookups test often but rank only where they are set (few
-/// set): one bit per position and a rank directory of one `u32` per [`SPARSE_BLOCK`] bits,
-/// so a test reads one word of a smaller array than [`RankBits`]' and a rank adds up to
-/// `SPARSE_BLOCK / 64` popcounts. Empty (no words) when no bit is set; callers check
-/// [`SparseBits::is_empty`] first.
+/// set, or read only by lookups with a normal): blocks of [`SPARSE_BLOCK`] bits with the
+/// count of set bits before each beside them (one 40-byte block: a test and a rank touch
+/// the same one), 1.25 bits per bit against [`RankBits`]' 2. Empty (no blocks) when no
+/// bit is set; callers check [`SparseBits::is_empty`] first.
 #[derive(Debug, Clone, Default, PartialEq)]
 struct SparseBits {
-    words: Vec<u64>,
-    /// Set bits before each block of [`SPARSE_BLOCK`] bits.
-    ranks: Vec<u32>,
+    blocks: Vec<SparseBlock>,
 }
 
-/// Bits per rank entry of a [`SparseBits`]: 256 costs 1/8 bit per bit and a rank at most
-/// three full-word popcounts (one 32-byte stretch of words).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct SparseBlock {
+    words: [u64; SPARSE_BLOCK / 64],
+    /// Set bits before this block.
+    rank: u32,
+}
+
+/// Bits per block of a [`SparseBits`]: 256 costs a quarter bit per bit for the rank and a
+/// rank at most three full-word popcounts.
 const SPARSE_BLOCK: usize = 256;
 
 impl SparseBits {
@@ -94,45 +99,53 @@ impl SparseBits {
         if !bits.iter().any(|&b| b) {
             return SparseBits::default();
         }
-        let mut words = vec![0u64; bits.len().div_ceil(64)];
+        let mut blocks = vec![SparseBlock::default(); bits.len().div_ceil(SPARSE_BLOCK)];
         for (i, &b) in bits.iter().enumerate() {
             if b {
-                words[i >> 6] |= 1 << (i & 63);
+                blocks[i / SPARSE_BLOCK].words[(i >> 6) % (SPARSE_BLOCK / 64)] |= 1 << (i & 63);
             }
         }
-        let per = SPARSE_BLOCK / 64;
-        let mut ranks = Vec::with_capacity(words.len().div_ceil(per));
         let mut acc = 0u32;
-        for chunk in words.chunks(per) {
-            ranks.push(acc);
-            acc += chunk.iter().map(|w| w.count_ones()).sum::<u32>();
+        for b in &mut blocks {
+            b.rank = acc;
+            acc += b.words.iter().map(|w| w.count_ones()).sum::<u32>();
         }
-        SparseBits { words, ranks }
+        SparseBits { blocks }
     }
 
     #[inline(always)]
     fn is_empty(&self) -> bool {
-        self.words.is_empty()
+        self.blocks.is_empty()
     }
 
     /// Bit `i` (the vector must not be empty).
     #[inline(always)]
     fn get(&self, i: usize) -> bool {
-        self.words[i >> 6] >> (i & 63) & 1 != 0
+        self.blocks[i / SPARSE_BLOCK].words[(i >> 6) % (SPARSE_BLOCK / 64)] >> (i & 63) & 1 != 0
     }
 
     /// Number of set bits before `i`.
     #[inline]
     fn rank(&self, i: usize) -> usize {
-        let w = i >> 6;
-        let start = w & !(SPARSE_BLOCK / 64 - 1);
-        let full: u32 = self.words[start..w].iter().map(|x| x.count_ones()).sum();
-        let below = self.words[w] & ((1u64 << (i & 63)) - 1);
-        self.ranks[i / SPARSE_BLOCK] as usize + full as usize + below.count_ones() as usize
+        let b = &self.blocks[i / SPARSE_BLOCK];
+        let w = (i >> 6) % (SPARSE_BLOCK / 64);
+        let full: u32 = b.words[..w].iter().map(|x| x.count_ones()).sum();
+        let below = b.words[w] & ((1u64 << (i & 63)) - 1);
+        b.rank as usize + full as usize + below.count_ones() as usize
+    }
+
+    /// Number of set bits up to and including `i`.
+    #[inline]
+    fn rank_through(&self, i: usize) -> usize {
+        let b = &self.blocks[i / SPARSE_BLOCK];
+        let w = (i >> 6) % (SPARSE_BLOCK / 64);
+        let full: u32 = b.words[..w].iter().map(|x| x.count_ones()).sum();
+        let through = b.words[w] & (u64::MAX >> (63 - (i & 63)));
+        b.rank as usize + full as usize + through.count_ones() as usize
     }
 
     fn bytes(&self) -> usize {
-        self.words.len() * 8 + self.ranks.len() * 4
+        self.blocks.len() * std::mem::size_of::<SparseBlock>()
     }
 }
 
@@ -163,7 +176,7 @@ impl RunCodes {
     /// The `i`th code (the run holding `i` starts at or before it).
     #[inline]
     fn get(&self, i: usize) -> u8 {
-        self.codes[self.starts.rank(i) + usize::from(self.starts.get(i)) - 1]
+        self.codes[self.starts.rank_through(i) - 1]
     }
 
     fn bytes(&self) -> usize {
@@ -178,7 +191,8 @@ struct PackedChannel {
     leaves: Vec<u8>,
     /// Parent filtered samples by parent rank.
     filtered: Vec<u8>,
-    /// Samples for missing children, by rank among parents that have missing children.
+    /// Samples for missing children, by rank among parents that have missing children
+    /// (less those in `missing_same`).
     missing: Vec<u8>,
     /// The samples of the nodes that hold several, by sample index (see
     /// [`PackedOctex::tagged_first`]).
@@ -196,6 +210,11 @@ pub struct PackedOctex {
     /// (u32 LE) and its child mask.
     parents: Vec<[u8; PARENT_RECORD]>,
     has_missing: RankBits,
+    /// By rank among the parents with missing children, those whose samples for them are
+    /// their filtered samples, bytes for bytes in every channel (half of them on a painted
+    /// tree: a parent whose children were painted alike); their samples are not stored
+    /// again. Empty where that would not save memory.
+    missing_same: SparseBits,
     /// Nodes (by node number) that hold several normal-tagged samples (a thin part's two
     /// sides, or paint from two directions); empty when none does.
     has_tagged: SparseBits,
@@ -242,7 +261,8 @@ pub struct PackedMemory {
     pub leaf_samples: usize,
     /// The parents' filtered samples.
     pub filtered: usize,
-    /// The samples standing for missing children.
+    /// The samples standing for missing children (and the bits saying which are the
+    /// parents' filtered samples, not stored again).
     pub missing: usize,
     /// The normal-tagged samples of the nodes that hold several.
     pub tagged: usize,
@@ -349,6 +369,7 @@ impl Octex {
         let mut side_codes = Vec::new();
         let mut leaf_codes = Vec::new();
         let mut missing_codes = Vec::new();
+        let mut missing_same = Vec::new();
         // Whether any node's primary sample is tagged: parents without missing children too,
         // although no lookup reads their code (the rule the form had when it kept every node's).
         let mut any_code = false;
@@ -436,6 +457,13 @@ impl Octex {
                         push(&mut ch.missing, ch.desc.ty, self.node_value(id, None, c));
                     }
                 }
+                if missing {
+                    let pr = parents.len() - 1;
+                    missing_same.push(channels.iter().all(|ch| {
+                        let b = ch.desc.ty.bytes();
+                        ch.missing[ch.missing.len() - b..] == ch.filtered[pr * b..pr * b + b]
+                    }));
+                }
             }
         }
         let any_tag = any_code || parent_dirs.iter().any(|&c| c != normal::UNTAGGED) || !tagged_pick.is_empty();
@@ -445,6 +473,24 @@ impl Octex {
         if tagged_pick.is_empty() {
             tagged_first.clear();
         }
+        // Leave out the missing children's samples that are their parents' filtered ones,
+        // where that saves more than the bits that say which they are cost.
+        let same = missing_same.iter().filter(|&&s| s).count();
+        let record: usize = channels.iter().map(|ch| ch.desc.ty.bytes()).sum();
+        let missing_same = if same * record > missing_same.len().div_ceil(SPARSE_BLOCK) * size_of::<SparseBlock>() {
+            for ch in &mut channels {
+                let b = ch.desc.ty.bytes();
+                let mut k = 0;
+                ch.missing.retain(|_| {
+                    let keep = !missing_same[k / b];
+                    k += 1;
+                    keep
+                });
+            }
+            SparseBits::from_bits(&missing_same)
+        } else {
+            SparseBits::default()
+        };
         for ch in &mut channels {
             for buf in [&mut ch.leaves, &mut ch.filtered, &mut ch.missing, &mut ch.tagged, &mut ch.sides] {
                 buf.shrink_to_fit();
@@ -456,6 +502,7 @@ impl Octex {
             is_parent: RankBits::from_bits(&is_parent),
             parents,
             has_missing: RankBits::from_bits(&has_missing),
+            missing_same,
             // Most trees have no node with several samples and no thin part with two painted
             // sides: no bits then.
             has_tagged: SparseBits::from_bits(&has_tagged),
@@ -529,7 +576,7 @@ impl PackedOctex {
             structure: self.structure_bytes(),
             leaf_samples: self.channels.iter().map(|c| c.leaves.len()).sum(),
             filtered: self.channels.iter().map(|c| c.filtered.len()).sum(),
-            missing: self.channels.iter().map(|c| c.missing.len()).sum(),
+            missing: self.missing_same.bytes() + self.channels.iter().map(|c| c.missing.len()).sum::<usize>(),
             tagged: self.tagged_first.len() * 4
                 + self.tagged_codes.len()
                 + self.tagged_pick.len()
@@ -619,7 +666,13 @@ impl PackedOctex {
                 if !self.has_missing.get(pr) {
                     return self.filtered_for(pr, normal, channel);
                 }
-                let k = self.has_missing.rank(pr);
+                let mut k = self.has_missing.rank(pr);
+                if !self.missing_same.is_empty() {
+                    if self.missing_same.get(k) {
+                        return self.filtered_of(pr, channel);
+                    }
+                    k -= self.missing_same.rank(k);
+                }
                 ch.desc.ty.decode(&ch.missing[k * b..k * b + b])
             }
         }
@@ -1206,6 +1259,7 @@ mod tests {
         }
         // The fixture has what the test is about.
         assert!(three > 0 && tagged > 50 && sided > 5 && missing > 50, "{three} {tagged} {sided} {missing}");
+        assert!(!p.missing_same.is_empty(), "some missing children's samples are their parents' filtered ones");
     }
 
     #[test]
@@ -1250,6 +1304,7 @@ mod tests {
                 if !s.is_empty() {
                     assert_eq!(s.get(i), bit);
                     assert_eq!(s.rank(i), below, "rank({i}) of {len}");
+                    assert_eq!(s.rank_through(i), below + usize::from(bit), "rank_through({i}) of {len}");
                 }
                 below += usize::from(bit);
             }
