@@ -6,10 +6,12 @@
 //! index of its first child and an 8-bit child mask (5 bytes), found from the node number
 //! by a rank query over those bits. Leaves carry nothing but their samples, stored densely
 //! by leaf rank. Parents carry their filtered (MIP) sample and, only when some potential
-//! children are missing, the sample that stands for them. The nodes that hold several
-//! normal-tagged samples are flagged by one more bit per node (without a rank directory of
-//! its own, for they are few); their samples lie densely by rank among them, as the leaf
-//! samples do, and so do the side records of thin parts.
+//! children are missing, the sample that stands for them (unless it is their filtered one).
+//! The nodes that hold several normal-tagged samples are flagged by one more bit per node
+//! (in a sparse rank vector: none at all when no node has several); their samples lie densely
+//! by rank among them, as the leaf samples do, and so do the side records of thin parts. The
+//! normal codes of painted trees, which come in long runs in breadth-first order, are kept
+//! as runs.
 
 use glam::Vec3;
 
