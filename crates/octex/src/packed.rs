@@ -411,7 +411,10 @@ impl Octex {
             if !leaf {
                 parent_dirs.push(self.subtree_direction(id));
             }
-            let count = self.sample_count(id);
+            // A parent whose potential children all exist holds no sample (a lookup there
+            // takes its filtered value, as the editable tree's does): normal-tagged samples
+            // it kept from before its split stand for nothing and are not packed.
+            let count = if self.holds_sample(id) { self.sample_count(id) } else { 1 };
             has_tagged.push(count > 1);
             if count > 1 {
                 // Stored in the channel's own type: the values decoded from it, so that
@@ -1239,8 +1242,9 @@ mod tests {
                             p.filtered_for(rank, n, c).map(f32::to_bits),
                             t.filtered_for(id, n, c).map(f32::to_bits)
                         );
-                        let own =
-                            if has_missing || count > 1 { t.node_value(id, n, c) } else { t.filtered_for(id, n, c) };
+                        // (A parent whose children all exist holds no sample: its filtered
+                        // one answers, whatever tagged samples it kept from before its split.)
+                        let own = if has_missing { t.node_value(id, n, c) } else { t.filtered_for(id, n, c) };
                         assert_eq!(p.own_value(idx, Own::Missing(rank), n, c).map(f32::to_bits), own.map(f32::to_bits));
                     } else {
                         let v = p.own_value(idx, Own::Leaf(idx - rank), n, c);
@@ -1254,7 +1258,7 @@ mod tests {
                 if parent {
                     assert_eq!(p.filtered_faces(rank, n), faces_code(filtered_code), "parent {idx} normal {n:?}");
                 }
-                if !parent || has_missing || count > 1 {
+                if !parent || has_missing {
                     assert_eq!(p.own_faces(idx, n), faces_code(own_code), "node {idx} normal {n:?}");
                 } else {
                     assert_eq!(p.own_faces(idx, n), faces_code(filtered_code), "parent {idx} normal {n:?}");

@@ -175,10 +175,11 @@ fn batched_lookups_equal_lone_lookups_on_a_wing_painted_on_both_sides() {
         })
         .count();
     assert!(differ > 100, "{differ} points whose two sides differ");
-    // Not against the editable tree here: at a few points facing oblique normals (8 of 20,000
-    // random ones) its lookups pick another of the normal-tagged samples than the packed
-    // form's, a difference of the two forms, not of the batches.
-    check(&t, None, &m, 20021);
+    // The editable tree is the second oracle here too: at points in a parent whose children
+    // all exist (off the surface), both take its filtered value, never the normal-tagged
+    // samples it kept from before its split (the packed form once did, at 248 of this test's
+    // lookups).
+    check(&t, Some(&tex), &m, 20021);
     let no_grid = t.clone().without_grid();
     check(&no_grid, None, &m, 20022);
 }

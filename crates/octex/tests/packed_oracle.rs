@@ -78,15 +78,16 @@ fn lookups_at_random_points_normals_and_widths_are_the_editable_trees() {
             let v = a.sample(p, n, w, c, f);
             assert_eq!(v, g.sample(p, n, w, c, f), "grid or not at {p} width {w} {f:?}");
             assert_eq!(v, with.sample(p, n, w, c, f), "fresh accessor at {p} width {w} {f:?}");
-            if on_surface {
-                let e = t.get_sampled(p, n, w, c, f);
-                assert!((0..4).all(|k| (v[k] - e[k]).abs() < 1e-6), "{f:?} at {p} width {w}: {v:?} vs editable {e:?}");
-                compared += 1;
-            }
+            let e = t.get_sampled(p, n, w, c, f);
+            assert!(
+                (0..4).all(|k| (v[k] - e[k]).abs() < 1e-6),
+                "{f:?} at {p} (on the surface: {on_surface}) width {w}: {v:?} vs editable {e:?}"
+            );
+            compared += 1;
         }
     }
-    // Most lookups were compared with the editable tree. (Off the surface, in octants no
-    // triangle crosses, the two forms answer differently: the packed one its parent's
-    // filtered sample.)
-    assert!(compared > 25_000, "{compared}");
+    // Every lookup was compared with the editable tree, a fifth of them anywhere in the cube
+    // (in octants no triangle crosses and below parents whose children all exist, where both
+    // forms take the filtered sample).
+    assert_eq!(compared, 40_000);
 }

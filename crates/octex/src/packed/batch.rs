@@ -264,7 +264,7 @@ impl PackedOctex {
     /// [`Accessor::remember`](super::Accessor) for a lane.
     #[inline(always)]
     fn lane_remember(&self, l: &mut Lane, end: usize, node: u32, channel: usize, v: Value, sided: bool) {
-        let tagged = sided || (!self.tagged.is_empty() && self.has_tagged.get(node as usize));
+        let tagged = sided || (!self.has_tagged.is_empty() && self.has_tagged.get(node as usize));
         l.cached = if tagged { None } else { Some((end, channel, v)) };
     }
 }
