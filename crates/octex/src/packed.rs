@@ -212,7 +212,8 @@ impl Octex {
             let leaf = self.is_leaf(id);
             max_depth = max_depth.max(self.depth(id));
             is_parent.push(!leaf);
-            codes.push(self.primary_normal_code(id));
+            // (The facing of a lone untagged sample: smooth lookups skip a cell facing away.)
+            codes.push(self.own_facing(n, crate::tree::SampleRef::Primary));
             if !leaf {
                 parent_dirs.push(self.subtree_direction(id));
             }

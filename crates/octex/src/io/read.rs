@@ -1059,6 +1059,12 @@ impl SlotPages {
             .map(|part| part.iter().copied().chain(std::iter::repeat_n(0.0, PAGE - part.len())).collect())
             .collect();
         t.areas = Paged::from_pages(areas, total);
+        // Facings are geometry, not stored: untagged (shared pages) until the tree meets its
+        // surface again (`Octex::update_sample_areas`).
+        t.facings = Paged::from_pages(dirs.clone(), total);
+        t.facings_known = total <= 1;
+        t.first_facing = normal::UNTAGGED;
+        t.facings_differ = false;
         t.dirs = Paged::from_pages(dirs, total);
         t.dir_filtered = PagedMap::new();
         for ((c, v), f) in t.channels.iter_mut().zip(values).zip(filtered) {

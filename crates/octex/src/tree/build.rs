@@ -16,6 +16,8 @@ pub(crate) struct ChildGeometry {
     pub area: [f32; 8],
     /// Octants whose normals spread further than the merge threshold.
     pub mixed: u8,
+    /// Sum of each octant's normals weighed by their area (its facing, where one side).
+    pub normal_sum: [Vec3; 8],
 }
 
 /// The octant of each slot of a node's block of children, in slot order (the block holds
@@ -38,7 +40,6 @@ pub(crate) fn child_geometry(
     mut tris: Option<&mut [Vec<u32>; 8]>,
 ) -> ChildGeometry {
     let mut g = ChildGeometry::default();
-    let mut nsum = [Vec3::ZERO; 8];
     let mut first = [Vec3::ZERO; 8];
     let mut spread = [false; 8];
     // Clip in cell-centred coordinates: large triangles against tiny cells keep their
@@ -69,7 +70,7 @@ pub(crate) fn child_geometry(
                 }
                 g.potential |= 1 << o;
                 g.area[o] += area;
-                nsum[o] += n * area;
+                g.normal_sum[o] += n * area;
                 if let Some(tris) = tris.as_deref_mut() {
                     tris[o].push(t);
                 }
@@ -90,7 +91,7 @@ pub(crate) fn child_geometry(
             }
             g.potential |= 1 << o;
             g.area[o] += piece_area;
-            nsum[o] += n * piece_area;
+            g.normal_sum[o] += n * piece_area;
             if let Some(tris) = tris.as_deref_mut() {
                 tris[o].push(t);
             }
@@ -102,12 +103,33 @@ pub(crate) fn child_geometry(
         }
         // Conservative: normals more than half the threshold from the first one, or a
         // near-cancelling sum (opposite faces), mark the cell as holding a thin part.
-        let mean_len = nsum[o].length();
+        let mean_len = g.normal_sum[o].length();
         if spread[o] || mean_len < 0.5 * g.area[o] {
             g.mixed |= 1 << o;
         }
     }
     g
+}
+
+/// The facing (see `Octex::facings`) of each potential child of a split: below a mixed
+/// parent its surface's mean normal where that faces one way (the mean of the unit normals
+/// at least `cos_half` long: an order-free test, so that a tree read from a file gets the
+/// same facings from its surface as painting gave), else untagged; below another parent
+/// its parent's `inherited` facing.
+pub(crate) fn child_facings(g: &ChildGeometry, parent_mixed: bool, inherited: u8, cos_half: f32) -> [u8; 8] {
+    std::array::from_fn(|o| {
+        if g.potential & (1 << o) == 0 {
+            normal::UNTAGGED
+        } else if !parent_mixed {
+            inherited
+        } else {
+            // (Slivers whose normal sum does not normalize face no way.)
+            match g.normal_sum[o].try_normalize() {
+                Some(d) if g.normal_sum[o].length() >= cos_half * g.area[o] => normal::encode(d),
+                _ => normal::UNTAGGED,
+            }
+        }
+    })
 }
 
 impl Octex {
@@ -134,6 +156,7 @@ impl Octex {
             self.normals.push(normal::UNTAGGED);
             self.areas.push(0.0);
             self.dirs.push(normal::UNTAGGED);
+            self.facings.push(normal::UNTAGGED);
         }
         let len = self.nodes.len();
         for ch in &mut self.channels {
@@ -153,6 +176,7 @@ impl Octex {
             let free = Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::FREE };
             self.nodes.for_run(block.clone(), |_, v| *v = free);
             self.areas.for_run(block.clone(), |_, v| *v = 0.0);
+            self.facings.for_run(block.clone(), |_, v| *v = normal::UNTAGGED);
             self.normals.for_run(block, |_, v| *v = normal::UNTAGGED);
             self.free_blocks[size].push(n.first_child);
         }
@@ -199,7 +223,13 @@ impl Octex {
                 flags: flag::FREE | if g.mixed & (1 << o) != 0 { flag::MIXED } else { 0 },
             };
         });
-        self.areas.for_run(block, |s, v| *v = g.area[octants[s - first as usize]]);
+        self.areas.for_run(block.clone(), |s, v| *v = g.area[octants[s - first as usize]]);
+        let mixed = self.nodes[node as usize].flags & flag::MIXED != 0;
+        let facings = child_facings(g, mixed, self.facings[node as usize], self.cos_half_threshold());
+        self.facings.for_run(block, |s, v| *v = facings[octants[s - first as usize]]);
+        for &f in &facings {
+            self.note_facing(f);
+        }
         let n = &mut self.nodes[node as usize];
         n.first_child = first;
         n.potential = g.potential;

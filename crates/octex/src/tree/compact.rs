@@ -120,6 +120,7 @@ impl Octex {
         let normals = Paged::from_fn(len, |i| this.normals[order[i] as usize]);
         let areas = Paged::from_fn(len, |i| this.areas[order[i] as usize]);
         let dirs = Paged::from_fn(len, |i| this.dirs[order[i] as usize]);
+        let facings = Paged::from_fn(len, |i| this.facings[order[i] as usize]);
         let (extras, dir_filtered) = rayon::join(|| remap(&this.extras), || remap(&this.dir_filtered));
         let samples: Vec<PagedBytes> = this
             .channels
@@ -131,6 +132,7 @@ impl Octex {
         self.normals = normals;
         self.areas = areas;
         self.dirs = dirs;
+        self.facings = facings;
         self.extras = extras;
         self.dir_filtered = dir_filtered;
         for (c, pair) in self.channels.iter_mut().zip(samples.chunks_exact(2)) {

@@ -40,8 +40,21 @@ impl Octex {
     /// is not known (a tree read from a file does not store them), and refreshes the
     /// filtered samples that depend on it. [`Session`](crate::paint::Session) calls this
     /// when it opens a tree.
+    ///
+    /// A tree read from a file does not store which way each cell's surface faces either
+    /// (what tells the sides of a thin part apart where samples are untagged: see
+    /// [`Octex::filtered_sides`]): this computes it too, and the side records that depend
+    /// on it.
+    ///
+    /// # Complexity
+    /// For a tree read from a file: a box query and a clipping of the triangles in the cell
+    /// of each split parent whose surface is mixed (a thin part or a coarse cell), and the
+    /// directions and side records of those parents and of the nodes with normal-tagged
+    /// samples and their ancestors. Otherwise as [`Octex::update_filtered_on`] for the nodes
+    /// whose tagged samples' areas are unknown.
     pub fn update_sample_areas(&mut self, surface: &Surface) {
-        if !self.has_unknown_sample_areas() {
+        let facings = !self.facings_known;
+        if !facings && !self.has_unknown_sample_areas() {
             return;
         }
         let stale: Vec<u32> =
@@ -49,13 +62,80 @@ impl Octex {
         for n in stale {
             self.mark_dirty(n);
         }
+        if facings {
+            self.compute_facings(surface);
+        }
         self.update_filtered_on(surface);
     }
 
-    /// True when some normal-tagged sample does not know the surface area it stands for
-    /// (see [`Octex::update_sample_areas`]).
+    /// True when some normal-tagged sample does not know the surface area it stands for,
+    /// or the tree (read from a file) does not know which way its cells' surface faces (see
+    /// [`Octex::update_sample_areas`]).
     pub fn has_unknown_sample_areas(&self) -> bool {
-        self.extras.values().any(|e| e.iter().any(|x| x.area < 0.0))
+        !self.facings_known || self.extras.values().any(|e| e.iter().any(|x| x.area < 0.0))
+    }
+
+    /// Sets every slot's facing (see `Octex::facings`) from `surface`, as splitting the tree
+    /// from its root would have, makes each node's direction its facing, and marks dirty the
+    /// nodes whose direction or side records depend on more: mixed parents and the nodes
+    /// with normal-tagged samples (and so their ancestors).
+    fn compute_facings(&mut self, surface: &Surface) {
+        use super::build::child_facings;
+        let cos_half = self.cos_half_threshold();
+        let mut stack = vec![(0u32, self.root.cell())];
+        let mut tris = Vec::new();
+        let mut dirty = Vec::new();
+        self.first_facing = super::normal::UNTAGGED;
+        self.facings_differ = false;
+        while let Some((n, cell)) = stack.pop() {
+            let node = self.nodes[n as usize];
+            let mixed = node.flags & flag::MIXED != 0;
+            if mixed || self.normals[n as usize] != super::normal::UNTAGGED || node.flags & flag::EXTRAS != 0 {
+                dirty.push(n);
+            }
+            if node.flags & flag::SPLIT == 0 || node.potential == 0 {
+                continue;
+            }
+            // The split as painting made it (below a parent that is not mixed, facings are
+            // inherited: no geometry needed).
+            let g = if mixed {
+                tris.clear();
+                surface.query_box(&cell, &mut tris);
+                super::build::child_geometry(surface, &cell, &tris, cos_half, None)
+            } else {
+                super::build::ChildGeometry { potential: node.potential, ..Default::default() }
+            };
+            let f = child_facings(&g, mixed, self.facings[n as usize], cos_half);
+            for &code in &f {
+                if code != super::normal::UNTAGGED {
+                    if self.first_facing == super::normal::UNTAGGED {
+                        self.first_facing = code;
+                    } else if code != self.first_facing {
+                        self.facings_differ = true;
+                    }
+                }
+            }
+            for o in 0..8 {
+                if node.potential & (1 << o) != 0 {
+                    let c = node.slot_of(o);
+                    self.facings[c as usize] = f[o];
+                    if node.exists & (1 << o) != 0 {
+                        stack.push((c, cell.octant(o)));
+                    }
+                }
+            }
+        }
+        self.facings_known = true;
+        if !self.facings_differ {
+            // Facings do not count (one way only): the directions stand as loaded.
+            return;
+        }
+        // An untagged node that is not mixed faces its surface's way: its direction (what
+        // the filter pass would derive) is its facing.
+        self.dirs = self.facings.clone();
+        for n in dirty {
+            self.mark_dirty(n);
+        }
     }
 
     fn refresh_on(&mut self, n: u32, cell: &Aabb, surface: &Surface, scratch: &mut Vec<u32>) {
@@ -493,7 +573,7 @@ impl Octex {
         let faces = |code: u8| dir.is_none_or(|d| crate::packed::faces(code, d, cos_t));
         let own = |n: u32| {
             let r = self.pick_sample(n, normal);
-            (self.sample_value(n, r, channel), faces(self.sample_normal(n, r)))
+            (self.sample_value(n, r, channel), faces(self.own_facing(n, r)))
         };
         let filtered = |n: u32| (self.filtered_for(NodeId(n), normal, channel), faces(self.filtered_code(n, dir)));
         let mut n = 0u32;
@@ -514,6 +594,51 @@ impl Octex {
             }
             n = node.slot_of(o);
             depth += 1;
+        }
+    }
+
+    /// The direction sample `r` of node `n` stands for, as smooth lookups test whether a
+    /// cell faces them: its normal tag; for the untagged sample of a node with one sample,
+    /// the facing of the surface it stands for (a leaf's cell; a parent's missing children,
+    /// where they face one way); else untagged (it stands for every direction).
+    pub(crate) fn own_facing(&self, n: u32, r: SampleRef) -> u8 {
+        let code = self.sample_normal(n, r);
+        if code != super::normal::UNTAGGED || !self.facings_differ || self.sample_count(NodeId(n)) > 1 {
+            return code;
+        }
+        let node = self.nodes[n as usize];
+        if node.exists == 0 {
+            return self.facings[n as usize];
+        }
+        // The missing children's facings, weighed by area, if all lie within half the merge
+        // angle of their mean.
+        let missing = node.potential & !node.exists;
+        let mut sum = glam::Vec3::ZERO;
+        let mut first = None;
+        let mut same = true;
+        for o in (0..8).filter(|o| missing & (1 << o) != 0) {
+            let s = node.slot_of(o);
+            let f = self.facings[s as usize];
+            let Some(d) = super::normal::decode(f) else { return super::normal::UNTAGGED };
+            sum += d * self.areas[s as usize].max(f32::MIN_POSITIVE);
+            same &= *first.get_or_insert(f) == f;
+        }
+        match first {
+            None => super::normal::UNTAGGED,
+            Some(f) if same => f,
+            Some(_) => {
+                let Some(mean) = sum.try_normalize() else { return super::normal::UNTAGGED };
+                let cos_half = self.cos_half_threshold();
+                let one_way = (0..8).filter(|o| missing & (1 << o) != 0).all(|o| {
+                    super::normal::decode(self.facings[node.slot_of(o) as usize])
+                        .is_some_and(|d| d.dot(mean) >= cos_half)
+                });
+                if one_way {
+                    super::normal::encode(mean)
+                } else {
+                    super::normal::UNTAGGED
+                }
+            }
         }
     }
 
@@ -609,16 +734,26 @@ impl Octex {
             // codes, without values.
             let mut sum = glam::Vec3::ZERO;
             let mut any = false;
+            // The one code every contribution has, if so (their mean then is that code).
+            let mut same: Option<Option<u8>> = None;
             let mut add = |code: u8, a: f64| {
                 if let Some(d) = super::normal::decode(code) {
                     sum += d * (a as f32).max(f32::MIN_POSITIVE);
                     any = true;
+                    same = match same {
+                        None => Some(Some(code)),
+                        Some(Some(c)) if c == code => Some(Some(c)),
+                        _ => Some(None),
+                    };
                 }
             };
+            // Untagged samples face the node's surface (untagged where that is mixed).
+            let facing = self.facing(n);
             let own = |t: &Octex, scale: f64, add: &mut dyn FnMut(u8, f64)| {
                 let count = t.sample_count(NodeId(n));
+                let or_facing = |code: u8| if code == super::normal::UNTAGGED { facing } else { code };
                 if count == 1 {
-                    add(t.normals[n as usize], f64::from(t.areas[n as usize]) * scale);
+                    add(or_facing(t.normals[n as usize]), f64::from(t.areas[n as usize]) * scale);
                     return;
                 }
                 let shares = t.sample_areas(n);
@@ -626,7 +761,7 @@ impl Octex {
                 for i in 0..count {
                     let r = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
                     let a = shares.as_ref().map_or(total / count as f64, |w| f64::from(w[i]));
-                    add(t.sample_normal(n, r), a * scale);
+                    add(or_facing(t.sample_normal(n, r)), a * scale);
                 }
             };
             if node.exists == 0 {
@@ -648,11 +783,12 @@ impl Octex {
                     own(self, missing / total, &mut add);
                 }
             }
-            let dir = if any {
-                super::normal::encode(sum.try_normalize().unwrap_or(glam::Vec3::Z))
-            } else {
-                super::normal::UNTAGGED
+            let dir = match same {
+                None => super::normal::UNTAGGED,
+                Some(Some(code)) => code,
+                Some(None) => super::normal::encode(sum.try_normalize().unwrap_or(glam::Vec3::Z)),
             };
+            debug_assert_eq!(any, dir != super::normal::UNTAGGED);
             if self.dirs[n as usize] != dir {
                 self.dirs[n as usize] = dir;
             }
@@ -684,7 +820,17 @@ impl Octex {
                 }
                 let c = node.slot_of(o);
                 if node.exists & (1 << o) == 0 {
-                    missing_area += f64::from(self.areas[c as usize]);
+                    // A missing child holding one side: the parent's sample a lookup facing
+                    // that side reads stands for it.
+                    let facing = self.facing(c);
+                    match super::normal::decode(facing) {
+                        Some(d) => {
+                            let r = self.pick_sample(n, Some(d));
+                            let vals = (0..channels).map(|k| self.sample_value(n, r, k)).collect();
+                            parts.push((facing, f64::from(self.areas[c as usize]), vals));
+                        }
+                        None => missing_area += f64::from(self.areas[c as usize]),
+                    }
                     continue;
                 }
                 let cn = self.nodes[c as usize];
@@ -699,11 +845,14 @@ impl Octex {
                     let count = self.sample_count(NodeId(c));
                     let shares = self.sample_areas(c);
                     let total = f64::from(self.areas[c as usize]);
+                    // An untagged sample of a leaf holding one side faces that side.
+                    let facing = self.facing(c);
                     for i in 0..count {
                         let r = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
                         let a = shares.as_ref().map_or(total / count as f64, |w| f64::from(w[i]));
                         let vals = (0..channels).map(|k| self.sample_value(c, r, k)).collect();
-                        sub.push((self.sample_normal(c, r), a, vals));
+                        let code = self.sample_normal(c, r);
+                        sub.push((if code == super::normal::UNTAGGED { facing } else { code }, a, vals));
                     }
                     parts.append(&mut sub);
                 } else {
@@ -711,7 +860,7 @@ impl Octex {
                     parts.push((self.dirs[c as usize], f64::from(self.areas[c as usize]), vals));
                 }
             }
-            if missing_area > 0.0 && node.exists != node.potential {
+            if missing_area > 0.0 {
                 let total = f64::from(self.areas[n as usize]);
                 own(self, if total > 0.0 { missing_area / total } else { 0.0 }, &mut parts);
             }
@@ -757,6 +906,9 @@ impl Octex {
         let cos_join = (self.normal_threshold_deg * 0.5).to_radians().cos();
         struct Side {
             normal: glam::Vec3,
+            /// The first member's direction: the side's while its weighed sum is too small
+            /// to normalize (members of next to no area).
+            seed: glam::Vec3,
             area: f64,
             sums: Vec<[f64; 4]>,
         }
@@ -768,6 +920,7 @@ impl Octex {
             let side = match super::normal::decode(*code) {
                 None => untagged.get_or_insert_with(|| Side {
                     normal: glam::Vec3::ZERO,
+                    seed: glam::Vec3::ZERO,
                     area: 0.0,
                     sums: vec![[0.0; 4]; channels],
                 }),
@@ -775,14 +928,19 @@ impl Octex {
                     let best = tagged
                         .iter()
                         .enumerate()
-                        .map(|(i, s)| (i, s.normal.normalize_or_zero().dot(d)))
+                        .map(|(i, s)| (i, s.normal.try_normalize().unwrap_or(s.seed).dot(d)))
                         .max_by(|x, y| x.1.total_cmp(&y.1));
                     let join = match best {
                         Some((i, c)) if c >= cos_join || tagged.len() >= super::MAX_SAMPLES_PER_NODE - 1 => Some(i),
                         _ => None,
                     };
                     let i = join.unwrap_or_else(|| {
-                        tagged.push(Side { normal: glam::Vec3::ZERO, area: 0.0, sums: vec![[0.0; 4]; channels] });
+                        tagged.push(Side {
+                            normal: glam::Vec3::ZERO,
+                            seed: d,
+                            area: 0.0,
+                            sums: vec![[0.0; 4]; channels],
+                        });
                         tagged.len() - 1
                     });
                     let s = &mut tagged[i];
@@ -810,7 +968,7 @@ impl Octex {
         };
         let mut out: Vec<Extra> = tagged
             .iter()
-            .map(|s| record(s, super::normal::encode(s.normal.try_normalize().unwrap_or(glam::Vec3::Z))))
+            .map(|s| record(s, super::normal::encode(s.normal.try_normalize().unwrap_or(s.seed))))
             .collect();
         if let Some(u) = &untagged {
             out.push(record(u, super::normal::UNTAGGED));

@@ -241,6 +241,21 @@ pub struct Octex {
     /// A lookup facing a side at that level reads that side's record (see
     /// [`Octex::filtered_for`]).
     pub(crate) dir_filtered: PagedMap<Vec<Extra>>,
+    /// Geometry, like `areas`, but not stored in files: per slot, the direction the surface
+    /// in its cell faces where that is one side of the model, so that untagged samples still
+    /// tell a thin part's sides apart (issue 16): a non-mixed child of a mixed parent gets
+    /// its surface's area-weighted mean normal's code (computed where the parent is split),
+    /// a non-mixed child of a non-mixed parent its parent's, a mixed slot (and any slot
+    /// before [`Octex::update_sample_areas`] meets the surface of a tree read from a file)
+    /// [`normal::UNTAGGED`].
+    pub(crate) facings: Paged<u8>,
+    /// False while a tree read from a file has not met its surface: `facings` untagged.
+    pub(crate) facings_known: bool,
+    /// The first facing a split gave ([`normal::UNTAGGED`] before any), and whether another
+    /// differed from it since: facings count ([`Octex::facing`]) only where they differ,
+    /// so a flat model (one facing) reads as it would without them.
+    pub(crate) first_facing: u8,
+    pub(crate) facings_differ: bool,
     /// Free blocks by size (1..=8).
     pub(crate) free_blocks: [Vec<u32>; 9],
     pub(crate) live: usize,
@@ -307,6 +322,8 @@ impl Octex {
         areas.push(root_area);
         let mut dirs = Paged::new();
         dirs.push(normal::UNTAGGED);
+        let mut facings = Paged::new();
+        facings.push(normal::UNTAGGED);
         let mut t = Octex {
             root,
             channels: Vec::new(),
@@ -316,6 +333,10 @@ impl Octex {
             extras: PagedMap::new(),
             dirs,
             dir_filtered: PagedMap::new(),
+            facings,
+            facings_known: true,
+            first_facing: normal::UNTAGGED,
+            facings_differ: false,
             free_blocks: Default::default(),
             live: 1,
             limits: Limits::default(),
@@ -502,6 +523,36 @@ impl Octex {
         cell
     }
 
+    /// The facing of slot `s` as directions and side records read it: its surface's way
+    /// (see `Octex::facings`) where the tree's facings differ, else untagged.
+    #[inline]
+    pub(crate) fn facing(&self, s: u32) -> u8 {
+        if self.facings_differ {
+            self.facings[s as usize]
+        } else {
+            normal::UNTAGGED
+        }
+    }
+
+    /// Records facing `code` as given to some slot; the first time one differs from the
+    /// first, every node is marked dirty (directions and side records derived while facings
+    /// did not count are stale).
+    pub(crate) fn note_facing(&mut self, code: u8) {
+        if code == normal::UNTAGGED || self.facings_differ {
+            return;
+        }
+        if self.first_facing == normal::UNTAGGED {
+            self.first_facing = code;
+        } else if code != self.first_facing {
+            self.facings_differ = true;
+            for i in 0..self.nodes.len() {
+                if self.nodes[i].flags & flag::FREE == 0 && self.nodes[i].flags & flag::DIRTY == 0 {
+                    self.nodes[i].flags |= flag::DIRTY;
+                }
+            }
+        }
+    }
+
     /// Marks `node` and its ancestors as needing a filtered-sample refresh.
     pub(crate) fn mark_dirty(&mut self, mut n: u32) {
         // Read first: most nodes a stroke marks are dirty already (and a write to a slot
@@ -570,6 +621,10 @@ impl Octex {
         self.areas = Paged::from_slice(areas);
         self.dirs = Paged::from_slice(&vec![normal::UNTAGGED; nodes.len()]);
         self.dir_filtered = PagedMap::new();
+        self.facings = Paged::from_slice(&vec![normal::UNTAGGED; nodes.len()]);
+        self.facings_known = nodes.len() <= 1;
+        self.first_facing = normal::UNTAGGED;
+        self.facings_differ = false;
         self.free_blocks = Default::default();
         self.scatter = Scatter::default();
         for (c, v) in self.channels.iter_mut().zip(values) {

@@ -101,7 +101,7 @@ impl Octex {
             filtered: self.channels.iter().map(|c| c.filtered.bytes()).sum::<usize>()
                 + self.dir_filtered.bytes(|e| extras_bytes(e, rec)),
             areas: self.areas.bytes(),
-            normals: self.normals.bytes() + self.dirs.bytes(),
+            normals: self.normals.bytes() + self.dirs.bytes() + self.facings.bytes(),
             extras: self.extras.bytes(|e| extras_bytes(e, rec)),
         }
     }
@@ -119,6 +119,7 @@ impl Octex {
             + self.nodes.unshared_bytes(&other.nodes)
             + self.normals.unshared_bytes(&other.normals)
             + self.dirs.unshared_bytes(&other.dirs)
+            + self.facings.unshared_bytes(&other.facings)
             + self.dir_filtered.unshared_bytes(&other.dir_filtered, |e| extras_bytes(e, rec))
             + self.areas.unshared_bytes(&other.areas)
             + self.extras.unshared_bytes(&other.extras, |e| extras_bytes(e, rec))
