@@ -117,19 +117,22 @@ pub(crate) fn child_geometry(
 /// same facings from its surface as painting gave), else untagged; below another parent
 /// its parent's `inherited` facing.
 pub(crate) fn child_facings(g: &ChildGeometry, parent_mixed: bool, inherited: u8, cos_half: f32) -> [u8; 8] {
-    std::array::from_fn(|o| {
-        if g.potential & (1 << o) == 0 {
-            normal::UNTAGGED
-        } else if !parent_mixed {
-            inherited
-        } else {
-            // (Slivers whose normal sum does not normalize face no way.)
-            match g.normal_sum[o].try_normalize() {
-                Some(d) if g.normal_sum[o].length() >= cos_half * g.area[o] => normal::encode(d),
-                _ => normal::UNTAGGED,
-            }
+    if !parent_mixed {
+        return [inherited; 8];
+    }
+    let mut out = [normal::UNTAGGED; 8];
+    let mut rest = g.potential;
+    while rest != 0 {
+        let o = rest.trailing_zeros() as usize;
+        rest &= rest - 1;
+        let (sum, area) = (g.normal_sum[o], g.area[o]);
+        let len2 = sum.length_squared();
+        // (Slivers whose normal sum underflows face no way.)
+        if len2 > 0.0 && len2.is_finite() && len2 >= (cos_half * area) * (cos_half * area) {
+            out[o] = normal::encode_direction(sum);
         }
-    })
+    }
+    out
 }
 
 impl Octex {
@@ -176,7 +179,6 @@ impl Octex {
             let free = Node { first_child: NONE, parent: NONE, potential: 0, exists: 0, depth: 0, flags: flag::FREE };
             self.nodes.for_run(block.clone(), |_, v| *v = free);
             self.areas.for_run(block.clone(), |_, v| *v = 0.0);
-            self.facings.for_run(block.clone(), |_, v| *v = normal::UNTAGGED);
             self.normals.for_run(block, |_, v| *v = normal::UNTAGGED);
             self.free_blocks[size].push(n.first_child);
         }
@@ -226,9 +228,12 @@ impl Octex {
         self.areas.for_run(block.clone(), |s, v| *v = g.area[octants[s - first as usize]]);
         let mixed = self.nodes[node as usize].flags & flag::MIXED != 0;
         let facings = child_facings(g, mixed, self.facings[node as usize], self.cos_half_threshold());
+        // (Free slots keep stale facings: every split writes its block's.)
         self.facings.for_run(block, |s, v| *v = facings[octants[s - first as usize]]);
-        for &f in &facings {
-            self.note_facing(f);
+        if !self.facings_differ {
+            for &f in &facings {
+                self.note_facing(f);
+            }
         }
         let n = &mut self.nodes[node as usize];
         n.first_child = first;

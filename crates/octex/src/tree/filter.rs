@@ -799,17 +799,19 @@ impl Octex {
             return;
         }
         let channels = self.channels.len();
-        // (direction code, area, value per channel)
-        let mut parts: Vec<(u8, f64, Vec<Value>)> = Vec::new();
-        let own = |t: &Octex, scale: f64, parts: &mut Vec<(u8, f64, Vec<Value>)>| {
+        // (direction code, area) per contribution, and its value per channel in `vals`
+        // (`channels` apiece: one buffer, not one allocation per contribution).
+        let mut parts: Vec<(u8, f64)> = Vec::with_capacity(16);
+        let mut vals: Vec<Value> = Vec::with_capacity(16 * channels);
+        let own = |t: &Octex, scale: f64, parts: &mut Vec<(u8, f64)>, vals: &mut Vec<Value>| {
             let count = t.sample_count(NodeId(n));
             let shares = t.sample_areas(n);
             let total = f64::from(t.areas[n as usize]);
             for i in 0..count {
                 let r = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
                 let a = shares.as_ref().map_or(total / count as f64, |w| f64::from(w[i]));
-                let vals = (0..channels).map(|c| t.sample_value(n, r, c)).collect();
-                parts.push((t.sample_normal(n, r), a * scale, vals));
+                vals.extend((0..channels).map(|c| t.sample_value(n, r, c)));
+                parts.push((t.sample_normal(n, r), a * scale));
             }
         };
         {
@@ -826,8 +828,8 @@ impl Octex {
                     match super::normal::decode(facing) {
                         Some(d) => {
                             let r = self.pick_sample(n, Some(d));
-                            let vals = (0..channels).map(|k| self.sample_value(n, r, k)).collect();
-                            parts.push((facing, f64::from(self.areas[c as usize]), vals));
+                            vals.extend((0..channels).map(|k| self.sample_value(n, r, k)));
+                            parts.push((facing, f64::from(self.areas[c as usize])));
                         }
                         None => missing_area += f64::from(self.areas[c as usize]),
                     }
@@ -837,11 +839,12 @@ impl Octex {
                 if let Some(list) = self.dir_filtered.get(&c).filter(|_| cn.flags & flag::MIXED != 0 && cn.exists != 0)
                 {
                     for e in list {
-                        let vals = (0..channels).map(|k| self.channels[k].desc.ty.decode(&e.data[self.extra_range(k)]));
-                        parts.push((e.normal, f64::from(e.area), vals.collect()));
+                        vals.extend(
+                            (0..channels).map(|k| self.channels[k].desc.ty.decode(&e.data[self.extra_range(k)])),
+                        );
+                        parts.push((e.normal, f64::from(e.area)));
                     }
                 } else if cn.exists == 0 {
-                    let mut sub = Vec::new();
                     let count = self.sample_count(NodeId(c));
                     let shares = self.sample_areas(c);
                     let total = f64::from(self.areas[c as usize]);
@@ -850,24 +853,23 @@ impl Octex {
                     for i in 0..count {
                         let r = if i == 0 { SampleRef::Primary } else { SampleRef::Extra(i - 1) };
                         let a = shares.as_ref().map_or(total / count as f64, |w| f64::from(w[i]));
-                        let vals = (0..channels).map(|k| self.sample_value(c, r, k)).collect();
+                        vals.extend((0..channels).map(|k| self.sample_value(c, r, k)));
                         let code = self.sample_normal(c, r);
-                        sub.push((if code == super::normal::UNTAGGED { facing } else { code }, a, vals));
+                        parts.push((if code == super::normal::UNTAGGED { facing } else { code }, a));
                     }
-                    parts.append(&mut sub);
                 } else {
-                    let vals = (0..channels).map(|k| self.filtered_value(NodeId(c), k)).collect();
-                    parts.push((self.dirs[c as usize], f64::from(self.areas[c as usize]), vals));
+                    vals.extend((0..channels).map(|k| self.filtered_value(NodeId(c), k)));
+                    parts.push((self.dirs[c as usize], f64::from(self.areas[c as usize])));
                 }
             }
             if missing_area > 0.0 {
                 let total = f64::from(self.areas[n as usize]);
-                own(self, if total > 0.0 { missing_area / total } else { 0.0 }, &mut parts);
+                own(self, if total > 0.0 { missing_area / total } else { 0.0 }, &mut parts, &mut vals);
             }
         }
         // The mean direction of the tagged contributions.
         let mut sum = glam::Vec3::ZERO;
-        for (code, a, _) in &parts {
+        for (code, a) in &parts {
             if let Some(d) = super::normal::decode(*code) {
                 sum += d * (a.max(1e-30) as f32).max(f32::MIN_POSITIVE);
             }
@@ -880,7 +882,7 @@ impl Octex {
         if self.dirs[n as usize] != dir {
             self.dirs[n as usize] = dir;
         }
-        match self.sides(&parts) {
+        match self.sides(&parts, &vals) {
             Some(list) => {
                 // Writing copies the map's page when a clone shares it (an undo snapshot,
                 // the tree before the stroke): not when the records stay what they are, as
@@ -901,7 +903,7 @@ impl Octex {
     /// The side records of [`Octex::refresh_directions`] from its contributions; `None` when
     /// they make fewer than two records (one side, or no tagged sample: the filtered sample
     /// says it all).
-    fn sides(&self, parts: &[(u8, f64, Vec<Value>)]) -> Option<Vec<Extra>> {
+    fn sides(&self, parts: &[(u8, f64)], vals: &[Value]) -> Option<Vec<Extra>> {
         let channels = self.channels.len();
         let cos_join = (self.normal_threshold_deg * 0.5).to_radians().cos();
         struct Side {
@@ -914,7 +916,7 @@ impl Octex {
         }
         let mut tagged: Vec<Side> = Vec::new();
         let mut untagged: Option<Side> = None;
-        for (code, a, vals) in parts {
+        for ((code, a), vals) in parts.iter().zip(vals.chunks_exact(channels.max(1))) {
             // Zero-area contributions (degenerate cells) weigh next to nothing, but something.
             let w = a.max(1e-30);
             let side = match super::normal::decode(*code) {

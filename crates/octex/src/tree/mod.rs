@@ -241,13 +241,13 @@ pub struct Octex {
     /// A lookup facing a side at that level reads that side's record (see
     /// [`Octex::filtered_for`]).
     pub(crate) dir_filtered: PagedMap<Vec<Extra>>,
-    /// Geometry, like `areas`, but not stored in files: per slot, the direction the surface
-    /// in its cell faces where that is one side of the model, so that untagged samples still
-    /// tell a thin part's sides apart (issue 16): a non-mixed child of a mixed parent gets
-    /// its surface's area-weighted mean normal's code (computed where the parent is split),
-    /// a non-mixed child of a non-mixed parent its parent's, a mixed slot (and any slot
-    /// before [`Octex::update_sample_areas`] meets the surface of a tree read from a file)
-    /// [`normal::UNTAGGED`].
+    /// Geometry, like `areas`, but not stored in files: per live slot, the direction the
+    /// surface in its cell faces where that is one way, so that untagged samples still tell a
+    /// thin part's sides apart (issue 16). A child of a mixed parent gets its surface's
+    /// area-weighted mean normal's code where that mean is at least cos(half the merge
+    /// angle) long (computed where the parent is split), else [`normal::UNTAGGED`]; a child
+    /// of another parent its parent's. Untagged in every slot of a tree read from a file
+    /// until [`Octex::update_sample_areas`] meets its surface; free slots keep stale values.
     pub(crate) facings: Paged<u8>,
     /// False while a tree read from a file has not met its surface: `facings` untagged.
     pub(crate) facings_known: bool,

@@ -21,6 +21,19 @@ pub fn encode(n: Vec3) -> u8 {
     code.min(254)
 }
 
+/// [`encode`] of a nonzero, finite direction of any length, without normalizing it first (the
+/// octahedral mapping divides by the L1 norm anyway): codes may differ from [`encode`]'s
+/// where rounding puts a direction on a cell border.
+pub(crate) fn encode_direction(n: Vec3) -> u8 {
+    let l1 = n.x.abs() + n.y.abs() + n.z.abs();
+    let mut p = Vec2::new(n.x, n.y) / l1;
+    if n.z < 0.0 {
+        p = Vec2::new((1.0 - p.y.abs()) * p.x.signum(), (1.0 - p.x.abs()) * p.y.signum());
+    }
+    let q = |x: f32| (((x * 0.5 + 0.5) * 16.0) as i32).clamp(0, 15) as u8;
+    (q(p.x) | (q(p.y) << 4)).min(254)
+}
+
 /// The unit direction of a code (the centre of its cell); `None` for [`UNTAGGED`].
 pub fn decode(code: u8) -> Option<Vec3> {
     if code == UNTAGGED {
@@ -54,5 +67,13 @@ mod tests {
         // Within about 20 degrees everywhere: ample for a 90-degree merge threshold.
         assert!(worst > 20f32.to_radians().cos(), "worst cos {worst}");
         assert_eq!(decode(UNTAGGED), None);
+        // Unnormalized, the same cells but where rounding lands on a border.
+        let same = (0..2000)
+            .filter(|&i| {
+                let n = Vec3::new((i as f32 * 0.37).sin(), (i as f32 * 0.11).cos(), (i as f32 * 0.73).sin() - 0.2);
+                encode_direction(n * 3.7) == encode(n)
+            })
+            .count();
+        assert!(same >= 1990, "{same} of 2000");
     }
 }
