@@ -626,7 +626,9 @@ mod tests {
         }
         eprintln!("{n} lookups, worst difference {worst}, {sided} read a side record");
         assert!(n > 1000 && e.stats().nodes > 1000);
-        assert!(sided > 20, "the lookups reach side records ({sided})");
+        // (Side records: the wing's test below. On this sphere the untagged samples face
+        // their cells' way too (issue 16), so a cell's front-facing surface is one side: at
+        // the footprints here, below depth 2, no side record differs from the mean.)
     }
 
     /// The built-in wing painted red from above and blue from below, over its whole surface.
