@@ -406,7 +406,8 @@ impl Octex {
             let leaf = self.is_leaf(id);
             max_depth = max_depth.max(self.depth(id));
             is_parent.push(!leaf);
-            let code = self.primary_normal_code(id);
+            // (The facing of a lone untagged sample: smooth lookups skip a cell facing away.)
+            let code = self.own_facing(n, crate::tree::SampleRef::Primary);
             any_code |= code != normal::UNTAGGED;
             if !leaf {
                 parent_dirs.push(self.subtree_direction(id));
@@ -1230,7 +1231,7 @@ mod tests {
             for n in normals {
                 let dir = n.and_then(|d| d.try_normalize());
                 let faces_code = |code: u8| dir.is_none_or(|d| faces(code, d, cos_t));
-                let own_code = t.sample_normal(id.0, t.pick_sample(id.0, n));
+                let own_code = t.own_facing(id.0, t.pick_sample(id.0, n));
                 let filtered_code = match (&sides, dir) {
                     (_, None) => normal::UNTAGGED,
                     (Some(list), Some(d)) => list[crate::tree::pick_side(list.iter().map(|s| s.0), d, cos_t)].0,
