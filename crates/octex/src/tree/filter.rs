@@ -911,6 +911,8 @@ impl Octex {
             /// The first member's direction: the side's while its weighed sum is too small
             /// to normalize (members of next to no area).
             seed: glam::Vec3,
+            /// `normal` normalized (`seed` while it cannot be), kept as members join.
+            dir: glam::Vec3,
             area: f64,
             sums: Vec<[f64; 4]>,
         }
@@ -923,15 +925,13 @@ impl Octex {
                 None => untagged.get_or_insert_with(|| Side {
                     normal: glam::Vec3::ZERO,
                     seed: glam::Vec3::ZERO,
+                    dir: glam::Vec3::ZERO,
                     area: 0.0,
                     sums: vec![[0.0; 4]; channels],
                 }),
                 Some(d) => {
-                    let best = tagged
-                        .iter()
-                        .enumerate()
-                        .map(|(i, s)| (i, s.normal.try_normalize().unwrap_or(s.seed).dot(d)))
-                        .max_by(|x, y| x.1.total_cmp(&y.1));
+                    let best =
+                        tagged.iter().enumerate().map(|(i, s)| (i, s.dir.dot(d))).max_by(|x, y| x.1.total_cmp(&y.1));
                     let join = match best {
                         Some((i, c)) if c >= cos_join || tagged.len() >= super::MAX_SAMPLES_PER_NODE - 1 => Some(i),
                         _ => None,
@@ -940,6 +940,7 @@ impl Octex {
                         tagged.push(Side {
                             normal: glam::Vec3::ZERO,
                             seed: d,
+                            dir: d,
                             area: 0.0,
                             sums: vec![[0.0; 4]; channels],
                         });
@@ -947,6 +948,7 @@ impl Octex {
                     });
                     let s = &mut tagged[i];
                     s.normal += d * w as f32;
+                    s.dir = s.normal.try_normalize().unwrap_or(s.seed);
                     s
                 }
             };
@@ -968,10 +970,7 @@ impl Octex {
             }
             Extra { normal: code, data, area: s.area as f32 }
         };
-        let mut out: Vec<Extra> = tagged
-            .iter()
-            .map(|s| record(s, super::normal::encode(s.normal.try_normalize().unwrap_or(s.seed))))
-            .collect();
+        let mut out: Vec<Extra> = tagged.iter().map(|s| record(s, super::normal::encode(s.dir))).collect();
         if let Some(u) = &untagged {
             out.push(record(u, super::normal::UNTAGGED));
         }

@@ -39,12 +39,21 @@ pub fn decode(code: u8) -> Option<Vec3> {
     if code == UNTAGGED {
         return None;
     }
+    // From a table of the 255 directions (filled once by `decode_direction`): the filter
+    // pass and lookups decode codes by the million.
+    static DIRECTIONS: std::sync::LazyLock<[Vec3; 255]> =
+        std::sync::LazyLock::new(|| std::array::from_fn(|c| decode_direction(c as u8)));
+    Some(DIRECTIONS[code as usize])
+}
+
+/// The centre of code `code`'s cell (0..=254) as a unit direction.
+fn decode_direction(code: u8) -> Vec3 {
     let f = |c: u8| (c as f32 + 0.5) / 16.0 * 2.0 - 1.0;
     let p = Vec2::new(f(code & 15), f(code >> 4));
     let z = 1.0 - p.x.abs() - p.y.abs();
     let (x, y) =
         if z < 0.0 { ((1.0 - p.y.abs()) * p.x.signum(), (1.0 - p.x.abs()) * p.y.signum()) } else { (p.x, p.y) };
-    Some(Vec3::new(x, y, z).normalize())
+    Vec3::new(x, y, z).normalize()
 }
 
 #[cfg(test)]
