@@ -123,8 +123,11 @@ void octex_mesh_free(struct OctexMesh *mesh);
 
 /*
  Opens an `.otx` file for lookups. With a `mesh`, the octex must have been made for it
- (else [`OCTEX_ERR_MESH_MISMATCH`]); with NULL no check is made. Returns NULL on failure,
- with the code in `*err` (when not NULL) and the message in [`octex_last_error`].
+ (else [`OCTEX_ERR_MESH_MISMATCH`]), and what a file does not store is derived from it as
+ `octex sample` does (the area each normal-tagged sample stands for, which way each cell's
+ surface faces: coarse lookups at thin parts keep the sides apart); with NULL no check is
+ made and lookups read the file alone. Returns NULL on failure, with the code in `*err`
+ (when not NULL) and the message in [`octex_last_error`].
 
  The handle holds the compact read-only form of the tree (a few bytes per node); the file
  and the mesh are not needed after this call.

@@ -236,8 +236,11 @@ pub unsafe extern "C" fn octex_mesh_free(mesh: *mut OctexMesh) {
 }
 
 /// Opens an `.otx` file for lookups. With a `mesh`, the octex must have been made for it
-/// (else [`OCTEX_ERR_MESH_MISMATCH`]); with NULL no check is made. Returns NULL on failure,
-/// with the code in `*err` (when not NULL) and the message in [`octex_last_error`].
+/// (else [`OCTEX_ERR_MESH_MISMATCH`]), and what a file does not store is derived from it as
+/// `octex sample` does (the area each normal-tagged sample stands for, which way each cell's
+/// surface faces: coarse lookups at thin parts keep the sides apart); with NULL no check is
+/// made and lookups read the file alone. Returns NULL on failure, with the code in `*err`
+/// (when not NULL) and the message in [`octex_last_error`].
 ///
 /// The handle holds the compact read-only form of the tree (a few bytes per node); the file
 /// and the mesh are not needed after this call.
@@ -251,7 +254,15 @@ pub unsafe extern "C" fn octex_open(path: *const c_char, mesh: *const OctexMesh,
         let p = path_arg(path, "path")?;
         // SAFETY: NULL or a live mesh (documented).
         let tree = match unsafe { mesh.as_ref() } {
-            Some(m) => octex::io::load_for(&p, &m.mesh, false)?,
+            Some(m) => {
+                let mut tree = octex::io::load_for(&p, &m.mesh, false)?;
+                // What a file does not store, from the mesh, as the CLI does after a load:
+                // the areas of normal-tagged samples and the way each cell's surface faces.
+                if tree.has_unknown_sample_areas() {
+                    tree.update_sample_areas(&octex::Surface::new(&m.mesh));
+                }
+                tree
+            }
             None => octex::io::load(&p)?,
         };
         let info = CString::new(octex::info_json(&tree, Some(&p)).to_string()).unwrap_or_default();

@@ -134,14 +134,26 @@ impl Octex {
     }
 
     /// Reads an ``.otx`` file made for ``mesh``. With ``force=True`` an octex made for another
-    /// mesh is accepted and rebound to this one (the CLI's ``--force``).
+    /// mesh is accepted and rebound to this one (the CLI's ``--force``). What a file does not
+    /// store is derived from ``mesh``, as the CLI does: the area each normal-tagged sample
+    /// stands for and which way each cell's surface faces.
     ///
     /// Raises ``IoError``, ``FormatError`` (with the byte offset) for a malformed file, and
     /// ``MeshMismatchError`` when the file was made for another mesh.
     #[staticmethod]
     #[pyo3(signature = (path, mesh, force=false))]
     fn load(py: Python<'_>, path: PathBuf, mesh: &Mesh, force: bool) -> PyResult<Octex> {
-        let tex = py.detach(|| octex::io::load_for(&path, &mesh.mesh, force)).py_err()?;
+        let tex = py
+            .detach(|| {
+                let mut tex = octex::io::load_for(&path, &mesh.mesh, force)?;
+                // What a file does not store, from the mesh, as the CLI does after a load:
+                // the areas of normal-tagged samples and the way each cell's surface faces.
+                if tex.has_unknown_sample_areas() {
+                    tex.update_sample_areas(&mesh.surface());
+                }
+                Ok::<_, octex::Error>(tex)
+            })
+            .py_err()?;
         Ok(Octex::wrap(tex, Some(path)))
     }
 

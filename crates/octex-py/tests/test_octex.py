@@ -54,7 +54,15 @@ def test_new_and_save_give_the_cli_file(sphere, tmp_path):
 
 def test_info_is_the_cli_json(painted):
     t, otx = painted
-    assert t.info() == json.loads(cli("info", otx, "--json").stdout)
+    ours, theirs = t.info(), json.loads(cli("info", otx, "--json").stdout)
+    # Loaded with its mesh, the tree also knows which way each cell's surface faces (derived
+    # from the mesh, not stored: `octex info` reads the file alone), which the memory figures
+    # count: those may differ a little; everything else is the same.
+    memory = ("memory_bytes", "memory", "packed_memory_bytes")
+    assert {k: v for k, v in ours.items() if k not in memory} == {k: v for k, v in theirs.items() if k not in memory}
+    for k in ("memory_bytes", "packed_memory_bytes"):
+        assert abs(ours[k] - theirs[k]) <= 0.1 * theirs[k], (k, ours[k], theirs[k])
+    assert ours["memory"].keys() == theirs["memory"].keys()
     assert t.info()["nodes"] == t.node_count > 1
 
 
