@@ -545,12 +545,10 @@ await rep.run("the thin wing painted red above and blue below shows no purple wh
   const root = await p.evaluate(() => window.octexStudio.viewer.material.uniforms.uRootSize.value);
   // Red and blue both, well above green (white and pink, red with white, are not purple).
   const purple = (c) => c[0] > 60 && c[2] > 60 && c[1] < 0.6 * Math.min(c[0], c[2]);
-  // At depths 1-2 the cells hold both sides and read the side facing the view. (Deeper, the
-  // core itself can read the mean, purple, on this model: where a cell's children are
-  // leaves with untagged samples, they bring no direction to its side records. Which cells
-  // those are depends on the leaves the live strokes made: at depth 3, 0 of 154 probes
-  // purple in quiet runs, 20 of 150 in a run on a loaded machine; at depth 5 about a third.
-  // The page agrees with `octex sample` at every depth, which is what this test is about.)
+  // At every depth the cells that hold both sides read the side facing the view (their side
+  // records; before the core gave untagged samples their cell's facing, depths 3-5 read the
+  // purple mean where a cell's children were one-sided leaves: 47-49 of 136 probes at root/32),
+  // and the page agrees with `octex sample`.
   for (const d of [1, 2, 3, 5]) {
     const fp = root / 2 ** d;
     await p.evaluate((fp) => window.octexStudio.viewer.setFilter(true, fp), fp);
@@ -573,7 +571,7 @@ await rep.run("the thin wing painted red above and blue below shows no purple wh
     const reds = probes.filter(({ c }) => c[0] > c[2] + 60);
     console.log(`      footprint root/${2 ** d}: ${probes.length} probes, ${bad.length} differ from octex sample, ${mixed.length} purple, ${reds.length} red`);
     assert(probes.length > 20 && bad.length === 0, `${bad.length} of ${probes.length} differ: ${JSON.stringify(bad.slice(0, 3))}`);
-    if (d <= 2) assert(mixed.length === 0 && reds.length > probes.length / 2, `${mixed.length} purple, ${reds.length} red of ${probes.length}`);
+    assert(mixed.length === 0 && reds.length > probes.length / 2, `root/${2 ** d}: ${mixed.length} purple, ${reds.length} red of ${probes.length}`);
   }
   await p.close();
   await stopStudio(st);
