@@ -1,12 +1,25 @@
 //! Prints what each part of a packed tree takes: `cargo run --release -p octex --example
-//! packed_memory -- FILE.otx...`. Loads each file, packs it ([`octex::Octex::pack`]) and
-//! prints [`octex::PackedOctex::memory`] in bytes and bytes per leaf.
+//! packed_memory -- [--model MESH] FILE.otx...`. Loads each file, packs it
+//! ([`octex::Octex::pack`]) and prints [`octex::PackedOctex::memory`] in bytes and bytes per
+//! leaf. With `--model`, each tree is opened as the tools open it with its mesh (what the
+//! file does not store, the cells' facings and tagged samples' areas, derived from it).
 
 fn main() {
-    let paths: Vec<String> = std::env::args().skip(1).collect();
-    assert!(!paths.is_empty(), "usage: packed_memory FILE.otx...");
+    let mut paths: Vec<String> = std::env::args().skip(1).collect();
+    let mesh = if paths.first().is_some_and(|a| a == "--model") {
+        let m = paths.get(1).cloned().expect("usage: packed_memory [--model MESH] FILE.otx...");
+        paths.drain(..2);
+        Some(octex::mesh::load_model(&m).unwrap_or_else(|e| panic!("{m}: {e}")))
+    } else {
+        None
+    };
+    assert!(!paths.is_empty(), "usage: packed_memory [--model MESH] FILE.otx...");
+    let surface = mesh.as_ref().map(octex::Surface::new);
     for path in &paths {
-        let tex = octex::io::load(std::path::Path::new(path)).unwrap_or_else(|e| panic!("{path}: {e}"));
+        let mut tex = octex::io::load(std::path::Path::new(path)).unwrap_or_else(|e| panic!("{path}: {e}"));
+        if let Some(s) = &surface {
+            tex.update_sample_areas(s);
+        }
         let t0 = std::time::Instant::now();
         let packed = tex.pack();
         let tp = t0.elapsed();
