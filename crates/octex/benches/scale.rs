@@ -11,6 +11,7 @@
 //! OCTEX_SCALE_ROUNDS=5 OCTEX_SCALE_SEED=1 OCTEX_SCALE_MODEL=path/to/mesh.off ...
 //! OCTEX_SCALE_SOAK=20000 cargo bench -p octex --bench scale   # the soak run instead
 //! OCTEX_SCALE_SOAK_COMPACT=0 ...                           # the soak, the session never compacting
+//! OCTEX_SCALE_SOAK_EVERY=200 ...                            # the soak's rows every 200 strokes (1000)
 //! OCTEX_SCALE_CACHE=0 ...                                  # grow again, ignore the cache
 //! OCTEX_SCALE_MEMORY=0 ...                                 # times only: no memory, pack, save
 //! OCTEX_SCALE_CASES=0,1 ...                                # only these cases (0 dab 64 px^2,
@@ -49,26 +50,9 @@ use octex::paint::{
 };
 use octex::{mesh, ChannelDesc, CompactPolicy, Octex, Surface};
 
-/// splitmix64: a small, fixed generator, so that the grown tree does not depend on the
-/// version of any random-number crate.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [0, 1).
-    fn f(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32
-    }
-    fn range(&mut self, a: f32, b: f32) -> f32 {
-        a + (b - a) * self.f()
-    }
-}
+#[path = "../tests/support/splitmix.rs"]
+mod splitmix;
+use splitmix::Rng;
 
 fn env_or(name: &str, default: &str) -> String {
     std::env::var(name).unwrap_or_else(|_| default.to_string())
@@ -455,9 +439,11 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
     let mut window = Duration::ZERO;
     let mut window_cpu = Duration::ZERO;
     let mut count = 0u32;
+    let every: usize = env_or("OCTEX_SCALE_SOAK_EVERY", "1000").parse().expect("OCTEX_SCALE_SOAK_EVERY: an integer");
+    let every = every.max(1);
     let t_all = Instant::now();
     println!(
-        "soak: {strokes} strokes from {} places; every 1000: strokes, nodes, slots, compactions, mean stroke ms (cpu), probe dab ms (min of 3; cpu), editable MB, journal MB, RSS MB",
+        "soak: {strokes} strokes from {} places; every {every}: strokes, nodes, slots, slots out of place, compactions, mean stroke ms (cpu), probe dab ms (min of 3; cpu), editable MB, journal MB (undo steps), RSS MB",
         places.len()
     );
     for i in 1..=strokes {
@@ -481,9 +467,13 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
             }
             _ => {}
         }
-        if i % 1000 == 0 {
+        if i % every == 0 {
             let mut probe_t = Duration::MAX;
             let mut probe_cpu = Duration::MAX;
+            // The dab on the layout the strokes left: a compaction that the probe would make
+            // due is not run (its undo would take it back, and the next probe run it again).
+            let policy = session.compaction();
+            session.set_compaction(None);
             for _ in 0..3 {
                 let c0 = cpu_time();
                 let t0 = Instant::now();
@@ -492,11 +482,13 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
                 probe_cpu = probe_cpu.min(cpu_time().saturating_sub(c0));
                 session.undo();
             }
+            session.set_compaction(policy);
             println!(
-                "  {:>6} {:>9} {:>9} {:>4} {:>8.2} ({:>7.2}) {:>8.2} ({:>7.2}) {:>8.1} {:>8.1} {:>8.1}",
+                "  {:>6} {:>9} {:>9} {:>9} {:>4} {:>8.2} ({:>7.2}) {:>8.2} ({:>7.2}) {:>8.1} {:>8.1} ({:>4}) {:>8.1}",
                 i,
                 session.octex().node_count(),
                 session.octex().stats().slots,
+                session.octex().scattered_slots(),
                 session.compactions(),
                 ms(window) / count as f64,
                 ms(window_cpu) / count as f64,
@@ -504,6 +496,7 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
                 ms(probe_cpu),
                 session.octex().memory().total() as f64 / 1e6,
                 session.journal().bytes() as f64 / 1e6,
+                session.journal().undo_len(),
                 rss_bytes().unwrap_or(0) as f64 / 1e6
             );
             window = Duration::ZERO;

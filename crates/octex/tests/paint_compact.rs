@@ -12,21 +12,9 @@ use paint_common::*;
 /// Compacts after every stroke that allocated or freed a slot.
 const ALWAYS: CompactPolicy = CompactPolicy { ratio: 0.0, min_slots: 1 };
 
-/// splitmix64.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    fn f(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32
-    }
-}
+#[path = "support/splitmix.rs"]
+mod splitmix;
+use splitmix::Rng;
 
 fn stroke(rng: &mut Rng, k: usize) -> (Camera, Stroke) {
     let eyes = [Vec3::new(0.0, 0.0, 3.0), Vec3::new(3.0, 0.5, 0.0), Vec3::new(-1.0, 2.5, -1.5)];

@@ -142,10 +142,10 @@ impl Octex {
 
     /// Allocates a block of `n` free slots and returns its first index.
     fn alloc_block(&mut self, n: usize) -> u32 {
+        self.scatter.add(n);
         if let Some(b) = self.free_blocks[n].pop() {
             return b;
         }
-        self.scatter.add(n);
         let start = self.nodes.len() as u32;
         for _ in 0..n {
             self.nodes.push(Node {

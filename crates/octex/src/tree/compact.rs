@@ -12,10 +12,10 @@
 
 use super::{flag, Extra, Node, Octex, Paged, PagedBytes, PagedMap, NONE};
 
-/// Slots appended to a tree's arrays since its layout was last compact (blocks taken from
-/// the free list are not counted: the free list's slots are, while they are free): a count
-/// the tree keeps for [`CompactPolicy`], not part of its value (two trees compare equal
-/// whatever their counts).
+/// Slots handed out since the tree's layout was last compact (appended to the arrays or
+/// taken from the free list: a reused block lies wherever its former node was, as far from
+/// its new neighbours as an appended one): a count the tree keeps for [`CompactPolicy`],
+/// not part of its value (two trees compare equal whatever their counts).
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Scatter(u64);
 
@@ -34,8 +34,8 @@ impl PartialEq for Scatter {
 }
 
 /// When a painting [`Session`](crate::paint::Session) compacts its tree's layout
-/// ([`Octex::compact`]): once the slots out of place ([`Octex::scattered_slots`]: appended
-/// since the last compaction, or free) reach `ratio` times the live nodes and at least
+/// ([`Octex::compact`]): once the slots out of place ([`Octex::scattered_slots`]: handed
+/// out since the last compaction, or free) reach `ratio` times the live nodes and at least
 /// `min_slots`. A compaction costs about as much as copying the tree (a few hundred ns a
 /// slot: its reads are a gather from scattered slots), so while a tree grows, a ratio of
 /// `r` costs about `1 / r` such copies per slot the strokes append (by default, 4% of the
@@ -70,12 +70,14 @@ impl CompactPolicy {
 }
 
 impl Octex {
-    /// Slots out of place: those appended to the arrays (child blocks made where the free
-    /// list had none) since the layout was last compact, plus the free list's: 0 for a
-    /// loaded tree or one just [compacted](Octex::compact), every slot but the root (and
-    /// the free ones again) for a tree grown from [`Octex::new`]. A measure of how scattered the layout is, in constant
-    /// time (the free list's slots are those it holds now: a block taken from it is counted
-    /// no more).
+    /// Slots out of place: those of the child blocks handed out since the layout was last
+    /// compact (appended to the arrays or reused from the free list, counted each time),
+    /// plus the free list's: 0 for a loaded tree or one just [compacted](Octex::compact),
+    /// every slot but the root (and the free ones again) for a tree grown from
+    /// [`Octex::new`]. A measure of how scattered the layout is, in constant time. Reused
+    /// blocks count because a tree that has stopped growing still scatters: its strokes
+    /// prune and split again, and each block they take from the free list lies where some
+    /// other node's was (README, the soak benchmark).
     pub fn scattered_slots(&self) -> u64 {
         let free: usize = self.free_blocks.iter().enumerate().map(|(size, f)| size * f.len()).sum();
         self.scatter.0 + free as u64

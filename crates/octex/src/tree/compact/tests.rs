@@ -8,21 +8,9 @@ use super::super::{flag, Octex, NONE};
 use crate::paint::{apply_stroke, Brush, BrushColor, BrushMode, Camera, ProjectedSurface, Settings, Stroke};
 use crate::{mesh, ChannelDesc, Surface};
 
-/// splitmix64, so that the strokes do not depend on a random-number crate.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    fn f(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32
-    }
-}
+#[path = "../../../tests/support/splitmix.rs"]
+mod splitmix;
+use splitmix::Rng;
 
 fn camera(rng: &mut Rng) -> Camera {
     let z = 2.0 * rng.f() - 1.0;
@@ -179,6 +167,18 @@ fn painting_after_compaction_paints_the_same_tree() {
     let len0 = c.nodes.len();
     let (mut a, mut b) = (t, c);
     let mut rng = Rng(99);
+    // The slots the free list held after some stroke: those it no longer holds were handed
+    // out again since.
+    let free_slots = |t: &Octex| -> std::collections::HashSet<u32> {
+        let mut set = std::collections::HashSet::new();
+        for (size, blocks) in t.free_blocks.iter().enumerate() {
+            for &first in blocks {
+                set.extend(first..first + size as u32);
+            }
+        }
+        set
+    };
+    let mut ever_free = std::collections::HashSet::new();
     for k in 0..12 {
         let cam = camera(&mut rng);
         let proj = ProjectedSurface::new(&s, &cam);
@@ -193,8 +193,19 @@ fn painting_after_compaction_paints_the_same_tree() {
         let rb = apply_stroke(&mut b, &s, &proj, &st, &Settings::default()).unwrap();
         assert_eq!((ra.nodes_added, ra.pixels_painted), (rb.nodes_added, rb.pixels_painted), "stroke {k}");
         assert_same_tree(&a, &b, false);
+        ever_free.extend(free_slots(&b));
     }
     assert!(b.scattered_slots() > 0, "the strokes after compaction count again");
-    let free: usize = b.free_blocks.iter().enumerate().map(|(k, f)| k * f.len()).sum();
-    assert_eq!(b.scattered_slots(), (b.nodes.len() - len0 + free) as u64);
+    // Out of place: every slot appended since, every free one, and every one reused from
+    // the free list (at least once each).
+    let free_now = free_slots(&b);
+    let reused = ever_free.difference(&free_now).count();
+    assert!(reused > 0, "the erasing strokes freed blocks that later strokes took again");
+    assert!(
+        b.scattered_slots() >= (b.nodes.len() - len0 + free_now.len() + reused) as u64,
+        "{} out of place, {} appended, {} free, {reused} reused",
+        b.scattered_slots(),
+        b.nodes.len() - len0,
+        free_now.len()
+    );
 }
