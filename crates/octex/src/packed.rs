@@ -16,10 +16,13 @@
 use glam::Vec3;
 
 mod batch;
+mod smooth;
+
+use smooth::SmoothCache;
 
 use crate::tree::{
-    blend_corners, lattice_octant, normal, smooth_corners, smooth_level, ChannelDesc, Filter, NodeId, Octex, RootCube,
-    Value, LATTICE_BITS,
+    lattice_octant, normal, smooth_corners, smooth_level, ChannelDesc, Filter, NodeId, Octex, RootCube, Value,
+    LATTICE_BITS,
 };
 
 /// A bit vector with a rank directory interleaved with the bits (one cache line holds both).
@@ -888,7 +891,7 @@ impl PackedOctex {
             width: f32::NAN,
             level: (0, 0.0),
             cached: None,
-            blocks: [Block::default(); 2],
+            smooth: None,
         }
     }
 }
@@ -920,22 +923,8 @@ pub struct Accessor<'a> {
     /// lattice point shares that node's cell (and width and channel) has the same answer.
     /// Never set when the result came from normal-tagged samples.
     cached: Option<(usize, usize, Value)>,
-    /// The cells of the last smooth lookup at each of two levels (by depth parity: the two
-    /// levels one lookup blends).
-    blocks: [Block; 2],
-}
-
-/// The eight cells of a smooth lookup at one level and what stands for each (by corner
-/// bits: x, y, z), for the next lookup to reuse.
-#[derive(Debug, Clone, Copy, Default)]
-struct Block {
-    depth: u32,
-    base: [i64; 3],
-    channel: usize,
-    normal: Option<Vec3>,
-    /// Which of `values` were computed (corners of no weight are not).
-    have: u8,
-    values: [(Value, bool); 8],
+    /// The cells of the last smooth lookups at each depth, made at the first one.
+    smooth: Option<Box<SmoothCache>>,
 }
 
 impl Accessor<'_> {
@@ -1024,64 +1013,72 @@ impl Accessor<'_> {
     }
 
     /// Same as [`PackedOctex::smooth`] ([`Filter::Smooth`]): the eight cells around `p` at
-    /// each level are found through the cached path, in an order where each shares most of
-    /// its path with the one before.
+    /// each level come from the accessor's cell cache, which keeps the cells of the last
+    /// lookup at every depth and resolves a new cell from its parent cell by one child step
+    /// (see `packed/smooth.rs`).
     pub fn smooth(&mut self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize) -> Value {
         let t = self.tree;
         let (d0, frac) = smooth_level(t.root.size, width, t.max_depth);
         let Some(c0) = smooth_corners(&t.root, p, d0) else {
             return t.entry_value(self.path[0], normal, channel);
         };
-        // The box lookups' cached answer is keyed on their last point, which this moves.
+        // The box lookups' cached answer is keyed on their last point, which the box lookups'
+        // path still holds; smooth lookups leave the path alone.
         self.cached = None;
-        let a = self.smooth_at(&c0, p, d0, normal, channel);
+        let normal_matters = !(t.has_tagged.is_empty() && t.has_sides.is_empty() && t.leaf_codes.is_empty());
+        let cache = self.smooth.get_or_insert_with(SmoothCache::new);
+        cache.begin(channel, normal, normal_matters);
+        let a = smooth_at(t, cache, &c0, p, d0, normal);
         if frac == 0.0 {
             return a;
         }
         let Some(c1) = smooth_corners(&t.root, p, d0 + 1) else { return a };
-        let b = self.smooth_at(&c1, p, d0 + 1, normal, channel);
+        let b = smooth_at(t, cache, &c1, p, d0 + 1, normal);
         lerp(a, b, frac)
     }
 
-    /// One level of [`Accessor::smooth`].
+    /// Point lookup through the cache.
     #[inline]
-    fn smooth_at(&mut self, c: &crate::tree::Corners, p: Vec3, d: u32, normal: Option<Vec3>, channel: usize) -> Value {
-        // The eight cells of the last lookup at this level (coherent lookups share most of
-        // them): reuse those that are still among the eight, fetch the others.
+    pub fn lookup(&mut self, p: Vec3, normal: Option<Vec3>, channel: usize) -> Value {
+        self.filtered(p, normal, 0.0, channel)
+    }
+}
+
+/// The smooth lookup as it was before the cell cache (each cell a descent through the
+/// accessor's cached path): the oracle the cache's values are held equal to, bit for bit.
+#[cfg(test)]
+impl Accessor<'_> {
+    pub(crate) fn smooth_by_descents(&mut self, p: Vec3, normal: Option<Vec3>, width: f32, channel: usize) -> Value {
         let t = self.tree;
-        let b = (d & 1) as usize;
-        let old = self.blocks[b];
-        let normal_free = t.has_tagged.is_empty() && t.has_sides.is_empty() && t.leaf_codes.is_empty();
-        let reuse = old.have != 0 && old.depth == d && old.channel == channel && (normal_free || old.normal == normal);
-        let mut new = Block { depth: d, base: c.base, channel, normal, have: 0, values: [([0.0; 4], false); 8] };
-        let v = blend_corners(c, |slot, q| {
-            let k = crate::tree::GRAY[slot];
-            let cell = [c.base[0] + (k & 1) as i64, c.base[1] + (k >> 1 & 1) as i64, c.base[2] + (k >> 2 & 1) as i64];
-            let rel = [cell[0] - old.base[0], cell[1] - old.base[1], cell[2] - old.base[2]];
-            let cv = if reuse && rel.iter().all(|&r| r == 0 || r == 1) {
-                let j = (rel[0] | rel[1] << 1 | rel[2] << 2) as usize;
-                if old.have & (1 << j) != 0 {
-                    Some(old.values[j])
-                } else {
-                    None
-                }
-            } else {
-                None
-            };
-            let cv = cv.unwrap_or_else(|| self.cell_value(q, d as usize, normal, channel));
-            new.values[k] = cv;
-            new.have |= 1 << k;
-            cv
-        });
-        self.blocks[b] = new;
+        let (d0, frac) = smooth_level(t.root.size, width, t.max_depth);
+        let Some(c0) = smooth_corners(&t.root, p, d0) else {
+            return t.entry_value(self.path[0], normal, channel);
+        };
+        self.cached = None;
+        let a = self.smooth_at_by_descents(&c0, p, d0, normal, channel);
+        if frac == 0.0 {
+            return a;
+        }
+        let Some(c1) = smooth_corners(&t.root, p, d0 + 1) else { return a };
+        let b = self.smooth_at_by_descents(&c1, p, d0 + 1, normal, channel);
+        lerp(a, b, frac)
+    }
+
+    fn smooth_at_by_descents(
+        &mut self,
+        c: &crate::tree::Corners,
+        p: Vec3,
+        d: u32,
+        normal: Option<Vec3>,
+        channel: usize,
+    ) -> Value {
+        let v = crate::tree::blend_corners(c, |_, q| self.cell_value(q, d as usize, normal, channel));
         if let Some(v) = v {
             return v;
         }
-        // No cell with weight on the surface: the box value of the point's own cell.
         let q = self.tree.root.lattice(p).unwrap_or([0; 3]);
         self.cell_value(q, d as usize, normal, channel).0
     }
-
     /// The value standing for the cell at lattice point `q` at depth `d` (that of a box
     /// lookup at that level), and whether the cell is on the surface, through the cached
     /// path.
@@ -1131,12 +1128,6 @@ impl Accessor<'_> {
             self.path[depth] = child;
         }
     }
-
-    /// Point lookup through the cache.
-    #[inline]
-    pub fn lookup(&mut self, p: Vec3, normal: Option<Vec3>, channel: usize) -> Value {
-        self.filtered(p, normal, 0.0, channel)
-    }
 }
 
 /// True when a sample tagged `code` stands for a lookup facing `dir` (unit): untagged, or
@@ -1149,6 +1140,23 @@ pub(crate) fn faces(code: u8, dir: Vec3, cos_t: f32) -> bool {
 #[inline]
 fn lerp(a: Value, b: Value, t: f32) -> Value {
     [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t, a[3] + (b[3] - a[3]) * t]
+}
+
+/// One level of [`Accessor::smooth`]: the cells of `c` at depth `d` blended.
+#[inline]
+fn smooth_at(
+    t: &PackedOctex,
+    cache: &mut SmoothCache,
+    c: &crate::tree::Corners,
+    p: Vec3,
+    d: u32,
+    normal: Option<Vec3>,
+) -> Value {
+    if let Some(v) = cache.blend(t, c, d as usize, normal) {
+        return v;
+    }
+    // No cell with weight on the surface: the box value of the point's own cell.
+    cache.own_cell(t, d as usize, t.root.lattice(p).unwrap_or([0; 3]), normal)
 }
 
 #[cfg(test)]
@@ -1269,6 +1277,89 @@ mod tests {
         // The fixture has what the test is about.
         assert!(three > 0 && tagged > 50 && sided > 5 && missing > 50, "{three} {tagged} {sided} {missing}");
         assert!(!p.missing_same.is_empty(), "some missing children's samples are their parents' filtered ones");
+    }
+
+    /// Points for smooth lookups on `t`'s surface: scan-like runs (each point a small step
+    /// from the one before, as neighbouring pixels), jumps, points off the surface and
+    /// outside the root cube; with normals (the surface's, flipped, random, none), widths
+    /// (finest to the root) and channels switching as a renderer's do.
+    fn smooth_probe(surface: &Surface, root: RootCube, n: usize, seed: u64) -> Vec<(Vec3, Option<Vec3>, f32, usize)> {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let mut out = Vec::with_capacity(n);
+        let (mut p, mut step, mut w, mut face) = (Vec3::ZERO, Vec3::ZERO, 0.0, Vec3::Z);
+        for i in 0..n {
+            if i % 64 == 0 {
+                let k = rng.gen_range(0..surface.len() as u32);
+                let [a, b, c] = *surface.triangle(k);
+                let (u, v) = (rng.gen_range(0.0..0.5f32), rng.gen_range(0.0..0.5f32));
+                p = match rng.gen_range(0..10) {
+                    0 => root.origin + Vec3::new(rng.gen(), rng.gen(), rng.gen()) * root.size,
+                    1 => root.origin - Vec3::splat(0.01),
+                    _ => a + (b - a) * u + (c - a) * v + random_dir(&mut rng) * rng.gen_range(0.0..0.002),
+                };
+                face = (b - a).cross(c - a).normalize_or_zero();
+                w = [0.0, 0.0005, 0.002, 0.004, 0.01, 0.05, 0.3, 2.0][rng.gen_range(0..8)];
+                step = random_dir(&mut rng) * [0.0, 0.0003, 0.001, 0.004][rng.gen_range(0..4)];
+            }
+            p += step;
+            let normal = match rng.gen_range(0..4) {
+                0 => None,
+                1 => Some(face),
+                2 => Some(-face),
+                _ => Some(random_dir(&mut rng)),
+            };
+            out.push((p, normal, w, usize::from(rng.gen_bool(0.3))));
+        }
+        out
+    }
+
+    #[test]
+    fn smooth_lookups_through_the_cell_cache_are_the_descents_bit_for_bit() {
+        // The wing painted on both sides and an edge: normal-tagged samples, side records,
+        // facings, missing children; two channels (8-bit and half floats).
+        let (surface, t) = painted_wing();
+        let with = t.pack();
+        assert!(with.grid_depth().is_some(), "the fixture has a top-level grid");
+        let without = with.clone().without_grid();
+        let probe = smooth_probe(&surface, t.root_cube(), 40_000, 20021);
+        let mut shuffled = probe.clone();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        for i in (1..shuffled.len()).rev() {
+            shuffled.swap(i, rng.gen_range(0..=i));
+        }
+        let (mut off_surface, mut blended) = (0, 0);
+        for p in [&with, &without] {
+            for points in [&probe, &shuffled] {
+                // One accessor for the whole run (its cache carried from lookup to lookup),
+                // and the one-at-a-time descents on another.
+                let (mut fast, mut slow) = (p.accessor(), p.accessor());
+                for (i, &(q, n, w, c)) in points.iter().enumerate() {
+                    let v = fast.smooth(q, n, w, c);
+                    let e = slow.smooth_by_descents(q, n, w, c);
+                    assert_eq!(
+                        v.map(f32::to_bits),
+                        e.map(f32::to_bits),
+                        "lookup {i} at {q} normal {n:?} width {w} channel {c}"
+                    );
+                    // Box lookups between smooth ones on one accessor keep their own answers.
+                    if i % 7 == 0 {
+                        assert_eq!(fast.filtered(q, n, w, c), p.filtered(q, n, w, c));
+                    }
+                    off_surface += usize::from(p.root.lattice(q).is_none());
+                    blended += usize::from(v != p.filtered(q, n, w, c));
+                }
+            }
+        }
+        // The probe reached outside the root, and smooth values differ from box ones.
+        assert!(off_surface > 100 && blended > 10_000, "{off_surface} {blended}");
+        // The editable tree (independent code) agrees on a sample of them.
+        let finest = t.max_depth();
+        let mut a = with.accessor();
+        for &(q, n, w, c) in probe.iter().step_by(7) {
+            let v = a.smooth(q, n, w, c);
+            let e = t.smooth_below(q, n, w, c, finest);
+            assert!((0..4).all(|k| (v[k] - e[k]).abs() < 1e-6), "at {q} width {w}: {v:?} vs editable {e:?}");
+        }
     }
 
     #[test]

@@ -305,7 +305,8 @@ impl PackedOctex {
         match filter {
             // Box lookups descend side by side, their cache misses overlapping (packed/batch.rs).
             Filter::Box => self.batch_filtered(channel, components, points.len(), input, out),
-            // Smooth lookups reuse the accessor's cells of the lookup before: one at a time.
+            // Smooth lookups reuse the accessor's cached cells of the lookups before (each new
+            // cell one child step below a cached one): one at a time, in input order.
             Filter::Smooth => {
                 let mut acc = self.accessor();
                 for (i, o) in out.chunks_exact_mut(components).enumerate() {

@@ -13,8 +13,8 @@
 //! and its cached last answer: points in scan order stay coherent within each lane. The
 //! steps mirror [`Accessor::filtered`](super::Accessor::filtered) one for one, so every value
 //! is the one a lone [`PackedOctex::filtered`] gives, bit for bit (tests hold them equal).
-//! The smooth filter reads eight cells per level through the accessor's block cache and
-//! stays on the one-at-a-time path.
+//! The smooth filter reads eight cells per level through the accessor's cell cache
+//! (packed/smooth.rs) and stays on the one-at-a-time path.
 
 use glam::Vec3;
 

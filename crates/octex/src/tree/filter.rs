@@ -426,8 +426,6 @@ impl std::str::FromStr for Filter {
 pub(crate) struct Corners {
     pub cells: [Option<[u32; 3]>; 8],
     pub weights: [f32; 8],
-    /// The index at `depth` of the lowest cell of the eight (it may lie outside the root).
-    pub base: [i64; 3],
 }
 
 /// Gray-code order of the corners of a cube: bit 0 is x, bit 1 y, bit 2 z.
@@ -435,6 +433,7 @@ pub(crate) const GRAY: [usize; 8] = [0, 1, 3, 2, 6, 7, 5, 4];
 
 /// The corners of [`Filter::Smooth`] at `depth` for `p`; `None` when `p` is outside the root
 /// cube (lookups there take the root's value).
+#[inline]
 pub(crate) fn smooth_corners(root: &super::RootCube, p: glam::Vec3, depth: u32) -> Option<Corners> {
     root.lattice(p)?;
     let depth = depth.min(super::MAX_DEPTH as u32);
@@ -447,20 +446,24 @@ pub(crate) fn smooth_corners(root: &super::RootCube, p: glam::Vec3, depth: u32) 
     let side = 1i64 << depth;
     let base = [base.x as i64, base.y as i64, base.z as i64];
     let t = [t.x, t.y, t.z];
-    let mut out = Corners { cells: [None; 8], weights: [0.0; 8], base };
-    for (slot, &k) in GRAY.iter().enumerate() {
-        let mut w = 1.0f32;
-        let mut q = [0u32; 3];
-        let mut inside = true;
-        for a in 0..3 {
-            let bit = (k >> a) & 1;
+    // Per axis, the lower and upper cell: weight, whether inside the root, lattice coordinate.
+    let mut w = [[0.0f32; 2]; 3];
+    let mut inside = [[false; 2]; 3];
+    let mut q = [[0u32; 2]; 3];
+    for a in 0..3 {
+        for bit in 0..2 {
             let c = base[a] + bit as i64;
-            w *= if bit == 1 { t[a] } else { 1.0 - t[a] };
-            inside &= (0..side).contains(&c);
-            q[a] = (c.clamp(0, side - 1) as u32) << shift;
+            w[a][bit] = if bit == 1 { t[a] } else { 1.0 - t[a] };
+            inside[a][bit] = (0..side).contains(&c);
+            q[a][bit] = (c.clamp(0, side - 1) as u32) << shift;
         }
-        out.weights[slot] = w;
-        out.cells[slot] = inside.then_some(q);
+    }
+    let mut out = Corners { cells: [None; 8], weights: [0.0; 8] };
+    for (slot, &k) in GRAY.iter().enumerate() {
+        let (x, y, z) = (k & 1, k >> 1 & 1, k >> 2 & 1);
+        // (The product in axis order, as a running product from 1 would give it.)
+        out.weights[slot] = w[0][x] * w[1][y] * w[2][z];
+        out.cells[slot] = (inside[0][x] && inside[1][y] && inside[2][z]).then_some([q[0][x], q[1][y], q[2][z]]);
     }
     Some(out)
 }

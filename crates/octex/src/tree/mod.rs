@@ -37,7 +37,9 @@ pub use compact::CompactPolicy;
 pub(crate) use compact::Scatter;
 pub use edit::within_epsilon;
 pub use filter::Filter;
-pub(crate) use filter::{blend_corners, pick_side, smooth_corners, smooth_level, Corners, GRAY};
+#[cfg(test)]
+pub(crate) use filter::blend_corners;
+pub(crate) use filter::{pick_side, smooth_corners, smooth_level, Corners};
 pub use validate::{MemoryBreakdown, Stats};
 
 use crate::error::{Error, Result};
