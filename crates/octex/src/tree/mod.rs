@@ -36,9 +36,9 @@ pub use channel_spec::{check_channel_name, ChannelSpecError, MAX_CHANNEL_NAME_BY
 pub use compact::CompactPolicy;
 pub(crate) use compact::Scatter;
 pub use edit::within_epsilon;
-pub use filter::Filter;
 #[cfg(test)]
 pub(crate) use filter::blend_corners;
+pub use filter::Filter;
 pub(crate) use filter::{pick_side, smooth_corners, smooth_level, Corners};
 pub use validate::{MemoryBreakdown, Stats};
 
