@@ -36,8 +36,10 @@ pub use channel_spec::{check_channel_name, ChannelSpecError, MAX_CHANNEL_NAME_BY
 pub use compact::CompactPolicy;
 pub(crate) use compact::Scatter;
 pub use edit::within_epsilon;
+#[cfg(test)]
+pub(crate) use filter::blend_corners;
 pub use filter::Filter;
-pub(crate) use filter::{blend_corners, pick_side, smooth_corners, smooth_level, Corners, GRAY};
+pub(crate) use filter::{pick_side, smooth_corners, smooth_level, Corners};
 pub use validate::{MemoryBreakdown, Stats};
 
 use crate::error::{Error, Result};
