@@ -215,6 +215,16 @@ impl Texture2D {
         a + (b - a) * f
     }
 
+    /// Frees the MIP levels below level 0, for a reader of level 0 alone (`octex bake`):
+    /// the chain is a third of the texels more (22 MiB beside a 4096^2 texture's 64 MiB).
+    /// Afterwards [`Texture2D::levels`] is 1 and every lookup of a coarser level reads level
+    /// 0 (lookups clamp to the chain).
+    pub fn drop_mips(&mut self) {
+        self.levels.truncate(1);
+        self.texels.truncate(n_of(&self.levels[0]));
+        self.texels.shrink_to_fit();
+    }
+
     /// Bytes of texel memory, all levels (plus the small level table).
     pub fn memory_bytes(&self) -> usize {
         self.texels.len() * 4 + self.levels.len() * std::mem::size_of::<Level>()
@@ -309,35 +319,43 @@ fn box_weights(n: u32, m: u32) -> Vec<Vec<(u32, f32)>> {
 }
 
 /// One MIP step with an exact box filter (2x2 for even sizes, fractional coverage for odd).
+///
+/// Each output row filters its few source rows horizontally into f32 rows, then vertically:
+/// a whole level's horizontal pass held at once cost 16 bytes per texel of half the source
+/// (134 MB for a 4096^2 texture, twice its texels). A source row shared by two output rows
+/// (odd sizes) is filtered twice, with the same operations, so the result is the same.
 fn downsample(src: &[[u8; 4]], s: &Level, d: &Level) -> Vec<[u8; 4]> {
     let wx = box_weights(s.width, d.width);
     let wy = box_weights(s.height, d.height);
-    // Horizontal pass into f32 rows, then vertical.
-    let mut tmp = vec![[0f32; 4]; d.width as usize * s.height as usize];
-    for y in 0..s.height as usize {
-        let row = &src[y * s.width as usize..(y + 1) * s.width as usize];
-        for (x, ws) in wx.iter().enumerate() {
-            let mut acc = [0f32; 4];
-            for &(i, w) in ws {
-                let c = row[i as usize];
-                for k in 0..4 {
-                    acc[k] += c[k] as f32 * w;
-                }
-            }
-            tmp[y * d.width as usize + x] = acc;
-        }
-    }
+    let dw = d.width as usize;
+    let mut rows: Vec<[f32; 4]> = Vec::new();
     let mut out = vec![[0u8; 4]; n_of(d)];
     for (y, ws) in wy.iter().enumerate() {
-        for x in 0..d.width as usize {
+        // Horizontal pass of this output row's source rows.
+        rows.clear();
+        rows.resize(ws.len() * dw, [0f32; 4]);
+        for (r, &(i, _)) in ws.iter().enumerate() {
+            let row = &src[i as usize * s.width as usize..(i as usize + 1) * s.width as usize];
+            for (x, wsx) in wx.iter().enumerate() {
+                let mut acc = [0f32; 4];
+                for &(i, w) in wsx {
+                    let c = row[i as usize];
+                    for k in 0..4 {
+                        acc[k] += c[k] as f32 * w;
+                    }
+                }
+                rows[r * dw + x] = acc;
+            }
+        }
+        for x in 0..dw {
             let mut acc = [0f32; 4];
-            for &(i, w) in ws {
-                let c = tmp[i as usize * d.width as usize + x];
+            for (r, &(_, w)) in ws.iter().enumerate() {
+                let c = rows[r * dw + x];
                 for k in 0..4 {
                     acc[k] += c[k] * w;
                 }
             }
-            out[y * d.width as usize + x] = acc.map(|a| (a + 0.5).clamp(0.0, 255.0) as u8);
+            out[y * dw + x] = acc.map(|a| (a + 0.5).clamp(0.0, 255.0) as u8);
         }
     }
     out
@@ -346,6 +364,71 @@ fn downsample(src: &[[u8; 4]], s: &Level, d: &Level) -> Vec<[u8; 4]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The former whole-level pass of [`downsample`] (every source row filtered
+    /// horizontally first, then the columns), kept as the oracle of the row-by-row one.
+    fn downsample_whole_level(src: &[[u8; 4]], s: &Level, d: &Level) -> Vec<[u8; 4]> {
+        let wx = box_weights(s.width, d.width);
+        let wy = box_weights(s.height, d.height);
+        let mut tmp = vec![[0f32; 4]; d.width as usize * s.height as usize];
+        for y in 0..s.height as usize {
+            let row = &src[y * s.width as usize..(y + 1) * s.width as usize];
+            for (x, ws) in wx.iter().enumerate() {
+                let mut acc = [0f32; 4];
+                for &(i, w) in ws {
+                    for k in 0..4 {
+                        acc[k] += row[i as usize][k] as f32 * w;
+                    }
+                }
+                tmp[y * d.width as usize + x] = acc;
+            }
+        }
+        let mut out = vec![[0u8; 4]; n_of(d)];
+        for (y, ws) in wy.iter().enumerate() {
+            for x in 0..d.width as usize {
+                let mut acc = [0f32; 4];
+                for &(i, w) in ws {
+                    for k in 0..4 {
+                        acc[k] += tmp[i as usize * d.width as usize + x][k] * w;
+                    }
+                }
+                out[y * d.width as usize + x] = acc.map(|a| (a + 0.5).clamp(0.0, 255.0) as u8);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn downsample_by_rows_equals_the_whole_level_pass() {
+        // Odd and even sizes (fractional coverage shares source rows), random texels.
+        let mut seed = 0x2002_u64;
+        for (w, h) in [(5, 3), (8, 8), (7, 9), (33, 17), (64, 31), (3, 40)] {
+            let texels: Vec<[u8; 4]> = (0..w * h)
+                .map(|_| {
+                    seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    (seed >> 32).to_le_bytes()[..4].try_into().unwrap()
+                })
+                .collect();
+            let s = Level { width: w, height: h, offset: 0, fw: w as f32, fh: h as f32 };
+            let (dw, dh) = ((w / 2).max(1), (h / 2).max(1));
+            let d = Level { width: dw, height: dh, offset: 0, fw: dw as f32, fh: dh as f32 };
+            assert_eq!(downsample(&texels, &s, &d), downsample_whole_level(&texels, &s, &d), "{w}x{h}");
+        }
+    }
+
+    #[test]
+    fn drop_mips_keeps_level_zero() {
+        let rgba: Vec<u8> = (0..6 * 4 * 4).map(|i| (i * 7 % 251) as u8).collect();
+        let full = Texture2D::from_rgba8(6, 4, rgba).unwrap();
+        let mut t = full.clone();
+        t.drop_mips();
+        assert_eq!(t.levels(), 1);
+        assert_eq!(t.level_texels(0), full.level_texels(0));
+        let uv = Vec2::new(0.3, 0.7);
+        assert_eq!(t.bilinear(uv), full.bilinear(uv));
+        assert_eq!(t.trilinear(uv, 2.0), full.bilinear(uv));
+        assert_eq!(t.memory_bytes(), 24 * 4 + std::mem::size_of::<Level>());
+    }
 
     #[test]
     fn chain_sizes_npot() {

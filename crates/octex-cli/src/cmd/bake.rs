@@ -73,6 +73,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else if !mesh.materials.iter().any(|m| m.texture.is_some()) {
         eprintln!("note: {} has no texture; baking its material colours (use --texture IMAGE)", args.model);
     }
+    // The bake and its fidelity read level 0 of each texture only.
+    drop_mips(&mut mesh);
     let start = Instant::now();
     let opts = BakeOptions {
         channel,
@@ -85,7 +87,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..BakeOptions::default()
     };
     let (t, report) = bake_with_report(&mesh, &opts).with_context(|| format!("cannot bake {}", args.model))?;
+    let baked = start.elapsed();
+    // The fidelity is measured before the save, so that the model and its textures are freed
+    // before the writer's buffers are taken (the peak of a 4096^2 atlas's bake was there).
+    let fidelity =
+        mesh.materials.iter().any(|m| m.texture.is_some()).then(|| octex::bake::texel_fidelity(&mesh, &t, 0));
+    drop(mesh);
+    let start = Instant::now();
     super::save(&t, &args.output)?;
+    let seconds = (baked + start.elapsed()).as_secs_f64();
     let s = t.stats();
     println!(
         "baked {} into {} (channel {}): {} nodes ({} leaves, {} parents, depth {}, {:.2} children per parent) in {:.2}s{}",
@@ -97,7 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         s.parents,
         s.max_depth,
         s.avg_children_per_parent,
-        start.elapsed().as_secs_f64(),
+        seconds,
         if report.memory_limited {
             format!(
                 " (the memory budget of {} stopped refinement; see --max-memory)",
@@ -109,8 +119,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             String::new()
         }
     );
-    if mesh.materials.iter().any(|m| m.texture.is_some()) {
-        let f = octex::bake::texel_fidelity(&mesh, &t, 0);
+    if let Some(f) = fidelity {
         println!(
             "reproduces its textures at {} texel centres: {:.2} dB PSNR, {:.2}% within 1/255, worst {:.0}/255; {:.2} leaves per texel",
             f.texels,
@@ -121,6 +130,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// Frees the MIP chains of `mesh`'s textures (a texture shared by several materials once).
+fn drop_mips(mesh: &mut octex::Mesh) {
+    let mut textures: Vec<Option<Arc<Texture2D>>> = mesh.materials.iter_mut().map(|m| m.texture.take()).collect();
+    for i in 0..textures.len() {
+        let Some(tex) = textures[i].take() else { continue };
+        // Every other holder of the same texture lets go of it, so that it is this one's alone.
+        let shared: Vec<usize> =
+            (i + 1..textures.len()).filter(|&j| textures[j].as_ref().is_some_and(|o| Arc::ptr_eq(o, &tex))).collect();
+        for &j in &shared {
+            textures[j] = None;
+        }
+        let mut tex = tex;
+        if let Some(t) = Arc::get_mut(&mut tex) {
+            t.drop_mips();
+        }
+        for &j in &shared {
+            mesh.materials[j].texture = Some(Arc::clone(&tex));
+        }
+        mesh.materials[i].texture = Some(tex);
+    }
 }
 
 /// True when `model` is a glTF (`.gltf` or `.glb`) whose materials carry the `extras.octex`

@@ -35,9 +35,11 @@ pub(crate) const SEARCH: i64 = 2;
 /// (past it the UVs tile the texture and masking is off for that material).
 const MAX_COVER: u64 = 8;
 
-/// Chart ids of texels: 16 bits each while the mesh has fewer than 65,534 charts (a 4096^2
-/// atlas then costs 32 MiB beside its 64 MiB of texels), 32 bits past that.
+/// Chart ids of texels: 8 bits each while the mesh has fewer than 254 charts (a 4096^2
+/// atlas then costs 16 MiB beside its 64 MiB of texels), 16 bits below 65,534, 32 bits past
+/// that.
 enum Ids {
+    Byte(Vec<u8>),
     Narrow(Vec<u16>),
     Wide(Vec<u32>),
 }
@@ -46,6 +48,11 @@ impl Ids {
     #[inline]
     fn get(&self, i: usize) -> u32 {
         match self {
+            Ids::Byte(v) => match v[i] {
+                u8::MAX => NONE,
+                0xfe => SHARED,
+                id => u32::from(id),
+            },
             Ids::Narrow(v) => match v[i] {
                 u16::MAX => NONE,
                 0xfffe => SHARED,
@@ -58,14 +65,22 @@ impl Ids {
     #[inline]
     fn set(&mut self, i: usize, id: u32) {
         match self {
-            // Ids past 0xfffd never reach a narrow mask (see `Charts::new`).
+            // Ids past 0xfd never reach a byte mask, past 0xfffd a narrow one (see
+            // `Charts::new`).
+            Ids::Byte(v) => v[i] = if id == SHARED { 0xfe } else { id as u8 },
             Ids::Narrow(v) => v[i] = if id == SHARED { 0xfffe } else { id as u16 },
             Ids::Wide(v) => v[i] = id,
         }
     }
 
-    fn with_len(n: usize, narrow: bool) -> Option<Ids> {
-        if narrow {
+    /// `n` texels of no chart, for a mesh of `charts` charts.
+    fn with_len(n: usize, charts: usize) -> Option<Ids> {
+        if charts < 0xfe {
+            let mut v = Vec::new();
+            v.try_reserve_exact(n).ok()?;
+            v.resize(n, u8::MAX);
+            Some(Ids::Byte(v))
+        } else if charts < 0xfffe {
             let mut v = Vec::new();
             v.try_reserve_exact(n).ok()?;
             v.resize(n, u16::MAX);
@@ -148,11 +163,11 @@ impl Charts {
                 *number.entry(root).or_insert(next)
             })
             .collect();
-        let narrow = number.len() < 0xfffe;
+        let charts = number.len();
         let masks = (0..mesh.materials.len())
             .map(|m| {
                 let tex = mesh.materials[m].texture.as_deref()?;
-                rasterize(mesh, uvs, &chart, m, tex, narrow)
+                rasterize(mesh, uvs, &chart, m, tex, charts)
             })
             .collect();
         Charts { chart, masks }
@@ -254,10 +269,10 @@ impl Charts {
 /// The texel mask of material `m`: each texel centre inside a UV triangle takes that
 /// triangle's chart (or [`SHARED`] when two charts cover it). `None` when the UVs tile the
 /// texture or the mask would not fit the memory budget.
-fn rasterize(mesh: &Mesh, uvs: &[Vec2], chart: &[u32], m: usize, tex: &Texture2D, narrow: bool) -> Option<Mask> {
+fn rasterize(mesh: &Mesh, uvs: &[Vec2], chart: &[u32], m: usize, tex: &Texture2D, charts: usize) -> Option<Mask> {
     let (w, h) = (tex.width, tex.height);
     let texels = u64::from(w) * u64::from(h);
-    let mut ids = Ids::with_len(texels as usize, narrow)?;
+    let mut ids = Ids::with_len(texels as usize, charts)?;
     let mut tested = 0u64;
     for (t, tri) in mesh.triangles.iter().enumerate() {
         if mesh.material_of(t) != m {
@@ -390,14 +405,31 @@ mod tests {
     }
 
     #[test]
-    fn narrow_and_wide_ids_hold_the_same() {
-        for narrow in [true, false] {
-            let mut ids = Ids::with_len(4, narrow).unwrap();
+    fn byte_narrow_and_wide_ids_hold_the_same() {
+        // The largest id each width holds: a mesh of `charts` charts numbers them below it.
+        for (charts, top) in [(0xfd, 0xfc), (0xfe, 0xfd), (0xfffd, 0xfffc), (0xfffe, 0xfffd), (1 << 20, 1 << 19)] {
+            let mut ids = Ids::with_len(4, charts).unwrap();
+            let kind = match ids {
+                Ids::Byte(_) => 1,
+                Ids::Narrow(_) => 2,
+                Ids::Wide(_) => 4,
+            };
+            assert_eq!(
+                kind,
+                if charts < 0xfe {
+                    1
+                } else if charts < 0xfffe {
+                    2
+                } else {
+                    4
+                },
+                "{charts}"
+            );
             assert_eq!(ids.get(0), NONE);
-            ids.set(1, 0xfffd);
+            ids.set(1, top);
             ids.set(2, SHARED);
             ids.set(3, 7);
-            assert_eq!([ids.get(0), ids.get(1), ids.get(2), ids.get(3)], [NONE, 0xfffd, SHARED, 7]);
+            assert_eq!([ids.get(0), ids.get(1), ids.get(2), ids.get(3)], [NONE, top, SHARED, 7], "{charts}");
         }
     }
 

@@ -86,12 +86,85 @@ struct TriTex {
     material: usize,
 }
 
-/// A node waiting to be refined.
+/// A node waiting to be refined. Its cell is not kept (the tree's parent links give it:
+/// [`cell_of`]) and its triangles are a range of its chunk's pool: the work list of a
+/// level holds millions of these (the spider's 4096^2 export: 1.2 M at depth 10), where a
+/// cell and a triangle vector made each 72 bytes and a heap block more.
 struct Work {
     node: u32,
-    cell: Aabb,
-    tris: Vec<u32>,
+    /// Where its triangles start in [`WorkChunk::tris`] (they end where the next one's start).
+    start: u32,
     own: Value,
+}
+
+/// At most [`PLAN_CHUNK`] nodes of one level waiting to be refined, in order, with their
+/// triangle lists end to end. A level is a list of chunks, each freed once it is planned and
+/// applied, so a level's list shrinks as the next one grows.
+#[derive(Default)]
+struct WorkChunk {
+    works: Vec<Work>,
+    tris: Vec<u32>,
+}
+
+impl WorkChunk {
+    /// The triangles of work `i`.
+    fn tris_of(&self, i: usize) -> &[u32] {
+        let start = self.works[i].start as usize;
+        let end = self.works.get(i + 1).map_or(self.tris.len(), |w| w.start as usize);
+        &self.tris[start..end]
+    }
+
+    /// Bytes held (what the memory budget counts).
+    fn bytes(&self) -> u64 {
+        (self.works.capacity() * std::mem::size_of::<Work>() + self.tris.capacity() * 4) as u64
+    }
+}
+
+/// Appends a node to be refined to the last chunk of `level`, starting a new chunk when that
+/// one holds [`PLAN_CHUNK`] nodes (so that a level is planned in the same chunks as
+/// before: the node limit is checked chunk by chunk), or when its pool would pass what a
+/// 32-bit offset indexes.
+fn push_work(level: &mut Vec<WorkChunk>, node: u32, own: Value, tris: &[u32]) {
+    if level.last().is_none_or(|c| c.works.len() >= PLAN_CHUNK || c.tris.len() + tris.len() > u32::MAX as usize) {
+        // A level's first chunk grows as needed (a small level, as under a small memory
+        // budget, takes little); the next ones, of a level that filled one, take a full
+        // chunk's room at once (grown by doubling, they left the allocator fragmented).
+        let works = match level.last_mut() {
+            Some(full) => {
+                full.tris.shrink_to_fit();
+                Vec::with_capacity(PLAN_CHUNK)
+            }
+            None => Vec::new(),
+        };
+        level.push(WorkChunk { works, tris: Vec::new() });
+    }
+    let c = level.last_mut().expect("a chunk was just pushed");
+    c.works.push(Work { node, start: c.tris.len() as u32, own });
+    c.tris.extend_from_slice(tris);
+}
+
+/// The cell of `node`: its path from the root (by the parent links and each parent's block)
+/// applied to the root cell with [`Aabb::octant`], the very operations that made the cell
+/// when its parent was split, so the cell is the same to the bit.
+fn cell_of(t: &Octex, root: &Aabb, node: u32) -> Aabb {
+    let mut path = [0u8; crate::tree::MAX_DEPTH as usize + 1];
+    let mut n = 0;
+    let mut s = node;
+    loop {
+        let parent = t.nodes[s as usize].parent;
+        if parent == crate::tree::NONE || n == path.len() {
+            break;
+        }
+        let p = t.nodes[parent as usize];
+        let mut m = p.potential;
+        for _ in 0..s - p.first_child {
+            m &= m - 1;
+        }
+        path[n] = m.trailing_zeros() as u8;
+        n += 1;
+        s = parent;
+    }
+    path[..n].iter().rev().fold(*root, |c, &o| c.octant(o as usize))
 }
 
 /// What becomes of one potential child.
@@ -225,7 +298,7 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
         None => b.dominant_value(&root_cell, &all),
     };
     t.set_node_value(Octex::ROOT, 0, root_value);
-    b.refine(&mut t, Work { node: 0, cell: root_cell, tris: all, own: root_value });
+    b.refine(&mut t, WorkChunk { works: vec![Work { node: 0, start: 0, own: root_value }], tris: all });
     t.update_filtered();
     Ok((t, BakeReport { limit_hit: b.limit_hit || b.memory_limited, memory_limited: b.memory_limited }))
 }
@@ -240,8 +313,15 @@ const ANCESTOR_LEVELS: u32 = 4;
 /// centroids instead (a texture repeated many times over one leaf).
 const MAX_LEAF_TEXELS: i64 = 4096;
 
-/// Nodes of one level planned at once (bounds the plans' memory, not the result).
+/// Nodes of one level whose children are checked against the node limit and the memory
+/// budget at once, and the size of the work list's chunks (the node limit stops refinement
+/// at a chunk's start, so this decides where a limited bake stops).
 const PLAN_CHUNK: usize = 1 << 16;
+/// Nodes planned at once, in parallel (bounds the plans' memory, not the result: about 500
+/// bytes a node, with its children's triangle lists, freed by the thread that applies them
+/// while the planning threads' allocators keep them, so a whole chunk's plans at once left
+/// about 30 MB more of the spider's 4096^2 export bake resident after they were freed).
+const PLAN_BATCH: usize = 1 << 13;
 
 /// Texels equal within `eps` (per component, 0..1); exactly equal when `eps` is 0.
 fn same_texel(eps: f32, a: [u8; 4], b: [u8; 4]) -> bool {
@@ -484,12 +564,23 @@ impl Baker<'_> {
     }
 
     /// Decides what to do with the children of one node (pure: runs in parallel).
-    fn plan(&self, w: &Work, depth: u8, max_depth: u8, child_edge: f32, cos_half: f32, ty: ChannelType) -> Plan {
+    #[allow(clippy::too_many_arguments)]
+    fn plan(
+        &self,
+        w: &Work,
+        cell: &Aabb,
+        wtris: &[u32],
+        depth: u8,
+        max_depth: u8,
+        child_edge: f32,
+        cos_half: f32,
+        ty: ChannelType,
+    ) -> Plan {
         if depth >= max_depth {
             return Plan { geometry: None, kids: Vec::new(), depth_limited: true };
         }
         let mut tris: [Vec<u32>; 8] = Default::default();
-        let g = child_geometry(self.surface, &w.cell, &w.tris, cos_half, Some(&mut tris));
+        let g = child_geometry(self.surface, cell, wtris, cos_half, Some(&mut tris));
         let own_q = ty.quantize(w.own);
         let eps = self.opts.epsilon;
         let mut kids = Vec::new();
@@ -501,7 +592,7 @@ impl Baker<'_> {
             if g.potential & (1 << o) == 0 {
                 continue;
             }
-            let cc = w.cell.octant(o);
+            let cc = cell.octant(o);
             let ct = std::mem::take(&mut tris[o]);
             let uniform = self.uniform_value(&cc, &ct);
             let action = match uniform {
@@ -515,7 +606,7 @@ impl Baker<'_> {
                         && self.centres_disagree(&cc, &ct)) =>
                 {
                     let v = if self.opts.texel_centres || self.opts.exact_texels {
-                        self.centre_mean(&cc, &ct).or_else(|| self.ancestor_nearest(&cc, &w.cell, &w.tris))
+                        self.centre_mean(&cc, &ct).or_else(|| self.ancestor_nearest(&cc, cell, wtris))
                     } else {
                         None
                     };
@@ -528,9 +619,10 @@ impl Baker<'_> {
         Plan { geometry: Some(g), kids, depth_limited: false }
     }
 
-    /// Refines the tree breadth first: each level's nodes are planned in parallel, then
-    /// applied to the tree in order (so the result does not depend on thread timing).
-    fn refine(&mut self, t: &mut Octex, root: Work) {
+    /// Refines the tree breadth first: each level's nodes are planned in parallel, a chunk at
+    /// a time, then applied to the tree in order (so the result does not depend on thread
+    /// timing).
+    fn refine(&mut self, t: &mut Octex, root: WorkChunk) {
         let ty = t.channels[0].desc.ty;
         let cos_half = t.cos_half_threshold();
         let max_depth = t.limits.max_depth;
@@ -538,93 +630,106 @@ impl Baker<'_> {
         // shares the memory budget with the tree: a texture of fine detail wrapped many
         // times over a model refines to millions of cells, whose lists took gigabytes.
         let budget = crate::memory::max_memory();
-        let work_bytes = |ws: &[Work]| -> u64 {
-            ws.iter().map(|w| (std::mem::size_of::<Work>() + w.tris.capacity() * 4) as u64).sum()
-        };
-        let mut frontier_bytes = work_bytes(std::slice::from_ref(&root));
+        let level_bytes =
+            |l: &[WorkChunk]| -> u64 { l.iter().map(WorkChunk::bytes).sum::<u64>() + std::mem::size_of_val(l) as u64 };
         let mut frontier = vec![root];
-        while !frontier.is_empty() {
-            let depth = t.nodes[frontier[0].node as usize].depth;
+        while let Some(first) = frontier.first().and_then(|c| c.works.first()) {
+            let depth = t.nodes[first.node as usize].depth;
             let child_edge = t.root.cell_size(depth + 1);
-            let mut next = Vec::new();
+            let mut next: Vec<WorkChunk> = Vec::new();
+            let mut frontier_bytes = level_bytes(&frontier);
             let mut next_bytes = 0u64;
-            let mut level = std::mem::take(&mut frontier).into_iter().peekable();
-            while level.peek().is_some() {
-                // Plan a bounded chunk at a time: a level's plans (each with its children's
-                // triangle lists) for millions of nodes at once took gigabytes.
-                let chunk: Vec<Work> = level.by_ref().take(PLAN_CHUNK).collect();
-                if t.live.saturating_add(chunk.len()) > t.limits.max_nodes {
+            for chunk in std::mem::take(&mut frontier) {
+                if t.live.saturating_add(chunk.works.len()) > t.limits.max_nodes {
                     // No room for even one child each: stop here, before planning.
                     self.limit_hit = true;
                     break;
                 }
                 // The chunk's children and their lists cost about what the chunk does (a
                 // cell's lists are split between its children): room for those too.
-                let chunk_bytes = work_bytes(&chunk);
+                let chunk_bytes = chunk.bytes();
                 let held = (t.memory().total() as u64)
                     .saturating_add(frontier_bytes)
                     .saturating_add(next_bytes)
-                    .saturating_add((next.capacity() * std::mem::size_of::<Work>()) as u64)
                     .saturating_add(chunk_bytes.saturating_mul(2));
                 if held > budget {
                     self.memory_limited = true;
                     break;
                 }
-                let at = next.len();
                 self.apply_chunk(t, chunk, depth, max_depth, child_edge, cos_half, ty, &mut next);
-                next_bytes += work_bytes(&next[at..]);
+                // The chunk is freed; the next level's last chunk grew.
+                frontier_bytes = frontier_bytes.saturating_sub(chunk_bytes);
+                next_bytes = level_bytes(&next);
             }
             if self.memory_limited {
                 // Stop everywhere: cells left unrefined keep the value they stand for (and
                 // refining the next level now would spend what the dropped cells freed).
                 break;
             }
-            frontier_bytes = next_bytes + (next.capacity() * std::mem::size_of::<Work>()) as u64;
+            if let Some(last) = next.last_mut() {
+                last.tris.shrink_to_fit();
+            }
             frontier = next;
         }
     }
 
-    /// Plans one chunk of a level in parallel, then applies it in order.
+    /// Plans one chunk of a level, [`PLAN_BATCH`] nodes at a time in parallel, and applies
+    /// each batch in order (a plan reads only its node's ancestors, which applying a batch of
+    /// its level does not change).
+    #[allow(clippy::too_many_arguments)]
     fn apply_chunk(
         &mut self,
         t: &mut Octex,
-        chunk: Vec<Work>,
+        chunk: WorkChunk,
         depth: u8,
         max_depth: u8,
         child_edge: f32,
         cos_half: f32,
         ty: ChannelType,
-        next: &mut Vec<Work>,
+        next: &mut Vec<WorkChunk>,
     ) {
-        {
+        for batch in (0..chunk.works.len()).step_by(PLAN_BATCH) {
             let this = &*self;
-            let plans: Vec<Plan> =
-                chunk.par_iter().map(|w| this.plan(w, depth, max_depth, child_edge, cos_half, ty)).collect();
-            for (w, plan) in chunk.into_iter().zip(plans) {
-                if plan.depth_limited {
-                    self.limit_hit = true;
-                    continue;
-                }
-                let Some(g) = plan.geometry else { continue };
-                t.apply_split(w.node, &g);
-                let mask = plan.kids.iter().fold(0u8, |m, k| m | 1 << k.0);
-                if mask == 0 {
-                    continue;
-                }
-                if !t.create_children(w.node, mask) {
-                    self.limit_hit = true;
-                    continue;
-                }
-                let node = t.nodes[w.node as usize];
-                for (o, action, tris) in plan.kids {
-                    let s = node.slot_of(o);
-                    match action {
-                        KidAction::Leaf(v) => t.set_node_value(NodeId(s), 0, v),
-                        KidAction::Refine(v) => {
-                            // The child's own sample stands for its uniform grandchildren.
-                            t.set_node_value(NodeId(s), 0, v);
-                            next.push(Work { node: s, cell: w.cell.octant(o), tris, own: v });
-                        }
+            let tree = &*t;
+            let plans: Vec<(u32, Plan)> = (batch..(batch + PLAN_BATCH).min(chunk.works.len()))
+                .into_par_iter()
+                .map(|i| {
+                    let w = &chunk.works[i];
+                    let cell = cell_of(tree, &this.root, w.node);
+                    let plan = this.plan(w, &cell, chunk.tris_of(i), depth, max_depth, child_edge, cos_half, ty);
+                    (w.node, plan)
+                })
+                .collect();
+            self.apply_plans(t, plans, next);
+        }
+    }
+
+    /// Applies one batch of plans to the tree, in order.
+    fn apply_plans(&mut self, t: &mut Octex, plans: Vec<(u32, Plan)>, next: &mut Vec<WorkChunk>) {
+        for (node, plan) in plans {
+            if plan.depth_limited {
+                self.limit_hit = true;
+                continue;
+            }
+            let Some(g) = plan.geometry else { continue };
+            t.apply_split(node, &g);
+            let mask = plan.kids.iter().fold(0u8, |m, k| m | 1 << k.0);
+            if mask == 0 {
+                continue;
+            }
+            if !t.create_children(node, mask) {
+                self.limit_hit = true;
+                continue;
+            }
+            let nd = t.nodes[node as usize];
+            for (o, action, tris) in plan.kids {
+                let s = nd.slot_of(o);
+                match action {
+                    KidAction::Leaf(v) => t.set_node_value(NodeId(s), 0, v),
+                    KidAction::Refine(v) => {
+                        // The child's own sample stands for its uniform grandchildren.
+                        t.set_node_value(NodeId(s), 0, v);
+                        push_work(next, s, v, &tris);
                     }
                 }
             }

@@ -203,8 +203,9 @@ fn open_nonblocking(path: &Path) -> std::io::Result<std::fs::File> {
 /// [`Error::Io`] naming the file; [`Error::InvalidParameter`] when the tree cannot be saved
 /// (see [`to_bytes`]), before anything is written.
 pub fn save(octex: &Octex, path: &Path) -> Result<()> {
-    let bytes = to_bytes(octex)?;
-    write_atomic(path, &bytes)
+    // The sections go to the file one after another, not through one buffer of the file.
+    let file = write::encode(octex)?;
+    write_atomic_with(path, |f| file.write_to(f))
 }
 
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, synced, then
@@ -218,6 +219,11 @@ pub fn save(octex: &Octex, path: &Path) -> Result<()> {
 /// [`Error::Io`] naming the file; kind [`std::io::ErrorKind::InvalidInput`] when `path` is
 /// not a regular file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_atomic_with(path, |f| f.write_all(bytes))
+}
+
+/// [`write_atomic`] of what `write` writes to the temporary file.
+fn write_atomic_with(path: &Path, write: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>) -> Result<()> {
     let target = save_target(path).map_err(|e| Error::io(path, e))?;
     let path = target.as_path();
     let dir = match path.parent() {
@@ -234,7 +240,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let io = |e| Error::io(path, e);
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
+        write(&mut f)?;
         f.sync_all()?;
         drop(f);
         std::fs::rename(&tmp, path)?;

@@ -17,15 +17,53 @@ const ZSTD: u8 = 1;
 /// that is not a finite number, a threshold or limit out of range, a channel name of the
 /// wrong length, a non-finite default or sample, too many channels or extra samples.
 pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
+    let file = encode(octex)?;
+    let mut out = Vec::with_capacity(file.len());
+    file.write_to(&mut out).expect("writing to a vector");
+    Ok(out)
+}
+
+/// A file's bytes as its header and its sections' stored (compressed) bytes, before they
+/// are laid end to end: [`super::save`] writes them to the file one after another instead of
+/// copying them into one buffer first.
+pub(crate) struct Encoded {
+    header: Vec<u8>,
+    /// Each section's 32-byte header and stored bytes.
+    sections: Vec<([u8; 32], Vec<u8>)>,
+}
+
+impl Encoded {
+    /// The file's length in bytes.
+    pub(crate) fn len(&self) -> usize {
+        self.header.len() + self.sections.iter().map(|(h, s)| h.len() + s.len()).sum::<usize>()
+    }
+
+    /// Writes the file's bytes to `w`.
+    pub(crate) fn write_to(&self, w: &mut impl std::io::Write) -> std::io::Result<()> {
+        w.write_all(&self.header)?;
+        for (h, stored) in &self.sections {
+            w.write_all(h)?;
+            w.write_all(stored)?;
+        }
+        Ok(())
+    }
+}
+
+/// Builds and compresses every section of `octex`'s file (see [`to_bytes`]). Each raw
+/// section is freed once it is compressed and the walk's arrays once the last section that
+/// reads them is built, so that the writer's buffers beside the tree stay near the raw
+/// bytes of two sections (a bake of a 4096^2 atlas held 190 MB of them at once).
+pub(crate) fn encode(octex: &Octex) -> Result<Encoded> {
     // Breadth-first order, the order every per-node section uses, and in the same walk TREE's
     // three byte planes: potential, exists XOR potential, flags with the split bit XOR
-    // (potential != 0) (a node with potential children is always split); the sample holders
-    // and the nodes with extras.
+    // (potential != 0) (a node with potential children is always split), written into
+    // TREE's own buffer (the potential plane in place, the other two appended after the
+    // walk); the number of sample holders and the nodes with extras.
     let live = octex.live.max(1);
     let mut order: Vec<u32> = Vec::with_capacity(live);
-    let (mut pot_plane, mut ex_plane, mut fl_plane) =
-        (Vec::with_capacity(live), Vec::with_capacity(live), Vec::with_capacity(live));
-    let mut holders: Vec<u32> = Vec::new();
+    let (mut tree, mut ex_plane, mut fl_plane) =
+        (Vec::with_capacity(3 * live), Vec::with_capacity(live), Vec::with_capacity(live));
+    let mut holders = 0usize;
     let mut with_extras: Vec<(usize, u32)> = Vec::new();
     order.push(Octex::ROOT.0);
     let mut i = 0;
@@ -39,12 +77,10 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
         }
         let split = nd.flags & flag::SPLIT != 0;
         let pot = if split { nd.potential } else { 0 };
-        pot_plane.push(pot);
+        tree.push(pot);
         ex_plane.push(nd.exists ^ pot);
         fl_plane.push((split as u8 ^ (pot != 0) as u8) | ((nd.flags & flag::MIXED != 0) as u8) << 1);
-        if nd.exists == 0 || nd.exists != nd.potential {
-            holders.push(s);
-        }
+        holders += is_holder(nd.exists, nd.potential) as usize;
         if nd.flags & flag::EXTRAS != 0 {
             with_extras.push((i, s));
         }
@@ -105,19 +141,25 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
         }
     }
 
-    // TREE compresses while SMPL and AREA are built side by side (they only read the tree).
-    let tree = [&pot_plane[..], &ex_plane[..], &fl_plane[..]].concat();
+    let n = order.len();
+    tree.extend_from_slice(&ex_plane);
     drop(ex_plane);
-    let (tree_stored, (smpl, area)) = rayon::join(
-        || compress(&tree),
-        || {
-            rayon::join(
-                || samples_section(octex, &channels, &holders),
-                || area_section(octex, &order, &pot_plane, &fl_plane),
-            )
-        },
-    );
+    tree.extend_from_slice(&fl_plane);
+    drop(fl_plane);
+    // TREE compresses while AREA is built (from TREE's planes), then AREA while SMPL is
+    // built, then SMPL: each raw section is freed once compressed, and the walk's arrays once
+    // the last section that reads them is built.
+    let (tree_stored, area) =
+        rayon::join(|| compress(&tree), || area_section(octex, &order, &tree[..n], &tree[2 * n..]));
+    let tree_len = tree.len();
+    drop(tree);
+    let (area_stored, smpl) = rayon::join(|| compress(&area), || samples_section(octex, &channels, &order, holders));
+    let area_len = area.len();
+    drop((area, order));
     let smpl = smpl?;
+    let smpl_stored = compress(&smpl);
+    let smpl_len = smpl.len();
+    drop(smpl);
 
     // TAGS: extra normal-tagged samples.
     let mut tags = Vec::new();
@@ -155,38 +197,42 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
     let mut tags_full = tagged.to_le_bytes().to_vec();
     tags_full.extend_from_slice(&tags);
 
-    // The other sections compress independently: on all cores (the output does not depend
-    // on it).
-    let (area_stored, smpl_stored) = rayon::join(|| compress(&area), || compress(&smpl));
     let sections: [([u8; 4], usize, Vec<u8>); 6] = [
         (tag::META, meta.len(), compress(&meta)),
         (tag::CHAN, chan.len(), compress(&chan)),
-        (tag::TREE, tree.len(), tree_stored),
-        (tag::AREA, area.len(), area_stored),
-        (tag::SMPL, smpl.len(), smpl_stored),
+        (tag::TREE, tree_len, tree_stored),
+        (tag::AREA, area_len, area_stored),
+        (tag::SMPL, smpl_len, smpl_stored),
         (tag::TAGS, tags_full.len(), compress(&tags_full)),
     ];
-    let mut out = Vec::new();
-    out.extend_from_slice(&MAGIC);
-    out.extend_from_slice(&VERSION.to_le_bytes());
-    out.extend_from_slice(&0u32.to_le_bytes()); // flags
-    out.extend_from_slice(&(sections.len() as u32).to_le_bytes());
-    let crc = crc32fast::hash(&out);
-    out.extend_from_slice(&crc.to_le_bytes());
-    for (t, raw_len, stored) in sections {
-        let mut h = Vec::with_capacity(32);
-        h.extend_from_slice(&t);
-        h.push(ZSTD);
-        h.extend_from_slice(&[0, 0, 0]);
-        h.extend_from_slice(&(raw_len as u64).to_le_bytes());
-        h.extend_from_slice(&(stored.len() as u64).to_le_bytes());
-        h.extend_from_slice(&crc32fast::hash(&stored).to_le_bytes());
-        let hc = crc32fast::hash(&h);
-        h.extend_from_slice(&hc.to_le_bytes());
-        out.extend_from_slice(&h);
-        out.extend_from_slice(&stored);
-    }
-    Ok(out)
+    let mut header = Vec::new();
+    header.extend_from_slice(&MAGIC);
+    header.extend_from_slice(&VERSION.to_le_bytes());
+    header.extend_from_slice(&0u32.to_le_bytes()); // flags
+    header.extend_from_slice(&(sections.len() as u32).to_le_bytes());
+    let crc = crc32fast::hash(&header);
+    header.extend_from_slice(&crc.to_le_bytes());
+    let sections = sections
+        .into_iter()
+        .map(|(t, raw_len, stored)| {
+            let mut h = [0u8; 32];
+            h[..4].copy_from_slice(&t);
+            h[4] = ZSTD;
+            h[8..16].copy_from_slice(&(raw_len as u64).to_le_bytes());
+            h[16..24].copy_from_slice(&(stored.len() as u64).to_le_bytes());
+            h[24..28].copy_from_slice(&crc32fast::hash(&stored).to_le_bytes());
+            let hc = crc32fast::hash(&h[..28]);
+            h[28..].copy_from_slice(&hc.to_le_bytes());
+            (h, stored)
+        })
+        .collect();
+    Ok(Encoded { header, sections })
+}
+
+/// Whether a node holds a primary sample in SMPL: a leaf, or a parent with missing children.
+#[inline]
+fn is_holder(exists: u8, potential: u8) -> bool {
+    exists == 0 || exists != potential
 }
 
 /// `raw` as one zstd frame at the format's level.
@@ -194,44 +240,47 @@ fn compress(raw: &[u8]) -> Vec<u8> {
     zstd::bulk::compress(raw, ZSTD_LEVEL).expect("zstd compression of an in-memory buffer")
 }
 
-/// SMPL: the primary sample of every holder (leaves, and parents with missing children),
-/// channel by channel, each channel delta-coded and split into byte planes, then the
-/// holders' normal codes.
-fn samples_section(octex: &Octex, channels: &[ChannelDesc], holders: &[u32]) -> Result<Vec<u8>> {
-    let h = holders.len();
+/// SMPL: the primary sample of every holder (leaves, and parents with missing children, in
+/// breadth-first `order`; `h` of them), channel by channel, each channel delta-coded and
+/// split into byte planes, then the holders' normal codes.
+fn samples_section(octex: &Octex, channels: &[ChannelDesc], order: &[u32], h: usize) -> Result<Vec<u8>> {
     let rec: usize = channels.iter().map(|c| c.ty.bytes()).sum();
     let mut smpl = vec![0u8; h * (rec + 1)];
+    let holders = || {
+        order.iter().copied().filter(|&s| {
+            let nd = octex.nodes[s as usize];
+            is_holder(nd.exists, nd.potential)
+        })
+    };
     let mut start = 0;
-    let mut gathered = vec![0u8; 0];
     for (c, ch) in channels.iter().enumerate() {
         let b = ch.ty.bytes();
-        gathered.resize(h * b, 0);
-        for (out, &s) in gathered.chunks_exact_mut(b).zip(holders) {
-            octex.raw_primary(NodeId(s), c, out);
-        }
-        if let Some(k) = gathered.chunks_exact(b).position(|v| !ch.ty.stored_is_finite(v)) {
-            return Err(Error::InvalidParameter(format!(
-                "the octex cannot be saved: channel {}: node {} holds a sample that is not a finite number",
-                ch.name, holders[k]
-            )));
-        }
         // Each byte as its difference from the same byte of the previous sample, written
         // straight into byte planes (byte j of every sample together): breadth-first order is
         // Morton order within a level, so neighbours are usually similar (PNG's "sub"
         // filter, across the tree), and the high bytes of floats and the low bits of colours
-        // have different statistics.
+        // have different statistics. Samples are read from the tree one holder at a time
+        // (a gathered copy of the channel cost 3 bytes a holder more).
         let out = &mut smpl[start..start + h * b];
-        for k in (0..h).rev() {
-            for j in 0..b {
-                let v = gathered[k * b + j];
-                let prev = if k > 0 { gathered[(k - 1) * b + j] } else { 0 };
-                out[j * h + k] = v.wrapping_sub(prev);
+        let (mut prev, mut cur) = ([0u8; 16], [0u8; 16]);
+        for (k, s) in holders().enumerate() {
+            let v = &mut cur[..b];
+            octex.raw_primary(NodeId(s), c, v);
+            if !ch.ty.stored_is_finite(v) {
+                return Err(Error::InvalidParameter(format!(
+                    "the octex cannot be saved: channel {}: node {} holds a sample that is not a finite number",
+                    ch.name, s
+                )));
             }
+            for j in 0..b {
+                out[j * h + k] = v[j].wrapping_sub(prev[j]);
+            }
+            std::mem::swap(&mut prev, &mut cur);
         }
         start += h * b;
     }
     let normals = &octex.normals;
-    for (o, &s) in smpl[start..].iter_mut().zip(holders) {
+    for (o, s) in smpl[start..].iter_mut().zip(holders()) {
         *o = normals[s as usize];
     }
     Ok(smpl)
@@ -243,18 +292,16 @@ fn samples_section(octex: &Octex, channels: &[ChannelDesc], holders: &[u32]) -> 
 /// weight never matters: it is the only one), or shares that are exact multiples of 257
 /// (what 8-bit shares read back as, so that reading and writing again gives the same bytes).
 /// See FORMAT.md.
+///
+/// Two passes over the shares: the first picks each group's mode and counts the bytes, the
+/// second writes them straight into the section (a buffer of the fine shares beside the
+/// section took twice its bytes again).
 fn area_section(octex: &Octex, order: &[u32], pot_plane: &[u8], fl_plane: &[u8]) -> Vec<u8> {
     let groups = pot_plane.iter().zip(fl_plane).filter(|&(&p, _)| p != 0).count();
-    let mut modes = vec![0u8; groups.div_ceil(8)];
-    let mut coarse: Vec<u8> = Vec::new();
-    let mut fine: Vec<u16> = Vec::new();
-    let mut q16 = [0u16; 8];
-    let mut g = 0usize;
-    for (k, &s) in order.iter().enumerate() {
+    // Each split node's quantized shares, in its potential children's order.
+    let shares = |k: usize, q16: &mut [u16; 8]| -> usize {
         let pot = pot_plane[k];
-        if pot == 0 {
-            continue;
-        }
+        let s = order[k];
         let nd = octex.nodes[s as usize];
         let a = octex.areas[s as usize];
         let cnt = pot.count_ones() as usize;
@@ -264,22 +311,56 @@ fn area_section(octex: &Octex, order: &[u32], pot_plane: &[u8], fl_plane: &[u8])
             *q = if a > 0.0 { (share / a * 65535.0).round().clamp(0.0, 65535.0) as u16 } else { 0 };
             m &= m - 1;
         }
+        cnt
+    };
+    let modes_len = groups.div_ceil(8);
+    let mut out = vec![0u8; modes_len];
+    let (mut coarse_len, mut fine_len) = (0usize, 0usize);
+    let mut q16 = [0u16; 8];
+    let mut g = 0usize;
+    for k in 0..order.len() {
+        if pot_plane[k] == 0 {
+            continue;
+        }
+        let cnt = shares(k, &mut q16);
         let q = &q16[..cnt];
         // Exact: each share a multiple of 257, together the whole (65535).
         let exact = q.iter().all(|&v| v % 257 == 0) && q.iter().map(|&v| u32::from(v / 257)).sum::<u32>() == 255;
         if cnt == 1 || exact {
-            modes[g / 8] |= 1 << (g % 8);
-            coarse.extend(q[..cnt - 1].iter().map(|&v| (v / 257) as u8));
+            out[g / 8] |= 1 << (g % 8);
+            coarse_len += cnt - 1;
         } else {
-            let pred = super::predicted_last_share(q[..cnt - 1].iter().copied());
-            fine.extend_from_slice(&q[..cnt - 1]);
-            fine.push(q[cnt - 1].wrapping_sub(pred));
+            fine_len += cnt;
         }
         g += 1;
     }
-    let mut out = modes;
-    out.extend_from_slice(&coarse);
-    out.extend(fine.iter().map(|v| *v as u8));
-    out.extend(fine.iter().map(|v| (v >> 8) as u8));
+    out.resize(modes_len + coarse_len + 2 * fine_len, 0);
+    let (modes, rest) = out.split_at_mut(modes_len);
+    let (coarse, rest) = rest.split_at_mut(coarse_len);
+    let (lo, hi) = rest.split_at_mut(fine_len);
+    let (mut c, mut f) = (0usize, 0usize);
+    let mut g = 0usize;
+    for k in 0..order.len() {
+        if pot_plane[k] == 0 {
+            continue;
+        }
+        let cnt = shares(k, &mut q16);
+        let q = &q16[..cnt];
+        if modes[g / 8] & (1 << (g % 8)) != 0 {
+            for &v in &q[..cnt - 1] {
+                coarse[c] = (v / 257) as u8;
+                c += 1;
+            }
+        } else {
+            let pred = super::predicted_last_share(q[..cnt - 1].iter().copied());
+            for (i, &v) in q.iter().enumerate() {
+                let v = if i + 1 == cnt { v.wrapping_sub(pred) } else { v };
+                lo[f] = v as u8;
+                hi[f] = (v >> 8) as u8;
+                f += 1;
+            }
+        }
+        g += 1;
+    }
     out
 }
