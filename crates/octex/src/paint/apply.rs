@@ -323,10 +323,12 @@ pub fn apply_stroke_with(
     settings: &Settings,
     scratch: &mut Scratch,
 ) -> Result<StrokeReport> {
-    apply_stroke_walking(tex, surface, projected, stroke, settings, scratch, Parallel::Auto, Slicing::default())
+    apply_stroke_walking(tex, surface, projected, stroke, settings, scratch, Parallel::Auto, Slicing::default(), true)
 }
 
-/// [`apply_stroke_with`], choosing when the walk plans on all cores.
+/// [`apply_stroke_with`], choosing when the walk plans on all cores and whether it folds
+/// subtrees painted whole with the prune (`fold`; tests compare both).
+#[allow(clippy::too_many_arguments)]
 fn apply_stroke_walking(
     tex: &mut Octex,
     surface: &Surface,
@@ -336,6 +338,7 @@ fn apply_stroke_walking(
     scratch: &mut Scratch,
     parallel: Parallel,
     slicing: Slicing,
+    fold: bool,
 ) -> Result<StrokeReport> {
     let cam = *projected.camera();
     check_camera_and_settings(&cam, settings)?;
@@ -359,7 +362,7 @@ fn apply_stroke_walking(
     );
     let took = clock.elapsed();
     let mut report =
-        apply_coverage_walking(tex, surface, projected, brush, coverage, settings, scratch, parallel, slicing)?;
+        apply_coverage_walking(tex, surface, projected, brush, coverage, settings, scratch, parallel, slicing, fold)?;
     report.timings.coverage += took;
     Ok(report)
 }
@@ -419,6 +422,7 @@ pub fn apply_coverage_with(
         scratch,
         Parallel::Auto,
         Slicing::default(),
+        true,
     )
 }
 
@@ -433,6 +437,7 @@ fn apply_coverage_walking(
     scratch: &mut Scratch,
     parallel: Parallel,
     slicing: Slicing,
+    fold: bool,
 ) -> Result<StrokeReport> {
     let cam = *projected.camera();
     let (channel, target) = match check_camera_and_settings(&cam, settings).and_then(|()| paint_target(tex, brush)) {
@@ -527,21 +532,30 @@ fn apply_coverage_walking(
         slicing,
         images: Images { projected, depth: &depth, coverage: &coverage },
         fail_at_node_limit: if memory_bound { Some(&over_budget) } else { None },
+        // The fold works out a lossless prune's outcome (records compared byte for byte).
+        fold: fold
+            && tex.record_bytes() <= super::walk::FOLD_RECORD
+            && (0..=crate::tree::MAX_DEPTH).all(|d| settings.prune_epsilon_at(d) <= 0.0),
     };
     if memory_bound {
         tex.set_limits(Limits { max_nodes: memory_cap, ..limits });
     }
-    let walked = walk.run(tex, &mut src[..on], &mut dst[..on], &mut report);
+    let mut collapsed = crate::tree::Collapsed::default();
+    let walked = walk.run(tex, &mut src[..on], &mut dst[..on], &mut report, &mut collapsed);
     tex.set_limits(limits);
     scratch.src = src;
     scratch.dst = dst;
     scratch.depth = depth.into_parts();
     scratch.coverage = coverage.into_values();
+    if walked.is_err() {
+        // No prune follows: free what the walk collapsed.
+        tex.release_all_collapsed(&mut collapsed);
+    }
     walked?;
     report.timings.walk = lap();
     report.nodes_added = tex.node_count().saturating_sub(before);
     let s = *settings;
-    report.nodes_removed = tex.prune_dirty(&|d| s.prune_epsilon_at(d));
+    report.nodes_removed = tex.prune_dirty_collapsed(&|d| s.prune_epsilon_at(d), &mut collapsed);
     tex.update_filtered_on(surface);
     report.timings.prune = lap();
     Ok(report)
@@ -774,6 +788,7 @@ mod tests {
                     &mut scratch,
                     parallel,
                     Slicing::default(),
+                    true,
                 )
                 .unwrap();
                 nodes.push((r.nodes_added, r.nodes_removed, r.pixels_painted));
@@ -813,8 +828,18 @@ mod tests {
             let mut t = start.clone();
             let mut scratch = Scratch::default();
             for st in &strokes {
-                apply_stroke_walking(&mut t, &s, &proj, st, &Settings::default(), &mut scratch, parallel, slicing)
-                    .unwrap();
+                apply_stroke_walking(
+                    &mut t,
+                    &s,
+                    &proj,
+                    st,
+                    &Settings::default(),
+                    &mut scratch,
+                    parallel,
+                    slicing,
+                    true,
+                )
+                .unwrap();
             }
             t.validate().unwrap();
             trees.push(t);
@@ -840,6 +865,147 @@ mod tests {
             }
         }
         assert_eq!(trees[1], trees[2], "sliced: the same tree on one core and on all");
+    }
+
+    /// `t` with the samples and normal codes of its free slots cleared.
+    fn live_part(t: &Octex) -> Octex {
+        let mut t = t.clone();
+        for k in 0..t.nodes.len() {
+            if t.nodes[k].flags & crate::tree::flag_bits::FREE != 0 {
+                t.normals[k] = crate::tree::normal::UNTAGGED;
+                for ch in &mut t.channels {
+                    ch.values.get_mut(k).fill(0);
+                }
+            }
+        }
+        t
+    }
+
+    /// The walk's fold of subtrees painted whole with the prune (`Walk::paint_subtree`)
+    /// leaves the very tree (every slot, the free lists, the live count) and the report's
+    /// counts that painting them node by node and pruning after gives: oracle, the same
+    /// strokes with the fold off. Thin models (wing, teapot) and a sphere, one channel and
+    /// two (the general record path), zoomed soft strokes, hard full views from several
+    /// sides (subtrees collapse), a soft full view, erasing, and a lossy prune (no fold).
+    #[test]
+    fn folding_subtrees_gives_the_tree_painting_node_by_node_gives() {
+        use super::super::{Brush, BrushColor, Camera};
+        for (model, channels) in [("wing", 1), ("teapot", 1), ("sphere", 2), ("wing", 2)] {
+            let m = crate::mesh::builtin(model).unwrap();
+            let s = Surface::new(&m);
+            let mut descs = vec![crate::ChannelDesc::color("diffuse", [1.0; 3])];
+            if channels == 2 {
+                descs.push(crate::ChannelDesc::color("spec", [0.2, 0.3, 0.4]));
+            }
+            let start = Octex::new(&s, descs).unwrap();
+            let b = s.bounds();
+            let view = |dir: Vec3, zoom: f32| {
+                let c = b.center();
+                let r = b.extent().length() * zoom;
+                let up = if dir.y.abs() > 0.9 { Vec3::Z } else { Vec3::Y };
+                Camera::new(c + dir.normalize() * r, c, up, 320, 240)
+            };
+            let hard =
+                |rgb: [f32; 3]| Brush { color: BrushColor::Rgb(rgb), radius: 800.0, hardness: 1.0, ..Brush::default() };
+            let soft = |rgb: [f32; 3], r: f32| Brush {
+                color: BrushColor::Rgb(rgb),
+                radius: r,
+                hardness: 0.4,
+                ..Brush::default()
+            };
+            let spec = Brush { channel: "spec".into(), ..hard([0.9, 0.1, 0.1]) };
+            let mut strokes: Vec<(Camera, Stroke, Settings)> = vec![
+                (
+                    view(Vec3::new(0.3, 0.4, 1.0), 0.4),
+                    Stroke::new(soft([1.0, 0.0, 0.0], 25.0), &[[100.0, 80.0], [220.0, 160.0]]),
+                    Settings::default(),
+                ),
+                (
+                    view(Vec3::new(-0.5, 0.2, 1.0), 0.3),
+                    Stroke::new(soft([0.0, 1.0, 0.0], 12.0), &[[140.0, 100.0], [180.0, 140.0]]),
+                    Settings::default(),
+                ),
+                (
+                    view(Vec3::new(0.2, 0.3, 1.0), 0.9),
+                    Stroke::new(hard([0.0, 0.0, 1.0]), &[[160.0, 120.0]]),
+                    Settings::default(),
+                ),
+                (
+                    view(Vec3::new(0.1, -0.3, -1.0), 0.9),
+                    Stroke::new(hard([1.0, 1.0, 0.0]), &[[160.0, 120.0]]),
+                    Settings::default(),
+                ),
+                (
+                    view(Vec3::new(1.0, 0.8, 0.2), 0.3),
+                    Stroke::new(soft([1.0, 0.0, 1.0], 30.0), &[[120.0, 90.0], [200.0, 150.0]]),
+                    Settings::default(),
+                ),
+                (
+                    view(Vec3::new(0.2, 0.3, 1.0), 0.9),
+                    Stroke::new(soft([0.5, 0.5, 0.5], 300.0), &[[160.0, 120.0]]),
+                    Settings::default(),
+                ),
+                (
+                    view(Vec3::new(-1.0, 0.5, 0.3), 0.9),
+                    Stroke::new(hard([1.0, 1.0, 1.0]), &[[160.0, 120.0]]),
+                    Settings::default(),
+                ),
+                (
+                    view(Vec3::new(0.3, 0.4, 1.0), 0.4),
+                    Stroke::new(
+                        Brush { mode: BrushMode::Erase, radius: 20.0, hardness: 0.3, ..Brush::default() },
+                        &[[120.0, 120.0], [200.0, 100.0]],
+                    ),
+                    Settings::default(),
+                ),
+                (
+                    view(Vec3::new(0.0, 1.0, 0.2), 0.9),
+                    Stroke::new(hard([0.2, 0.4, 0.6]), &[[160.0, 120.0]]),
+                    Settings { prune_epsilon: Some(0.02), ..Settings::default() },
+                ),
+                (
+                    view(Vec3::new(0.3, -0.4, 1.0), 0.9),
+                    Stroke::new(hard([1.0, 1.0, 1.0]), &[[160.0, 120.0]]),
+                    Settings::default(),
+                ),
+            ];
+            if channels == 2 {
+                strokes.insert(
+                    3,
+                    (
+                        view(Vec3::new(0.2, 0.3, 1.0), 0.9),
+                        Stroke::new(spec.clone(), &[[160.0, 120.0]]),
+                        Settings::default(),
+                    ),
+                );
+            }
+            let (mut folded, mut plain) = (start.clone(), start);
+            let (mut sa, mut sb) = (Scratch::default(), Scratch::default());
+            for (i, (cam, st, settings)) in strokes.iter().enumerate() {
+                let proj = ProjectedSurface::new(&s, cam);
+                let walk = |t: &mut Octex, sc: &mut Scratch, fold: bool| {
+                    apply_stroke_walking(t, &s, &proj, st, settings, sc, Parallel::Auto, Slicing::default(), fold)
+                        .unwrap()
+                };
+                let ra = walk(&mut folded, &mut sa, true);
+                let rb = walk(&mut plain, &mut sb, false);
+                folded.validate().unwrap();
+                assert_eq!(
+                    (ra.nodes_added, ra.nodes_removed, ra.pixels_painted, ra.changed_nodes.len(), ra.dirty),
+                    (rb.nodes_added, rb.nodes_removed, rb.pixels_painted, rb.changed_nodes.len(), rb.dirty),
+                    "{model} ({channels} channels), stroke {i}"
+                );
+                // Free slots keep what they held last, which no lookup, file or new node reads
+                // (a block handed out again is rewritten): the fold does not paint the
+                // samples of nodes that the prune frees, so those are left out.
+                assert!(
+                    live_part(&folded) == live_part(&plain),
+                    "{model} ({channels} channels), stroke {i}: the trees differ"
+                );
+            }
+        }
+        let collapsed = super::super::walk::COLLAPSED_NODES.with(|c| c.get());
+        assert!(collapsed > 1000, "the folds collapsed {collapsed} nodes: the fold was not exercised");
     }
 
     #[test]

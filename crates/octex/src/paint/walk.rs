@@ -48,7 +48,13 @@ use crate::error::Result;
 use crate::geom::Aabb;
 use crate::surface::Surface;
 use crate::tree::build::ChildGeometry;
-use crate::tree::{NodeId, Octex, Value, LATTICE_BITS};
+use crate::tree::{flag_bits as flag, Collapsed, Node, NodeId, Octex, Value, LATTICE_BITS};
+
+#[cfg(test)]
+thread_local! {
+    /// Nodes the folds of this thread collapsed (tests check that the fold ran).
+    pub(super) static COLLAPSED_NODES: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
 
 /// One visible pixel of a stroke, in model space. 16 bytes: a full view moves millions of
 /// them several times.
@@ -417,15 +423,146 @@ struct Out<'a> {
     report: &'a mut StrokeReport,
     /// [`Walk::paint_subtree`]'s buffers, kept across the cells of a walk.
     subtree: &'a mut SubtreeBuffers,
+    /// The subtrees collapsed so far, for the prune after the walk.
+    collapsed: &'a mut Collapsed,
 }
 
-/// The stack and triangle lists of [`Walk::paint_subtree`], kept across its calls (a stroke
-/// paints hundreds of subtrees; each would allocate both).
+/// The triangle lists and outcomes of [`Walk::paint_subtree`], kept across its calls (a
+/// stroke paints hundreds of subtrees; each would allocate both).
 #[derive(Default)]
 struct SubtreeBuffers {
-    /// (node, cell, its triangles as a range of `tris`).
-    stack: Vec<(NodeId, Aabb, u32, u32)>,
     tris: Vec<SubtreeTri>,
+    /// The outcomes of the children of the nodes on the path being folded.
+    folds: Vec<Fold>,
+}
+
+/// What [`Walk::fold_node`] works with besides the tree.
+struct FoldBuffers<'a> {
+    /// Each node's triangles (with `by_triangles`), a range of this list.
+    tris: &'a mut Vec<SubtreeTri>,
+    folds: &'a mut Vec<Fold>,
+    collapsed: &'a mut Collapsed,
+    report: &'a mut StrokeReport,
+}
+
+/// What every node of a subtree [`Walk::paint_subtree`] paints shares.
+struct FoldCx<'a> {
+    groups: &'a Composites,
+    stored: &'a StoredGroups,
+    mixed_above: bool,
+    by_triangles: bool,
+    /// Cosine of the merge threshold, as `Octex::composite` computes it.
+    cos_t: f32,
+    /// The painted channel's bytes in a record, and its type.
+    range: std::ops::Range<usize>,
+    ty: crate::tree::ChannelType,
+    /// The record of a sample painted at full coverage when the tree has one channel.
+    target: Option<FoldRecord>,
+    picks: TagPicks,
+}
+
+/// [`StoredGroups::pick`] of each normal code's direction, worked out once per code for
+/// the groups of one [`Walk::paint_subtree`] (most nodes' tags are a few codes).
+struct TagPicks([std::cell::Cell<u8>; 256]);
+
+impl Default for TagPicks {
+    fn default() -> Self {
+        TagPicks(std::array::from_fn(|_| std::cell::Cell::new(TagPicks::UNKNOWN)))
+    }
+}
+
+impl TagPicks {
+    /// Not worked out yet.
+    const UNKNOWN: u8 = u8::MAX - 1;
+
+    /// The group a lookup with tag `code` reads among `stored` (none for an untagged code).
+    fn pick(&self, code: u8, stored: &StoredGroups, cos_threshold: f32) -> Option<usize> {
+        let c = &self.0[usize::from(code)];
+        if c.get() == Self::UNKNOWN {
+            let p = crate::tree::normal::decode(code).and_then(|m| stored.pick(m, cos_threshold));
+            c.set(p.map_or(NO_VOTE, |i| i as u8));
+        }
+        (c.get() != NO_VOTE).then(|| usize::from(c.get()))
+    }
+}
+
+/// The most bytes a sample's record (every channel) may have for [`Walk::fold`] to fold
+/// subtrees: records are kept inline and compared as one array.
+pub(super) const FOLD_RECORD: usize = 32;
+
+/// One sample's record over every channel, as the tree stores it (zero past its end).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct FoldRecord([u8; FOLD_RECORD]);
+
+impl FoldRecord {
+    const ZERO: FoldRecord = FoldRecord([0; FOLD_RECORD]);
+
+    /// The record of node `n`'s primary sample.
+    fn of(tex: &Octex, n: NodeId) -> FoldRecord {
+        let mut r = [0u8; FOLD_RECORD];
+        let mut at = 0;
+        for ch in &tex.channels {
+            let b = ch.values.get(n.0 as usize);
+            r[at..at + b.len()].copy_from_slice(b);
+            at += b.len();
+        }
+        FoldRecord(r)
+    }
+}
+
+/// How a node of a subtree [`Walk::paint_subtree`] paints takes the paint.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+enum Take {
+    /// It does not (it holds no sample, or faces no group).
+    #[default]
+    Nothing,
+    /// Its one sample takes coverage `cov` (`Octex::composite` with `normal`), and normal
+    /// code `code` when set (tagged or merged).
+    Primary { cov: f32, normal: Option<Vec3>, code: Option<u8> },
+    /// As [`Walk::composite_by_lookup`] paints it.
+    ByLookup,
+    /// As `Octex::composite_pieces` paints it.
+    Pieces,
+}
+
+/// What painting a node of a subtree and the prune after the walk leave of it.
+#[derive(Debug, Clone, Copy)]
+enum Fold {
+    /// A leaf of one sample, no tagged extra, nothing of it written yet.
+    Leaf(FoldLeaf),
+    /// Written as painting node by node writes it: the prune decides the rest.
+    Written,
+}
+
+/// See [`Fold::Leaf`].
+#[derive(Debug, Clone, Copy)]
+struct FoldLeaf {
+    /// Its sample and normal code once painted and pruned.
+    record: FoldRecord,
+    code: u8,
+    /// Its own sample takes paint (`take`).
+    painted: bool,
+    take: Take,
+    /// The blocks its prune frees below it, in order: a range of [`Collapsed::blocks`],
+    /// empty when it was a leaf already.
+    blocks: (u32, u32),
+    /// The nodes below it that go.
+    removed: u32,
+    /// Its own block when it is a leaf that was split (all its slots free): freed by its
+    /// parent's prune if that removes it.
+    block: Option<(u32, u8)>,
+}
+
+impl FoldLeaf {
+    /// True when its subtree collapses into it.
+    fn collapsed(&self) -> bool {
+        self.blocks.0 < self.blocks.1
+    }
+
+    /// True when the stroke marks it (so the prune visits its parent).
+    fn changed(&self) -> bool {
+        self.painted || self.collapsed()
+    }
 }
 
 /// A triangle of [`Walk::paint_subtree`]'s lists, with what the subtree's cells test it
@@ -492,6 +629,10 @@ pub(super) struct Walk<'a> {
     /// When set, reaching the tree's node limit ends the walk with this error (the limit
     /// stands for the memory budget then: see `apply::stroke_memory`).
     pub fail_at_node_limit: Option<&'a (dyn Fn() -> crate::Error + Sync)>,
+    /// Whether subtrees painted whole are folded with the prune after the walk (see
+    /// [`Walk::paint_subtree`]): only when that prune is lossless (it compares records
+    /// byte for byte) and records fit [`FOLD_RECORD`].
+    pub fold: bool,
 }
 
 #[inline]
@@ -505,7 +646,16 @@ fn lerp(v: Value, t: Value, c: f32) -> Value {
 
 impl Walk<'_> {
     /// Paints the pixels `px` (any order; `tmp` is scratch of the same length) into `tex`.
-    pub fn run(&self, tex: &mut Octex, px: &mut [Px], tmp: &mut [Px], report: &mut StrokeReport) -> Result<()> {
+    /// Subtrees collapsed on the way wait in `collapsed` for the prune after the walk
+    /// ([`Octex::prune_dirty_collapsed`]).
+    pub fn run(
+        &self,
+        tex: &mut Octex,
+        px: &mut [Px],
+        tmp: &mut [Px],
+        report: &mut StrokeReport,
+        collapsed: &mut Collapsed,
+    ) -> Result<()> {
         if px.is_empty() {
             return Ok(());
         }
@@ -533,7 +683,7 @@ impl Walk<'_> {
         // The level at which each table was made: a table made at level m is read while
         // planning levels m + 1 to m + 3 at most, then freed.
         let mut made_at = vec![0usize; tables.len()];
-        self.walk_levels(tex, px, tmp, vec![root], 0, &mut tables, &mut made_at, &[], 0, report)
+        self.walk_levels(tex, px, tmp, vec![root], 0, &mut tables, &mut made_at, &[], 0, report, collapsed)
     }
 
     /// Walks the cells of `level` (at `depth`, inheriting the candidate triangles
@@ -560,6 +710,7 @@ impl Walk<'_> {
         inherited: &[u32],
         floor: usize,
         report: &mut StrokeReport,
+        collapsed: &mut Collapsed,
     ) -> Result<()> {
         // Tables below `floor` belong to the levels above a slice: kept until they are done.
         let mut freed = floor;
@@ -573,7 +724,8 @@ impl Walk<'_> {
             if level.len() > self.slicing.max_level {
                 for slice in level.chunks(self.slicing.slice.max(1)) {
                     let floor = tables.len();
-                    self.walk_levels(tex, px, tmp, slice.to_vec(), depth, tables, made_at, cands, floor, report)?;
+                    let slice = slice.to_vec();
+                    self.walk_levels(tex, px, tmp, slice, depth, tables, made_at, cands, floor, report, collapsed)?;
                 }
                 break;
             }
@@ -585,7 +737,13 @@ impl Walk<'_> {
             let mut next = std::mem::take(&mut spare);
             next_cands.clear();
             let pixels = level.last().map_or(0, |it| it.b) - level[0].a;
-            let mut out = Out { next: &mut next, cands: &mut next_cands, report: &mut *report, subtree: &mut subtree };
+            let mut out = Out {
+                next: &mut next,
+                cands: &mut next_cands,
+                report: &mut *report,
+                subtree: &mut subtree,
+                collapsed: &mut *collapsed,
+            };
             let parallel = match self.parallel {
                 Parallel::Auto => level.len() >= PARALLEL_CELLS || pixels >= PARALLEL_PIXELS,
                 Parallel::Always => true,
@@ -594,8 +752,10 @@ impl Walk<'_> {
             if parallel {
                 for batch in level.chunks(PLAN_BATCH) {
                     let ctx = LevelCtx { tables, cands };
-                    let plans = self.plan_level(tex, batch, px, tmp, &ctx);
-                    for (it, mut plan) in batch.iter().zip(plans) {
+                    let mut plans = self.plan_level(tex, batch, px, tmp, &ctx);
+                    // (Plans are applied in place: moving each out of the list copied
+                    // hundreds of bytes a cell.)
+                    for (it, plan) in batch.iter().zip(plans.iter_mut()) {
                         let found = plan.cands.take().unwrap_or_default();
                         self.apply(tex, it, plan, px, tmp, tables, &found, &mut out)?;
                     }
@@ -608,8 +768,8 @@ impl Walk<'_> {
                     let (b0, b1) = (&mut px[it.a..it.b], &mut tmp[it.a..it.b]);
                     let (cur, other) = if it.buf == 0 { (b0, b1) } else { (b1, b0) };
                     let ctx = LevelCtx { tables, cands };
-                    let plan = self.plan(tex, it, cur, other, &ctx, &mut scratch);
-                    self.apply(tex, it, plan, px, tmp, tables, &scratch, &mut out)?;
+                    let mut plan = self.plan(tex, it, cur, other, &ctx, &mut scratch);
+                    self.apply(tex, it, &mut plan, px, tmp, tables, &scratch, &mut out)?;
                 }
             }
             made_at.resize(tables.len(), depth);
@@ -908,7 +1068,7 @@ impl Walk<'_> {
         &self,
         tex: &mut Octex,
         it: &Item,
-        mut p: Plan,
+        p: &mut Plan,
         b0: &[Px],
         b1: &[Px],
         tables: &mut Vec<Vec<Summary>>,
@@ -964,13 +1124,15 @@ impl Walk<'_> {
         for o in (0..8u8).filter(|o| p.unseen & (1 << o) != 0) {
             if let Some(child) = tex.probe_child(node, usize::from(o)) {
                 let cell = it.cell.octant(usize::from(o));
-                self.paint_subtree(tex, child, &cell, &p.unseen_groups, tex.is_mixed(node), report, out.subtree);
+                let mixed = tex.is_mixed(node);
+                self.paint_subtree(tex, child, &cell, &p.unseen_groups, mixed, report, out.subtree, out.collapsed);
             }
         }
         for (o, groups) in &p.own_children {
             if let Some(child) = tex.probe_child(node, usize::from(*o)) {
                 let cell = it.cell.octant(usize::from(*o));
-                self.paint_subtree(tex, child, &cell, groups, tex.is_mixed(node), report, out.subtree);
+                let mixed = tex.is_mixed(node);
+                self.paint_subtree(tex, child, &cell, groups, mixed, report, out.subtree, out.collapsed);
             }
         }
         let new_id = p.new_table.take().map(|t| {
@@ -1015,6 +1177,15 @@ impl Walk<'_> {
     /// Below a thin part (`mixed_above`), a one-sided cell takes only the group facing its
     /// own surface, and none when it faces away from all of them (the other side of a wing
     /// holds no pixel of this view).
+    ///
+    /// The paint and the prune after the walk are folded together here (when the prune is
+    /// lossless, [`Walk::fold`]): the subtree is walked depth first and each node's outcome
+    /// is worked out from its children's before anything is written ([`Fold`]). Where the
+    /// prune would take every child of a node away (a region painted evenly by a hard
+    /// stroke), nothing below is written: the node ends as a leaf in its parent's outcome,
+    /// and the highest node that ends so is written as that leaf, with the blocks below it
+    /// left in `collapsed` for the prune to free ([`Collapsed`]). Elsewhere the nodes are
+    /// written as painting them one by one writes them, and the prune decides.
     #[allow(clippy::too_many_arguments)]
     fn paint_subtree(
         &self,
@@ -1025,11 +1196,11 @@ impl Walk<'_> {
         mixed_above: bool,
         report: &mut StrokeReport,
         buffers: &mut SubtreeBuffers,
+        collapsed: &mut Collapsed,
     ) {
         if groups.is_empty() {
             return;
         }
-        let (t, ch) = (self.target, self.channel);
         let stored = StoredGroups::of(groups);
         // Below a thin part, one-sided nodes are decided by the triangles in their cells
         // ([`Walk::lookup_group`]), unless some group paints every sample. Those triangles
@@ -1037,8 +1208,9 @@ impl Walk<'_> {
         // test, in the same order (a subset of the parent's, as the child's cell lies in
         // the parent's), so one query at the subtree's root serves the whole subtree.
         let by_triangles = mixed_above && groups.iter().all(|g| g.0.is_some());
-        let SubtreeBuffers { stack, tris } = buffers;
+        let SubtreeBuffers { tris, folds } = buffers;
         tris.clear();
+        folds.clear();
         if by_triangles {
             let mut ids = Vec::new();
             self.surface.query_box(cell, &mut ids);
@@ -1048,55 +1220,287 @@ impl Walk<'_> {
                 bounds: crate::mesh::bvh::triangle_box(self.surface.triangle(tri)),
             }));
         }
-        // (node, cell, its triangles as a range of `tris`): a stack, so when an entry is
-        // popped the ranges past its own (of entries already done) are free again.
-        stack.clear();
-        stack.push((root, *cell, 0u32, tris.len() as u32));
-        while let Some((n, c, lo, hi)) = stack.pop() {
-            tris.truncate(hi as usize);
-            for (o, k) in tex.children(n) {
-                let cc = c.octant(o);
-                let start = tris.len() as u32;
-                if by_triangles {
+        let ch = self.channel;
+        let cx = FoldCx {
+            groups,
+            stored: &stored,
+            mixed_above,
+            by_triangles,
+            cos_t: tex.normal_threshold_deg().to_radians().cos(),
+            picks: TagPicks::default(),
+            range: tex.extra_range(ch),
+            ty: tex.channel(ch).ty,
+            target: (tex.channel_count() == 1 && tex.record_bytes() <= FOLD_RECORD).then(|| {
+                let mut r = FoldRecord::ZERO;
+                tex.channel(ch).ty.encode(self.target, &mut r.0[..tex.record_bytes()]);
+                r
+            }),
+        };
+        let hi = tris.len() as u32;
+        let mut bufs = FoldBuffers { tris, folds, collapsed, report: &mut *report };
+        if let Fold::Leaf(leaf) = self.fold_node(tex, root, cell, (0, hi), false, &cx, &mut bufs) {
+            self.settle(tex, root, &leaf, &cx, bufs.collapsed);
+        }
+        report.dirty = report.dirty.union(cell);
+    }
+
+    /// How node `n` of a subtree [`Walk::paint_subtree`] paints takes the paint, read before
+    /// anything is written; `lookup` is [`Walk::lookup_group`] of the node's cell for a tag.
+    fn take(&self, tex: &Octex, n: NodeId, node: &Node, cx: &FoldCx, lookup: impl FnOnce(u8) -> Option<usize>) -> Take {
+        use crate::tree::normal;
+        // (`Octex::holds_sample`, `sample_count` and `is_mixed` of the record read once.)
+        if !(node.exists == 0 || node.exists != node.potential) {
+            return Take::Nothing;
+        }
+        let one = node.flags & flag::EXTRAS == 0 || tex.sample_count(n) == 1;
+        let mixed = node.flags & flag::MIXED != 0;
+        if cx.mixed_above && !mixed && one {
+            // A one-sided node below a thin part takes what a lookup of its surface
+            // would read where the thin part's cell stands for it (a fresh tree): the
+            // group whose stored (quantized) normal is closest to the surface normal,
+            // if within the threshold, else nothing (the untagged sample). Decided
+            // from the node's own triangles, by area, not from its quantized tag: at a
+            // crease of about the threshold's angle the tag alone picks the other way.
+            let code = tex.primary_normal_code(n);
+            let Some(k) = lookup(code) else {
+                return Take::Nothing;
+            };
+            let (g, cov) = cx.groups[k];
+            if normal::decode(code).is_some() {
+                // Its one sample is what every lookup of it reads: paint it, keep its tag.
+                return Take::Primary { cov, normal: None, code: None };
+            }
+            // (`Octex::composite` tags the one sample of a one-sided node in place.)
+            let code = g.and_then(|d| d.try_normalize()).map(normal::encode);
+            return Take::Primary { cov, normal: g, code };
+        }
+        if cx.mixed_above {
+            return Take::ByLookup;
+        }
+        let &[(g, cov)] = &cx.groups[..] else { return Take::Pieces };
+        if !one {
+            return Take::Pieces;
+        }
+        // What `Octex::composite` does with one piece on a node of one sample: paint it,
+        // and tag it (untagged, one-sided) or merge the tags (within the threshold); a new
+        // tagged sample otherwise.
+        let Some(dir) = g.and_then(|d| d.try_normalize()) else {
+            return Take::Primary { cov, normal: g, code: None };
+        };
+        let code = tex.primary_normal_code(n);
+        match normal::decode(code) {
+            None if !mixed => Take::Primary { cov, normal: g, code: Some(normal::encode(dir)) },
+            None => Take::Pieces,
+            Some(nd) if nd.dot(dir) >= cx.cos_t => {
+                let avg = normal::encode((nd + dir).try_normalize().unwrap_or(dir));
+                Take::Primary { cov, normal: g, code: (avg != code).then_some(avg) }
+            }
+            Some(_) => Take::Pieces,
+        }
+    }
+
+    /// Writes `take` into node `n` as painting node by node does.
+    fn write_take(&self, tex: &mut Octex, n: NodeId, take: Take, cx: &FoldCx) {
+        let (t, ch) = (self.target, self.channel);
+        match take {
+            Take::Nothing => {}
+            Take::Primary { cov, normal, .. } => tex.composite(n, normal, ch, |v| lerp(v, t, cov)),
+            Take::ByLookup => self.composite_by_lookup(tex, n, cx.groups, cx.stored),
+            Take::Pieces => tex.composite_pieces(n, cx.groups, ch, |v, c| lerp(v, t, c)),
+        }
+    }
+
+    /// Paints the subtree at `n` (cell `cell`, its triangles `lo..hi` of the buffers' list)
+    /// and works out what the prune after the walk leaves of it: [`Fold::Leaf`], nothing
+    /// written yet, or [`Fold::Written`].
+    #[allow(clippy::too_many_arguments)]
+    fn fold_node(
+        &self,
+        tex: &mut Octex,
+        n: NodeId,
+        cell: &Aabb,
+        (lo, hi): (u32, u32),
+        alike: bool,
+        cx: &FoldCx,
+        bufs: &mut FoldBuffers,
+    ) -> Fold {
+        let node = tex.nodes[n.0 as usize];
+        // Without `alike`, `lo..hi` are the node's triangles, and they may all vote alike
+        // (then so do its descendants', subsets of them). With it, `lo..hi` are an
+        // ancestor's, all voting alike, and the node's are those of them that meet its
+        // cell: filtered only where the lookup needs them, where the node's tag votes
+        // otherwise (the vote wins where one of them has area in the cell, and where none
+        // does the tag decides, the vote again when it votes alike).
+        let from_above = alike;
+        let alike = from_above || {
+            let t = &bufs.tris[lo as usize..hi as usize];
+            t.first().is_some_and(|f| t[1..].iter().all(|e| e.vote == f.vote))
+        };
+        let lookup = |code: u8| {
+            if !from_above {
+                let t = &bufs.tris[lo as usize..hi as usize];
+                return self.lookup_group(cell, cx.groups, cx.stored, code, t, alike, &cx.picks);
+            }
+            let vote = bufs.tris[lo as usize].vote;
+            let vote = (vote != NO_VOTE).then_some(usize::from(vote));
+            if cx.groups.iter().all(|g| g.0.is_some()) && cx.picks.pick(code, cx.stored, self.cos_threshold) == vote {
+                return vote;
+            }
+            let s = bufs.tris.len();
+            for i in lo as usize..hi as usize {
+                let e = bufs.tris[i];
+                if e.bounds.overlaps(cell) {
+                    bufs.tris.push(e);
+                }
+            }
+            let r = self.lookup_group(cell, cx.groups, cx.stored, code, &bufs.tris[s..], true, &cx.picks);
+            bufs.tris.truncate(s);
+            r
+        };
+        let take = self.take(tex, n, &node, cx, lookup);
+        if take != Take::Nothing {
+            bufs.report.changed_nodes.push(n);
+        }
+        let start = bufs.collapsed.blocks.len() as u32;
+        let base = bufs.folds.len();
+        for o in (0..8).filter(|o| node.exists & (1 << o) != 0) {
+            let k = NodeId(node.slot_of(o));
+            let cc = cell.octant(o);
+            let f = if alike {
+                self.fold_node(tex, k, &cc, (lo, hi), true, cx, bufs)
+            } else {
+                let s = bufs.tris.len();
+                if cx.by_triangles {
                     // (The test of `Surface::triangle_overlaps_box`, on the bounds kept.)
                     for i in lo as usize..hi as usize {
-                        let e = tris[i];
+                        let e = bufs.tris[i];
                         if e.bounds.overlaps(&cc) {
-                            tris.push(e);
+                            bufs.tris.push(e);
                         }
                     }
                 }
-                stack.push((k, cc, start, tris.len() as u32));
-            }
-            if !tex.holds_sample(n) {
-                continue;
-            }
-            if mixed_above && !tex.is_mixed(n) && tex.sample_count(n) == 1 {
-                // A one-sided node below a thin part takes what a lookup of its surface
-                // would read where the thin part's cell stands for it (a fresh tree): the
-                // group whose stored (quantized) normal is closest to the surface normal,
-                // if within the threshold, else nothing (the untagged sample). Decided
-                // from the node's own triangles, by area, not from its quantized tag: at a
-                // crease of about the threshold's angle the tag alone picks the other way.
-                let code = tex.primary_normal_code(n);
-                let Some(k) = self.lookup_group(&c, groups, &stored, code, &tris[lo as usize..hi as usize]) else {
-                    continue;
-                };
-                let (g, cov) = groups[k];
-                if crate::tree::normal::decode(code).is_some() {
-                    // Its one sample is what every lookup of it reads: paint it, keep its tag.
-                    tex.composite(n, None, ch, |v| lerp(v, t, cov));
-                } else {
-                    tex.composite(n, g, ch, |v| lerp(v, t, cov));
-                }
-            } else if mixed_above {
-                self.composite_by_lookup(tex, n, groups, &stored);
-            } else {
-                tex.composite_pieces(n, groups, ch, |v, c| lerp(v, t, c));
-            }
-            report.changed_nodes.push(n);
+                let f = self.fold_node(tex, k, &cc, (s as u32, bufs.tris.len() as u32), false, cx, bufs);
+                bufs.tris.truncate(s);
+                f
+            };
+            bufs.folds.push(f);
         }
-        report.dirty = report.dirty.union(cell);
+        let leaf = self.fold_prune(tex, n, &node, take, &bufs.folds[base..], start, cx, &mut bufs.collapsed.blocks);
+        if let Some(leaf) = leaf {
+            bufs.folds.truncate(base);
+            return Fold::Leaf(leaf);
+        }
+        for (i, o) in (base..).zip((0..8).filter(|o| node.exists & (1 << o) != 0)) {
+            if let Fold::Leaf(l) = bufs.folds[i] {
+                self.settle(tex, NodeId(node.slot_of(o)), &l, cx, bufs.collapsed);
+            }
+        }
+        bufs.folds.truncate(base);
+        self.write_take(tex, n, take, cx);
+        Fold::Written
+    }
+
+    /// What the prune after the walk makes of node `n`, taking `take`, whose children's
+    /// outcomes are `folds`: a leaf of one sample when the node ends as one (it was one, or
+    /// every child ends as one that the prune then removes), its blocks queued on
+    /// `blocks` (from `start`) in the order the prune frees them; `None` when the prune
+    /// keeps children, or when the outcome is not one this fold works out (tagged extra
+    /// samples, a thin part's node, a lossy prune).
+    #[allow(clippy::too_many_arguments)]
+    fn fold_prune(
+        &self,
+        tex: &Octex,
+        n: NodeId,
+        node: &Node,
+        take: Take,
+        folds: &[Fold],
+        start: u32,
+        cx: &FoldCx,
+        blocks: &mut Vec<(u32, u8)>,
+    ) -> Option<FoldLeaf> {
+        if !self.fold || node.flags & flag::EXTRAS != 0 {
+            return None;
+        }
+        let painted = match take {
+            Take::Nothing => false,
+            Take::Primary { .. } => true,
+            Take::ByLookup | Take::Pieces => return None,
+        };
+        if folds.iter().any(|f| matches!(f, Fold::Written)) {
+            return None;
+        }
+        let leaves = || folds.iter().filter_map(|f| if let Fold::Leaf(l) = f { Some(l) } else { None });
+        // The prune visits dirty nodes only: one nothing marked stays as it is.
+        if !(folds.is_empty() || painted || node.flags & flag::DIRTY != 0 || leaves().any(FoldLeaf::changed)) {
+            return None;
+        }
+        let mut code = tex.primary_normal_code(n);
+        let full = matches!(take, Take::Primary { cov, .. } if cov >= 1.0);
+        let mut record = match cx.target {
+            // Full coverage on the one channel: the record is the target's, whatever it was.
+            Some(t) if full => t,
+            _ => FoldRecord::of(tex, n),
+        };
+        if let Take::Primary { cov, code: c, .. } = take {
+            if !(full && cx.target.is_some()) {
+                let part = &mut record.0[cx.range.clone()];
+                let v = cx.ty.decode(part);
+                cx.ty.encode(lerp(v, self.target, cov), part);
+            }
+            if let Some(c) = c {
+                code = c;
+            }
+        }
+        if folds.is_empty() {
+            let block =
+                (node.first_child != crate::tree::NONE).then(|| (node.first_child, node.potential.count_ones() as u8));
+            return Some(FoldLeaf { record, code, painted, take, blocks: (start, start), removed: 0, block });
+        }
+        // `Octex::prune_node` on children that are all leaves of one sample (a lossless
+        // prune compares their records' bytes).
+        let nl = folds.len();
+        if node.exists == node.potential {
+            let own = leaves().filter(|l| l.record == record).count();
+            let mut best = (own, None);
+            for a in leaves() {
+                if best.0 == nl {
+                    break;
+                }
+                let m = leaves().filter(|b| b.record == a.record).count();
+                if m > best.0 {
+                    best = (m, Some((a.record, a.code)));
+                }
+            }
+            if best.0 < 2 && node.potential.count_ones() > 1 {
+                return None;
+            }
+            if let Some((r, c)) = best.1 {
+                record = r;
+                code = c;
+            }
+        }
+        if !leaves().all(|l| l.record == record) {
+            return None;
+        }
+        // Every child goes: what the prune frees below them, then the blocks of the
+        // children that are split leaves, then the node's own block.
+        blocks.extend(leaves().filter_map(|l| l.block));
+        blocks.push((node.first_child, node.potential.count_ones() as u8));
+        let removed = leaves().map(|l| l.removed + 1).sum();
+        Some(FoldLeaf { record, code, painted, take, blocks: (start, blocks.len() as u32), removed, block: None })
+    }
+
+    /// Writes a leaf a fold worked out into node `n`: as painted, or, where its subtree
+    /// collapses into it, as the leaf the prune would leave, its blocks queued in `collapsed`.
+    fn settle(&self, tex: &mut Octex, n: NodeId, leaf: &FoldLeaf, cx: &FoldCx, collapsed: &mut Collapsed) {
+        if !leaf.collapsed() {
+            self.write_take(tex, n, leaf.take, cx);
+            return;
+        }
+        tex.collapse_into(n.0, &leaf.record.0, leaf.code);
+        #[cfg(test)]
+        COLLAPSED_NODES.with(|c| c.set(c.get() + leaf.removed as usize));
+        collapsed.roots.insert(n.0, (leaf.blocks.0, leaf.blocks.1, leaf.removed));
     }
 
     /// Composites `groups` (a thin part's paint) into the samples of `n` as a lookup where
@@ -1144,6 +1548,10 @@ impl Walk<'_> {
     /// threshold (or for none). `None` when "none" wins; the node's tag `code` decides when
     /// no triangle is found. `tris` are the cell's box query ([`Surface::query_box`]) with their votes,
     /// `stored` the groups' [`StoredGroups`].
+    ///
+    /// `alike` says that every triangle of `tris` votes as the first does (known from the
+    /// cell's parent, whose triangles include them); `picks` caches what each tag votes.
+    #[allow(clippy::too_many_arguments)]
     fn lookup_group(
         &self,
         cell: &Aabb,
@@ -1151,13 +1559,13 @@ impl Walk<'_> {
         stored: &StoredGroups,
         code: u8,
         tris: &[SubtreeTri],
+        alike: bool,
+        picks: &TagPicks,
     ) -> Option<usize> {
-        use crate::tree::normal;
         if let Some(i) = groups.iter().position(|g| g.0.is_none()) {
             // Paint for every sample: every lookup reads it.
             return Some(i);
         }
-        let pick = |m: Vec3| stored.pick(m, self.cos_threshold);
         let mut poly = [Vec3::ZERO; 12];
         // The area of triangle `k` in the cell, when it has some.
         let area_in = |k: u32, poly: &mut [Vec3; 12]| {
@@ -1171,12 +1579,12 @@ impl Walk<'_> {
         let vote_of = |e: &SubtreeTri| (e.vote != NO_VOTE).then_some(usize::from(e.vote));
         if let Some(first) = tris.first() {
             let vote = vote_of(first);
-            if tris[1..].iter().all(|e| e.vote == first.vote) {
+            if alike || tris[1..].iter().all(|e| e.vote == first.vote) {
                 // Every triangle votes alike (most cells: a smooth patch): that vote wins
                 // as soon as one of them has area in the cell, so clip only until one does;
                 // and not at all when the node's tag, which decides where none has, votes
                 // alike too (most cells again: the tag came from that surface's paint).
-                let by_tag = normal::decode(code).and_then(pick);
+                let by_tag = picks.pick(code, stored, self.cos_threshold);
                 if by_tag == vote || tris.iter().any(|e| area_in(e.tri, &mut poly).is_some()) {
                     return vote;
                 }
@@ -1191,7 +1599,7 @@ impl Walk<'_> {
             votes[vote_of(e).unwrap_or(MAX_GROUPS)] += area;
         }
         if !any {
-            return normal::decode(code).and_then(pick);
+            return picks.pick(code, stored, self.cos_threshold);
         }
         let (i, _) = votes.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
         (i < MAX_GROUPS).then_some(i)

@@ -248,7 +248,7 @@ impl Octex {
     /// most common child value. Returns the number of nodes removed.
     pub fn prune(&mut self, eps: &dyn Fn(u8) -> f32) -> usize {
         let before = self.live;
-        self.prune_node(0, eps, false);
+        self.prune_node(0, eps, false, &mut Collapsed::default());
         before - self.live
     }
 
@@ -257,14 +257,58 @@ impl Octex {
     /// (paint prunes, then refreshes), the rest of the tree is already pruned, so this costs
     /// as much as the stroke's own nodes, not the whole tree. Call it before `update_filtered`.
     pub fn prune_dirty(&mut self, eps: &dyn Fn(u8) -> f32) -> usize {
+        self.prune_dirty_collapsed(eps, &mut Collapsed::default())
+    }
+
+    /// [`Octex::prune_dirty`] after a walk that collapsed subtrees into `collapsed` (see
+    /// [`Collapsed`]): each collapsed root's blocks are freed when the prune reaches it, where
+    /// pruning the subtree would have freed them, so the free lists end as they would.
+    pub(crate) fn prune_dirty_collapsed(&mut self, eps: &dyn Fn(u8) -> f32, collapsed: &mut Collapsed) -> usize {
         let before = self.live;
         if self.nodes[0].flags & flag::DIRTY != 0 {
-            self.prune_node(0, eps, true);
+            self.prune_node(0, eps, true, collapsed);
         }
+        // (Every collapsed root is dirty, so the prune reaches it; none is left.)
+        self.release_all_collapsed(collapsed);
         before - self.live
     }
 
-    fn prune_node(&mut self, n: u32, eps: &dyn Fn(u8) -> f32, dirty_only: bool) {
+    /// Frees the blocks of every subtree still waiting in `collapsed` (a walk that failed
+    /// part-way: no prune follows it), in the order of their roots' slots.
+    pub(crate) fn release_all_collapsed(&mut self, collapsed: &mut Collapsed) {
+        let mut roots: Vec<u32> = collapsed.roots.keys().copied().collect();
+        roots.sort_unstable();
+        for r in roots {
+            self.release_collapsed(r, collapsed);
+        }
+    }
+
+    /// Frees the blocks that wait below collapsed root `n`, in the order the prune of its
+    /// subtree would have freed them, and counts its nodes gone.
+    fn release_collapsed(&mut self, n: u32, collapsed: &mut Collapsed) {
+        self.nodes[n as usize].flags &= !flag::COLLAPSED;
+        let Some((start, end, removed)) = collapsed.roots.remove(&n) else { return };
+        let free = super::Node {
+            first_child: super::NONE,
+            parent: super::NONE,
+            potential: 0,
+            exists: 0,
+            depth: 0,
+            flags: flag::FREE,
+        };
+        for &(first, size) in &collapsed.blocks[start as usize..end as usize] {
+            // As `free_block` does: only the node records.
+            self.nodes.for_run(first as usize..first as usize + usize::from(size), |_, v| *v = free);
+            self.free_blocks[usize::from(size)].push(first);
+        }
+        self.live -= removed as usize;
+    }
+
+    fn prune_node(&mut self, n: u32, eps: &dyn Fn(u8) -> f32, dirty_only: bool, collapsed: &mut Collapsed) {
+        if self.nodes[n as usize].flags & flag::COLLAPSED != 0 {
+            // What pruning its subtree would have freed here.
+            self.release_collapsed(n, collapsed);
+        }
         let node = self.nodes[n as usize];
         if node.exists == 0 {
             return;
@@ -280,7 +324,7 @@ impl Octex {
         let kids = &kids[..nk];
         for &(_, c) in kids {
             if !dirty_only || self.nodes[c as usize].flags & flag::DIRTY != 0 {
-                self.prune_node(c, eps, dirty_only);
+                self.prune_node(c, eps, dirty_only, collapsed);
             }
         }
         let e = eps(node.depth + 1);
@@ -352,6 +396,31 @@ impl Octex {
         }
     }
 
+    /// Makes node `n` the leaf a stroke's walk worked out that its subtree collapses into
+    /// (see [`Collapsed`]): its sample's `record` (every channel, in channel order) and
+    /// normal code `code`, no children (its blocks wait in the walk's [`Collapsed`], and
+    /// the node is flagged for the prune to free them), dirty. Writes only what differs.
+    pub(crate) fn collapse_into(&mut self, n: u32, record: &[u8], code: u8) {
+        let mut at = 0;
+        for ch in &mut self.channels {
+            let b = ch.desc.ty.bytes();
+            let part = &record[at..at + b];
+            if ch.values.get(n as usize) != part {
+                ch.values.get_mut(n as usize).copy_from_slice(part);
+            }
+            at += b;
+        }
+        if self.normals[n as usize] != code {
+            self.normals[n as usize] = code;
+        }
+        let node = &mut self.nodes[n as usize];
+        node.first_child = super::NONE;
+        node.potential = 0;
+        node.exists = 0;
+        node.flags = (node.flags & !flag::SPLIT) | flag::COLLAPSED;
+        self.mark_dirty(n);
+    }
+
     fn copy_samples_keep_filtered(&mut self, from: u32, to: u32, extras: Option<&[Extra]>) {
         for ch in &mut self.channels {
             ch.values.copy_slot(from as usize, to as usize);
@@ -389,6 +458,20 @@ impl Octex {
         }
         self.live -= 1;
     }
+}
+
+/// Subtrees a stroke's walk collapsed into their roots without visiting the prune on each
+/// node (see `paint::walk`, `Walk::paint_subtree`): the root already holds what the prune
+/// would leave in it, and the blocks below wait here to be freed, in the order the prune
+/// would free them, when the prune after the walk reaches the root
+/// ([`Octex::prune_dirty_collapsed`]). The tree's live count keeps them until then, so the
+/// walk's node limits and the stroke's report read as they would.
+#[derive(Debug, Default)]
+pub(crate) struct Collapsed {
+    /// Blocks (first slot, size) in the order they are freed; each root owns a range.
+    pub blocks: Vec<(u32, u8)>,
+    /// Collapsed root -> (its range of `blocks`, nodes its subtree loses).
+    pub roots: std::collections::HashMap<u32, (u32, u32, u32)>,
 }
 
 /// Whether two values of a channel of type `ty` count as equal for a prune epsilon `eps`,

@@ -36,6 +36,7 @@ pub use channel_spec::{check_channel_name, ChannelSpecError, MAX_CHANNEL_NAME_BY
 pub use compact::CompactPolicy;
 pub(crate) use compact::Scatter;
 pub use edit::within_epsilon;
+pub(crate) use edit::Collapsed;
 pub use filter::Filter;
 pub(crate) use filter::{blend_corners, pick_side, smooth_corners, smooth_level, Corners, GRAY};
 pub use validate::{MemoryBreakdown, Stats};
@@ -167,6 +168,10 @@ pub(crate) mod flag {
     pub const FREE: u8 = 8;
     /// The node has normal-tagged extra samples.
     pub const EXTRAS: u8 = 16;
+    /// A stroke's walk collapsed the node's subtree into it: the blocks below wait in a
+    /// [`Collapsed`](super::Collapsed) to be freed by the prune after the walk. Never set
+    /// outside a stroke.
+    pub const COLLAPSED: u8 = 32;
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
