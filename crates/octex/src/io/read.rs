@@ -341,31 +341,39 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     }
     let (tree_at, tree_raw) = unpack(tag::TREE, Expect::Exactly(node_count.saturating_mul(3)))?;
     let tree = TreePlanes::new(tree_raw, version);
-    // Slots (live nodes and the free slots of absent potential children) and sample holders.
+    // Slots (live nodes and the free slots of absent potential children) and sample holders,
+    // counted on all cores.
     let (slots, holders_count, groups) = {
-        let mut slots = 1u64;
-        let mut holders = 0u64;
-        let mut groups = 0u64;
-        for i in 0..tree.len() {
+        use rayon::prelude::*;
+        let (pots, exists, flags) = tree.planes();
+        let (slots, holders, groups, bad) = pots
+            .par_chunks(TREE_TASK_NODES)
+            .zip(exists.par_chunks(TREE_TASK_NODES))
+            .zip(flags.par_chunks(TREE_TASK_NODES))
+            .enumerate()
+            .map(|(task, ((p, e), f))| {
+                let (mut slots, mut holders, mut groups) = (0u64, 0u64, 0u64);
+                for (k, ((&pot, &exists), &fl)) in p.iter().zip(e).zip(f).enumerate() {
+                    if mask_error(pot, exists, fl).is_some() {
+                        return (slots, holders, groups, Some(task * TREE_TASK_NODES + k));
+                    }
+                    if fl & 1 != 0 {
+                        slots += pot.count_ones() as u64;
+                        groups += (pot != 0) as u64;
+                    }
+                    holders += (exists == 0 || exists != pot) as u64;
+                }
+                (slots, holders, groups, None)
+            })
+            .reduce(|| (0, 0, 0, None), |a, b| (a.0 + b.0, a.1 + b.1, a.2 + b.2, a.3.into_iter().chain(b.3).min()));
+        // The masks decide the sizes of AREA and SMPL: check them here, so that a bad mask is
+        // reported as such (the first in the file) and not as a size mismatch further on.
+        if let Some(i) = bad {
             let (pot, exists, fl) = tree.node(i);
-            // The masks decide the sizes of AREA and SMPL: check them here, so that a bad
-            // mask is reported as such and not as a size mismatch further on.
-            let at = |r: String| Error::format(path, (tree_at + 3 * i) as u64, format!("TREE: node {i}: {r}"));
-            if exists & !pot != 0 {
-                return Err(at("children outside its potential mask".into()));
-            }
-            if fl & !3 != 0 || (fl & 1 == 0 && pot != 0) {
-                return Err(at(format!("bad flags {fl:#x}")));
-            }
-            if fl & 1 != 0 {
-                slots += pot.count_ones() as u64;
-                groups += (pot != 0) as u64;
-            }
-            if exists == 0 || exists != pot {
-                holders += 1;
-            }
+            let r = mask_error(pot, exists, fl).expect("a bad mask");
+            return Err(Error::format(path, (tree_at + 3 * i) as u64, format!("TREE: node {i}: {r}")));
         }
-        (slots, holders, groups)
+        (1 + slots, holders, groups)
     };
     if slots.saturating_mul(per_slot) > budget {
         return Err(over_budget(slots));
@@ -511,8 +519,7 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     // here.)
     let pages =
         pages.unwrap_or_else(|| SlotPages::build(&tree, &shape, &smpl[..h * rec as usize], codes, &widths, total));
-    pages.install(&mut t, &areas, total);
-    drop(areas);
+    pages.install(&mut t, areas, total);
     t.live = n;
     // The slots whose filtered samples or directions need computing: parents, and nodes
     // with a tagged sample (below: with extras).
@@ -574,6 +581,21 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     Ok(t)
 }
 
+/// Nodes per task of the passes over TREE's planes on all cores.
+const TREE_TASK_NODES: usize = 1 << 16;
+
+/// What is wrong with a node's masks on their own, if anything: children outside the
+/// potential mask, undefined flags, or potential children of a node that is not split.
+fn mask_error(pot: u8, exists: u8, fl: u8) -> Option<String> {
+    if exists & !pot != 0 {
+        return Some("children outside its potential mask".into());
+    }
+    if fl & !3 != 0 || (fl & 1 == 0 && pot != 0) {
+        return Some(format!("bad flags {fl:#x}"));
+    }
+    None
+}
+
 /// TREE as three byte planes, whatever the version stored: potential masks, children masks,
 /// flags (the split bit as is).
 struct TreePlanes {
@@ -590,16 +612,29 @@ impl TreePlanes {
         if version < 2 {
             raw = samples_to_planes(&raw, 3);
         } else {
+            use rayon::prelude::*;
             let (pot, rest) = raw.split_at_mut(n);
             let (exists, fl) = rest.split_at_mut(n);
-            for ((p, e), f) in pot.iter().zip(exists.iter_mut()).zip(fl.iter_mut()) {
-                *e ^= *p;
-                if version >= 3 {
-                    *f ^= (*p != 0) as u8;
-                }
-            }
+            pot.par_chunks(TREE_TASK_NODES)
+                .zip(exists.par_chunks_mut(TREE_TASK_NODES))
+                .zip(fl.par_chunks_mut(TREE_TASK_NODES))
+                .for_each(|((pot, exists), fl)| {
+                    for ((p, e), f) in pot.iter().zip(exists.iter_mut()).zip(fl.iter_mut()) {
+                        *e ^= *p;
+                        if version >= 3 {
+                            *f ^= (*p != 0) as u8;
+                        }
+                    }
+                });
         }
         TreePlanes { bytes: raw, n }
+    }
+
+    /// The potential masks, children masks and flags, N each.
+    fn planes(&self) -> (&[u8], &[u8], &[u8]) {
+        let (pot, rest) = self.bytes.split_at(self.n);
+        let (exists, fl) = rest.split_at(self.n);
+        (pot, exists, fl)
     }
 
     fn len(&self) -> usize {
@@ -645,7 +680,8 @@ fn root_area_of(meta: &[u8]) -> f32 {
 /// its parent's area times that area, down from the root's (`root_area`); `total` slots,
 /// `groups` split nodes with potential children. Without `shape` (TREE's walk failed, which
 /// is reported after AREA's errors) AREA is only checked. Version 3's errors name what is
-/// wrong (the caller adds the offset).
+/// wrong (the caller adds the offset). The areas are written straight into the tree's pages
+/// ([`PAGE`] slots each, zero past `total`; none without `shape`).
 fn decode_areas(
     version: u32,
     raw: &[u8],
@@ -654,23 +690,54 @@ fn decode_areas(
     root_area: f32,
     total: usize,
     groups: usize,
-) -> std::result::Result<Vec<f32>, String> {
-    let mut areas = vec![0.0f32; if shape.is_some() { total } else { 0 }];
-    if let Some(a) = areas.first_mut() {
-        *a = root_area;
+) -> std::result::Result<Vec<Arc<[f32]>>, String> {
+    let count = if shape.is_some() { total.div_ceil(PAGE) } else { 0 };
+    let mut pages: Vec<Arc<[f32]>> = (0..count).map(|_| std::iter::repeat_n(0.0f32, PAGE).collect()).collect();
+    let mut areas = SlotsMut(pages.iter_mut().map(|p| Arc::get_mut(p).expect("new")).collect());
+    if shape.is_some() && total > 0 {
+        areas.set(0, root_area);
     }
+    decode_areas_into(version, raw, tree, shape, &mut areas, total, groups)?;
+    Ok(pages)
+}
+
+/// Fresh pages (each [`PAGE`] slots), written by slot index.
+struct SlotsMut<'a, T>(Vec<&'a mut [T]>);
+
+impl<T: Copy> SlotsMut<'_, T> {
+    #[inline(always)]
+    fn get(&self, s: usize) -> T {
+        self.0[s / PAGE][s % PAGE]
+    }
+
+    #[inline(always)]
+    fn set(&mut self, s: usize, v: T) {
+        self.0[s / PAGE][s % PAGE] = v;
+    }
+}
+
+/// [`decode_areas`]' walk over AREA, into `areas` (written only with `shape`).
+fn decode_areas_into(
+    version: u32,
+    raw: &[u8],
+    tree: &TreePlanes,
+    shape: Option<&Shape>,
+    areas: &mut SlotsMut<'_, f32>,
+    total: usize,
+    groups: usize,
+) -> std::result::Result<(), String> {
     // Node i's children: each share of its area (16 bits), the last one as stored against
     // what the others leave (mod 2^16) from version 2 on.
-    let mut put = |i: usize, q: &mut [u16]| {
+    let mut put = |i: usize, first: usize, q: &mut [u16]| {
         let k = q.len();
         if version >= 2 {
             let pred = super::predicted_last_share(q[..k - 1].iter().copied());
             q[k - 1] = q[k - 1].wrapping_add(pred);
         }
         if let Some(sh) = shape {
-            let (first, parent) = (sh.first_of[i] as usize, areas[sh.slot_of[i] as usize]);
-            for (a, &v) in areas[first..first + k].iter_mut().zip(q.iter()) {
-                *a = v as f32 / 65535.0 * parent;
+            let parent = areas.get(sh.slot_of[i] as usize);
+            for (r, &v) in q.iter().enumerate() {
+                areas.set(first + r, v as f32 / 65535.0 * parent);
             }
         }
     };
@@ -694,10 +761,10 @@ fn decode_areas(
             for (r, v) in q[..k].iter_mut().enumerate() {
                 *v = at16(at + r);
             }
-            put(i, &mut q[..k]);
+            put(i, 1 + at, &mut q[..k]);
             at += k;
         }
-        return Ok(areas);
+        return Ok(());
     }
     // Version 3: mode bits, then coarse groups' 8-bit shares, then fine groups' 16-bit planes.
     let mode_len = groups.div_ceil(8);
@@ -727,7 +794,7 @@ fn decode_areas(
     }
     let (eight, fine) = rest.split_at(coarse_bytes);
     let (fine_lo, fine_hi) = fine.split_at(fine_count);
-    let (mut c, mut f, mut g) = (0usize, 0usize, 0usize);
+    let (mut c, mut f, mut g, mut first) = (0usize, 0usize, 0usize, 1usize);
     for i in 0..tree.len() {
         let k = tree.group(i);
         if k == 0 {
@@ -751,10 +818,11 @@ fn decode_areas(
             }
             f += k;
         }
-        put(i, &mut q[..k]);
+        put(i, first, &mut q[..k]);
+        first += k;
         g += 1;
     }
-    Ok(areas)
+    Ok(())
 }
 
 /// SMPL's samples made ready in place: each channel's as byte planes (byte k of every sample
@@ -802,13 +870,23 @@ fn decode_samples(smpl: &mut [u8], types: &[ChannelType], h: usize, version: u32
     None
 }
 
+/// Nodes between two of [`Shape`]'s checkpoints of the running block and child counts:
+/// trades the checkpoints' memory (8 bytes per `SHAPE_STEP` nodes, where a count per node
+/// was 8 bytes a node: 84 MB on the baked spider, allocated, faulted in and written on every
+/// load) against the masks a lookup between checkpoints adds up (at most `SHAPE_STEP`, once
+/// per page built).
+const SHAPE_STEP: usize = 256;
+
 /// Where TREE puts every node: the arrays the slot pages are built from, in file
 /// (breadth-first) order of nodes.
 struct Shape {
-    /// First slot of node i's block of children (N + 1 entries, the last the slot count).
-    first_of: Vec<u32>,
-    /// File index of node i's first existing child (N + 1 entries, the last N).
-    child_of: Vec<u32>,
+    /// First slot of node `m * SHAPE_STEP`'s block of children, for each `m * SHAPE_STEP`
+    /// below N: node i's is this plus the potential children of the split nodes from the
+    /// checkpoint to i.
+    first_at: Vec<u32>,
+    /// File index of node `m * SHAPE_STEP`'s first existing child (then, as above, adding
+    /// the children of the nodes from the checkpoint on).
+    child_at: Vec<u32>,
     /// Slot of node i.
     slot_of: Vec<u32>,
     /// Index (in SMPL's order) of the sample node i's slot holds: its own, or for a parent
@@ -829,24 +907,28 @@ impl Shape {
     /// one after the other would meet them.
     fn new(tree: &TreePlanes) -> std::result::Result<Shape, (usize, String)> {
         let n = tree.len();
-        let mut first_of = Vec::with_capacity(n + 1);
-        let mut child_of = Vec::with_capacity(n + 1);
+        let mut first_at = Vec::with_capacity(n.div_ceil(SHAPE_STEP));
+        let mut child_at = Vec::with_capacity(n.div_ceil(SHAPE_STEP));
         let mut slot_of = Vec::with_capacity(n);
         let mut src = Vec::with_capacity(n);
         let mut level_nodes = vec![0usize];
+        let mut level_slots = vec![0usize, 1];
         let mut parents = Vec::new();
         slot_of.push(0u32);
         let (mut next_slot, mut next_node, mut holders) = (1u32, 1usize, 0u32);
         let (mut depth, mut level_end) = (0u8, 1usize);
-        for i in 0..n {
+        let (pots, exists_of, flags) = tree.planes();
+        for (i, ((&pot, &exists), &fl)) in pots.iter().zip(exists_of).zip(flags).enumerate() {
             if i == level_end {
                 depth += 1;
                 level_end = next_node;
                 level_nodes.push(i);
+                level_slots.push(next_slot as usize);
             }
-            let (pot, exists, fl) = tree.node(i);
-            first_of.push(next_slot);
-            child_of.push(next_node as u32);
+            if i % SHAPE_STEP == 0 {
+                first_at.push(next_slot);
+                child_at.push(next_node as u32);
+            }
             let err = |r: String| (3 * (i + 1), r);
             if exists != 0 && depth >= crate::tree::MAX_DEPTH {
                 return Err(err(format!("node {i}: children below the deepest level")));
@@ -880,19 +962,45 @@ impl Shape {
         if next_node != n {
             return Err((3 * n, format!("the tree reaches {next_node} nodes but {n} are declared")));
         }
-        first_of.push(next_slot);
-        child_of.push(n as u32);
         level_nodes.push(n);
+        level_slots.push(next_slot as usize);
         // A parent with all its children holds its first child's sample (breadth-first:
-        // children after parents, so walk back).
+        // children after parents, so walk back, node j's first child counted down from N).
+        let mut child = n;
         for j in (0..n).rev() {
+            child -= tree.node(j).1.count_ones() as usize;
             if src[j] == NONE {
-                src[j] = src[child_of[j] as usize];
+                src[j] = src[child];
             }
         }
-        let mut level_slots = vec![0usize];
-        level_slots.extend(level_nodes.iter().map(|&i| first_of[i] as usize));
-        Ok(Shape { first_of, child_of, slot_of, src, level_nodes, parents, level_slots })
+        Ok(Shape { first_at, child_at, slot_of, src, level_nodes, parents, level_slots })
+    }
+
+    /// Node i's first child slot and first existing child's file index (`i` below N), from the
+    /// checkpoint at or before it.
+    fn starts(&self, tree: &TreePlanes, i: usize) -> (usize, usize) {
+        let m = i / SHAPE_STEP;
+        let (mut first, mut child) = (self.first_at[m] as usize, self.child_at[m] as usize);
+        for x in m * SHAPE_STEP..i {
+            first += tree.group(x);
+            child += tree.node(x).1.count_ones() as usize;
+        }
+        (first, child)
+    }
+
+    /// The last node (of N > 0) whose block of child slots starts at slot `lo` or before, with
+    /// its [`Shape::starts`].
+    fn node_at_slot(&self, tree: &TreePlanes, lo: usize) -> (usize, usize, usize) {
+        let n = tree.len();
+        let m = self.first_at.partition_point(|&f| f as usize <= lo).max(1) - 1;
+        let mut i = m * SHAPE_STEP;
+        let (mut first, mut child) = (self.first_at[m] as usize, self.child_at[m] as usize);
+        while i + 1 < n && first + tree.group(i) <= lo {
+            first += tree.group(i);
+            child += tree.node(i).1.count_ones() as usize;
+            i += 1;
+        }
+        (i, first, child)
     }
 }
 
@@ -943,17 +1051,17 @@ impl SlotPages {
                 }
                 let n = tree.len();
                 if lo < s1 {
-                    // The node whose block holds slot `lo`: the last whose block starts there or before.
-                    let mut i = shape.first_of[..n].partition_point(|&f| f as usize <= lo) - 1;
+                    // The node whose block holds slot `lo`: the last whose block starts there or
+                    // before; then each node's block start and first child, counted on.
+                    let (mut i, mut first, mut child) = shape.node_at_slot(tree, lo);
                     let mut d = shape.level_nodes.partition_point(|&st| st <= i) - 1;
-                    while i < n && (shape.first_of[i] as usize) < s1 {
+                    while i < n && first < s1 {
                         while shape.level_nodes[d + 1] <= i {
                             d += 1;
                         }
                         let (pot, exists, fl) = tree.node(i);
                         if fl & 1 != 0 {
-                            let (parent, first, child) =
-                                (shape.slot_of[i], shape.first_of[i] as usize, shape.child_of[i]);
+                            let (parent, child) = (shape.slot_of[i], child as u32);
                             let mut rest = pot;
                             while rest != 0 {
                                 let bit = rest & rest.wrapping_neg();
@@ -972,17 +1080,37 @@ impl SlotPages {
                                 }
                             }
                         }
+                        first += tree.group(i);
+                        child += exists.count_ones() as usize;
                         i += 1;
                     }
                 }
+                // (The page's nodes come in file order: their first child slots are counted
+                // on from the first one's.)
+                let mut at: Option<(usize, usize)> = None;
                 let node_of = |&(j, parent, depth): &(u32, u32, u8)| {
                     if j == NONE {
                         return Node { first_child: NONE, parent, potential: 0, exists: 0, depth, flags: flag::FREE };
                     }
                     let (pot, exists, fl) = tree.node(j as usize);
                     let split = fl & 1 != 0;
+                    let first_child = if split && pot != 0 {
+                        let j = j as usize;
+                        let (mut x, mut first) = match at {
+                            Some((x, first)) if x <= j => (x, first),
+                            _ => (j, shape.starts(tree, j).0),
+                        };
+                        while x < j {
+                            first += tree.group(x);
+                            x += 1;
+                        }
+                        at = Some((x, first));
+                        first as u32
+                    } else {
+                        NONE
+                    };
                     Node {
-                        first_child: if split && pot != 0 { shape.first_of[j as usize] } else { NONE },
+                        first_child,
                         parent,
                         potential: if split { pot } else { 0 },
                         exists: if split { exists } else { 0 },
@@ -1033,8 +1161,7 @@ impl SlotPages {
     }
 
     /// Makes these pages the tree's slots (`total` of them), with no side records.
-    fn install(self, t: &mut Octex, areas: &[f32], total: usize) {
-        use rayon::prelude::*;
+    fn install(self, t: &mut Octex, areas: Vec<Arc<[f32]>>, total: usize) {
         let count = self.0.len();
         let mut nodes = Vec::with_capacity(count);
         let mut normals = Vec::with_capacity(count);
@@ -1054,10 +1181,6 @@ impl SlotPages {
         }
         t.nodes = Paged::from_pages(nodes, total);
         t.normals = Paged::from_pages(normals, total);
-        let areas = areas
-            .par_chunks(PAGE)
-            .map(|part| part.iter().copied().chain(std::iter::repeat_n(0.0, PAGE - part.len())).collect())
-            .collect();
         t.areas = Paged::from_pages(areas, total);
         // Facings are geometry, not stored: untagged (shared pages) until the tree meets its
         // surface again (`Octex::update_sample_areas`).
@@ -1086,4 +1209,89 @@ pub(super) fn tag_name(t: &[u8; 4]) -> String {
 #[allow(dead_code)]
 fn _path(p: &Path) -> PathBuf {
     p.to_path_buf()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// TREE's planes of a random breadth-first tree of about `want` nodes (flags: split bit
+    /// only; children within potential; leaves below `MAX_DEPTH`).
+    fn random_tree(want: usize, seed: u64) -> TreePlanes {
+        let mut x = seed;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let (mut pot, mut exists, mut flags, mut depth) = (Vec::new(), Vec::new(), Vec::new(), vec![0u8]);
+        let mut i = 0;
+        while i < depth.len() {
+            let r = next();
+            // Unsplit leaves, split nodes without children, and split parents.
+            // (Full parents near the root, so that the tree grows to its size.)
+            let shallow = depth[i] < 3;
+            let (p, e, f) = if depth[i] >= 12 || depth.len() >= want || (!shallow && r % 5 == 0) {
+                (0u8, 0u8, 0u8)
+            } else {
+                let p = (r >> 8) as u8 | 1;
+                let e = if shallow {
+                    p
+                } else if r % 7 == 0 {
+                    0
+                } else {
+                    p & ((r >> 16) as u8 | (r >> 24) as u8)
+                };
+                (p, e, 1u8)
+            };
+            for _ in 0..e.count_ones() {
+                depth.push(depth[i] + 1);
+            }
+            pot.push(p);
+            exists.push(e);
+            flags.push(f);
+            i += 1;
+        }
+        let n = pot.len();
+        TreePlanes { bytes: [pot, exists, flags].concat(), n }
+    }
+
+    /// The shape's checkpointed counts give every node's block start and first child, and
+    /// every slot's node, as the running sums over every node (kept per node before) do.
+    #[test]
+    fn shape_checkpoints_give_the_running_counts() {
+        for (want, seed) in [(1usize, 1u64), (300, 2), (5000, 3), (40_000, 4)] {
+            let tree = random_tree(want, seed);
+            let n = tree.len();
+            let shape = Shape::new(&tree).unwrap();
+            // The oracle: first slot and first child of every node, summed node by node.
+            let (mut first_of, mut child_of) = (vec![1usize], vec![1usize]);
+            for i in 0..n {
+                first_of.push(first_of[i] + tree.group(i));
+                child_of.push(child_of[i] + tree.node(i).1.count_ones() as usize);
+            }
+            for i in 0..n {
+                assert_eq!(shape.starts(&tree, i), (first_of[i], child_of[i]), "{want}: node {i}");
+            }
+            let total = first_of[n];
+            for lo in 1..total {
+                let i = first_of[..n].partition_point(|&f| f <= lo) - 1;
+                assert_eq!(shape.node_at_slot(&tree, lo), (i, first_of[i], child_of[i]), "{want}: slot {lo}");
+            }
+            let mut level_slots = vec![0usize];
+            level_slots.extend(shape.level_nodes.iter().map(|&i| first_of[i]));
+            assert_eq!(shape.level_slots, level_slots, "{want}");
+            // A full parent's sample is its first child's (down to one that holds its own).
+            for j in 0..n {
+                let mut k = j;
+                while tree.node(k).1 != 0 && tree.node(k).1 == tree.node(k).0 {
+                    k = child_of[k];
+                }
+                assert_eq!(shape.src[j], shape.src[k], "{want}: node {j}");
+                assert_ne!(shape.src[k], NONE);
+            }
+            assert!(n >= want.min(1000), "{n} nodes");
+        }
+    }
 }

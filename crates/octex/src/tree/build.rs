@@ -517,8 +517,13 @@ impl Octex {
                             slots.push(s);
                             let mut at = recs.len();
                             recs.resize(at + rec, 0);
+                            // (Without extras, the children's block is read a page at a time.)
+                            let block = node.exists != 0 && node.flags & flag::EXTRAS == 0;
                             for (c, &w) in widths.iter().enumerate() {
-                                let v = this.compute_filtered(s, c);
+                                let v = block
+                                    .then(|| this.compute_filtered_block(s, node, c))
+                                    .flatten()
+                                    .unwrap_or_else(|| this.compute_filtered(s, c));
                                 this.channels[c].desc.ty.encode(v, &mut recs[at..at + w]);
                                 at += w;
                             }

@@ -1,7 +1,7 @@
 //! Filtered samples: the 3D MIP map (paper sections 3 and 6).
 
 use super::query::SampleRef;
-use super::{flag, Extra, NodeId, Octex, Value};
+use super::{flag, Extra, Node, NodeId, Octex, Value};
 use crate::geom::{clip_triangle, Aabb};
 use crate::surface::Surface;
 
@@ -295,6 +295,52 @@ impl Octex {
             return acc;
         }
         acc.map(|x| (x / wsum) as f32)
+    }
+
+    /// [`Octex::compute_filtered`] of a node with children, bit for bit (the same sums in the
+    /// same order), reading the children's areas and filtered samples as one slice each when
+    /// their block lies in one page; `None` (compute it the general way) when it does not, or
+    /// when the children's areas add up to nothing (the equal-weights case).
+    #[inline]
+    pub(crate) fn compute_filtered_block(&self, n: u32, node: Node, channel: usize) -> Option<Value> {
+        debug_assert!(node.exists != 0);
+        let ch = &self.channels[channel];
+        let k = node.potential.count_ones() as usize;
+        let first = node.first_child as usize;
+        let areas = self.areas.run(first..first + k)?;
+        let b = ch.desc.ty.bytes();
+        let filtered = ch.filtered.run(first..first + k)?;
+        let mut acc = [0.0f64; 4];
+        let mut wsum = 0.0f64;
+        let mut missing_area = 0.0f64;
+        let mut missing_count = 0usize;
+        let mut rest = node.potential;
+        for (r, &a) in areas.iter().enumerate() {
+            let bit = rest & rest.wrapping_neg();
+            rest &= rest - 1;
+            let a = a as f64;
+            if node.exists & bit != 0 {
+                let v = ch.desc.ty.decode(&filtered[r * b..(r + 1) * b]);
+                for k in 0..4 {
+                    acc[k] += a * v[k] as f64;
+                }
+                wsum += a;
+            } else {
+                missing_area += a;
+                missing_count += 1;
+            }
+        }
+        if missing_count > 0 {
+            let v = self.own_mean(n, channel);
+            for k in 0..4 {
+                acc[k] += missing_area * v[k] as f64;
+            }
+            wsum += missing_area;
+        }
+        if wsum <= 0.0 {
+            return None;
+        }
+        Some(acc.map(|x| (x / wsum) as f32))
     }
 
     /// The stored filtered sample of `node` (valid after [`Octex::update_filtered`]).

@@ -193,6 +193,18 @@ impl<T: Copy + Default + PartialEq> Paged<T> {
         out
     }
 
+    /// The elements of `range` as one slice when they lie in one page (a node's block of
+    /// children mostly does: one page lookup for the block, not one per child), else `None`.
+    #[inline(always)]
+    pub fn run(&self, range: std::ops::Range<usize>) -> Option<&[T]> {
+        let (p, o) = split(range.start);
+        let n = range.end.checked_sub(range.start)?;
+        if n == 0 {
+            return Some(&[]);
+        }
+        (range.end <= self.len && o + n <= PAGE).then(|| &self.pages.get(p)[o..o + n])
+    }
+
     /// The elements in order.
     pub fn iter(&self) -> impl Iterator<Item = &T> + '_ {
         self.pages.iter().flat_map(|p| p.iter()).take(self.len)
@@ -386,6 +398,19 @@ impl PagedBytes {
         assert!(i < self.len, "slot {i} out of {}", self.len);
         let (p, o) = split(i);
         &self.pages.get(p)[o * self.stride..(o + 1) * self.stride]
+    }
+
+    /// The records of `range`, end to end, when they lie in one page (see [`Paged::run`]),
+    /// else `None`.
+    #[inline(always)]
+    pub fn run(&self, range: std::ops::Range<usize>) -> Option<&[u8]> {
+        let (p, o) = split(range.start);
+        let n = range.end.checked_sub(range.start)?;
+        if n == 0 {
+            return Some(&[]);
+        }
+        let s = self.stride;
+        (range.end <= self.len && o + n <= PAGE).then(|| &self.pages.get(p)[o * s..(o + n) * s])
     }
 
     /// The record of slot `i`, to write.
