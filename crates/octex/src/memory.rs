@@ -84,6 +84,25 @@ pub fn try_grow<T: Clone>(v: &mut Vec<T>, n: usize, fill: T, what: &str) -> Resu
     Ok(())
 }
 
+/// Gives the memory that the allocator holds free back to the system, where it can: with
+/// glibc, `malloc_trim(0)`, which returns the whole free pages inside its heaps, not only
+/// those at their tops (a no-op elsewhere). A long operation that frees much of what it
+/// allocated in many small blocks below blocks it keeps (a bake's work list below its tree)
+/// calls this before the next stage allocates, so that the process's resident memory is
+/// what it holds, not its high-water mark.
+///
+/// # Complexity
+/// Linear in the allocator's free blocks.
+pub fn release_free_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    #[allow(unsafe_code)]
+    // SAFETY: malloc_trim only walks and returns the allocator's own free blocks; it has no
+    // preconditions and touches no memory the program holds.
+    unsafe {
+        libc::malloc_trim(0);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

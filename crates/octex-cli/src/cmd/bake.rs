@@ -93,6 +93,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let fidelity =
         mesh.materials.iter().any(|m| m.texture.is_some()).then(|| octex::bake::texel_fidelity(&mesh, &t, 0));
     drop(mesh);
+    // What the bake freed lies between the tree's pages: given back before the writer's
+    // buffers are taken.
+    octex::memory::release_free_memory();
     let start = Instant::now();
     super::save(&t, &args.output)?;
     let seconds = (baked + start.elapsed()).as_secs_f64();

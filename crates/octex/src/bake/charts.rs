@@ -28,6 +28,12 @@ const NONE: u32 = u32::MAX;
 /// Centre of texels of two charts or more (overlapping or mirrored UVs): every one of them
 /// may read it.
 const SHARED: u32 = u32::MAX - 1;
+/// A tile of the mask whose texels are not all of one chart (see [`Mask`]); never a texel's.
+const MIXED: u32 = u32::MAX - 2;
+/// log2 of a mask tile's edge in texels.
+const TILE_BITS: u32 = 3;
+/// Texels in a mask tile.
+const TILE_TEXELS: usize = 1 << (2 * TILE_BITS);
 /// Texels around a read searched for the nearest texel of the chart when none of the four
 /// bilinear taps belongs to it.
 pub(crate) const SEARCH: i64 = 2;
@@ -35,9 +41,9 @@ pub(crate) const SEARCH: i64 = 2;
 /// (past it the UVs tile the texture and masking is off for that material).
 const MAX_COVER: u64 = 8;
 
-/// Chart ids of texels: 8 bits each while the mesh has fewer than 254 charts (a 4096^2
-/// atlas then costs 16 MiB beside its 64 MiB of texels), 16 bits below 65,534, 32 bits past
-/// that.
+/// Chart ids of texels: 8 bits each while the mesh has fewer than 254 charts, 16 bits below
+/// 65,534, 32 bits past that (below 2^32 - 3: the top three values are [`NONE`], [`SHARED`]
+/// and [`MIXED`]).
 enum Ids {
     Byte(Vec<u8>),
     Narrow(Vec<u16>),
@@ -51,11 +57,13 @@ impl Ids {
             Ids::Byte(v) => match v[i] {
                 u8::MAX => NONE,
                 0xfe => SHARED,
+                0xfd => MIXED,
                 id => u32::from(id),
             },
             Ids::Narrow(v) => match v[i] {
                 u16::MAX => NONE,
                 0xfffe => SHARED,
+                0xfffd => MIXED,
                 id => u32::from(id),
             },
             Ids::Wide(v) => v[i],
@@ -65,10 +73,22 @@ impl Ids {
     #[inline]
     fn set(&mut self, i: usize, id: u32) {
         match self {
-            // Ids past 0xfd never reach a byte mask, past 0xfffd a narrow one (see
-            // `Charts::new`).
-            Ids::Byte(v) => v[i] = if id == SHARED { 0xfe } else { id as u8 },
-            Ids::Narrow(v) => v[i] = if id == SHARED { 0xfffe } else { id as u16 },
+            // Ids past 0xfc never reach a byte mask, past 0xfffc a narrow one (see
+            // `Ids::with_len`).
+            Ids::Byte(v) => {
+                v[i] = match id {
+                    SHARED => 0xfe,
+                    MIXED => 0xfd,
+                    id => id as u8,
+                }
+            }
+            Ids::Narrow(v) => {
+                v[i] = match id {
+                    SHARED => 0xfffe,
+                    MIXED => 0xfffd,
+                    id => id as u16,
+                }
+            }
             Ids::Wide(v) => v[i] = id,
         }
     }
@@ -85,26 +105,91 @@ impl Ids {
             v.try_reserve_exact(n).ok()?;
             v.resize(n, u16::MAX);
             Some(Ids::Narrow(v))
-        } else {
+        } else if charts < MIXED as usize {
             let mut v = Vec::new();
             v.try_reserve_exact(n).ok()?;
             v.resize(n, NONE);
             Some(Ids::Wide(v))
+        } else {
+            None
         }
     }
 }
 
-/// Which chart each texel centre of one texture belongs to.
+/// Which chart each texel centre of one texture belongs to, in tiles of 8x8 texels: a
+/// tile whose texels are all of one chart (or of none) holds that id alone, a [`MIXED`] one
+/// (along a chart's edge) its 64 ids. A 4096^2 atlas's 129 charts take about 3 MiB where a
+/// byte per texel took 16 MiB, beside the tree at the bake's peak.
 struct Mask {
     width: u32,
     height: u32,
-    ids: Ids,
+    /// Tiles in a row.
+    tiles_x: u32,
+    /// Per tile: its texels' id, or [`MIXED`].
+    tile: Ids,
+    /// Per tile: where a mixed tile's ids start in `mixed`, in tiles.
+    at: Vec<u32>,
+    /// The ids of the mixed tiles, [`TILE_TEXELS`] each, row by row.
+    mixed: Ids,
 }
 
 impl Mask {
+    /// The mask of texel ids `ids`, `width` x `height` row by row, for a mesh of `charts`
+    /// charts; `None` when it does not fit in memory.
+    fn new(width: u32, height: u32, ids: &Ids, charts: usize) -> Option<Mask> {
+        let edge = 1u32 << TILE_BITS;
+        let (tiles_x, tiles_y) = (width.div_ceil(edge), height.div_ceil(edge));
+        let tiles = tiles_x as usize * tiles_y as usize;
+        let mut tile = Ids::with_len(tiles, charts)?;
+        let mut at = Vec::new();
+        at.try_reserve_exact(tiles).ok()?;
+        at.resize(tiles, 0u32);
+        let texels = |tx: u32, ty: u32| {
+            let (x0, y0) = (tx * edge, ty * edge);
+            (y0..(y0 + edge).min(height)).flat_map(move |y| (x0..(x0 + edge).min(width)).map(move |x| (x, y)))
+        };
+        let at_of = |x: u32, y: u32| (y as usize) * (width as usize) + x as usize;
+        let mut count = 0u32;
+        for ty in 0..tiles_y {
+            for tx in 0..tiles_x {
+                let t = (ty * tiles_x + tx) as usize;
+                let first = ids.get(at_of(tx * edge, ty * edge));
+                if texels(tx, ty).all(|(x, y)| ids.get(at_of(x, y)) == first) {
+                    tile.set(t, first);
+                } else {
+                    tile.set(t, MIXED);
+                    at[t] = count;
+                    count = count.checked_add(1)?;
+                }
+            }
+        }
+        let mut mixed = Ids::with_len(count as usize * TILE_TEXELS, charts)?;
+        for t in 0..tiles {
+            if tile.get(t) == MIXED {
+                let (tx, ty) = (t as u32 % tiles_x, t as u32 / tiles_x);
+                let base = at[t] as usize * TILE_TEXELS;
+                for (x, y) in texels(tx, ty) {
+                    mixed.set(base + Mask::in_tile(x, y), ids.get(at_of(x, y)));
+                }
+            }
+        }
+        Some(Mask { width, height, tiles_x, tile, at, mixed })
+    }
+
+    /// Where texel `(x, y)` lies in its tile.
+    #[inline]
+    fn in_tile(x: u32, y: u32) -> usize {
+        let m = (1u32 << TILE_BITS) - 1;
+        (((y & m) << TILE_BITS) | (x & m)) as usize
+    }
+
     #[inline]
     fn id(&self, x: u32, y: u32) -> u32 {
-        self.ids.get((y * self.width + x) as usize)
+        let t = ((y >> TILE_BITS) * self.tiles_x + (x >> TILE_BITS)) as usize;
+        match self.tile.get(t) {
+            MIXED => self.mixed.get(self.at[t] as usize * TILE_TEXELS + Mask::in_tile(x, y)),
+            id => id,
+        }
     }
 }
 
@@ -324,7 +409,8 @@ fn rasterize(mesh: &Mesh, uvs: &[Vec2], chart: &[u32], m: usize, tex: &Texture2D
             }
         }
     }
-    Some(Mask { width: w, height: h, ids })
+    // The texel ids go into tiles, and the texels' array is freed.
+    Mask::new(w, h, &ids, charts)
 }
 
 #[cfg(test)]
@@ -370,7 +456,7 @@ mod tests {
         assert!(c.masked(0));
         let mask = c.masks[0].as_ref().unwrap();
         // Island A spans texel columns 4..20 (centres 4.5..19.5), rows 44..60 from the top.
-        let own = (0..64 * 64).filter(|&i| mask.ids.get(i) == c.chart[0]).count();
+        let own = (0..64 * 64).filter(|&i| mask.id(i % 64, i / 64) == c.chart[0]).count();
         assert_eq!(own, 16 * 16);
         assert_eq!(mask.id(3, 50), NONE);
         assert_eq!(mask.id(21, 50), NONE, "the gutter");
@@ -385,7 +471,7 @@ mod tests {
         let m0 = two_islands(n, 3, texture(n, |_, _| [0, 0, 0, 255]));
         let c = Charts::new(&m0);
         let mask = c.masks[0].as_ref().unwrap();
-        let ids: Vec<u32> = (0..(n * n) as usize).map(|i| mask.ids.get(i)).collect();
+        let ids: Vec<u32> = (0..n * n).map(|i| mask.id(i % n, i / n)).collect();
         let tex =
             texture(n, |x, y| if ids[(y * n + x) as usize] == NONE { [0, 0, 0, 255] } else { [200, 120, 40, 255] });
         // On the chart's very edge and corner, and inside.
@@ -428,8 +514,38 @@ mod tests {
             assert_eq!(ids.get(0), NONE);
             ids.set(1, top);
             ids.set(2, SHARED);
-            ids.set(3, 7);
-            assert_eq!([ids.get(0), ids.get(1), ids.get(2), ids.get(3)], [NONE, top, SHARED, 7], "{charts}");
+            ids.set(3, MIXED);
+            assert_eq!([ids.get(0), ids.get(1), ids.get(2), ids.get(3)], [NONE, top, SHARED, MIXED], "{charts}");
+        }
+    }
+
+    #[test]
+    fn tiled_masks_hold_every_texels_id() {
+        // Texel ids as dense arrays (the oracle), in sizes that are and are not whole tiles,
+        // of every width: whole tiles of one id, of none, shared, and tiles of mixed ids.
+        for (w, h) in [(16u32, 16u32), (13, 7), (1, 1), (64, 9)] {
+            for charts in [3usize, 0x1000, 1 << 20] {
+                let mut ids = Ids::with_len((w * h) as usize, charts).unwrap();
+                let want = |x: u32, y: u32| match (x / 8 + y / 8) % 4 {
+                    0 => NONE,
+                    1 => 2,
+                    2 => SHARED,
+                    _ => [0, 1, 2, NONE, SHARED][((x * 7 + y * 3) % 5) as usize],
+                };
+                for y in 0..h {
+                    for x in 0..w {
+                        ids.set((y * w + x) as usize, want(x, y));
+                    }
+                }
+                let mask = Mask::new(w, h, &ids, charts).unwrap();
+                for y in 0..h {
+                    for x in 0..w {
+                        assert_eq!(mask.id(x, y), want(x, y), "{w}x{h}, {charts} charts: ({x}, {y})");
+                    }
+                }
+                let mixed = (0..mask.at.len()).filter(|&t| mask.tile.get(t) == MIXED).count();
+                assert!(mixed < mask.at.len() || w * h < 64, "{w}x{h}: whole tiles of one id are not mixed");
+            }
         }
     }
 

@@ -299,8 +299,11 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
     };
     t.set_node_value(Octex::ROOT, 0, root_value);
     b.refine(&mut t, WorkChunk { works: vec![Work { node: 0, start: 0, own: root_value }], tris: all });
+    let (limit_hit, memory_limited) = (b.limit_hit, b.memory_limited);
+    // The charts' mask is freed before the filtered samples are computed.
+    drop(b);
     t.update_filtered();
-    Ok((t, BakeReport { limit_hit: b.limit_hit || b.memory_limited, memory_limited: b.memory_limited }))
+    Ok((t, BakeReport { limit_hit: limit_hit || memory_limited, memory_limited }))
 }
 
 /// The smallest cell edge [`BakeOptions::exact_texels`] splits to, in texel edges: two texel
@@ -320,8 +323,9 @@ const PLAN_CHUNK: usize = 1 << 16;
 /// Nodes planned at once, in parallel (bounds the plans' memory, not the result: about 500
 /// bytes a node, with its children's triangle lists, freed by the thread that applies them
 /// while the planning threads' allocators keep them, so a whole chunk's plans at once left
-/// about 30 MB more of the spider's 4096^2 export bake resident after they were freed).
-const PLAN_BATCH: usize = 1 << 13;
+/// about 30 MB more of the spider's 4096^2 export bake resident after they were freed; 2^11
+/// against 2^13 took its peak from 330 to 320 MB with the allocator trimmed after each level).
+const PLAN_BATCH: usize = 1 << 11;
 
 /// Texels equal within `eps` (per component, 0..1); exactly equal when `eps` is 0.
 fn same_texel(eps: f32, a: [u8; 4], b: [u8; 4]) -> bool {
@@ -669,6 +673,8 @@ impl Baker<'_> {
             if let Some(last) = next.last_mut() {
                 last.tris.shrink_to_fit();
             }
+            // The level's chunks and plans were freed between the tree's new pages.
+            crate::memory::release_free_memory();
             frontier = next;
         }
     }

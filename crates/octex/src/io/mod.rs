@@ -203,7 +203,8 @@ fn open_nonblocking(path: &Path) -> std::io::Result<std::fs::File> {
 /// [`Error::Io`] naming the file; [`Error::InvalidParameter`] when the tree cannot be saved
 /// (see [`to_bytes`]), before anything is written.
 pub fn save(octex: &Octex, path: &Path) -> Result<()> {
-    // The sections go to the file one after another, not through one buffer of the file.
+    // The tree is checked first; then each section is built, compressed and written to the
+    // file before the next is built, not through one buffer of the file.
     let file = write::encode(octex)?;
     write_atomic_with(path, |f| file.write_to(f))
 }

@@ -2,7 +2,7 @@
 
 use super::{tag, MAGIC, VERSION, ZSTD_LEVEL};
 use crate::error::{Error, Result};
-use crate::tree::{flag_bits as flag, ChannelDesc, NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE};
+use crate::tree::{flag_bits as flag, ChannelDesc, ChannelType, Node, NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE};
 
 /// Section codec byte: 0 stored, 1 zstd.
 const ZSTD: u8 = 1;
@@ -18,74 +18,190 @@ const ZSTD: u8 = 1;
 /// wrong length, a non-finite default or sample, too many channels or extra samples.
 pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
     let file = encode(octex)?;
-    let mut out = Vec::with_capacity(file.len());
+    let mut out = Vec::new();
     file.write_to(&mut out).expect("writing to a vector");
     Ok(out)
 }
 
-/// A file's bytes as its header and its sections' stored (compressed) bytes, before they
-/// are laid end to end: [`super::save`] writes them to the file one after another instead of
-/// copying them into one buffer first.
-pub(crate) struct Encoded {
-    header: Vec<u8>,
-    /// Each section's 32-byte header and stored bytes.
-    sections: Vec<([u8; 32], Vec<u8>)>,
+/// A tree checked for saving, with its small sections built: [`Encoded::write_to`] builds
+/// the large ones (TREE, AREA, SMPL) one at a time, compresses each and writes it before
+/// building the next, so that the writer's buffers beside the tree are one raw section and
+/// its compressed bytes (a bake of a 4096^2 atlas held 85 MB of buffers beside its tree
+/// when the breadth-first order and every compressed section were held to the end).
+pub(crate) struct Encoded<'a> {
+    octex: &'a Octex,
+    channels: Vec<ChannelDesc>,
+    /// Nodes reachable from the root (the breadth-first order's length).
+    n: usize,
+    /// Nodes that hold a primary sample in SMPL.
+    holders: usize,
+    meta: Vec<u8>,
+    chan: Vec<u8>,
+    tags: Vec<u8>,
 }
 
-impl Encoded {
-    /// The file's length in bytes.
-    pub(crate) fn len(&self) -> usize {
-        self.header.len() + self.sections.iter().map(|(h, s)| h.len() + s.len()).sum::<usize>()
+/// Calls `f(k, slot, node)` for every node reachable from the root in breadth-first order
+/// (`k` its index in it), the order of every per-node section, without holding the order:
+/// a level's nodes in breadth-first order are its nodes in depth-first order (each sorted by
+/// its path from the root), so each level is a depth-first walk down to it (a u32 per node
+/// held for the whole order was 33 MB of a 4096^2 atlas's bake).
+///
+/// # Complexity
+/// Each level's walk visits the nodes above it that have children: a tree whose levels
+/// grow (every refined surface) costs about 1.4 visits per node; at most one visit per node
+/// and level below it.
+fn for_each_bfs(octex: &Octex, mut f: impl FnMut(usize, u32, Node)) {
+    let nodes = &octex.nodes;
+    let root = nodes[Octex::ROOT.0 as usize];
+    f(0, Octex::ROOT.0, root);
+    let mut k = 1usize;
+    // (node record, its existing children not walked yet) from the root down.
+    let mut stack: Vec<(Node, u8)> = Vec::with_capacity(MAX_DEPTH as usize + 1);
+    let mut deeper = root.exists != 0;
+    let mut depth = 1usize;
+    while deeper {
+        deeper = false;
+        stack.clear();
+        stack.push((root, root.exists));
+        while let Some(top) = stack.last_mut() {
+            let (parent, m) = *top;
+            if m == 0 {
+                stack.pop();
+                continue;
+            }
+            top.1 = m & (m - 1);
+            let c = parent.slot_of(m.trailing_zeros() as usize);
+            let nd = nodes[c as usize];
+            if stack.len() == depth {
+                f(k, c, nd);
+                k += 1;
+                deeper |= nd.exists != 0;
+            } else if nd.exists != 0 {
+                stack.push((nd, nd.exists));
+            }
+        }
+        depth += 1;
     }
+}
 
-    /// Writes the file's bytes to `w`.
+impl Encoded<'_> {
+    /// Builds each section in turn, compresses it and writes it to `w` (see [`Encoded`]).
     pub(crate) fn write_to(&self, w: &mut impl std::io::Write) -> std::io::Result<()> {
-        w.write_all(&self.header)?;
-        for (h, stored) in &self.sections {
-            w.write_all(h)?;
-            w.write_all(stored)?;
+        let mut header = Vec::with_capacity(24);
+        header.extend_from_slice(&MAGIC);
+        header.extend_from_slice(&VERSION.to_le_bytes());
+        header.extend_from_slice(&0u32.to_le_bytes()); // flags
+        header.extend_from_slice(&SECTIONS.to_le_bytes());
+        let crc = crc32fast::hash(&header);
+        header.extend_from_slice(&crc.to_le_bytes());
+        w.write_all(&header)?;
+        write_section(w, tag::META, &self.meta)?;
+        write_section(w, tag::CHAN, &self.chan)?;
+        write_section(w, tag::TREE, &self.tree_section())?;
+        write_section(w, tag::AREA, &area_section(self.octex))?;
+        write_section(w, tag::SMPL, &self.samples_section())?;
+        write_section(w, tag::TAGS, &self.tags)
+    }
+
+    /// TREE: three byte planes in breadth-first order: potential, exists XOR potential,
+    /// flags with the split bit XOR (potential != 0) (a node with potential children is
+    /// always split).
+    fn tree_section(&self) -> Vec<u8> {
+        let n = self.n;
+        let mut tree = vec![0u8; 3 * n];
+        let (pot_plane, rest) = tree.split_at_mut(n);
+        let (ex_plane, fl_plane) = rest.split_at_mut(n);
+        for_each_bfs(self.octex, |k, _, nd| {
+            let split = nd.flags & flag::SPLIT != 0;
+            let pot = if split { nd.potential } else { 0 };
+            pot_plane[k] = pot;
+            ex_plane[k] = nd.exists ^ pot;
+            fl_plane[k] = (split as u8 ^ (pot != 0) as u8) | ((nd.flags & flag::MIXED != 0) as u8) << 1;
+        });
+        tree
+    }
+
+    /// SMPL: the primary sample of every holder (leaves, and parents with missing
+    /// children, in breadth-first order), channel by channel, each channel delta-coded and
+    /// split into byte planes, then the holders' normal codes. The samples were checked
+    /// finite by [`encode`].
+    fn samples_section(&self) -> Vec<u8> {
+        let (octex, h) = (self.octex, self.holders);
+        let rec: usize = self.channels.iter().map(|c| c.ty.bytes()).sum();
+        let mut smpl = vec![0u8; h * (rec + 1)];
+        let mut start = 0;
+        for (c, ch) in self.channels.iter().enumerate() {
+            let b = ch.ty.bytes();
+            // Each byte as its difference from the same byte of the previous sample, written
+            // straight into byte planes (byte j of every sample together): breadth-first
+            // order is Morton order within a level, so neighbours are usually similar (PNG's
+            // "sub" filter, across the tree), and the high bytes of floats and the low bits
+            // of colours have different statistics. Samples are read from the tree one
+            // holder at a time (a gathered copy of the channel cost 3 bytes a holder more).
+            let out = &mut smpl[start..start + h * b];
+            let (mut prev, mut cur) = ([0u8; 16], [0u8; 16]);
+            let mut k = 0;
+            for_each_bfs(octex, |_, s, nd| {
+                if !is_holder(nd.exists, nd.potential) {
+                    return;
+                }
+                let v = &mut cur[..b];
+                octex.raw_primary(NodeId(s), c, v);
+                for j in 0..b {
+                    out[j * h + k] = v[j].wrapping_sub(prev[j]);
+                }
+                std::mem::swap(&mut prev, &mut cur);
+                k += 1;
+            });
+            start += h * b;
         }
-        Ok(())
+        let normals = &octex.normals;
+        let out = &mut smpl[start..];
+        let mut k = 0;
+        for_each_bfs(octex, |_, s, nd| {
+            if is_holder(nd.exists, nd.potential) {
+                out[k] = normals[s as usize];
+                k += 1;
+            }
+        });
+        smpl
     }
 }
 
-/// Builds and compresses every section of `octex`'s file (see [`to_bytes`]). Each raw
-/// section is freed once it is compressed and the walk's arrays once the last section that
-/// reads them is built, so that the writer's buffers beside the tree stay near the raw
-/// bytes of two sections (a bake of a 4096^2 atlas held 190 MB of them at once).
-pub(crate) fn encode(octex: &Octex) -> Result<Encoded> {
-    // Breadth-first order, the order every per-node section uses, and in the same walk TREE's
-    // three byte planes: potential, exists XOR potential, flags with the split bit XOR
-    // (potential != 0) (a node with potential children is always split), written into
-    // TREE's own buffer (the potential plane in place, the other two appended after the
-    // walk); the number of sample holders and the nodes with extras.
-    let live = octex.live.max(1);
-    let mut order: Vec<u32> = Vec::with_capacity(live);
-    let (mut tree, mut ex_plane, mut fl_plane) =
-        (Vec::with_capacity(3 * live), Vec::with_capacity(live), Vec::with_capacity(live));
-    let mut holders = 0usize;
+/// Sections in a file this writer saves.
+const SECTIONS: u32 = 6;
+
+/// Compresses `raw` and writes it to `w` as section `tag`: its 32-byte header, then the
+/// compressed bytes.
+fn write_section(w: &mut impl std::io::Write, tag: [u8; 4], raw: &[u8]) -> std::io::Result<()> {
+    let stored = compress(raw);
+    let mut h = [0u8; 32];
+    h[..4].copy_from_slice(&tag);
+    h[4] = ZSTD;
+    h[8..16].copy_from_slice(&(raw.len() as u64).to_le_bytes());
+    h[16..24].copy_from_slice(&(stored.len() as u64).to_le_bytes());
+    h[24..28].copy_from_slice(&crc32fast::hash(&stored).to_le_bytes());
+    let hc = crc32fast::hash(&h[..28]);
+    h[28..].copy_from_slice(&hc.to_le_bytes());
+    w.write_all(&h)?;
+    w.write_all(&stored)
+}
+
+/// Checks `octex` for saving and builds its small sections (see [`to_bytes`]): everything
+/// that could refuse the tree is checked here, so that [`Encoded::write_to`] fails only
+/// when writing does.
+pub(crate) fn encode(octex: &Octex) -> Result<Encoded<'_>> {
+    // One walk in breadth-first order: the nodes, the sample holders and the nodes with
+    // extras (with their breadth-first index).
+    let (mut n, mut holders) = (0usize, 0usize);
     let mut with_extras: Vec<(usize, u32)> = Vec::new();
-    order.push(Octex::ROOT.0);
-    let mut i = 0;
-    while i < order.len() {
-        let s = order[i];
-        let nd = octex.nodes[s as usize];
-        let mut m = nd.exists;
-        while m != 0 {
-            order.push(nd.slot_of(m.trailing_zeros() as usize));
-            m &= m - 1;
-        }
-        let split = nd.flags & flag::SPLIT != 0;
-        let pot = if split { nd.potential } else { 0 };
-        tree.push(pot);
-        ex_plane.push(nd.exists ^ pot);
-        fl_plane.push((split as u8 ^ (pot != 0) as u8) | ((nd.flags & flag::MIXED != 0) as u8) << 1);
+    for_each_bfs(octex, |k, s, nd| {
+        n += 1;
         holders += is_holder(nd.exists, nd.potential) as usize;
         if nd.flags & flag::EXTRAS != 0 {
-            with_extras.push((i, s));
+            with_extras.push((k, s));
         }
-        i += 1;
-    }
+    });
     let root = octex.root_cube();
     let limits = octex.limits();
     let bad = |r: String| Err(Error::InvalidParameter(format!("the octex cannot be saved: {r}")));
@@ -102,8 +218,8 @@ pub(crate) fn encode(octex: &Octex) -> Result<Encoded> {
     if limits.max_depth > MAX_DEPTH {
         return bad(format!("max depth {} is over {MAX_DEPTH}", limits.max_depth));
     }
-    if order.len() > u32::MAX as usize {
-        return bad(format!("{} nodes is more than the format indexes", order.len()));
+    if n > u32::MAX as usize {
+        return bad(format!("{n} nodes is more than the format indexes"));
     }
 
     let mut meta = Vec::with_capacity(64);
@@ -112,7 +228,7 @@ pub(crate) fn encode(octex: &Octex) -> Result<Encoded> {
     }
     meta.extend_from_slice(&octex.mesh_fingerprint().to_le_bytes());
     meta.extend_from_slice(&octex.normal_threshold_deg().to_le_bytes());
-    meta.extend_from_slice(&(order.len() as u64).to_le_bytes());
+    meta.extend_from_slice(&(n as u64).to_le_bytes());
     meta.push(limits.max_depth);
     meta.push(limits.frozen as u8);
     meta.extend_from_slice(&(limits.max_nodes as u64).to_le_bytes());
@@ -141,25 +257,27 @@ pub(crate) fn encode(octex: &Octex) -> Result<Encoded> {
         }
     }
 
-    let n = order.len();
-    tree.extend_from_slice(&ex_plane);
-    drop(ex_plane);
-    tree.extend_from_slice(&fl_plane);
-    drop(fl_plane);
-    // TREE compresses while AREA is built (from TREE's planes), then AREA while SMPL is
-    // built, then SMPL: each raw section is freed once compressed, and the walk's arrays once
-    // the last section that reads them is built.
-    let (tree_stored, area) =
-        rayon::join(|| compress(&tree), || area_section(octex, &order, &tree[..n], &tree[2 * n..]));
-    let tree_len = tree.len();
-    drop(tree);
-    let (area_stored, smpl) = rayon::join(|| compress(&area), || samples_section(octex, &channels, &order, holders));
-    let area_len = area.len();
-    drop((area, order));
-    let smpl = smpl?;
-    let smpl_stored = compress(&smpl);
-    let smpl_len = smpl.len();
-    drop(smpl);
+    // SMPL's samples, checked before anything is written: channel by channel, the first
+    // holder in breadth-first order that holds a sample that is not a finite number.
+    for (c, ch) in channels.iter().enumerate() {
+        if matches!(ch.ty, ChannelType::Rgb8 | ChannelType::Rgba8) {
+            continue; // every byte pattern is a finite number
+        }
+        let mut v = [0u8; 16];
+        let mut first_bad: Option<u32> = None;
+        for_each_bfs(octex, |_, s, nd| {
+            if first_bad.is_none() && is_holder(nd.exists, nd.potential) {
+                let v = &mut v[..ch.ty.bytes()];
+                octex.raw_primary(NodeId(s), c, v);
+                if !ch.ty.stored_is_finite(v) {
+                    first_bad = Some(s);
+                }
+            }
+        });
+        if let Some(s) = first_bad {
+            return bad(format!("channel {}: node {} holds a sample that is not a finite number", ch.name, s));
+        }
+    }
 
     // TAGS: extra normal-tagged samples.
     let mut tags = Vec::new();
@@ -194,39 +312,11 @@ pub(crate) fn encode(octex: &Octex) -> Result<Encoded> {
             tags.extend_from_slice(rec);
         }
     }
-    let mut tags_full = tagged.to_le_bytes().to_vec();
+    let mut tags_full = Vec::with_capacity(4 + tags.len());
+    tags_full.extend_from_slice(&tagged.to_le_bytes());
     tags_full.extend_from_slice(&tags);
-
-    let sections: [([u8; 4], usize, Vec<u8>); 6] = [
-        (tag::META, meta.len(), compress(&meta)),
-        (tag::CHAN, chan.len(), compress(&chan)),
-        (tag::TREE, tree_len, tree_stored),
-        (tag::AREA, area_len, area_stored),
-        (tag::SMPL, smpl_len, smpl_stored),
-        (tag::TAGS, tags_full.len(), compress(&tags_full)),
-    ];
-    let mut header = Vec::new();
-    header.extend_from_slice(&MAGIC);
-    header.extend_from_slice(&VERSION.to_le_bytes());
-    header.extend_from_slice(&0u32.to_le_bytes()); // flags
-    header.extend_from_slice(&(sections.len() as u32).to_le_bytes());
-    let crc = crc32fast::hash(&header);
-    header.extend_from_slice(&crc.to_le_bytes());
-    let sections = sections
-        .into_iter()
-        .map(|(t, raw_len, stored)| {
-            let mut h = [0u8; 32];
-            h[..4].copy_from_slice(&t);
-            h[4] = ZSTD;
-            h[8..16].copy_from_slice(&(raw_len as u64).to_le_bytes());
-            h[16..24].copy_from_slice(&(stored.len() as u64).to_le_bytes());
-            h[24..28].copy_from_slice(&crc32fast::hash(&stored).to_le_bytes());
-            let hc = crc32fast::hash(&h[..28]);
-            h[28..].copy_from_slice(&hc.to_le_bytes());
-            (h, stored)
-        })
-        .collect();
-    Ok(Encoded { header, sections })
+    drop(tags);
+    Ok(Encoded { octex, channels, n, holders, meta, chan, tags: tags_full })
 }
 
 /// Whether a node holds a primary sample in SMPL: a leaf, or a parent with missing children.
@@ -240,52 +330,6 @@ fn compress(raw: &[u8]) -> Vec<u8> {
     zstd::bulk::compress(raw, ZSTD_LEVEL).expect("zstd compression of an in-memory buffer")
 }
 
-/// SMPL: the primary sample of every holder (leaves, and parents with missing children, in
-/// breadth-first `order`; `h` of them), channel by channel, each channel delta-coded and
-/// split into byte planes, then the holders' normal codes.
-fn samples_section(octex: &Octex, channels: &[ChannelDesc], order: &[u32], h: usize) -> Result<Vec<u8>> {
-    let rec: usize = channels.iter().map(|c| c.ty.bytes()).sum();
-    let mut smpl = vec![0u8; h * (rec + 1)];
-    let holders = || {
-        order.iter().copied().filter(|&s| {
-            let nd = octex.nodes[s as usize];
-            is_holder(nd.exists, nd.potential)
-        })
-    };
-    let mut start = 0;
-    for (c, ch) in channels.iter().enumerate() {
-        let b = ch.ty.bytes();
-        // Each byte as its difference from the same byte of the previous sample, written
-        // straight into byte planes (byte j of every sample together): breadth-first order is
-        // Morton order within a level, so neighbours are usually similar (PNG's "sub"
-        // filter, across the tree), and the high bytes of floats and the low bits of colours
-        // have different statistics. Samples are read from the tree one holder at a time
-        // (a gathered copy of the channel cost 3 bytes a holder more).
-        let out = &mut smpl[start..start + h * b];
-        let (mut prev, mut cur) = ([0u8; 16], [0u8; 16]);
-        for (k, s) in holders().enumerate() {
-            let v = &mut cur[..b];
-            octex.raw_primary(NodeId(s), c, v);
-            if !ch.ty.stored_is_finite(v) {
-                return Err(Error::InvalidParameter(format!(
-                    "the octex cannot be saved: channel {}: node {} holds a sample that is not a finite number",
-                    ch.name, s
-                )));
-            }
-            for j in 0..b {
-                out[j * h + k] = v[j].wrapping_sub(prev[j]);
-            }
-            std::mem::swap(&mut prev, &mut cur);
-        }
-        start += h * b;
-    }
-    let normals = &octex.normals;
-    for (o, s) in smpl[start..].iter_mut().zip(holders()) {
-        *o = normals[s as usize];
-    }
-    Ok(smpl)
-}
-
 /// AREA (version 3): per split node with potential children, each potential child's share of
 /// the node's area (u16, x 65535), the last one coded against what the others leave; or, where
 /// that loses nothing, 8-bit shares with the last one implied: a single potential child (its
@@ -296,13 +340,13 @@ fn samples_section(octex: &Octex, channels: &[ChannelDesc], order: &[u32], h: us
 /// Two passes over the shares: the first picks each group's mode and counts the bytes, the
 /// second writes them straight into the section (a buffer of the fine shares beside the
 /// section took twice its bytes again).
-fn area_section(octex: &Octex, order: &[u32], pot_plane: &[u8], fl_plane: &[u8]) -> Vec<u8> {
-    let groups = pot_plane.iter().zip(fl_plane).filter(|&(&p, _)| p != 0).count();
+fn area_section(octex: &Octex) -> Vec<u8> {
+    // The potential children of split nodes (TREE's potential plane).
+    let pot_of = |nd: &Node| if nd.flags & flag::SPLIT != 0 { nd.potential } else { 0 };
+    let mut groups = 0usize;
+    for_each_bfs(octex, |_, _, nd| groups += (pot_of(&nd) != 0) as usize);
     // Each split node's quantized shares, in its potential children's order.
-    let shares = |k: usize, q16: &mut [u16; 8]| -> usize {
-        let pot = pot_plane[k];
-        let s = order[k];
-        let nd = octex.nodes[s as usize];
+    let shares = |s: u32, nd: &Node, pot: u8, q16: &mut [u16; 8]| -> usize {
         let a = octex.areas[s as usize];
         let cnt = pot.count_ones() as usize;
         let mut m = pot;
@@ -318,11 +362,12 @@ fn area_section(octex: &Octex, order: &[u32], pot_plane: &[u8], fl_plane: &[u8])
     let (mut coarse_len, mut fine_len) = (0usize, 0usize);
     let mut q16 = [0u16; 8];
     let mut g = 0usize;
-    for k in 0..order.len() {
-        if pot_plane[k] == 0 {
-            continue;
+    for_each_bfs(octex, |_, s, nd| {
+        let pot = pot_of(&nd);
+        if pot == 0 {
+            return;
         }
-        let cnt = shares(k, &mut q16);
+        let cnt = shares(s, &nd, pot, &mut q16);
         let q = &q16[..cnt];
         // Exact: each share a multiple of 257, together the whole (65535).
         let exact = q.iter().all(|&v| v % 257 == 0) && q.iter().map(|&v| u32::from(v / 257)).sum::<u32>() == 255;
@@ -333,18 +378,19 @@ fn area_section(octex: &Octex, order: &[u32], pot_plane: &[u8], fl_plane: &[u8])
             fine_len += cnt;
         }
         g += 1;
-    }
+    });
     out.resize(modes_len + coarse_len + 2 * fine_len, 0);
     let (modes, rest) = out.split_at_mut(modes_len);
     let (coarse, rest) = rest.split_at_mut(coarse_len);
     let (lo, hi) = rest.split_at_mut(fine_len);
     let (mut c, mut f) = (0usize, 0usize);
     let mut g = 0usize;
-    for k in 0..order.len() {
-        if pot_plane[k] == 0 {
-            continue;
+    for_each_bfs(octex, |_, s, nd| {
+        let pot = pot_of(&nd);
+        if pot == 0 {
+            return;
         }
-        let cnt = shares(k, &mut q16);
+        let cnt = shares(s, &nd, pot, &mut q16);
         let q = &q16[..cnt];
         if modes[g / 8] & (1 << (g % 8)) != 0 {
             for &v in &q[..cnt - 1] {
@@ -361,6 +407,62 @@ fn area_section(octex: &Octex, order: &[u32], pot_plane: &[u8], fl_plane: &[u8])
             }
         }
         g += 1;
-    }
+    });
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::surface::Surface;
+    use crate::tree::tests::{leaves_of, thin_plate};
+
+    /// The breadth-first order as a queue gives it (what the writer held before).
+    fn queue_order(t: &Octex) -> Vec<u32> {
+        let mut order = vec![Octex::ROOT.0];
+        let mut i = 0;
+        while i < order.len() {
+            let nd = t.nodes[order[i] as usize];
+            let mut m = nd.exists;
+            while m != 0 {
+                order.push(nd.slot_of(m.trailing_zeros() as usize));
+                m &= m - 1;
+            }
+            i += 1;
+        }
+        order
+    }
+
+    #[test]
+    fn level_walks_give_the_queues_breadth_first_order() {
+        // A tree refined unevenly (every leaf twice, then every other leaf twice), so that
+        // levels end at different depths, then pruned so that some children are missing.
+        let m = thin_plate();
+        let s = Surface::new(&m);
+        let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+        for round in 0..5 {
+            for (i, n) in leaves_of(&t).into_iter().enumerate() {
+                if round < 3 || (i + round) % 2 == 0 {
+                    let cell = t.cell_of(n);
+                    t.touch_children(n, &cell, &s).unwrap();
+                }
+            }
+        }
+        for (i, n) in leaves_of(&t).into_iter().enumerate() {
+            if i % 5 == 0 {
+                t.set_node_value(n, 0, [0.2, 0.4, 0.6, 1.0]);
+            }
+        }
+        t.prune(&|_| 0.0);
+        let want = queue_order(&t);
+        assert!(want.len() > 100, "{} nodes", want.len());
+        assert!(want.iter().any(|&s| t.nodes[s as usize].exists != t.nodes[s as usize].potential));
+        let mut got = Vec::new();
+        for_each_bfs(&t, |k, s, nd| {
+            assert_eq!(k, got.len());
+            assert!(nd == t.nodes[s as usize]);
+            got.push(s);
+        });
+        assert_eq!(got, want);
+    }
 }
