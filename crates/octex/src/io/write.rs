@@ -24,9 +24,9 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
 }
 
 /// A tree checked for saving, with its small sections built: [`Encoded::write_to`] builds
-/// the large ones (TREE, AREA, SMPL) one at a time, compresses each and writes it before
-/// building the next, so that the writer's buffers beside the tree are one raw section and
-/// its compressed bytes (a bake of a 4096^2 atlas held 85 MB of buffers beside its tree
+/// the large ones (TREE, AREA, SMPL) in turn, each compressed while the next is built and
+/// written before the one after is built, so that the writer's buffers beside the tree are
+/// at most two raw sections and one compressed (a bake of a 4096^2 atlas held 85 MB of buffers beside its tree
 /// when the breadth-first order and every compressed section were held to the end).
 pub(crate) struct Encoded<'a> {
     octex: &'a Octex,
@@ -97,9 +97,18 @@ impl Encoded<'_> {
         w.write_all(&header)?;
         write_section(w, tag::META, &self.meta)?;
         write_section(w, tag::CHAN, &self.chan)?;
-        write_section(w, tag::TREE, &self.tree_section())?;
-        write_section(w, tag::AREA, &area_section(self.octex))?;
-        write_section(w, tag::SMPL, &self.samples_section())?;
+        // Each large section compresses on one core while the next is built on the other
+        // (as before the writer streamed): at most two raw sections and one compressed are
+        // held at once, each freed once written.
+        let tree = self.tree_section();
+        let (tree_stored, area) = rayon::join(|| compress(&tree), || area_section(self.octex));
+        write_stored(w, tag::TREE, tree.len(), &tree_stored)?;
+        drop((tree, tree_stored));
+        let (area_stored, smpl) = rayon::join(|| compress(&area), || self.samples_section());
+        write_stored(w, tag::AREA, area.len(), &area_stored)?;
+        drop((area, area_stored));
+        write_section(w, tag::SMPL, &smpl)?;
+        drop(smpl);
         write_section(w, tag::TAGS, &self.tags)
     }
 
@@ -174,17 +183,22 @@ const SECTIONS: u32 = 6;
 /// Compresses `raw` and writes it to `w` as section `tag`: its 32-byte header, then the
 /// compressed bytes.
 fn write_section(w: &mut impl std::io::Write, tag: [u8; 4], raw: &[u8]) -> std::io::Result<()> {
-    let stored = compress(raw);
+    write_stored(w, tag, raw.len(), &compress(raw))
+}
+
+/// Writes section `tag`, `raw_len` bytes raw, compressed to `stored`: its 32-byte header,
+/// then the compressed bytes.
+fn write_stored(w: &mut impl std::io::Write, tag: [u8; 4], raw_len: usize, stored: &[u8]) -> std::io::Result<()> {
     let mut h = [0u8; 32];
     h[..4].copy_from_slice(&tag);
     h[4] = ZSTD;
-    h[8..16].copy_from_slice(&(raw.len() as u64).to_le_bytes());
+    h[8..16].copy_from_slice(&(raw_len as u64).to_le_bytes());
     h[16..24].copy_from_slice(&(stored.len() as u64).to_le_bytes());
-    h[24..28].copy_from_slice(&crc32fast::hash(&stored).to_le_bytes());
+    h[24..28].copy_from_slice(&crc32fast::hash(stored).to_le_bytes());
     let hc = crc32fast::hash(&h[..28]);
     h[28..].copy_from_slice(&hc.to_le_bytes());
     w.write_all(&h)?;
-    w.write_all(&stored)
+    w.write_all(stored)
 }
 
 /// Checks `octex` for saving and builds its small sections (see [`to_bytes`]): everything
