@@ -386,3 +386,49 @@ fn exact_texels_reproduce_the_spider_at_40_db() {
     eprintln!("{f:?}, {} nodes, {:.2} leaves per texel", t.stats().nodes, t.stats().leaves as f64 / f.texels as f64);
     assert!(f.psnr_db >= 40.0, "{f:?}");
 }
+
+/// `bake_unfiltered` leaves the filtered samples to `finish` (the bake skips them while it
+/// refines, so that their pages are taken only at the end): the finished tree's filtered
+/// lookups at every level must be those of the same tree with every filtered sample
+/// computed again from scratch (`rebuild_filtered`), and the fidelity measured before
+/// `finish` that of the finished tree.
+#[test]
+fn a_bake_finished_later_filters_as_one_computed_from_scratch() {
+    let mut m = mesh::builtin("sphere").unwrap();
+    let tex = Texture2D::from_rgba8(128, 128, noise(128 * 128 * 4)).unwrap();
+    m.materials = vec![Material { texture: Some(Arc::new(tex)), ..Material::default() }];
+    m.triangle_materials = vec![0; m.triangles.len()];
+    let (unfiltered, _) = octex::bake::bake_unfiltered(&m, &BakeOptions::default()).unwrap();
+    let early = unfiltered.texel_fidelity(&m, 0);
+    let t = unfiltered.finish();
+    t.validate().unwrap();
+    assert_eq!(early, octex::bake::texel_fidelity(&m, &t, 0));
+    let mut scratch = t.clone();
+    scratch.rebuild_filtered();
+
+    let surface = Surface::new(&m);
+    let depth = t.stats().max_depth;
+    let mut x = 0x2545_f491_4f6c_dd1du64;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let mut above_leaves = 0;
+    for _ in 0..4000 {
+        // Points on the surface (a random triangle, random barycentrics), at every level.
+        let tri = (next() * m.triangles.len() as f32) as usize % m.triangles.len();
+        let [a, b, c] = m.triangle(tri);
+        let (u, v) = (next(), next());
+        let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+        let p = a + (b - a) * u + (c - a) * v;
+        let normal = surface.normal(tri as u32);
+        let level = ((next() * (depth as f32 + 1.0)) as u8).min(depth);
+        let width = t.root_cube().cell_size(level);
+        let got = t.get_filtered(p, Some(normal), width, 0);
+        assert_eq!(got, scratch.get_filtered(p, Some(normal), width, 0), "point {p} at width {width}");
+        above_leaves += usize::from(level + 2 < depth);
+    }
+    assert!(above_leaves > 2000, "{above_leaves} lookups two levels or more above the leaves");
+}

@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::Context;
-use octex::bake::{bake_with_report, BakeOptions};
+use octex::bake::{bake_unfiltered, BakeOptions};
 use octex::Texture2D;
 
 /// Arguments of `octex bake`.
@@ -86,16 +86,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         exact_texels: args.exact_texels,
         ..BakeOptions::default()
     };
-    let (t, report) = bake_with_report(&mesh, &opts).with_context(|| format!("cannot bake {}", args.model))?;
-    let baked = start.elapsed();
-    // The fidelity is measured before the save, so that the model and its textures are freed
-    // before the writer's buffers are taken (the peak of a 4096^2 atlas's bake was there).
-    let fidelity =
-        mesh.materials.iter().any(|m| m.texture.is_some()).then(|| octex::bake::texel_fidelity(&mesh, &t, 0));
+    let (unfiltered, report) = bake_unfiltered(&mesh, &opts).with_context(|| format!("cannot bake {}", args.model))?;
+    let refined = start.elapsed();
+    // The fidelity is measured before the filtered samples are computed and the file saved,
+    // so that the model and its textures are freed before those take their memory (the
+    // peak of a 4096^2 atlas's bake was there).
+    let fidelity = mesh.materials.iter().any(|m| m.texture.is_some()).then(|| unfiltered.texel_fidelity(&mesh, 0));
     drop(mesh);
-    // What the bake freed lies between the tree's pages: given back before the writer's
-    // buffers are taken.
+    // What the bake freed lies between the tree's pages: given back first.
     octex::memory::release_free_memory();
+    let start = Instant::now();
+    let t = unfiltered.finish();
+    let baked = refined + start.elapsed();
     let start = Instant::now();
     super::save(&t, &args.output)?;
     let seconds = (baked + start.elapsed()).as_secs_f64();

@@ -226,6 +226,38 @@ pub struct BakeReport {
 /// # Errors
 /// See [`bake`].
 pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeReport)> {
+    bake_unfiltered(mesh, opts).map(|(u, report)| (u.finish(), report))
+}
+
+/// A baked tree whose filtered (MIP) samples are not computed yet: what
+/// [`bake_unfiltered`] gives, so that a caller can measure the bake against its textures
+/// and free them before the filtered samples take their memory (`octex bake` of a 4096^2
+/// atlas peaked there). [`Unfiltered::finish`] gives the tree [`bake_with_report`] gives.
+#[derive(Debug)]
+pub struct Unfiltered {
+    tree: Octex,
+}
+
+impl Unfiltered {
+    /// [`texel_fidelity`] of the baked tree: it reads the leaves' samples, which the
+    /// filtered ones do not change (a texel centre lies on the surface, so in a cell that
+    /// holds a sample of its own), so it is what the finished tree would give.
+    pub fn texel_fidelity(&self, mesh: &Mesh, channel: usize) -> TexelFidelity {
+        texel_fidelity(mesh, &self.tree, channel)
+    }
+
+    /// Computes the filtered samples: the finished tree.
+    pub fn finish(mut self) -> Octex {
+        self.tree.update_filtered();
+        self.tree
+    }
+}
+
+/// [`bake_with_report`] but for the filtered samples (see [`Unfiltered`]).
+///
+/// # Errors
+/// See [`bake`].
+pub fn bake_unfiltered(mesh: &Mesh, opts: &BakeOptions) -> Result<(Unfiltered, BakeReport)> {
     if opts.epsilon.is_nan() || opts.epsilon < 0.0 || opts.texel_ratio.is_nan() || opts.texel_ratio <= 0.0 {
         return Err(Error::InvalidParameter("bake: epsilon must be >= 0 and texel ratio > 0".into()));
     }
@@ -302,8 +334,7 @@ pub fn bake_with_report(mesh: &Mesh, opts: &BakeOptions) -> Result<(Octex, BakeR
     let (limit_hit, memory_limited) = (b.limit_hit, b.memory_limited);
     // The charts' mask is freed before the filtered samples are computed.
     drop(b);
-    t.update_filtered();
-    Ok((t, BakeReport { limit_hit: limit_hit || memory_limited, memory_limited }))
+    Ok((Unfiltered { tree: t }, BakeReport { limit_hit: limit_hit || memory_limited, memory_limited }))
 }
 
 /// The smallest cell edge [`BakeOptions::exact_texels`] splits to, in texel edges: two texel
@@ -723,7 +754,7 @@ impl Baker<'_> {
             if mask == 0 {
                 continue;
             }
-            if !t.create_children(node, mask) {
+            if !t.create_children_with(node, mask, false) {
                 self.limit_hit = true;
                 continue;
             }

@@ -302,6 +302,15 @@ impl Octex {
 
     /// Creates the children in `mask` (restricted to potential, missing ones) of a split node.
     pub(crate) fn create_children(&mut self, n: u32, mask: u8) -> bool {
+        self.create_children_with(n, mask, true)
+    }
+
+    /// [`Octex::create_children`], the new children's filtered samples left as they were
+    /// (zeros in a fresh block, whose pages `PagedBytes::resize_zeroed` shares until
+    /// written) where `copy_filtered` is false: for the bake, which computes every filtered
+    /// sample at its end (the children are flagged dirty either way), so that the pages of a
+    /// large bake's filtered samples are taken only then, from what refinement freed.
+    pub(crate) fn create_children_with(&mut self, n: u32, mask: u8, copy_filtered: bool) -> bool {
         let node = self.nodes[n as usize];
         let new = node.potential & !node.exists & mask;
         if new == 0 {
@@ -321,7 +330,10 @@ impl Octex {
         let mut stack = [0u8; 64];
         let mut heap = Vec::new();
         for ch in &mut self.channels {
-            for arr in [&mut ch.values, &mut ch.filtered] {
+            for (k, arr) in [&mut ch.values, &mut ch.filtered].into_iter().enumerate() {
+                if k == 1 && !copy_filtered {
+                    continue;
+                }
                 let rec = arr.get(n as usize);
                 let parent: &[u8] = if rec.len() <= stack.len() {
                     stack[..rec.len()].copy_from_slice(rec);

@@ -295,17 +295,22 @@ impl<T> std::fmt::Debug for Paged<T> {
 }
 
 /// A paged array of fixed-size byte records, `stride` bytes per slot (one channel's samples).
+/// Pages are always full size; the records past `len` in the last page are zeros.
 #[derive(Clone)]
 pub(crate) struct PagedBytes {
     pages: Table<Arc<[u8]>>,
     len: usize,
     stride: usize,
+    /// The page of zeros that every whole page [`PagedBytes::resize_zeroed`] added holds
+    /// until its first write copies it (created with the first such page): records that
+    /// are not written until later (the bake's filtered samples) take no memory until then.
+    zero: Option<Arc<[u8]>>,
 }
 
 impl PagedBytes {
     /// `n` records, each a copy of `fill` (whose length is the stride).
     pub fn filled(fill: &[u8], n: usize) -> PagedBytes {
-        let mut b = PagedBytes { pages: Table::new(), len: 0, stride: fill.len() };
+        let mut b = PagedBytes { pages: Table::new(), len: 0, stride: fill.len(), zero: None };
         b.resize_with(n, fill);
         b
     }
@@ -315,7 +320,7 @@ impl PagedBytes {
     #[cfg(test)]
     pub fn from_bytes(stride: usize, bytes: &[u8]) -> PagedBytes {
         debug_assert_eq!(bytes.len() % stride.max(1), 0);
-        let mut b = PagedBytes { pages: Table::new(), len: bytes.len() / stride.max(1), stride };
+        let mut b = PagedBytes { pages: Table::new(), len: bytes.len() / stride.max(1), stride, zero: None };
         for part in bytes.chunks(PAGE * stride.max(1)) {
             let mut page = vec![0u8; PAGE * stride];
             page[..part.len()].copy_from_slice(part);
@@ -349,7 +354,7 @@ impl PagedBytes {
     /// [`PAGE`] records long, those past `len` zeros.
     pub fn from_pages(stride: usize, pages: Vec<Arc<[u8]>>, len: usize) -> PagedBytes {
         debug_assert!(pages.len() == len.div_ceil(PAGE) && pages.iter().all(|p| p.len() == PAGE * stride));
-        let mut b = PagedBytes { pages: Table::new(), len, stride };
+        let mut b = PagedBytes { pages: Table::new(), len, stride, zero: None };
         for page in pages {
             b.pages.push(page);
         }
@@ -382,13 +387,23 @@ impl PagedBytes {
         }
     }
 
-    /// Grows to `n` records of zeros.
+    /// Grows to `n` records of zeros. Whole new pages are one shared page of zeros (see
+    /// `zero`), copied on their first write like any shared page, and records past `len` are
+    /// zeros already (every page starts zeroed and nothing shrinks the array), so growing
+    /// writes nothing: an array grown a block at a time and not written takes no memory.
     pub fn resize_zeroed(&mut self, n: usize) {
-        let zero = [0u8; 16];
-        if self.stride <= zero.len() {
-            self.resize_with(n, &zero[..self.stride]);
-        } else {
-            self.resize_with(n, &vec![0u8; self.stride]);
+        if n <= self.len {
+            return;
+        }
+        // The rest of the last page.
+        self.len = (self.len.div_ceil(PAGE) * PAGE).min(n);
+        if self.len < n {
+            let stride = self.stride;
+            let page = Arc::clone(self.zero.get_or_insert_with(|| Arc::from(vec![0u8; PAGE * stride])));
+            while self.len < n {
+                self.pages.push(Arc::clone(&page));
+                self.len = (self.len + PAGE).min(n);
+            }
         }
     }
 
@@ -466,9 +481,11 @@ impl PagedBytes {
         out
     }
 
-    /// Heap bytes of the pages and the page tables.
+    /// Heap bytes of the pages (the shared page of zeros once) and the page tables.
     pub fn bytes(&self) -> usize {
-        self.pages.pages * PAGE * self.stride + self.pages.table_bytes()
+        let zero_pages = self.zero.as_ref().map_or(0, |z| self.pages.iter().filter(|p| Arc::ptr_eq(p, z)).count());
+        let held = self.pages.pages - zero_pages + usize::from(zero_pages > 0);
+        held * PAGE * self.stride + self.pages.table_bytes()
     }
 
     /// See [`Paged::unshared_bytes`].
@@ -857,5 +874,37 @@ mod tests {
         assert_eq!(m.get(&3), Some(&vec![1, 9]));
         assert!(m.get(&(PAGE as u32 * 2)).is_none());
         assert!(m != snap);
+    }
+
+    #[test]
+    fn zeroed_growth_shares_one_page_until_written() {
+        let stride = 3;
+        let mut b = PagedBytes::filled(&[7, 7, 7], 10);
+        b.resize_zeroed(5 * PAGE + 17);
+        assert_eq!(b.len(), 5 * PAGE + 17);
+        // The first page's tail is written zeros; the whole pages after it are one.
+        let tables = b.pages.table_bytes();
+        assert_eq!(b.bytes(), 2 * PAGE * stride + tables);
+        for i in [0, 9] {
+            assert_eq!(b.get(i), &[7, 7, 7]);
+        }
+        for i in [10, PAGE - 1, PAGE, 3 * PAGE + 5, 5 * PAGE + 16] {
+            assert_eq!(b.get(i), &[0, 0, 0], "slot {i}");
+        }
+        // A write copies its page alone.
+        b.get_mut(3 * PAGE + 5).copy_from_slice(&[1, 2, 3]);
+        assert_eq!(b.bytes(), 3 * PAGE * stride + tables);
+        assert_eq!(b.get(3 * PAGE + 5), &[1, 2, 3]);
+        for i in [2 * PAGE + 5, 3 * PAGE + 4, 3 * PAGE + 6, 4 * PAGE + 5] {
+            assert_eq!(b.get(i), &[0, 0, 0], "slot {i}");
+        }
+        // Growing again within the last page and past it keeps the records zero.
+        b.resize_zeroed(7 * PAGE);
+        assert_eq!(b.get(7 * PAGE - 1), &[0, 0, 0]);
+        assert_eq!(b.bytes(), 3 * PAGE * stride + b.pages.table_bytes());
+        assert_eq!(b.to_vec().iter().filter(|&&x| x != 0).count(), 3 * 10 + 3);
+        // A clone shares every page; the zero page is not counted as differing.
+        let c = b.clone();
+        assert_eq!(b.unshared_bytes(&c), b.pages.unshared(&c.pages).1);
     }
 }
