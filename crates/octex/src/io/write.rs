@@ -2,7 +2,9 @@
 
 use super::{tag, MAGIC, VERSION, ZSTD_LEVEL};
 use crate::error::{Error, Result};
-use crate::tree::{flag_bits as flag, ChannelDesc, ChannelType, Node, NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE};
+use crate::tree::{
+    flag_bits as flag, ChannelDesc, ChannelType, Node, NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE, NONE,
+};
 
 /// Section codec byte: 0 stored, 1 zstd.
 const ZSTD: u8 = 1;
@@ -35,6 +37,14 @@ pub(crate) struct Encoded<'a> {
     n: usize,
     /// Nodes that hold a primary sample in SMPL.
     holders: usize,
+    /// Split nodes with potential children: AREA's groups of shares.
+    groups: usize,
+    /// True when the live slots, in slot order, are the nodes in breadth-first order (a
+    /// bake allocates each level's blocks in that order, and the reader lays a file's nodes
+    /// out so): then each section's walk is a scan of the node records, where a walk down
+    /// to each level visits about 1.4 nodes a node in the order of the tree (the spider's
+    /// bake: most of a save's time).
+    slot_order: bool,
     meta: Vec<u8>,
     chan: Vec<u8>,
     tags: Vec<u8>,
@@ -84,7 +94,73 @@ fn for_each_bfs(octex: &Octex, mut f: impl FnMut(usize, u32, Node)) {
     }
 }
 
+/// Calls `f(k, slot, node)` for every node reachable from the root in breadth-first order,
+/// as [`for_each_bfs`] does, by a scan of the slots where `slot_order` (see
+/// [`Encoded::slot_order`]).
+fn for_each_in_order(octex: &Octex, slot_order: bool, mut f: impl FnMut(usize, u32, Node)) {
+    if !slot_order {
+        return for_each_bfs(octex, f);
+    }
+    let mut k = 0;
+    for (s, nd) in octex.nodes.iter().enumerate() {
+        if nd.flags & flag::FREE == 0 {
+            f(k, s as u32, *nd);
+            k += 1;
+        }
+    }
+}
+
+/// True when the live slots of `octex`, in slot order, are its nodes in breadth-first order
+/// (see [`Encoded::slot_order`]), checked in one scan: the root is slot 0; every other live
+/// slot is an existing child of a live parent at a lower slot (in the parent's block, at an
+/// octant its `exists` mask holds), the parents' slots never go down along the scan, and
+/// the live slots are as many as the parents' children plus the root. The breadth-first
+/// order is the nodes sorted by (parent's place in it, octant); a block's slots follow its
+/// octants, so such a scan is sorted so, and each parent comes before its children.
+fn live_slots_in_bfs_order(octex: &Octex) -> bool {
+    let nodes = &octex.nodes;
+    let (mut live, mut children, mut last_parent) = (0usize, 0usize, 0u32);
+    for (s, nd) in nodes.iter().enumerate() {
+        if nd.flags & flag::FREE != 0 {
+            continue;
+        }
+        let s = s as u32;
+        if live == 0 {
+            if s != Octex::ROOT.0 {
+                return false;
+            }
+        } else {
+            let p = nd.parent;
+            if p == NONE || p >= s || p < last_parent {
+                return false;
+            }
+            let parent = nodes[p as usize];
+            let j = s.wrapping_sub(parent.first_child);
+            if parent.flags & flag::FREE != 0 || parent.first_child == NONE || j >= parent.potential.count_ones() {
+                return false;
+            }
+            // The octant of the block's j-th slot: the j-th set bit of `potential`.
+            let mut m = parent.potential;
+            for _ in 0..j {
+                m &= m - 1;
+            }
+            if parent.exists & (m & m.wrapping_neg()) == 0 {
+                return false;
+            }
+            last_parent = p;
+        }
+        live += 1;
+        children += nd.exists.count_ones() as usize;
+    }
+    live == children + 1
+}
+
 impl Encoded<'_> {
+    /// [`for_each_in_order`] over this tree.
+    fn walk(&self, f: impl FnMut(usize, u32, Node)) {
+        for_each_in_order(self.octex, self.slot_order, f)
+    }
+
     /// Builds each section in turn, compresses it and writes it to `w` (see [`Encoded`]).
     pub(crate) fn write_to(&self, w: &mut impl std::io::Write) -> std::io::Result<()> {
         let mut header = Vec::with_capacity(24);
@@ -101,7 +177,8 @@ impl Encoded<'_> {
         // (as before the writer streamed): at most two raw sections and one compressed are
         // held at once, each freed once written.
         let tree = self.tree_section();
-        let (tree_stored, area) = rayon::join(|| compress(&tree), || area_section(self.octex));
+        let (tree_stored, area) =
+            rayon::join(|| compress(&tree), || area_section(self.octex, self.groups, self.slot_order));
         write_stored(w, tag::TREE, tree.len(), &tree_stored)?;
         drop((tree, tree_stored));
         let (area_stored, smpl) = rayon::join(|| compress(&area), || self.samples_section());
@@ -120,7 +197,7 @@ impl Encoded<'_> {
         let mut tree = vec![0u8; 3 * n];
         let (pot_plane, rest) = tree.split_at_mut(n);
         let (ex_plane, fl_plane) = rest.split_at_mut(n);
-        for_each_bfs(self.octex, |k, _, nd| {
+        self.walk(|k, _, nd| {
             let split = nd.flags & flag::SPLIT != 0;
             let pot = if split { nd.potential } else { 0 };
             pot_plane[k] = pot;
@@ -138,40 +215,42 @@ impl Encoded<'_> {
         let (octex, h) = (self.octex, self.holders);
         let rec: usize = self.channels.iter().map(|c| c.ty.bytes()).sum();
         let mut smpl = vec![0u8; h * (rec + 1)];
-        let mut start = 0;
-        for (c, ch) in self.channels.iter().enumerate() {
-            let b = ch.ty.bytes();
-            // Each byte as its difference from the same byte of the previous sample, written
-            // straight into byte planes (byte j of every sample together): breadth-first
-            // order is Morton order within a level, so neighbours are usually similar (PNG's
-            // "sub" filter, across the tree), and the high bytes of floats and the low bits
-            // of colours have different statistics. Samples are read from the tree one
-            // holder at a time (a gathered copy of the channel cost 3 bytes a holder more).
-            let out = &mut smpl[start..start + h * b];
-            let (mut prev, mut cur) = ([0u8; 16], [0u8; 16]);
-            let mut k = 0;
-            for_each_bfs(octex, |_, s, nd| {
-                if !is_holder(nd.exists, nd.potential) {
-                    return;
-                }
+        // Each byte as its difference from the same byte of the previous sample, written
+        // straight into byte planes (byte j of every sample together, channel by channel):
+        // breadth-first order is Morton order within a level, so neighbours are usually
+        // similar (PNG's "sub" filter, across the tree), and the high bytes of floats and the
+        // low bits of colours have different statistics. Then the holders' normal codes.
+        // Every channel and the codes are written in one walk (one a channel cost a walk of
+        // the tree each), each holder's samples read from the tree (a gathered copy of a
+        // channel cost 3 bytes a holder more).
+        let widths: Vec<usize> = self.channels.iter().map(|c| c.ty.bytes()).collect();
+        let mut planes: Vec<&mut [u8]> = Vec::with_capacity(widths.len());
+        let mut rest = &mut smpl[..];
+        for &b in &widths {
+            let (mine, after) = rest.split_at_mut(h * b);
+            planes.push(mine);
+            rest = after;
+        }
+        let codes = rest;
+        let normals = &octex.normals;
+        let mut prev = vec![[0u8; 16]; widths.len()];
+        let mut cur = [0u8; 16];
+        let mut k = 0;
+        self.walk(|_, s, nd| {
+            if !is_holder(nd.exists, nd.potential) {
+                return;
+            }
+            for (c, (&b, out)) in widths.iter().zip(planes.iter_mut()).enumerate() {
                 let v = &mut cur[..b];
                 octex.raw_primary(NodeId(s), c, v);
+                let p = &mut prev[c];
                 for j in 0..b {
-                    out[j * h + k] = v[j].wrapping_sub(prev[j]);
+                    out[j * h + k] = v[j].wrapping_sub(p[j]);
                 }
-                std::mem::swap(&mut prev, &mut cur);
-                k += 1;
-            });
-            start += h * b;
-        }
-        let normals = &octex.normals;
-        let out = &mut smpl[start..];
-        let mut k = 0;
-        for_each_bfs(octex, |_, s, nd| {
-            if is_holder(nd.exists, nd.potential) {
-                out[k] = normals[s as usize];
-                k += 1;
+                p[..b].copy_from_slice(v);
             }
+            codes[k] = normals[s as usize];
+            k += 1;
         });
         smpl
     }
@@ -207,11 +286,13 @@ fn write_stored(w: &mut impl std::io::Write, tag: [u8; 4], raw_len: usize, store
 pub(crate) fn encode(octex: &Octex) -> Result<Encoded<'_>> {
     // One walk in breadth-first order: the nodes, the sample holders and the nodes with
     // extras (with their breadth-first index).
-    let (mut n, mut holders) = (0usize, 0usize);
+    let (mut n, mut holders, mut groups) = (0usize, 0usize, 0usize);
     let mut with_extras: Vec<(usize, u32)> = Vec::new();
-    for_each_bfs(octex, |k, s, nd| {
+    let slot_order = live_slots_in_bfs_order(octex);
+    for_each_in_order(octex, slot_order, |k, s, nd| {
         n += 1;
         holders += is_holder(nd.exists, nd.potential) as usize;
+        groups += (area_potential(&nd) != 0) as usize;
         if nd.flags & flag::EXTRAS != 0 {
             with_extras.push((k, s));
         }
@@ -279,7 +360,7 @@ pub(crate) fn encode(octex: &Octex) -> Result<Encoded<'_>> {
         }
         let mut v = [0u8; 16];
         let mut first_bad: Option<u32> = None;
-        for_each_bfs(octex, |_, s, nd| {
+        for_each_in_order(octex, slot_order, |_, s, nd| {
             if first_bad.is_none() && is_holder(nd.exists, nd.potential) {
                 let v = &mut v[..ch.ty.bytes()];
                 octex.raw_primary(NodeId(s), c, v);
@@ -330,7 +411,18 @@ pub(crate) fn encode(octex: &Octex) -> Result<Encoded<'_>> {
     tags_full.extend_from_slice(&tagged.to_le_bytes());
     tags_full.extend_from_slice(&tags);
     drop(tags);
-    Ok(Encoded { octex, channels, n, holders, meta, chan, tags: tags_full })
+    Ok(Encoded { octex, channels, n, holders, groups, slot_order, meta, chan, tags: tags_full })
+}
+
+/// The potential children of a split node (TREE's potential plane), 0 for others: AREA has a
+/// group of shares for each node where this is not 0.
+#[inline]
+fn area_potential(nd: &Node) -> u8 {
+    if nd.flags & flag::SPLIT != 0 {
+        nd.potential
+    } else {
+        0
+    }
 }
 
 /// Whether a node holds a primary sample in SMPL: a leaf, or a parent with missing children.
@@ -351,14 +443,11 @@ fn compress(raw: &[u8]) -> Vec<u8> {
 /// (what 8-bit shares read back as, so that reading and writing again gives the same bytes).
 /// See FORMAT.md.
 ///
-/// Two passes over the shares: the first picks each group's mode and counts the bytes, the
-/// second writes them straight into the section (a buffer of the fine shares beside the
+/// Two passes over the shares (the groups are counted by [`encode`]'s walk): the first picks
+/// each group's mode and counts the bytes, the second writes them straight into the section (a buffer of the fine shares beside the
 /// section took twice its bytes again).
-fn area_section(octex: &Octex) -> Vec<u8> {
-    // The potential children of split nodes (TREE's potential plane).
-    let pot_of = |nd: &Node| if nd.flags & flag::SPLIT != 0 { nd.potential } else { 0 };
-    let mut groups = 0usize;
-    for_each_bfs(octex, |_, _, nd| groups += (pot_of(&nd) != 0) as usize);
+fn area_section(octex: &Octex, groups: usize, slot_order: bool) -> Vec<u8> {
+    let pot_of = area_potential;
     // Each split node's quantized shares, in its potential children's order.
     let shares = |s: u32, nd: &Node, pot: u8, q16: &mut [u16; 8]| -> usize {
         let a = octex.areas[s as usize];
@@ -376,7 +465,7 @@ fn area_section(octex: &Octex) -> Vec<u8> {
     let (mut coarse_len, mut fine_len) = (0usize, 0usize);
     let mut q16 = [0u16; 8];
     let mut g = 0usize;
-    for_each_bfs(octex, |_, s, nd| {
+    for_each_in_order(octex, slot_order, |_, s, nd| {
         let pot = pot_of(&nd);
         if pot == 0 {
             return;
@@ -399,7 +488,7 @@ fn area_section(octex: &Octex) -> Vec<u8> {
     let (lo, hi) = rest.split_at_mut(fine_len);
     let (mut c, mut f) = (0usize, 0usize);
     let mut g = 0usize;
-    for_each_bfs(octex, |_, s, nd| {
+    for_each_in_order(octex, slot_order, |_, s, nd| {
         let pot = pot_of(&nd);
         if pot == 0 {
             return;
@@ -478,5 +567,105 @@ mod tests {
             got.push(s);
         });
         assert_eq!(got, want);
+    }
+
+    /// The slot scan stands in for the level walks only where it gives their order: a tree
+    /// grown out of slot order (children made after later blocks) is walked level by level,
+    /// a loaded copy of it (the reader lays nodes out breadth-first) by the scan; both
+    /// orders are the queue's, and the file's bytes are the same either way.
+    #[test]
+    fn the_slot_scan_is_used_only_where_it_is_the_breadth_first_order() {
+        let m = thin_plate();
+        let s = Surface::new(&m);
+        let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+        for _ in 0..3 {
+            for n in leaves_of(&t) {
+                let cell = t.cell_of(n);
+                t.touch_children(n, &cell, &s).unwrap();
+            }
+        }
+        // Refine the first leaves again: their children's blocks come after every other
+        // block, so slots no longer rise in breadth-first order.
+        for (i, n) in leaves_of(&t).into_iter().enumerate() {
+            if i % 7 == 0 {
+                let cell = t.cell_of(n);
+                t.touch_children(n, &cell, &s).unwrap();
+                t.set_node_value(n, 0, [0.9, 0.1, 0.1, 1.0]);
+            }
+        }
+        t.update_filtered();
+        let grown = encode(&t).unwrap();
+        assert!(!grown.slot_order, "the grown tree's slots are out of breadth-first order");
+        let live: Vec<u32> = (0..t.nodes.len() as u32).filter(|&s| t.is_live(NodeId(s))).collect();
+        assert_ne!(live, queue_order(&t), "the test's tree must be out of order");
+        let bytes = to_bytes(&t).unwrap();
+        let back = crate::io::from_bytes(&bytes, std::path::Path::new("t.otx")).unwrap();
+        let loaded = encode(&back).unwrap();
+        assert!(loaded.slot_order, "the reader lays nodes out breadth-first");
+        let live: Vec<u32> = (0..back.nodes.len() as u32).filter(|&s| back.is_live(NodeId(s))).collect();
+        assert_eq!(live, queue_order(&back));
+        for tree in [&t, &back] {
+            let want = queue_order(tree);
+            for slot_order in [false, true] {
+                if slot_order && !encode(tree).unwrap().slot_order {
+                    continue;
+                }
+                let mut got = Vec::new();
+                for_each_in_order(tree, slot_order, |k, s, nd| {
+                    assert_eq!(k, got.len());
+                    assert!(nd == tree.nodes[s as usize]);
+                    got.push(s);
+                });
+                assert_eq!(got, want, "slot order {slot_order}");
+            }
+        }
+        // The same file from the scan as from the level walks.
+        let mut walked = encode(&back).unwrap();
+        walked.slot_order = false;
+        let mut out = Vec::new();
+        walked.write_to(&mut out).unwrap();
+        assert_eq!(out, to_bytes(&back).unwrap());
+        assert_eq!(out, bytes);
+    }
+
+    /// The scan's check says yes exactly when the live slots are the queue's order: trees
+    /// refined and pruned in many patterns, and their loaded copies.
+    #[test]
+    fn the_order_check_agrees_with_the_queue() {
+        let m = thin_plate();
+        let s = Surface::new(&m);
+        let (mut yes, mut no) = (0, 0);
+        for pattern in 0..12usize {
+            let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+            for round in 0..4 {
+                for (i, n) in leaves_of(&t).into_iter().enumerate() {
+                    if round < 2 || (i * 7 + round * pattern) % (pattern % 4 + 2) == 0 {
+                        let cell = t.cell_of(n);
+                        t.touch_children(n, &cell, &s).unwrap();
+                    }
+                }
+                if pattern % 3 == 1 {
+                    for (i, n) in leaves_of(&t).into_iter().enumerate() {
+                        if i % 3 == 0 {
+                            t.set_node_value(n, 0, [0.3, 0.5, 0.7, 1.0]);
+                        }
+                    }
+                    t.prune(&|_| 0.0);
+                }
+            }
+            t.update_filtered();
+            let back = crate::io::from_bytes(&to_bytes(&t).unwrap(), std::path::Path::new("t.otx")).unwrap();
+            for tree in [&t, &back] {
+                let live: Vec<u32> = (0..tree.nodes.len() as u32).filter(|&s| tree.is_live(NodeId(s))).collect();
+                let in_order = live == queue_order(tree);
+                assert_eq!(live_slots_in_bfs_order(tree), in_order, "pattern {pattern}");
+                if in_order {
+                    yes += 1;
+                } else {
+                    no += 1;
+                }
+            }
+        }
+        assert!(yes >= 12 && no >= 3, "{yes} in order, {no} not");
     }
 }
