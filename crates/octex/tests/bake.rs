@@ -255,15 +255,20 @@ fn unpadded_atlas(f: impl Fn(Vec3) -> [u8; 3]) -> octex::Mesh {
     m
 }
 
-/// Surface points of the 2x1 plane, most of them within a texel (1/16) of a chart edge.
-fn plane_points(count: usize) -> Vec<Vec3> {
+/// A xorshift stream of numbers in 0..1 (24 bits each), the same every run.
+fn unit_stream() -> impl FnMut() -> f32 {
     let mut x = 0x2545_f491_4f6c_dd1du64;
-    let mut next = move || {
+    move || {
         x ^= x << 13;
         x ^= x >> 7;
         x ^= x << 17;
         (x >> 40) as f32 / (1u64 << 24) as f32
-    };
+    }
+}
+
+/// Surface points of the 2x1 plane, most of them within a texel (1/16) of a chart edge.
+fn plane_points(count: usize) -> Vec<Vec3> {
+    let mut next = unit_stream();
     (0..count)
         .map(|i| {
             let (a, b) = (next(), next());
@@ -408,13 +413,7 @@ fn a_bake_finished_later_filters_as_one_computed_from_scratch() {
 
     let surface = Surface::new(&m);
     let depth = t.stats().max_depth;
-    let mut x = 0x2545_f491_4f6c_dd1du64;
-    let mut next = move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 40) as f32 / (1u64 << 24) as f32
-    };
+    let mut next = unit_stream();
     let mut above_leaves = 0;
     for _ in 0..4000 {
         // Points on the surface (a random triangle, random barycentrics), at every level.
