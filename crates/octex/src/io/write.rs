@@ -199,7 +199,7 @@ impl Encoded<'_> {
         let (ex_plane, fl_plane) = rest.split_at_mut(n);
         self.walk(|k, _, nd| {
             let split = nd.flags & flag::SPLIT != 0;
-            let pot = if split { nd.potential } else { 0 };
+            let pot = area_potential(&nd);
             pot_plane[k] = pot;
             ex_plane[k] = nd.exists ^ pot;
             fl_plane[k] = (split as u8 ^ (pot != 0) as u8) | ((nd.flags & flag::MIXED != 0) as u8) << 1;
@@ -213,7 +213,8 @@ impl Encoded<'_> {
     /// finite by [`encode`].
     fn samples_section(&self) -> Vec<u8> {
         let (octex, h) = (self.octex, self.holders);
-        let rec: usize = self.channels.iter().map(|c| c.ty.bytes()).sum();
+        let widths: Vec<usize> = self.channels.iter().map(|c| c.ty.bytes()).collect();
+        let rec: usize = widths.iter().sum();
         let mut smpl = vec![0u8; h * (rec + 1)];
         // Each byte as its difference from the same byte of the previous sample, written
         // straight into byte planes (byte j of every sample together, channel by channel):
@@ -223,7 +224,6 @@ impl Encoded<'_> {
         // Every channel and the codes are written in one walk (one a channel cost a walk of
         // the tree each), each holder's samples read from the tree (a gathered copy of a
         // channel cost 3 bytes a holder more).
-        let widths: Vec<usize> = self.channels.iter().map(|c| c.ty.bytes()).collect();
         let mut planes: Vec<&mut [u8]> = Vec::with_capacity(widths.len());
         let mut rest = &mut smpl[..];
         for &b in &widths {

@@ -244,11 +244,7 @@ impl Octex {
             return self.own_mean(n, channel);
         }
         let ch = &self.channels[channel];
-        let mut acc = [0.0f64; 4];
-        let mut wsum = 0.0f64;
-        let mut missing_area = 0.0f64;
-        let mut missing_count = 0usize;
-        let mut present = 0usize;
+        let mut mean = ChildMean::default();
         for o in 0..8 {
             if node.potential & (1 << o) == 0 {
                 continue;
@@ -256,45 +252,32 @@ impl Octex {
             let s = node.slot_of(o) as usize;
             let a = self.areas[s] as f64;
             if node.exists & (1 << o) != 0 {
-                let v = ch.desc.ty.decode(ch.filtered.get(s));
-                for k in 0..4 {
-                    acc[k] += a * v[k] as f64;
-                }
-                wsum += a;
-                present += 1;
+                mean.add_child(a, ch.desc.ty.decode(ch.filtered.get(s)));
             } else {
-                missing_area += a;
-                missing_count += 1;
+                mean.add_missing(a);
             }
         }
-        if missing_count > 0 {
-            let v = self.own_mean(n, channel);
+        if let Some(v) = mean.finish(|| self.own_mean(n, channel)) {
+            return v;
+        }
+        // Degenerate (zero-area) cells: weigh children equally.
+        let mut acc = [0.0f32; 4];
+        let total = node.potential.count_ones();
+        for o in 0..8 {
+            if node.potential & (1 << o) == 0 {
+                continue;
+            }
+            let s = node.slot_of(o) as usize;
+            let v = if node.exists & (1 << o) != 0 {
+                ch.desc.ty.decode(ch.filtered.get(s))
+            } else {
+                self.own_mean(n, channel)
+            };
             for k in 0..4 {
-                acc[k] += missing_area * v[k] as f64;
+                acc[k] += v[k] / total as f32;
             }
-            wsum += missing_area;
         }
-        if wsum <= 0.0 {
-            // Degenerate (zero-area) cells: weigh children equally.
-            let mut acc = [0.0f32; 4];
-            let total = present + missing_count;
-            for o in 0..8 {
-                if node.potential & (1 << o) == 0 {
-                    continue;
-                }
-                let s = node.slot_of(o) as usize;
-                let v = if node.exists & (1 << o) != 0 {
-                    ch.desc.ty.decode(ch.filtered.get(s))
-                } else {
-                    self.own_mean(n, channel)
-                };
-                for k in 0..4 {
-                    acc[k] += v[k] / total as f32;
-                }
-            }
-            return acc;
-        }
-        acc.map(|x| (x / wsum) as f32)
+        acc
     }
 
     /// [`Octex::compute_filtered`] of a node with children, bit for bit (the same sums in the
@@ -310,37 +293,18 @@ impl Octex {
         let areas = self.areas.run(first..first + k)?;
         let b = ch.desc.ty.bytes();
         let filtered = ch.filtered.run(first..first + k)?;
-        let mut acc = [0.0f64; 4];
-        let mut wsum = 0.0f64;
-        let mut missing_area = 0.0f64;
-        let mut missing_count = 0usize;
+        let mut mean = ChildMean::default();
         let mut rest = node.potential;
         for (r, &a) in areas.iter().enumerate() {
             let bit = rest & rest.wrapping_neg();
             rest &= rest - 1;
-            let a = a as f64;
             if node.exists & bit != 0 {
-                let v = ch.desc.ty.decode(&filtered[r * b..(r + 1) * b]);
-                for k in 0..4 {
-                    acc[k] += a * v[k] as f64;
-                }
-                wsum += a;
+                mean.add_child(a as f64, ch.desc.ty.decode(&filtered[r * b..(r + 1) * b]));
             } else {
-                missing_area += a;
-                missing_count += 1;
+                mean.add_missing(a as f64);
             }
         }
-        if missing_count > 0 {
-            let v = self.own_mean(n, channel);
-            for k in 0..4 {
-                acc[k] += missing_area * v[k] as f64;
-            }
-            wsum += missing_area;
-        }
-        if wsum <= 0.0 {
-            return None;
-        }
-        Some(acc.map(|x| (x / wsum) as f32))
+        mean.finish(|| self.own_mean(n, channel))
     }
 
     /// The stored filtered sample of `node` (valid after [`Octex::update_filtered`]).
@@ -1077,4 +1041,46 @@ pub(crate) fn smooth_level(root_size: f32, width: f32, finest: u8) -> (u32, f32)
         }
     }
     (finest, 0.0)
+}
+
+/// The area-weighted mean of a node's children's filtered samples, the missing children
+/// weighed together by their area and standing for the node's own mean: the sums of
+/// [`Octex::compute_filtered`] and [`Octex::compute_filtered_block`], in the same order, so
+/// that both give the same bits.
+#[derive(Default)]
+struct ChildMean {
+    acc: [f64; 4],
+    wsum: f64,
+    missing_area: f64,
+    missing_count: usize,
+}
+
+impl ChildMean {
+    #[inline]
+    fn add_child(&mut self, area: f64, v: Value) {
+        for k in 0..4 {
+            self.acc[k] += area * v[k] as f64;
+        }
+        self.wsum += area;
+    }
+
+    #[inline]
+    fn add_missing(&mut self, area: f64) {
+        self.missing_area += area;
+        self.missing_count += 1;
+    }
+
+    /// The mean, `own` giving the node's own mean for its missing children; `None` when the
+    /// areas add up to nothing (zero-area cells: the caller weighs children equally).
+    #[inline]
+    fn finish(mut self, own: impl FnOnce() -> Value) -> Option<Value> {
+        if self.missing_count > 0 {
+            let v = own();
+            for k in 0..4 {
+                self.acc[k] += self.missing_area * v[k] as f64;
+            }
+            self.wsum += self.missing_area;
+        }
+        (self.wsum > 0.0).then(|| self.acc.map(|x| (x / self.wsum) as f32))
+    }
 }

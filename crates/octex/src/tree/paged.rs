@@ -882,7 +882,7 @@ mod tests {
         let mut b = PagedBytes::filled(&[7, 7, 7], 10);
         b.resize_zeroed(5 * PAGE + 17);
         assert_eq!(b.len(), 5 * PAGE + 17);
-        // The first page's tail is written zeros; the whole pages after it are one.
+        // The first page's tail holds zeros already; the whole pages after it are one.
         let tables = b.pages.table_bytes();
         assert_eq!(b.bytes(), 2 * PAGE * stride + tables);
         for i in [0, 9] {
