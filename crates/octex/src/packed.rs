@@ -2,9 +2,10 @@
 //! OpenVDB), used for rendering, lookups from the command line, and memory figures.
 //!
 //! Nodes are numbered breadth first, each parent's existing children consecutive in octant
-//! order. Per node only one bit says whether it is a parent; a parent's record is a 32-bit
-//! index of its first child and an 8-bit child mask (5 bytes), found from the node number
-//! by a rank query over those bits. Leaves carry nothing but their samples, stored densely
+//! order. Per node only one bit says whether it is a parent; a parent's record is its 8-bit
+//! child mask, found from the node number by a rank query over those bits, in a 32-byte line
+//! of 28 masks that also holds the node number of its first parent's first child (the
+//! children of the parents before it in the line are counted from their masks). Leaves carry nothing but their samples, stored densely
 //! by leaf rank. Parents carry their filtered (MIP) sample and, only when some potential
 //! children are missing, the sample that stands for them (unless it is their filtered one).
 //! The nodes that hold several normal-tagged samples are flagged by one more bit per node
@@ -25,7 +26,12 @@ use crate::tree::{
     LATTICE_BITS,
 };
 
-/// A bit vector with a rank directory interleaved with the bits (one cache line holds both).
+/// A bit vector with a rank directory interleaved with the bits: blocks of [`RANK_BLOCK`]
+/// bits, each 32 bytes aligned to 32 (never across a cache line) holding its three words,
+/// the count of set bits before the block and the counts before each word within it,
+/// so that a test and a rank read one block and pop-count one word. 1.33 bits per bit (a
+/// word beside a 32-bit count, padded to 16 bytes, cost 2: 0.2 bytes per leaf more on a
+/// painted tree).
 #[derive(Debug, Clone, Default, PartialEq)]
 struct RankBits {
     blocks: Vec<RankBlock>,
@@ -33,39 +39,49 @@ struct RankBits {
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C, align(32))]
 struct RankBlock {
-    word: u64,
-    /// Set bits before this word.
+    words: [u64; 3],
+    /// Set bits before this block.
     rank: u32,
+    /// Set bits of the block before each of its words (0, then at most 64 and 128).
+    sub: [u8; 3],
 }
+
+/// Bits per [`RankBlock`].
+const RANK_BLOCK: usize = 192;
 
 impl RankBits {
     fn from_bits(bits: &[bool]) -> RankBits {
-        let mut blocks = vec![RankBlock::default(); bits.len().div_ceil(64)];
+        let mut blocks = vec![RankBlock::default(); bits.len().div_ceil(RANK_BLOCK)];
         for (i, &b) in bits.iter().enumerate() {
             if b {
-                blocks[i >> 6].word |= 1 << (i & 63);
+                blocks[i / RANK_BLOCK].words[(i % RANK_BLOCK) >> 6] |= 1 << (i & 63);
             }
         }
         let mut acc = 0u32;
         for b in &mut blocks {
             b.rank = acc;
-            acc += b.word.count_ones();
+            let [w0, w1, w2] = b.words.map(u64::count_ones);
+            b.sub = [0, w0 as u8, (w0 + w1) as u8];
+            acc += w0 + w1 + w2;
         }
         RankBits { blocks, len: bits.len() }
     }
 
     #[inline(always)]
     fn get(&self, i: usize) -> bool {
-        self.blocks[i >> 6].word >> (i & 63) & 1 != 0
+        self.blocks[i / RANK_BLOCK].words[(i % RANK_BLOCK) >> 6] >> (i & 63) & 1 != 0
     }
 
     /// Number of set bits before `i`, and bit `i`.
     #[inline(always)]
     fn rank_get(&self, i: usize) -> (usize, bool) {
-        let b = self.blocks[i >> 6];
-        let below = b.word & ((1u64 << (i & 63)) - 1);
-        (b.rank as usize + below.count_ones() as usize, b.word >> (i & 63) & 1 != 0)
+        let b = &self.blocks[i / RANK_BLOCK];
+        let w = (i % RANK_BLOCK) >> 6;
+        let word = b.words[w];
+        let below = word & ((1u64 << (i & 63)) - 1);
+        ((b.rank + u32::from(b.sub[w]) + below.count_ones()) as usize, word >> (i & 63) & 1 != 0)
     }
 
     /// Number of set bits before `i`.
@@ -74,8 +90,90 @@ impl RankBits {
         self.rank_get(i).0
     }
 
+    /// The block holding bit `i`, if there is one (for a prefetch).
+    #[inline(always)]
+    fn block_of(&self, i: usize) -> Option<&RankBlock> {
+        self.blocks.get(i / RANK_BLOCK)
+    }
+
     fn bytes(&self) -> usize {
         self.blocks.len() * std::mem::size_of::<RankBlock>()
+    }
+}
+
+/// The parents' child masks by parent rank, [`MASKS_PER_LINE`] to a 32-byte line (aligned:
+/// never across a cache line) beside the node number of the first child of the line's first
+/// parent. Children lie in breadth-first order, so a parent's first child is that number
+/// plus the children of the parents before it in its line (the pop-counts of their masks,
+/// four words of the one line): 1.14 bytes per parent where a record of the first child's
+/// number and the mask took 5 (2.3 bytes per leaf of a painted tree), and a descent step
+/// still reads one line. Lines of 60 masks (64 bytes, 1.07 bytes per parent) measured
+/// 10-15% slower in batched lookups (twice the words to count).
+#[derive(Debug, Clone, Default, PartialEq)]
+struct ChildMasks {
+    lines: Vec<MaskLine>,
+    len: usize,
+}
+
+/// Bytes 0..28: the masks; bytes 28..32: the node number of the first child of the line's
+/// first parent (u32).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[repr(C, align(32))]
+struct MaskLine {
+    words: [u64; 4],
+}
+
+/// Parents per [`MaskLine`].
+const MASKS_PER_LINE: usize = 28;
+
+impl ChildMasks {
+    /// Appends the next parent's mask; `first_child` is the node number of its first child
+    /// (kept for the first parent of each line).
+    fn push(&mut self, mask: u8, first_child: u32) {
+        let k = self.len % MASKS_PER_LINE;
+        if k == 0 {
+            self.lines.push(MaskLine { words: [0, 0, 0, u64::from(first_child) << 32] });
+        }
+        let line = self.lines.last_mut().expect("a line was pushed");
+        line.words[k >> 3] |= u64::from(mask) << (8 * (k & 7));
+        self.len += 1;
+    }
+
+    fn len(&self) -> usize {
+        self.len
+    }
+
+    /// The node number of the first child of the parent of rank `pr`, and its child mask.
+    #[inline(always)]
+    fn get(&self, pr: usize) -> (u32, u8) {
+        let line = &self.lines[pr / MASKS_PER_LINE];
+        let k = pr % MASKS_PER_LINE;
+        // The masks before `k` are the line's low `8 k` bits: every word is counted under a
+        // mask of its share of them, with no branch on `k` (a loop over the words before
+        // `k` mispredicts its exit on scattered lookups). The last word holds masks 24..28
+        // below the first child's number.
+        let bits = 8 * k as u32;
+        let mut before = 0;
+        for (i, &x) in line.words.iter().enumerate() {
+            let s = bits.saturating_sub(64 * i as u32).min(if i == 3 { 32 } else { 64 });
+            let keep = if s == 64 { u64::MAX } else { (1u64 << s) - 1 };
+            before += (x & keep).count_ones();
+        }
+        ((line.words[3] >> 32) as u32 + before, (line.words[k >> 3] >> (8 * (k & 7))) as u8)
+    }
+
+    /// The line holding parent `pr`'s mask, if there is one (for a prefetch).
+    #[inline(always)]
+    fn line_of(&self, pr: usize) -> Option<&MaskLine> {
+        self.lines.get(pr / MASKS_PER_LINE)
+    }
+
+    fn bytes(&self) -> usize {
+        self.lines.len() * std::mem::size_of::<MaskLine>()
+    }
+
+    fn shrink_to_fit(&mut self) {
+        self.lines.shrink_to_fit();
     }
 }
 
@@ -213,9 +311,8 @@ struct PackedChannel {
 pub struct PackedOctex {
     root: RootCube,
     is_parent: RankBits,
-    /// Per parent (by parent rank), [`PARENT_RECORD`] bytes: the index of its first child
-    /// (u32 LE) and its child mask.
-    parents: Vec<[u8; PARENT_RECORD]>,
+    /// Per parent (by parent rank), its child mask and where its children start.
+    parents: ChildMasks,
     has_missing: RankBits,
     /// By rank among the parents with missing children, those whose samples for them are
     /// their filtered samples, bytes for bytes in every channel (half of them on a painted
@@ -298,13 +395,6 @@ impl PackedMemory {
     }
 }
 
-/// Bytes of a parent's record: the child index and mask. Storing the first child's parent
-/// rank and a parent mask too (10 bytes) would save each descent step its read of the
-/// child's rank from the parent bits, but costs 1.7 bytes per leaf on the random-texel
-/// square, past the 1.5x-of-2D memory target; that read mostly hits L2 (the bits take 0.25
-/// bytes per node).
-const PARENT_RECORD: usize = 5;
-
 /// The most entries of a [`TopGrid`]: 2^15 (depth 5, 256 KiB of 8-byte entries) keeps it in
 /// L2 beside the nodes it saves visits to; depth 6 (2^18, 2 MiB) would crowd them out.
 const GRID_MAX_DEPTH: u32 = 5;
@@ -369,7 +459,7 @@ impl Octex {
             i += 1;
         }
         let mut is_parent = Vec::with_capacity(order.len());
-        let mut parents: Vec<[u8; PARENT_RECORD]> = Vec::new();
+        let mut parents = ChildMasks::default();
         let mut has_missing = Vec::new();
         let mut has_sides = Vec::new();
         let mut side_first = vec![0u32];
@@ -443,8 +533,7 @@ impl Octex {
                 }
             } else {
                 let mask = self.child_mask(id);
-                let b = next.to_le_bytes();
-                parents.push([b[0], b[1], b[2], b[3], mask]);
+                parents.push(mask, next);
                 next += mask.count_ones();
                 let missing = mask != self.potential_mask(id);
                 has_missing.push(missing);
@@ -477,6 +566,7 @@ impl Octex {
                 }
             }
         }
+        parents.shrink_to_fit();
         let any_tag = any_code || parent_dirs.iter().any(|&c| c != normal::UNTAGGED) || !tagged_pick.is_empty();
         if side_first.len() == 1 {
             side_first.clear();
@@ -657,7 +747,7 @@ impl PackedOctex {
 
     /// Bytes of the structure alone (no samples).
     pub fn structure_bytes(&self) -> usize {
-        self.is_parent.bytes() + self.parents.len() * PARENT_RECORD + self.has_missing.bytes() + self.has_tagged.bytes()
+        self.is_parent.bytes() + self.parents.bytes() + self.has_missing.bytes() + self.has_tagged.bytes()
     }
 
     #[inline]
@@ -854,12 +944,10 @@ impl PackedOctex {
     /// The child in octant `o` of the parent of rank `pr`, if it exists.
     #[inline(always)]
     fn child_entry(&self, pr: usize, o: usize) -> Option<PathEntry> {
-        let r = &self.parents[pr];
-        let mask = r[4];
+        let (base, mask) = self.parents.get(pr);
         if mask & (1 << o) == 0 {
             return None;
         }
-        let base = u32::from_le_bytes([r[0], r[1], r[2], r[3]]);
         let node = base + (mask & ((1u8 << o) - 1)).count_ones();
         let (rank, parent) = self.is_parent.rank_get(node as usize);
         Some(PathEntry { node, rank: rank as u32, parent })
@@ -1410,6 +1498,62 @@ mod tests {
             }
         }
         assert!(SparseBits::from_bits(&[false; 100]).is_empty());
+    }
+
+    #[test]
+    fn rank_bits_rank_counts_the_bits_below() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(20022);
+        // Lengths at and across the blocks' and words' ends, sparse to full.
+        for (len, p) in [(1, 1.0), (63, 0.5), (64, 1.0), (191, 0.5), (192, 1.0), (193, 0.7), (4000, 0.05), (5000, 0.99)]
+        {
+            let bits: Vec<bool> = (0..len).map(|_| rng.gen_bool(p)).collect();
+            let r = RankBits::from_bits(&bits);
+            assert_eq!(r.len, len);
+            let mut below = 0;
+            for (i, &bit) in bits.iter().enumerate() {
+                assert_eq!(r.get(i), bit, "get({i}) of {len}");
+                assert_eq!(r.rank_get(i), (below, bit), "rank_get({i}) of {len}");
+                assert!(std::ptr::eq(r.block_of(i).unwrap(), &r.blocks[i / RANK_BLOCK]));
+                below += usize::from(bit);
+            }
+            assert_eq!(r.bytes(), len.div_ceil(RANK_BLOCK) * 32, "32 bytes a block");
+        }
+        // A block never crosses a cache line.
+        let r = RankBits::from_bits(&[true; 1000]);
+        assert!(r.blocks.iter().all(|b| (b as *const RankBlock as usize) % 32 == 0));
+    }
+
+    #[test]
+    fn child_masks_give_each_parents_first_child_as_a_running_count() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(20023);
+        // Lengths at and across the lines' ends; masks of every weight, empty ones too.
+        for len in [1, 27, 28, 29, 56, 57, 1000] {
+            let masks: Vec<u8> = (0..len).map(|_| rng.gen()).collect();
+            let mut m = ChildMasks::default();
+            // The first child of each parent: the root's children start at node 1.
+            let mut first = Vec::with_capacity(len);
+            let mut next = 1u32;
+            for &mask in &masks {
+                first.push(next);
+                m.push(mask, next);
+                next += mask.count_ones();
+            }
+            assert_eq!(m.len(), len);
+            for pr in 0..len {
+                assert_eq!(m.get(pr), (first[pr], masks[pr]), "parent {pr} of {len}");
+                assert!(m.line_of(pr).is_some());
+            }
+            assert_eq!(m.bytes(), len.div_ceil(MASKS_PER_LINE) * 32, "one 32-byte line per 28 parents");
+            assert!(
+                m.lines.iter().all(|l| (l as *const MaskLine as usize) % 32 == 0),
+                "lines never cross a cache line"
+            );
+        }
+        // The largest first child a line can hold.
+        let mut m = ChildMasks::default();
+        m.push(0xff, u32::MAX - 8);
+        m.push(0x01, u32::MAX);
+        assert_eq!(m.get(1), (u32::MAX, 0x01));
     }
 
     #[test]

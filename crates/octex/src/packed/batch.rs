@@ -18,7 +18,7 @@
 
 use glam::Vec3;
 
-use super::{lerp, Own, PackedOctex, PathEntry, RankBlock, PARENT_RECORD};
+use super::{lerp, ChildMasks, Own, PackedOctex, PathEntry, RankBits};
 use crate::tree::{lattice_octant, Value, LATTICE_BITS};
 
 /// Lookups in flight per batch: more lanes overlap more misses (a core tracks a dozen or so
@@ -70,8 +70,8 @@ struct Lane {
 
 /// What the lanes read, found once per batch.
 struct Reader<'a> {
-    parents: &'a [[u8; PARENT_RECORD]],
-    blocks: &'a [RankBlock],
+    parents: &'a ChildMasks,
+    is_parent: &'a RankBits,
     /// The channel's leaf and filtered samples, and bytes per sample.
     leaves: &'a [u8],
     filtered: &'a [u8],
@@ -116,7 +116,7 @@ impl PackedOctex {
         let ch = &self.channels[channel];
         let rd = Reader {
             parents: &self.parents,
-            blocks: &self.is_parent.blocks,
+            is_parent: &self.is_parent,
             leaves: &ch.leaves,
             filtered: &ch.filtered,
             bytes: ch.desc.ty.bytes(),
@@ -228,8 +228,7 @@ impl PackedOctex {
             return true;
         }
         let o = lattice_octant(l.q, depth as u32);
-        let r = &rd.parents[e.rank as usize];
-        let mask = r[4];
+        let (base, mask) = rd.parents.get(e.rank as usize);
         if mask & (1 << o) == 0 {
             l.len = depth + 1;
             let v1 = self.own_value(e.node as usize, Own::Missing(e.rank as usize), l.normal, channel);
@@ -239,9 +238,8 @@ impl PackedOctex {
             emit(out, l.cur, components, v);
             return true;
         }
-        let base = u32::from_le_bytes([r[0], r[1], r[2], r[3]]);
         l.node = base + (mask & ((1u8 << o) - 1)).count_ones();
-        if let Some(b) = rd.blocks.get(l.node as usize >> 6) {
+        if let Some(b) = rd.is_parent.block_of(l.node as usize) {
             prefetch(b);
         }
         l.stage = Stage::Rank;
@@ -278,7 +276,7 @@ fn prefetch_entry(rd: &Reader, e: PathEntry, depth: usize, d0: u32) {
         // Below the footprint's level a parent's record is not read, only its filtered
         // sample (the finer of the two levels blended).
         if (depth as u32) <= d0 {
-            if let Some(r) = rd.parents.get(e.rank as usize) {
+            if let Some(r) = rd.parents.line_of(e.rank as usize) {
                 prefetch(r);
             }
         }
