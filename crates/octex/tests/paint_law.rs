@@ -392,15 +392,17 @@ fn painting_obeys_the_compositing_law_from_any_view_and_zoom() {
 }
 
 /// The seed of the property test's sequences: fixed (the same 16 sequences every run, so
-/// that a run fails only on a change), `OCTEX_LAW_SEED=N` for another set, `=random` for new
+/// that a run fails only on a change), `OCTEX_LAW_SEED=N` (or proptest's `PROPTEST_RNG_SEED`)
+/// for another set, `=random` for new
 /// ones each run. Random runs find what fixed ones cannot; they also find the known failures
 /// of [`creases_at_the_merge_threshold_keep_the_law`] (about 1 fandisk sequence in 25), which
 /// made a random run fail about one time in seven.
 fn law_seed() -> RngSeed {
-    match std::env::var("OCTEX_LAW_SEED") {
+    match std::env::var("OCTEX_LAW_SEED").or_else(|_| std::env::var("PROPTEST_RNG_SEED")) {
         Ok(v) if v == "random" => RngSeed::Random,
         Ok(v) => RngSeed::Fixed(v.parse().expect("OCTEX_LAW_SEED: an integer or `random`")),
-        Err(_) => RngSeed::Fixed(20_020_721),
+        // The seed of the README's figures.
+        Err(_) => RngSeed::Fixed(20021),
     }
 }
 
