@@ -3,16 +3,16 @@
 //!
 //! Nodes are numbered breadth first, each parent's existing children consecutive in octant
 //! order. Per node only one bit says whether it is a parent; a parent's record is its 8-bit
-//! child mask, found from the node number by a rank query over those bits, in a 32-byte line
-//! of 28 masks that also holds the node number of its first parent's first child (the
-//! children of the parents before it in the line are counted from their masks). Leaves carry nothing but their samples, stored densely
-//! by leaf rank. Parents carry their filtered (MIP) sample and, only when some potential
-//! children are missing, the sample that stands for them (unless it is their filtered one).
-//! The nodes that hold several normal-tagged samples are flagged by one more bit per node
-//! (in a sparse rank vector: none at all when no node has several); their samples lie densely
-//! by rank among them, as the leaf samples do, and so do the side records of thin parts. The
-//! normal codes of painted trees, which come in long runs in breadth-first order, are kept
-//! as runs.
+//! child mask, found from the node number by a rank query over those bits, in a 32-byte line of
+//! 28 masks that also holds the node number of its first parent's first child (the children of
+//! the parents before it in the line are counted from their masks). Leaves carry nothing but
+//! their samples, stored densely by leaf rank. Parents carry their filtered (MIP) sample and,
+//! only when some potential children are missing, the sample that stands for them (unless it is
+//! their filtered one). The nodes that hold several normal-tagged samples are flagged by one
+//! more bit per node (in a sparse rank vector: none at all when no node has several); their
+//! samples lie densely by rank among them, as the leaf samples do, and so do the side records
+//! of thin parts. The normal codes of painted trees, which come in long runs in breadth-first
+//! order, are kept as runs.
 
 use glam::Vec3;
 
