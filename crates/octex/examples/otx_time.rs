@@ -1,8 +1,9 @@
-//! Times `.otx` load and save in memory: `cargo run --release -p octex --example otx_time -- FILE [ROUNDS]`.
+//! Times `.otx` load and save in memory: `cargo run --release -p octex --example otx_time -- FILE [ROUNDS] [load|save]`.
 //! Prints the raw (uncompressed) section bytes and the min over ROUNDS (default 3) of
 //! `from_bytes` and `to_bytes`, in ms and MB/s of raw section data, and the min CPU time of
 //! the process over a load (user + system, all threads; Linux `/proc/self/stat`, 10 ms ticks),
-//! steadier than the wall time on a shared machine.
+//! steadier than the wall time on a shared machine. With `load` or `save` last, each round
+//! after the first does only that (for a profiler: the other's time then stays out).
 
 use std::path::Path;
 use std::time::Instant;
@@ -21,6 +22,8 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let path = args.get(1).expect("usage: otx_time FILE [ROUNDS]");
     let rounds: usize = args.get(2).map_or(3, |r| r.parse().expect("rounds"));
+    let only = args.get(3).map(String::as_str);
+    assert!(matches!(only, None | Some("load" | "save")), "the last argument is load or save");
     let bytes = std::fs::read(path).expect("read");
     // Raw section bytes: the header's section count, then each 32-byte section header's raw length.
     let count = u32::from_le_bytes(bytes[16..20].try_into().expect("4 bytes")) as usize;
@@ -31,15 +34,21 @@ fn main() {
         pos += 32 + u64::from_le_bytes(h[16..24].try_into().expect("8 bytes")) as usize;
     }
     let (mut load, mut save, mut load_cpu) = (f64::MAX, f64::MAX, u64::MAX);
-    for _ in 0..rounds {
-        let (t0, c0) = (Instant::now(), cpu_ticks());
-        let t = octex::io::from_bytes(&bytes, Path::new(path)).expect("load");
-        load = load.min(t0.elapsed().as_secs_f64());
-        load_cpu = load_cpu.min(cpu_ticks() - c0);
-        let t0 = Instant::now();
-        let out = octex::io::to_bytes(&t).expect("save");
-        save = save.min(t0.elapsed().as_secs_f64());
-        drop(out);
+    let mut tree = None;
+    for round in 0..rounds {
+        if round == 0 || only != Some("save") {
+            let (t0, c0) = (Instant::now(), cpu_ticks());
+            let t = octex::io::from_bytes(&bytes, Path::new(path)).expect("load");
+            load = load.min(t0.elapsed().as_secs_f64());
+            load_cpu = load_cpu.min(cpu_ticks() - c0);
+            tree = Some(t);
+        }
+        if round == 0 || only != Some("load") {
+            let t0 = Instant::now();
+            let out = octex::io::to_bytes(tree.as_ref().expect("loaded")).expect("save");
+            save = save.min(t0.elapsed().as_secs_f64());
+            drop(out);
+        }
     }
     println!(
         "raw {raw} load {:.1} ms ({:.1} MB/s, cpu {} ticks) save {:.1} ms ({:.1} MB/s)",

@@ -19,6 +19,8 @@ pub use read::{
     ZSTD_MAX_RATIO,
 };
 pub use write::to_bytes;
+#[cfg(test)]
+pub(crate) use write::{saves_by_slots, to_bytes_in_chunks};
 
 use crate::error::{Error, Result};
 use crate::tree::Octex;

@@ -513,7 +513,36 @@ proptest::proptest! {
         proptest::prop_assert_eq!(u.node_count(), t.node_count());
         // Samples, normal codes and extras bit for bit, node by node (not through the writer).
         proptest::prop_assert_eq!(stored_values(&u), stored_values(&t));
-        proptest::prop_assert_eq!(to_bytes(&u).unwrap(), bytes);
+        proptest::prop_assert_eq!(to_bytes(&u).unwrap(), bytes.clone());
+        // The loaded tree is saved by the chunked scan of its slots: the same bytes wherever
+        // the chunks end.
+        proptest::prop_assert!(saves_by_slots(&u));
+        for chunk_slots in [1, 3, 61] {
+            proptest::prop_assert_eq!(to_bytes_in_chunks(&u, chunk_slots).unwrap(), bytes.clone());
+        }
+    }
+}
+
+/// The writer's chunked scan of a loaded tree's slots names the same first non-finite sample
+/// as its one-chunk scan, wherever the chunks end (the breadth-first first, not a chunk's).
+#[test]
+fn the_chunked_writer_names_the_first_non_finite_sample() {
+    let t = painted();
+    let mut u = from_bytes(&to_bytes(&t).unwrap(), Path::new("p.otx")).unwrap();
+    assert!(saves_by_slots(&u));
+    let leaves = leaves_of(&u);
+    assert!(leaves.len() > 40, "{} leaves", leaves.len());
+    let bad = [leaves[leaves.len() - 2], leaves[leaves.len() / 2], leaves[7]];
+    for n in bad {
+        u.set_node_value(n, 1, [f32::INFINITY, 0.0, 0.0, 0.0]);
+    }
+    assert!(saves_by_slots(&u), "values do not move nodes");
+    // A loaded tree's slots are in breadth-first order: the first is the lowest slot.
+    let first = bad.iter().map(|n| n.0).min().unwrap();
+    let want = to_bytes(&u).unwrap_err().to_string();
+    assert!(want.contains("channel bump") && want.contains(&format!("node {first} ")), "{want}");
+    for chunk_slots in [1, 2, 5, 64] {
+        assert_eq!(to_bytes_in_chunks(&u, chunk_slots).unwrap_err().to_string(), want, "chunks of {chunk_slots}");
     }
 }
 

@@ -2,9 +2,12 @@
 
 use super::{tag, MAGIC, VERSION, ZSTD_LEVEL};
 use crate::error::{Error, Result};
-use crate::tree::{
-    flag_bits as flag, ChannelDesc, ChannelType, Node, NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE, NONE,
-};
+#[cfg(test)]
+use crate::tree::NONE;
+use crate::tree::{flag_bits as flag, ChannelDesc, ChannelType, Node, NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE};
+
+mod slots;
+use slots::SlotChunk;
 
 /// Section codec byte: 0 stored, 1 zstd.
 const ZSTD: u8 = 1;
@@ -25,6 +28,22 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
     Ok(out)
 }
 
+/// [`to_bytes`] with the slots in chunks of `chunk_slots` where they are in breadth-first
+/// order (the tests put chunk ends everywhere; the bytes must not change).
+#[cfg(test)]
+pub(crate) fn to_bytes_in_chunks(octex: &Octex, chunk_slots: usize) -> Result<Vec<u8>> {
+    let file = encode_in_chunks(octex, chunk_slots)?;
+    let mut out = Vec::new();
+    file.write_to(&mut out).expect("writing to a vector");
+    Ok(out)
+}
+
+/// Whether `octex`'s sections would be built by the chunked scan of its slots.
+#[cfg(test)]
+pub(crate) fn saves_by_slots(octex: &Octex) -> bool {
+    slots::check_and_count(octex, slots::CHUNK_SLOTS).is_some()
+}
+
 /// A tree checked for saving, with its small sections built: [`Encoded::write_to`] builds
 /// the large ones (TREE, AREA, SMPL) in turn, each compressed while the next is built and
 /// written before the one after is built, so that the writer's buffers beside the tree are
@@ -39,12 +58,14 @@ pub(crate) struct Encoded<'a> {
     holders: usize,
     /// Split nodes with potential children: AREA's groups of shares.
     groups: usize,
-    /// True when the live slots, in slot order, are the nodes in breadth-first order (a
-    /// bake allocates each level's blocks in that order, and the reader lays a file's nodes
-    /// out so): then each section's walk is a scan of the node records, where a walk down
-    /// to each level visits about 1.4 nodes a node in the order of the tree (the spider's
-    /// bake: most of a save's time).
-    slot_order: bool,
+    /// When the live slots, in slot order, are the nodes in breadth-first order (a bake
+    /// allocates each level's blocks in that order, and the reader lays a file's nodes out
+    /// so), the slots cut into chunks with what each holds: then each section is built by
+    /// a scan of the node records, chunk by chunk on every core ([`slots`]), where a walk
+    /// down to each level visits about 1.4 nodes a node in the order of the tree, on one
+    /// core (the spider's bake: most of a save's time). `None` for other trees (painted
+    /// ones), which are walked.
+    chunks: Option<Vec<SlotChunk>>,
     meta: Vec<u8>,
     chan: Vec<u8>,
     tags: Vec<u8>,
@@ -96,7 +117,8 @@ fn for_each_bfs(octex: &Octex, mut f: impl FnMut(usize, u32, Node)) {
 
 /// Calls `f(k, slot, node)` for every node reachable from the root in breadth-first order,
 /// as [`for_each_bfs`] does, by a scan of the slots where `slot_order` (see
-/// [`Encoded::slot_order`]).
+/// [`Encoded::chunks`]): the one-core scan the chunked one stands in for (the tests' oracle).
+#[cfg(test)]
 fn for_each_in_order(octex: &Octex, slot_order: bool, mut f: impl FnMut(usize, u32, Node)) {
     if !slot_order {
         return for_each_bfs(octex, f);
@@ -111,12 +133,14 @@ fn for_each_in_order(octex: &Octex, slot_order: bool, mut f: impl FnMut(usize, u
 }
 
 /// True when the live slots of `octex`, in slot order, are its nodes in breadth-first order
-/// (see [`Encoded::slot_order`]), checked in one scan: the root is slot 0; every other live
+/// (see [`Encoded::chunks`]), checked in one scan on one core (the tests' oracle for
+/// [`slots::check_and_count`]): the root is slot 0; every other live
 /// slot is an existing child of a live parent at a lower slot (in the parent's block, at an
 /// octant its `exists` mask holds), the parents' slots never go down along the scan, and
 /// the live slots are as many as the parents' children plus the root. The breadth-first
 /// order is the nodes sorted by (parent's place in it, octant); a block's slots follow its
 /// octants, so such a scan is sorted so, and each parent comes before its children.
+#[cfg(test)]
 fn live_slots_in_bfs_order(octex: &Octex) -> bool {
     let nodes = &octex.nodes;
     let (mut live, mut children, mut last_parent) = (0usize, 0usize, 0u32);
@@ -156,9 +180,11 @@ fn live_slots_in_bfs_order(octex: &Octex) -> bool {
 }
 
 impl Encoded<'_> {
-    /// [`for_each_in_order`] over this tree.
-    fn walk(&self, f: impl FnMut(usize, u32, Node)) {
-        for_each_in_order(self.octex, self.slot_order, f)
+    /// Whether the sections are built by the chunked scan of the slots (see
+    /// [`Encoded::chunks`]).
+    #[cfg(test)]
+    fn slot_order(&self) -> bool {
+        self.chunks.is_some()
     }
 
     /// Builds each section in turn, compresses it and writes it to `w` (see [`Encoded`]).
@@ -178,7 +204,7 @@ impl Encoded<'_> {
         // held at once, each freed once written.
         let tree = self.tree_section();
         let (tree_stored, area) =
-            rayon::join(|| compress(&tree), || area_section(self.octex, self.groups, self.slot_order));
+            rayon::join(|| compress(&tree), || self.area_section());
         write_stored(w, tag::TREE, tree.len(), &tree_stored)?;
         drop((tree, tree_stored));
         let (area_stored, smpl) = rayon::join(|| compress(&area), || self.samples_section());
@@ -194,17 +220,24 @@ impl Encoded<'_> {
     /// always split).
     fn tree_section(&self) -> Vec<u8> {
         let n = self.n;
+        if let Some(chunks) = &self.chunks {
+            return slots::tree_section(self.octex, chunks, n);
+        }
         let mut tree = vec![0u8; 3 * n];
         let (pot_plane, rest) = tree.split_at_mut(n);
         let (ex_plane, fl_plane) = rest.split_at_mut(n);
-        self.walk(|k, _, nd| {
-            let split = nd.flags & flag::SPLIT != 0;
-            let pot = area_potential(&nd);
-            pot_plane[k] = pot;
-            ex_plane[k] = nd.exists ^ pot;
-            fl_plane[k] = (split as u8 ^ (pot != 0) as u8) | ((nd.flags & flag::MIXED != 0) as u8) << 1;
+        for_each_bfs(self.octex, |k, _, nd| {
+            (pot_plane[k], ex_plane[k], fl_plane[k]) = tree_bytes(&nd);
         });
         tree
+    }
+
+    /// AREA (see [`area_section`]).
+    fn area_section(&self) -> Vec<u8> {
+        match &self.chunks {
+            Some(chunks) => slots::area_section(self.octex, chunks, self.groups),
+            None => area_section(self.octex, self.groups),
+        }
     }
 
     /// SMPL: the primary sample of every holder (leaves, and parents with missing
@@ -214,6 +247,9 @@ impl Encoded<'_> {
     fn samples_section(&self) -> Vec<u8> {
         let (octex, h) = (self.octex, self.holders);
         let widths: Vec<usize> = self.channels.iter().map(|c| c.ty.bytes()).collect();
+        if let Some(chunks) = &self.chunks {
+            return slots::samples_section(octex, chunks, &widths, h);
+        }
         let rec: usize = widths.iter().sum();
         let mut smpl = vec![0u8; h * (rec + 1)];
         // Each byte as its difference from the same byte of the previous sample, written
@@ -236,7 +272,7 @@ impl Encoded<'_> {
         let mut prev = vec![[0u8; 16]; widths.len()];
         let mut cur = [0u8; 16];
         let mut k = 0;
-        self.walk(|_, s, nd| {
+        for_each_bfs(octex, |_, s, nd| {
             if !is_holder(nd.exists, nd.potential) {
                 return;
             }
@@ -284,19 +320,36 @@ fn write_stored(w: &mut impl std::io::Write, tag: [u8; 4], raw_len: usize, store
 /// that could refuse the tree is checked here, so that [`Encoded::write_to`] fails only
 /// when writing does.
 pub(crate) fn encode(octex: &Octex) -> Result<Encoded<'_>> {
-    // One walk in breadth-first order: the nodes, the sample holders and the nodes with
-    // extras (with their breadth-first index).
+    encode_in_chunks(octex, slots::CHUNK_SLOTS)
+}
+
+/// [`encode`], with the slots cut into chunks of `chunk_slots` where they are in
+/// breadth-first order (the tests' small chunks put chunk ends everywhere).
+fn encode_in_chunks(octex: &Octex, chunk_slots: usize) -> Result<Encoded<'_>> {
+    // The nodes, the sample holders, the groups of area shares and the nodes with extras
+    // (with their breadth-first index): counted by chunk in the scan that checks the slot
+    // order, else in one walk in breadth-first order.
+    let (chunks, with_extras) = match slots::check_and_count(octex, chunk_slots) {
+        Some((chunks, extras)) => (Some(chunks), extras),
+        None => (None, Vec::new()),
+    };
     let (mut n, mut holders, mut groups) = (0usize, 0usize, 0usize);
-    let mut with_extras: Vec<(usize, u32)> = Vec::new();
-    let slot_order = live_slots_in_bfs_order(octex);
-    for_each_in_order(octex, slot_order, |k, s, nd| {
-        n += 1;
-        holders += is_holder(nd.exists, nd.potential) as usize;
-        groups += (area_potential(&nd) != 0) as usize;
-        if nd.flags & flag::EXTRAS != 0 {
-            with_extras.push((k, s));
+    let mut with_extras = with_extras;
+    match &chunks {
+        Some(chunks) => {
+            for c in chunks {
+                (n, holders, groups) = (n + c.live, holders + c.holders, groups + c.groups);
+            }
         }
-    });
+        None => for_each_bfs(octex, |k, s, nd| {
+            n += 1;
+            holders += is_holder(nd.exists, nd.potential) as usize;
+            groups += (area_potential(&nd) != 0) as usize;
+            if nd.flags & flag::EXTRAS != 0 {
+                with_extras.push((k, s));
+            }
+        }),
+    }
     let root = octex.root_cube();
     let limits = octex.limits();
     let bad = |r: String| Err(Error::InvalidParameter(format!("the octex cannot be saved: {r}")));
@@ -360,15 +413,18 @@ pub(crate) fn encode(octex: &Octex) -> Result<Encoded<'_>> {
         }
         let mut v = [0u8; 16];
         let mut first_bad: Option<u32> = None;
-        for_each_in_order(octex, slot_order, |_, s, nd| {
-            if first_bad.is_none() && is_holder(nd.exists, nd.potential) {
-                let v = &mut v[..ch.ty.bytes()];
-                octex.raw_primary(NodeId(s), c, v);
-                if !ch.ty.stored_is_finite(v) {
-                    first_bad = Some(s);
+        match &chunks {
+            Some(chunks) => first_bad = slots::first_non_finite(octex, chunks, c, ch.ty.bytes()),
+            None => for_each_bfs(octex, |_, s, nd| {
+                if first_bad.is_none() && is_holder(nd.exists, nd.potential) {
+                    let v = &mut v[..ch.ty.bytes()];
+                    octex.raw_primary(NodeId(s), c, v);
+                    if !ch.ty.stored_is_finite(v) {
+                        first_bad = Some(s);
+                    }
                 }
-            }
-        });
+            }),
+        }
         if let Some(s) = first_bad {
             return bad(format!("channel {}: node {} holds a sample that is not a finite number", ch.name, s));
         }
@@ -411,7 +467,7 @@ pub(crate) fn encode(octex: &Octex) -> Result<Encoded<'_>> {
     tags_full.extend_from_slice(&tagged.to_le_bytes());
     tags_full.extend_from_slice(&tags);
     drop(tags);
-    Ok(Encoded { octex, channels, n, holders, groups, slot_order, meta, chan, tags: tags_full })
+    Ok(Encoded { octex, channels, n, holders, groups, chunks, meta, chan, tags: tags_full })
 }
 
 /// The potential children of a split node (TREE's potential plane), 0 for others: AREA has a
@@ -436,49 +492,129 @@ fn compress(raw: &[u8]) -> Vec<u8> {
     zstd::bulk::compress(raw, ZSTD_LEVEL).expect("zstd compression of an in-memory buffer")
 }
 
+/// TREE's three bytes for a node: its potential children if split ([`area_potential`]),
+/// `exists` XOR that, and the flags with the split bit XOR (that != 0) and the mixed bit.
+#[inline]
+fn tree_bytes(nd: &Node) -> (u8, u8, u8) {
+    let split = nd.flags & flag::SPLIT != 0;
+    let pot = area_potential(nd);
+    (pot, nd.exists ^ pot, (split as u8 ^ (pot != 0) as u8) | ((nd.flags & flag::MIXED != 0) as u8) << 1)
+}
+
+/// Split node `s`'s quantized shares (of 65535) of its area, in its potential children's
+/// order (`pot`, its [`area_potential`]), into `q16`; returns how many.
+#[inline]
+fn quantized_shares(octex: &Octex, s: u32, nd: &Node, pot: u8, q16: &mut [u16; 8]) -> usize {
+    let a = octex.areas[s as usize];
+    let cnt = pot.count_ones() as usize;
+    let mut m = pot;
+    for q in q16.iter_mut().take(cnt) {
+        let share = octex.areas[nd.slot_of(m.trailing_zeros() as usize) as usize];
+        *q = if a > 0.0 { (share / a * 65535.0).round().clamp(0.0, 65535.0) as u16 } else { 0 };
+        m &= m - 1;
+    }
+    cnt
+}
+
+/// Split node `s`'s [`ShareMode`] and its number of shares, as [`ShareMode::of`] its
+/// [`quantized_shares`] gives, computing the shares only until one rules the coarse mode
+/// out (the first, in most groups: AREA's first pass).
+#[inline]
+fn share_mode(octex: &Octex, s: u32, nd: &Node, pot: u8) -> (ShareMode, usize) {
+    let cnt = pot.count_ones() as usize;
+    if cnt == 1 {
+        return (ShareMode::Coarse, 1);
+    }
+    let a = octex.areas[s as usize];
+    let (mut m, mut sum) = (pot, 0u32);
+    for _ in 0..cnt {
+        let share = octex.areas[nd.slot_of(m.trailing_zeros() as usize) as usize];
+        let q = if a > 0.0 { (share / a * 65535.0).round().clamp(0.0, 65535.0) as u16 } else { 0 };
+        if q % 257 != 0 {
+            return (ShareMode::Fine, cnt);
+        }
+        sum += u32::from(q / 257);
+        m &= m - 1;
+    }
+    (if sum == 255 { ShareMode::Coarse } else { ShareMode::Fine }, cnt)
+}
+
+/// How AREA codes a group of shares.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum ShareMode {
+    /// 8-bit shares, the last one implied.
+    Coarse,
+    /// 16-bit shares, the last one coded against what the others leave.
+    Fine,
+}
+
+impl ShareMode {
+    /// The mode for a group's quantized shares `q`: coarse where that loses nothing (a
+    /// single share, or shares that are multiples of 257 adding up to the whole, 65535).
+    /// ([`share_mode`] picks it in the writer; this is the tests' oracle.)
+    #[cfg(test)]
+    fn of(q: &[u16]) -> ShareMode {
+        let exact = q.iter().all(|&v| v % 257 == 0) && q.iter().map(|&v| u32::from(v / 257)).sum::<u32>() == 255;
+        if q.len() == 1 || exact {
+            ShareMode::Coarse
+        } else {
+            ShareMode::Fine
+        }
+    }
+}
+
+/// Writes a group's shares `q` in `mode`: coarse ones at `coarse[*c..]`, fine ones' low and
+/// high bytes at `lo[*f..]` and `hi[*f..]`, moving the positions on.
+#[inline]
+fn write_shares(q: &[u16], mode: ShareMode, coarse: &mut [u8], c: &mut usize, lo: &mut [u8], hi: &mut [u8], f: &mut usize) {
+    let cnt = q.len();
+    match mode {
+        ShareMode::Coarse => {
+            for &v in &q[..cnt - 1] {
+                coarse[*c] = (v / 257) as u8;
+                *c += 1;
+            }
+        }
+        ShareMode::Fine => {
+            let pred = super::predicted_last_share(q[..cnt - 1].iter().copied());
+            for (i, &v) in q.iter().enumerate() {
+                let v = if i + 1 == cnt { v.wrapping_sub(pred) } else { v };
+                lo[*f] = v as u8;
+                hi[*f] = (v >> 8) as u8;
+                *f += 1;
+            }
+        }
+    }
+}
+
 /// AREA (version 3): per split node with potential children, each potential child's share of
 /// the node's area (u16, x 65535), the last one coded against what the others leave; or, where
 /// that loses nothing, 8-bit shares with the last one implied: a single potential child (its
 /// weight never matters: it is the only one), or shares that are exact multiples of 257
 /// (what 8-bit shares read back as, so that reading and writing again gives the same bytes).
-/// See FORMAT.md.
+/// See FORMAT.md. This is the walk's version, for trees out of slot order (see
+/// [`slots::area_section`] for the others).
 ///
 /// Two passes over the shares (the groups are counted by [`encode`]'s walk): the first picks
-/// each group's mode and counts the bytes, the second writes them straight into the section (a buffer of the fine shares beside the
-/// section took twice its bytes again).
-fn area_section(octex: &Octex, groups: usize, slot_order: bool) -> Vec<u8> {
-    let pot_of = area_potential;
-    // Each split node's quantized shares, in its potential children's order.
-    let shares = |s: u32, nd: &Node, pot: u8, q16: &mut [u16; 8]| -> usize {
-        let a = octex.areas[s as usize];
-        let cnt = pot.count_ones() as usize;
-        let mut m = pot;
-        for q in q16.iter_mut().take(cnt) {
-            let share = octex.areas[nd.slot_of(m.trailing_zeros() as usize) as usize];
-            *q = if a > 0.0 { (share / a * 65535.0).round().clamp(0.0, 65535.0) as u16 } else { 0 };
-            m &= m - 1;
-        }
-        cnt
-    };
+/// each group's mode and counts the bytes, the second writes them straight into the section
+/// (a buffer of the fine shares beside the section took twice its bytes again).
+fn area_section(octex: &Octex, groups: usize) -> Vec<u8> {
     let modes_len = groups.div_ceil(8);
     let mut out = vec![0u8; modes_len];
     let (mut coarse_len, mut fine_len) = (0usize, 0usize);
     let mut q16 = [0u16; 8];
     let mut g = 0usize;
-    for_each_in_order(octex, slot_order, |_, s, nd| {
-        let pot = pot_of(&nd);
+    for_each_bfs(octex, |_, s, nd| {
+        let pot = area_potential(&nd);
         if pot == 0 {
             return;
         }
-        let cnt = shares(s, &nd, pot, &mut q16);
-        let q = &q16[..cnt];
-        // Exact: each share a multiple of 257, together the whole (65535).
-        let exact = q.iter().all(|&v| v % 257 == 0) && q.iter().map(|&v| u32::from(v / 257)).sum::<u32>() == 255;
-        if cnt == 1 || exact {
-            out[g / 8] |= 1 << (g % 8);
-            coarse_len += cnt - 1;
-        } else {
-            fine_len += cnt;
+        match share_mode(octex, s, &nd, pot) {
+            (ShareMode::Coarse, cnt) => {
+                out[g / 8] |= 1 << (g % 8);
+                coarse_len += cnt - 1;
+            }
+            (ShareMode::Fine, cnt) => fine_len += cnt,
         }
         g += 1;
     });
@@ -488,27 +624,14 @@ fn area_section(octex: &Octex, groups: usize, slot_order: bool) -> Vec<u8> {
     let (lo, hi) = rest.split_at_mut(fine_len);
     let (mut c, mut f) = (0usize, 0usize);
     let mut g = 0usize;
-    for_each_in_order(octex, slot_order, |_, s, nd| {
-        let pot = pot_of(&nd);
+    for_each_bfs(octex, |_, s, nd| {
+        let pot = area_potential(&nd);
         if pot == 0 {
             return;
         }
-        let cnt = shares(s, &nd, pot, &mut q16);
-        let q = &q16[..cnt];
-        if modes[g / 8] & (1 << (g % 8)) != 0 {
-            for &v in &q[..cnt - 1] {
-                coarse[c] = (v / 257) as u8;
-                c += 1;
-            }
-        } else {
-            let pred = super::predicted_last_share(q[..cnt - 1].iter().copied());
-            for (i, &v) in q.iter().enumerate() {
-                let v = if i + 1 == cnt { v.wrapping_sub(pred) } else { v };
-                lo[f] = v as u8;
-                hi[f] = (v >> 8) as u8;
-                f += 1;
-            }
-        }
+        let cnt = quantized_shares(octex, s, &nd, pot, &mut q16);
+        let mode = if modes[g / 8] & (1 << (g % 8)) != 0 { ShareMode::Coarse } else { ShareMode::Fine };
+        write_shares(&q16[..cnt], mode, coarse, &mut c, lo, hi, &mut f);
         g += 1;
     });
     out
@@ -595,19 +718,19 @@ mod tests {
         }
         t.update_filtered();
         let grown = encode(&t).unwrap();
-        assert!(!grown.slot_order, "the grown tree's slots are out of breadth-first order");
+        assert!(!grown.slot_order(), "the grown tree's slots are out of breadth-first order");
         let live: Vec<u32> = (0..t.nodes.len() as u32).filter(|&s| t.is_live(NodeId(s))).collect();
         assert_ne!(live, queue_order(&t), "the test's tree must be out of order");
         let bytes = to_bytes(&t).unwrap();
         let back = crate::io::from_bytes(&bytes, std::path::Path::new("t.otx")).unwrap();
         let loaded = encode(&back).unwrap();
-        assert!(loaded.slot_order, "the reader lays nodes out breadth-first");
+        assert!(loaded.slot_order(), "the reader lays nodes out breadth-first");
         let live: Vec<u32> = (0..back.nodes.len() as u32).filter(|&s| back.is_live(NodeId(s))).collect();
         assert_eq!(live, queue_order(&back));
         for tree in [&t, &back] {
             let want = queue_order(tree);
             for slot_order in [false, true] {
-                if slot_order && !encode(tree).unwrap().slot_order {
+                if slot_order && !encode(tree).unwrap().slot_order() {
                     continue;
                 }
                 let mut got = Vec::new();
@@ -619,13 +742,76 @@ mod tests {
                 assert_eq!(got, want, "slot order {slot_order}");
             }
         }
-        // The same file from the scan as from the level walks.
+        // The same file from the scan, in chunks of any size, as from the level walks.
         let mut walked = encode(&back).unwrap();
-        walked.slot_order = false;
+        walked.chunks = None;
         let mut out = Vec::new();
         walked.write_to(&mut out).unwrap();
         assert_eq!(out, to_bytes(&back).unwrap());
         assert_eq!(out, bytes);
+        for chunk_slots in [1, 2, 3, 7, 64, 1000, 1 << 20] {
+            let scanned = encode_in_chunks(&back, chunk_slots).unwrap();
+            assert!(scanned.slot_order());
+            let mut got = Vec::new();
+            scanned.write_to(&mut got).unwrap();
+            assert_eq!(got, out, "chunks of {chunk_slots} slots");
+        }
+    }
+
+    /// AREA's first pass, which stops computing shares at the first that rules the coarse
+    /// mode out, picks the mode that the group's shares give: every split node of a refined
+    /// plate, with its children's areas set to fractions of 255ths (exact groups), of 255ths
+    /// that do not add up, and off by a little.
+    #[test]
+    fn the_first_area_pass_picks_the_mode_of_the_shares() {
+        let m = thin_plate();
+        let s = Surface::new(&m);
+        let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+        for _ in 0..3 {
+            for n in leaves_of(&t) {
+                let cell = t.cell_of(n);
+                t.touch_children(n, &cell, &s).unwrap();
+            }
+        }
+        let split: Vec<u32> = (0..t.nodes.len() as u32)
+            .filter(|&n| t.is_live(NodeId(n)) && area_potential(&t.nodes[n as usize]).count_ones() > 1)
+            .collect();
+        assert!(split.len() > 10, "{} split nodes", split.len());
+        for (i, &n) in split.iter().enumerate() {
+            let nd = t.nodes[n as usize];
+            let pot = area_potential(&nd);
+            let cnt = pot.count_ones() as usize;
+            let a = t.areas[n as usize];
+            let mut m = pot;
+            for k in 0..cnt {
+                let c = nd.slot_of(m.trailing_zeros() as usize) as usize;
+                // Children's 255ths: even shares with the rest on the last (exact), one
+                // 255th short (not the whole), or off a 255th by a tenth of one.
+                let even = 255 / cnt as u32;
+                let units = if k + 1 == cnt { 255 - even * (cnt as u32 - 1) } else { even };
+                let units = match i % 3 {
+                    0 => units as f32,
+                    1 => units as f32 - (k == 0) as u8 as f32,
+                    _ => units as f32 + 0.1 * (k == 1) as u8 as f32,
+                };
+                t.areas[c] = a * units / 255.0;
+                m &= m - 1;
+            }
+        }
+        let (mut coarse, mut fine) = (0, 0);
+        for &n in &split {
+            let nd = t.nodes[n as usize];
+            let pot = area_potential(&nd);
+            let mut q16 = [0u16; 8];
+            let cnt = quantized_shares(&t, n, &nd, pot, &mut q16);
+            let want = ShareMode::of(&q16[..cnt]);
+            assert_eq!(share_mode(&t, n, &nd, pot), (want, cnt), "node {n}: shares {:?}", &q16[..cnt]);
+            match want {
+                ShareMode::Coarse => coarse += 1,
+                ShareMode::Fine => fine += 1,
+            }
+        }
+        assert!(coarse >= 3 && fine >= 3, "{coarse} coarse, {fine} fine groups");
     }
 
     /// The scan's check says yes exactly when the live slots are the queue's order: trees
@@ -659,6 +845,10 @@ mod tests {
                 let live: Vec<u32> = (0..tree.nodes.len() as u32).filter(|&s| tree.is_live(NodeId(s))).collect();
                 let in_order = live == queue_order(tree);
                 assert_eq!(live_slots_in_bfs_order(tree), in_order, "pattern {pattern}");
+                for chunk_slots in [1, 5, 64, 1 << 18] {
+                    let chunked = slots::check_and_count(tree, chunk_slots);
+                    assert_eq!(chunked.is_some(), in_order, "pattern {pattern}, chunks of {chunk_slots}");
+                }
                 if in_order {
                     yes += 1;
                 } else {

@@ -1,0 +1,337 @@
+//! The writer's sections built by parallel scans of the slots, for trees whose live slots in
+//! slot order are their nodes in breadth-first order (see [`super::Encoded`]'s `slot_order`:
+//! every bake, every loaded file). The slots are cut into chunks ([`CHUNK_SLOTS`]); one
+//! scan counts what each chunk holds (nodes, sample holders, groups of area shares) while it
+//! checks the order, and the sections are then built chunk by chunk on every core, each chunk
+//! writing its own part of each byte plane at the offsets the counts before it give. The
+//! bytes are the one-at-a-time walk's, bit for bit (tests in `super::tests`).
+
+use rayon::prelude::*;
+
+use super::{area_potential, is_holder, quantized_shares, share_mode, write_shares, ShareMode};
+use crate::tree::{flag_bits as flag, Node, NodeId, Octex, NONE, PAGE};
+
+/// Slots in a chunk of the parallel scans: small enough that a 10 M-slot tree gives both
+/// cores dozens of chunks to share, large enough that a chunk's own work dwarfs its setup.
+pub(super) const CHUNK_SLOTS: usize = 1 << 18;
+
+/// A chunk of slots and what it holds, counted by [`check_and_count`].
+#[derive(Debug, Clone, Copy)]
+pub(super) struct SlotChunk {
+    /// The chunk's slots, `start..end`.
+    start: usize,
+    end: usize,
+    /// Live slots (nodes) in the chunk.
+    pub live: usize,
+    /// Nodes that hold a primary sample (SMPL's records).
+    pub holders: usize,
+    /// Split nodes with potential children (AREA's groups).
+    pub groups: usize,
+    /// The chunk's last holder's slot, [`NONE`] if it has none.
+    last_holder: u32,
+}
+
+/// Calls `f(slot, node)` for every live slot of `start..end` in slot order, a page of node
+/// records at a time.
+fn for_each_live(octex: &Octex, start: usize, end: usize, mut f: impl FnMut(u32, Node)) {
+    let mut s = start;
+    while s < end {
+        let page_end = ((s / PAGE + 1) * PAGE).min(end);
+        let run = octex.nodes.run(s..page_end).expect("a run within one page");
+        for (i, nd) in run.iter().enumerate() {
+            if nd.flags & flag::FREE == 0 {
+                f((s + i) as u32, *nd);
+            }
+        }
+        s = page_end;
+    }
+}
+
+/// What one chunk's scan found: its counts, the facts the order check joins across chunks,
+/// and its nodes with extra samples (their index within the chunk's nodes, their slot).
+struct ChunkScan {
+    chunk: SlotChunk,
+    /// Every live slot but the root passed the per-slot checks.
+    ok: bool,
+    /// Existing children of the chunk's live slots.
+    children: usize,
+    /// The parents of the chunk's first and last non-root live slots ([`NONE`] if none).
+    first_parent: u32,
+    last_parent: u32,
+    extras: Vec<(usize, u32)>,
+}
+
+/// The chunks of `octex`'s slots with their counts, and the nodes with extra samples as
+/// (breadth-first index, slot), when the live slots in slot order are the breadth-first
+/// order; `None` when they are not (the writer then walks the tree). The order check is the
+/// one [`super::live_slots_in_bfs_order`] makes in one scan, split by chunk: the root is slot
+/// 0 and live; every other live slot is an existing child of a live parent at a lower slot,
+/// at an octant the parent's `exists` mask holds; the parents never go down along the scan
+/// (within each chunk, and from each chunk's last to the next one's first); and the live
+/// slots are as many as the children plus the root.
+/// Chunks are of `chunk_slots` slots (at least 1), the last one shorter.
+pub(super) fn check_and_count(octex: &Octex, chunk_slots: usize) -> Option<(Vec<SlotChunk>, Vec<(usize, u32)>)> {
+    let chunk_slots = chunk_slots.max(1);
+    let nodes = &octex.nodes;
+    let len = nodes.len();
+    if Octex::ROOT.0 != 0 || len == 0 || nodes[0].flags & flag::FREE != 0 {
+        return None;
+    }
+    let scans: Vec<ChunkScan> = (0..len.div_ceil(chunk_slots))
+        .into_par_iter()
+        .map(|i| {
+            let (start, end) = (i * chunk_slots, ((i + 1) * chunk_slots).min(len));
+            let mut scan = ChunkScan {
+                chunk: SlotChunk { start, end, live: 0, holders: 0, groups: 0, last_holder: NONE },
+                ok: true,
+                children: 0,
+                first_parent: NONE,
+                last_parent: NONE,
+                extras: Vec::new(),
+            };
+            for_each_live(octex, start, end, |s, nd| {
+                let c = &mut scan.chunk;
+                if nd.flags & flag::EXTRAS != 0 {
+                    scan.extras.push((c.live, s));
+                }
+                c.live += 1;
+                if is_holder(nd.exists, nd.potential) {
+                    c.holders += 1;
+                    c.last_holder = s;
+                }
+                c.groups += (area_potential(&nd) != 0) as usize;
+                scan.children += nd.exists.count_ones() as usize;
+                if s == Octex::ROOT.0 || !scan.ok {
+                    return;
+                }
+                let p = nd.parent;
+                if p == NONE || p >= s || (scan.last_parent != NONE && p < scan.last_parent) {
+                    scan.ok = false;
+                    return;
+                }
+                let parent = nodes[p as usize];
+                let j = s.wrapping_sub(parent.first_child);
+                if parent.flags & flag::FREE != 0 || parent.first_child == NONE || j >= parent.potential.count_ones() {
+                    scan.ok = false;
+                    return;
+                }
+                // The octant of the block's j-th slot: the j-th set bit of `potential`.
+                let mut m = parent.potential;
+                for _ in 0..j {
+                    m &= m - 1;
+                }
+                if parent.exists & (m & m.wrapping_neg()) == 0 {
+                    scan.ok = false;
+                    return;
+                }
+                if scan.first_parent == NONE {
+                    scan.first_parent = p;
+                }
+                scan.last_parent = p;
+            });
+            scan
+        })
+        .collect();
+    let (mut live, mut children, mut last_parent) = (0usize, 0usize, NONE);
+    let mut chunks = Vec::with_capacity(scans.len());
+    let mut extras = Vec::new();
+    for scan in scans {
+        if !scan.ok || (scan.first_parent != NONE && last_parent != NONE && scan.first_parent < last_parent) {
+            return None;
+        }
+        if scan.last_parent != NONE {
+            last_parent = scan.last_parent;
+        }
+        extras.extend(scan.extras.iter().map(|&(k, s)| (live + k, s)));
+        live += scan.chunk.live;
+        children += scan.children;
+        chunks.push(scan.chunk);
+    }
+    (live == children + 1).then_some((chunks, extras))
+}
+
+/// `buf` cut into consecutive pieces of the given lengths (which add up to at most its own).
+fn split_lens<'a>(mut buf: &'a mut [u8], lens: impl Iterator<Item = usize>) -> Vec<&'a mut [u8]> {
+    let mut out = Vec::new();
+    for n in lens {
+        let (piece, rest) = std::mem::take(&mut buf).split_at_mut(n);
+        out.push(piece);
+        buf = rest;
+    }
+    out
+}
+
+/// TREE (see [`super::Encoded::tree_section`]) for `n` nodes, chunk by chunk.
+pub(super) fn tree_section(octex: &Octex, chunks: &[SlotChunk], n: usize) -> Vec<u8> {
+    let mut tree = vec![0u8; 3 * n];
+    let (pot_plane, rest) = tree.split_at_mut(n);
+    let (ex_plane, fl_plane) = rest.split_at_mut(n);
+    let lens = || chunks.iter().map(|c| c.live);
+    let parts: Vec<_> = chunks
+        .iter()
+        .zip(split_lens(pot_plane, lens()))
+        .zip(split_lens(ex_plane, lens()).into_iter().zip(split_lens(fl_plane, lens())))
+        .map(|((c, pot), (ex, fl))| (c, pot, ex, fl))
+        .collect();
+    parts.into_par_iter().for_each(|(c, pot_out, ex_out, fl_out)| {
+        let mut k = 0;
+        for_each_live(octex, c.start, c.end, |_, nd| {
+            let (pot, ex, fl) = super::tree_bytes(&nd);
+            pot_out[k] = pot;
+            ex_out[k] = ex;
+            fl_out[k] = fl;
+            k += 1;
+        });
+    });
+    tree
+}
+
+/// AREA (see [`super::area_section`]) for `groups` groups, chunk by chunk: a first parallel
+/// pass picks each group's mode and counts each chunk's bytes, a second writes them.
+pub(super) fn area_section(octex: &Octex, chunks: &[SlotChunk], groups: usize) -> Vec<u8> {
+    // Pass 1: each chunk's modes (bits from its first group) and its coarse and fine bytes.
+    let modes: Vec<(Vec<u64>, usize, usize)> = chunks
+        .par_iter()
+        .map(|c| {
+            let mut bits = vec![0u64; c.groups.div_ceil(64)];
+            let (mut coarse, mut fine, mut g) = (0usize, 0usize, 0usize);
+            for_each_live(octex, c.start, c.end, |s, nd| {
+                let pot = area_potential(&nd);
+                if pot == 0 {
+                    return;
+                }
+                match share_mode(octex, s, &nd, pot) {
+                    (ShareMode::Coarse, cnt) => {
+                        bits[g / 64] |= 1 << (g % 64);
+                        coarse += cnt - 1;
+                    }
+                    (ShareMode::Fine, cnt) => fine += cnt,
+                }
+                g += 1;
+            });
+            (bits, coarse, fine)
+        })
+        .collect();
+    let modes_len = groups.div_ceil(8);
+    let coarse_len: usize = modes.iter().map(|m| m.1).sum();
+    let fine_len: usize = modes.iter().map(|m| m.2).sum();
+    let mut out = vec![0u8; modes_len + coarse_len + 2 * fine_len];
+    let (mode_bytes, rest) = out.split_at_mut(modes_len);
+    let (coarse, rest) = rest.split_at_mut(coarse_len);
+    let (lo, hi) = rest.split_at_mut(fine_len);
+    // The modes at each chunk's first group.
+    let mut g0 = 0usize;
+    for (c, (bits, _, _)) in chunks.iter().zip(&modes) {
+        for (w, &word) in bits.iter().enumerate() {
+            let mut m = word;
+            while m != 0 {
+                let g = g0 + 64 * w + m.trailing_zeros() as usize;
+                mode_bytes[g / 8] |= 1 << (g % 8);
+                m &= m - 1;
+            }
+        }
+        g0 += c.groups;
+    }
+    // Pass 2: each chunk writes its shares.
+    let parts: Vec<_> = chunks
+        .iter()
+        .zip(&modes)
+        .zip(split_lens(coarse, modes.iter().map(|m| m.1)))
+        .zip(split_lens(lo, modes.iter().map(|m| m.2)).into_iter().zip(split_lens(hi, modes.iter().map(|m| m.2))))
+        .map(|(((c, m), coarse), (lo, hi))| (c, &m.0, coarse, lo, hi))
+        .collect();
+    parts.into_par_iter().for_each(|(c, bits, coarse, lo, hi)| {
+        let (mut at_coarse, mut at_fine, mut g) = (0usize, 0usize, 0usize);
+        let mut q16 = [0u16; 8];
+        for_each_live(octex, c.start, c.end, |s, nd| {
+            let pot = area_potential(&nd);
+            if pot == 0 {
+                return;
+            }
+            let cnt = quantized_shares(octex, s, &nd, pot, &mut q16);
+            let mode = if bits[g / 64] & (1 << (g % 64)) != 0 { ShareMode::Coarse } else { ShareMode::Fine };
+            write_shares(&q16[..cnt], mode, coarse, &mut at_coarse, lo, hi, &mut at_fine);
+            g += 1;
+        });
+    });
+    out
+}
+
+/// SMPL (see [`super::Encoded::samples_section`]) for `holders` holders, chunk by chunk:
+/// each chunk's deltas start from the last holder before it.
+pub(super) fn samples_section(octex: &Octex, chunks: &[SlotChunk], widths: &[usize], holders: usize) -> Vec<u8> {
+    let h = holders;
+    let rec: usize = widths.iter().sum();
+    let mut smpl = vec![0u8; h * (rec + 1)];
+    if h == 0 {
+        return smpl;
+    }
+    // Each chunk's piece of every byte plane (channel by channel, byte by byte, then the
+    // normal codes), in that order.
+    let mut per_chunk: Vec<Vec<&mut [u8]>> = chunks.iter().map(|_| Vec::with_capacity(rec + 1)).collect();
+    for plane in smpl.chunks_mut(h) {
+        for (pieces, piece) in per_chunk.iter_mut().zip(split_lens(plane, chunks.iter().map(|c| c.holders))) {
+            pieces.push(piece);
+        }
+    }
+    // The holder before each chunk (NONE before the first).
+    let mut before = Vec::with_capacity(chunks.len());
+    let mut last = NONE;
+    for c in chunks {
+        before.push(last);
+        if c.last_holder != NONE {
+            last = c.last_holder;
+        }
+    }
+    let normals = &octex.normals;
+    let parts: Vec<_> = chunks.iter().zip(before).zip(per_chunk).collect();
+    parts.into_par_iter().for_each(|((c, before), mut pieces)| {
+        let mut prev = vec![[0u8; 16]; widths.len()];
+        if before != NONE {
+            for (ch, (&b, p)) in widths.iter().zip(prev.iter_mut()).enumerate() {
+                octex.raw_primary(NodeId(before), ch, &mut p[..b]);
+            }
+        }
+        let (planes, codes) = pieces.split_at_mut(rec);
+        let codes = &mut codes[0];
+        let mut cur = [0u8; 16];
+        let mut k = 0;
+        for_each_live(octex, c.start, c.end, |s, nd| {
+            if !is_holder(nd.exists, nd.potential) {
+                return;
+            }
+            let mut plane = 0;
+            for (ch, (&b, p)) in widths.iter().zip(prev.iter_mut()).enumerate() {
+                let v = &mut cur[..b];
+                octex.raw_primary(NodeId(s), ch, v);
+                for j in 0..b {
+                    planes[plane + j][k] = v[j].wrapping_sub(p[j]);
+                }
+                p[..b].copy_from_slice(v);
+                plane += b;
+            }
+            codes[k] = normals[s as usize];
+            k += 1;
+        });
+    });
+    smpl
+}
+
+/// The first holder, in breadth-first order, whose sample of `channel` is not a finite
+/// number (float channels; see `super::encode`).
+pub(super) fn first_non_finite(octex: &Octex, chunks: &[SlotChunk], channel: usize, bytes: usize) -> Option<u32> {
+    let ty = octex.channels[channel].desc.ty;
+    chunks.par_iter().find_map_first(|c| {
+        let mut v = [0u8; 16];
+        let mut bad = None;
+        for_each_live(octex, c.start, c.end, |s, nd| {
+            if bad.is_none() && is_holder(nd.exists, nd.potential) {
+                octex.raw_primary(NodeId(s), channel, &mut v[..bytes]);
+                if !ty.stored_is_finite(&v[..bytes]) {
+                    bad = Some(s);
+                }
+            }
+        });
+        bad
+    })
+}
