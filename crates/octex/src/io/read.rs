@@ -525,9 +525,12 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     // with a tagged sample (below: with extras).
     let mut todo = std::mem::take(&mut shape.parents);
     if codes.iter().any(|&c| c != normal::UNTAGGED) {
+        use rayon::prelude::*;
+        let (src, slot_of) = (&shape.src, &shape.slot_of);
         todo = (0..n)
-            .filter(|&i| tree.node(i).1 != 0 || codes[shape.src[i] as usize] != normal::UNTAGGED)
-            .map(|i| shape.slot_of[i])
+            .into_par_iter()
+            .filter(|&i| tree.node(i).1 != 0 || codes[src[i] as usize] != normal::UNTAGGED)
+            .map(|i| slot_of[i])
             .collect();
     }
     let slot_of = shape.slot_of;
@@ -573,12 +576,35 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     tg.done()?;
     drop(slot_of);
     if tagged > 0 {
-        todo.extend(t.extras.iter().map(|(&s, _)| s));
-        todo.sort_unstable();
-        todo.dedup();
+        let mut extras: Vec<u32> = t.extras.iter().map(|(&s, _)| s).collect();
+        extras.sort_unstable();
+        todo = merge_sorted(todo, &extras);
     }
     t.refresh_filtered_loaded(&shape.level_slots, &todo);
     Ok(t)
+}
+
+/// The union of `a` and `b` (`b` sorted, without repeats) in increasing order, without
+/// repeats: a merge when `a` is sorted too (a loaded tree's slots rise with its nodes'
+/// breadth-first order), else a sort of both.
+fn merge_sorted(mut a: Vec<u32>, b: &[u32]) -> Vec<u32> {
+    if !a.windows(2).all(|w| w[0] < w[1]) {
+        a.extend_from_slice(b);
+        a.sort_unstable();
+        a.dedup();
+        return a;
+    }
+    let mut out = Vec::with_capacity(a.len() + b.len());
+    let (mut i, mut j) = (0, 0);
+    while i < a.len() && j < b.len() {
+        let (x, y) = (a[i], b[j]);
+        out.push(x.min(y));
+        i += (x <= y) as usize;
+        j += (y <= x) as usize;
+    }
+    out.extend_from_slice(&a[i..]);
+    out.extend_from_slice(&b[j..]);
+    out
 }
 
 /// Nodes per task of the passes over TREE's planes on all cores.
@@ -1292,6 +1318,39 @@ mod tests {
                 assert_ne!(shape.src[k], NONE);
             }
             assert!(n >= want.min(1000), "{n} nodes");
+        }
+    }
+}
+
+#[cfg(test)]
+mod merge_tests {
+    use super::merge_sorted;
+
+    /// The merge gives what a sort of both lists without repeats gives, sorted input or not.
+    #[test]
+    fn merge_sorted_is_the_sorted_union() {
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut next = |m: u64| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % m) as u32
+        };
+        for case in 0..200 {
+            let la = next(40) as usize;
+            let lb = next(40) as usize;
+            let mut a: Vec<u32> = (0..la).map(|_| next(60)).collect();
+            if case % 3 != 0 {
+                a.sort_unstable();
+                a.dedup();
+            }
+            let mut b: Vec<u32> = (0..lb).map(|_| next(60)).collect();
+            b.sort_unstable();
+            b.dedup();
+            let mut want = [a.clone(), b.clone()].concat();
+            want.sort_unstable();
+            want.dedup();
+            assert_eq!(merge_sorted(a, &b), want, "case {case}");
         }
     }
 }

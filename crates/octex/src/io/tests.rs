@@ -1164,3 +1164,19 @@ fn a_lone_samples_filtered_value_is_its_own_bytes() {
         }
     }
 }
+
+/// A loaded painted tree's derived side data (each node's direction, the side records of
+/// thin parts), computed by the loader a level at a time on every core, is what the filter
+/// pass computes from scratch, node by node, on the same tree.
+#[test]
+fn loaded_directions_and_sides_are_the_filter_passes() {
+    let t = painted();
+    let u = from_bytes(&to_bytes(&t).unwrap(), Path::new("p.otx")).unwrap();
+    let sides = u.dir_filtered.iter().count();
+    assert!(sides > 10, "{sides} nodes with side records");
+    assert!(u.dirs.iter().filter(|&&d| d != crate::tree::normal::UNTAGGED).count() > 10);
+    let mut again = u.clone();
+    again.rebuild_filtered();
+    assert!(again.dirs == u.dirs, "directions");
+    assert!(again.dir_filtered == u.dir_filtered, "side records");
+}

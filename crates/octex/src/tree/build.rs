@@ -514,9 +514,10 @@ impl Octex {
                 continue;
             }
             let this = &*self;
-            // Per task: the slots computed, their records, and the slots whose directions
-            // need refreshing.
-            let done: Vec<(Vec<u32>, Vec<u8>, Vec<u32>)> = level
+            // Per task: the slots computed, their records, and the directions of the slots
+            // whose directions need refreshing (from the level below: a level's directions
+            // read its children's, never its own filtered samples).
+            let done: Vec<(Vec<u32>, Vec<u8>, Vec<(u32, super::filter::Directions)>)> = level
                 .par_chunks(FILTER_TASK_SLOTS)
                 .map(|part| {
                     let (mut slots, mut recs, mut sided) = (Vec::new(), Vec::new(), Vec::new());
@@ -546,7 +547,7 @@ impl Octex {
                                 node.exists & (1 << o) != 0 && this.dirs[node.slot_of(o) as usize] != normal::UNTAGGED
                             });
                         if tagged_below {
-                            sided.push(s);
+                            sided.push((s, this.directions_of(s)));
                         }
                     }
                     (slots, recs, sided)
@@ -568,10 +569,21 @@ impl Octex {
                 }
             }
             // The sides' directions and records (thin parts), from the level below, as
-            // `rebuild_filtered` refreshes them after each node's filtered samples.
-            for (_, _, sided) in &done {
-                for &s in sided {
-                    self.refresh_directions(s);
+            // `rebuild_filtered` refreshes them after each node's filtered samples: the
+            // directions run by run, as the filtered samples, then the side records.
+            for (_, _, sided) in done {
+                let (Some(&(first, _)), Some(&(last, _))) = (sided.first(), sided.last()) else { continue };
+                let mut next = 0;
+                self.dirs.for_run(first as usize..last as usize + 1, |s, v| {
+                    if sided.get(next).is_some_and(|x| x.0 == s as u32) {
+                        *v = sided[next].1.dir;
+                        next += 1;
+                    }
+                });
+                for (s, d) in sided {
+                    if !matches!(d.sides, super::filter::Sides::Keep) {
+                        self.set_sides(s, d.sides);
+                    }
                 }
             }
         }

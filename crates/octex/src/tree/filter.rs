@@ -5,6 +5,24 @@ use super::{flag, Extra, Node, NodeId, Octex, Value};
 use crate::geom::{clip_triangle, Aabb};
 use crate::surface::Surface;
 
+/// A node's direction and side records, computed by [`Octex::directions_of`] and written
+/// by [`Octex::set_directions`].
+pub(super) struct Directions {
+    /// The area-weighted mean normal's code of the tagged samples below the node.
+    pub(super) dir: u8,
+    pub(super) sides: Sides,
+}
+
+/// What becomes of a node's side records.
+pub(super) enum Sides {
+    /// Left as they are (a node that is not mixed).
+    Keep,
+    /// Removed (a mixed node that became a leaf, or whose sides make fewer than two).
+    Drop,
+    /// Set to these.
+    Set(Vec<Extra>),
+}
+
 impl Octex {
     /// Recomputes the filtered sample of every node marked dirty since the last call (nodes
     /// created, painted or pruned, and their ancestors). A leaf's filtered sample is the mean
@@ -741,7 +759,23 @@ impl Octex {
     /// untagged ones make one more record. A side's record is the area-weighted mean of its
     /// contributions: the same-side leaf samples under the cell.
     pub(super) fn refresh_directions(&mut self, n: u32) {
+        let d = self.directions_of(n);
+        self.set_directions(n, d);
+    }
+
+    /// What [`Octex::refresh_directions`] writes for node `n`, computed without writing
+    /// (the loader computes a level's on every core, then writes them).
+    pub(super) fn directions_of(&self, n: u32) -> Directions {
         let node = self.nodes[n as usize];
+        let keep_or_drop = if node.flags & flag::MIXED != 0 { Sides::Drop } else { Sides::Keep };
+        if node.exists == 0 && node.flags & flag::EXTRAS == 0 {
+            // A leaf with one sample (most nodes): its direction is the sample's, or its
+            // surface's facing where the sample is untagged (as the mean below gives it:
+            // one contribution). A mixed parent that became a leaf drops its side records.
+            let code = self.normals[n as usize];
+            let dir = if code == super::normal::UNTAGGED { self.facing(n) } else { code };
+            return Directions { dir, sides: keep_or_drop };
+        }
         if node.exists == 0 || node.flags & flag::MIXED == 0 {
             // One side (or a leaf): only the direction, from the children's and the samples'
             // codes, without values.
@@ -802,14 +836,8 @@ impl Octex {
                 Some(None) => super::normal::encode(sum.try_normalize().unwrap_or(glam::Vec3::Z)),
             };
             debug_assert_eq!(any, dir != super::normal::UNTAGGED);
-            if self.dirs[n as usize] != dir {
-                self.dirs[n as usize] = dir;
-            }
             // A mixed parent that became a leaf drops its side records.
-            if node.flags & flag::MIXED != 0 && self.dir_filtered.get(&n).is_some() {
-                self.dir_filtered.remove(&n);
-            }
-            return;
+            return Directions { dir, sides: keep_or_drop };
         }
         let channels = self.channels.len();
         // (direction code, area) per contribution, and its value per channel in `vals`
@@ -892,22 +920,39 @@ impl Octex {
         } else {
             super::normal::UNTAGGED
         };
-        if self.dirs[n as usize] != dir {
-            self.dirs[n as usize] = dir;
+        let sides = match self.sides(&parts, &vals) {
+            Some(list) => Sides::Set(list),
+            None => Sides::Drop,
+        };
+        Directions { dir, sides }
+    }
+
+    /// Writes node `n`'s direction and side records as [`Octex::directions_of`] gave them,
+    /// only where they change (writing copies a page that a clone shares: an undo snapshot,
+    /// the tree before the stroke).
+    pub(super) fn set_directions(&mut self, n: u32, d: Directions) {
+        if self.dirs[n as usize] != d.dir {
+            self.dirs[n as usize] = d.dir;
         }
-        match self.sides(&parts, &vals) {
-            Some(list) => {
-                // Writing copies the map's page when a clone shares it (an undo snapshot,
-                // the tree before the stroke): not when the records stay what they are, as
-                // a coarse cell's 8-bit means mostly do after a small stroke.
+        self.set_sides(n, d.sides);
+    }
+
+    /// Writes node `n`'s side records as [`Octex::directions_of`] gave them (see
+    /// [`Octex::set_directions`]).
+    pub(super) fn set_sides(&mut self, n: u32, sides: Sides) {
+        match sides {
+            Sides::Keep => {}
+            Sides::Drop => {
+                if self.dir_filtered.get(&n).is_some() {
+                    self.dir_filtered.remove(&n);
+                }
+            }
+            Sides::Set(list) => {
+                // Not when the records stay what they are, as a coarse cell's 8-bit means
+                // mostly do after a small stroke.
                 let same = self.dir_filtered.get(&n).is_some_and(|old| same_records(old, &list));
                 if !same {
                     self.dir_filtered.insert(n, list);
-                }
-            }
-            None => {
-                if self.dir_filtered.get(&n).is_some() {
-                    self.dir_filtered.remove(&n);
                 }
             }
         }
