@@ -20,7 +20,7 @@ pub use read::{
 };
 pub use write::to_bytes;
 #[cfg(test)]
-pub(crate) use write::{saves_by_slots, to_bytes_in_chunks};
+pub(crate) use write::{saves_by_slots, to_bytes_in_chunks, to_bytes_walked};
 
 use crate::error::{Error, Result};
 use crate::tree::Octex;

@@ -508,6 +508,8 @@ proptest::proptest! {
         t.prune(&|_| 0.0);
         t.update_filtered();
         let bytes = to_bytes(&t).unwrap();
+        // The same bytes as the walks down to each level give (the writer before chunks).
+        proptest::prop_assert_eq!(to_bytes_walked(&t).unwrap(), bytes.clone());
         let u = from_bytes(&bytes, Path::new("p.otx")).unwrap();
         u.validate().unwrap();
         proptest::prop_assert_eq!(u.node_count(), t.node_count());

@@ -7,7 +7,7 @@ use crate::tree::NONE;
 use crate::tree::{flag_bits as flag, ChannelDesc, ChannelType, Node, NodeId, Octex, MAX_DEPTH, MAX_SAMPLES_PER_NODE};
 
 mod slots;
-use slots::SlotChunk;
+use slots::Chunked;
 
 /// Section codec byte: 0 stored, 1 zstd.
 const ZSTD: u8 = 1;
@@ -28,8 +28,8 @@ pub fn to_bytes(octex: &Octex) -> Result<Vec<u8>> {
     Ok(out)
 }
 
-/// [`to_bytes`] with the slots in chunks of `chunk_slots` where they are in breadth-first
-/// order (the tests put chunk ends everywhere; the bytes must not change).
+/// [`to_bytes`] with the nodes in chunks of `chunk_slots` (the tests put chunk ends
+/// everywhere; the bytes must not change).
 #[cfg(test)]
 pub(crate) fn to_bytes_in_chunks(octex: &Octex, chunk_slots: usize) -> Result<Vec<u8>> {
     let file = encode_in_chunks(octex, chunk_slots)?;
@@ -38,10 +38,21 @@ pub(crate) fn to_bytes_in_chunks(octex: &Octex, chunk_slots: usize) -> Result<Ve
     Ok(out)
 }
 
-/// Whether `octex`'s sections would be built by the chunked scan of its slots.
+/// Whether `octex`'s sections would be built by scans of its slots (no listed order).
 #[cfg(test)]
 pub(crate) fn saves_by_slots(octex: &Octex) -> bool {
-    slots::check_and_count(octex, slots::CHUNK_SLOTS).is_some()
+    slots::is_slot_order(&slots::chunked(octex, slots::CHUNK_SLOTS).0)
+}
+
+/// [`to_bytes`] by the walks down to each level, on one core (the tests' oracle for the
+/// chunked writer).
+#[cfg(test)]
+pub(crate) fn to_bytes_walked(octex: &Octex) -> Result<Vec<u8>> {
+    let mut file = encode(octex)?;
+    file.walk = true;
+    let mut out = Vec::new();
+    file.write_to(&mut out).expect("writing to a vector");
+    Ok(out)
 }
 
 /// A tree checked for saving, with its small sections built: [`Encoded::write_to`] builds
@@ -58,14 +69,16 @@ pub(crate) struct Encoded<'a> {
     holders: usize,
     /// Split nodes with potential children: AREA's groups of shares.
     groups: usize,
-    /// When the live slots, in slot order, are the nodes in breadth-first order (a bake
-    /// allocates each level's blocks in that order, and the reader lays a file's nodes out
-    /// so), the slots cut into chunks with what each holds: then each section is built by
-    /// a scan of the node records, chunk by chunk on every core ([`slots`]), where a walk
-    /// down to each level visits about 1.4 nodes a node in the order of the tree, on one
-    /// core (the spider's bake: most of a save's time). `None` for other trees (painted
-    /// ones), which are walked.
-    chunks: Option<Vec<SlotChunk>>,
+    /// The nodes in breadth-first order, in chunks with what each holds: each section is
+    /// built chunk by chunk on every core ([`slots`]). Where the live slots, in slot order,
+    /// are that order (a bake allocates each level's blocks in that order, and the reader
+    /// lays a file's nodes out so) the chunks are runs of slots, scanned a page of node
+    /// records at a time; elsewhere (a painted tree) the order is listed.
+    order: Chunked,
+    /// Build the sections by walks down to each level instead, on one core (the tests'
+    /// oracle, the writer before the chunks).
+    #[cfg(test)]
+    walk: bool,
     meta: Vec<u8>,
     chan: Vec<u8>,
     tags: Vec<u8>,
@@ -81,6 +94,9 @@ pub(crate) struct Encoded<'a> {
 /// Each level's walk visits the nodes above it that have children: a tree whose levels
 /// grow (every refined surface) costs about 1.4 visits per node; at most one visit per node
 /// and level below it.
+///
+/// The writer before the chunks walked so; the tests' oracle now.
+#[cfg(test)]
 fn for_each_bfs(octex: &Octex, mut f: impl FnMut(usize, u32, Node)) {
     let nodes = &octex.nodes;
     let root = nodes[Octex::ROOT.0 as usize];
@@ -180,11 +196,10 @@ fn live_slots_in_bfs_order(octex: &Octex) -> bool {
 }
 
 impl Encoded<'_> {
-    /// Whether the sections are built by the chunked scan of the slots (see
-    /// [`Encoded::chunks`]).
+    /// Whether the sections are built by scans of the slots (see [`Encoded::order`]).
     #[cfg(test)]
     fn slot_order(&self) -> bool {
-        self.chunks.is_some()
+        slots::is_slot_order(&self.order)
     }
 
     /// Builds each section in turn, compresses it and writes it to `w` (see [`Encoded`]).
@@ -219,10 +234,17 @@ impl Encoded<'_> {
     /// flags with the split bit XOR (potential != 0) (a node with potential children is
     /// always split).
     fn tree_section(&self) -> Vec<u8> {
-        let n = self.n;
-        if let Some(chunks) = &self.chunks {
-            return slots::tree_section(self.octex, chunks, n);
+        #[cfg(test)]
+        if self.walk {
+            return self.walked_tree_section();
         }
+        slots::tree_section(self.octex, &self.order, self.n)
+    }
+
+    /// [`Encoded::tree_section`] by a walk (the tests' oracle).
+    #[cfg(test)]
+    fn walked_tree_section(&self) -> Vec<u8> {
+        let n = self.n;
         let mut tree = vec![0u8; 3 * n];
         let (pot_plane, rest) = tree.split_at_mut(n);
         let (ex_plane, fl_plane) = rest.split_at_mut(n);
@@ -232,12 +254,13 @@ impl Encoded<'_> {
         tree
     }
 
-    /// AREA (see [`area_section`]).
+    /// AREA (see [`walked_area_section`] for its layout).
     fn area_section(&self) -> Vec<u8> {
-        match &self.chunks {
-            Some(chunks) => slots::area_section(self.octex, chunks, self.groups),
-            None => area_section(self.octex, self.groups),
+        #[cfg(test)]
+        if self.walk {
+            return walked_area_section(self.octex, self.groups);
         }
+        slots::area_section(self.octex, &self.order, self.groups)
     }
 
     /// SMPL: the primary sample of every holder (leaves, and parents with missing
@@ -245,11 +268,18 @@ impl Encoded<'_> {
     /// split into byte planes, then the holders' normal codes. The samples were checked
     /// finite by [`encode`].
     fn samples_section(&self) -> Vec<u8> {
-        let (octex, h) = (self.octex, self.holders);
         let widths: Vec<usize> = self.channels.iter().map(|c| c.ty.bytes()).collect();
-        if let Some(chunks) = &self.chunks {
-            return slots::samples_section(octex, chunks, &widths, h);
+        #[cfg(test)]
+        if self.walk {
+            return self.walked_samples_section(&widths);
         }
+        slots::samples_section(self.octex, &self.order, &widths, self.holders)
+    }
+
+    /// [`Encoded::samples_section`] by a walk (the tests' oracle).
+    #[cfg(test)]
+    fn walked_samples_section(&self, widths: &[usize]) -> Vec<u8> {
+        let (octex, h) = (self.octex, self.holders);
         let rec: usize = widths.iter().sum();
         let mut smpl = vec![0u8; h * (rec + 1)];
         // Each byte as its difference from the same byte of the previous sample, written
@@ -262,7 +292,7 @@ impl Encoded<'_> {
         // channel cost 3 bytes a holder more).
         let mut planes: Vec<&mut [u8]> = Vec::with_capacity(widths.len());
         let mut rest = &mut smpl[..];
-        for &b in &widths {
+        for &b in widths {
             let (mine, after) = rest.split_at_mut(h * b);
             planes.push(mine);
             rest = after;
@@ -323,32 +353,15 @@ pub(crate) fn encode(octex: &Octex) -> Result<Encoded<'_>> {
     encode_in_chunks(octex, slots::CHUNK_SLOTS)
 }
 
-/// [`encode`], with the slots cut into chunks of `chunk_slots` where they are in
-/// breadth-first order (the tests' small chunks put chunk ends everywhere).
+/// [`encode`], with the nodes cut into chunks of `chunk_slots` (the tests' small chunks put
+/// chunk ends everywhere).
 fn encode_in_chunks(octex: &Octex, chunk_slots: usize) -> Result<Encoded<'_>> {
     // The nodes, the sample holders, the groups of area shares and the nodes with extras
-    // (with their breadth-first index): counted by chunk in the scan that checks the slot
-    // order, else in one walk in breadth-first order.
-    let (chunks, with_extras) = match slots::check_and_count(octex, chunk_slots) {
-        Some((chunks, extras)) => (Some(chunks), extras),
-        None => (None, Vec::new()),
-    };
+    // (with their breadth-first index), counted by chunk.
+    let (order, with_extras) = slots::chunked(octex, chunk_slots);
     let (mut n, mut holders, mut groups) = (0usize, 0usize, 0usize);
-    let mut with_extras = with_extras;
-    match &chunks {
-        Some(chunks) => {
-            for c in chunks {
-                (n, holders, groups) = (n + c.live, holders + c.holders, groups + c.groups);
-            }
-        }
-        None => for_each_bfs(octex, |k, s, nd| {
-            n += 1;
-            holders += is_holder(nd.exists, nd.potential) as usize;
-            groups += (area_potential(&nd) != 0) as usize;
-            if nd.flags & flag::EXTRAS != 0 {
-                with_extras.push((k, s));
-            }
-        }),
+    for c in &order.chunks {
+        (n, holders, groups) = (n + c.live, holders + c.holders, groups + c.groups);
     }
     let root = octex.root_cube();
     let limits = octex.limits();
@@ -411,21 +424,7 @@ fn encode_in_chunks(octex: &Octex, chunk_slots: usize) -> Result<Encoded<'_>> {
         if matches!(ch.ty, ChannelType::Rgb8 | ChannelType::Rgba8) {
             continue; // every byte pattern is a finite number
         }
-        let mut v = [0u8; 16];
-        let mut first_bad: Option<u32> = None;
-        match &chunks {
-            Some(chunks) => first_bad = slots::first_non_finite(octex, chunks, c, ch.ty.bytes()),
-            None => for_each_bfs(octex, |_, s, nd| {
-                if first_bad.is_none() && is_holder(nd.exists, nd.potential) {
-                    let v = &mut v[..ch.ty.bytes()];
-                    octex.raw_primary(NodeId(s), c, v);
-                    if !ch.ty.stored_is_finite(v) {
-                        first_bad = Some(s);
-                    }
-                }
-            }),
-        }
-        if let Some(s) = first_bad {
+        if let Some(s) = slots::first_non_finite(octex, &order, c, ch.ty.bytes()) {
             return bad(format!("channel {}: node {} holds a sample that is not a finite number", ch.name, s));
         }
     }
@@ -467,7 +466,19 @@ fn encode_in_chunks(octex: &Octex, chunk_slots: usize) -> Result<Encoded<'_>> {
     tags_full.extend_from_slice(&tagged.to_le_bytes());
     tags_full.extend_from_slice(&tags);
     drop(tags);
-    Ok(Encoded { octex, channels, n, holders, groups, chunks, meta, chan, tags: tags_full })
+    Ok(Encoded {
+        octex,
+        channels,
+        n,
+        holders,
+        groups,
+        order,
+        #[cfg(test)]
+        walk: false,
+        meta,
+        chan,
+        tags: tags_full,
+    })
 }
 
 /// The potential children of a split node (TREE's potential plane), 0 for others: AREA has a
@@ -592,13 +603,14 @@ fn write_shares(q: &[u16], mode: ShareMode, coarse: &mut [u8], c: &mut usize, lo
 /// that loses nothing, 8-bit shares with the last one implied: a single potential child (its
 /// weight never matters: it is the only one), or shares that are exact multiples of 257
 /// (what 8-bit shares read back as, so that reading and writing again gives the same bytes).
-/// See FORMAT.md. This is the walk's version, for trees out of slot order (see
-/// [`slots::area_section`] for the others).
+/// See FORMAT.md. This is the walk's version, on one core (the tests' oracle for
+/// [`slots::area_section`]).
 ///
-/// Two passes over the shares (the groups are counted by [`encode`]'s walk): the first picks
-/// each group's mode and counts the bytes, the second writes them straight into the section
-/// (a buffer of the fine shares beside the section took twice its bytes again).
-fn area_section(octex: &Octex, groups: usize) -> Vec<u8> {
+/// Two passes over the shares (the groups are counted by [`encode`]): the first picks each
+/// group's mode and counts the bytes, the second writes them straight into the section (a
+/// buffer of the fine shares beside the section took twice its bytes again).
+#[cfg(test)]
+fn walked_area_section(octex: &Octex, groups: usize) -> Vec<u8> {
     let modes_len = groups.div_ceil(8);
     let mut out = vec![0u8; modes_len];
     let (mut coarse_len, mut fine_len) = (0usize, 0usize);
@@ -742,9 +754,18 @@ mod tests {
                 assert_eq!(got, want, "slot order {slot_order}");
             }
         }
+        // The grown tree's file from its listed order, in chunks of any size, is the walks'.
+        for chunk_slots in [1, 2, 7, 64, 1 << 20] {
+            let listed = encode_in_chunks(&t, chunk_slots).unwrap();
+            assert!(!listed.slot_order());
+            let mut got = Vec::new();
+            listed.write_to(&mut got).unwrap();
+            assert_eq!(got, bytes, "listed, chunks of {chunk_slots}");
+        }
+        assert_eq!(to_bytes_walked(&t).unwrap(), bytes);
         // The same file from the scan, in chunks of any size, as from the level walks.
         let mut walked = encode(&back).unwrap();
-        walked.chunks = None;
+        walked.walk = true;
         let mut out = Vec::new();
         walked.write_to(&mut out).unwrap();
         assert_eq!(out, to_bytes(&back).unwrap());
@@ -846,8 +867,8 @@ mod tests {
                 let in_order = live == queue_order(tree);
                 assert_eq!(live_slots_in_bfs_order(tree), in_order, "pattern {pattern}");
                 for chunk_slots in [1, 5, 64, 1 << 18] {
-                    let chunked = slots::check_and_count(tree, chunk_slots);
-                    assert_eq!(chunked.is_some(), in_order, "pattern {pattern}, chunks of {chunk_slots}");
+                    let chunked = slots::chunked(tree, chunk_slots).0;
+                    assert_eq!(slots::is_slot_order(&chunked), in_order, "pattern {pattern}, chunks of {chunk_slots}");
                 }
                 if in_order {
                     yes += 1;

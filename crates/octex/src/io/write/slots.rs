@@ -1,10 +1,12 @@
-//! The writer's sections built by parallel scans of the slots, for trees whose live slots in
-//! slot order are their nodes in breadth-first order (see [`super::Encoded`]'s `slot_order`:
-//! every bake, every loaded file). The slots are cut into chunks ([`CHUNK_SLOTS`]); one
-//! scan counts what each chunk holds (nodes, sample holders, groups of area shares) while it
-//! checks the order, and the sections are then built chunk by chunk on every core, each chunk
-//! writing its own part of each byte plane at the offsets the counts before it give. The
-//! bytes are the one-at-a-time walk's, bit for bit (tests in `super::tests`).
+//! The writer's sections built on every core, chunk by chunk of the nodes in breadth-first
+//! order. Where a tree's live slots in slot order are that order (every bake, every loaded
+//! file) the chunks are runs of slots, scanned a page of node records at a time, and one scan
+//! checks the order while it counts what each chunk holds (nodes, sample holders, groups of
+//! area shares); elsewhere (a painted tree) the order is listed first, a level at a time on
+//! every core (4 bytes a node while the file is written), and the chunks are runs of the
+//! list. The sections are then built chunk by chunk, each chunk writing its own part of each
+//! byte plane at the offsets the counts before it give. The bytes are the one-at-a-time
+//! walk's, bit for bit (tests in `super::tests`).
 
 use rayon::prelude::*;
 
@@ -15,10 +17,19 @@ use crate::tree::{flag_bits as flag, Node, NodeId, Octex, NONE, PAGE};
 /// cores dozens of chunks to share, large enough that a chunk's own work dwarfs its setup.
 pub(super) const CHUNK_SLOTS: usize = 1 << 18;
 
-/// A chunk of slots and what it holds, counted by [`check_and_count`].
+/// The nodes of a tree in breadth-first order, in chunks.
+#[derive(Debug)]
+pub(super) struct Chunked {
+    /// The chunks, in order.
+    pub chunks: Vec<SlotChunk>,
+    /// The slots in breadth-first order where slot order is not it (`None` where it is).
+    order: Option<Vec<u32>>,
+}
+
+/// A chunk of the nodes in breadth-first order and what it holds.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct SlotChunk {
-    /// The chunk's slots, `start..end`.
+    /// The chunk's slots, `start..end` (of the list of [`Chunked::order`] where there is one).
     start: usize,
     end: usize,
     /// Live slots (nodes) in the chunk.
@@ -29,6 +40,18 @@ pub(super) struct SlotChunk {
     pub groups: usize,
     /// The chunk's last holder's slot, [`NONE`] if it has none.
     last_holder: u32,
+}
+
+/// Calls `f(slot, node)` for every node of chunk `c` in breadth-first order: its live slots in
+/// slot order, a page of node records at a time, or its run of the listed order.
+fn for_each_node(octex: &Octex, order: &Chunked, c: &SlotChunk, mut f: impl FnMut(u32, Node)) {
+    if let Some(list) = &order.order {
+        for &s in &list[c.start..c.end] {
+            f(s, octex.nodes[s as usize]);
+        }
+        return;
+    }
+    for_each_live(octex, c.start, c.end, f)
 }
 
 /// Calls `f(slot, node)` for every live slot of `start..end` in slot order, a page of node
@@ -70,7 +93,7 @@ struct ChunkScan {
 /// (within each chunk, and from each chunk's last to the next one's first); and the live
 /// slots are as many as the children plus the root.
 /// Chunks are of `chunk_slots` slots (at least 1), the last one shorter.
-pub(super) fn check_and_count(octex: &Octex, chunk_slots: usize) -> Option<(Vec<SlotChunk>, Vec<(usize, u32)>)> {
+fn check_and_count(octex: &Octex, chunk_slots: usize) -> Option<(Vec<SlotChunk>, Vec<(usize, u32)>)> {
     let chunk_slots = chunk_slots.max(1);
     let nodes = &octex.nodes;
     let len = nodes.len();
@@ -150,8 +173,90 @@ pub(super) fn check_and_count(octex: &Octex, chunk_slots: usize) -> Option<(Vec<
     (live == children + 1).then_some((chunks, extras))
 }
 
+/// `octex`'s nodes in breadth-first order in chunks of `chunk_slots` (at least 1), and the
+/// nodes with extra samples as (breadth-first index, slot): runs of slots where they are in
+/// that order ([`check_and_count`]), else runs of the order listed ([`listed`]).
+pub(super) fn chunked(octex: &Octex, chunk_slots: usize) -> (Chunked, Vec<(usize, u32)>) {
+    match check_and_count(octex, chunk_slots) {
+        Some((chunks, extras)) => (Chunked { chunks, order: None }, extras),
+        None => listed(octex, chunk_slots),
+    }
+}
+
+/// Whether `order` runs over slots (no list).
+#[cfg(test)]
+pub(super) fn is_slot_order(order: &Chunked) -> bool {
+    order.order.is_none()
+}
+
+/// Nodes per task where the breadth-first order is listed.
+const LIST_TASK: usize = 1 << 14;
+
+/// The breadth-first order listed, a level at a time (each level's nodes are the existing
+/// children of the level above's, in its order, each parent's in octant order): each task
+/// counts the children of a run of the level, then writes them at the offset the counts
+/// before it give; then counted by chunk as [`check_and_count`] counts.
+fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Vec<(usize, u32)>) {
+    let chunk_slots = chunk_slots.max(1);
+    let nodes = &octex.nodes;
+    let mut list: Vec<u32> = Vec::with_capacity(octex.live);
+    list.push(Octex::ROOT.0);
+    let mut level = 0..1;
+    while !level.is_empty() {
+        let counts: Vec<usize> = list[level.clone()]
+            .par_chunks(LIST_TASK)
+            .map(|part| part.iter().map(|&s| nodes[s as usize].exists.count_ones() as usize).sum())
+            .collect();
+        let next = list.len();
+        list.resize(next + counts.iter().sum::<usize>(), 0);
+        let (above, below) = list.split_at_mut(next);
+        let parts: Vec<_> = above[level.clone()].chunks(LIST_TASK).zip(split_lens(below, counts.into_iter())).collect();
+        parts.into_par_iter().for_each(|(part, out)| {
+            let mut k = 0;
+            for &s in part {
+                let nd = nodes[s as usize];
+                let mut m = nd.exists;
+                while m != 0 {
+                    out[k] = nd.slot_of(m.trailing_zeros() as usize);
+                    k += 1;
+                    m &= m - 1;
+                }
+            }
+        });
+        level = next..list.len();
+    }
+    let scans: Vec<(SlotChunk, Vec<(usize, u32)>)> = list
+        .par_chunks(chunk_slots)
+        .enumerate()
+        .map(|(i, part)| {
+            let start = i * chunk_slots;
+            let mut c = SlotChunk { start, end: start + part.len(), live: part.len(), holders: 0, groups: 0, last_holder: NONE };
+            let mut extras = Vec::new();
+            for (k, &s) in part.iter().enumerate() {
+                let nd = nodes[s as usize];
+                if nd.flags & flag::EXTRAS != 0 {
+                    extras.push((start + k, s));
+                }
+                if is_holder(nd.exists, nd.potential) {
+                    c.holders += 1;
+                    c.last_holder = s;
+                }
+                c.groups += (area_potential(&nd) != 0) as usize;
+            }
+            (c, extras)
+        })
+        .collect();
+    let mut chunks = Vec::with_capacity(scans.len());
+    let mut extras = Vec::new();
+    for (c, e) in scans {
+        chunks.push(c);
+        extras.extend(e);
+    }
+    (Chunked { chunks, order: Some(list) }, extras)
+}
+
 /// `buf` cut into consecutive pieces of the given lengths (which add up to at most its own).
-fn split_lens<'a>(mut buf: &'a mut [u8], lens: impl Iterator<Item = usize>) -> Vec<&'a mut [u8]> {
+fn split_lens<'a, T>(mut buf: &'a mut [T], lens: impl Iterator<Item = usize>) -> Vec<&'a mut [T]> {
     let mut out = Vec::new();
     for n in lens {
         let (piece, rest) = std::mem::take(&mut buf).split_at_mut(n);
@@ -162,7 +267,8 @@ fn split_lens<'a>(mut buf: &'a mut [u8], lens: impl Iterator<Item = usize>) -> V
 }
 
 /// TREE (see [`super::Encoded::tree_section`]) for `n` nodes, chunk by chunk.
-pub(super) fn tree_section(octex: &Octex, chunks: &[SlotChunk], n: usize) -> Vec<u8> {
+pub(super) fn tree_section(octex: &Octex, order: &Chunked, n: usize) -> Vec<u8> {
+    let chunks = &order.chunks;
     let mut tree = vec![0u8; 3 * n];
     let (pot_plane, rest) = tree.split_at_mut(n);
     let (ex_plane, fl_plane) = rest.split_at_mut(n);
@@ -175,7 +281,7 @@ pub(super) fn tree_section(octex: &Octex, chunks: &[SlotChunk], n: usize) -> Vec
         .collect();
     parts.into_par_iter().for_each(|(c, pot_out, ex_out, fl_out)| {
         let mut k = 0;
-        for_each_live(octex, c.start, c.end, |_, nd| {
+        for_each_node(octex, order, c, |_, nd| {
             let (pot, ex, fl) = super::tree_bytes(&nd);
             pot_out[k] = pot;
             ex_out[k] = ex;
@@ -188,14 +294,15 @@ pub(super) fn tree_section(octex: &Octex, chunks: &[SlotChunk], n: usize) -> Vec
 
 /// AREA (see [`super::area_section`]) for `groups` groups, chunk by chunk: a first parallel
 /// pass picks each group's mode and counts each chunk's bytes, a second writes them.
-pub(super) fn area_section(octex: &Octex, chunks: &[SlotChunk], groups: usize) -> Vec<u8> {
+pub(super) fn area_section(octex: &Octex, order: &Chunked, groups: usize) -> Vec<u8> {
+    let chunks = &order.chunks;
     // Pass 1: each chunk's modes (bits from its first group) and its coarse and fine bytes.
     let modes: Vec<(Vec<u64>, usize, usize)> = chunks
         .par_iter()
         .map(|c| {
             let mut bits = vec![0u64; c.groups.div_ceil(64)];
             let (mut coarse, mut fine, mut g) = (0usize, 0usize, 0usize);
-            for_each_live(octex, c.start, c.end, |s, nd| {
+            for_each_node(octex, order, c, |s, nd| {
                 let pot = area_potential(&nd);
                 if pot == 0 {
                     return;
@@ -243,7 +350,7 @@ pub(super) fn area_section(octex: &Octex, chunks: &[SlotChunk], groups: usize) -
     parts.into_par_iter().for_each(|(c, bits, coarse, lo, hi)| {
         let (mut at_coarse, mut at_fine, mut g) = (0usize, 0usize, 0usize);
         let mut q16 = [0u16; 8];
-        for_each_live(octex, c.start, c.end, |s, nd| {
+        for_each_node(octex, order, c, |s, nd| {
             let pot = area_potential(&nd);
             if pot == 0 {
                 return;
@@ -259,7 +366,8 @@ pub(super) fn area_section(octex: &Octex, chunks: &[SlotChunk], groups: usize) -
 
 /// SMPL (see [`super::Encoded::samples_section`]) for `holders` holders, chunk by chunk:
 /// each chunk's deltas start from the last holder before it.
-pub(super) fn samples_section(octex: &Octex, chunks: &[SlotChunk], widths: &[usize], holders: usize) -> Vec<u8> {
+pub(super) fn samples_section(octex: &Octex, order: &Chunked, widths: &[usize], holders: usize) -> Vec<u8> {
+    let chunks = &order.chunks;
     let h = holders;
     let rec: usize = widths.iter().sum();
     let mut smpl = vec![0u8; h * (rec + 1)];
@@ -296,7 +404,7 @@ pub(super) fn samples_section(octex: &Octex, chunks: &[SlotChunk], widths: &[usi
         let codes = &mut codes[0];
         let mut cur = [0u8; 16];
         let mut k = 0;
-        for_each_live(octex, c.start, c.end, |s, nd| {
+        for_each_node(octex, order, c, |s, nd| {
             if !is_holder(nd.exists, nd.potential) {
                 return;
             }
@@ -319,12 +427,12 @@ pub(super) fn samples_section(octex: &Octex, chunks: &[SlotChunk], widths: &[usi
 
 /// The first holder, in breadth-first order, whose sample of `channel` is not a finite
 /// number (float channels; see `super::encode`).
-pub(super) fn first_non_finite(octex: &Octex, chunks: &[SlotChunk], channel: usize, bytes: usize) -> Option<u32> {
+pub(super) fn first_non_finite(octex: &Octex, order: &Chunked, channel: usize, bytes: usize) -> Option<u32> {
     let ty = octex.channels[channel].desc.ty;
-    chunks.par_iter().find_map_first(|c| {
+    order.chunks.par_iter().find_map_first(|c| {
         let mut v = [0u8; 16];
         let mut bad = None;
-        for_each_live(octex, c.start, c.end, |s, nd| {
+        for_each_node(octex, order, c, |s, nd| {
             if bad.is_none() && is_holder(nd.exists, nd.potential) {
                 octex.raw_primary(NodeId(s), channel, &mut v[..bytes]);
                 if !ty.stored_is_finite(&v[..bytes]) {
