@@ -218,8 +218,7 @@ impl Encoded<'_> {
         // (as before the writer streamed): at most two raw sections and one compressed are
         // held at once, each freed once written.
         let tree = self.tree_section();
-        let (tree_stored, area) =
-            rayon::join(|| compress(&tree), || self.area_section());
+        let (tree_stored, area) = rayon::join(|| compress(&tree), || self.area_section());
         write_stored(w, tag::TREE, tree.len(), &tree_stored)?;
         drop((tree, tree_stored));
         let (area_stored, smpl) = rayon::join(|| compress(&area), || self.samples_section());
@@ -577,7 +576,15 @@ impl ShareMode {
 /// Writes a group's shares `q` in `mode`: coarse ones at `coarse[*c..]`, fine ones' low and
 /// high bytes at `lo[*f..]` and `hi[*f..]`, moving the positions on.
 #[inline]
-fn write_shares(q: &[u16], mode: ShareMode, coarse: &mut [u8], c: &mut usize, lo: &mut [u8], hi: &mut [u8], f: &mut usize) {
+fn write_shares(
+    q: &[u16],
+    mode: ShareMode,
+    coarse: &mut [u8],
+    c: &mut usize,
+    lo: &mut [u8],
+    hi: &mut [u8],
+    f: &mut usize,
+) {
     let cnt = q.len();
     match mode {
         ShareMode::Coarse => {

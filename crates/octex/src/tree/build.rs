@@ -135,6 +135,10 @@ pub(crate) fn child_facings(g: &ChildGeometry, parent_mixed: bool, inherited: u8
     out
 }
 
+/// What one task of [`Octex::refresh_filtered_loaded`] computed: the slots given filtered
+/// samples, their records end to end, and the directions of the slots that need them.
+type LevelTask = (Vec<u32>, Vec<u8>, Vec<(u32, super::filter::Directions)>);
+
 impl Octex {
     pub(crate) fn cos_half_threshold(&self) -> f32 {
         (self.normal_threshold_deg.to_radians() * 0.5).cos()
@@ -517,7 +521,7 @@ impl Octex {
             // Per task: the slots computed, their records, and the directions of the slots
             // whose directions need refreshing (from the level below: a level's directions
             // read its children's, never its own filtered samples).
-            let done: Vec<(Vec<u32>, Vec<u8>, Vec<(u32, super::filter::Directions)>)> = level
+            let done: Vec<LevelTask> = level
                 .par_chunks(FILTER_TASK_SLOTS)
                 .map(|part| {
                     let (mut slots, mut recs, mut sided) = (Vec::new(), Vec::new(), Vec::new());

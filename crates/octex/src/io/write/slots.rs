@@ -26,6 +26,9 @@ pub(super) struct Chunked {
     order: Option<Vec<u32>>,
 }
 
+/// The nodes with extra samples, as (breadth-first index, slot), in breadth-first order.
+pub(super) type Extras = Vec<(usize, u32)>;
+
 /// A chunk of the nodes in breadth-first order and what it holds.
 #[derive(Debug, Clone, Copy)]
 pub(super) struct SlotChunk {
@@ -93,7 +96,7 @@ struct ChunkScan {
 /// (within each chunk, and from each chunk's last to the next one's first); and the live
 /// slots are as many as the children plus the root.
 /// Chunks are of `chunk_slots` slots (at least 1), the last one shorter.
-fn check_and_count(octex: &Octex, chunk_slots: usize) -> Option<(Vec<SlotChunk>, Vec<(usize, u32)>)> {
+fn check_and_count(octex: &Octex, chunk_slots: usize) -> Option<(Vec<SlotChunk>, Extras)> {
     let chunk_slots = chunk_slots.max(1);
     let nodes = &octex.nodes;
     let len = nodes.len();
@@ -176,7 +179,7 @@ fn check_and_count(octex: &Octex, chunk_slots: usize) -> Option<(Vec<SlotChunk>,
 /// `octex`'s nodes in breadth-first order in chunks of `chunk_slots` (at least 1), and the
 /// nodes with extra samples as (breadth-first index, slot): runs of slots where they are in
 /// that order ([`check_and_count`]), else runs of the order listed ([`listed`]).
-pub(super) fn chunked(octex: &Octex, chunk_slots: usize) -> (Chunked, Vec<(usize, u32)>) {
+pub(super) fn chunked(octex: &Octex, chunk_slots: usize) -> (Chunked, Extras) {
     match check_and_count(octex, chunk_slots) {
         Some((chunks, extras)) => (Chunked { chunks, order: None }, extras),
         None => listed(octex, chunk_slots),
@@ -196,7 +199,7 @@ const LIST_TASK: usize = 1 << 14;
 /// children of the level above's, in its order, each parent's in octant order): each task
 /// counts the children of a run of the level, then writes them at the offset the counts
 /// before it give; then counted by chunk as [`check_and_count`] counts.
-fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Vec<(usize, u32)>) {
+fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Extras) {
     let chunk_slots = chunk_slots.max(1);
     let nodes = &octex.nodes;
     let mut list: Vec<u32> = Vec::with_capacity(octex.live);
@@ -230,7 +233,14 @@ fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Vec<(usize, u32)>) {
         .enumerate()
         .map(|(i, part)| {
             let start = i * chunk_slots;
-            let mut c = SlotChunk { start, end: start + part.len(), live: part.len(), holders: 0, groups: 0, last_holder: NONE };
+            let mut c = SlotChunk {
+                start,
+                end: start + part.len(),
+                live: part.len(),
+                holders: 0,
+                groups: 0,
+                last_holder: NONE,
+            };
             let mut extras = Vec::new();
             for (k, &s) in part.iter().enumerate() {
                 let nd = nodes[s as usize];
@@ -256,7 +266,7 @@ fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Vec<(usize, u32)>) {
 }
 
 /// `buf` cut into consecutive pieces of the given lengths (which add up to at most its own).
-fn split_lens<'a, T>(mut buf: &'a mut [T], lens: impl Iterator<Item = usize>) -> Vec<&'a mut [T]> {
+fn split_lens<T>(mut buf: &mut [T], lens: impl Iterator<Item = usize>) -> Vec<&mut [T]> {
     let mut out = Vec::new();
     for n in lens {
         let (piece, rest) = std::mem::take(&mut buf).split_at_mut(n);
