@@ -521,18 +521,10 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
         pages.unwrap_or_else(|| SlotPages::build(&tree, &shape, &smpl[..h * rec as usize], codes, &widths, total));
     pages.install(&mut t, areas, total);
     t.live = n;
-    // The slots whose filtered samples or directions need computing: parents, and nodes
-    // with a tagged sample (below: with extras).
+    // The slots whose filtered samples or directions need computing: parents, and (below)
+    // nodes with extras. (A leaf's direction with one sample is its sample's code, set with
+    // the pages: the facings of a loaded tree are untagged.)
     let mut todo = std::mem::take(&mut shape.parents);
-    if codes.iter().any(|&c| c != normal::UNTAGGED) {
-        use rayon::prelude::*;
-        let (src, slot_of) = (&shape.src, &shape.slot_of);
-        todo = (0..n)
-            .into_par_iter()
-            .filter(|&i| tree.node(i).1 != 0 || codes[src[i] as usize] != normal::UNTAGGED)
-            .map(|i| slot_of[i])
-            .collect();
-    }
     let slot_of = shape.slot_of;
 
     // TAGS
@@ -1044,7 +1036,9 @@ struct SlotPages(Vec<SlotPage>);
 
 impl SlotPages {
     /// Builds every page of the tree's arrays, pages in parallel: nodes, normal codes, areas,
-    /// directions (untagged), each channel's samples (free slots zero) and filtered samples
+    /// directions (a leaf's its sample's code, as [`Octex::directions_of`] gives a leaf with
+    /// one sample and no facing; others untagged until [`Octex::refresh_filtered_loaded`]),
+    /// each channel's samples (free slots zero) and filtered samples
     /// (a leaf's is its sample, as [`Octex::compute_filtered`] gives a lone sample back bit
     /// for bit; parents and free slots zero until [`Octex::refresh_filtered_loaded`]).
     fn build(
@@ -1152,10 +1146,19 @@ impl SlotPages {
                     .map(|&(j, _, _)| if j == NONE { normal::UNTAGGED } else { codes[shape.src[j as usize] as usize] })
                     .chain(std::iter::repeat_n(0, pad))
                     .collect();
-                // (Every full page of directions is the same: one page, shared copy-on-write.)
+                // (Every full page of directions without a tagged leaf is the same: one page,
+                // shared copy-on-write.)
+                let leaf_code = |&(j, _, _): &(u32, u32, u8)| {
+                    if j == NONE || tree.node(j as usize).1 != 0 {
+                        normal::UNTAGGED
+                    } else {
+                        codes[shape.src[j as usize] as usize]
+                    }
+                };
+                let tagged_leaf = desc.iter().any(|d| leaf_code(d) != normal::UNTAGGED);
                 let dirs: Arc<[u8]> = match &untagged_page {
-                    Some(page) if pad == 0 => Arc::clone(page),
-                    _ => std::iter::repeat_n(normal::UNTAGGED, desc.len()).chain(std::iter::repeat_n(0, pad)).collect(),
+                    Some(page) if pad == 0 && !tagged_leaf => Arc::clone(page),
+                    _ => desc.iter().map(leaf_code).chain(std::iter::repeat_n(0, pad)).collect(),
                 };
                 let (mut values, mut filtered) = (Vec::new(), Vec::new());
                 for (&b, &off) in widths.iter().zip(&offsets) {
@@ -1210,7 +1213,19 @@ impl SlotPages {
         t.areas = Paged::from_pages(areas, total);
         // Facings are geometry, not stored: untagged (shared pages) until the tree meets its
         // surface again (`Octex::update_sample_areas`).
-        t.facings = Paged::from_pages(dirs.clone(), total);
+        // (Every full page the same one, shared copy-on-write; past `total`, zeros.)
+        let untagged: Arc<[u8]> = Arc::from(vec![normal::UNTAGGED; PAGE]);
+        let facings = (0..count)
+            .map(|p| {
+                let live = (total - p * PAGE).min(PAGE);
+                if live == PAGE {
+                    Arc::clone(&untagged)
+                } else {
+                    std::iter::repeat_n(normal::UNTAGGED, live).chain(std::iter::repeat_n(0, PAGE - live)).collect()
+                }
+            })
+            .collect();
+        t.facings = Paged::from_pages(facings, total);
         t.facings_known = total <= 1;
         t.first_facing = normal::UNTAGGED;
         t.facings_differ = false;
