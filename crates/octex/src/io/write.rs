@@ -662,6 +662,18 @@ mod tests {
     use crate::surface::Surface;
     use crate::tree::tests::{leaves_of, thin_plate};
 
+    /// A one-channel tree on `s` with every leaf split `rounds` times.
+    fn refined(s: &Surface, rounds: usize) -> Octex {
+        let mut t = Octex::new(s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+        for _ in 0..rounds {
+            for n in leaves_of(&t) {
+                let cell = t.cell_of(n);
+                t.touch_children(n, &cell, s).unwrap();
+            }
+        }
+        t
+    }
+
     /// The breadth-first order as a queue gives it (what the writer held before).
     fn queue_order(t: &Octex) -> Vec<u32> {
         let mut order = vec![Octex::ROOT.0];
@@ -719,13 +731,7 @@ mod tests {
     fn the_slot_scan_is_used_only_where_it_is_the_breadth_first_order() {
         let m = thin_plate();
         let s = Surface::new(&m);
-        let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
-        for _ in 0..3 {
-            for n in leaves_of(&t) {
-                let cell = t.cell_of(n);
-                t.touch_children(n, &cell, &s).unwrap();
-            }
-        }
+        let mut t = refined(&s, 3);
         // Refine the first leaves again: their children's blocks come after every other
         // block, so slots no longer rise in breadth-first order.
         for (i, n) in leaves_of(&t).into_iter().enumerate() {
@@ -794,13 +800,7 @@ mod tests {
     fn the_first_area_pass_picks_the_mode_of_the_shares() {
         let m = thin_plate();
         let s = Surface::new(&m);
-        let mut t = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
-        for _ in 0..3 {
-            for n in leaves_of(&t) {
-                let cell = t.cell_of(n);
-                t.touch_children(n, &cell, &s).unwrap();
-            }
-        }
+        let mut t = refined(&s, 3);
         let split: Vec<u32> = (0..t.nodes.len() as u32)
             .filter(|&n| t.is_live(NodeId(n)) && area_potential(&t.nodes[n as usize]).count_ones() > 1)
             .collect();
