@@ -253,7 +253,12 @@ impl Encoded<'_> {
         tree
     }
 
-    /// AREA (see [`walked_area_section`] for its layout).
+    /// AREA (version 3): per split node with potential children, each potential child's
+    /// share of the node's area (u16, x 65535), the last one coded against what the others
+    /// leave; or, where that loses nothing, 8-bit shares with the last one implied: a single
+    /// potential child (its weight never matters: it is the only one), or shares that are
+    /// exact multiples of 257 (what 8-bit shares read back as, so that reading and writing
+    /// again gives the same bytes). See FORMAT.md.
     fn area_section(&self) -> Vec<u8> {
         #[cfg(test)]
         if self.walk {
@@ -526,9 +531,9 @@ fn quantized_shares(octex: &Octex, s: u32, nd: &Node, pot: u8, q16: &mut [u16; 8
     cnt
 }
 
-/// Split node `s`'s [`ShareMode`] and its number of shares, as [`ShareMode::of`] its
-/// [`quantized_shares`] gives, computing the shares only until one rules the coarse mode
-/// out (the first, in most groups: AREA's first pass).
+/// Split node `s`'s [`ShareMode`] and its number of shares, as `ShareMode::of` (the tests'
+/// oracle) gives them from its [`quantized_shares`], computing the shares only until one
+/// rules the coarse mode out (the first, in most groups: AREA's first pass).
 #[inline]
 fn share_mode(octex: &Octex, s: u32, nd: &Node, pot: u8) -> (ShareMode, usize) {
     let cnt = pot.count_ones() as usize;
@@ -605,12 +610,7 @@ fn write_shares(
     }
 }
 
-/// AREA (version 3): per split node with potential children, each potential child's share of
-/// the node's area (u16, x 65535), the last one coded against what the others leave; or, where
-/// that loses nothing, 8-bit shares with the last one implied: a single potential child (its
-/// weight never matters: it is the only one), or shares that are exact multiples of 257
-/// (what 8-bit shares read back as, so that reading and writing again gives the same bytes).
-/// See FORMAT.md. This is the walk's version, on one core (the tests' oracle for
+/// AREA (see [`Encoded::area_section`]) by walks, on one core (the tests' oracle for
 /// [`slots::area_section`]).
 ///
 /// Two passes over the shares (the groups are counted by [`encode`]): the first picks each

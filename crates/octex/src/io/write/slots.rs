@@ -89,9 +89,9 @@ struct ChunkScan {
 
 /// The chunks of `octex`'s slots with their counts, and the nodes with extra samples as
 /// (breadth-first index, slot), when the live slots in slot order are the breadth-first
-/// order; `None` when they are not (the writer then walks the tree). The order check is the
-/// one [`super::live_slots_in_bfs_order`] makes in one scan, split by chunk: the root is slot
-/// 0 and live; every other live slot is an existing child of a live parent at a lower slot,
+/// order; `None` when they are not (the order is then listed, [`listed`]). The check is the
+/// one `live_slots_in_bfs_order` (the tests' one-core check) makes, split by chunk: the root
+/// is slot 0 and live; every other live slot is an existing child of a live parent at a lower slot,
 /// at an octant the parent's `exists` mask holds; the parents never go down along the scan
 /// (within each chunk, and from each chunk's last to the next one's first); and the live
 /// slots are as many as the children plus the root.
@@ -116,6 +116,10 @@ fn check_and_count(octex: &Octex, chunk_slots: usize) -> Option<(Vec<SlotChunk>,
                 extras: Vec::new(),
             };
             for_each_live(octex, start, end, |s, nd| {
+                // Out of order: the counts will not be used (the order is listed instead).
+                if !scan.ok {
+                    return;
+                }
                 let c = &mut scan.chunk;
                 if nd.flags & flag::EXTRAS != 0 {
                     scan.extras.push((c.live, s));
@@ -127,7 +131,7 @@ fn check_and_count(octex: &Octex, chunk_slots: usize) -> Option<(Vec<SlotChunk>,
                 }
                 c.groups += (area_potential(&nd) != 0) as usize;
                 scan.children += nd.exists.count_ones() as usize;
-                if s == Octex::ROOT.0 || !scan.ok {
+                if s == Octex::ROOT.0 {
                     return;
                 }
                 let p = nd.parent;
@@ -302,7 +306,7 @@ pub(super) fn tree_section(octex: &Octex, order: &Chunked, n: usize) -> Vec<u8> 
     tree
 }
 
-/// AREA (see [`super::area_section`]) for `groups` groups, chunk by chunk: a first parallel
+/// AREA (see [`super::Encoded::area_section`]) for `groups` groups, chunk by chunk: a first parallel
 /// pass picks each group's mode and counts each chunk's bytes, a second writes them.
 pub(super) fn area_section(octex: &Octex, order: &Chunked, groups: usize) -> Vec<u8> {
     let chunks = &order.chunks;
