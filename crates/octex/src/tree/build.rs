@@ -2,6 +2,7 @@
 
 use glam::Vec3;
 
+use super::paged::{PAGE, PAGE_BITS};
 use super::{flag, normal, Extra, Node, NodeId, Octex, NONE};
 use crate::error::Result;
 use crate::geom::{octant_areas_in, Aabb};
@@ -137,8 +138,6 @@ pub(crate) fn child_facings(g: &ChildGeometry, parent_mixed: bool, inherited: u8
 
 /// What one task of [`Octex::refresh_filtered_loaded`] computed: the slots given filtered
 /// samples, their records end to end, and the directions of the slots that need them.
-type LevelTask = (Vec<u32>, Vec<u8>, Vec<(u32, super::filter::Directions)>);
-
 impl Octex {
     pub(crate) fn cos_half_threshold(&self) -> f32 {
         (self.normal_threshold_deg.to_radians() * 0.5).cos()
@@ -434,9 +433,10 @@ impl Octex {
     }
 }
 
-/// Slots per task when [`Octex::refresh_filtered_loaded`] spreads a level over threads:
+/// Slots per task when `refresh_filtered_by_level` spreads a level over threads:
 /// small enough to balance two cores on a level of a few thousand nodes, large enough that a
 /// task's overhead (a buffer, a join) is noise against its compute_filtered calls.
+#[cfg(test)]
 const FILTER_TASK_SLOTS: usize = 16 << 10;
 
 impl Octex {
@@ -517,79 +517,131 @@ impl Octex {
             if level.is_empty() {
                 continue;
             }
+            // The level's slots page by page: each page's results are computed by one task
+            // and written into that page alone, so the writes run on all cores too (a level
+            // reads only its children's filtered samples and directions, never its own).
+            let mut groups: Vec<(usize, usize)> = Vec::new();
+            for (i, &s) in level.iter().enumerate() {
+                let page = s as usize >> PAGE_BITS;
+                if groups.last().is_none_or(|g| g.0 != page) {
+                    groups.push((page, i));
+                }
+            }
             let this = &*self;
-            // Per task: the slots computed, their records, and the directions of the slots
-            // whose directions need refreshing (from the level below: a level's directions
-            // read its children's, never its own filtered samples).
-            let done: Vec<LevelTask> = level
-                .par_chunks(FILTER_TASK_SLOTS)
-                .map(|part| {
-                    let (mut slots, mut recs, mut sided) = (Vec::new(), Vec::new(), Vec::new());
-                    for &s in part {
-                        let node = this.nodes[s as usize];
-                        if node.flags & flag::FREE != 0 {
-                            continue;
-                        }
-                        if node.exists != 0 || node.flags & flag::EXTRAS != 0 {
-                            slots.push(s);
-                            let mut at = recs.len();
-                            recs.resize(at + rec, 0);
-                            // (Without extras, the children's block is read a page at a time.)
-                            let block = node.exists != 0 && node.flags & flag::EXTRAS == 0;
-                            for (c, &w) in widths.iter().enumerate() {
-                                let v = block
-                                    .then(|| this.compute_filtered_block(s, node, c))
-                                    .flatten()
-                                    .unwrap_or_else(|| this.compute_filtered(s, c));
-                                this.channels[c].desc.ty.encode(v, &mut recs[at..at + w]);
-                                at += w;
-                            }
-                        }
-                        let tagged_below = this.normals[s as usize] != normal::UNTAGGED
-                            || node.flags & flag::EXTRAS != 0
-                            || (0..8).any(|o| {
-                                node.exists & (1 << o) != 0 && this.dirs[node.slot_of(o) as usize] != normal::UNTAGGED
-                            });
-                        if tagged_below {
-                            sided.push((s, this.directions_of(s)));
-                        }
+            let done: Vec<PageTask> = (0..groups.len())
+                .into_par_iter()
+                .with_min_len(8)
+                .map(|g| {
+                    let lo = groups[g].1;
+                    let hi = groups.get(g + 1).map_or(level.len(), |x| x.1);
+                    let mut task = PageTask::default();
+                    for &s in &level[lo..hi] {
+                        this.filter_loaded_slot(s, &widths, rec, &mut task);
                     }
-                    (slots, recs, sided)
+                    task
                 })
                 .collect();
-            // Written run by run (each page made unique once, not once per slot).
-            for (slots, recs, _) in &done {
-                let (Some(&first), Some(&last)) = (slots.first(), slots.last()) else { continue };
-                let mut at = 0;
-                for (c, &w) in widths.iter().enumerate() {
-                    let mut next = 0;
-                    self.channels[c].filtered.for_run(first as usize..last as usize + 1, |s, v| {
-                        if slots.get(next) == Some(&(s as u32)) {
-                            v.copy_from_slice(&recs[next * rec + at..next * rec + at + w]);
-                            next += 1;
-                        }
-                    });
-                    at += w;
-                }
+            let pages_with = |f: &dyn Fn(&PageTask) -> bool| -> (Vec<usize>, Vec<&PageTask>) {
+                groups.iter().zip(&done).filter(|(_, t)| f(t)).map(|(g, t)| (g.0, t)).unzip()
+            };
+            let (pages, tasks) = pages_with(&|t| !t.slots.is_empty());
+            let mut at = 0;
+            for (c, &w) in widths.iter().enumerate() {
+                self.channels[c].filtered.par_write_pages(&pages, |k, page| {
+                    let t = tasks[k];
+                    for (i, &s) in t.slots.iter().enumerate() {
+                        let o = (s as usize & (PAGE - 1)) * w;
+                        page[o..o + w].copy_from_slice(&t.recs[i * rec + at..i * rec + at + w]);
+                    }
+                });
+                at += w;
             }
             // The sides' directions and records (thin parts), from the level below, as
             // `rebuild_filtered` refreshes them after each node's filtered samples: the
-            // directions run by run, as the filtered samples, then the side records.
-            for (_, _, sided) in done {
-                let (Some(&(first, _)), Some(&(last, _))) = (sided.first(), sided.last()) else { continue };
-                let mut next = 0;
-                self.dirs.for_run(first as usize..last as usize + 1, |s, v| {
-                    if sided.get(next).is_some_and(|x| x.0 == s as u32) {
-                        *v = sided[next].1.dir;
-                        next += 1;
-                    }
-                });
-                for (s, d) in sided {
-                    if !matches!(d.sides, super::filter::Sides::Keep) {
-                        self.set_sides(s, d.sides);
-                    }
+            // directions that change page by page, then the side records.
+            let (pages, tasks) = pages_with(&|t| !t.dirs.is_empty());
+            self.dirs.par_write_pages(&pages, |k, page| {
+                for &(s, dir) in &tasks[k].dirs {
+                    page[s as usize & (PAGE - 1)] = dir;
+                }
+            });
+            for task in done {
+                for (s, sides) in task.sides {
+                    self.set_sides(s, sides);
                 }
             }
         }
     }
+
+    /// One slot of [`Octex::refresh_filtered_loaded`]'s level pass, computed into `task`
+    /// (read-only: its writes wait until the level's tasks are done).
+    #[inline]
+    fn filter_loaded_slot(&self, s: u32, widths: &[usize], rec: usize, task: &mut PageTask) {
+        let node = self.nodes[s as usize];
+        if node.flags & flag::FREE != 0 {
+            return;
+        }
+        // Most parents: the filtered samples and the direction in one pass over the block.
+        let at = task.recs.len();
+        task.recs.resize(at + rec, 0);
+        if let Some(dir) = self.parent_filter_block(s, node, &mut task.recs[at..]) {
+            task.slots.push(s);
+            if let Some(dir) = dir.filter(|&d| d != self.dirs[s as usize]) {
+                task.dirs.push((s, dir));
+            }
+            return;
+        }
+        task.recs.truncate(at);
+        if node.exists != 0 || node.flags & flag::EXTRAS != 0 {
+            task.slots.push(s);
+            let mut at = task.recs.len();
+            task.recs.resize(at + rec, 0);
+            // (Without extras, the children's block is read a page at a time.)
+            let block = node.exists != 0 && node.flags & flag::EXTRAS == 0;
+            for (c, &w) in widths.iter().enumerate() {
+                let v = block
+                    .then(|| self.compute_filtered_block(s, node, c))
+                    .flatten()
+                    .unwrap_or_else(|| self.compute_filtered(s, c));
+                self.channels[c].desc.ty.encode(v, &mut task.recs[at..at + w]);
+                at += w;
+            }
+        }
+        let first = node.first_child as usize;
+        let child_dirs = (node.exists != 0).then(|| self.dirs.run(first..first + node.potential.count_ones() as usize));
+        let child_tagged = match child_dirs {
+            None => false,
+            Some(Some(dirs)) => {
+                let mut rest = node.potential;
+                dirs.iter().any(|&d| {
+                    let bit = rest & rest.wrapping_neg();
+                    rest &= rest - 1;
+                    node.exists & bit != 0 && d != normal::UNTAGGED
+                })
+            }
+            Some(None) => {
+                (0..8).any(|o| node.exists & (1 << o) != 0 && self.dirs[node.slot_of(o) as usize] != normal::UNTAGGED)
+            }
+        };
+        if self.normals[s as usize] != normal::UNTAGGED || node.flags & flag::EXTRAS != 0 || child_tagged {
+            let d = self.directions_of(s);
+            if self.dirs[s as usize] != d.dir {
+                task.dirs.push((s, d.dir));
+            }
+            if !matches!(d.sides, super::filter::Sides::Keep) {
+                task.sides.push((s, d.sides));
+            }
+        }
+    }
+}
+
+/// What [`Octex::refresh_filtered_loaded`] computes for one page's slots of a level: the
+/// slots whose filtered samples it computed and their records (channels end to end), the
+/// directions that change, and the side records to set or drop.
+#[derive(Default)]
+struct PageTask {
+    slots: Vec<u32>,
+    recs: Vec<u8>,
+    dirs: Vec<(u32, u8)>,
+    sides: Vec<(u32, super::filter::Sides)>,
 }

@@ -325,6 +325,74 @@ impl Octex {
         mean.finish(|| self.own_mean(n, channel))
     }
 
+    /// A parent's filtered samples and direction in one pass over its block of children, for
+    /// the loader: what [`Octex::compute_filtered_block`] gives for each channel and
+    /// [`Octex::directions_of`] for the direction, bit for bit (the same sums in the same
+    /// order), for a parent that has children, no extras and no thin part (not mixed), with
+    /// at most [`BLOCK_CHANNELS`] channels, whose children's block lies in one page; `None`
+    /// for any other node or when its children's areas add up to nothing (the caller then
+    /// computes it the general way). Writes the channels' encoded filtered samples end to end
+    /// into `recs`; gives the direction when a normal-tagged sample is at or below the node
+    /// (its own or a child's direction tagged), else `None` (the node keeps its direction).
+    pub(crate) fn parent_filter_block(&self, n: u32, node: Node, recs: &mut [u8]) -> Option<Option<u8>> {
+        let nch = self.channels.len();
+        if node.exists == 0 || node.flags & (flag::EXTRAS | flag::MIXED) != 0 || nch > BLOCK_CHANNELS {
+            return None;
+        }
+        let first = node.first_child as usize;
+        let block = first..first + node.potential.count_ones() as usize;
+        let areas = self.areas.run(block.clone())?;
+        let dirs = self.dirs.run(block.clone())?;
+        let mut filtered: [&[u8]; BLOCK_CHANNELS] = [&[]; BLOCK_CHANNELS];
+        for (f, ch) in filtered.iter_mut().zip(&self.channels) {
+            *f = ch.filtered.run(block.clone())?;
+        }
+        let mut means: [ChildMean; BLOCK_CHANNELS] = Default::default();
+        let mut dir = DirMean::default();
+        let (mut missing, mut child_tagged) = (0.0f64, false);
+        let mut rest = node.potential;
+        for (r, &a) in areas.iter().enumerate() {
+            let bit = rest & rest.wrapping_neg();
+            rest &= rest - 1;
+            let a = f64::from(a);
+            if node.exists & bit != 0 {
+                for ((mean, ch), f) in means.iter_mut().zip(&self.channels).zip(&filtered) {
+                    let b = ch.desc.ty.bytes();
+                    mean.add_child(a, ch.desc.ty.decode(&f[r * b..(r + 1) * b]));
+                }
+                child_tagged |= dirs[r] != super::normal::UNTAGGED;
+                dir.add(dirs[r], a);
+            } else {
+                for mean in &mut means[..nch] {
+                    mean.add_missing(a);
+                }
+                missing += a;
+            }
+        }
+        let mut values = [[0.0f32; 4]; BLOCK_CHANNELS];
+        for (c, mean) in means.into_iter().take(nch).enumerate() {
+            values[c] = mean.finish(|| self.sample_value(n, SampleRef::Primary, c))?;
+        }
+        let mut at = 0;
+        for (ch, v) in self.channels.iter().zip(&values) {
+            let b = ch.desc.ty.bytes();
+            ch.desc.ty.encode(*v, &mut recs[at..at + b]);
+            at += b;
+        }
+        let code = self.normals[n as usize];
+        if code == super::normal::UNTAGGED && !child_tagged {
+            return Some(None);
+        }
+        // The missing children stand in with the node's own sample (facing the node's
+        // surface where untagged), as `directions_of` adds it.
+        let total = f64::from(self.areas[n as usize]);
+        if missing > 0.0 && total > 0.0 {
+            let code = if code == super::normal::UNTAGGED { self.facing(n) } else { code };
+            dir.add(code, total * (missing / total));
+        }
+        Some(Some(dir.finish()))
+    }
+
     /// The stored filtered sample of `node` (valid after [`Octex::update_filtered`]).
     pub fn filtered_value(&self, node: NodeId, channel: usize) -> Value {
         let ch = &self.channels[channel];
@@ -779,21 +847,8 @@ impl Octex {
         if node.exists == 0 || node.flags & flag::MIXED == 0 {
             // One side (or a leaf): only the direction, from the children's and the samples'
             // codes, without values.
-            let mut sum = glam::Vec3::ZERO;
-            let mut any = false;
-            // The one code every contribution has, if so (their mean then is that code).
-            let mut same: Option<Option<u8>> = None;
-            let mut add = |code: u8, a: f64| {
-                if let Some(d) = super::normal::decode(code) {
-                    sum += d * (a as f32).max(f32::MIN_POSITIVE);
-                    any = true;
-                    same = match same {
-                        None => Some(Some(code)),
-                        Some(Some(c)) if c == code => Some(Some(c)),
-                        _ => Some(None),
-                    };
-                }
-            };
+            let mut mean = DirMean::default();
+            let mut add = |code: u8, a: f64| mean.add(code, a);
             // Untagged samples face the node's surface (untagged where that is mixed).
             let facing = self.facing(n);
             let own = |t: &Octex, scale: f64, add: &mut dyn FnMut(u8, f64)| {
@@ -815,13 +870,30 @@ impl Octex {
                 own(self, 1.0, &mut add);
             } else {
                 let mut missing = 0.0f64;
-                for o in 0..8 {
-                    if node.potential & (1 << o) != 0 {
-                        let c = node.slot_of(o) as usize;
-                        if node.exists & (1 << o) != 0 {
-                            add(self.dirs[c], f64::from(self.areas[c]));
+                let first = node.first_child as usize;
+                let block = first..first + node.potential.count_ones() as usize;
+                if let (Some(dirs), Some(areas)) = (self.dirs.run(block.clone()), self.areas.run(block)) {
+                    // The block in one page (mostly): one page lookup per array, the same
+                    // sums in the same (octant) order as below.
+                    let mut rest = node.potential;
+                    for (&dir, &a) in dirs.iter().zip(areas) {
+                        let bit = rest & rest.wrapping_neg();
+                        rest &= rest - 1;
+                        if node.exists & bit != 0 {
+                            add(dir, f64::from(a));
                         } else {
-                            missing += f64::from(self.areas[c]);
+                            missing += f64::from(a);
+                        }
+                    }
+                } else {
+                    for o in 0..8 {
+                        if node.potential & (1 << o) != 0 {
+                            let c = node.slot_of(o) as usize;
+                            if node.exists & (1 << o) != 0 {
+                                add(self.dirs[c], f64::from(self.areas[c]));
+                            } else {
+                                missing += f64::from(self.areas[c]);
+                            }
                         }
                     }
                 }
@@ -830,12 +902,7 @@ impl Octex {
                     own(self, missing / total, &mut add);
                 }
             }
-            let dir = match same {
-                None => super::normal::UNTAGGED,
-                Some(Some(code)) => code,
-                Some(None) => super::normal::encode(sum.try_normalize().unwrap_or(glam::Vec3::Z)),
-            };
-            debug_assert_eq!(any, dir != super::normal::UNTAGGED);
+            let dir = mean.finish();
             // A mixed parent that became a leaf drops its side records.
             return Directions { dir, sides: keep_or_drop };
         }
@@ -1086,6 +1153,45 @@ pub(crate) fn smooth_level(root_size: f32, width: f32, finest: u8) -> (u32, f32)
         }
     }
     (finest, 0.0)
+}
+
+/// Most channels [`Octex::parent_filter_block`] takes (trees with more are computed the
+/// general way).
+pub(crate) const BLOCK_CHANNELS: usize = 4;
+
+/// The area-weighted mean direction of a node's one-sided contributions (normal codes), as
+/// [`Octex::directions_of`] computes it: untagged contributions count for nothing, and where
+/// every tagged one has the same code the mean is that code.
+#[derive(Default)]
+struct DirMean {
+    sum: glam::Vec3,
+    /// The one code every tagged contribution has, if so: `None` before any, `Some(None)`
+    /// once two differ.
+    same: Option<Option<u8>>,
+}
+
+impl DirMean {
+    #[inline]
+    fn add(&mut self, code: u8, area: f64) {
+        if let Some(d) = super::normal::decode(code) {
+            self.sum += d * (area as f32).max(f32::MIN_POSITIVE);
+            self.same = match self.same {
+                None => Some(Some(code)),
+                Some(Some(c)) if c == code => Some(Some(c)),
+                _ => Some(None),
+            };
+        }
+    }
+
+    /// The mean's code ([`UNTAGGED`](super::normal::UNTAGGED) without a tagged contribution).
+    #[inline]
+    fn finish(self) -> u8 {
+        match self.same {
+            None => super::normal::UNTAGGED,
+            Some(Some(code)) => code,
+            Some(None) => super::normal::encode(self.sum.try_normalize().unwrap_or(glam::Vec3::Z)),
+        }
+    }
 }
 
 /// The area-weighted mean of a node's children's filtered samples, the missing children

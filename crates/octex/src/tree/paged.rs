@@ -87,6 +87,29 @@ impl<P: Clone> Table<P> {
         self.chunks.iter().flat_map(|c| c.iter())
     }
 
+    /// The pages `want` (ascending, without repeats, each below the page count), in that
+    /// order, their chunks made unique (no other chunk is touched).
+    fn pages_mut(&mut self, want: &[usize]) -> Vec<&mut P> {
+        debug_assert!(want.windows(2).all(|w| w[0] < w[1]) && want.last().is_none_or(|&p| p < self.pages));
+        let mut out = Vec::with_capacity(want.len());
+        let mut k = 0;
+        for (c, chunk) in self.chunks.iter_mut().enumerate() {
+            if k == want.len() {
+                break;
+            }
+            if want[k] >> CHUNK_BITS != c {
+                continue;
+            }
+            for (i, page) in Arc::make_mut(chunk).iter_mut().enumerate() {
+                if want.get(k) == Some(&((c << CHUNK_BITS) + i)) {
+                    out.push(page);
+                    k += 1;
+                }
+            }
+        }
+        out
+    }
+
     fn iter_mut(&mut self) -> impl Iterator<Item = &mut P> + '_ {
         self.chunks.iter_mut().flat_map(|c| Arc::make_mut(c).iter_mut())
     }
@@ -228,6 +251,17 @@ impl<T: Copy + Default + PartialEq> Paged<T> {
             }
             i += n;
         }
+    }
+
+    /// Calls `f(k, page)` for each page `want[k]` (page numbers, ascending, without repeats),
+    /// on all cores, each page made unique first (copied only if a clone shares it); the
+    /// slots of page `p` are `p * PAGE..`. Pages not in `want` are not touched.
+    pub fn par_write_pages(&mut self, want: &[usize], f: impl Fn(usize, &mut [T]) + Sync)
+    where
+        T: Send + Sync,
+    {
+        use rayon::prelude::*;
+        self.pages.pages_mut(want).into_par_iter().enumerate().for_each(|(k, page)| f(k, unique(page)));
     }
 
     /// The elements in order, mutably (every page is made unique).
@@ -455,6 +489,14 @@ impl PagedBytes {
             }
             i += n;
         }
+    }
+
+    /// Calls `f(k, page)` for each page `want[k]`, on all cores (see
+    /// [`Paged::par_write_pages`]): `page` holds the [`PAGE`] records of page `want[k]`, end
+    /// to end.
+    pub fn par_write_pages(&mut self, want: &[usize], f: impl Fn(usize, &mut [u8]) + Sync) {
+        use rayon::prelude::*;
+        self.pages.pages_mut(want).into_par_iter().enumerate().for_each(|(k, page)| f(k, unique(page)));
     }
 
     /// Copies the record of slot `from` to slot `to`.
@@ -739,6 +781,38 @@ mod tests {
         assert!(a == b, "equal contents compare equal across unshared pages");
         let v: Vec<u32> = a.iter().copied().collect();
         assert_eq!(v, (0..(3 * PAGE as u32 + 7)).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn parallel_page_writes_touch_only_the_pages_asked_for() {
+        // Pages across several chunks; a clone shares them all before the writes.
+        let n = (2 * CHUNK + 5) * PAGE + 9;
+        let mut a: Paged<u32> = Paged::from_fn(n, |i| i as u32);
+        let b = a.clone();
+        let want = [0usize, 3, CHUNK, CHUNK + 1, 2 * CHUNK + 5];
+        a.par_write_pages(&want, |k, page| {
+            assert_eq!(page.len(), PAGE);
+            page[k] = u32::MAX - want[k] as u32;
+        });
+        for i in 0..n {
+            let (p, o) = (i / PAGE, i % PAGE);
+            let k = want.iter().position(|&w| w == p);
+            let expect = if k == Some(o) { u32::MAX - p as u32 } else { i as u32 };
+            assert_eq!(a[i], expect, "slot {i}");
+            assert_eq!(b[i], i as u32, "the clone keeps slot {i}");
+        }
+        // Only the five pages written were copied (and the three chunk tables they are in).
+        let table = a.pages.chunks.len() * std::mem::size_of::<Arc<Vec<Arc<[u32]>>>>()
+            + 3 * (16 + CHUNK * std::mem::size_of::<Arc<[u32]>>());
+        assert_eq!(a.unshared_bytes(&b), want.len() * PAGE * 4 + table);
+        let mut c = PagedBytes::filled(&[1, 2], 3 * PAGE);
+        let d = c.clone();
+        c.par_write_pages(&[1], |k, page| {
+            assert_eq!((k, page.len()), (0, 2 * PAGE));
+            page[2..4].copy_from_slice(&[7, 8]);
+        });
+        assert_eq!((c.get(PAGE + 1), c.get(PAGE), c.get(1)), (&[7u8, 8][..], &[1u8, 2][..], &[1u8, 2][..]));
+        assert_eq!(d.get(PAGE + 1), &[1, 2]);
     }
 
     #[test]

@@ -439,3 +439,105 @@ fn is_live_is_exactly_the_slots_reachable_from_the_root() {
     }
     assert!(free_seen > 1000, "the walk saw free slots to tell apart ({free_seen})");
 }
+
+/// A one-sided model (a sphere) painted with normal-tagged paint on one side and untagged
+/// paint everywhere, in `channels` channels, pruned and filtered: most parents are not mixed
+/// and hold no extras.
+fn painted_one_sided(channels: usize) -> Octex {
+    let m = crate::mesh::builtin("sphere").unwrap();
+    let s = Surface::new(&m);
+    let descs: Vec<ChannelDesc> = (0..channels)
+        .map(|c| match c % 3 {
+            0 => ChannelDesc::color(&format!("c{c}"), [1.0; 3]),
+            1 => ChannelDesc::scalar(&format!("c{c}"), 0.25),
+            _ => ChannelDesc { name: format!("c{c}"), ty: ChannelType::Rgba16f, default: [0.5, 0.5, 0.5, 1.0] },
+        })
+        .collect();
+    let mut t = Octex::new(&s, descs).unwrap();
+    for round in 0..5 {
+        for n in leaves_of(&t) {
+            let cell = t.cell_of(n);
+            t.touch_children(n, &cell, &s).unwrap();
+        }
+        for (i, n) in leaves_of(&t).into_iter().enumerate() {
+            let x = (i as f32 * 0.61 + round as f32).sin();
+            let east = t.cell_of(n).center().x > 0.3;
+            match (i + round) % 5 {
+                0 if east => t.composite(n, Some(Vec3::new(x, 1.0, 0.3)), 0, |_| [x.abs(), 0.5, 0.9, 1.0]),
+                1 => t.composite(n, None, channels - 1, |_| [0.25, x.abs(), 1.0, 0.5]),
+                2 => t.set_node_value(n, 0, [x.abs(), 0.1, 0.2, 1.0]),
+                _ => {}
+            }
+        }
+    }
+    t.prune(&|_| 0.0);
+    t.update_filtered();
+    t
+}
+
+/// Checks [`Octex::parent_filter_block`] on every node of `t` against the general functions;
+/// returns (nodes it computed, of them with a direction, parents).
+fn check_parent_filter_block(t: &Octex) -> (usize, usize, usize) {
+    let widths: Vec<usize> = t.channels.iter().map(|c| c.desc.ty.bytes()).collect();
+    let mut recs = vec![0u8; widths.iter().sum()];
+    let (mut fast, mut tagged, mut parents) = (0, 0, 0);
+    for n in 0..t.nodes.len() as u32 {
+        let node = t.nodes[n as usize];
+        if node.flags & flag::FREE != 0 {
+            continue;
+        }
+        parents += usize::from(node.exists != 0);
+        let Some(dir) = t.parent_filter_block(n, node, &mut recs) else { continue };
+        assert!(node.exists != 0 && node.flags & (flag::MIXED | flag::EXTRAS) == 0 && t.channels.len() <= 4);
+        fast += 1;
+        let mut at = 0;
+        for (c, &w) in widths.iter().enumerate() {
+            let mut want = vec![0u8; w];
+            t.channels[c].desc.ty.encode(t.compute_filtered(n, c), &mut want);
+            assert_eq!(&recs[at..at + w], &want[..], "node {n} channel {c}");
+            at += w;
+        }
+        let below = (0..8).any(|o| node.exists & (1 << o) != 0 && t.dirs[node.slot_of(o) as usize] != normal::UNTAGGED);
+        let own = t.normals[n as usize] != normal::UNTAGGED;
+        match dir {
+            Some(d) => {
+                tagged += 1;
+                assert!(own || below, "node {n}: a direction without a tagged sample");
+                assert_eq!(d, t.directions_of(n).dir, "node {n}");
+            }
+            None => assert!(!own && !below, "node {n}: no direction given"),
+        }
+    }
+    (fast, tagged, parents)
+}
+
+/// The loader's one-pass computation of a parent's filtered samples and direction gives what
+/// the general functions give, node by node (every channel's `compute_filtered`, encoded, and
+/// `directions_of`'s direction where a tagged sample is at or below), on a painted tree and
+/// on its loaded copy (whose facings are untagged, so that some parents have no direction),
+/// and declines the nodes it does not cover (mixed, with extras, more than four channels);
+/// the loaded tree's filtered samples and directions are the filter pass's.
+#[test]
+fn the_parents_one_pass_filter_is_compute_filtered_and_directions_of() {
+    for channels in [1, 3, 5] {
+        let t = painted_one_sided(channels);
+        let u = crate::io::from_bytes(&crate::io::to_bytes(&t).unwrap(), std::path::Path::new("p.otx")).unwrap();
+        for (what, tree) in [("painted", &t), ("loaded", &u)] {
+            let (fast, tagged, parents) = check_parent_filter_block(tree);
+            if channels > 4 {
+                assert_eq!(fast, 0, "{what}");
+                continue;
+            }
+            assert!(fast * 2 > parents, "{what}, {channels} channels: {fast} of {parents} parents in one pass");
+            if what == "loaded" {
+                assert!(tagged > 50 && tagged + 50 < fast, "{what}: {tagged} of {fast} with directions");
+            }
+        }
+        let mut again = u.clone();
+        again.rebuild_filtered();
+        for c in 0..channels {
+            assert!(again.channels[c].filtered == u.channels[c].filtered, "{channels} channels: channel {c}");
+        }
+        assert!(again.dirs == u.dirs && again.dir_filtered == u.dir_filtered, "{channels} channels");
+    }
+}
