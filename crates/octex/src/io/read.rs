@@ -309,24 +309,25 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     let chan_raw = unpack(tag::CHAN, Expect::AtMost(CHAN_MAX_BYTES))?;
     // The sizes of TREE, AREA, SMPL and TAGS follow from META and CHAN (and TREE's masks):
     // read those first, so that nothing large is decompressed on a claim alone.
-    let (node_count, rec, types) = {
+    let (node_count, rec, types, names) = {
         let mut m = cursor(&meta_raw, path, "META");
         m.take(16 + 8 + 4)?;
         let node_count = m.u64()?;
         let mut c = cursor(&chan_raw, path, "CHAN");
         let nch = c.u16()? as usize;
         let mut rec = 0u64;
-        let mut types = Vec::new();
+        let (mut types, mut names) = (Vec::new(), Vec::new());
         for _ in 0..nch {
             let len = c.u8()? as usize;
-            c.take(len)?;
+            // (Checked to be UTF-8 where CHAN is read in full, below; here for TAGS' messages.)
+            names.push(String::from_utf8_lossy(c.take(len)?).into_owned());
             let code = c.u8()?;
             let ty = ChannelType::from_code(code).ok_or_else(|| c.err(format!("unknown channel type code {code}")))?;
             rec += ty.bytes() as u64;
             types.push(ty);
             c.take(16)?;
         }
-        (node_count, rec, types)
+        (node_count, rec, types, names)
     };
     // Every live node is a slot: its node, area, normal code, and a value and a filtered
     // value per channel.
@@ -425,16 +426,24 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     // (The slot pages but the areas' are built there too, when TREE's walk went through and
     // every sample is finite; any error is still reported in file-format order below.)
     let widths: Vec<usize> = types.iter().map(|ty| ty.bytes()).collect();
-    let (areas, (bad_sample, pages)) = rayon::join(
+    // TAGS is parsed beside them too (its errors reported in their place, after SMPL's).
+    let ((areas, tags), (bad_sample, pages)) = rayon::join(
         || {
-            decode_areas(
-                version,
-                &area_raw.1,
-                &tree,
-                shape.as_ref().ok(),
-                root_area_of(&meta_raw.1),
-                total,
-                groups as usize,
+            let tags = match &shape {
+                Ok(shape) => parse_tags(&tags_raw, path, node_count as usize, &shape.slot_of, &types, &names),
+                Err(_) => Ok(Vec::new()),
+            };
+            (
+                decode_areas(
+                    version,
+                    &area_raw.1,
+                    &tree,
+                    shape.as_ref().ok(),
+                    root_area_of(&meta_raw.1),
+                    total,
+                    groups as usize,
+                ),
+                tags,
             )
         },
         || {
@@ -525,15 +534,45 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
     // nodes with extras. (A leaf's direction with one sample is its sample's code, set with
     // the pages: the facings of a loaded tree are untagged.)
     let mut todo = std::mem::take(&mut shape.parents);
-    let slot_of = shape.slot_of;
+    drop(std::mem::take(&mut shape.slot_of));
 
-    // TAGS
-    let mut tg = cursor(&tags_raw, path, "TAGS");
+    // TAGS (parsed beside AREA's decoding, above)
+    let tags = tags?;
+    let tagged = tags.len();
+    for (s, list) in tags {
+        t.extras.insert(s, list);
+        t.nodes[s as usize].flags |= flag::EXTRAS;
+    }
+    if tagged > 0 {
+        let mut extras: Vec<u32> = t.extras.iter().map(|(&s, _)| s).collect();
+        extras.sort_unstable();
+        todo = merge_sorted(todo, &extras);
+    }
+    t.refresh_filtered_loaded(&shape.level_slots, &todo);
+    Ok(t)
+}
+
+/// The normal-tagged extra samples of TAGS, each list with its node's slot (`slot_of`, by
+/// file index of the `n` nodes), in file order; errors as a reader of the section from the
+/// start meets them (`names` and `types`: the channels', for the messages and the records).
+fn parse_tags(
+    tags_raw: &(usize, Vec<u8>),
+    path: &Path,
+    n: usize,
+    slot_of: &[u32],
+    types: &[ChannelType],
+    names: &[String],
+) -> Result<Vec<(u32, Vec<Extra>)>> {
+    let mut tg = cursor(tags_raw, path, "TAGS");
     let tagged = tg.u32()? as usize;
     if tagged > n {
         return Err(tg.err(format!("{tagged} tagged nodes but only {n} nodes")));
     }
-    let rec = rec as usize;
+    let rec: usize = types.iter().map(|ty| ty.bytes()).sum();
+    // (Each tagged node takes at least 6 + rec bytes: room for no more than the section holds.)
+    let room = tagged.min(tags_raw.1.len() / (6 + rec));
+    let mut out = Vec::with_capacity(room);
+    let mut seen = std::collections::HashSet::with_capacity(room);
     for _ in 0..tagged {
         let idx = tg.u32()? as usize;
         if idx >= n {
@@ -543,37 +582,27 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
         if count == 0 || count >= crate::tree::MAX_SAMPLES_PER_NODE {
             return Err(tg.err(format!("node {idx}: {count} extra samples")));
         }
-        let s = slot_of[idx];
         let mut list = Vec::with_capacity(count);
         for _ in 0..count {
             let code = tg.u8()?;
             let data = tg.take(rec)?.to_vec();
             let mut at = 0;
-            for c in &t.channels {
-                let b = c.desc.ty.bytes();
-                if !c.desc.ty.stored_is_finite(&data[at..at + b]) {
-                    return Err(
-                        tg.err(format!("node {idx}: channel {}: an extra sample is not a finite number", c.desc.name))
-                    );
+            for (ty, name) in types.iter().zip(names) {
+                let b = ty.bytes();
+                if !ty.stored_is_finite(&data[at..at + b]) {
+                    return Err(tg.err(format!("node {idx}: channel {name}: an extra sample is not a finite number")));
                 }
                 at += b;
             }
             list.push(Extra::new(code, data));
         }
-        if t.extras.insert(s, list).is_some() {
+        if !seen.insert(idx) {
             return Err(tg.err(format!("node {idx} is tagged twice")));
         }
-        t.nodes[s as usize].flags |= flag::EXTRAS;
+        out.push((slot_of[idx], list));
     }
     tg.done()?;
-    drop(slot_of);
-    if tagged > 0 {
-        let mut extras: Vec<u32> = t.extras.iter().map(|(&s, _)| s).collect();
-        extras.sort_unstable();
-        todo = merge_sorted(todo, &extras);
-    }
-    t.refresh_filtered_loaded(&shape.level_slots, &todo);
-    Ok(t)
+    Ok(out)
 }
 
 /// The union of `a` and `b` (`b` sorted, without repeats) in increasing order, without
