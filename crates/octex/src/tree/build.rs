@@ -136,8 +136,6 @@ pub(crate) fn child_facings(g: &ChildGeometry, parent_mixed: bool, inherited: u8
     out
 }
 
-/// What one task of [`Octex::refresh_filtered_loaded`] computed: the slots given filtered
-/// samples, their records end to end, and the directions of the slots that need them.
 impl Octex {
     pub(crate) fn cos_half_threshold(&self) -> f32 {
         (self.normal_threshold_deg.to_radians() * 0.5).cos()
