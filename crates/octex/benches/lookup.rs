@@ -18,6 +18,13 @@ use octex::bake::{bake, BakeOptions};
 use octex::sample::Footprints;
 use octex::{mesh, Material, PackedOctex, Texture2D};
 
+#[path = "../tests/support/splitmix.rs"]
+mod splitmix;
+#[path = "../tests/support/surface_points.rs"]
+mod surface_points;
+use splitmix::Rng;
+use surface_points::SurfacePoints;
+
 const N: usize = 1024;
 const SIDE: usize = 300; // lookups per row: SIDE^2 per iteration, 3.4 texels apart (a non-integer MIP level)
 
@@ -235,25 +242,6 @@ fn batched(s: &Scene, rounds: usize) {
     }
 }
 
-/// splitmix64, as in benches/scale.rs: the painted tree is a pure function of the seed.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-    fn f(&mut self) -> f32 {
-        (self.next() >> 40) as f32 / (1u64 << 24) as f32
-    }
-    fn range(&mut self, a: f32, b: f32) -> f32 {
-        a + (b - a) * self.f()
-    }
-}
-
 /// Shuffled point lookups on a painted tree of `OCTEX_LOOKUP_PAINTED` nodes (the bunny, grown
 /// by benches/scale.rs's random strokes, seed 1) beside 2D bilinear lookups at random texels,
 /// interleaved; best of `rounds`. The growth takes minutes, so it runs only when asked.
@@ -307,25 +295,8 @@ fn painted(s: &Scene, rounds: usize) {
     let no_grid = packed.clone().without_grid();
     // Random surface points (area-weighted triangles, uniform barycentrics), shuffled by
     // construction; the 2D side looks up as many random texels.
-    let areas: Vec<f32> = (0..surface.len() as u32).map(|t| surface.area(t)).collect();
-    let total: f32 = areas.iter().sum();
-    let mut cdf = Vec::with_capacity(areas.len());
-    let mut acc = 0.0;
-    for a in &areas {
-        acc += a / total;
-        cdf.push(acc);
-    }
-    let pts: Vec<(Vec3, Vec2)> = (0..SIDE * SIDE)
-        .map(|_| {
-            let t = cdf.partition_point(|&c| c < rng.f()).min(areas.len() - 1) as u32;
-            let [a, b, c] = *surface.triangle(t);
-            let (mut u, mut v) = (rng.f(), rng.f());
-            if u + v > 1.0 {
-                (u, v) = (1.0 - u, 1.0 - v);
-            }
-            (a + (b - a) * u + (c - a) * v, Vec2::new(rng.f(), rng.f()))
-        })
-        .collect();
+    let draw = SurfacePoints::new(&surface);
+    let pts: Vec<(Vec3, Vec2)> = (0..SIDE * SIDE).map(|_| (draw.draw(&mut rng), Vec2::new(rng.f(), rng.f()))).collect();
     let flat: Vec<[f32; 3]> = pts.iter().map(|(p, _)| p.to_array()).collect();
     let mut out = vec![0.0f32; flat.len() * 3];
     let mut best = [f64::INFINITY; 4];

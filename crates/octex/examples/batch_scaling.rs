@@ -15,7 +15,10 @@ use octex::{mesh, Footprints, Surface};
 
 #[path = "../tests/support/splitmix.rs"]
 mod splitmix;
+#[path = "../tests/support/surface_points.rs"]
+mod surface_points;
 use splitmix::Rng;
+use surface_points::SurfacePoints;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -29,26 +32,9 @@ fn main() {
     let tex = octex::io::load(std::path::Path::new(tree)).expect("tree");
     let packed = tex.pack();
     drop(tex);
-    let areas: Vec<f32> = (0..surface.len() as u32).map(|t| surface.area(t)).collect();
-    let total: f32 = areas.iter().sum();
-    let mut cdf = Vec::with_capacity(areas.len());
-    let mut acc = 0.0;
-    for a in &areas {
-        acc += a / total;
-        cdf.push(acc);
-    }
     let mut rng = Rng(16);
-    let pts: Vec<[f32; 3]> = (0..n)
-        .map(|_| {
-            let t = cdf.partition_point(|&c| c < rng.f()).min(areas.len() - 1) as u32;
-            let [a, b, c] = *surface.triangle(t);
-            let (mut u, mut v) = (rng.f(), rng.f());
-            if u + v > 1.0 {
-                (u, v) = (1.0 - u, 1.0 - v);
-            }
-            (a + (b - a) * u + (c - a) * v).to_array()
-        })
-        .collect();
+    let draw = SurfacePoints::new(&surface);
+    let pts: Vec<[f32; 3]> = (0..n).map(|_| draw.draw(&mut rng).to_array()).collect();
     let one = rayon::ThreadPoolBuilder::new().num_threads(1).build().expect("a pool of one thread");
     let mut out = vec![0.0f32; n * 3];
     let fp = Footprints::Uniform(0.0);

@@ -538,13 +538,12 @@ pub fn from_bytes_with_budget(bytes: &[u8], path: &Path, budget: u64) -> Result<
 
     // TAGS (parsed beside AREA's decoding, above)
     let tags = tags?;
-    let tagged = tags.len();
+    let mut extras: Vec<u32> = tags.iter().map(|&(s, _)| s).collect();
     for (s, list) in tags {
         t.extras.insert(s, list);
         t.nodes[s as usize].flags |= flag::EXTRAS;
     }
-    if tagged > 0 {
-        let mut extras: Vec<u32> = t.extras.iter().map(|(&s, _)| s).collect();
+    if !extras.is_empty() {
         extras.sort_unstable();
         todo = merge_sorted(todo, &extras);
     }
