@@ -82,7 +82,8 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<(Section, Square), DemoError> {
     let texture = Texture2D::from_rgba8(n as u32, n as u32, noise(n, 0x2545_f491_4f6c_dd1d))?;
     let square = textured_square(&texture)?;
     let t0 = Instant::now();
-    let tree = bake(&square, &BakeOptions::default())?;
+    // The paper's bake: leaves of about a texel, no refinement for fidelity.
+    let tree = bake(&square, &BakeOptions::matched_resolution())?;
     let bake_s = t0.elapsed().as_secs_f64();
     let st = tree.stats();
     let packed = tree.pack();
@@ -132,7 +133,7 @@ pub(crate) fn run(ctx: &Ctx<'_>) -> Result<(Section, Square), DemoError> {
     let (x, y) = (n * 517 / 1024, n * 301 / 1024);
     one[(y * n + x) * 4..(y * n + x) * 4 + 3].copy_from_slice(&[0, 0, 0]);
     let one_tex = Texture2D::from_rgba8(n as u32, n as u32, one)?;
-    let one_tree = bake(&textured_square(&one_tex)?, &BakeOptions::default())?;
+    let one_tree = bake(&textured_square(&one_tex)?, &BakeOptions::matched_resolution())?;
     let os = one_tree.stats();
     let one_packed = one_tree.pack();
     let depth = (n as f64).log2();

@@ -28,7 +28,8 @@ pub(crate) fn run(ctx: &Ctx<'_>, square: &Square) -> Result<Section, DemoError> 
     // The quick run bakes coarser: fewer nodes, the same comparison.
     let limits = if ctx.quick { Limits { max_depth: 10, ..Limits::default() } } else { Limits::default() };
     let t0 = Instant::now();
-    let tree = bake(&mesh, &BakeOptions { limits, ..BakeOptions::default() })?;
+    // The paper's bake, of matching resolution (as section 7).
+    let tree = bake(&mesh, &BakeOptions { limits, ..BakeOptions::matched_resolution() })?;
     let bake_s = t0.elapsed().as_secs_f64();
     let stats = tree.stats();
     let packed = tree.pack();

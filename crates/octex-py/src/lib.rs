@@ -66,15 +66,19 @@ fn render<'py>(
 
 /// Bakes a UV-textured mesh into an octex of matching detail, as ``octex bake`` does: one
 /// 8-bit ``diffuse`` channel, cells refined until they match the texels or the texels they
-/// cover agree within ``epsilon`` (0..1 per component; 0 = exactly).
+/// cover agree within ``epsilon`` (0..1 per component; 0 = exactly), then until the texels
+/// centred in each leaf spread at most ``texel_tolerance`` 1/255 steps (default 12, as
+/// ``octex bake --texel-tolerance``; ``None``: the paper's resolution-matched bake;
+/// ``exact_texels``: 2, every texel centre reads its own texel).
 ///
 /// ``texture`` is an image file for a mesh whose file names none (PLY, OFF, STL, built-ins);
 /// the mesh needs texture coordinates then. A mesh with no texture bakes its material colours.
 ///
 /// Raises ``ImageError`` for an unreadable image, ``ParameterError`` for a mesh without
-/// texture coordinates or a bad ``epsilon``.
+/// texture coordinates, a bad ``epsilon`` or ``texel_tolerance`` (0..255).
 #[pyfunction]
-#[pyo3(signature = (mesh, texture=None, epsilon=0.0, max_depth=None, max_nodes=None, exact_texels=false))]
+#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (mesh, texture=None, epsilon=0.0, max_depth=None, max_nodes=None, exact_texels=false, texel_tolerance=Some(octex::bake::DEFAULT_TEXEL_TOLERANCE * 255.0)))]
 fn bake(
     py: Python<'_>,
     mesh: &Mesh,
@@ -83,10 +87,15 @@ fn bake(
     max_depth: Option<u8>,
     max_nodes: Option<usize>,
     exact_texels: bool,
+    texel_tolerance: Option<f32>,
 ) -> PyResult<Octex> {
     let tex = py
         .detach(|| {
-            let mut opts = BakeOptions { epsilon, exact_texels, ..BakeOptions::default() };
+            let texel_tolerance = match exact_texels {
+                true => Some(octex::bake::EXACT_TEXEL_TOLERANCE),
+                false => texel_tolerance.map(|t| t / 255.0),
+            };
+            let mut opts = BakeOptions { epsilon, texel_tolerance, ..BakeOptions::default() };
             if let Some(d) = max_depth {
                 opts.limits.max_depth = d.min(octex::tree::MAX_DEPTH);
             }

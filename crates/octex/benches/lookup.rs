@@ -58,7 +58,8 @@ fn scene() -> Scene {
     let mut m = mesh::builtin("square").unwrap();
     m.materials = vec![Material { texture: Some(Arc::new(tex.clone())), ..Material::default() }];
     m.triangle_materials = vec![0; m.triangles.len()];
-    let t = bake(&m, &BakeOptions::default()).unwrap();
+    // The resolution-matched bake the figures were measured on (about a leaf per texel).
+    let t = bake(&m, &BakeOptions::matched_resolution()).unwrap();
     let packed = t.pack();
     let levels: usize = (0..tex.levels())
         .map(|l| {

@@ -34,7 +34,8 @@ fn noise(n: usize) -> Vec<u8> {
 fn random_1024_square_bakes_to_a_million_leaves_with_four_children_per_parent() {
     let tex = Texture2D::from_rgba8(1024, 1024, noise(1024 * 1024 * 4)).unwrap();
     let m = square_with(tex);
-    let t = bake(&m, &BakeOptions::default()).unwrap();
+    // The paper's section 7 bake: leaves of about a texel, no refinement for fidelity.
+    let t = bake(&m, &BakeOptions::matched_resolution()).unwrap();
     let s = t.stats();
     eprintln!("{s:?}");
     assert!(s.leaves > 800_000 && s.leaves < 1_200_000, "about a million leaves: {}", s.leaves);
@@ -97,9 +98,15 @@ fn white_square_with_one_red_texel_bakes_to_one_branch() {
     eprintln!("{s:?}");
     assert!(s.nodes <= 40, "a handful of nodes, not a full tree: {s:?}");
     assert!(s.max_depth >= 10, "the branch reaches texel size: {s:?}");
-    // The texel's centre is red-ish (bilinear), far away is white.
+    // The texel's centre reads its texel (the default bake's leaves take the texels centred
+    // in them), far away is white.
     let centre = Vec3::new(300.5 / 1024.0, 1.0 - 700.5 / 1024.0, 0.0);
     let c = t.get_value(centre, None, 0);
+    assert_eq!(c, [1.0, 0.0, 0.0, 1.0], "red at the texel");
+    // The resolution-matched bake is a branch too, red-ish there (the bilinear mean).
+    let matched = bake(&m, &BakeOptions::matched_resolution()).unwrap();
+    assert!(matched.stats().nodes <= 40, "{:?}", matched.stats());
+    let c = matched.get_value(centre, None, 0);
     assert!(c[1] < 0.8, "red at the texel: {c:?}");
     assert_eq!(t.get_value(Vec3::new(0.8, 0.2, 0.0), None, 0), [1.0; 4]);
     t.validate().unwrap();
@@ -308,20 +315,25 @@ fn unpadded_gutters_keep_a_ramp_continuous_across_the_seam() {
     // Red rises with x over both charts (60 to 220 across the 2x1 plane), green with y.
     let f = |p: Vec3| [(60.0 + 80.0 * p.x).round() as u8, (40.0 + 160.0 * p.y).round() as u8, 90];
     let m = unpadded_atlas(f);
-    let t = bake(&m, &BakeOptions::default()).unwrap();
-    // A leaf is at most 1.5 texels (3/32) across and takes the mean over its surface, so it
-    // may differ from the ramp at a point by the ramp's rise over a leaf: 160/16 * 1.5 per
-    // unit of green, 7.5 + rounding. A gutter read drops half the value at an edge.
-    let tol = 9.0;
-    let mut worst = 0.0f32;
-    for p in plane_points(4000) {
-        let v = t.get_value(p, Some(Vec3::Z), 0);
-        let want = f(p).map(|x| x as f32);
-        let d = (0..3).map(|k| (v[k] * 255.0 - want[k]).abs()).fold(0.0, f32::max);
-        worst = worst.max(d);
-        assert!(d <= tol, "{p}: {:?}, want {want:?}", v.map(|x| x * 255.0));
+    // The resolution-matched bake: a leaf is at most 1.5 texels (3/32) across and takes the
+    // mean over its surface, so it may differ from the ramp at a point by green's rise over
+    // half a leaf: 160 x 3/64 = 7.5, + rounding. The default bake's leaves take the mean of
+    // the texels centred in them (green's steps of 10 a texel are within its tolerance, so
+    // it does not split them further), which a point of the leaf may lie a leaf's width
+    // from: 160 x 3/32 = 15, + rounding. A gutter read drops half the value at an edge (40
+    // or more).
+    for (opts, tol) in [(BakeOptions::matched_resolution(), 9.0), (BakeOptions::default(), 16.0)] {
+        let t = bake(&m, &opts).unwrap();
+        let mut worst = 0.0f32;
+        for p in plane_points(4000) {
+            let v = t.get_value(p, Some(Vec3::Z), 0);
+            let want = f(p).map(|x| x as f32);
+            let d = (0..3).map(|k| (v[k] * 255.0 - want[k]).abs()).fold(0.0, f32::max);
+            worst = worst.max(d);
+            assert!(d <= tol, "{p}: {:?}, want {want:?} ({opts:?})", v.map(|x| x * 255.0));
+        }
+        eprintln!("ramp: worst difference {worst:.2}/255 (tolerance {tol}), {} nodes", t.stats().nodes);
     }
-    eprintln!("ramp: worst difference {worst:.2}/255 (tolerance {tol}), {} nodes", t.stats().nodes);
 }
 
 /// PSNR of `t` against the noise square's texture at its texel centres, computed here
@@ -352,41 +364,93 @@ fn exact_texels_reproduce_a_noise_texture_at_every_texel_centre() {
     let n = 256usize;
     let px = noise(n * n * 4);
     let m = square_with(Texture2D::from_rgba8(n as u32, n as u32, px.clone()).unwrap());
-    let smooth = bake(&m, &BakeOptions::default()).unwrap();
-    let exact = bake(&m, &BakeOptions { exact_texels: true, ..BakeOptions::default() }).unwrap();
-    let (fs, fe) = (octex::bake::texel_fidelity(&m, &smooth, 0), octex::bake::texel_fidelity(&m, &exact, 0));
-    let (ps, pe) = (square_psnr(&smooth, &px, n), square_psnr(&exact, &px, n));
+    let smooth = bake(&m, &BakeOptions::matched_resolution()).unwrap();
+    let default = bake(&m, &BakeOptions::default()).unwrap();
+    let exact =
+        bake(&m, &BakeOptions { texel_tolerance: Some(octex::bake::EXACT_TEXEL_TOLERANCE), ..BakeOptions::default() })
+            .unwrap();
+    let fid = |t: &octex::Octex| octex::bake::texel_fidelity(&m, t, 0);
+    let (fs, fd, fe) = (fid(&smooth), fid(&default), fid(&exact));
+    let (ps, pd, pe) = (square_psnr(&smooth, &px, n), square_psnr(&default, &px, n), square_psnr(&exact, &px, n));
     let leaves = |t: &octex::Octex| t.stats().leaves as f64 / (n * n) as f64;
     eprintln!(
-        "default: {ps:.2} dB ({fs:?}), {:.2} leaves per texel; exact: {pe:.2} dB ({fe:?}), {:.2} leaves per texel",
+        "matched: {ps:.2} dB ({fs:?}), {:.2} leaves per texel; default: {pd:.2} dB ({fd:?}), {:.2}; exact: {pe:.2} dB ({fe:?}), {:.2}",
         leaves(&smooth),
+        leaves(&default),
         leaves(&exact)
     );
     // The measurement agrees with the brute-force one (it counts the centres on the
     // square's diagonal twice, once per triangle).
     // (Past 100 dB the error is float rounding.)
-    for (f, p) in [(fs, ps), (fe, pe)] {
+    for (f, p) in [(fs, ps), (fd, pd), (fe, pe)] {
         assert!((f.psnr_db.min(100.0) - p.min(100.0)).abs() < 0.2, "{f:?} against {p}");
     }
     assert!(fe.texels >= (n * n) as u64);
-    // Every texel centre reads its own texel; the default bake blurs them.
+    // Every texel centre reads its own texel; the resolution-matched bake blurs them. On
+    // noise (neighbouring texels differ by far more than any tolerance) the default bake
+    // refines as the exact one does.
     assert!(pe >= 60.0 && fe.exact_share >= 0.999, "{fe:?}");
+    assert!(pd >= 40.0, "{fd:?}");
     assert!(ps < 20.0, "{fs:?}");
     assert!(leaves(&exact) < 2.0, "{} leaves per texel", leaves(&exact));
 }
 
-/// The spider at its texel centres. About 3 minutes in release on this project's 2-core
-/// machine and 1.2 GB: `cargo test --release -p octex --test bake -- --ignored`.
+/// The texel tolerance bounds the error at every texel centre: on the flat square (texel
+/// centres a texel apart, so a cell of a quarter texel never holds two) every centre reads
+/// its own texel within the tolerance (the mean of texels spread at most that much), for
+/// a texture of low-amplitude noise whose neighbours differ by up to 48/255; the
+/// resolution-matched bake does not.
+#[test]
+fn every_texel_centre_reads_within_the_texel_tolerance() {
+    let n = 64usize;
+    let mut x = 0x243f_6a88_85a3_08d3u64;
+    let px: Vec<u8> = (0..n * n)
+        .flat_map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = |s: u32| 100 + ((x >> s) % 49) as u8;
+            [v(0), v(8), v(16), 255]
+        })
+        .collect();
+    let m = square_with(Texture2D::from_rgba8(n as u32, n as u32, px.clone()).unwrap());
+    let worst = |t: &octex::Octex| {
+        let mut worst = 0.0f32;
+        for y in 0..n {
+            for x in 0..n {
+                let p = Vec3::new((x as f32 + 0.5) / n as f32, 1.0 - (y as f32 + 0.5) / n as f32, 0.0);
+                let v = t.get_value(p, Some(Vec3::Z), 0);
+                for c in 0..3 {
+                    worst = worst.max((v[c] * 255.0 - f32::from(px[(y * n + x) * 4 + c])).abs());
+                }
+            }
+        }
+        worst
+    };
+    for steps in [12.0f32, 24.0] {
+        let t = bake(&m, &BakeOptions { texel_tolerance: Some(steps / 255.0), ..BakeOptions::default() }).unwrap();
+        // Within the tolerance, plus half a step of the stored sample's rounding.
+        let w = worst(&t);
+        eprintln!("tolerance {steps}: worst {w}/255, {} nodes", t.node_count());
+        assert!(w <= steps + 0.5 + 1e-3, "tolerance {steps}: worst {w}/255");
+    }
+    let matched = worst(&bake(&m, &BakeOptions::matched_resolution()).unwrap());
+    assert!(matched > 24.5, "the resolution-matched bake blurs: worst {matched}/255");
+}
+
+/// The spider at its texel centres with the default bake. About a minute in release on
+/// this project's 2-core machine and 600 MB: `cargo test --release -p octex --test bake --
+/// --ignored`.
 #[test]
 #[ignore]
-fn exact_texels_reproduce_the_spider_at_40_db() {
+fn the_default_bake_reproduces_the_spider_at_40_db() {
     let m = mesh::load(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../../shared/models/spider/spider.obj"
     )))
     .unwrap();
     octex::memory::set_max_memory(8 << 30);
-    let t = bake(&m, &BakeOptions { exact_texels: true, ..BakeOptions::default() }).unwrap();
+    let t = bake(&m, &BakeOptions::default()).unwrap();
     let f = octex::bake::texel_fidelity(&m, &t, 0);
     eprintln!("{f:?}, {} nodes, {:.2} leaves per texel", t.stats().nodes, t.stats().leaves as f64 / f.texels as f64);
     assert!(f.psnr_db >= 40.0, "{f:?}");

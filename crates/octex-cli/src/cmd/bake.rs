@@ -34,11 +34,33 @@ pub struct Args {
     /// Most nodes to create.
     #[arg(long, default_value_t = octex::tree::DEFAULT_MAX_NODES)]
     pub max_nodes: usize,
-    /// Refine until every texel centre reads its own texel back: cells whose texels differ
-    /// are split down to a quarter texel and leaves take the texels centred in them (the
-    /// spider: 51.5 dB at its texel centres instead of 28.1, 2.3 times the nodes).
-    #[arg(long)]
+    /// Refine until the texels centred in each leaf spread at most STEPS/255 (per component):
+    /// cells are split down to a quarter texel where they do not, and leaves take the texels
+    /// centred in them (the spider: 41.9 dB at its texel centres at the default 12, 2.6
+    /// leaves per texel). `off`: the paper's resolution-matched bake, leaves of about a texel
+    /// holding the bilinear mean (the spider: 28.1 dB, 1.5 leaves per texel). A glTF `octex
+    /// export` wrote bakes back with `off` unless this is given: its texels are samples of
+    /// the exported octex's cells, which the unrefined bake recovers.
+    #[arg(long, value_name = "STEPS|off", value_parser = parse_tolerance)]
+    pub texel_tolerance: Option<Tolerance>,
+    /// Refine until every texel centre reads its own texel back (--texel-tolerance 2: the
+    /// spider at 51.5 dB, 1.3 times the nodes of the default).
+    #[arg(long, conflicts_with = "texel_tolerance")]
     pub exact_texels: bool,
+}
+
+/// A `--texel-tolerance`: 1/255 steps, or none.
+#[derive(Clone, Copy, Debug)]
+pub struct Tolerance(Option<f32>);
+
+fn parse_tolerance(s: &str) -> Result<Tolerance, String> {
+    if s.eq_ignore_ascii_case("off") {
+        return Ok(Tolerance(None));
+    }
+    match s.parse::<f32>() {
+        Ok(v) if (0.0..=255.0).contains(&v) => Ok(Tolerance(Some(v / 255.0))),
+        _ => Err(format!("{s:?}: a number of 1/255 steps from 0 to 255, or off")),
+    }
 }
 
 /// Runs `octex bake`.
@@ -76,14 +98,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     // The bake and its fidelity read level 0 of each texture only.
     drop_mips(&mut mesh);
     let start = Instant::now();
+    // A glTF `octex export` wrote holds texels sampled at their centres: read them so,
+    // and the bake gives the exported octex back. An explicit --texture is another image.
+    let texel_centres = args.texture.is_none() && written_by_octex_export(&args.model);
     let opts = BakeOptions {
         channel,
         epsilon: args.epsilon,
         limits: octex::Limits { max_depth: args.max_depth, max_nodes: args.max_nodes, frozen: false },
-        // A glTF `octex export` wrote holds texels sampled at their centres: read them so,
-        // and the bake gives the exported octex back. An explicit --texture is another image.
-        texel_centres: args.texture.is_none() && written_by_octex_export(&args.model),
-        exact_texels: args.exact_texels,
+        texel_centres,
+        texel_tolerance: match (args.exact_texels, args.texel_tolerance) {
+            (true, _) => Some(octex::bake::EXACT_TEXEL_TOLERANCE),
+            (false, Some(t)) => t.0,
+            (false, None) if texel_centres => None,
+            (false, None) => Some(octex::bake::DEFAULT_TEXEL_TOLERANCE),
+        },
         ..BakeOptions::default()
     };
     let (unfiltered, report) = bake_unfiltered(&mesh, &opts).with_context(|| format!("cannot bake {}", args.model))?;

@@ -247,9 +247,11 @@ def bake(
     max_depth: Optional[int] = None,
     max_nodes: Optional[int] = None,
     exact_texels: bool = False,
+    texel_tolerance: Optional[float] = 12.0,
 ) -> Octex:
-    """Bake a UV-textured mesh into an octex (``exact_texels``: refine until every texel
-    centre reads its own texel back)."""
+    """Bake a UV-textured mesh into an octex, refined until the texels centred in each leaf
+    spread at most ``texel_tolerance`` 1/255 steps (``None``: the paper's resolution-matched
+    bake; ``exact_texels``: refine until every texel centre reads its own texel back)."""
 
 def export(
     mesh: Mesh,

@@ -5,16 +5,24 @@
 //! covers agrees within [`BakeOptions::epsilon`]. A cell whose texels all equal what its
 //! parent stands for is never created: its parent's sample covers it (the paper's missing
 //! potential children), so a white texture with one red texel bakes to one thin branch.
-//! Leaves take the texture's bilinear value at the surface inside them: the area-weighted
-//! mean of the values at the centroids of the clipped triangle pieces. With
-//! [`BakeOptions::texel_centres`] (files `octex export` wrote) they take the mean of the
-//! texels whose centres lie on the surface inside them instead (each texel stands for the
-//! surface point under its centre, which is how the export writes them: an exported octex
-//! bakes back to its own values wherever a leaf holds a texel centre); a leaf that holds
-//! none (a sliver of surface) takes the texel centred nearest it in the least ancestor that
-//! holds one, and failing that the bilinear mean. With [`BakeOptions::exact_texels`] cells
-//! whose texel centres disagree are split further, down to a quarter texel, so that every
-//! texel centre reads its own texel back ([`texel_fidelity`] measures how closely).
+//!
+//! By default the bake then refines until the octex reproduces the texture at its texel
+//! centres ([`BakeOptions::texel_tolerance`], 12/255): a cell of texel size whose texels
+//! centred inside it spread more than the tolerance is split further, down to a quarter of a
+//! texel, since cells are not aligned with texels and a cell a texel and a half across holds
+//! one to four texel centres. Leaves then take the mean of the texels centred in them (each
+//! texel stands for the surface point under its centre); a leaf that holds none (a sliver of
+//! surface) takes the texel centred nearest it in the least ancestor that holds one, and
+//! failing that the bilinear mean. [`texel_fidelity`] measures the result: the spider
+//! reads back at 41.9 dB at its texel centres with 2.6 leaves per texel (1.7 times the
+//! nodes of the resolution-matched bake, which reads back at 28.1 dB).
+//!
+//! [`BakeOptions::matched_resolution`] is the paper's bake (its section 7): no refinement
+//! past [`BakeOptions::texel_ratio`], leaves take the texture's bilinear value at the
+//! surface inside them (the area-weighted mean of the values at the centroids of the
+//! clipped triangle pieces), about one leaf per texel, smoother and smaller. With
+//! [`BakeOptions::texel_centres`] (files `octex export` wrote) leaves take the texels
+//! centred in them whatever the tolerance, so an exported octex bakes back to its own values.
 //!
 //! Every texture read stays inside the triangle's own UV chart (see the `charts` module): an atlas's
 //! gutters (black where it was not padded) and neighbouring charts never bleed into the
@@ -52,17 +60,38 @@ pub struct BakeOptions {
     /// Read texels as samples of the surface point under their centres, as `octex export`
     /// writes them: a leaf takes the mean of the texels centred in it (see the module
     /// docs), so an exported octex bakes back to its own values. Off (the default), a leaf
-    /// takes the bilinear texture's mean over its surface, the smoother reading for painted
-    /// or photographed textures. `octex bake` turns it on for glTF files `octex export`
-    /// wrote.
+    /// takes that mean only when [`BakeOptions::texel_tolerance`] is set, and the bilinear
+    /// texture's mean over its surface otherwise. `octex bake` turns it on for glTF files
+    /// `octex export` wrote.
     pub texel_centres: bool,
-    /// Refine until the octex reproduces the texture at every texel centre: a cell whose
-    /// texels centred inside it differ (by more than 2/255) is split down to a quarter of
-    /// a texel edge, and leaves take the mean of the texels centred in them (as with
-    /// `texel_centres`). [`texel_fidelity`] measures the result (the spider: 51.5 dB at its
-    /// texel centres, against 28.1 dB without; 2.3 times the nodes). Off by default: the
-    /// default bake stops at [`BakeOptions::texel_ratio`] texels, smaller and smoother.
-    pub exact_texels: bool,
+    /// Refine until the octex reproduces the texture at its texel centres: a cell whose
+    /// texels centred inside it spread more than this (per component, 0..1) is split, down
+    /// to a quarter of a texel edge, and leaves take the mean of the texels centred in them.
+    /// `None` stops at [`BakeOptions::texel_ratio`] texels, as the paper does
+    /// ([`BakeOptions::matched_resolution`]). Default [`DEFAULT_TEXEL_TOLERANCE`] (12/255:
+    /// the spider at 41.9 dB); [`EXACT_TEXEL_TOLERANCE`] makes every texel centre read its
+    /// own texel (the spider: 51.5 dB, 1.3 times the nodes of the default).
+    pub texel_tolerance: Option<f32>,
+}
+
+/// The default [`BakeOptions::texel_tolerance`]: 12/255. Measured on the spider (its five
+/// textures, 5.27 M texel centres), tolerance in 1/255 steps against PSNR at the texel
+/// centres and nodes: none 28.1 dB, 10.4 M; 32: 33.2 dB, 11.7 M; 16: 38.9 dB, 15.9 M;
+/// 12: 41.9 dB, 17.9 M; 8: 46.0 dB, 20.2 M; 2: 51.5 dB, 23.8 M.
+pub const DEFAULT_TEXEL_TOLERANCE: f32 = 12.0 / 255.0;
+
+/// The [`BakeOptions::texel_tolerance`] of `octex bake --exact-texels`: texels centred in one
+/// leaf differ by at most 2/255, so every texel centre reads its own texel within 1/255.
+pub const EXACT_TEXEL_TOLERANCE: f32 = 2.0 / 255.0;
+
+impl BakeOptions {
+    /// The paper's bake (its section 7): leaves of about a texel (at most
+    /// [`BakeOptions::texel_ratio`] texel edges), each the bilinear texture's mean over the
+    /// surface inside it, with no refinement for fidelity (`texel_tolerance: None`): about
+    /// one leaf per texel, the resolution-matched octex the paper compares with a 2D texture.
+    pub fn matched_resolution() -> Self {
+        BakeOptions { texel_tolerance: None, ..BakeOptions::default() }
+    }
 }
 
 impl Default for BakeOptions {
@@ -73,7 +102,7 @@ impl Default for BakeOptions {
             texel_ratio: 1.5,
             limits: Limits::default(),
             texel_centres: false,
-            exact_texels: false,
+            texel_tolerance: Some(DEFAULT_TEXEL_TOLERANCE),
         }
     }
 }
@@ -261,6 +290,9 @@ pub fn bake_unfiltered(mesh: &Mesh, opts: &BakeOptions) -> Result<(Unfiltered, B
     if opts.epsilon.is_nan() || opts.epsilon < 0.0 || opts.texel_ratio.is_nan() || opts.texel_ratio <= 0.0 {
         return Err(Error::InvalidParameter("bake: epsilon must be >= 0 and texel ratio > 0".into()));
     }
+    if opts.texel_tolerance.is_some_and(|t| !(0.0..=1.0).contains(&t)) {
+        return Err(Error::InvalidParameter("bake: the texel tolerance must be between 0 and 1".into()));
+    }
     if opts.limits.max_depth > crate::tree::MAX_DEPTH {
         // The same limit paint and the reader apply.
         return Err(Error::InvalidParameter(format!("max_depth: must be at most {}", crate::tree::MAX_DEPTH)));
@@ -337,7 +369,7 @@ pub fn bake_unfiltered(mesh: &Mesh, opts: &BakeOptions) -> Result<(Unfiltered, B
     Ok((Unfiltered { tree: t }, BakeReport { limit_hit: limit_hit || memory_limited, memory_limited }))
 }
 
-/// The smallest cell edge [`BakeOptions::exact_texels`] splits to, in texel edges: two texel
+/// The smallest cell edge [`BakeOptions::texel_tolerance`] splits to, in texel edges: two texel
 /// centres a texel apart on the surface are in different cells well before it.
 const EXACT_MIN_EDGE: f32 = 0.25;
 /// Levels above a leaf that [`Baker::ancestor_nearest`] looks for a texel centre in (the
@@ -480,8 +512,9 @@ impl Baker<'_> {
         (count > 0).then(|| self.to_channel(acc.map(|x| (x / (255.0 * count as f64)) as f32)))
     }
 
-    /// Whether the texels centred inside `cell` differ by more than 2/255 in a component.
-    fn centres_disagree(&self, cell: &Aabb, tris: &[u32]) -> bool {
+    /// Whether the texels centred inside `cell` differ by more than `tolerance` (0..1) in a
+    /// component.
+    fn centres_disagree(&self, cell: &Aabb, tris: &[u32], tolerance: f32) -> bool {
         let (mut lo, mut hi) = ([255u8; 4], [0u8; 4]);
         self.for_centres(cell, tris, |_, c| {
             for k in 0..4 {
@@ -489,7 +522,7 @@ impl Baker<'_> {
                 hi[k] = hi[k].max(c[k]);
             }
         });
-        (0..4).any(|k| hi[k] > lo[k] && hi[k] - lo[k] > 2)
+        (0..4).any(|k| hi[k] > lo[k] && f32::from(hi[k] - lo[k]) > tolerance * 255.0 + 1e-3)
     }
 
     /// For a leaf `cell` (child of `parent`, whose triangles are `tris`) holding no texel
@@ -636,11 +669,11 @@ impl Baker<'_> {
                 Some(u) if eps <= 0.0 && ty.quantize(u) == own_q => continue,
                 Some(u) => KidAction::Leaf(u),
                 None if child_edge <= self.opts.texel_ratio * self.min_texel_edge(&ct)
-                    && !(self.opts.exact_texels
-                        && child_edge > EXACT_MIN_EDGE * self.min_texel_edge(&ct)
-                        && self.centres_disagree(&cc, &ct)) =>
+                    && !self.opts.texel_tolerance.is_some_and(|tol| {
+                        child_edge > EXACT_MIN_EDGE * self.min_texel_edge(&ct) && self.centres_disagree(&cc, &ct, tol)
+                    }) =>
                 {
-                    let v = if self.opts.texel_centres || self.opts.exact_texels {
+                    let v = if self.opts.texel_centres || self.opts.texel_tolerance.is_some() {
                         self.centre_mean(&cc, &ct).or_else(|| self.ancestor_nearest(&cc, cell, wtris))
                     } else {
                         None

@@ -740,7 +740,7 @@ fn fixture_trees() -> Vec<(&'static str, Octex)> {
     let mut m = crate::mesh::builtin("square").unwrap();
     m.materials = vec![crate::Material { texture: Some(std::sync::Arc::new(tex)), ..crate::Material::default() }];
     m.triangle_materials = vec![0; m.triangles.len()];
-    all.push(("v1-baked.otx", crate::bake::bake(&m, &crate::bake::BakeOptions::default()).unwrap()));
+    all.push(("v1-baked.otx", crate::bake::bake(&m, &crate::bake::BakeOptions::matched_resolution()).unwrap()));
     all
 }
 
