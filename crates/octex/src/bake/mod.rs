@@ -399,6 +399,21 @@ fn same_texel(eps: f32, a: [u8; 4], b: [u8; 4]) -> bool {
     }
 }
 
+/// The texels centred inside a cell: their range and sum per component, and their count.
+struct Centres {
+    lo: [u8; 4],
+    hi: [u8; 4],
+    sum: [u64; 4],
+    count: u32,
+}
+
+impl Centres {
+    /// Whether they differ by more than `tolerance` (0..1) in a component.
+    fn spread_past(&self, tolerance: f32) -> bool {
+        (0..4).any(|k| self.hi[k] > self.lo[k] && f32::from(self.hi[k] - self.lo[k]) > tolerance * 255.0 + 1e-3)
+    }
+}
+
 impl Baker<'_> {
     fn color_at(&self, tri: usize, p: Vec3) -> Value {
         let tt = &self.tris[tri];
@@ -499,30 +514,23 @@ impl Baker<'_> {
         }
     }
 
-    /// The mean of the texels centred inside `cell` ([`Baker::for_centres`]), if any are.
-    fn centre_mean(&self, cell: &Aabb, tris: &[u32]) -> Option<Value> {
-        let mut acc = [0.0f64; 4];
-        let mut count = 0u32;
-        self.for_centres(cell, tris, |_, c| {
+    /// The texels centred inside `cell` ([`Baker::for_centres`]), summed up in one pass.
+    fn centres(&self, cell: &Aabb, tris: &[u32]) -> Centres {
+        let mut c = Centres { lo: [255; 4], hi: [0; 4], sum: [0; 4], count: 0 };
+        self.for_centres(cell, tris, |_, t| {
             for k in 0..4 {
-                acc[k] += c[k] as f64;
+                c.lo[k] = c.lo[k].min(t[k]);
+                c.hi[k] = c.hi[k].max(t[k]);
+                c.sum[k] += u64::from(t[k]);
             }
-            count += 1;
+            c.count += 1;
         });
-        (count > 0).then(|| self.to_channel(acc.map(|x| (x / (255.0 * count as f64)) as f32)))
+        c
     }
 
-    /// Whether the texels centred inside `cell` differ by more than `tolerance` (0..1) in a
-    /// component.
-    fn centres_disagree(&self, cell: &Aabb, tris: &[u32], tolerance: f32) -> bool {
-        let (mut lo, mut hi) = ([255u8; 4], [0u8; 4]);
-        self.for_centres(cell, tris, |_, c| {
-            for k in 0..4 {
-                lo[k] = lo[k].min(c[k]);
-                hi[k] = hi[k].max(c[k]);
-            }
-        });
-        (0..4).any(|k| hi[k] > lo[k] && f32::from(hi[k] - lo[k]) > tolerance * 255.0 + 1e-3)
+    /// The mean of `c`'s texels as the baked channel holds it, if it has any.
+    fn centre_mean(&self, c: &Centres) -> Option<Value> {
+        (c.count > 0).then(|| self.to_channel(c.sum.map(|x| (x as f64 / (255.0 * c.count as f64)) as f32)))
     }
 
     /// For a leaf `cell` (child of `parent`, whose triangles are `tris`) holding no texel
@@ -668,17 +676,22 @@ impl Baker<'_> {
                 Some(u) if eps > 0.0 && (0..4).all(|c| (u[c] - w.own[c]).abs() <= eps) => continue,
                 Some(u) if eps <= 0.0 && ty.quantize(u) == own_q => continue,
                 Some(u) => KidAction::Leaf(u),
-                None if child_edge <= self.opts.texel_ratio * self.min_texel_edge(&ct)
-                    && !self.opts.texel_tolerance.is_some_and(|tol| {
-                        child_edge > EXACT_MIN_EDGE * self.min_texel_edge(&ct) && self.centres_disagree(&cc, &ct, tol)
-                    }) =>
-                {
-                    let v = if self.opts.texel_centres || self.opts.texel_tolerance.is_some() {
-                        self.centre_mean(&cc, &ct).or_else(|| self.ancestor_nearest(&cc, cell, wtris))
+                None if child_edge <= self.opts.texel_ratio * self.min_texel_edge(&ct) => {
+                    let tol = self.opts.texel_tolerance;
+                    // The texels centred in the cell, read once for both questions: whether
+                    // they spread past the tolerance, and what a leaf takes.
+                    let centres = (self.opts.texel_centres || tol.is_some()).then(|| self.centres(&cc, &ct));
+                    let split = tol.is_some_and(|tol| {
+                        child_edge > EXACT_MIN_EDGE * self.min_texel_edge(&ct)
+                            && centres.as_ref().is_some_and(|c| c.spread_past(tol))
+                    });
+                    if split {
+                        KidAction::Refine(self.dominant_value(&cc, &ct))
                     } else {
-                        None
-                    };
-                    KidAction::Leaf(v.unwrap_or_else(|| self.surface_value(&cc, &ct)))
+                        let v = centres
+                            .and_then(|c| self.centre_mean(&c).or_else(|| self.ancestor_nearest(&cc, cell, wtris)));
+                        KidAction::Leaf(v.unwrap_or_else(|| self.surface_value(&cc, &ct)))
+                    }
                 }
                 None => KidAction::Refine(self.dominant_value(&cc, &ct)),
             };
