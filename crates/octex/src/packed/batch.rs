@@ -19,6 +19,7 @@
 use glam::Vec3;
 
 use super::{lerp, ChildMasks, Own, PackedOctex, PathEntry, RankBits};
+use crate::tree::prefetch;
 use crate::tree::{lattice_octant, Value, LATTICE_BITS};
 
 /// Lookups in flight per batch: more lanes overlap more misses (a core tracks a dozen or so
@@ -293,20 +294,4 @@ fn prefetch_entry(rd: &Reader, e: PathEntry, depth: usize, d0: u32) {
 #[inline(always)]
 fn emit(out: &mut [f32], j: usize, components: usize, v: Value) {
     out[j * components..j * components + components].copy_from_slice(&v[..components]);
-}
-
-/// Asks the CPU to bring the cache line holding `r` into L1; a hint only (no-op off
-/// x86_64).
-#[inline(always)]
-fn prefetch<T>(r: &T) {
-    #[cfg(target_arch = "x86_64")]
-    #[allow(unsafe_code)]
-    // SAFETY: a prefetch never faults and reads nothing the program sees; the address comes
-    // from a live reference. The intrinsic is `unsafe` only because it is a target-feature
-    // function (SSE, part of every x86_64).
-    unsafe {
-        core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>((r as *const T).cast::<i8>());
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = r;
 }

@@ -29,7 +29,7 @@ mod validate;
 
 use glam::Vec3;
 
-pub(crate) use paged::{Paged, PagedBytes, PagedMap, PAGE};
+pub(crate) use paged::{prefetch, Paged, PagedBytes, PagedMap, PAGE};
 
 pub use channel::{ChannelDesc, ChannelType, Value};
 pub use channel_spec::{check_channel_name, ChannelSpecError, MAX_CHANNEL_NAME_BYTES};
@@ -610,6 +610,13 @@ impl Octex {
         let b = ch.desc.ty.bytes();
         debug_assert_eq!(out.len(), b);
         out.copy_from_slice(ch.values.get(node.0 as usize));
+    }
+
+    /// Asks the CPU for the cache line of the node's primary sample of `channel` (a hint:
+    /// see [`prefetch`]), which [`Octex::raw_primary`] reads.
+    #[inline]
+    pub(crate) fn prefetch_primary(&self, node: NodeId, channel: usize) {
+        prefetch(self.channels[channel].values.get(node.0 as usize));
     }
 
     /// The normal code of the node's primary sample.

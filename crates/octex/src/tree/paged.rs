@@ -27,6 +27,23 @@ use std::sync::Arc;
 pub(crate) const PAGE_BITS: u32 = 10;
 /// Slots in a page.
 pub(crate) const PAGE: usize = 1 << PAGE_BITS;
+
+/// Asks the CPU to bring the cache line holding `r` into L1; a hint only (no-op off
+/// x86_64).
+#[inline(always)]
+pub(crate) fn prefetch<T: ?Sized>(r: &T) {
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    // SAFETY: a prefetch never faults and reads nothing the program sees; the address comes
+    // from a live reference. The intrinsic is `unsafe` only because it is a target-feature
+    // function (SSE, part of every x86_64).
+    unsafe {
+        core::arch::x86_64::_mm_prefetch::<{ core::arch::x86_64::_MM_HINT_T0 }>((r as *const T).cast::<i8>());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = r;
+}
+
 const MASK: usize = PAGE - 1;
 /// log2 of the pages in a chunk. A clone touches one reference count per chunk (a 5 M-node
 /// tree has about 300 chunks per array), where one per page (about 20,000) cost a cache miss

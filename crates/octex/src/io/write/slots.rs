@@ -11,7 +11,7 @@
 use rayon::prelude::*;
 
 use super::{area_potential, is_holder, quantized_shares, share_mode, write_shares, ShareMode};
-use crate::tree::{flag_bits as flag, Node, NodeId, Octex, NONE, PAGE};
+use crate::tree::{flag_bits as flag, prefetch, Node, NodeId, Octex, NONE, PAGE};
 
 /// Slots in a chunk of the parallel scans: small enough that a 10 M-slot tree gives both
 /// cores dozens of chunks to share, large enough that a chunk's own work dwarfs its setup.
@@ -45,16 +45,62 @@ pub(super) struct SlotChunk {
     last_holder: u32,
 }
 
+/// How many nodes ahead a walk of the listed order asks for what it reads ([`for_each_node`]):
+/// slots out of breadth-first order are a cache miss each, and asking for the next ones
+/// early lets the misses overlap. The node record is asked for twice this far ahead, so
+/// that what the record points at (its children's areas) can be asked for this far.
+const AHEAD: usize = 8;
+
 /// Calls `f(slot, node)` for every node of chunk `c` in breadth-first order: its live slots in
-/// slot order, a page of node records at a time, or its run of the listed order.
-fn for_each_node(octex: &Octex, order: &Chunked, c: &SlotChunk, mut f: impl FnMut(u32, Node)) {
+/// slot order, a page of node records at a time, or its run of the listed order. On the
+/// listed order `ahead(slot, node)` is called [`AHEAD`] nodes before `f` reaches `slot`, to
+/// prefetch what `f` reads there beyond the node record (prefetched before that).
+fn for_each_node(
+    octex: &Octex,
+    order: &Chunked,
+    c: &SlotChunk,
+    ahead: impl Fn(u32, &Node),
+    mut f: impl FnMut(u32, Node),
+) {
     if let Some(list) = &order.order {
-        for &s in &list[c.start..c.end] {
+        let run = &list[c.start..c.end];
+        for (i, &s) in run.iter().enumerate() {
+            if let Some(&far) = run.get(i + 2 * AHEAD) {
+                prefetch(&octex.nodes[far as usize]);
+            }
+            if let Some(&near) = run.get(i + AHEAD) {
+                ahead(near, &octex.nodes[near as usize]);
+            }
             f(s, octex.nodes[s as usize]);
         }
         return;
     }
     for_each_live(octex, c.start, c.end, f)
+}
+
+/// Calls `f(slot, node)` for every slot of `slots` in order, prefetching the node record
+/// [`AHEAD`] slots before it is read.
+fn for_each_record(octex: &Octex, slots: &[u32], mut f: impl FnMut(u32, Node)) {
+    for (i, &s) in slots.iter().enumerate() {
+        if let Some(&next) = slots.get(i + AHEAD) {
+            prefetch(&octex.nodes[next as usize]);
+        }
+        f(s, octex.nodes[s as usize]);
+    }
+}
+
+/// Nothing to prefetch beyond the node record.
+fn records_only(_: u32, _: &Node) {}
+
+/// Prefetches the areas [`share_mode`] and [`quantized_shares`] read for node `s`: its own
+/// and its block's.
+fn prefetch_areas(octex: &Octex, s: u32, nd: &Node) {
+    if area_potential(nd) != 0 {
+        prefetch(&octex.areas[s as usize]);
+        if nd.first_child != NONE {
+            prefetch(&octex.areas[nd.first_child as usize]);
+        }
+    }
 }
 
 /// Calls `f(slot, node)` for every live slot of `start..end` in slot order, a page of node
@@ -205,14 +251,17 @@ const LIST_TASK: usize = 1 << 14;
 /// before it give; then counted by chunk as [`check_and_count`] counts.
 fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Extras) {
     let chunk_slots = chunk_slots.max(1);
-    let nodes = &octex.nodes;
     let mut list: Vec<u32> = Vec::with_capacity(octex.live);
     list.push(Octex::ROOT.0);
     let mut level = 0..1;
     while !level.is_empty() {
         let counts: Vec<usize> = list[level.clone()]
             .par_chunks(LIST_TASK)
-            .map(|part| part.iter().map(|&s| nodes[s as usize].exists.count_ones() as usize).sum())
+            .map(|part| {
+                let mut sum = 0;
+                for_each_record(octex, part, |_, nd| sum += nd.exists.count_ones() as usize);
+                sum
+            })
             .collect();
         let next = list.len();
         list.resize(next + counts.iter().sum::<usize>(), 0);
@@ -220,15 +269,14 @@ fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Extras) {
         let parts: Vec<_> = above[level.clone()].chunks(LIST_TASK).zip(split_lens(below, counts.into_iter())).collect();
         parts.into_par_iter().for_each(|(part, out)| {
             let mut k = 0;
-            for &s in part {
-                let nd = nodes[s as usize];
+            for_each_record(octex, part, |_, nd| {
                 let mut m = nd.exists;
                 while m != 0 {
                     out[k] = nd.slot_of(m.trailing_zeros() as usize);
                     k += 1;
                     m &= m - 1;
                 }
-            }
+            });
         });
         level = next..list.len();
     }
@@ -246,8 +294,8 @@ fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Extras) {
                 last_holder: NONE,
             };
             let mut extras = Vec::new();
-            for (k, &s) in part.iter().enumerate() {
-                let nd = nodes[s as usize];
+            let mut k = 0;
+            for_each_record(octex, part, |s, nd| {
                 if nd.flags & flag::EXTRAS != 0 {
                     extras.push((start + k, s));
                 }
@@ -256,7 +304,8 @@ fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Extras) {
                     c.last_holder = s;
                 }
                 c.groups += (area_potential(&nd) != 0) as usize;
-            }
+                k += 1;
+            });
             (c, extras)
         })
         .collect();
@@ -295,7 +344,7 @@ pub(super) fn tree_section(octex: &Octex, order: &Chunked, n: usize) -> Vec<u8> 
         .collect();
     parts.into_par_iter().for_each(|(c, pot_out, ex_out, fl_out)| {
         let mut k = 0;
-        for_each_node(octex, order, c, |_, nd| {
+        for_each_node(octex, order, c, records_only, |_, nd| {
             let (pot, ex, fl) = super::tree_bytes(&nd);
             pot_out[k] = pot;
             ex_out[k] = ex;
@@ -316,20 +365,26 @@ pub(super) fn area_section(octex: &Octex, order: &Chunked, groups: usize) -> Vec
         .map(|c| {
             let mut bits = vec![0u64; c.groups.div_ceil(64)];
             let (mut coarse, mut fine, mut g) = (0usize, 0usize, 0usize);
-            for_each_node(octex, order, c, |s, nd| {
-                let pot = area_potential(&nd);
-                if pot == 0 {
-                    return;
-                }
-                match share_mode(octex, s, &nd, pot) {
-                    (ShareMode::Coarse, cnt) => {
-                        bits[g / 64] |= 1 << (g % 64);
-                        coarse += cnt - 1;
+            for_each_node(
+                octex,
+                order,
+                c,
+                |s, nd| prefetch_areas(octex, s, nd),
+                |s, nd| {
+                    let pot = area_potential(&nd);
+                    if pot == 0 {
+                        return;
                     }
-                    (ShareMode::Fine, cnt) => fine += cnt,
-                }
-                g += 1;
-            });
+                    match share_mode(octex, s, &nd, pot) {
+                        (ShareMode::Coarse, cnt) => {
+                            bits[g / 64] |= 1 << (g % 64);
+                            coarse += cnt - 1;
+                        }
+                        (ShareMode::Fine, cnt) => fine += cnt,
+                    }
+                    g += 1;
+                },
+            );
             (bits, coarse, fine)
         })
         .collect();
@@ -364,16 +419,22 @@ pub(super) fn area_section(octex: &Octex, order: &Chunked, groups: usize) -> Vec
     parts.into_par_iter().for_each(|(c, bits, coarse, lo, hi)| {
         let (mut at_coarse, mut at_fine, mut g) = (0usize, 0usize, 0usize);
         let mut q16 = [0u16; 8];
-        for_each_node(octex, order, c, |s, nd| {
-            let pot = area_potential(&nd);
-            if pot == 0 {
-                return;
-            }
-            let cnt = quantized_shares(octex, s, &nd, pot, &mut q16);
-            let mode = if bits[g / 64] & (1 << (g % 64)) != 0 { ShareMode::Coarse } else { ShareMode::Fine };
-            write_shares(&q16[..cnt], mode, coarse, &mut at_coarse, lo, hi, &mut at_fine);
-            g += 1;
-        });
+        for_each_node(
+            octex,
+            order,
+            c,
+            |s, nd| prefetch_areas(octex, s, nd),
+            |s, nd| {
+                let pot = area_potential(&nd);
+                if pot == 0 {
+                    return;
+                }
+                let cnt = quantized_shares(octex, s, &nd, pot, &mut q16);
+                let mode = if bits[g / 64] & (1 << (g % 64)) != 0 { ShareMode::Coarse } else { ShareMode::Fine };
+                write_shares(&q16[..cnt], mode, coarse, &mut at_coarse, lo, hi, &mut at_fine);
+                g += 1;
+            },
+        );
     });
     out
 }
@@ -418,7 +479,15 @@ pub(super) fn samples_section(octex: &Octex, order: &Chunked, widths: &[usize], 
         let codes = &mut codes[0];
         let mut cur = [0u8; 16];
         let mut k = 0;
-        for_each_node(octex, order, c, |s, nd| {
+        let ahead = |s: u32, nd: &Node| {
+            if is_holder(nd.exists, nd.potential) {
+                for ch in 0..widths.len() {
+                    octex.prefetch_primary(NodeId(s), ch);
+                }
+                prefetch(&normals[s as usize]);
+            }
+        };
+        for_each_node(octex, order, c, ahead, |s, nd| {
             if !is_holder(nd.exists, nd.potential) {
                 return;
             }
@@ -446,7 +515,12 @@ pub(super) fn first_non_finite(octex: &Octex, order: &Chunked, channel: usize, b
     order.chunks.par_iter().find_map_first(|c| {
         let mut v = [0u8; 16];
         let mut bad = None;
-        for_each_node(octex, order, c, |s, nd| {
+        let ahead = |s: u32, nd: &Node| {
+            if is_holder(nd.exists, nd.potential) {
+                octex.prefetch_primary(NodeId(s), channel);
+            }
+        };
+        for_each_node(octex, order, c, ahead, |s, nd| {
             if bad.is_none() && is_holder(nd.exists, nd.potential) {
                 octex.raw_primary(NodeId(s), channel, &mut v[..bytes]);
                 if !ty.stored_is_finite(&v[..bytes]) {
