@@ -1,7 +1,8 @@
 //! Times `octex::io::to_bytes` on a tree whose slots are out of breadth-first order, as a
 //! painting session leaves one between compactions (issue 13's save item, for the painted
 //! trees the writer lists the order of): grows a tree on a model by the scale benchmark's
-//! random strokes, never compacting it, then encodes it ROUNDS times.
+//! random strokes, never compacting it, then encodes it ROUNDS times, and compacts copies of
+//! it ROUNDS times.
 //!
 //! ```sh
 //! cargo run --release -p octex --example scattered_save -- [NODES] [ROUNDS] [MODEL]
@@ -73,6 +74,15 @@ fn main() {
         println!("round {r}: {:.1} ms ({:.0} MB/s)", dt * 1e3, raw as f64 / dt / 1e6);
     }
     println!("min of {rounds}: {:.1} ms ({:.0} MB/s of raw section data)", best * 1e3, raw as f64 / best / 1e6);
+    // The compaction a session makes of such a tree (`Octex::compact`), on copies.
+    let mut best = f64::MAX;
+    for _ in 0..rounds {
+        let mut copy = tex.clone();
+        let t0 = Instant::now();
+        copy.compact();
+        best = best.min(t0.elapsed().as_secs_f64());
+    }
+    println!("compact: min of {rounds}: {:.1} ms", best * 1e3);
 }
 
 /// The sum of the sections' raw (uncompressed) sizes, from their headers (FORMAT.md).

@@ -10,7 +10,10 @@
 //! unchanged, and drops the free blocks. [`Session`](crate::paint::Session) compacts its
 //! tree when [`CompactPolicy`] says the layout has scattered enough.
 
-use super::{flag, Extra, Node, Octex, Paged, PagedBytes, PagedMap, NONE};
+use super::{flag, prefetch, Extra, Node, Octex, Paged, PagedBytes, PagedMap, NONE};
+
+/// How many slots ahead [`Octex::compact`]'s gathers ask for what they read.
+const AHEAD: usize = 8;
 
 /// Slots handed out since the tree's layout was last compact (appended to the arrays or
 /// taken from the free list: a reused block lies wherever its former node was, as far from
@@ -114,21 +117,46 @@ impl Octex {
         let len = order.len();
         let this = &*self;
         // One array at a time, each built a page per task on all cores: the reads are a
-        // gather from scattered slots (cache misses), the writes in order.
+        // gather from scattered slots (cache misses, each asked for AHEAD slots before it
+        // is read, so that they overlap), the writes in order.
+        let ahead = |i: usize| order.get(i + AHEAD).map(|&s| s as usize);
         let nodes = Paged::from_fn(len, |i| {
+            if let Some(a) = ahead(i) {
+                prefetch(&this.nodes[a]);
+            }
             let n = this.nodes[order[i] as usize];
             Node { first_child: renumber(n.first_child), parent: renumber(n.parent), ..n }
         });
-        let normals = Paged::from_fn(len, |i| this.normals[order[i] as usize]);
-        let areas = Paged::from_fn(len, |i| this.areas[order[i] as usize]);
-        let dirs = Paged::from_fn(len, |i| this.dirs[order[i] as usize]);
-        let facings = Paged::from_fn(len, |i| this.facings[order[i] as usize]);
+        let gather = |a: &Paged<u8>| {
+            Paged::from_fn(len, |i| {
+                if let Some(s) = ahead(i) {
+                    prefetch(&a[s]);
+                }
+                a[order[i] as usize]
+            })
+        };
+        let normals = gather(&this.normals);
+        let areas = Paged::from_fn(len, |i| {
+            if let Some(a) = ahead(i) {
+                prefetch(&this.areas[a]);
+            }
+            this.areas[order[i] as usize]
+        });
+        let dirs = gather(&this.dirs);
+        let facings = gather(&this.facings);
         let (extras, dir_filtered) = rayon::join(|| remap(&this.extras), || remap(&this.dir_filtered));
         let samples: Vec<PagedBytes> = this
             .channels
             .iter()
             .flat_map(|c| [&c.values, &c.filtered])
-            .map(|a| PagedBytes::from_fn(a.stride(), len, |i, rec| rec.copy_from_slice(a.get(order[i] as usize))))
+            .map(|a| {
+                PagedBytes::from_fn(a.stride(), len, |i, rec| {
+                    if let Some(s) = ahead(i) {
+                        prefetch(a.get(s));
+                    }
+                    rec.copy_from_slice(a.get(order[i] as usize))
+                })
+            })
             .collect();
         self.nodes = nodes;
         self.normals = normals;
@@ -152,6 +180,9 @@ impl Octex {
         order.push(0);
         let mut i = 0;
         while i < order.len() {
+            if let Some(&a) = order.get(i + AHEAD) {
+                prefetch(&self.nodes[a as usize]);
+            }
             let n = self.nodes[order[i] as usize];
             if n.flags & flag::FREE == 0 && n.first_child != NONE {
                 order.extend(n.first_child..n.first_child + n.potential.count_ones());
