@@ -14,7 +14,10 @@
 use std::time::Instant;
 
 use octex::paint::{Brush, BrushColor, Camera, Session, Settings, Stroke};
-use octex::{mesh, Surface};
+use octex::Surface;
+
+#[path = "../tests/support/model_arg.rs"]
+mod model_arg;
 
 /// CPU time of the process's threads so far (Linux's `/proc/self/task/*/schedstat`; zero
 /// elsewhere): moves less with the load of a shared machine than the wall time.
@@ -32,11 +35,7 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let tree = args.get(1).expect("usage: full_view TREE.otx [RUNS] [MODEL]");
     let runs: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5).max(1);
-    let model = args
-        .get(3)
-        .cloned()
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models/bunny.off").to_string());
-    let m = mesh::load(std::path::Path::new(&model)).unwrap_or_else(|e| panic!("{model}: {e}"));
+    let m = model_arg::load_model(args.get(3));
     let s = Surface::new(&m);
     let t0 = Instant::now();
     let tex = octex::io::load(std::path::Path::new(tree)).unwrap_or_else(|e| panic!("{tree}: {e}"));

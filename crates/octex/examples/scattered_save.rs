@@ -17,7 +17,7 @@
 use std::time::Instant;
 
 use octex::paint::{apply_stroke_with, ProjectedSurface, Scratch, Settings};
-use octex::{mesh, ChannelDesc, Octex, Surface};
+use octex::{ChannelDesc, Octex, Surface};
 
 #[path = "../tests/support/splitmix.rs"]
 mod splitmix;
@@ -25,16 +25,14 @@ use splitmix::Rng;
 #[path = "../tests/support/growth.rs"]
 mod growth;
 use growth::{growth_camera, growth_stroke};
+#[path = "../tests/support/model_arg.rs"]
+mod model_arg;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let target: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(1_000_000);
     let rounds: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5).max(1);
-    let model = args
-        .get(3)
-        .cloned()
-        .unwrap_or_else(|| concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/models/bunny.off").to_string());
-    let m = mesh::load(std::path::Path::new(&model)).unwrap_or_else(|e| panic!("{model}: {e}"));
+    let m = model_arg::load_model(args.get(3));
     let s = Surface::new(&m);
     let mut tex = Octex::new(&s, vec![ChannelDesc::color("diffuse", [1.0; 3])]).expect("a one-node octex");
     let mut rng = Rng(1);

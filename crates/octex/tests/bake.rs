@@ -336,21 +336,28 @@ fn unpadded_gutters_keep_a_ramp_continuous_across_the_seam() {
     }
 }
 
+/// Calls `f(value, texel)` at every texel centre of the square's `n` x `n` map `px` (texel
+/// (x, y) lies at ((x + 0.5) / n, 1 - (y + 0.5) / n)) with what `t` reads there.
+fn at_square_texel_centres(t: &octex::Octex, px: &[u8], n: usize, mut f: impl FnMut([f32; 4], &[u8])) {
+    for y in 0..n {
+        for x in 0..n {
+            let p = Vec3::new((x as f32 + 0.5) / n as f32, 1.0 - (y as f32 + 0.5) / n as f32, 0.0);
+            f(t.get_value(p, Some(Vec3::Z), 0), &px[(y * n + x) * 4..(y * n + x) * 4 + 4]);
+        }
+    }
+}
+
 /// PSNR of `t` against the noise square's texture at its texel centres, computed here
 /// from the square's own map (texel (x, y) lies at ((x + 0.5) / n, 1 - (y + 0.5) / n)),
 /// independently of `texel_fidelity`.
 fn square_psnr(t: &octex::Octex, px: &[u8], n: usize) -> f64 {
     let mut sq = 0.0f64;
-    for y in 0..n {
-        for x in 0..n {
-            let p = Vec3::new((x as f32 + 0.5) / n as f32, 1.0 - (y as f32 + 0.5) / n as f32, 0.0);
-            let v = t.get_value(p, Some(Vec3::Z), 0);
-            for c in 0..3 {
-                let d = f64::from(v[c]) - f64::from(px[(y * n + x) * 4 + c]) / 255.0;
-                sq += d * d / 3.0;
-            }
+    at_square_texel_centres(t, px, n, |v, texel| {
+        for c in 0..3 {
+            let d = f64::from(v[c]) - f64::from(texel[c]) / 255.0;
+            sq += d * d / 3.0;
         }
-    }
+    });
     let mse = sq / (n * n) as f64;
     if mse > 0.0 {
         10.0 * (1.0 / mse).log10()
@@ -416,15 +423,11 @@ fn every_texel_centre_reads_within_the_texel_tolerance() {
     let m = square_with(Texture2D::from_rgba8(n as u32, n as u32, px.clone()).unwrap());
     let worst = |t: &octex::Octex| {
         let mut worst = 0.0f32;
-        for y in 0..n {
-            for x in 0..n {
-                let p = Vec3::new((x as f32 + 0.5) / n as f32, 1.0 - (y as f32 + 0.5) / n as f32, 0.0);
-                let v = t.get_value(p, Some(Vec3::Z), 0);
-                for c in 0..3 {
-                    worst = worst.max((v[c] * 255.0 - f32::from(px[(y * n + x) * 4 + c])).abs());
-                }
+        at_square_texel_centres(t, &px, n, |v, texel| {
+            for c in 0..3 {
+                worst = worst.max((v[c] * 255.0 - f32::from(texel[c])).abs());
             }
-        }
+        });
         worst
     };
     for steps in [12.0f32, 24.0] {

@@ -92,6 +92,11 @@ fn for_each_record(octex: &Octex, slots: &[u32], mut f: impl FnMut(u32, Node)) {
 /// Nothing to prefetch beyond the node record.
 fn records_only(_: u32, _: &Node) {}
 
+/// [`for_each_node`] for the area section's passes, prefetching [`prefetch_areas`].
+fn for_each_area_node(octex: &Octex, order: &Chunked, c: &SlotChunk, f: impl FnMut(u32, Node)) {
+    for_each_node(octex, order, c, |s, nd| prefetch_areas(octex, s, nd), f)
+}
+
 /// Prefetches the areas [`share_mode`] and [`quantized_shares`] read for node `s`: its own
 /// and its block's.
 fn prefetch_areas(octex: &Octex, s: u32, nd: &Node) {
@@ -365,26 +370,20 @@ pub(super) fn area_section(octex: &Octex, order: &Chunked, groups: usize) -> Vec
         .map(|c| {
             let mut bits = vec![0u64; c.groups.div_ceil(64)];
             let (mut coarse, mut fine, mut g) = (0usize, 0usize, 0usize);
-            for_each_node(
-                octex,
-                order,
-                c,
-                |s, nd| prefetch_areas(octex, s, nd),
-                |s, nd| {
-                    let pot = area_potential(&nd);
-                    if pot == 0 {
-                        return;
+            for_each_area_node(octex, order, c, |s, nd| {
+                let pot = area_potential(&nd);
+                if pot == 0 {
+                    return;
+                }
+                match share_mode(octex, s, &nd, pot) {
+                    (ShareMode::Coarse, cnt) => {
+                        bits[g / 64] |= 1 << (g % 64);
+                        coarse += cnt - 1;
                     }
-                    match share_mode(octex, s, &nd, pot) {
-                        (ShareMode::Coarse, cnt) => {
-                            bits[g / 64] |= 1 << (g % 64);
-                            coarse += cnt - 1;
-                        }
-                        (ShareMode::Fine, cnt) => fine += cnt,
-                    }
-                    g += 1;
-                },
-            );
+                    (ShareMode::Fine, cnt) => fine += cnt,
+                }
+                g += 1;
+            });
             (bits, coarse, fine)
         })
         .collect();
@@ -419,22 +418,16 @@ pub(super) fn area_section(octex: &Octex, order: &Chunked, groups: usize) -> Vec
     parts.into_par_iter().for_each(|(c, bits, coarse, lo, hi)| {
         let (mut at_coarse, mut at_fine, mut g) = (0usize, 0usize, 0usize);
         let mut q16 = [0u16; 8];
-        for_each_node(
-            octex,
-            order,
-            c,
-            |s, nd| prefetch_areas(octex, s, nd),
-            |s, nd| {
-                let pot = area_potential(&nd);
-                if pot == 0 {
-                    return;
-                }
-                let cnt = quantized_shares(octex, s, &nd, pot, &mut q16);
-                let mode = if bits[g / 64] & (1 << (g % 64)) != 0 { ShareMode::Coarse } else { ShareMode::Fine };
-                write_shares(&q16[..cnt], mode, coarse, &mut at_coarse, lo, hi, &mut at_fine);
-                g += 1;
-            },
-        );
+        for_each_area_node(octex, order, c, |s, nd| {
+            let pot = area_potential(&nd);
+            if pot == 0 {
+                return;
+            }
+            let cnt = quantized_shares(octex, s, &nd, pot, &mut q16);
+            let mode = if bits[g / 64] & (1 << (g % 64)) != 0 { ShareMode::Coarse } else { ShareMode::Fine };
+            write_shares(&q16[..cnt], mode, coarse, &mut at_coarse, lo, hi, &mut at_fine);
+            g += 1;
+        });
     });
     out
 }
