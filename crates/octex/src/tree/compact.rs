@@ -127,23 +127,10 @@ impl Octex {
             let n = this.nodes[order[i] as usize];
             Node { first_child: renumber(n.first_child), parent: renumber(n.parent), ..n }
         });
-        let gather = |a: &Paged<u8>| {
-            Paged::from_fn(len, |i| {
-                if let Some(s) = ahead(i) {
-                    prefetch(&a[s]);
-                }
-                a[order[i] as usize]
-            })
-        };
-        let normals = gather(&this.normals);
-        let areas = Paged::from_fn(len, |i| {
-            if let Some(a) = ahead(i) {
-                prefetch(&this.areas[a]);
-            }
-            this.areas[order[i] as usize]
-        });
-        let dirs = gather(&this.dirs);
-        let facings = gather(&this.facings);
+        let normals = gathered(&this.normals, &order);
+        let areas = gathered(&this.areas, &order);
+        let dirs = gathered(&this.dirs, &order);
+        let facings = gathered(&this.facings, &order);
         let (extras, dir_filtered) = rayon::join(|| remap(&this.extras), || remap(&this.dir_filtered));
         let samples: Vec<PagedBytes> = this
             .channels
@@ -191,6 +178,17 @@ impl Octex {
         }
         order
     }
+}
+
+/// `a`'s elements at the slots `order` lists, in that order (element `i` is
+/// `a[order[i]]`), each asked for [`AHEAD`] elements before it is read.
+fn gathered<T: Copy + Default + PartialEq + Send + Sync>(a: &Paged<T>, order: &[u32]) -> Paged<T> {
+    Paged::from_fn(order.len(), |i| {
+        if let Some(&s) = order.get(i + AHEAD) {
+            prefetch(&a[s as usize]);
+        }
+        a[order[i] as usize]
+    })
 }
 
 #[cfg(test)]
