@@ -364,12 +364,13 @@ impl DepthBuffer {
         };
         let w = rect.width() as usize;
         let band_len = w * BAND_ROWS as usize;
+        let bands = by_band(&candidates, &rect);
         let draw_band = |(bi, (depth, tri)): (usize, (&mut [f32], &mut [u32]))| {
             let y0 = rect.y0 + bi as u32 * BAND_ROWS;
             let y1 = (y0 + BAND_ROWS).min(rect.y1);
             let band = ScreenRect { x0: rect.x0, y0, x1: rect.x1, y1 };
-            for p in &candidates {
-                draw_piece(p, &band, depth, tri);
+            for &i in bands.of(bi) {
+                draw_piece(candidates[i as usize], &band, depth, tri);
             }
         };
         if area >= PARALLEL_MIN && candidates.len() > 1 {
@@ -434,6 +435,54 @@ impl DepthBuffer {
             None => false,
         }
     }
+}
+
+/// The candidates of each band of [`BAND_ROWS`] rows of `rect`, by index into the
+/// candidates, in their order (compressed rows: band `b`'s are `items[start[b]..start[b + 1]]`).
+struct BandLists {
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl BandLists {
+    fn of(&self, band: usize) -> &[u32] {
+        &self.items[self.start[band] as usize..self.start[band + 1] as usize]
+    }
+}
+
+/// Sorts `pieces` into the bands of `rect` whose pixel centres their screen bounds may
+/// cover (`draw_piece` clips to the band): a full view's band looks at the few thousand
+/// pieces in its rows, not at every piece of the model.
+fn by_band(pieces: &[&Piece], rect: &ScreenRect) -> BandLists {
+    let n = rect.height().div_ceil(BAND_ROWS) as usize;
+    let range = |p: &Piece| {
+        let r = ScreenRect::covering(p.min, p.max, rect.x1, rect.y1);
+        let (y0, y1) = (r.y0.max(rect.y0), r.y1);
+        (y0 < y1 && r.x0.max(rect.x0) < r.x1)
+            .then(|| (((y0 - rect.y0) / BAND_ROWS) as usize, ((y1 - 1 - rect.y0) / BAND_ROWS) as usize))
+    };
+    let mut start = vec![0u32; n + 1];
+    for p in pieces {
+        if let Some((b0, b1)) = range(p) {
+            for b in b0..=b1 {
+                start[b + 1] += 1;
+            }
+        }
+    }
+    for b in 0..n {
+        start[b + 1] += start[b];
+    }
+    let mut at = start.clone();
+    let mut items = vec![0u32; start[n] as usize];
+    for (i, p) in pieces.iter().enumerate() {
+        if let Some((b0, b1)) = range(p) {
+            for b in b0..=b1 {
+                items[at[b] as usize] = i as u32;
+                at[b] += 1;
+            }
+        }
+    }
+    BandLists { start, items }
 }
 
 /// Draws one piece into a band's buffers (row-major over `band`).
@@ -603,6 +652,31 @@ mod tests {
             }
         }
         assert!(part.at(10, 10).is_none());
+    }
+
+    #[test]
+    fn banded_raster_equals_every_piece_drawn_over_the_whole_rectangle() {
+        // The oracle: each piece drawn once into one buffer over the whole rectangle (no
+        // bands, no cull), against the raster that sorts pieces into bands of rows. Triangles
+        // large on screen (a coarse sphere, near) span several bands; odd rectangles cut them.
+        let s = Surface::new(&sphere(1.0, 10, 20));
+        let c = Camera::new(Vec3::new(0.3, 0.2, 1.9), Vec3::ZERO, Vec3::Y, 400, 300);
+        let proj = ProjectedSurface::new(&s, &c);
+        for r in [
+            ScreenRect::full(&c),
+            ScreenRect { x0: 13, y0: 7, x1: 391, y1: 299 },
+            ScreenRect { x0: 100, y0: 31, x1: 101, y1: 250 },
+        ] {
+            let buf = DepthBuffer::rasterize(&proj, r);
+            let mut depth = vec![0.0f32; r.area()];
+            let mut tri = vec![NO_TRIANGLE; r.area()];
+            for p in &proj.pieces {
+                draw_piece(p, &r, &mut depth, &mut tri);
+            }
+            assert!(tri.iter().filter(|&&t| t != NO_TRIANGLE).count() > r.area() / 4);
+            assert_eq!(buf.triangles(), &tri[..]);
+            assert_eq!(buf.depths(), &depth[..]);
+        }
     }
 
     #[test]
