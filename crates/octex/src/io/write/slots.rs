@@ -24,6 +24,10 @@ pub(super) struct Chunked {
     pub chunks: Vec<SlotChunk>,
     /// The slots in breadth-first order where slot order is not it (`None` where it is).
     order: Option<Vec<u32>>,
+    /// Where the order is listed, each listed slot's node record, gathered once as the
+    /// order is listed: the section walks then read records in sequence, not one cache miss
+    /// per node and walk (12 bytes a node while the file is written).
+    records: Vec<Node>,
 }
 
 /// The nodes with extra samples, as (breadth-first index, slot), in breadth-first order.
@@ -45,16 +49,19 @@ pub(super) struct SlotChunk {
     last_holder: u32,
 }
 
-/// How many nodes ahead a walk of the listed order asks for what it reads ([`for_each_node`]):
-/// slots out of breadth-first order are a cache miss each, and asking for the next ones
-/// early lets the misses overlap. The node record is asked for twice this far ahead, so
-/// that what the record points at (its children's areas) can be asked for this far.
+/// How many nodes ahead a walk of the listed order asks for what it reads: slots out of
+/// breadth-first order are a cache miss each, and asking for the next ones early lets the
+/// misses overlap. The listing asks for node records this far ahead as it gathers them
+/// ([`gather_records`]); the section walks ([`for_each_node`]), which read the gathered
+/// records in sequence, ask this far ahead for what a record points at (its areas, its
+/// samples).
 const AHEAD: usize = 8;
 
 /// Calls `f(slot, node)` for every node of chunk `c` in breadth-first order: its live slots in
-/// slot order, a page of node records at a time, or its run of the listed order. On the
-/// listed order `ahead(slot, node)` is called [`AHEAD`] nodes before `f` reaches `slot`, to
-/// prefetch what `f` reads there beyond the node record (prefetched before that).
+/// slot order, a page of node records at a time, or its run of the listed order with the
+/// records gathered in it ([`Chunked::records`]). On the listed order `ahead(slot, node)` is
+/// called [`AHEAD`] nodes before `f` reaches `slot`, to prefetch what `f` reads there beyond
+/// the node record.
 fn for_each_node(
     octex: &Octex,
     order: &Chunked,
@@ -64,28 +71,26 @@ fn for_each_node(
 ) {
     if let Some(list) = &order.order {
         let run = &list[c.start..c.end];
-        for (i, &s) in run.iter().enumerate() {
-            if let Some(&far) = run.get(i + 2 * AHEAD) {
-                prefetch(&octex.nodes[far as usize]);
+        let records = &order.records[c.start..c.end];
+        for (i, (&s, &nd)) in run.iter().zip(records).enumerate() {
+            if let (Some(&near), Some(r)) = (run.get(i + AHEAD), records.get(i + AHEAD)) {
+                ahead(near, r);
             }
-            if let Some(&near) = run.get(i + AHEAD) {
-                ahead(near, &octex.nodes[near as usize]);
-            }
-            f(s, octex.nodes[s as usize]);
+            f(s, nd);
         }
         return;
     }
     for_each_live(octex, c.start, c.end, f)
 }
 
-/// Calls `f(slot, node)` for every slot of `slots` in order, prefetching the node record
-/// [`AHEAD`] slots before it is read.
-fn for_each_record(octex: &Octex, slots: &[u32], mut f: impl FnMut(u32, Node)) {
-    for (i, &s) in slots.iter().enumerate() {
+/// Copies the node record of every slot of `slots` into `records`, in order, prefetching
+/// each [`AHEAD`] slots before it is read.
+fn gather_records(octex: &Octex, slots: &[u32], records: &mut [Node]) {
+    for (i, (&s, r)) in slots.iter().zip(records.iter_mut()).enumerate() {
         if let Some(&next) = slots.get(i + AHEAD) {
             prefetch(&octex.nodes[next as usize]);
         }
-        f(s, octex.nodes[s as usize]);
+        *r = octex.nodes[s as usize];
     }
 }
 
@@ -236,7 +241,7 @@ fn check_and_count(octex: &Octex, chunk_slots: usize) -> Option<(Vec<SlotChunk>,
 /// that order ([`check_and_count`]), else runs of the order listed ([`listed`]).
 pub(super) fn chunked(octex: &Octex, chunk_slots: usize) -> (Chunked, Extras) {
     match check_and_count(octex, chunk_slots) {
-        Some((chunks, extras)) => (Chunked { chunks, order: None }, extras),
+        Some((chunks, extras)) => (Chunked { chunks, order: None, records: Vec::new() }, extras),
         None => listed(octex, chunk_slots),
     }
 }
@@ -252,29 +257,33 @@ const LIST_TASK: usize = 1 << 14;
 
 /// The breadth-first order listed, a level at a time (each level's nodes are the existing
 /// children of the level above's, in its order, each parent's in octant order): each task
-/// counts the children of a run of the level, then writes them at the offset the counts
-/// before it give; then counted by chunk as [`check_and_count`] counts.
+/// gathers the node records of a run of the level (the one pass that reads records out of
+/// slot order) and counts their children, then writes them at the offset the counts before
+/// it give; then counted by chunk as [`check_and_count`] counts.
 fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Extras) {
     let chunk_slots = chunk_slots.max(1);
     let mut list: Vec<u32> = Vec::with_capacity(octex.live);
+    let mut records: Vec<Node> = Vec::with_capacity(octex.live);
     list.push(Octex::ROOT.0);
     let mut level = 0..1;
     while !level.is_empty() {
+        records.resize(list.len(), octex.nodes[0]);
         let counts: Vec<usize> = list[level.clone()]
             .par_chunks(LIST_TASK)
-            .map(|part| {
-                let mut sum = 0;
-                for_each_record(octex, part, |_, nd| sum += nd.exists.count_ones() as usize);
-                sum
+            .zip(records[level.clone()].par_chunks_mut(LIST_TASK))
+            .map(|(part, recs)| {
+                gather_records(octex, part, recs);
+                recs.iter().map(|nd| nd.exists.count_ones() as usize).sum::<usize>()
             })
             .collect();
         let next = list.len();
         list.resize(next + counts.iter().sum::<usize>(), 0);
-        let (above, below) = list.split_at_mut(next);
-        let parts: Vec<_> = above[level.clone()].chunks(LIST_TASK).zip(split_lens(below, counts.into_iter())).collect();
+        let below = &mut list[next..];
+        let parts: Vec<_> =
+            records[level.clone()].chunks(LIST_TASK).zip(split_lens(below, counts.into_iter())).collect();
         parts.into_par_iter().for_each(|(part, out)| {
             let mut k = 0;
-            for_each_record(octex, part, |_, nd| {
+            part.iter().for_each(|nd| {
                 let mut m = nd.exists;
                 while m != 0 {
                     out[k] = nd.slot_of(m.trailing_zeros() as usize);
@@ -287,8 +296,9 @@ fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Extras) {
     }
     let scans: Vec<(SlotChunk, Vec<(usize, u32)>)> = list
         .par_chunks(chunk_slots)
+        .zip(records.par_chunks(chunk_slots))
         .enumerate()
-        .map(|(i, part)| {
+        .map(|(i, (part, recs))| {
             let start = i * chunk_slots;
             let mut c = SlotChunk {
                 start,
@@ -300,7 +310,7 @@ fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Extras) {
             };
             let mut extras = Vec::new();
             let mut k = 0;
-            for_each_record(octex, part, |s, nd| {
+            part.iter().zip(recs).for_each(|(&s, &nd)| {
                 if nd.flags & flag::EXTRAS != 0 {
                     extras.push((start + k, s));
                 }
@@ -320,7 +330,7 @@ fn listed(octex: &Octex, chunk_slots: usize) -> (Chunked, Extras) {
         chunks.push(c);
         extras.extend(e);
     }
-    (Chunked { chunks, order: Some(list) }, extras)
+    (Chunked { chunks, order: Some(list), records }, extras)
 }
 
 /// `buf` cut into consecutive pieces of the given lengths (which add up to at most its own).
