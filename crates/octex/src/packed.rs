@@ -4,7 +4,7 @@
 //! Nodes are numbered breadth first, each parent's existing children consecutive in octant
 //! order. Per node only one bit says whether it is a parent; a parent's record is its 8-bit
 //! child mask, found from the node number by a rank query over those bits, in a 32-byte line of
-//! 28 masks that also holds the node number of its first parent's first child (the children of
+//! 32 masks beside the node number of the line's first parent's first child (the children of
 //! the parents before it in the line are counted from their masks). Leaves carry nothing but
 //! their samples, stored densely by leaf rank. Parents carry their filtered (MIP) sample and,
 //! only when some potential children are missing, the sample that stands for them (unless it is
@@ -102,29 +102,33 @@ impl RankBits {
 }
 
 /// The parents' child masks by parent rank, [`MASKS_PER_LINE`] to a 32-byte line (aligned:
-/// never across a cache line) beside the node number of the first child of the line's first
-/// parent. Children lie in breadth-first order, so a parent's first child is that number
-/// plus the children of the parents before it in its line (the pop-counts of their masks,
-/// four words of the one line): 1.14 bytes per parent where a record of the first child's
-/// number and the mask took 5 (2.3 bytes per leaf of a painted tree), and a descent step
-/// still reads one line. Lines of 60 masks (64 bytes, 1.07 bytes per parent) measured
-/// 10-15% slower in batched lookups (twice the words to count).
+/// never across a cache line), and beside the lines, in an array of their own, the node
+/// number of the first child of each line's first parent. Children lie in breadth-first
+/// order, so a parent's first child is that number plus the children of the parents before
+/// it in its line (the pop-counts of their masks, four words of the one line): 1.125 bytes
+/// per parent where a record of the first child's number and the mask took 5 (2.3 bytes per
+/// leaf of a painted tree). A descent step reads one line and one number, both found by
+/// shifts of the parent's rank; the numbers (4 bytes per 32 parents) stay in cache. Lines of
+/// 28 masks with the number in the line's last 4 bytes (a division by 28 on every step)
+/// measured batched lookups 1.1x slower; lines of 60 masks (64 bytes) 10-15% slower batched
+/// lookups than those (twice the words to count).
 #[derive(Debug, Clone, Default, PartialEq)]
 struct ChildMasks {
     lines: Vec<MaskLine>,
+    /// Per line, the node number of its first parent's first child.
+    bases: Vec<u32>,
     len: usize,
 }
 
-/// Bytes 0..28: the masks; bytes 28..32: the node number of the first child of the line's
-/// first parent (u32).
+/// [`MASKS_PER_LINE`] masks, parent `k` of the line in byte `k`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 #[repr(C, align(32))]
 struct MaskLine {
     words: [u64; 4],
 }
 
-/// Parents per [`MaskLine`].
-const MASKS_PER_LINE: usize = 28;
+/// Parents per [`MaskLine`]: a power of two, so that a rank's line is a shift away.
+const MASKS_PER_LINE: usize = 32;
 
 impl ChildMasks {
     /// Appends the next parent's mask; `first_child` is the node number of its first child
@@ -132,7 +136,8 @@ impl ChildMasks {
     fn push(&mut self, mask: u8, first_child: u32) {
         let k = self.len % MASKS_PER_LINE;
         if k == 0 {
-            self.lines.push(MaskLine { words: [0, 0, 0, u64::from(first_child) << 32] });
+            self.lines.push(MaskLine::default());
+            self.bases.push(first_child);
         }
         let line = self.lines.last_mut().expect("a line was pushed");
         line.words[k >> 3] |= u64::from(mask) << (8 * (k & 7));
@@ -147,19 +152,19 @@ impl ChildMasks {
     #[inline(always)]
     fn get(&self, pr: usize) -> (u32, u8) {
         let line = &self.lines[pr / MASKS_PER_LINE];
+        let base = self.bases[pr / MASKS_PER_LINE];
         let k = pr % MASKS_PER_LINE;
         // The masks before `k` are the line's low `8 k` bits: every word is counted under a
         // mask of its share of them, with no branch on `k` (a loop over the words before
-        // `k` mispredicts its exit on scattered lookups). The last word holds masks 24..28
-        // below the first child's number.
+        // `k` mispredicts its exit on scattered lookups).
         let bits = 8 * k as u32;
         let mut before = 0;
         for (i, &x) in line.words.iter().enumerate() {
-            let s = bits.saturating_sub(64 * i as u32).min(if i == 3 { 32 } else { 64 });
+            let s = bits.saturating_sub(64 * i as u32).min(64);
             let keep = if s == 64 { u64::MAX } else { (1u64 << s) - 1 };
             before += (x & keep).count_ones();
         }
-        ((line.words[3] >> 32) as u32 + before, (line.words[k >> 3] >> (8 * (k & 7))) as u8)
+        (base + before, (line.words[k >> 3] >> (8 * (k & 7))) as u8)
     }
 
     /// The line holding parent `pr`'s mask, if there is one (for a prefetch).
@@ -169,11 +174,12 @@ impl ChildMasks {
     }
 
     fn bytes(&self) -> usize {
-        self.lines.len() * std::mem::size_of::<MaskLine>()
+        self.lines.len() * std::mem::size_of::<MaskLine>() + self.bases.len() * 4
     }
 
     fn shrink_to_fit(&mut self) {
         self.lines.shrink_to_fit();
+        self.bases.shrink_to_fit();
     }
 }
 
@@ -1527,7 +1533,7 @@ mod tests {
     fn child_masks_give_each_parents_first_child_as_a_running_count() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(20023);
         // Lengths at and across the lines' ends; masks of every weight, empty ones too.
-        for len in [1, 27, 28, 29, 56, 57, 1000] {
+        for len in [1, 31, 32, 33, 64, 65, 1000] {
             let masks: Vec<u8> = (0..len).map(|_| rng.gen()).collect();
             let mut m = ChildMasks::default();
             // The first child of each parent: the root's children start at node 1.
@@ -1543,7 +1549,7 @@ mod tests {
                 assert_eq!(m.get(pr), (first[pr], masks[pr]), "parent {pr} of {len}");
                 assert!(m.line_of(pr).is_some());
             }
-            assert_eq!(m.bytes(), len.div_ceil(MASKS_PER_LINE) * 32, "one 32-byte line per 28 parents");
+            assert_eq!(m.bytes(), len.div_ceil(MASKS_PER_LINE) * 36, "a 32-byte line and a number per 32 parents");
             assert!(
                 m.lines.iter().all(|l| (l as *const MaskLine as usize) % 32 == 0),
                 "lines never cross a cache line"
