@@ -26,30 +26,33 @@ use crate::tree::{
     LATTICE_BITS,
 };
 
-/// A bit vector with a rank directory interleaved with the bits: blocks of [`RANK_BLOCK`]
-/// bits, each 32 bytes aligned to 32 (never across a cache line) holding its three words,
-/// the count of set bits before the block and the counts before each word within it,
-/// so that a test and a rank read one block and pop-count one word. 1.33 bits per bit (a
-/// word beside a 32-bit count, padded to 16 bytes, cost 2: 0.2 bytes per leaf more on a
-/// painted tree).
+/// A bit vector with a rank directory beside it: blocks of [`RANK_BLOCK`] bits, each 32 bytes
+/// aligned to 32 (never across a cache line), and per block one 64-bit directory entry (in
+/// an array of its own, 8 bytes per 256 bits: it stays in cache) holding the count of set
+/// bits before the block and, in its high bytes, the counts before each word within it, so
+/// that a test reads one block and a rank one block and one entry, both found by shifts of
+/// the bit's index, and pop-counts one word. 1.25 bits per bit. (Blocks of 192 bits with the
+/// counts inside, 1.33 bits per bit, took a division by 192 and a dependent read of the
+/// word's count on every rank: coherent lookups through an accessor 1.04-1.10x slower; a
+/// word beside a 32-bit count, padded to 16 bytes, cost 2 bits per bit: 0.2 bytes per leaf
+/// more on a painted tree.)
 #[derive(Debug, Clone, Default, PartialEq)]
 struct RankBits {
     blocks: Vec<RankBlock>,
+    /// Per block: bits 0..32 the set bits before it, byte 4 + w the set bits of the block
+    /// before its word w (byte 4 is 0).
+    dir: Vec<u64>,
     len: usize,
 }
 
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 #[repr(C, align(32))]
 struct RankBlock {
-    words: [u64; 3],
-    /// Set bits before this block.
-    rank: u32,
-    /// Set bits of the block before each of its words (0, then at most 64 and 128).
-    sub: [u8; 3],
+    words: [u64; 4],
 }
 
 /// Bits per [`RankBlock`].
-const RANK_BLOCK: usize = 192;
+const RANK_BLOCK: usize = 256;
 
 impl RankBits {
     fn from_bits(bits: &[bool]) -> RankBits {
@@ -60,13 +63,16 @@ impl RankBits {
             }
         }
         let mut acc = 0u32;
-        for b in &mut blocks {
-            b.rank = acc;
-            let [w0, w1, w2] = b.words.map(u64::count_ones);
-            b.sub = [0, w0 as u8, (w0 + w1) as u8];
-            acc += w0 + w1 + w2;
-        }
-        RankBits { blocks, len: bits.len() }
+        let dir = blocks
+            .iter()
+            .map(|b| {
+                let [w0, w1, w2, w3] = b.words.map(u64::count_ones);
+                let d = u64::from(acc) | u64::from(w0) << 40 | u64::from(w0 + w1) << 48 | u64::from(w0 + w1 + w2) << 56;
+                acc += w0 + w1 + w2 + w3;
+                d
+            })
+            .collect();
+        RankBits { blocks, dir, len: bits.len() }
     }
 
     #[inline(always)]
@@ -77,11 +83,11 @@ impl RankBits {
     /// Number of set bits before `i`, and bit `i`.
     #[inline(always)]
     fn rank_get(&self, i: usize) -> (usize, bool) {
-        let b = &self.blocks[i / RANK_BLOCK];
-        let w = (i % RANK_BLOCK) >> 6;
-        let word = b.words[w];
+        let word = self.blocks[i / RANK_BLOCK].words[(i % RANK_BLOCK) >> 6];
+        let d = self.dir[i / RANK_BLOCK];
+        let sub = (d >> (32 + 8 * ((i % RANK_BLOCK) >> 6))) & 0xff;
         let below = word & ((1u64 << (i & 63)) - 1);
-        ((b.rank + u32::from(b.sub[w]) + below.count_ones()) as usize, word >> (i & 63) & 1 != 0)
+        ((d as u32 as u64 + sub + u64::from(below.count_ones())) as usize, word >> (i & 63) & 1 != 0)
     }
 
     /// Number of set bits before `i`.
@@ -97,7 +103,7 @@ impl RankBits {
     }
 
     fn bytes(&self) -> usize {
-        self.blocks.len() * std::mem::size_of::<RankBlock>()
+        self.blocks.len() * std::mem::size_of::<RankBlock>() + self.dir.len() * 8
     }
 }
 
@@ -1510,7 +1516,7 @@ mod tests {
     fn rank_bits_rank_counts_the_bits_below() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(20022);
         // Lengths at and across the blocks' and words' ends, sparse to full.
-        for (len, p) in [(1, 1.0), (63, 0.5), (64, 1.0), (191, 0.5), (192, 1.0), (193, 0.7), (4000, 0.05), (5000, 0.99)]
+        for (len, p) in [(1, 1.0), (63, 0.5), (64, 1.0), (255, 0.5), (256, 1.0), (257, 0.7), (4000, 0.05), (5000, 0.99)]
         {
             let bits: Vec<bool> = (0..len).map(|_| rng.gen_bool(p)).collect();
             let r = RankBits::from_bits(&bits);
@@ -1522,7 +1528,7 @@ mod tests {
                 assert!(std::ptr::eq(r.block_of(i).unwrap(), &r.blocks[i / RANK_BLOCK]));
                 below += usize::from(bit);
             }
-            assert_eq!(r.bytes(), len.div_ceil(RANK_BLOCK) * 32, "32 bytes a block");
+            assert_eq!(r.bytes(), len.div_ceil(RANK_BLOCK) * 40, "32 bytes a block and 8 of directory");
         }
         // A block never crosses a cache line.
         let r = RankBits::from_bits(&[true; 1000]);
