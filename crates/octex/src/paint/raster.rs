@@ -120,13 +120,51 @@ const BIN_PX: u32 = 32;
 /// Pieces spanning more bins than this go to the always-checked list (large on screen).
 const MAX_BINS_PER_PIECE: u32 = 16;
 
-/// A screen-space grid of the pieces (compressed rows: `start[b]..start[b + 1]` in `items`).
+/// Lists of piece indices by bucket (a screen bin, a band of rows), as compressed rows:
+/// bucket `b`'s are `items[start[b]..start[b + 1]]`, in the pieces' order.
+#[derive(Debug, Clone, Default)]
+struct Lists {
+    start: Vec<u32>,
+    items: Vec<u32>,
+}
+
+impl Lists {
+    /// The lists of `n` buckets from each piece's range (`None`: in no bucket), the buckets
+    /// of a range given by `each(range, f)` calling `f(bucket)`: a counting sort, each range
+    /// worked out once by the caller for both passes.
+    fn build<R>(n: usize, ranges: &[Option<R>], each: impl Fn(&R, &mut dyn FnMut(usize))) -> Lists {
+        let mut start = vec![0u32; n + 1];
+        for r in ranges.iter().flatten() {
+            each(r, &mut |b| start[b + 1] += 1);
+        }
+        for b in 0..n {
+            start[b + 1] += start[b];
+        }
+        let mut at = start.clone();
+        let mut items = vec![0u32; start[n] as usize];
+        for (i, r) in ranges.iter().enumerate() {
+            if let Some(r) = r {
+                each(r, &mut |b| {
+                    items[at[b] as usize] = i as u32;
+                    at[b] += 1;
+                });
+            }
+        }
+        Lists { start, items }
+    }
+
+    /// Bucket `b`'s piece indices.
+    fn of(&self, b: usize) -> &[u32] {
+        &self.items[self.start[b] as usize..self.start[b + 1] as usize]
+    }
+}
+
+/// A screen-space grid of the pieces.
 #[derive(Debug, Clone, Default)]
 struct Bins {
     cols: u32,
     rows: u32,
-    start: Vec<u32>,
-    items: Vec<u32>,
+    lists: Lists,
     large: Vec<u32>,
 }
 
@@ -139,10 +177,7 @@ impl Bins {
     fn new(pieces: &[Piece], width: u32, height: u32) -> Bins {
         let cols = width.div_ceil(BIN_PX).max(1);
         let rows = height.div_ceil(BIN_PX).max(1);
-        let n = (cols * rows) as usize;
-        let mut count = vec![0u32; n + 1];
         let mut large = Vec::new();
-        // Each piece's bin range, worked out once for both passes.
         let ranges: Vec<Option<(u32, u32, u32, u32)>> = pieces
             .iter()
             .enumerate()
@@ -153,31 +188,17 @@ impl Bins {
                     large.push(i as u32);
                     return None;
                 }
-                for by in by0..=by1 {
-                    for bx in bx0..=bx1 {
-                        count[(by * cols + bx) as usize + 1] += 1;
-                    }
-                }
                 Some(r)
             })
             .collect();
-        for b in 0..n {
-            count[b + 1] += count[b];
-        }
-        let mut at = count.clone();
-        let mut items = vec![0u32; count[n] as usize];
-        for (i, r) in ranges.iter().enumerate() {
-            if let Some((bx0, by0, bx1, by1)) = *r {
-                for by in by0..=by1 {
-                    for bx in bx0..=bx1 {
-                        let b = (by * cols + bx) as usize;
-                        items[at[b] as usize] = i as u32;
-                        at[b] += 1;
-                    }
+        let lists = Lists::build((cols * rows) as usize, &ranges, |&(bx0, by0, bx1, by1), f| {
+            for by in by0..=by1 {
+                for bx in bx0..=bx1 {
+                    f((by * cols + bx) as usize);
                 }
             }
-        }
-        Bins { cols, rows, start: count, items, large }
+        });
+        Bins { cols, rows, lists, large }
     }
 
     /// Indices of the pieces that may overlap `rect`, sorted and without repeats.
@@ -188,8 +209,7 @@ impl Bins {
             let by1 = ((rect.y1 - 1) / BIN_PX).min(self.rows - 1);
             for by in (rect.y0 / BIN_PX).min(by1)..=by1 {
                 for bx in (rect.x0 / BIN_PX).min(bx1)..=bx1 {
-                    let b = (by * self.cols + bx) as usize;
-                    out.extend_from_slice(&self.items[self.start[b] as usize..self.start[b + 1] as usize]);
+                    out.extend_from_slice(self.lists.of((by * self.cols + bx) as usize));
                 }
             }
         }
@@ -437,52 +457,20 @@ impl DepthBuffer {
     }
 }
 
-/// The candidates of each band of [`BAND_ROWS`] rows of `rect`, by index into the
-/// candidates, in their order (compressed rows: band `b`'s are `items[start[b]..start[b + 1]]`).
-struct BandLists {
-    start: Vec<u32>,
-    items: Vec<u32>,
-}
-
-impl BandLists {
-    fn of(&self, band: usize) -> &[u32] {
-        &self.items[self.start[band] as usize..self.start[band + 1] as usize]
-    }
-}
-
-/// Sorts `pieces` into the bands of `rect` whose pixel centres their screen bounds may
-/// cover (`draw_piece` clips to the band): a full view's band looks at the few thousand
-/// pieces in its rows, not at every piece of the model.
-fn by_band(pieces: &[&Piece], rect: &ScreenRect) -> BandLists {
-    let n = rect.height().div_ceil(BAND_ROWS) as usize;
-    let range = |p: &Piece| {
-        let r = ScreenRect::covering(p.min, p.max, rect.x1, rect.y1);
-        let (y0, y1) = (r.y0.max(rect.y0), r.y1);
-        (y0 < y1 && r.x0.max(rect.x0) < r.x1)
-            .then(|| (((y0 - rect.y0) / BAND_ROWS) as usize, ((y1 - 1 - rect.y0) / BAND_ROWS) as usize))
-    };
-    let mut start = vec![0u32; n + 1];
-    for p in pieces {
-        if let Some((b0, b1)) = range(p) {
-            for b in b0..=b1 {
-                start[b + 1] += 1;
-            }
-        }
-    }
-    for b in 0..n {
-        start[b + 1] += start[b];
-    }
-    let mut at = start.clone();
-    let mut items = vec![0u32; start[n] as usize];
-    for (i, p) in pieces.iter().enumerate() {
-        if let Some((b0, b1)) = range(p) {
-            for b in b0..=b1 {
-                items[at[b] as usize] = i as u32;
-                at[b] += 1;
-            }
-        }
-    }
-    BandLists { start, items }
+/// Sorts `pieces` into the bands of [`BAND_ROWS`] rows of `rect` whose pixel centres their
+/// screen bounds may cover (`draw_piece` clips to the band): a full view's band looks at the
+/// few thousand pieces in its rows, not at every piece of the model.
+fn by_band(pieces: &[&Piece], rect: &ScreenRect) -> Lists {
+    let ranges: Vec<Option<(usize, usize)>> = pieces
+        .iter()
+        .map(|p| {
+            let r = ScreenRect::covering(p.min, p.max, rect.x1, rect.y1);
+            let (y0, y1) = (r.y0.max(rect.y0), r.y1);
+            (y0 < y1 && r.x0.max(rect.x0) < r.x1)
+                .then(|| (((y0 - rect.y0) / BAND_ROWS) as usize, ((y1 - 1 - rect.y0) / BAND_ROWS) as usize))
+        })
+        .collect();
+    Lists::build(rect.height().div_ceil(BAND_ROWS) as usize, &ranges, |&(b0, b1), f| (b0..=b1).for_each(&mut *f))
 }
 
 /// Draws one piece into a band's buffers (row-major over `band`).

@@ -4,8 +4,9 @@
 //! checks the order while it counts what each chunk holds (nodes, sample holders, groups of
 //! area shares); elsewhere (a painted tree) the order is listed first, a level at a time on
 //! every core, each node's record gathered beside its slot (16 bytes a node while the file
-//! is written), and the chunks are runs of the list. The sections are then built chunk by chunk, each chunk writing its own part of each
-//! byte plane at the offsets the counts before it give. The bytes are the one-at-a-time
+//! is written), and the chunks are runs of the list. The sections are then built chunk by
+//! chunk, each chunk writing its own part of each byte plane at the offsets the counts
+//! before it give. The bytes are the one-at-a-time
 //! walk's, bit for bit (tests in `super::tests`).
 
 use rayon::prelude::*;
