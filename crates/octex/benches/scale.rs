@@ -35,7 +35,9 @@
 //! threads deciding anything): the same seed gives the same tree, stroke for stroke. Each
 //! figure is the minimum over `OCTEX_SCALE_ROUNDS` interleaved rounds (the machine is
 //! shared). The soak run paints scripted strokes with undos and redos in between on one
-//! model and prints dab time and memory every 1,000 strokes. Beside each minimum wall time
+//! model and prints, every 1,000 strokes, the mean stroke time, the mean over the places
+//! painted of each place's fastest stroke (the same strokes' cost, less moved by a busy
+//! machine's slow stretches), a probe dab's time and memory. Beside each minimum wall time
 //! the bench prints the minimum CPU time of the process's threads over the same rounds
 //! (Linux; parallel phases count every core's time; ticks of a few ms), which varies less
 //! with the load.
@@ -404,22 +406,30 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
     let mut window = Duration::ZERO;
     let mut window_cpu = Duration::ZERO;
     let mut count = 0u32;
+    // Each place's fastest stroke of the window (wall, cpu): the same strokes' cost, which a
+    // busy machine's slow stretches raise less than they raise the mean.
+    let mut fastest = vec![(Duration::MAX, Duration::MAX); places.len()];
     let every: usize = env_or("OCTEX_SCALE_SOAK_EVERY", "1000").parse().expect("OCTEX_SCALE_SOAK_EVERY: an integer");
     let every = every.max(1);
     let t_all = Instant::now();
     println!(
-        "soak: {strokes} strokes from {} places; every {every}: strokes, nodes, slots, slots out of place, compactions, mean stroke ms (cpu), probe dab ms (min of 3; cpu), editable MB, journal MB (undo steps), RSS MB",
+        "soak: {strokes} strokes from {} places; every {every}: strokes, nodes, slots, slots out of place, compactions, mean stroke ms (cpu), \
+         places' fastest ms (cpu; the mean over the places painted in the window of each one's fastest stroke there), \
+         probe dab ms (min of 3; cpu), editable MB, journal MB (undo steps), RSS MB",
         places.len()
     );
     for i in 1..=strokes {
-        let (view, shape) = &places[(rng.next() % places.len() as u64) as usize];
+        let place = (rng.next() % places.len() as u64) as usize;
+        let (view, shape) = &places[place];
         let mut st = shape.clone();
         st.brush.color = BrushColor::Rgb([rng.f(), rng.f(), rng.f()]);
         let c0 = cpu_time();
         let t0 = Instant::now();
         session.apply_stroke(&views[*view], &st, &settings).unwrap();
-        window += t0.elapsed();
-        window_cpu += cpu_time().saturating_sub(c0);
+        let (wall, cpu) = (t0.elapsed(), cpu_time().saturating_sub(c0));
+        window += wall;
+        window_cpu += cpu;
+        fastest[place] = (fastest[place].0.min(wall), fastest[place].1.min(cpu));
         count += 1;
         match rng.next() % 10 {
             0 => {
@@ -448,8 +458,12 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
                 session.undo();
             }
             session.set_compaction(policy);
+            let seen: Vec<_> = fastest.iter().filter(|f| f.0 != Duration::MAX).collect();
+            let fastest_ms = |pick: fn(&(Duration, Duration)) -> Duration| {
+                seen.iter().map(|f| ms(pick(f))).sum::<f64>() / seen.len().max(1) as f64
+            };
             println!(
-                "  {:>6} {:>9} {:>9} {:>9} {:>4} {:>8.2} ({:>7.2}) {:>8.2} ({:>7.2}) {:>8.1} {:>8.1} ({:>4}) {:>8.1}",
+                "  {:>6} {:>9} {:>9} {:>9} {:>4} {:>8.2} ({:>7.2}) {:>8.2} ({:>7.2}) {:>8.2} ({:>7.2}) {:>8.1} {:>8.1} ({:>4}) {:>8.1}",
                 i,
                 session.octex().node_count(),
                 session.octex().stats().slots,
@@ -457,6 +471,8 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
                 session.compactions(),
                 ms(window) / count as f64,
                 ms(window_cpu) / count as f64,
+                fastest_ms(|f| f.0),
+                fastest_ms(|f| f.1),
                 ms(probe_t),
                 ms(probe_cpu),
                 session.octex().memory().total() as f64 / 1e6,
@@ -467,6 +483,7 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
             window = Duration::ZERO;
             window_cpu = Duration::ZERO;
             count = 0;
+            fastest.fill((Duration::MAX, Duration::MAX));
         }
     }
     println!("soak: {:.1} s in all, {} compactions", t_all.elapsed().as_secs_f64(), session.compactions());
