@@ -56,9 +56,9 @@ pub(crate) fn to_bytes_walked(octex: &Octex) -> Result<Vec<u8>> {
 }
 
 /// A tree checked for saving, with its small sections built: [`Encoded::write_to`] builds
-/// the large ones (TREE, AREA, SMPL) in turn, each compressed while the next is built and
-/// written before the one after is built, so that the writer's buffers beside the tree are
-/// at most two raw sections and one compressed (a bake of a 4096^2 atlas held 85 MB of buffers beside its tree
+/// the large ones (TREE, then SMPL, then AREA; written in the file's order) in turn, each
+/// compressed while the next is built, so that the writer's buffers beside the tree are at
+/// most three sections, one or two of them compressed (a bake of a 4096^2 atlas held 85 MB of buffers beside its tree
 /// when the breadth-first order and every compressed section were held to the end).
 pub(crate) struct Encoded<'a> {
     octex: &'a Octex,
@@ -215,17 +215,23 @@ impl Encoded<'_> {
         write_section(w, tag::META, &self.meta)?;
         write_section(w, tag::CHAN, &self.chan)?;
         // Each large section compresses on one core while the next is built on the other
-        // (as before the writer streamed): at most two raw sections and one compressed are
-        // held at once, each freed once written.
+        // (as before the writer streamed): at most two raw sections and one compressed, or
+        // one raw and two compressed, are held at once, each freed once written. SMPL is
+        // built before AREA and held, compressed, until AREA is written: the compression
+        // that runs alone at the end is AREA's, which takes about half the time of SMPL's
+        // (a 5 M-node painted tree: 27-50 against 60-75 ms), and the bake's peak is lower
+        // (the spider's 4096^2 GLB: 306.4-306.6 -> 292.7-294.3 MB).
         let tree = self.tree_section();
-        let (tree_stored, area) = rayon::join(|| compress(&tree), || self.area_section());
+        let (tree_stored, smpl) = rayon::join(|| compress(&tree), || self.samples_section());
         write_stored(w, tag::TREE, tree.len(), &tree_stored)?;
         drop((tree, tree_stored));
-        let (area_stored, smpl) = rayon::join(|| compress(&area), || self.samples_section());
-        write_stored(w, tag::AREA, area.len(), &area_stored)?;
-        drop((area, area_stored));
-        write_section(w, tag::SMPL, &smpl)?;
+        let (smpl_stored, area) = rayon::join(|| compress(&smpl), || self.area_section());
+        let smpl_len = smpl.len();
         drop(smpl);
+        write_section(w, tag::AREA, &area)?;
+        drop(area);
+        write_stored(w, tag::SMPL, smpl_len, &smpl_stored)?;
+        drop(smpl_stored);
         write_section(w, tag::TAGS, &self.tags)
     }
 
