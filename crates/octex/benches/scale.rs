@@ -11,6 +11,7 @@
 //! OCTEX_SCALE_ROUNDS=5 OCTEX_SCALE_SEED=1 OCTEX_SCALE_MODEL=path/to/mesh.off ...
 //! OCTEX_SCALE_SOAK=20000 cargo bench -p octex --bench scale   # the soak run instead
 //! OCTEX_SCALE_SOAK_COMPACT=0 ...                           # the soak, the session never compacting
+//! OCTEX_SCALE_SOAK_RATIO=0.5 ...                          # the soak, compacting at that CompactPolicy::ratio
 //! OCTEX_SCALE_SOAK_EVERY=200 ...                            # the soak's rows every 200 strokes (1000)
 //! OCTEX_SCALE_CACHE=0 ...                                  # grow again, ignore the cache
 //! OCTEX_SCALE_MEMORY=0 ...                                 # times only: no memory, pack, save
@@ -393,6 +394,9 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
     let mut session = Session::new(tex, s.clone());
     if env_or("OCTEX_SCALE_SOAK_COMPACT", "1") == "0" {
         session.set_compaction(None);
+    } else if let Ok(r) = std::env::var("OCTEX_SCALE_SOAK_RATIO") {
+        let ratio = r.parse().expect("OCTEX_SCALE_SOAK_RATIO: a number");
+        session.set_compaction(Some(CompactPolicy { ratio, ..CompactPolicy::default() }));
     }
     let mut rng = Rng(seed);
     let extent = s.bounds().extent().max_element();
