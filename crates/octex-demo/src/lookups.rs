@@ -89,7 +89,7 @@ pub(crate) fn run(ctx: &Ctx<'_>, sq: &Square) -> Result<Section, DemoError> {
         rows.push((format!("filtered, {order}, batched: sample_into (2D: trilinear)"), per(t[1]), per(t[5])));
     }
     // The same random points in one batch: one core's loop in input order beside the
-    // Morton-sorted batch on all cores.
+    // batch on all cores in any order (sample_many).
     let flat: Vec<[f32; 3]> = random.iter().map(|(p, _)| p.to_array()).collect();
     let mut out = vec![0.0f32; flat.len() * 3];
     let mut out2 = out.clone();
@@ -122,12 +122,14 @@ pub(crate) fn run(ctx: &Ctx<'_>, sq: &Square) -> Result<Section, DemoError> {
          before. The batched rows look up the same points in one sample_into call on one core: 16 \
          lookups descend side by side, each lane with a cached path of its own, so that their cache \
          misses overlap as a 2D texture's do. The batched table looks up the random points in one call: \
-         sample_many sorts them by Morton code first.",
+         sample_many sorts them by Morton code first in trees of 8 MiB or more, and looks them up \
+         as par_sample_into does in smaller ones, which stay in cache (this square's {} bytes).",
         side * side,
         sq.side,
         sq.side,
         ctx.rounds(15),
-        packed.grid_depth().map_or("none".to_string(), |d| d.to_string())
+        packed.grid_depth().map_or("none".to_string(), |d| d.to_string()),
+        packed.memory_bytes()
     ));
     let mut table = Table::new("Nanoseconds per lookup", &["", "2D texture", "octex", "octex / 2D"]);
     for (label, a, b) in rows {
@@ -144,7 +146,7 @@ pub(crate) fn run(ctx: &Ctx<'_>, sq: &Square) -> Result<Section, DemoError> {
     for (label, k) in [
         ("one core, input order (sample_into)", 0),
         ("all cores, input order (par_sample_into)", 1),
-        ("all cores, Morton-sorted (sample_many)", 2),
+        ("all cores, any order (sample_many)", 2),
     ] {
         b.row(label, &[per(t[k]), t[0] / t[k]]);
     }

@@ -27,6 +27,12 @@ use crate::tree::Filter;
 /// lookups), small enough to balance load across cores.
 const CHUNK_POINTS: usize = 4096;
 
+/// Packed trees from this size on are large enough that [`PackedOctex::sample_many`]'s
+/// sort pays for its box lookups (a share of a server's last-level cache: on this project's
+/// machine, 32 MiB of L3, a painted 1 M-node tree of 4.9 MB looked up 1.1x faster unsorted
+/// and a painted 5 M-node tree of 24.6 MB 1.2x faster sorted).
+const SORT_FROM_BYTES: usize = 8 << 20;
+
 /// The filter widths of a batch of lookups (model units; 0 = the finest detail).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Footprints<'a> {
@@ -209,7 +215,9 @@ impl PackedOctex {
     ///
     /// Use it for scattered points (a point cloud, a shuffled batch, texels of a texture
     /// atlas); points already coherent (scan lines) gain less from the sort than it costs
-    /// and [`PackedOctex::par_sample_into`] suits them better.
+    /// and [`PackedOctex::par_sample_into`] suits them better. Box lookups in a tree small
+    /// enough to stay in cache (under 8 MiB packed) are not sorted: the sort buys no locality
+    /// there, and they run as [`PackedOctex::par_sample_into`] runs them.
     ///
     /// # Errors
     /// As [`PackedOctex::sample_into`]; nothing is written to `out` then.
@@ -241,9 +249,30 @@ impl PackedOctex {
         filter: Filter,
         out: &mut [f32],
     ) -> Result<()> {
+        self.sample_many_sorting_from(channel, points, normals, footprints, filter, out, SORT_FROM_BYTES)
+    }
+
+    /// [`PackedOctex::sample_many_with`], its box lookups sorted only in trees of `sort_from`
+    /// packed bytes or more (the tests take both ways with 0 and `usize::MAX`).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn sample_many_sorting_from(
+        &self,
+        channel: usize,
+        points: &[[f32; 3]],
+        normals: Option<&[[f32; 3]]>,
+        footprints: Footprints,
+        filter: Filter,
+        out: &mut [f32],
+        sort_from: usize,
+    ) -> Result<()> {
         let c = self.check_batch(channel, points, normals, footprints, out)?;
-        if u32::try_from(points.len()).is_err() {
-            // Indices would not fit the sort keys; the values are the same unsorted.
+        // Indices that would not fit the sort keys, or box lookups in a tree that stays in
+        // cache (see [`SORT_FROM_BYTES`]: the sort buys no locality there, and took two
+        // fifths of the call on the lookup benchmark's square): the values are the same
+        // unsorted. Smooth lookups are sorted whatever the tree's size: their cell cache
+        // needs neighbouring points one after the other.
+        let in_cache = filter == Filter::Box && self.memory_bytes() < sort_from;
+        if u32::try_from(points.len()).is_err() || in_cache {
             self.par_sample_into_with(channel, points, normals, footprints, filter, out)?;
             return Ok(());
         }
@@ -476,17 +505,27 @@ mod tests {
             .collect();
         let normals: Vec<[f32; 3]> = pts.iter().map(|p| if rng.gen_bool(0.5) { *p } else { [0.0; 3] }).collect();
         let widths: Vec<f32> = (0..n).map(|_| if rng.gen_bool(0.3) { 0.0 } else { rng.gen_range(0.0..0.2) }).collect();
-        for (channel, c) in [(0usize, 3usize), (1, 1)] {
-            let mut a = vec![-1.0; n * c];
-            t.sample_many(channel, &pts, Some(&normals), Footprints::PerPoint(&widths), &mut a).unwrap();
-            for (i, p) in pts.iter().enumerate() {
-                let v = t.filtered(Vec3::from_array(*p), Some(Vec3::from_array(normals[i])), widths[i], channel);
-                assert_eq!(&a[i * c..i * c + c], &v[..c], "point {i}");
-            }
-            let mut b = vec![-1.0; n * c];
-            t.sample_many(channel, &pts, None, Footprints::Uniform(0.0), &mut b).unwrap();
-            for (i, p) in pts.iter().enumerate() {
-                assert_eq!(&b[i * c..i * c + c], &t.lookup(Vec3::from_array(*p), None, channel)[..c], "point {i}");
+        // Sorted (the tree counts as large), unsorted (as small), and as the tree's size has it.
+        assert!(t.memory_bytes() < SORT_FROM_BYTES, "the painted sphere stays in cache");
+        let ways: [&dyn Fn(usize, &[[f32; 3]], Option<&[[f32; 3]]>, Footprints, &mut [f32]); 3] = [
+            &|ch, p, n, f, o| t.sample_many_sorting_from(ch, p, n, f, Filter::Box, o, 0).unwrap(),
+            &|ch, p, n, f, o| t.sample_many_sorting_from(ch, p, n, f, Filter::Box, o, usize::MAX).unwrap(),
+            &|ch, p, n, f, o| t.sample_many(ch, p, n, f, o).unwrap(),
+        ];
+        for (w, many) in ways.iter().enumerate() {
+            for (channel, c) in [(0usize, 3usize), (1, 1)] {
+                let mut a = vec![-1.0; n * c];
+                many(channel, &pts, Some(&normals), Footprints::PerPoint(&widths), &mut a);
+                for (i, p) in pts.iter().enumerate() {
+                    let v = t.filtered(Vec3::from_array(*p), Some(Vec3::from_array(normals[i])), widths[i], channel);
+                    assert_eq!(&a[i * c..i * c + c], &v[..c], "way {w}, point {i}");
+                }
+                let mut b = vec![-1.0; n * c];
+                many(channel, &pts, None, Footprints::Uniform(0.0), &mut b);
+                for (i, p) in pts.iter().enumerate() {
+                    let want = &t.lookup(Vec3::from_array(*p), None, channel)[..c];
+                    assert_eq!(&b[i * c..i * c + c], want, "way {w}, point {i}");
+                }
             }
         }
         let mut out = vec![7.0; 3];
