@@ -507,21 +507,23 @@ mod tests {
         let widths: Vec<f32> = (0..n).map(|_| if rng.gen_bool(0.3) { 0.0 } else { rng.gen_range(0.0..0.2) }).collect();
         // Sorted (the tree counts as large), unsorted (as small), and as the tree's size has it.
         assert!(t.memory_bytes() < SORT_FROM_BYTES, "the painted sphere stays in cache");
-        let ways: [&dyn Fn(usize, &[[f32; 3]], Option<&[[f32; 3]]>, Footprints, &mut [f32]); 3] = [
-            &|ch, p, n, f, o| t.sample_many_sorting_from(ch, p, n, f, Filter::Box, o, 0).unwrap(),
-            &|ch, p, n, f, o| t.sample_many_sorting_from(ch, p, n, f, Filter::Box, o, usize::MAX).unwrap(),
-            &|ch, p, n, f, o| t.sample_many(ch, p, n, f, o).unwrap(),
-        ];
-        for (w, many) in ways.iter().enumerate() {
+        for (w, sort_from) in [Some(0), Some(usize::MAX), None].into_iter().enumerate() {
+            let many = |channel: usize, normals: Option<&[[f32; 3]]>, fp: Footprints, out: &mut [f32]| {
+                match sort_from {
+                    Some(from) => t.sample_many_sorting_from(channel, &pts, normals, fp, Filter::Box, out, from),
+                    None => t.sample_many(channel, &pts, normals, fp, out),
+                }
+                .unwrap()
+            };
             for (channel, c) in [(0usize, 3usize), (1, 1)] {
                 let mut a = vec![-1.0; n * c];
-                many(channel, &pts, Some(&normals), Footprints::PerPoint(&widths), &mut a);
+                many(channel, Some(&normals), Footprints::PerPoint(&widths), &mut a);
                 for (i, p) in pts.iter().enumerate() {
                     let v = t.filtered(Vec3::from_array(*p), Some(Vec3::from_array(normals[i])), widths[i], channel);
                     assert_eq!(&a[i * c..i * c + c], &v[..c], "way {w}, point {i}");
                 }
                 let mut b = vec![-1.0; n * c];
-                many(channel, &pts, None, Footprints::Uniform(0.0), &mut b);
+                many(channel, None, Footprints::Uniform(0.0), &mut b);
                 for (i, p) in pts.iter().enumerate() {
                     let want = &t.lookup(Vec3::from_array(*p), None, channel)[..c];
                     assert_eq!(&b[i * c..i * c + c], want, "way {w}, point {i}");
