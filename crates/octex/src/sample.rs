@@ -33,6 +33,21 @@ const CHUNK_POINTS: usize = 4096;
 /// and a painted 5 M-node tree of 24.6 MB 1.2x faster sorted).
 const SORT_FROM_BYTES: usize = 8 << 20;
 
+#[cfg(test)]
+thread_local! {
+    /// The tests' [`SORT_FROM_BYTES`], to take both ways on one small tree (read on the
+    /// calling thread, before any task starts).
+    static SORT_FROM: std::cell::Cell<usize> = const { std::cell::Cell::new(SORT_FROM_BYTES) };
+}
+
+/// Packed bytes from which [`PackedOctex::sample_many`] sorts box lookups.
+fn sort_from() -> usize {
+    #[cfg(test)]
+    return SORT_FROM.with(|s| s.get());
+    #[cfg(not(test))]
+    SORT_FROM_BYTES
+}
+
 /// The filter widths of a batch of lookups (model units; 0 = the finest detail).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Footprints<'a> {
@@ -249,29 +264,13 @@ impl PackedOctex {
         filter: Filter,
         out: &mut [f32],
     ) -> Result<()> {
-        self.sample_many_sorting_from(channel, points, normals, footprints, filter, out, SORT_FROM_BYTES)
-    }
-
-    /// [`PackedOctex::sample_many_with`], its box lookups sorted only in trees of `sort_from`
-    /// packed bytes or more (the tests take both ways with 0 and `usize::MAX`).
-    #[allow(clippy::too_many_arguments)]
-    pub(crate) fn sample_many_sorting_from(
-        &self,
-        channel: usize,
-        points: &[[f32; 3]],
-        normals: Option<&[[f32; 3]]>,
-        footprints: Footprints,
-        filter: Filter,
-        out: &mut [f32],
-        sort_from: usize,
-    ) -> Result<()> {
         let c = self.check_batch(channel, points, normals, footprints, out)?;
         // Indices that would not fit the sort keys, or box lookups in a tree that stays in
         // cache (see [`SORT_FROM_BYTES`]: the sort buys no locality there, and took two
         // fifths of the call on the lookup benchmark's square): the values are the same
         // unsorted. Smooth lookups are sorted whatever the tree's size: their cell cache
         // needs neighbouring points one after the other.
-        let in_cache = filter == Filter::Box && self.memory_bytes() < sort_from;
+        let in_cache = filter == Filter::Box && self.memory_bytes() < sort_from();
         if u32::try_from(points.len()).is_err() || in_cache {
             self.par_sample_into_with(channel, points, normals, footprints, filter, out)?;
             return Ok(());
@@ -507,13 +506,10 @@ mod tests {
         let widths: Vec<f32> = (0..n).map(|_| if rng.gen_bool(0.3) { 0.0 } else { rng.gen_range(0.0..0.2) }).collect();
         // Sorted (the tree counts as large), unsorted (as small), and as the tree's size has it.
         assert!(t.memory_bytes() < SORT_FROM_BYTES, "the painted sphere stays in cache");
-        for (w, sort_from) in [Some(0), Some(usize::MAX), None].into_iter().enumerate() {
+        for (w, from) in [Some(0), Some(usize::MAX), None].into_iter().enumerate() {
+            SORT_FROM.with(|s| s.set(from.unwrap_or(SORT_FROM_BYTES)));
             let many = |channel: usize, normals: Option<&[[f32; 3]]>, fp: Footprints, out: &mut [f32]| {
-                match sort_from {
-                    Some(from) => t.sample_many_sorting_from(channel, &pts, normals, fp, Filter::Box, out, from),
-                    None => t.sample_many(channel, &pts, normals, fp, out),
-                }
-                .unwrap()
+                t.sample_many(channel, &pts, normals, fp, out).unwrap()
             };
             for (channel, c) in [(0usize, 3usize), (1, 1)] {
                 let mut a = vec![-1.0; n * c];
