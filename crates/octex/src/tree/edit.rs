@@ -471,7 +471,7 @@ pub(crate) struct Collapsed {
     /// Blocks (first slot, size) in the order they are freed; each root owns a range.
     pub blocks: Vec<(u32, u8)>,
     /// Collapsed root -> (its range of `blocks`, nodes its subtree loses).
-    pub roots: std::collections::HashMap<u32, (u32, u32, u32)>,
+    pub roots: rustc_hash::FxHashMap<u32, (u32, u32, u32)>,
 }
 
 /// Whether two values of a channel of type `ty` count as equal for a prune epsilon `eps`,

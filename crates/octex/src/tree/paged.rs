@@ -9,7 +9,7 @@
 //! (copy-on-write of touched node blocks), not the tree, and undo and redo are exact by
 //! construction: they swap whole trees, whatever paint, prune and filter refresh wrote inside.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 
@@ -593,7 +593,7 @@ impl<V: Clone> Clone for MapPage<V> {
 
 impl<V> Default for MapPage<V> {
     fn default() -> Self {
-        MapPage { map: HashMap::new(), bytes: AtomicUsize::new(UNCOUNTED) }
+        MapPage { map: HashMap::default(), bytes: AtomicUsize::new(UNCOUNTED) }
     }
 }
 
