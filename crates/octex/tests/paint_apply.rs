@@ -358,3 +358,49 @@ fn pruning_is_lossless_by_default_and_prunes_when_asked() {
     paint_with(&mut merged, &s, &cam, dim, &[[256.0, 256.0]], &one_step);
     assert_eq!(merged.node_count(), 1);
 }
+
+/// A dab larger than the image paints what the image shows and nothing past its edge: where
+/// the model runs off the image, the surface that projects more than 2.5 px beyond the
+/// border (a leaf of about a pixel reaches up to sqrt(3) px) stays white. Cells the border
+/// crosses hold pixels on one side only, all painted: taken whole, each spilled the paint up
+/// to a cell's width past the border.
+#[test]
+fn a_dab_over_the_whole_image_paints_nothing_past_its_border() {
+    let (m, s, mut tex) = white("sphere");
+    // Looking past the sphere's centre from close by: its left part lies off the image.
+    let cam = Camera::new(Vec3::new(0.0, 0.0, 2.2), Vec3::new(0.9, 0.0, 0.0), Vec3::Y, 200, 160);
+    paint(&mut tex, &s, &cam, hard([1.0, 0.0, 0.0], 400.0), &[[100.0, 80.0]]);
+    let sm = cam.screen_from_model();
+    let (mut outside, mut painted_outside, mut inside_red) = (0, Vec::new(), 0);
+    for (i, tri) in m.triangles.iter().enumerate() {
+        let v = [m.positions[tri[0] as usize], m.positions[tri[1] as usize], m.positions[tri[2] as usize]];
+        let n = (v[1] - v[0]).cross(v[2] - v[0]).normalize();
+        for (a, b) in [(0.2f32, 0.2f32), (0.6, 0.2), (0.2, 0.6), (1.0 / 3.0, 1.0 / 3.0)] {
+            let p = v[0] + (v[1] - v[0]) * a + (v[2] - v[0]) * b;
+            if n.dot(cam.eye - p) <= 0.0 {
+                continue; // facing away
+            }
+            let Some(q) = Camera::project_with(&sm, p) else { continue };
+            let value = tex.get_value(p, Some(n), 0);
+            let beyond = (-q.x).max(q.x - 200.0).max(-q.y).max(q.y - 160.0);
+            if beyond > 2.5 {
+                outside += 1;
+                if !close(value, WHITE, 0.01) {
+                    painted_outside.push((i, q.x, q.y, value));
+                }
+            } else if beyond < -3.0 && close(value, RED, 0.01) {
+                inside_red += 1;
+            }
+        }
+    }
+    assert!(
+        outside > 100 && inside_red > 100,
+        "the view must cut the sphere: {outside} outside, {inside_red} red inside"
+    );
+    assert!(
+        painted_outside.is_empty(),
+        "{} of {outside} surface points beyond the image's border took paint, e.g. {:?}",
+        painted_outside.len(),
+        &painted_outside[..painted_outside.len().min(4)]
+    );
+}

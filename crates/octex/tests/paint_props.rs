@@ -84,3 +84,15 @@ fn hard_dab_regression_theta_2_83() {
     let bad = wrong_pixels(2.8302224, 0.63446176, 2.7864466, 102.29738, 96.63753, 20.067806);
     assert!(bad.is_empty(), "{} wrong pixels, e.g. {:?}", bad.len(), &bad[..bad.len().min(5)]);
 }
+
+/// Regression (found by proptest at 1,500 cases): a depth-4 leaf of a fresh sphere, 14
+/// pixels across on screen, clips the sphere in a strip along one face that the view grazes;
+/// the four pixel centres of the stroke's rectangle it held were all inside the dab, and the
+/// strip beyond the rectangle (no pixel sampled there) was under a pixel's worth of surface,
+/// so the leaf took the paint whole and a pixel 3.4 px outside the dab's edge read red. Cells
+/// reaching past the stroke's rectangle now probe such surface instead.
+#[test]
+fn hard_dab_regression_sliver_past_the_rectangle() {
+    let bad = wrong_pixels(3.5917819, 0.105169885, 3.7243583, 111.37065, 55.0, 17.802227);
+    assert!(bad.is_empty(), "{} wrong pixels, e.g. {:?}", bad.len(), &bad[..bad.len().min(5)]);
+}

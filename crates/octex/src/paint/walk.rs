@@ -41,6 +41,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::apply::{StrokeReport, LEAF_PIXELS};
+use super::camera::Camera;
 use super::morton;
 use super::raster::{DepthBuffer, ProjectedSurface};
 use super::stroke::Coverage;
@@ -834,7 +835,10 @@ impl Walk<'_> {
         if s.count >= MIN_WHOLE_PIXELS {
             if let Some(c) = s.uniform() {
                 let tol = AREA_TOLERANCE_BASE + AREA_TOLERANCE_EDGE / (s.count as f32).sqrt();
-                if s.area >= f64::from(tex.node_area(node) * (1.0 - tol)) {
+                // Only a cell the stroke's rectangle holds whole: past its edge no pixel was
+                // sampled, and a strip of the cell's surface there (a face the view grazes)
+                // can be within the area tolerance yet lie pixels beyond the paint.
+                if s.area >= f64::from(tex.node_area(node) * (1.0 - tol)) && self.cell_in_rect(&it.cell) {
                     return self.plan_whole(tex, it, c, None, cur, other, tables);
                 }
             }
@@ -910,10 +914,18 @@ impl Walk<'_> {
         let own_may_take = all_unseen == unseen;
         let mixed = tex.is_mixed(node);
         let unseen_area: f32 = (0..8u8).filter(|&o| all_unseen & (1 << o) != 0).map(octant_area).sum();
-        if all_unseen != 0 && !mixed && s.painted == s.count && unseen_area <= UNSEEN_LEAK_PIXELS * pixel_area {
+        if all_unseen != 0
+            && !mixed
+            && s.painted == s.count
+            && unseen_area <= UNSEEN_LEAK_PIXELS * pixel_area
+            && self.cell_in_rect(&it.cell)
+        {
             // All of it together is at most a pixel's worth of surface, and every pixel of
             // the cell is painted: it takes the cell's paint without probing (it can hide at
-            // most a pixel's worth, item 6's bound), as the pixels around it do.
+            // most a pixel's worth, item 6's bound), as the pixels around it do. Not in a
+            // cell reaching past the stroke's rectangle: there the unseen surface may lie
+            // beyond the pixels sampled, a strip pixels outside the paint (a face the view
+            // grazes), which the probes find unpainted.
             let groups = self.groups_of_run(tex, node, cur, &s);
             if has_own {
                 p.composites = groups;
@@ -1755,6 +1767,20 @@ impl Walk<'_> {
         // In the steps a pixel sample keeps it in (see [`Px::new`]).
         let c = self.images.coverage.at(x as u32, y as u32).clamp(0.0, 1.0);
         Some((c * COVERAGE_ONE).round() / COVERAGE_ONE)
+    }
+
+    /// True when every corner of `cell` lies in front of the camera and projects inside the
+    /// rectangle of the stroke's depth buffer: every pixel centre the cell's surface covers
+    /// was sampled.
+    fn cell_in_rect(&self, cell: &Aabb) -> bool {
+        let m = self.images.projected.screen_from_model();
+        let r = self.images.depth.rect();
+        let (x0, y0, x1, y1) = (r.x0 as f32, r.y0 as f32, r.x1 as f32, r.y1 as f32);
+        let e = cell.extent();
+        (0..8).all(|o| {
+            let corner = cell.min + Vec3::new((o & 1) as f32 * e.x, ((o >> 1) & 1) as f32 * e.y, (o >> 2) as f32 * e.z);
+            Camera::project_with(m, corner).is_some_and(|q| q.x >= x0 && q.x <= x1 && q.y >= y0 && q.y <= y1)
+        })
     }
 
     /// The cell's edge in pixels at the depth of its nearest corner (a bound on its size on
