@@ -43,7 +43,7 @@ fn wrong_pixels(theta: f32, phi: f32, dist: f32, cx: f32, cy: f32, r: f32) -> Ve
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
 
     #[test]
     fn hard_dabs_match_the_brute_force_answer(

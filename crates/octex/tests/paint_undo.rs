@@ -194,7 +194,7 @@ fn stroke_of(op: &Op) -> (usize, Stroke) {
 }
 
 proptest::proptest! {
-    #![proptest_config(proptest::prelude::ProptestConfig { cases: 10, ..proptest::prelude::ProptestConfig::default() })]
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 60, ..proptest::prelude::ProptestConfig::default() })]
 
     /// Undo and redo by journal against an independent reference: after every step, the
     /// session's tree equals a fresh tree painted, through the engine and without a session,
