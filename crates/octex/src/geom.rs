@@ -62,6 +62,16 @@ impl Aabb {
         self.min.cmple(p).all() && p.cmple(self.max).all()
     }
 
+    /// Corner `k` of the box (0..8; bit 0: the max x, bit 1: the max y, bit 2: the max z).
+    #[inline]
+    pub fn corner(&self, k: usize) -> Vec3 {
+        Vec3::new(
+            if k & 1 != 0 { self.max.x } else { self.min.x },
+            if k & 2 != 0 { self.max.y } else { self.min.y },
+            if k & 4 != 0 { self.max.z } else { self.min.z },
+        )
+    }
+
     /// The child box of a cube for `octant` (bit 0: +x half, bit 1: +y, bit 2: +z).
     pub fn octant(&self, octant: usize) -> Aabb {
         let c = self.center();
@@ -505,6 +515,24 @@ mod tests {
 
     fn unit() -> Aabb {
         Aabb::new(Vec3::ZERO, Vec3::ONE)
+    }
+
+    #[test]
+    fn corners_are_the_eight_min_max_combinations() {
+        let b = Aabb::new(Vec3::new(-1.0, 0.25, 3.0), Vec3::new(0.1, 0.7, 5.5));
+        let mut seen: Vec<[f32; 3]> = (0..8).map(|k| b.corner(k).to_array()).collect();
+        for x in [b.min.x, b.max.x] {
+            for y in [b.min.y, b.max.y] {
+                for z in [b.min.z, b.max.z] {
+                    let at = seen.iter().position(|c| *c == [x, y, z]).expect("every combination is a corner");
+                    seen.swap_remove(at);
+                }
+            }
+        }
+        assert!(seen.is_empty());
+        // Bit 0 picks x, bit 1 y, bit 2 z, as `octant` does.
+        assert_eq!(b.corner(1), Vec3::new(b.max.x, b.min.y, b.min.z));
+        assert_eq!(b.corner(6), Vec3::new(b.min.x, b.max.y, b.max.z));
     }
 
     #[test]

@@ -1776,10 +1776,8 @@ impl Walk<'_> {
         let m = self.images.projected.screen_from_model();
         let r = self.images.depth.rect();
         let (x0, y0, x1, y1) = (r.x0 as f32, r.y0 as f32, r.x1 as f32, r.y1 as f32);
-        let e = cell.extent();
-        (0..8).all(|o| {
-            let corner = cell.min + Vec3::new((o & 1) as f32 * e.x, ((o >> 1) & 1) as f32 * e.y, (o >> 2) as f32 * e.z);
-            Camera::project_with(m, corner).is_some_and(|q| q.x >= x0 && q.x <= x1 && q.y >= y0 && q.y <= y1)
+        (0..8).all(|k| {
+            Camera::project_with(m, cell.corner(k)).is_some_and(|q| q.x >= x0 && q.x <= x1 && q.y >= y0 && q.y <= y1)
         })
     }
 
@@ -1788,9 +1786,8 @@ impl Walk<'_> {
     fn cell_px(&self, cell: &Aabb) -> f32 {
         let e = cell.extent();
         let mut near = f32::INFINITY;
-        for o in 0..8 {
-            let corner = cell.min + Vec3::new((o & 1) as f32 * e.x, ((o >> 1) & 1) as f32 * e.y, (o >> 2) as f32 * e.z);
-            near = near.min(self.view_dir.dot(corner - self.eye));
+        for k in 0..8 {
+            near = near.min(self.view_dir.dot(cell.corner(k) - self.eye));
         }
         e.x * self.focal / near.max(self.near)
     }
