@@ -9,7 +9,9 @@
 //! ([`octex::paint::StrokeTimings`]), the session's own share (the undo record) and the
 //! undo step's bytes, then the minima. `MODEL` defaults to the benchmark's bunny. With
 //! `OCTEX_FULL_VIEW_HASH=1` it also prints a hash of the file the first painted tree saves
-//! to (a change that must not change the paint must not change it).
+//! to (a change that must not change the paint must not change it). `OCTEX_FULL_VIEW_HARDNESS`
+//! and `OCTEX_FULL_VIEW_OPACITY` (default 1) change the brush: at opacity 0.5 the stroke
+//! writes every node it paints instead of collapsing them.
 
 use std::time::Instant;
 
@@ -42,7 +44,10 @@ fn main() {
     println!("{} nodes, loaded in {:.1} s", tex.node_count(), t0.elapsed().as_secs_f64());
     let b = s.bounds();
     let cam = Camera::framing(b.center(), b.extent().length() * 0.5, glam::Vec3::Z, 1920, 1080);
-    let brush = Brush { color: BrushColor::Rgb([1.0, 0.0, 0.0]), radius: 2400.0, hardness: 1.0, ..Brush::default() };
+    let env = |name: &str, default: f32| std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default);
+    let (hardness, opacity) = (env("OCTEX_FULL_VIEW_HARDNESS", 1.0), env("OCTEX_FULL_VIEW_OPACITY", 1.0));
+    let brush =
+        Brush { color: BrushColor::Rgb([1.0, 0.0, 0.0]), radius: 2400.0, hardness, opacity, ..Brush::default() };
     let stroke = Stroke::new(brush, &[[960.0, 540.0]]);
     let mut session = Session::new(tex, s);
     session.set_compaction(None);

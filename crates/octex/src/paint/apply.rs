@@ -769,6 +769,21 @@ mod tests {
             // Whole painting of cells painted before, and erasing.
             Stroke::new(Brush { radius: 500.0, hardness: 1.0, ..Brush::default() }, &[[160.0, 120.0]]),
             Stroke::new(
+                Brush { color: BrushColor::Rgb([0.0, 0.0, 1.0]), radius: 30.0, hardness: 0.6, ..Brush::default() },
+                &[[120.0, 90.0], [200.0, 160.0]],
+            ),
+            // Half-opaque paint over it all: subtrees of many nodes, each written.
+            Stroke::new(
+                Brush {
+                    color: BrushColor::Rgb([0.0, 1.0, 0.0]),
+                    radius: 500.0,
+                    hardness: 1.0,
+                    opacity: 0.5,
+                    ..Brush::default()
+                },
+                &[[160.0, 120.0]],
+            ),
+            Stroke::new(
                 Brush { mode: BrushMode::Erase, radius: 20.0, hardness: 0.3, ..Brush::default() },
                 &[[120.0, 120.0], [200.0, 100.0]],
             ),
@@ -798,6 +813,10 @@ mod tests {
         }
         assert!(trees[0].0.node_count() > start.node_count() + 100);
         assert!(trees[0] == trees[1] && trees[1] == trees[2], "{:?} {:?}", trees[0].1, trees[1].1);
+        // On all cores the subtrees painted whole were folded beside each other, their logs
+        // written after (and, past the unit tests' small cap, folded again alone).
+        let (again, logged) = super::super::walk::FOLDS_AGAIN_AND_LOGGED.with(|c| c.get());
+        assert!(again > 0 && logged > 0, "folds run again {again}, logs written {logged}");
     }
 
     #[test]
@@ -881,7 +900,7 @@ mod tests {
         t
     }
 
-    /// The walk's fold of subtrees painted whole with the prune (`Walk::paint_subtree`)
+    /// The walk's fold of subtrees painted whole with the prune (`Walk::fold_subtree`)
     /// leaves the very tree (every slot, the free lists, the live count) and the report's
     /// counts that painting them node by node and pruning after gives: oracle, the same
     /// strokes with the fold off. Thin models (wing, teapot) and a sphere, one channel and

@@ -55,6 +55,9 @@ use crate::tree::{flag_bits as flag, Collapsed, Node, NodeId, Octex, Value, LATT
 thread_local! {
     /// Nodes the folds of this thread collapsed (tests check that the fold ran).
     pub(super) static COLLAPSED_NODES: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+    /// Subtrees folded beside others whose logs outgrew their room, folded again alone, and
+    /// those whose logs were written after the folds (tests check that both paths ran).
+    pub(super) static FOLDS_AGAIN_AND_LOGGED: std::cell::Cell<(usize, usize)> = const { std::cell::Cell::new((0, 0)) };
 }
 
 /// One visible pixel of a stroke, in model space. 16 bytes: a full view moves millions of
@@ -422,13 +425,136 @@ struct Out<'a> {
     /// The candidate triangles the next level's cells inherit.
     cands: &'a mut Vec<u32>,
     report: &'a mut StrokeReport,
-    /// [`Walk::paint_subtree`]'s buffers, kept across the cells of a walk.
-    subtree: &'a mut SubtreeBuffers,
-    /// The subtrees collapsed so far, for the prune after the walk.
-    collapsed: &'a mut Collapsed,
+    /// The subtrees the level's cells paint whole, painted once the cells of the batch are
+    /// applied ([`Walk::paint_subtrees`]).
+    tasks: &'a mut Vec<SubtreeTask>,
 }
 
-/// The triangle lists and outcomes of [`Walk::paint_subtree`], kept across its calls (a
+/// A subtree that [`Walk::apply`] leaves to be painted whole ([`Walk::fold_subtree`]): its
+/// root, the root's cell, the paint and whether the root's parent is a thin part.
+struct SubtreeTask {
+    root: NodeId,
+    cell: Aabb,
+    groups: Composites,
+    mixed_above: bool,
+}
+
+/// Subtrees folded beside each other at once (their logs held until written).
+#[cfg(not(test))]
+const FOLD_TASKS: usize = 128;
+/// (Unit tests take a few at a time, so that strokes on small trees cross chunks.)
+#[cfg(test)]
+const FOLD_TASKS: usize = 3;
+
+/// Bytes a fold's [`OpLog`] fills before it asks for more: a fold alone then writes its
+/// log; a fold beside others (it cannot write) takes as much again from its chunk's
+/// [`FOLD_BUDGET`], and where that is spent gives up, to run again alone, writing as its
+/// log fills. So the logs of a chunk hold at most [`FOLD_TASKS`] times this plus the
+/// budget (10 MB).
+#[cfg(not(test))]
+const LOG_BYTES: usize = 16 << 10;
+/// Bytes the logs of one chunk of subtrees may hold beyond [`LOG_BYTES`] each.
+#[cfg(not(test))]
+const FOLD_BUDGET: usize = 8 << 20;
+/// (Unit tests spill and give up on small subtrees too: every path of the logs is taken,
+/// and the trees must come out as they do without logs.)
+#[cfg(test)]
+const LOG_BYTES: usize = 256;
+#[cfg(test)]
+const FOLD_BUDGET: usize = 1024;
+
+/// A write a fold leaves for later: what [`Walk::write_take`] writes, or a collapse (an
+/// index in [`OpLog::collapses`]).
+#[derive(Debug, Clone, Copy)]
+enum Op {
+    Take(Take),
+    Collapse(u32),
+}
+
+/// The writes of a fold, in the order a fold writing as it goes makes them. A node's
+/// writes are logged once everything the fold reads of it is read, and nothing a fold
+/// reads of a node is written by the writes of another node, so writing them later, or
+/// folding other subtrees in between, leaves the tree as writing at once does.
+#[derive(Debug)]
+struct OpLog {
+    ops: Vec<(NodeId, Op)>,
+    collapses: Vec<FoldLeaf>,
+    /// Bytes it may hold before it asks its sink for room ([`FoldSink::spill`]).
+    room: usize,
+    /// The fold outgrew its room where it could not write: its results are void.
+    given_up: bool,
+}
+
+impl Default for OpLog {
+    fn default() -> OpLog {
+        OpLog { ops: Vec::new(), collapses: Vec::new(), room: LOG_BYTES, given_up: false }
+    }
+}
+
+impl OpLog {
+    /// The bytes its entries take.
+    fn bytes(&self) -> usize {
+        self.ops.len() * std::mem::size_of::<(NodeId, Op)>() + self.collapses.len() * std::mem::size_of::<FoldLeaf>()
+    }
+}
+
+/// What one subtree folded beside others leaves: its writes, the blocks its collapses free
+/// (their ranges in the log count from the start of this list) and the nodes it changed.
+#[derive(Debug, Default)]
+struct SubtreeLog {
+    log: OpLog,
+    blocks: Vec<(u32, u8)>,
+    changed: Vec<NodeId>,
+}
+
+/// The tree a fold reads, and what it does with a full log.
+trait FoldSink {
+    fn tex(&self) -> &Octex;
+    /// The log filled its room: make room (true), or give up (false).
+    fn spill(&mut self, walk: &Walk, log: &mut OpLog, cx: &FoldCx) -> bool;
+}
+
+/// A fold beside others: it reads the tree only, and its log grows into its chunk's
+/// budget (bytes left).
+struct Beside<'t> {
+    tex: &'t Octex,
+    budget: &'t std::sync::atomic::AtomicUsize,
+}
+
+impl FoldSink for Beside<'_> {
+    fn tex(&self) -> &Octex {
+        self.tex
+    }
+
+    fn spill(&mut self, _: &Walk, log: &mut OpLog, _: &FoldCx) -> bool {
+        use std::sync::atomic::Ordering::Relaxed;
+        let took = self.budget.fetch_update(Relaxed, Relaxed, |left| left.checked_sub(LOG_BYTES)).is_ok();
+        if took {
+            log.room += LOG_BYTES;
+        }
+        took
+    }
+}
+
+/// A fold alone, its collapses' blocks counted in the stroke's list: it writes its log
+/// whenever it fills.
+struct Direct<'t> {
+    tex: &'t mut Octex,
+    roots: &'t mut rustc_hash::FxHashMap<u32, (u32, u32, u32)>,
+}
+
+impl FoldSink for Direct<'_> {
+    fn tex(&self) -> &Octex {
+        self.tex
+    }
+
+    fn spill(&mut self, walk: &Walk, log: &mut OpLog, cx: &FoldCx) -> bool {
+        walk.write_log(self.tex, self.roots, log, 0, cx);
+        true
+    }
+}
+
+/// The triangle lists and outcomes of [`Walk::fold_subtree`], kept across its calls (a
 /// stroke paints hundreds of subtrees; each would allocate both).
 #[derive(Default)]
 struct SubtreeBuffers {
@@ -442,11 +568,14 @@ struct FoldBuffers<'a> {
     /// Each node's triangles (with `by_triangles`), a range of this list.
     tris: &'a mut Vec<SubtreeTri>,
     folds: &'a mut Vec<Fold>,
-    collapsed: &'a mut Collapsed,
-    report: &'a mut StrokeReport,
+    log: &'a mut OpLog,
+    /// The blocks collapses free (see [`Collapsed::blocks`]).
+    blocks: &'a mut Vec<(u32, u8)>,
+    /// The nodes that take paint.
+    changed: &'a mut Vec<NodeId>,
 }
 
-/// What every node of a subtree [`Walk::paint_subtree`] paints shares.
+/// What every node of a subtree [`Walk::fold_subtree`] paints shares.
 struct FoldCx<'a> {
     groups: &'a Composites,
     stored: &'a StoredGroups,
@@ -463,7 +592,7 @@ struct FoldCx<'a> {
 }
 
 /// [`StoredGroups::pick`] of each normal code's direction, worked out once per code for
-/// the groups of one [`Walk::paint_subtree`] (most nodes' tags are a few codes).
+/// the groups of one [`Walk::fold_subtree`] (most nodes' tags are a few codes).
 struct TagPicks([std::cell::Cell<u8>; 256]);
 
 impl Default for TagPicks {
@@ -511,7 +640,7 @@ impl FoldRecord {
     }
 }
 
-/// How a node of a subtree [`Walk::paint_subtree`] paints takes the paint.
+/// How a node of a subtree [`Walk::fold_subtree`] paints takes the paint.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 enum Take {
     /// It does not (it holds no sample, or faces no group).
@@ -566,7 +695,7 @@ impl FoldLeaf {
     }
 }
 
-/// A triangle of [`Walk::paint_subtree`]'s lists, with what the subtree's cells test it
+/// A triangle of [`Walk::fold_subtree`]'s lists, with what the subtree's cells test it
 /// by worked out once at its root (a subtree of millions of nodes tests each triangle in
 /// each of its cells): its bounds and the group its normal votes for.
 #[derive(Debug, Clone, Copy)]
@@ -631,7 +760,7 @@ pub(super) struct Walk<'a> {
     /// stands for the memory budget then: see `apply::stroke_memory`).
     pub fail_at_node_limit: Option<&'a (dyn Fn() -> crate::Error + Sync)>,
     /// Whether subtrees painted whole are folded with the prune after the walk (see
-    /// [`Walk::paint_subtree`]): only when that prune is lossless (it compares records
+    /// [`Walk::fold_subtree`]): only when that prune is lossless (it compares records
     /// byte for byte) and records fit [`FOLD_RECORD`].
     pub fold: bool,
 }
@@ -717,6 +846,7 @@ impl Walk<'_> {
         let mut freed = floor;
         let mut scratch = Vec::new();
         let mut subtree = SubtreeBuffers::default();
+        let mut tasks = Vec::new();
         let mut spare = Vec::new();
         let (mut held, mut next_cands) = (Vec::new(), Vec::new());
         let mut first = true;
@@ -738,13 +868,7 @@ impl Walk<'_> {
             let mut next = std::mem::take(&mut spare);
             next_cands.clear();
             let pixels = level.last().map_or(0, |it| it.b) - level[0].a;
-            let mut out = Out {
-                next: &mut next,
-                cands: &mut next_cands,
-                report: &mut *report,
-                subtree: &mut subtree,
-                collapsed: &mut *collapsed,
-            };
+            let mut out = Out { next: &mut next, cands: &mut next_cands, report: &mut *report, tasks: &mut tasks };
             let parallel = match self.parallel {
                 Parallel::Auto => level.len() >= PARALLEL_CELLS || pixels >= PARALLEL_PIXELS,
                 Parallel::Always => true,
@@ -760,6 +884,7 @@ impl Walk<'_> {
                         let found = plan.cands.take().unwrap_or_default();
                         self.apply(tex, it, plan, px, tmp, tables, &found, &mut out)?;
                     }
+                    self.paint_subtrees(tex, out.tasks, true, out.report, &mut subtree, collapsed);
                 }
             } else {
                 // One cell at a time: a cell's plan reads only the cell's own node and run,
@@ -772,6 +897,7 @@ impl Walk<'_> {
                     let mut plan = self.plan(tex, it, cur, other, &ctx, &mut scratch);
                     self.apply(tex, it, &mut plan, px, tmp, tables, &scratch, &mut out)?;
                 }
+                self.paint_subtrees(tex, out.tasks, false, out.report, &mut subtree, collapsed);
             }
             made_at.resize(tables.len(), depth);
             depth += 1;
@@ -1133,18 +1259,15 @@ impl Walk<'_> {
             report.changed_nodes.push(node);
             report.dirty = report.dirty.union(&it.cell);
         }
-        for o in (0..8u8).filter(|o| p.unseen & (1 << o) != 0) {
-            if let Some(child) = tex.probe_child(node, usize::from(o)) {
-                let cell = it.cell.octant(usize::from(o));
-                let mixed = tex.is_mixed(node);
-                self.paint_subtree(tex, child, &cell, &p.unseen_groups, mixed, report, out.subtree, out.collapsed);
+        let mixed_above = tex.is_mixed(node);
+        let unseen = (0..8u8).filter(|o| p.unseen & (1 << o) != 0).map(|o| (o, &p.unseen_groups));
+        for (o, groups) in unseen.chain(p.own_children.iter().map(|(o, g)| (*o, g))) {
+            if groups.is_empty() {
+                continue;
             }
-        }
-        for (o, groups) in &p.own_children {
-            if let Some(child) = tex.probe_child(node, usize::from(*o)) {
-                let cell = it.cell.octant(usize::from(*o));
-                let mixed = tex.is_mixed(node);
-                self.paint_subtree(tex, child, &cell, groups, mixed, report, out.subtree, out.collapsed);
+            if let Some(root) = tex.probe_child(node, usize::from(o)) {
+                let cell = it.cell.octant(usize::from(o));
+                out.tasks.push(SubtreeTask { root, cell, groups: *groups, mixed_above });
             }
         }
         let new_id = p.new_table.take().map(|t| {
@@ -1184,58 +1307,92 @@ impl Walk<'_> {
         Ok(())
     }
 
-    /// Composites `groups` into every node of the subtree at `root` (cell `cell`) that holds
-    /// a sample: the subtree takes its ancestor's paint as a whole (see [`Plan::unseen`]).
-    /// Below a thin part (`mixed_above`), a one-sided cell takes only the group facing its
-    /// own surface, and none when it faces away from all of them (the other side of a wing
-    /// holds no pixel of this view).
-    ///
-    /// The paint and the prune after the walk are folded together here (when the prune is
-    /// lossless, [`Walk::fold`]): the subtree is walked depth first and each node's outcome
-    /// is worked out from its children's before anything is written ([`Fold`]). Where the
-    /// prune would take every child of a node away (a region painted evenly by a hard
-    /// stroke), nothing below is written: the node ends as a leaf in its parent's outcome,
-    /// and the highest node that ends so is written as that leaf, with the blocks below it
-    /// left in `collapsed` for the prune to free ([`Collapsed`]). Elsewhere the nodes are
-    /// written as painting them one by one writes them, and the prune decides.
-    #[allow(clippy::too_many_arguments)]
-    fn paint_subtree(
+    /// Paints the subtrees `tasks` ([`Walk::fold_subtree`]), then empties the list: on all
+    /// cores when `parallel`, [`FOLD_TASKS`] at a time, each fold reading the tree and
+    /// logging its writes, the logs then written in the tasks' order (a fold whose log
+    /// outgrows its room runs again alone); else one by one, each writing as it goes.
+    /// Either way the tree ends as painting the subtrees one after the other leaves it.
+    fn paint_subtrees(
         &self,
         tex: &mut Octex,
-        root: NodeId,
-        cell: &Aabb,
-        groups: &Composites,
-        mixed_above: bool,
+        tasks: &mut Vec<SubtreeTask>,
+        parallel: bool,
         report: &mut StrokeReport,
         buffers: &mut SubtreeBuffers,
         collapsed: &mut Collapsed,
     ) {
-        if groups.is_empty() {
+        let alone = |tex: &mut Octex,
+                     t: &SubtreeTask,
+                     report: &mut StrokeReport,
+                     buffers: &mut SubtreeBuffers,
+                     collapsed: &mut Collapsed| {
+            let Collapsed { blocks, roots } = collapsed;
+            let mut sink = Direct { tex, roots };
+            let mut log = OpLog::default();
+            if let Some((stored, by_triangles)) =
+                self.fold_subtree(&mut sink, t, buffers, &mut log, blocks, &mut report.changed_nodes)
+            {
+                let cx = self.fold_cx(sink.tex, &t.groups, &stored, t.mixed_above, by_triangles);
+                self.write_log(sink.tex, sink.roots, &mut log, 0, &cx);
+            }
+            report.dirty = report.dirty.union(&t.cell);
+        };
+        if !parallel || (tasks.len() < 2 && self.parallel != Parallel::Always) {
+            for t in tasks.iter() {
+                alone(tex, t, report, buffers, collapsed);
+            }
+            tasks.clear();
             return;
         }
-        let stored = StoredGroups::of(groups);
-        // Below a thin part, one-sided nodes are decided by the triangles in their cells
-        // ([`Walk::lookup_group`]), unless some group paints every sample. Those triangles
-        // are the box query of each cell; a child's are its parent's filtered by the same
-        // test, in the same order (a subset of the parent's, as the child's cell lies in
-        // the parent's), so one query at the subtree's root serves the whole subtree.
-        let by_triangles = mixed_above && groups.iter().all(|g| g.0.is_some());
-        let SubtreeBuffers { tris, folds } = buffers;
-        tris.clear();
-        folds.clear();
-        if by_triangles {
-            let mut ids = Vec::new();
-            self.surface.query_box(cell, &mut ids);
-            tris.extend(ids.iter().map(|&tri| SubtreeTri {
-                tri,
-                vote: stored.pick(self.surface.normal(tri), self.cos_threshold).map_or(NO_VOTE, |i| i as u8),
-                bounds: crate::mesh::bvh::triangle_box(self.surface.triangle(tri)),
-            }));
+        for chunk in tasks.chunks(FOLD_TASKS) {
+            let shared: &Octex = tex;
+            let budget = std::sync::atomic::AtomicUsize::new(FOLD_BUDGET);
+            let logs: Vec<(SubtreeLog, Option<(StoredGroups, bool)>)> = chunk
+                .par_iter()
+                .with_min_len(1)
+                .map_init(SubtreeBuffers::default, |b, t| {
+                    let mut l = SubtreeLog::default();
+                    let mut sink = Beside { tex: shared, budget: &budget };
+                    let cx = self.fold_subtree(&mut sink, t, b, &mut l.log, &mut l.blocks, &mut l.changed);
+                    (l, cx)
+                })
+                .collect();
+            for (t, (mut l, cx)) in chunk.iter().zip(logs) {
+                #[cfg(test)]
+                FOLDS_AGAIN_AND_LOGGED.with(|c| {
+                    let (again, logged) = c.get();
+                    c.set(if l.log.given_up { (again + 1, logged) } else { (again, logged + 1) });
+                });
+                if l.log.given_up {
+                    alone(tex, t, report, buffers, collapsed);
+                    continue;
+                }
+                if let Some((stored, by_triangles)) = cx {
+                    let offset = collapsed.blocks.len() as u32;
+                    collapsed.blocks.extend_from_slice(&l.blocks);
+                    let cx = self.fold_cx(tex, &t.groups, &stored, t.mixed_above, by_triangles);
+                    self.write_log(tex, &mut collapsed.roots, &mut l.log, offset, &cx);
+                }
+                report.changed_nodes.extend_from_slice(&l.changed);
+                report.dirty = report.dirty.union(&t.cell);
+            }
         }
+        tasks.clear();
+    }
+
+    /// What every node of a subtree a fold paints shares ([`FoldCx`]).
+    fn fold_cx<'c>(
+        &self,
+        tex: &Octex,
+        groups: &'c Composites,
+        stored: &'c StoredGroups,
+        mixed_above: bool,
+        by_triangles: bool,
+    ) -> FoldCx<'c> {
         let ch = self.channel;
-        let cx = FoldCx {
+        FoldCx {
             groups,
-            stored: &stored,
+            stored,
             mixed_above,
             by_triangles,
             cos_t: tex.normal_threshold_deg().to_radians().cos(),
@@ -1247,16 +1404,127 @@ impl Walk<'_> {
                 tex.channel(ch).ty.encode(self.target, &mut r.0[..tex.record_bytes()]);
                 r
             }),
-        };
-        let hi = tris.len() as u32;
-        let mut bufs = FoldBuffers { tris, folds, collapsed, report: &mut *report };
-        if let Fold::Leaf(leaf) = self.fold_node(tex, root, cell, (0, hi), false, &cx, &mut bufs) {
-            self.settle(tex, root, &leaf, &cx, bufs.collapsed);
         }
-        report.dirty = report.dirty.union(cell);
     }
 
-    /// How node `n` of a subtree [`Walk::paint_subtree`] paints takes the paint, read before
+    /// Writes the ops of `log` (and empties it): each take as [`Walk::write_take`] writes
+    /// it, each collapse as the leaf the prune would leave, its blocks (a range of the
+    /// stroke's [`Collapsed::blocks`] from `offset`) queued in `roots` for the prune.
+    fn write_log(
+        &self,
+        tex: &mut Octex,
+        roots: &mut rustc_hash::FxHashMap<u32, (u32, u32, u32)>,
+        log: &mut OpLog,
+        offset: u32,
+        cx: &FoldCx,
+    ) {
+        for (n, op) in log.ops.drain(..) {
+            match op {
+                Op::Take(take) => self.write_take(tex, n, take, cx),
+                Op::Collapse(i) => {
+                    let leaf = &log.collapses[i as usize];
+                    tex.collapse_into(n.0, &leaf.record.0, leaf.code);
+                    #[cfg(test)]
+                    COLLAPSED_NODES.with(|c| c.set(c.get() + leaf.removed as usize));
+                    roots.insert(n.0, (leaf.blocks.0 + offset, leaf.blocks.1 + offset, leaf.removed));
+                }
+            }
+        }
+        log.collapses.clear();
+    }
+
+    /// Composites the task's groups into every node of its subtree that holds a sample:
+    /// the subtree takes its ancestor's paint as a whole (see [`Plan::unseen`]). Below a
+    /// thin part (`mixed_above`), a one-sided cell takes only the group facing its own
+    /// surface, and none when it faces away from all of them (the other side of a wing
+    /// holds no pixel of this view).
+    ///
+    /// The paint and the prune after the walk are folded together here (when the prune is
+    /// lossless, [`Walk::fold`]): the subtree is walked depth first and each node's outcome
+    /// is worked out from its children's before anything is written ([`Fold`]). Where the
+    /// prune would take every child of a node away (a region painted evenly by a hard
+    /// stroke), nothing below is written: the node ends as a leaf in its parent's outcome,
+    /// and the highest node that ends so is written as that leaf, with the blocks below it
+    /// queued on `blocks` for the prune to free ([`Collapsed`]). Elsewhere the nodes are
+    /// written as painting them one by one writes them, and the prune decides.
+    ///
+    /// The writes go to `log`, for the caller to write with [`Walk::write_log`] (the sink
+    /// may write them before, as the log fills). Returns what that needs besides the
+    /// task: its stored groups and whether the fold went by triangles; `None` when there
+    /// is nothing to write (or the fold gave up).
+    fn fold_subtree<S: FoldSink>(
+        &self,
+        sink: &mut S,
+        task: &SubtreeTask,
+        buffers: &mut SubtreeBuffers,
+        log: &mut OpLog,
+        blocks: &mut Vec<(u32, u8)>,
+        changed: &mut Vec<NodeId>,
+    ) -> Option<(StoredGroups, bool)> {
+        let groups = &task.groups;
+        if groups.is_empty() {
+            return None;
+        }
+        let stored = StoredGroups::of(groups);
+        // Below a thin part, one-sided nodes are decided by the triangles in their cells
+        // ([`Walk::lookup_group`]), unless some group paints every sample. Those triangles
+        // are the box query of each cell; a child's are its parent's filtered by the same
+        // test, in the same order (a subset of the parent's, as the child's cell lies in
+        // the parent's), so one query at the subtree's root serves the whole subtree.
+        let by_triangles = task.mixed_above && groups.iter().all(|g| g.0.is_some());
+        let SubtreeBuffers { tris, folds } = buffers;
+        tris.clear();
+        folds.clear();
+        if by_triangles {
+            let mut ids = Vec::new();
+            self.surface.query_box(&task.cell, &mut ids);
+            tris.extend(ids.iter().map(|&tri| SubtreeTri {
+                tri,
+                vote: stored.pick(self.surface.normal(tri), self.cos_threshold).map_or(NO_VOTE, |i| i as u8),
+                bounds: crate::mesh::bvh::triangle_box(self.surface.triangle(tri)),
+            }));
+        }
+        let hi = tris.len() as u32;
+        {
+            let cx = self.fold_cx(sink.tex(), groups, &stored, task.mixed_above, by_triangles);
+            let mut bufs = FoldBuffers { tris, folds, log, blocks, changed };
+            let root = task.root;
+            if let Fold::Leaf(leaf) = self.fold_node(sink, root, &task.cell, (0, hi), false, &cx, &mut bufs) {
+                self.log_leaf(sink, root, leaf, &cx, &mut bufs);
+            }
+        }
+        (!log.given_up).then_some((stored, by_triangles))
+    }
+
+    /// Logs the writes of node `n`'s take (nothing for [`Take::Nothing`]), spilling a full
+    /// log into the sink.
+    fn log_take<S: FoldSink>(&self, sink: &mut S, n: NodeId, take: Take, cx: &FoldCx, bufs: &mut FoldBuffers) {
+        if take != Take::Nothing {
+            bufs.log.ops.push((n, Op::Take(take)));
+            self.spill_full(sink, cx, bufs);
+        }
+    }
+
+    /// Logs the writes of a leaf a fold worked out for node `n`: as painted, or, where its
+    /// subtree collapses into it, as the leaf the prune would leave ([`Walk::write_log`]).
+    fn log_leaf<S: FoldSink>(&self, sink: &mut S, n: NodeId, leaf: FoldLeaf, cx: &FoldCx, bufs: &mut FoldBuffers) {
+        if !leaf.collapsed() {
+            self.log_take(sink, n, leaf.take, cx, bufs);
+            return;
+        }
+        bufs.log.ops.push((n, Op::Collapse(bufs.log.collapses.len() as u32)));
+        bufs.log.collapses.push(leaf);
+        self.spill_full(sink, cx, bufs);
+    }
+
+    #[inline]
+    fn spill_full<S: FoldSink>(&self, sink: &mut S, cx: &FoldCx, bufs: &mut FoldBuffers) {
+        if bufs.log.bytes() >= bufs.log.room && !bufs.log.given_up && !sink.spill(self, bufs.log, cx) {
+            bufs.log.given_up = true;
+        }
+    }
+
+    /// How node `n` of a subtree [`Walk::fold_subtree`] paints takes the paint, read before
     /// anything is written; `lookup` is [`Walk::lookup_group`] of the node's cell for a tag.
     fn take(&self, tex: &Octex, n: NodeId, node: &Node, cx: &FoldCx, lookup: impl FnOnce(u8) -> Option<usize>) -> Take {
         use crate::tree::normal;
@@ -1326,9 +1594,9 @@ impl Walk<'_> {
     /// and works out what the prune after the walk leaves of it: [`Fold::Leaf`], nothing
     /// written yet, or [`Fold::Written`].
     #[allow(clippy::too_many_arguments)]
-    fn fold_node(
+    fn fold_node<S: FoldSink>(
         &self,
-        tex: &mut Octex,
+        sink: &mut S,
         n: NodeId,
         cell: &Aabb,
         (lo, hi): (u32, u32),
@@ -1336,7 +1604,7 @@ impl Walk<'_> {
         cx: &FoldCx,
         bufs: &mut FoldBuffers,
     ) -> Fold {
-        let node = tex.nodes[n.0 as usize];
+        let node = sink.tex().nodes[n.0 as usize];
         // Without `alike`, `lo..hi` are the node's triangles, and they may all vote alike
         // (then so do its descendants', subsets of them). With it, `lo..hi` are an
         // ancestor's, all voting alike, and the node's are those of them that meet its
@@ -1369,17 +1637,17 @@ impl Walk<'_> {
             bufs.tris.truncate(s);
             r
         };
-        let take = self.take(tex, n, &node, cx, lookup);
+        let take = self.take(sink.tex(), n, &node, cx, lookup);
         if take != Take::Nothing {
-            bufs.report.changed_nodes.push(n);
+            bufs.changed.push(n);
         }
-        let start = bufs.collapsed.blocks.len() as u32;
+        let start = bufs.blocks.len() as u32;
         let base = bufs.folds.len();
         for o in (0..8).filter(|o| node.exists & (1 << o) != 0) {
             let k = NodeId(node.slot_of(o));
             let cc = cell.octant(o);
             let f = if alike {
-                self.fold_node(tex, k, &cc, (lo, hi), true, cx, bufs)
+                self.fold_node(sink, k, &cc, (lo, hi), true, cx, bufs)
             } else {
                 let s = bufs.tris.len();
                 if cx.by_triangles {
@@ -1391,24 +1659,28 @@ impl Walk<'_> {
                         }
                     }
                 }
-                let f = self.fold_node(tex, k, &cc, (s as u32, bufs.tris.len() as u32), false, cx, bufs);
+                let f = self.fold_node(sink, k, &cc, (s as u32, bufs.tris.len() as u32), false, cx, bufs);
                 bufs.tris.truncate(s);
                 f
             };
+            if bufs.log.given_up {
+                bufs.folds.truncate(base);
+                return Fold::Written;
+            }
             bufs.folds.push(f);
         }
-        let leaf = self.fold_prune(tex, n, &node, take, &bufs.folds[base..], start, cx, &mut bufs.collapsed.blocks);
+        let leaf = self.fold_prune(sink.tex(), n, &node, take, &bufs.folds[base..], start, cx, bufs.blocks);
         if let Some(leaf) = leaf {
             bufs.folds.truncate(base);
             return Fold::Leaf(leaf);
         }
         for (i, o) in (base..).zip((0..8).filter(|o| node.exists & (1 << o) != 0)) {
             if let Fold::Leaf(l) = bufs.folds[i] {
-                self.settle(tex, NodeId(node.slot_of(o)), &l, cx, bufs.collapsed);
+                self.log_leaf(sink, NodeId(node.slot_of(o)), l, cx, bufs);
             }
         }
         bufs.folds.truncate(base);
-        self.write_take(tex, n, take, cx);
+        self.log_take(sink, n, take, cx, bufs);
         Fold::Written
     }
 
@@ -1500,19 +1772,6 @@ impl Walk<'_> {
         blocks.push((node.first_child, node.potential.count_ones() as u8));
         let removed = leaves().map(|l| l.removed + 1).sum();
         Some(FoldLeaf { record, code, painted, take, blocks: (start, blocks.len() as u32), removed, block: None })
-    }
-
-    /// Writes a leaf a fold worked out into node `n`: as painted, or, where its subtree
-    /// collapses into it, as the leaf the prune would leave, its blocks queued in `collapsed`.
-    fn settle(&self, tex: &mut Octex, n: NodeId, leaf: &FoldLeaf, cx: &FoldCx, collapsed: &mut Collapsed) {
-        if !leaf.collapsed() {
-            self.write_take(tex, n, leaf.take, cx);
-            return;
-        }
-        tex.collapse_into(n.0, &leaf.record.0, leaf.code);
-        #[cfg(test)]
-        COLLAPSED_NODES.with(|c| c.set(c.get() + leaf.removed as usize));
-        collapsed.roots.insert(n.0, (leaf.blocks.0, leaf.blocks.1, leaf.removed));
     }
 
     /// Composites `groups` (a thin part's paint) into the samples of `n` as a lookup where

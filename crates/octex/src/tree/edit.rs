@@ -461,7 +461,7 @@ impl Octex {
 }
 
 /// Subtrees a stroke's walk collapsed into their roots without visiting the prune on each
-/// node (see `paint::walk`, `Walk::paint_subtree`): the root already holds what the prune
+/// node (see `paint::walk`, `Walk::fold_subtree`): the root already holds what the prune
 /// would leave in it, and the blocks below wait here to be freed, in the order the prune
 /// would free them, when the prune after the walk reaches the root
 /// ([`Octex::prune_dirty_collapsed`]). The tree's live count keeps them until then, so the
