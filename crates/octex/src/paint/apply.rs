@@ -819,6 +819,55 @@ mod tests {
         assert!(again > 0 && logged > 0, "folds run again {again}, logs written {logged}");
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 32, .. Default::default() })]
+
+        /// The walk on all cores (the subtrees painted whole folded beside each other, their
+        /// logs written after, folds that outgrow the unit tests' small logs run again alone)
+        /// leaves the tree the walk on one core leaves, node for node: random strokes from
+        /// random views, hard and soft, opaque and not, painting and erasing, on a sphere
+        /// and on the thin wing (whose subtrees below thin parts go by their triangles).
+        #[test]
+        fn random_strokes_give_the_same_tree_on_one_core_and_on_all(
+            wing in proptest::bool::ANY,
+            strokes in proptest::collection::vec(
+                (0.0f32..std::f32::consts::TAU, -1.2f32..1.2, 1.4f32..4.0, 3.0f32..400.0, 0.05f32..1.0, 0.2f32..1.0, 0u8..4),
+                1..5,
+            ),
+        ) {
+            use super::super::{Brush, BrushColor, Camera};
+            let m = crate::mesh::builtin(if wing { "wing" } else { "sphere" }).unwrap();
+            let s = Surface::new(&m);
+            let start = Octex::new(&s, vec![crate::ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+            let c = s.bounds().center();
+            let size = s.bounds().extent().length();
+            let (mut one, mut all) = (start.clone(), start);
+            let (mut sa, mut sb) = (Scratch::default(), Scratch::default());
+            for (i, &(theta, phi, dist, radius, hardness, opacity, kind)) in strokes.iter().enumerate() {
+                let dir = Vec3::new(phi.cos() * theta.cos(), phi.sin(), phi.cos() * theta.sin());
+                let cam = Camera::new(c + dir * dist * size, c, Vec3::Y, 160, 120);
+                let proj = ProjectedSurface::new(&s, &cam);
+                let color = [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.2, 0.9, 0.3], [1.0, 1.0, 1.0]][usize::from(kind)];
+                let mode = if kind == 3 { BrushMode::Erase } else { BrushMode::Paint };
+                let brush = Brush { color: BrushColor::Rgb(color), radius, hardness, opacity, mode, ..Brush::default() };
+                let st = Stroke::new(brush, &[[80.0, 60.0], [60.0 + radius.min(60.0), 50.0]]);
+                let walk = |t: &mut Octex, sc: &mut Scratch, parallel: Parallel| {
+                    apply_stroke_walking(t, &s, &proj, &st, &Settings::default(), sc, parallel, Slicing::default(), true)
+                        .unwrap()
+                };
+                let ra = walk(&mut one, &mut sa, Parallel::Never);
+                let rb = walk(&mut all, &mut sb, Parallel::Always);
+                all.validate().unwrap();
+                proptest::prop_assert_eq!(
+                    (ra.nodes_added, ra.nodes_removed, ra.pixels_painted, ra.changed_nodes.len(), ra.dirty),
+                    (rb.nodes_added, rb.nodes_removed, rb.pixels_painted, rb.changed_nodes.len(), rb.dirty),
+                    "stroke {}", i
+                );
+                proptest::prop_assert!(one == all, "stroke {}: the trees differ", i);
+            }
+        }
+    }
+
     #[test]
     fn walking_big_levels_in_slices_gives_the_same_paint() {
         use super::super::{Brush, BrushColor, Camera};
