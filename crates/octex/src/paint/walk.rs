@@ -549,7 +549,7 @@ impl FoldSink for Direct<'_> {
     }
 
     fn spill(&mut self, walk: &Walk, log: &mut OpLog, cx: &FoldCx) -> bool {
-        walk.write_log(self.tex, self.roots, log, 0, cx);
+        walk.write_log(self.tex, self.roots, log, 0, cx.groups, cx.stored);
         true
     }
 }
@@ -1329,11 +1329,9 @@ impl Walk<'_> {
             let Collapsed { blocks, roots } = collapsed;
             let mut sink = Direct { tex, roots };
             let mut log = OpLog::default();
-            if let Some((stored, by_triangles)) =
-                self.fold_subtree(&mut sink, t, buffers, &mut log, blocks, &mut report.changed_nodes)
+            if let Some(stored) = self.fold_subtree(&mut sink, t, buffers, &mut log, blocks, &mut report.changed_nodes)
             {
-                let cx = self.fold_cx(sink.tex, &t.groups, &stored, t.mixed_above, by_triangles);
-                self.write_log(sink.tex, sink.roots, &mut log, 0, &cx);
+                self.write_log(sink.tex, sink.roots, &mut log, 0, &t.groups, &stored);
             }
             report.dirty = report.dirty.union(&t.cell);
         };
@@ -1347,17 +1345,17 @@ impl Walk<'_> {
         for chunk in tasks.chunks(FOLD_TASKS) {
             let shared: &Octex = tex;
             let budget = std::sync::atomic::AtomicUsize::new(FOLD_BUDGET);
-            let logs: Vec<(SubtreeLog, Option<(StoredGroups, bool)>)> = chunk
+            let logs: Vec<(SubtreeLog, Option<StoredGroups>)> = chunk
                 .par_iter()
                 .with_min_len(1)
                 .map_init(SubtreeBuffers::default, |b, t| {
                     let mut l = SubtreeLog::default();
                     let mut sink = Beside { tex: shared, budget: &budget };
-                    let cx = self.fold_subtree(&mut sink, t, b, &mut l.log, &mut l.blocks, &mut l.changed);
-                    (l, cx)
+                    let stored = self.fold_subtree(&mut sink, t, b, &mut l.log, &mut l.blocks, &mut l.changed);
+                    (l, stored)
                 })
                 .collect();
-            for (t, (mut l, cx)) in chunk.iter().zip(logs) {
+            for (t, (mut l, stored)) in chunk.iter().zip(logs) {
                 #[cfg(test)]
                 FOLDS_AGAIN_AND_LOGGED.with(|c| {
                     let (again, logged) = c.get();
@@ -1367,44 +1365,16 @@ impl Walk<'_> {
                     alone(tex, t, report, buffers, collapsed);
                     continue;
                 }
-                if let Some((stored, by_triangles)) = cx {
+                if let Some(stored) = stored {
                     let offset = collapsed.blocks.len() as u32;
                     collapsed.blocks.extend_from_slice(&l.blocks);
-                    let cx = self.fold_cx(tex, &t.groups, &stored, t.mixed_above, by_triangles);
-                    self.write_log(tex, &mut collapsed.roots, &mut l.log, offset, &cx);
+                    self.write_log(tex, &mut collapsed.roots, &mut l.log, offset, &t.groups, &stored);
                 }
                 report.changed_nodes.extend_from_slice(&l.changed);
                 report.dirty = report.dirty.union(&t.cell);
             }
         }
         tasks.clear();
-    }
-
-    /// What every node of a subtree a fold paints shares ([`FoldCx`]).
-    fn fold_cx<'c>(
-        &self,
-        tex: &Octex,
-        groups: &'c Composites,
-        stored: &'c StoredGroups,
-        mixed_above: bool,
-        by_triangles: bool,
-    ) -> FoldCx<'c> {
-        let ch = self.channel;
-        FoldCx {
-            groups,
-            stored,
-            mixed_above,
-            by_triangles,
-            cos_t: tex.normal_threshold_deg().to_radians().cos(),
-            picks: TagPicks::default(),
-            range: tex.extra_range(ch),
-            ty: tex.channel(ch).ty,
-            target: (tex.channel_count() == 1 && tex.record_bytes() <= FOLD_RECORD).then(|| {
-                let mut r = FoldRecord::ZERO;
-                tex.channel(ch).ty.encode(self.target, &mut r.0[..tex.record_bytes()]);
-                r
-            }),
-        }
     }
 
     /// Writes the ops of `log` (and empties it): each take as [`Walk::write_take`] writes
@@ -1416,11 +1386,12 @@ impl Walk<'_> {
         roots: &mut rustc_hash::FxHashMap<u32, (u32, u32, u32)>,
         log: &mut OpLog,
         offset: u32,
-        cx: &FoldCx,
+        groups: &Composites,
+        stored: &StoredGroups,
     ) {
         for (n, op) in log.ops.drain(..) {
             match op {
-                Op::Take(take) => self.write_take(tex, n, take, cx),
+                Op::Take(take) => self.write_take(tex, n, take, groups, stored),
                 Op::Collapse(i) => {
                     let leaf = &log.collapses[i as usize];
                     tex.collapse_into(n.0, &leaf.record.0, leaf.code);
@@ -1450,8 +1421,8 @@ impl Walk<'_> {
     ///
     /// The writes go to `log`, for the caller to write with [`Walk::write_log`] (the sink
     /// may write them before, as the log fills). Returns what that needs besides the
-    /// task: its stored groups and whether the fold went by triangles; `None` when there
-    /// is nothing to write (or the fold gave up).
+    /// task, its stored groups; `None` when there is nothing to write (or the fold gave
+    /// up).
     fn fold_subtree<S: FoldSink>(
         &self,
         sink: &mut S,
@@ -1460,7 +1431,7 @@ impl Walk<'_> {
         log: &mut OpLog,
         blocks: &mut Vec<(u32, u8)>,
         changed: &mut Vec<NodeId>,
-    ) -> Option<(StoredGroups, bool)> {
+    ) -> Option<StoredGroups> {
         let groups = &task.groups;
         if groups.is_empty() {
             return None;
@@ -1486,14 +1457,30 @@ impl Walk<'_> {
         }
         let hi = tris.len() as u32;
         {
-            let cx = self.fold_cx(sink.tex(), groups, &stored, task.mixed_above, by_triangles);
+            let tex = sink.tex();
+            let ch = self.channel;
+            let cx = FoldCx {
+                groups,
+                stored: &stored,
+                mixed_above: task.mixed_above,
+                by_triangles,
+                cos_t: tex.normal_threshold_deg().to_radians().cos(),
+                picks: TagPicks::default(),
+                range: tex.extra_range(ch),
+                ty: tex.channel(ch).ty,
+                target: (tex.channel_count() == 1 && tex.record_bytes() <= FOLD_RECORD).then(|| {
+                    let mut r = FoldRecord::ZERO;
+                    tex.channel(ch).ty.encode(self.target, &mut r.0[..tex.record_bytes()]);
+                    r
+                }),
+            };
             let mut bufs = FoldBuffers { tris, folds, log, blocks, changed };
             let root = task.root;
             if let Fold::Leaf(leaf) = self.fold_node(sink, root, &task.cell, (0, hi), false, &cx, &mut bufs) {
                 self.log_leaf(sink, root, leaf, &cx, &mut bufs);
             }
         }
-        (!log.given_up).then_some((stored, by_triangles))
+        (!log.given_up).then_some(stored)
     }
 
     /// Logs the writes of node `n`'s take (nothing for [`Take::Nothing`]), spilling a full
@@ -1580,13 +1567,13 @@ impl Walk<'_> {
     }
 
     /// Writes `take` into node `n` as painting node by node does.
-    fn write_take(&self, tex: &mut Octex, n: NodeId, take: Take, cx: &FoldCx) {
+    fn write_take(&self, tex: &mut Octex, n: NodeId, take: Take, groups: &Composites, stored: &StoredGroups) {
         let (t, ch) = (self.target, self.channel);
         match take {
             Take::Nothing => {}
             Take::Primary { cov, normal, .. } => tex.composite(n, normal, ch, |v| lerp(v, t, cov)),
-            Take::ByLookup => self.composite_by_lookup(tex, n, cx.groups, cx.stored),
-            Take::Pieces => tex.composite_pieces(n, cx.groups, ch, |v, c| lerp(v, t, c)),
+            Take::ByLookup => self.composite_by_lookup(tex, n, groups, stored),
+            Take::Pieces => tex.composite_pieces(n, groups, ch, |v, c| lerp(v, t, c)),
         }
     }
 
