@@ -38,7 +38,10 @@
 //! shared). The soak run paints scripted strokes with undos and redos in between on one
 //! model and prints, every 1,000 strokes, the mean stroke time, the mean over the places
 //! painted of each place's fastest stroke (the same strokes' cost, less moved by a busy
-//! machine's slow stretches), a probe dab's time and memory. Beside each minimum wall time
+//! machine's slow stretches), a probe dab's time and memory; and, to tell the layout's share
+//! of the probe from the content's, the strokes that compacted inline apart from the others,
+//! and the probe through the engine on a copy of the tree as the strokes left it beside a
+//! copy compacted (the same content in a loaded file's layout). Beside each minimum wall time
 //! the bench prints the minimum CPU time of the process's threads over the same rounds
 //! (Linux; parallel phases count every core's time; ticks of a few ms), which varies less
 //! with the load.
@@ -407,6 +410,10 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
     let b = s.bounds();
     let probe_cam = Camera::framing(b.center(), b.extent().length() * 0.5, Vec3::Z, 1920, 1080);
     let probe = &cases()[1].stroke;
+    let probe_proj = ProjectedSurface::new(s, &probe_cam);
+    let mut probe_scratch = Scratch::default();
+    // The strokes of the window that ran a compaction inline, and their time.
+    let mut compacting = (0u32, Duration::ZERO);
     let mut window = Duration::ZERO;
     let mut window_cpu = Duration::ZERO;
     let mut count = 0u32;
@@ -419,7 +426,10 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
     println!(
         "soak: {strokes} strokes from {} places; every {every}: strokes, nodes, slots, slots out of place, compactions, mean stroke ms (cpu), \
          places' fastest ms (cpu; the mean over the places painted in the window of each one's fastest stroke there), \
-         probe dab ms (min of 3; cpu), editable MB, journal MB (undo steps), RSS MB",
+         probe dab ms (min of 3; cpu), editable MB, journal MB (undo steps), RSS MB; \
+         then the strokes that compacted inline (count, mean ms), the mean of the others, and the probe through the \
+         engine on a copy of the tree as it is and on a copy compacted (ms, min of 3 each, alternated): \
+         the layout's share of the probe apart from the content's",
         places.len()
     );
     for i in 1..=strokes {
@@ -428,9 +438,13 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
         let mut st = shape.clone();
         st.brush.color = BrushColor::Rgb([rng.f(), rng.f(), rng.f()]);
         let c0 = cpu_time();
+        let compactions = session.compactions();
         let t0 = Instant::now();
         session.apply_stroke(&views[*view], &st, &settings).unwrap();
         let (wall, cpu) = (t0.elapsed(), cpu_time().saturating_sub(c0));
+        if session.compactions() != compactions {
+            compacting = (compacting.0 + 1, compacting.1 + wall);
+        }
         window += wall;
         window_cpu += cpu;
         fastest[place] = (fastest[place].0.min(wall), fastest[place].1.min(cpu));
@@ -462,12 +476,28 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
                 session.undo();
             }
             session.set_compaction(policy);
+            // The same dab through the engine on copies: the layout the strokes left, and the
+            // same tree compacted (the content alike, the layout a loaded file's).
+            let mut compact = session.octex().clone();
+            compact.compact();
+            let (mut as_is_t, mut compact_t) = (Duration::MAX, Duration::MAX);
+            for _ in 0..3 {
+                for (tree, best) in [(session.octex(), &mut as_is_t), (&compact, &mut compact_t)] {
+                    let mut t = tree.clone();
+                    let t0 = Instant::now();
+                    apply_stroke_with(&mut t, s, &probe_proj, probe, &settings, &mut probe_scratch).unwrap();
+                    *best = (*best).min(t0.elapsed());
+                }
+            }
+            drop(compact);
+            let others = count - compacting.0;
+            let others_ms = (ms(window) - ms(compacting.1)) / f64::from(others.max(1));
             let seen: Vec<_> = fastest.iter().filter(|f| f.0 != Duration::MAX).collect();
             let fastest_ms = |pick: fn(&(Duration, Duration)) -> Duration| {
                 seen.iter().map(|f| ms(pick(f))).sum::<f64>() / seen.len().max(1) as f64
             };
             println!(
-                "  {:>6} {:>9} {:>9} {:>9} {:>4} {:>8.2} ({:>7.2}) {:>8.2} ({:>7.2}) {:>8.2} ({:>7.2}) {:>8.1} {:>8.1} ({:>4}) {:>8.1}",
+                "  {:>6} {:>9} {:>9} {:>9} {:>4} {:>8.2} ({:>7.2}) {:>8.2} ({:>7.2}) {:>8.2} ({:>7.2}) {:>8.1} {:>8.1} ({:>4}) {:>8.1}   {:>3} {:>7.2} {:>7.2}   {:>7.2} {:>7.2}",
                 i,
                 session.octex().node_count(),
                 session.octex().stats().slots,
@@ -482,8 +512,14 @@ fn soak(s: &Surface, strokes: usize, seed: u64) {
                 session.octex().memory().total() as f64 / 1e6,
                 session.journal().bytes() as f64 / 1e6,
                 session.journal().undo_len(),
-                rss_bytes().unwrap_or(0) as f64 / 1e6
+                rss_bytes().unwrap_or(0) as f64 / 1e6,
+                compacting.0,
+                ms(compacting.1) / f64::from(compacting.0.max(1)),
+                others_ms,
+                ms(as_is_t),
+                ms(compact_t)
             );
+            compacting = (0, Duration::ZERO);
             window = Duration::ZERO;
             window_cpu = Duration::ZERO;
             count = 0;
