@@ -15,7 +15,8 @@
 //! neighbour state does not share ([`Octex::unshared_bytes`]): the pages its stroke wrote
 //! plus its page tables, in proportion to the stroke, not to the tree. The journal keeps
 //! entries while their total stays under `budget_bytes` (the oldest undo steps go first; the
-//! newest is always kept).
+//! newest is always kept). Steps that go are freed on a thread of their own, not by the
+//! stroke that dropped them.
 
 use std::collections::VecDeque;
 
@@ -32,6 +33,45 @@ struct Entry {
     tree: Octex,
     bytes: usize,
     dirty: Aabb,
+}
+
+/// Frees the pages of journal entries that are gone (undone strokes a new stroke replaced,
+/// the oldest steps past the budget) on a thread of its own, so that the stroke the user is
+/// waiting on does not: a step can hold a whole tree's pages (one over the full view, one
+/// before a compaction), milliseconds to free. One thread for the process, fed in order;
+/// where it cannot be had, the entries are freed here. (No page of a gone entry is shared
+/// with the tree alone: a page the oldest step shares with the tree, every newer step
+/// shares too, so freeing it later makes no stroke copy a page it would not have.)
+fn drop_later(gone: Vec<Entry>) {
+    if !gone.is_empty() {
+        drop_on_freer(Box::new(gone));
+    }
+}
+
+/// Drops `x` on the journal's freeing thread (see [`drop_later`]), or here where that
+/// thread cannot be had.
+fn drop_on_freer(x: Box<dyn Send>) {
+    use std::sync::mpsc::Sender;
+    use std::sync::OnceLock;
+    static FREER: OnceLock<Option<Sender<Box<dyn Send>>>> = OnceLock::new();
+    let freer = FREER.get_or_init(|| {
+        let (tx, rx) = std::sync::mpsc::channel::<Box<dyn Send>>();
+        let spawned = std::thread::Builder::new().name("octex-undo-free".into()).spawn(move || {
+            for x in rx {
+                drop(x);
+            }
+        });
+        spawned.ok().map(|_| tx)
+    });
+    match freer {
+        // A send fails only if the thread is gone: `x` comes back and goes here.
+        Some(tx) => {
+            if let Err(back) = tx.send(x) {
+                drop(back.0);
+            }
+        }
+        None => drop(x),
+    }
 }
 
 /// Undo and redo stacks of copy-on-write tree snapshots.
@@ -67,19 +107,21 @@ impl Journal {
         for e in &self.redo {
             self.bytes -= e.bytes;
         }
-        if !self.redo.is_empty() {
-            // Freeing the pages of undone strokes (a whole tree's after a stroke over the
-            // full view: milliseconds) is no work for the stroke the user is waiting on.
-            let gone = std::mem::take(&mut self.redo);
-            // Where no thread can be had, the failed spawn drops the entries here.
-            let _ = std::thread::Builder::new().name("octex-undo-free".into()).spawn(move || drop(gone));
-        }
+        let mut gone = std::mem::take(&mut self.redo);
         let bytes = before.unshared_bytes(current);
         self.bytes += bytes;
         self.undo.push_back(Entry { tree: before, bytes, dirty });
+        self.evict(&mut gone);
+        drop_later(gone);
+    }
+
+    /// Takes the oldest undo steps into `gone` while the journal is over budget (the
+    /// newest undo step stays).
+    fn evict(&mut self, gone: &mut Vec<Entry>) {
         while self.bytes > self.budget_bytes && self.undo.len() > 1 {
             if let Some(e) = self.undo.pop_front() {
                 self.bytes -= e.bytes;
+                gone.push(e);
             }
         }
     }
@@ -123,11 +165,9 @@ impl Journal {
             self.bytes += e.bytes;
             e.dirty = everywhere;
         }
-        while self.bytes > self.budget_bytes && self.undo.len() > 1 {
-            if let Some(e) = self.undo.pop_front() {
-                self.bytes -= e.bytes;
-            }
-        }
+        let mut gone = Vec::new();
+        self.evict(&mut gone);
+        drop_later(gone);
     }
 
     /// Steps that can be undone.
@@ -150,5 +190,53 @@ impl Journal {
         self.undo.clear();
         self.redo.clear();
         self.bytes = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::mpsc;
+
+    /// Says on which thread it was dropped.
+    struct Tell(mpsc::Sender<Option<String>>);
+
+    impl Drop for Tell {
+        fn drop(&mut self) {
+            let _ = self.0.send(std::thread::current().name().map(str::to_owned));
+        }
+    }
+
+    #[test]
+    fn gone_entries_are_freed_on_the_freeing_thread() {
+        let (tx, rx) = mpsc::channel();
+        for _ in 0..3 {
+            drop_on_freer(Box::new(Tell(tx.clone())));
+        }
+        for _ in 0..3 {
+            let on = rx.recv_timeout(std::time::Duration::from_secs(10)).expect("dropped within 10 s");
+            assert_eq!(on.as_deref(), Some("octex-undo-free"));
+        }
+    }
+
+    #[test]
+    fn the_oldest_steps_go_past_the_budget_and_the_newest_stays() {
+        let m = crate::mesh::builtin("sphere").unwrap();
+        let s = crate::Surface::new(&m);
+        let mut t = Octex::new(&s, vec![crate::ChannelDesc::color("diffuse", [1.0; 3])]).unwrap();
+        let mut j = Journal::new(1);
+        let mut node = Octex::ROOT;
+        for _ in 0..4 {
+            let before = t.clone();
+            let cell = t.cell_of(node);
+            t.touch_children(node, &cell, &s).unwrap();
+            node = t.children(node).next().expect("the sphere crosses every level's first child").1;
+            j.record(before, &t, Aabb::EMPTY);
+            // Over a budget of one byte only the newest step is kept.
+            assert_eq!(j.undo_len(), 1);
+            assert!(j.bytes() <= tree_bytes(&t));
+        }
+        assert!(j.undo(&mut t).is_some());
+        assert!(j.undo(&mut t).is_none());
     }
 }
