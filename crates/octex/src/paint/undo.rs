@@ -185,11 +185,12 @@ impl Journal {
         self.bytes
     }
 
-    /// Forgets every step.
+    /// Forgets every step (freed as the steps that go are, off the caller's thread).
     pub fn clear(&mut self) {
-        self.undo.clear();
-        self.redo.clear();
+        let mut gone: Vec<Entry> = self.undo.drain(..).collect();
+        gone.append(&mut self.redo);
         self.bytes = 0;
+        drop_later(gone);
     }
 }
 
